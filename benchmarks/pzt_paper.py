@@ -1,7 +1,7 @@
 """Huang (2011) chapters 7-8: Preisach hysteresis identification and PZT stage control.
 
-Runs :mod:`stagectl.experiments.pzt_hysteresis` (measured-data hold-out, the thesis's
-identification experiment, Figs 8.8-8.11) and :mod:`stagectl.experiments.pzt_control`
+Runs :mod:`stagectl.stages.pzt_xy.experiments.hysteresis` (measured-data hold-out, the thesis's
+identification experiment, Figs 8.8-8.11) and :mod:`stagectl.stages.pzt_xy.experiments.control`
 (steps, 0.04 Hz sinusoid with four controllers, circles, repeated moves) and prints the
 thesis's value beside the value measured in this run.  ``--plots DIR`` writes the
 figures, ``--json`` prints one JSON object, ``--quick`` runs the smaller version.
@@ -14,7 +14,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from stagectl.experiments import pzt_control, pzt_hysteresis  # noqa: E402
+from stagectl.stages.pzt_xy.experiments import control as pzt_control  # noqa: E402
+from stagectl.stages.pzt_xy.experiments import hysteresis as pzt_hysteresis  # noqa: E402
 from stagectl.report import ExperimentContext, ExperimentResult, benchmark_main  # noqa: E402
 
 

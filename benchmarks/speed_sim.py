@@ -30,8 +30,8 @@ import control as ct  # noqa: E402
 import numpy as np  # noqa: E402
 
 from stagectl.control.pid import DiscretePID, PIDController  # noqa: E402
-from stagectl.params import load_vcm  # noqa: E402
-from stagectl.plants.vcm import vcm_sampled_plant  # noqa: E402
+from stagectl.stages.vcm_xy.params import load_vcm
+from stagectl.stages.vcm_xy.plants import vcm_sampled_plant  # noqa: E402
 from stagectl.report import ExperimentContext, ExperimentResult, Row, benchmark_main  # noqa: E402
 from stagectl.sim import simulate  # noqa: E402
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from stagectl.params import load_vcm  # noqa: E402
+from stagectl.stages.vcm_xy.params import load_vcm
 from stagectl.report import ExperimentContext, ExperimentResult, Row, benchmark_main  # noqa: E402
 
 from stagectl.cli.tune import tune_vcm  # noqa: E402

@@ -8,7 +8,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from stagectl.experiments.vcm_paper import run  # noqa: E402
+from stagectl.stages.vcm_xy.experiments.paper import run  # noqa: E402
 from stagectl.report import benchmark_main  # noqa: E402
 
 if __name__ == "__main__":

@@ -35,7 +35,7 @@ UNITS: dict[str, tuple[float, str]] = {
     # electrical
     "V": (1.0, "V"), "A": (1.0, "A"), "ohm": (1.0, "ohm"), "H": (1.0, "H"), "mH": (1e-3, "H"),
     "N/A": (1.0, "N/A"), "V*s/m": (1.0, "V*s/m"), "A/V": (1.0, "A/V"), "V/A": (1.0, "V/A"),
-    # controller gains (stagectl.control.cascade)
+    # controller gains (stagectl.stages.vcm_xy.cascade)
     "V/m": (1.0, "V/m"), "V/mm": (1e3, "V/m"), "V/(m/s^2)": (1.0, "V/(m/s^2)"),
     "V/(m*s)": (1.0, "V/(m*s)"),
     "V/V": (1.0, "V/V"), "V/(A*s)": (1.0, "V/(A*s)"), "m/V": (1.0, "m/V"), "um/V": (1e-6, "m/V"),

@@ -1,4 +1,4 @@
-"""Cascaded force-compensation controller (stagectl.control.cascade): design rules
+"""Cascaded force-compensation controller (stagectl.stages.vcm_xy.cascade): design rules
 (27)-(30), compiled vs Python path, the issue-3 step targets, force compensation vs
 PID only, the Y-axis velocity feedback choice, and bad input."""
 
@@ -8,13 +8,13 @@ import math
 import numpy as np
 import pytest
 
-from stagectl.control.cascade import (CascadeController, CascadeDesign, CascadeGains,
+from stagectl.stages.vcm_xy.cascade import (CascadeController, CascadeDesign, CascadeGains,
                                       CoilProfile, check_trajectory, loop_frequency,
                                       moving_mass, resolve_gains, simulate_axis, step_reference)
 from stagectl.errors import ModelFileError, StagectlInputError
 from stagectl.metrics.step import step_metrics
-from stagectl.params import load_vcm
-from stagectl.plants.vcm import vcm_sampled_plant
+from stagectl.stages.vcm_xy.params import load_vcm
+from stagectl.stages.vcm_xy.plants import vcm_sampled_plant
 from stagectl.sim import simulate
 from stagectl.trajectories import Circle, ParabolicMove, SCurveMove, TimeWarp
 

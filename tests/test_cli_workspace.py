@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 import stagectl.cli as cli
-from stagectl.experiments import EXPERIMENTS, run_experiment
+from stagectl.stages import experiments, run_experiment
 from stagectl.kinematics import central_slice, compare_jacobians, rrr_stages
 from stagectl.params._loader import bundled_model_path
-from stagectl.params.rrr import load_rrr
+from stagectl.stages.rrr.params import load_rrr
 from stagectl.report import ExperimentContext
 
 REPO = Path(__file__).resolve().parents[1]
@@ -42,7 +42,7 @@ def run_cli(monkeypatch, capsys):
 
 def test_workspace_registered():
     assert "stagectl.cli.workspace" in cli.COMMAND_MODULES
-    assert "stagectl.experiments.rrr_workspace" in EXPERIMENTS
+    assert "stagectl.stages.rrr.experiments" in [e.module for e in experiments()]
 
 
 # (Jacobian, field, paper value, tolerance) — seed 002 section 5: centre of the workspace
@@ -140,7 +140,7 @@ def test_plot_writes_figures(run_cli, tmp_path):
 
 
 def test_experiment_quick_measures_the_paper_rows():
-    res = run_experiment("stagectl.experiments.rrr_workspace",
+    res = run_experiment("rrr_workspace",
                          ExperimentContext(out_dir=None, quick=True, verbose=False))
     assert res.rows and all(r.met is not False for r in res.rows), \
         [r.quantity for r in res.rows if r.met is False]

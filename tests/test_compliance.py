@@ -8,7 +8,7 @@ import pytest
 
 from stagectl.mechanics.compliance import parallel, rotate, serial, stiffness, transform, transformation
 from stagectl.mechanics.hinges import FORMULA_SETS, hinge_compliance
-from stagectl.mechanics.mechanisms import (chain, double_four_bar, double_parallelogram,
+from stagectl.stages.flexure_xy.mechanisms import (chain, double_four_bar, double_parallelogram,
                                            parallelogram)
 
 E, W, R, T, L = 71.7e9, 10e-3, 2e-3, 0.67e-3, 5e-3       # Table 8.1

@@ -7,8 +7,8 @@ import pytest
 from stagectl.control.pid import DiscretePID, PIDController
 from stagectl.errors import StagectlInputError
 from stagectl.estimation.kalman import encoder_kalman, model_kalman, run_filter, steady_state_gain
-from stagectl.params import load_vcm
-from stagectl.plants.vcm import vcm_axis_with_drive, vcm_sampled_plant
+from stagectl.stages.vcm_xy.params import load_vcm
+from stagectl.stages.vcm_xy.plants import vcm_axis_with_drive, vcm_sampled_plant
 from stagectl.sim import simulate
 
 P, _ = load_vcm()

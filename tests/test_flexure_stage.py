@@ -11,14 +11,14 @@ import pytest
 
 from stagectl.cli import main
 from stagectl.errors import ModelFileError, StagectlInputError
-from stagectl.mechanics.dynamics import (calibrate_platform_mass, consistent_mass_matrix,
+from stagectl.stages.flexure_xy.dynamics import (calibrate_platform_mass, consistent_mass_matrix,
                                         lagrange_model)
 from stagectl.mechanics.hinges import FORMULA_SETS
-from stagectl.mechanics.limits import (buckling_load, design_check, paros_weisbord_f,
+from stagectl.stages.flexure_xy.limits import (buckling_load, design_check, paros_weisbord_f,
                                        pzt_output_displacement)
-from stagectl.mechanics.mechanisms import assemble_stage, stage_compliance, stage_core
-from stagectl.params.flexure import load_flexure
-from stagectl.plants.flexure import flexure_xy_stage
+from stagectl.stages.flexure_xy.mechanisms import assemble_stage, stage_compliance, stage_core
+from stagectl.stages.flexure_xy.params import load_flexure
+from stagectl.stages.flexure_xy.plants import flexure_xy_stage
 from stagectl.report import ExperimentContext
 
 
@@ -136,7 +136,7 @@ def test_stress_formula_consistent_with_exact_compliance(r, t):
     # (two independent closed forms of one integral); eq 3-60 is then the nominal
     # bending stress 6 M / (w t^2) times (1 + beta)^(9/20)
     from stagectl.mechanics.hinges import rotational_compliance_exact
-    from stagectl.mechanics.limits import hinge_bending_stress
+    from stagectl.stages.flexure_xy.limits import hinge_bending_stress
     E, w, theta = 71.7e9, 0.01, 2e-3
     beta = t / (2 * r)
     c = rotational_compliance_exact(E, w, r, t)
@@ -266,7 +266,7 @@ def test_cli_design_reports_infeasible(capsys, tmp_path):
 
 
 def test_experiment_quick(tmp_path):
-    from stagectl.experiments.flexure import run
+    from stagectl.stages.flexure_xy.experiments import run
 
     res = run(ExperimentContext(out_dir=tmp_path, quick=True, verbose=False))
     by_name = {r.quantity: r for r in res.rows}

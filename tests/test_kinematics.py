@@ -9,7 +9,7 @@ from scipy.optimize import linprog
 from stagectl.errors import ModelFileError, StagectlInputError
 from stagectl.kinematics import (ConstantJacobianStage, central_slice,
                                  rrr_stages)
-from stagectl.params.rrr import load_rrr
+from stagectl.stages.rrr.params import load_rrr
 from stagectl.params._loader import bundled_model_path
 
 UM = 1e-6

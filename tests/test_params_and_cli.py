@@ -10,7 +10,8 @@ import pytest
 
 from stagectl.cli import main
 from stagectl.errors import ModelFileError
-from stagectl.params import bundled_model_path, load_vcm
+from stagectl.params import bundled_model_path
+from stagectl.stages.vcm_xy.params import load_vcm
 
 BUNDLED = bundled_model_path("vcm_xy.toml")
 TEXT = BUNDLED.read_text()

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stagectl.experiments.pzt_hysteresis import measured_data_path
+from stagectl.stages.pzt_xy.experiments.hysteresis import measured_data_path
 from stagectl.errors import ModelFileError, StagectlInputError
 from stagectl.nonlinear.preisach import (PreisachIdentifier, PreisachModel,
                                          decaying_sine_voltage, density_to_everett,

@@ -59,9 +59,9 @@ def test_table_search_agrees_with_bisection_on_a_slow_sinusoid():
     """Two independent inverses of one PZT-like model (the smooth density of
     models/pzt_stage.toml): the thesis's table search is limited by its table (the
     nominal linear voltages of Fig 7.12(b)); the bisection is exact."""
-    from stagectl.control.feedforward import nominal_gain
-    from stagectl.params.pzt import load_pzt
-    from stagectl.plants.pzt import smooth_preisach_model
+    from stagectl.stages.pzt_xy.feedforward import nominal_gain
+    from stagectl.stages.pzt_xy.params import load_pzt
+    from stagectl.stages.pzt_xy.plants import smooth_preisach_model
 
     m = smooth_preisach_model(load_pzt()[0].hysteresis, n_cells=30)
     lo, hi = m.output_range

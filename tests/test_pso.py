@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from stagectl.errors import StagectlInputError
-from stagectl.mechanics.design import (design_function, evaluate_design, frequency_map,
+from stagectl.stages.flexure_xy.design import (design_function, evaluate_design, frequency_map,
                                        optimize_ipopt, optimize_pso)
 from stagectl.mechanics.pso import ParticleSwarm
-from stagectl.params.flexure import load_flexure
+from stagectl.stages.flexure_xy.params import load_flexure
 
 
 def sphere(x):

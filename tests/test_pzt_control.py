@@ -4,7 +4,7 @@ experiments in quick mode."""
 import numpy as np
 import pytest
 
-from stagectl.control.feedforward import (CONTROLLER_KINDS, FeedforwardPIDController,
+from stagectl.stages.pzt_xy.feedforward import (CONTROLLER_KINDS, FeedforwardPIDController,
                                           InverseFeedforward, LinearFeedforward,
                                           TableSearchFeedforward, VoltagePlayback,
                                           make_pzt_controller, nominal_gain)
@@ -72,7 +72,7 @@ def test_voltage_playback_validates():
 
 @pytest.fixture(scope="module")
 def control_result():
-    from stagectl.experiments import pzt_control
+    from stagectl.stages.pzt_xy.experiments import control as pzt_control
     return pzt_control.run(ExperimentContext(quick=True, verbose=False))
 
 
@@ -103,7 +103,7 @@ def test_repeat_moves_recorded(control_result):
 
 
 def test_hysteresis_experiment_quick():
-    from stagectl.experiments import pzt_hysteresis
+    from stagectl.stages.pzt_xy.experiments import hysteresis as pzt_hysteresis
     res = pzt_hysteresis.run(ExperimentContext(quick=True, verbose=False))
     sim = res.values["simulated"]
     assert sim["n_forcs"] == 10

@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stagectl.experiments.pzt_hysteresis import measured_data_path
+from stagectl.stages.pzt_xy.experiments.hysteresis import measured_data_path
 from stagectl.errors import StagectlInputError
-from stagectl.params.pzt import load_pzt
-from stagectl.plants.pzt import (PztActuator, PztDrivenController, fit_smooth_density,
+from stagectl.stages.pzt_xy.params import load_pzt
+from stagectl.stages.pzt_xy.plants import (PztActuator, PztDrivenController, fit_smooth_density,
                                  pzt_actuator, pzt_flexure_plant, smooth_density_weights,
                                  smooth_preisach_model)
 
@@ -81,7 +81,7 @@ def test_fit_recovers_a_known_shape():
 
 @pytest.mark.skipif(not DATA.is_file(), reason="measured hysteresis data file not available")
 def test_model_file_shape_is_the_fit_to_the_measured_data(params):
-    from stagectl.experiments.pzt_hysteresis import load_measured_loops
+    from stagectl.stages.pzt_xy.experiments.hysteresis import load_measured_loops
     v, x, mins = load_measured_loops(DATA)
     a = int(mins[0])
     fit = fit_smooth_density(v[a:], x[a:], u_range=(v.min(), v.max()), n_cells=60, stride=10)
@@ -133,7 +133,7 @@ def test_log_creep_grows_per_decade(params):
 
 
 def test_driven_controller_protocol_and_errors(params):
-    from stagectl.control.feedforward import VoltagePlayback
+    from stagectl.stages.pzt_xy.feedforward import VoltagePlayback
     ctl = VoltagePlayback(np.full(10, 20.0), dt=1e-3, drive=["u_x"], measure=["x"])
     w = PztDrivenController(ctl, [pzt_actuator(params, 1e-3)], ["d_x"])
     assert w.outputs == ["d_x"] and w.inputs == ["x"]

@@ -9,8 +9,8 @@ import pytest
 from stagectl.control.pid import DiscretePID, PIDController
 from stagectl.errors import StagectlInputError
 from stagectl.nonlinear.friction import StribeckFriction
-from stagectl.params import load_vcm
-from stagectl.plants.vcm import vcm_axis_with_drive, vcm_sampled_plant
+from stagectl.stages.vcm_xy.params import load_vcm
+from stagectl.stages.vcm_xy.plants import vcm_axis_with_drive, vcm_sampled_plant
 from stagectl.sim import SampledPlant, simulate
 
 P, _ = load_vcm()

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from stagectl.errors import StagectlInputError
-from stagectl.params import load_vcm
-from stagectl.tuning.time_optimal import minimum_time_move, vcm_minimum_time_move
+from stagectl.stages.vcm_xy.params import load_vcm
+from stagectl.stages.vcm_xy.time_optimal import minimum_time_move, vcm_minimum_time_move
 
 
 @pytest.mark.parametrize("tau", [0.01, 0.02])

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from stagectl.errors import StagectlInputError
-from stagectl.params import load_vcm
+from stagectl.stages.vcm_xy.params import load_vcm
 from stagectl.params.pid import PidGains, load_pid_gains, pid_gains_toml
-from stagectl.plants.vcm import vcm_axis_with_drive
+from stagectl.stages.vcm_xy.plants import vcm_axis_with_drive
 from stagectl.tuning.pid import PidTuner
 
 P, _ = load_vcm()

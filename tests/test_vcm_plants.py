@@ -4,8 +4,8 @@ import control as ct
 import numpy as np
 import pytest
 
-from stagectl.params import load_vcm
-from stagectl.plants.vcm import (vcm_axis_with_drive, vcm_dc_gains, vcm_drive, vcm_x_axis,
+from stagectl.stages.vcm_xy.params import load_vcm
+from stagectl.stages.vcm_xy.plants import (vcm_axis_with_drive, vcm_dc_gains, vcm_drive, vcm_x_axis,
                                  vcm_y_axis)
 
 P, _ = load_vcm()

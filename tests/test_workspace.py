@@ -13,7 +13,7 @@ from stagectl.kinematics import (ConstantJacobianStage, actuator_grid, central_s
                                  largest_square, max_area_level, projection_outline,
                                  rrr_stages, slice_rotation, with_stroke_loss,
                                  without_stroke_loss)
-from stagectl.params.rrr import load_rrr
+from stagectl.stages.rrr.params import load_rrr
 
 UM, URAD = 1e-6, 1e-6
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from ..io import save_figure
 from ..mechanics.hinges import FORMULA_SETS
-from ..params.flexure import load_flexure
+from ..stages.flexure_xy.params import load_flexure
 from ._common import positive_int, print_json, seed_int
 
 __all__ = ["register", "run_flexure", "run_design_flexure", "analyse", "design"]
@@ -62,7 +62,7 @@ def register(sub) -> None:
 def analyse(model: str | None = None, formula: str = "thesis", voltage: float | None = None,
             force: str = "operating") -> dict:
     """What ``stagectl flexure`` prints, as a dict (CLI units)."""
-    from ..mechanics.summary import flexure_summary
+    from ..stages.flexure_xy.summary import flexure_summary
 
     p, mf = load_flexure(model)
     out = flexure_summary(p, formula=formula, voltage=voltage, force=force)
@@ -75,7 +75,7 @@ def design(model: str | None = None, *, formula: str = "thesis", seed: int = 201
            max_iterations: int | None = None, method: str = "both", force: str = "operating",
            progress=None):
     """Run the optimisation(s); returns ``(summary dict, pso result, ipopt result)``."""
-    from ..mechanics.design import optimize_ipopt, optimize_pso
+    from ..stages.flexure_xy.design import optimize_ipopt, optimize_pso
 
     p, mf = load_flexure(model)
     pso = ipopt = None
@@ -101,7 +101,7 @@ def run_flexure(args: argparse.Namespace) -> int:
     d = analyse(args.model, args.hinge_formula, args.voltage, args.force)
     out = _plots_dir(args.plots)
     if out is not None:
-        from ..mechanics.plots import plot_frequency_maps, plot_hinge_formulas
+        from ..stages.flexure_xy.plots import plot_frequency_maps, plot_hinge_formulas
 
         p, _ = load_flexure(args.model)
         d["plots"] = [str(save_figure(plot_hinge_formulas(p.material.E, p.geometry.w, p.geometry.r),
@@ -150,7 +150,7 @@ def run_design_flexure(args: argparse.Namespace) -> int:
                            force=args.force, progress=None if args.quiet else progress)
     out = _plots_dir(args.plots)
     if out is not None and pso is not None:
-        from ..mechanics.plots import plot_pso_convergence
+        from ..stages.flexure_xy.plots import plot_pso_convergence
 
         d["plots"] = [str(save_figure(plot_pso_convergence(pso, reference=ipopt),
                                       out / "flexure_pso_convergence.png"))]

@@ -6,7 +6,7 @@ Two sources of runs:
   (target and measured positions in metres, direction ``+`` or ``-``, run a number);
 - ``--axis x|y``: the simulated ISO test of Wang et al. 2014 (12 mm, 7 targets, 5
   bidirectional cycles) on the VCM stage model under the cascaded controller, with
-  the seeded error-source model of :mod:`stagectl.experiments.vcm_iso`.
+  the seeded error-source model of :mod:`stagectl.stages.vcm_xy.experiments.iso`.
 
 Prints the figures (A, R, E, B, M and the one-way ones) in um, or in metres with
 ``--json``; ``--plot FILE.png`` saves the deviation curves (Wang et al. 2014, Fig 16).
@@ -55,9 +55,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         if args.targets < 2 or args.cycles < 2:
             raise StagectlInputError("--targets and --cycles must be >= 2 for ISO 230-2")
-        from ..control.cascade import CascadeDesign, resolve_gains
-        from ..experiments.vcm_iso import simulate_iso230
-        from ..params import load_vcm
+        from ..stages.vcm_xy.cascade import CascadeDesign, resolve_gains
+        from ..stages.vcm_xy.experiments.iso import simulate_iso230
+        from ..stages.vcm_xy.params import load_vcm
 
         params, _ = load_vcm(args.model)
         design = CascadeDesign.from_model(args.model)  # the model's own [control] group

@@ -12,12 +12,12 @@ import argparse
 
 import numpy as np
 
-from ..control.feedforward import CONTROLLER_KINDS, make_pzt_controller, nominal_gain
+from ..stages.pzt_xy.feedforward import CONTROLLER_KINDS, make_pzt_controller, nominal_gain
 from ..errors import StagectlInputError
 from ..io import save_figure
 from ..nonlinear.preisach import load_model
-from ..params.pzt import load_pzt
-from ..plants.pzt import PztDrivenController, pzt_actuator, pzt_flexure_plant
+from ..stages.pzt_xy.params import load_pzt
+from ..stages.pzt_xy.plants import PztDrivenController, pzt_actuator, pzt_flexure_plant
 from ..sim import simulate
 from ._common import print_json, quantity_type, seed_int
 
@@ -49,7 +49,7 @@ def register(sub) -> None:
 
 
 def track(args: argparse.Namespace) -> int:
-    from ..experiments.pzt_hysteresis import identify_on_simulated_stage
+    from ..stages.pzt_xy.experiments.hysteresis import identify_on_simulated_stage
 
     p, mf = load_pzt(args.model)
     dt = 1.0 / p.control.sample_rate

@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from ..experiments import EXPERIMENTS, run_experiment
+from ..stages import experiments, run_experiment
 from ..errors import StagectlInputError
 from ..io import check_writable_dir, write_atomic
 from ..report import ExperimentContext, format_table, markdown_report, to_jsonable
@@ -21,7 +21,7 @@ def register(sub) -> None:
                                    "values and write PNG figures and report.md into --out.")
     p.add_argument("--out", default="stagectl-output", help="output folder (default: stagectl-output)")
     p.add_argument("--only", action="append", metavar="NAME",
-                   help="run only experiments whose module name contains NAME (repeatable)")
+                   help="run only experiments whose name contains NAME (repeatable; e.g. vcm_paper)")
     p.add_argument("--quick", action="store_true", help="smaller problem sizes")
     p.add_argument("--seed", type=seed_int, default=20141, help="random seed (default 20141)")
     p.add_argument("--json", action="store_true", help="print the values as one JSON object")
@@ -30,10 +30,10 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     out = check_writable_dir(Path(args.out))
-    modules = [m for m in EXPERIMENTS
-               if not args.only or any(s in m for s in args.only)]
+    known = experiments()
+    modules = [e for e in known if not args.only or any(s in e.name for s in args.only)]
     if not modules:
-        names = ", ".join(m.rsplit(".", 1)[1] for m in EXPERIMENTS)
+        names = ", ".join(e.name for e in known)
         raise StagectlInputError(f"--only {' '.join(args.only)} matches no experiment (have: {names})")
     ctx = ExperimentContext(out_dir=out, seed=args.seed, quick=args.quick)
     results = [run_experiment(m, ctx) for m in modules]

@@ -3,7 +3,7 @@
 Settling time into an absolute band, overshoot (% of the move and metres),
 steady-state error and peak drive voltage (Wang et al. 2014, section 3: 2 mm step,
 +-1.5 um band).  The step command runs as the design motion profile
-(:func:`stagectl.control.cascade.step_reference`) unless ``--profile ideal``.
+(:func:`stagectl.stages.vcm_xy.cascade.step_reference`) unless ``--profile ideal``.
 
 With ``--data FILE`` the same metrics come from a measured record instead: a CSV
 with a time column [s] and a position column [m] (``--time-col``, ``--pos-col``,
@@ -82,9 +82,9 @@ def run_data(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..control.cascade import CascadeDesign, resolve_gains, simulate_axis, step_reference
+    from ..stages.vcm_xy.cascade import CascadeDesign, resolve_gains, simulate_axis, step_reference
     from ..metrics.step import step_metrics
-    from ..params import load_vcm
+    from ..stages.vcm_xy.params import load_vcm
     from ..trajectories import Step
 
     if args.data is not None:

@@ -113,9 +113,9 @@ def run_data(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ..control.cascade import CascadeDesign, resolve_gains, simulate_axis
+    from ..stages.vcm_xy.cascade import CascadeDesign, resolve_gains, simulate_axis
     from ..metrics.tracking import tracking_errors
-    from ..params import load_vcm
+    from ..stages.vcm_xy.params import load_vcm
 
     if args.data is not None:
         if args.trajectory is not None:

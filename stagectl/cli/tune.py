@@ -11,9 +11,9 @@ import numpy as np
 from ..control.pid import DiscretePID, PIDController
 from ..io import save_figure, write_atomic
 from ..metrics.step import step_metrics
-from ..params import load_vcm
+from ..stages.vcm_xy.params import load_vcm
 from ..params.pid import PidGains, pid_gains_toml
-from ..plants.vcm import vcm_axis_with_drive, vcm_sampled_plant
+from ..stages.vcm_xy.plants import vcm_axis_with_drive, vcm_sampled_plant
 from ..sim import simulate
 from ..tuning.pid import PidTuner
 from ._common import print_json, quantity_type

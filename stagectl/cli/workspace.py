@@ -72,7 +72,7 @@ def _slice_dict(sl) -> dict:
 def run(args: argparse.Namespace) -> int:
     from ..kinematics import (central_slice, centre_pose, compare_jacobians, constant_slice,
                               exact_workspace, largest_circle, largest_square, rrr_stages)
-    from ..params.rrr import load_rrr
+    from ..stages.rrr.params import load_rrr
 
     params, model = load_rrr(args.model)
     stages = rrr_stages(params)
@@ -126,7 +126,7 @@ def run(args: argparse.Namespace) -> int:
 def _write_plots(folder: Path, stages, params, extra) -> list[Path]:
     from ..io import save_figure
     from ..kinematics import central_slice, centre_pose, constant_slice, grid_slice, grid_workspace
-    from ..kinematics.plots import plot_central_slices, plot_slices, plot_workspace_views
+    from ..stages.rrr.plots import plot_central_slices, plot_slices, plot_workspace_views
 
     written = []
     step = params.grid_step

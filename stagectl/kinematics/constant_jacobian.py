@@ -325,8 +325,8 @@ def rrr_stages(params) -> dict[str, ConstantJacobianStage]:
 
     Parameters
     ----------
-    params : stagectl.params.rrr.RrrStageParams
-        From :func:`stagectl.params.rrr.load_rrr`.
+    params : stagectl.stages.rrr.params.RrrStageParams
+        From :func:`stagectl.stages.rrr.params.load_rrr`.
 
     Returns
     -------
@@ -335,12 +335,12 @@ def rrr_stages(params) -> dict[str, ConstantJacobianStage]:
 
     Examples
     --------
-    >>> from stagectl.params.rrr import load_rrr
+    >>> from stagectl.stages.rrr.params import load_rrr
     >>> st = rrr_stages(load_rrr()[0])["theoretical"]
     >>> round(float(st.forward([5e-6, 5e-6, 5e-6])[2]) * 1e6, 6)  # gamma at the centre, µrad
     -899.4
     """
-    from ..params.rrr import RRR_OUTPUT_UNITS, RRR_OUTPUTS
+    from ..stages.rrr.params import RRR_OUTPUT_UNITS, RRR_OUTPUTS
 
     return {j.name: ConstantJacobianStage(j.value, params.lower, params.upper,
                                           outputs=RRR_OUTPUTS, output_units=RRR_OUTPUT_UNITS,

@@ -4,7 +4,7 @@ The hinge formulas and the compliance-matrix algebra are written once against th
 small namespace returned by :func:`namespace`: with plain numbers (or numpy arrays) it
 is numpy, with any CasADi ``SX``/``MX``/``DM`` argument it is CasADi, so the same code
 gives numbers for the CLI and an expression graph for the IPOPT check
-(:mod:`stagectl.mechanics.design`).
+(:mod:`stagectl.stages.flexure_xy.design`).
 
 Examples
 --------

@@ -1,6 +1,10 @@
-"""Plants: python-control systems with named signals (VCM axes, flexure stage, PZT, 3RRR).
+"""Plants in general: summaries of python-control systems with named signals.
 
-Import the factories from their modules, e.g. ``from stagectl.plants.vcm import vcm_x_axis``.
+The stages' plant factories live with the stages (``stagectl.stages.<stage>.plants``);
+:class:`stagectl.sim.SampledPlant` puts a plant and its nonlinear elements into the
+sampled-data simulator.
 """
 
-__all__: list[str] = []
+from .summary import dc_gains, plant_summary
+
+__all__ = ["plant_summary", "dc_gains"]

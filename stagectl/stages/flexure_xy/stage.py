@@ -1,0 +1,15 @@
+"""The 4-PP compliant XY flexure stage's entry in the stage registry: ``flexure-xy``."""
+
+from __future__ import annotations
+
+from .._registry import Experiment, Stage
+from .params import load_flexure
+from .plants import flexure_xy_stage
+
+__all__ = ["STAGES", "EXPERIMENTS"]
+
+STAGES = (Stage(name="flexure-xy", model="flexure_xy.toml", load=load_flexure,
+                plant=flexure_xy_stage,
+                title="Compliant 4-PP XY flexure stage, Lagrange model (Huang 2011)"),)
+
+EXPERIMENTS = (Experiment("flexure", "stagectl.stages.flexure_xy.experiments"),)

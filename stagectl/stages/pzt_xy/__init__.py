@@ -1,0 +1,17 @@
+"""The flexure XY stage driven by PZT stacks, with Preisach hysteresis (Huang 2011).
+
+- :mod:`.params`: :class:`PztStageParams`, :func:`load_pzt` (``models/pzt_stage.toml``);
+- :mod:`.plants`: the simulated actuator (amplifier, hysteresis, creep) and stage;
+- :mod:`.feedforward`: the thesis's four controllers (open loop, inverse feed-forward,
+  PID, PID + feed-forward);
+- :mod:`.experiments`: identification and control experiments.
+"""
+
+from .feedforward import (CONTROLLER_KINDS, FeedforwardPIDController, InverseFeedforward,
+                          make_pzt_controller)
+from .params import PztStageParams, load_pzt
+from .plants import PztActuator, PztDrivenController, pzt_actuator, pzt_flexure_plant
+
+__all__ = ["PztStageParams", "load_pzt", "PztActuator", "pzt_actuator", "PztDrivenController",
+           "pzt_flexure_plant", "CONTROLLER_KINDS", "FeedforwardPIDController",
+           "InverseFeedforward", "make_pzt_controller"]

@@ -1,0 +1,338 @@
+"""PZT flexure stage control: open/closed-loop steps, 0.04 Hz sinusoid with four
+controllers, circular contouring and repeated point moves (Huang 2011, sections 8.2-8.4).
+
+The stage is simulated (models/pzt_stage.toml + models/flexure_xy.toml): a PZT per axis
+whose true hysteresis is a smooth Preisach density fitted to measured piezo loops, a
+drive amplifier, the flexure dynamics and laser-sensor noise.  The controllers use the
+10-cell Preisach model identified in the run by the thesis's decaying-sinusoid
+experiment (:func:`stagectl.stages.pzt_xy.experiments.hysteresis.identify_on_simulated_stage`),
+so the feed-forward sees a model that is not the plant.  Errors are the true platform
+position minus the reference (the sensor noise enters through the feedback only).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..feedforward import (CONTROLLER_KINDS, FeedforwardPIDController,
+                                   TableSearchFeedforward, make_pzt_controller, nominal_gain)
+from ....io import save_figure
+from ....metrics.step import step_metrics
+from ....metrics.tracking import circle_contour_error
+from ..params import PztStageParams, load_pzt
+from ..plants import PztDrivenController, pzt_actuator, pzt_flexure_plant
+from ....report import ExperimentContext, ExperimentResult, Row
+from ....sim import simulate
+from .hysteresis import identify_on_simulated_stage
+
+__all__ = ["TITLE", "run", "PztSetup", "tracking_run", "sinusoid_reference",
+           "SINE_FREQUENCY", "SINE_RANGE", "THESIS_SINE_ERRORS"]
+
+TITLE = ("PZT flexure stage control: steps, tracking, contouring, repeatability "
+         "(Huang 2011 sec. 8.2-8.4)")
+
+STEP = 9.6e-6                  # thesis Figs 8.5, 8.12 [m]
+T_STEP = 0.1                   # time of the step [s]
+SINE_FREQUENCY = 0.04          # thesis Figs 8.15-8.18 [Hz]
+SINE_RANGE = (0.0, 16e-6)      # read from Figs 8.15-8.18 (0 to about 16-17 um) [m]
+#: Thesis tracking errors of the 0.04 Hz sinusoid, % of range (section 8.4).
+THESIS_SINE_ERRORS = {"open-loop": 29.5, "feedforward": 7.1, "pid": 5.9, "pid+ff": 2.95}
+CIRCLE_DIAMETER = 16.9e-6      # thesis Figs 8.20-8.23 [m]
+CIRCLE_SPEEDS = (8.8e-6, 4.4e-6, 2.2e-6, 1.1e-6)   # tangential speeds [m/s]
+POINT = (9.4e-6, 9.4e-6)       # thesis Fig 8.14 [m]
+
+
+class PztSetup:
+    """Parameters, identified model and plant shared by the experiments of this module."""
+
+    def __init__(self, p: PztStageParams, seed: int):
+        self.p = p
+        self.dt = 1.0 / p.control.sample_rate
+        self.ident, *_ = identify_on_simulated_stage(p, np.random.default_rng(seed))
+        self.model = self.ident.model_
+        self.u_limits = (0.0, p.control.voltage_limit)
+        self.gain = nominal_gain(self.model, self.u_limits[1])
+        self.plant = pzt_flexure_plant(pzt_params=p)
+
+    def controller(self, kind: str, reference, axes=("x",)):
+        """``kind`` controller on ``axes`` behind the simulated PZTs."""
+        c = self.p.control
+        ctrl = make_pzt_controller(kind, reference, dt=self.dt, model=self.model,
+                                   measure=list(axes), drive=[f"u_{a}" for a in axes],
+                                   kp=c.kp, ki=c.ki, kd=c.kd, tf=c.tf, u_limits=self.u_limits,
+                                   gain=self.gain)
+        acts = [pzt_actuator(self.p, self.dt) for _ in axes]
+        return PztDrivenController(ctrl, acts, [f"d_{a}" for a in axes])
+
+
+def sinusoid_reference(t, lo=SINE_RANGE[0], hi=SINE_RANGE[1], f=SINE_FREQUENCY):
+    """``lo + (hi - lo) (1 - cos 2 pi f t) / 2`` [m]: starts at rest at ``lo``."""
+    return lo + (hi - lo) * 0.5 * (1.0 - np.cos(2.0 * np.pi * f * t))
+
+
+def tracking_run(setup: PztSetup, kind: str, t_final: float, seed: int):
+    """The 0.04 Hz sinusoid on X with controller ``kind``; returns (result, metrics)."""
+    ref = lambda t: np.array([sinusoid_reference(t)])  # noqa: E731
+    res = simulate(setup.plant, setup.controller(kind, ref), t_final,
+                   rng=np.random.default_rng(seed), record_states=False)
+    err = res["x"] - res["ref_x"]
+    span = SINE_RANGE[1] - SINE_RANGE[0]
+    return res, {"max_error_pct_of_range": float(100 * np.max(np.abs(err)) / span),
+                 "rms_error_um": float(np.sqrt(np.mean(err ** 2)) * 1e6),
+                 "max_error_um": float(np.max(np.abs(err)) * 1e6)}
+
+
+def _steps(ctx, s: PztSetup, rows, values, figs):
+    t_final = 1.0 if ctx.quick else 2.0
+    ref = lambda t: np.array([STEP if t >= T_STEP else 0.0])  # noqa: E731
+    out = {}
+    for kind in ("open-loop", "pid+ff"):
+        res = simulate(s.plant, s.controller(kind, ref), t_final,
+                       rng=np.random.default_rng(ctx.seed + 10), record_states=False)
+        out[kind] = res
+    t = out["open-loop"].t
+    x_ol = out["open-loop"]["x"]
+    tail = t >= t_final - 0.2
+    final = float(np.mean(x_ol[tail]))
+    m_ol = step_metrics(t, x_ol, initial=0.0, target=final, band=0.02 * final, t_step=T_STEP)
+    x_cl = out["pid+ff"]["x"]
+    m_cl = step_metrics(t, x_cl, initial=0.0, target=STEP, band=0.02 * STEP, t_step=T_STEP)
+    err_cl = abs(float(np.mean(x_cl[tail])) - STEP) / STEP * 100
+    rows += [
+        Row("open-loop 9.6 um step: final value", 11.2, final * 1e6, "um", "", None,
+            "nominal linear voltage of the identified model (Fig 7.12(b))"),
+        Row("open-loop step: overshoot", 9.88, m_ol.overshoot_pct, "% of final", "", None,
+            "amplifier CALIBRATED to this figure (linear part), hysteresis reduces it"),
+        Row("open-loop step: settling (2 % of final)", 0.35, m_ol.settling_time_s, "s", "", None,
+            "amplifier calibrated (linear part)"),
+        Row("closed-loop step (PID+FF): settling (2 %)", 0.125, m_cl.settling_time_s, "s",
+            "< 0.125", m_cl.settling_time_s < 0.125, "thesis: less than 0.125 s"),
+        Row("closed-loop step: overshoot", 0.0, m_cl.overshoot_pct, "%", "<= 1",
+            m_cl.overshoot_pct <= 1.0, "thesis: overshoot eliminated"),
+        Row("closed-loop step: steady-state error", 2.2, err_cl, "% of step", "< 2.2",
+            err_cl < 2.2, "thesis: less than 2.2 %"),
+    ]
+    values["step"] = {"open_loop": m_ol.to_dict(), "open_loop_final_um": final * 1e6,
+                      "closed_loop": m_cl.to_dict(), "closed_loop_error_pct": err_cl}
+    figs["step"] = (t, x_ol, x_cl, out["pid+ff"]["ref_x"])
+
+
+def _sinusoid(ctx, s: PztSetup, rows, values, figs):
+    t_final = 1.0 / SINE_FREQUENCY
+    results = {}
+    for kind in CONTROLLER_KINDS:
+        ctx.progress(f"pzt control: 0.04 Hz sinusoid, {kind}")
+        res, met = tracking_run(s, kind, t_final, ctx.seed + 20)
+        results[kind] = (res, met)
+    # the thesis's own compensator: table search precomputed over the trajectory (Fig 7.12)
+    ticks = np.arange(int(round(t_final / s.dt)) + 1) * s.dt
+    ff = TableSearchFeedforward(s.model, sinusoid_reference(ticks), nominal_gain=s.gain,
+                                u_limits=s.u_limits)
+    ctrl = FeedforwardPIDController(lambda t: np.array([sinusoid_reference(t)]), dt=s.dt,
+                                    measure=["x"], drive=["u_x"], feedforward=[ff],
+                                    u_limits=s.u_limits)
+    res_tab = simulate(s.plant, PztDrivenController(ctrl, [pzt_actuator(s.p, s.dt)], ["d_x"]),
+                       t_final, rng=np.random.default_rng(ctx.seed + 20), record_states=False)
+    e_tab = res_tab["x"] - res_tab["ref_x"]
+    span = SINE_RANGE[1] - SINE_RANGE[0]
+    tab = {"max_error_pct_of_range": float(100 * np.max(np.abs(e_tab)) / span),
+           "rms_error_um": float(np.sqrt(np.mean(e_tab ** 2)) * 1e6)}
+    errs = {k: v[1]["max_error_pct_of_range"] for k, v in results.items()}
+    ranked = sorted(errs, key=errs.get, reverse=True)
+    thesis_rank = sorted(THESIS_SINE_ERRORS, key=THESIS_SINE_ERRORS.get, reverse=True)
+    for kind in CONTROLLER_KINDS:
+        target, met = "", None
+        if kind == "open-loop":
+            target, met = "worst", ranked[0] == "open-loop"
+        if kind == "pid+ff":
+            target, met = "best, <= 3", ranked[-1] == "pid+ff" and errs[kind] <= 3.0
+        rows.append(Row(f"0.04 Hz sinusoid max error: {kind}", THESIS_SINE_ERRORS[kind],
+                        errs[kind], "% of range", target, met,
+                        f"RMS {results[kind][1]['rms_error_um']:.3f} um"))
+    rows.append(Row("0.04 Hz sinusoid max error: feedforward by the thesis's table search",
+                    THESIS_SINE_ERRORS["feedforward"], tab["max_error_pct_of_range"],
+                    "% of range", "", None,
+                    f"RMS {tab['rms_error_um']:.3f} um; Fig 7.12 algorithm, table limited to "
+                    "the nominal voltages"))
+    rows.append(Row("0.04 Hz sinusoid: controller ranking as in the thesis",
+                    " > ".join(thesis_rank), " > ".join(ranked), "", "same order",
+                    ranked == thesis_rank))
+    values["sinusoid"] = {k: v[1] for k, v in results.items()}
+    values["sinusoid"]["ranking"] = ranked
+    values["sinusoid"]["feedforward_table_search"] = tab
+    figs["sine"] = {k: (v[0].t, v[0]["x"], v[0]["ref_x"]) for k, v in results.items()}
+
+
+def _creep_sensitivity(ctx, p: PztStageParams, rows, values):
+    """The sinusoid with 1 %/decade log creep in the true PZT (identified with it too)."""
+    from dataclasses import replace
+
+    pc = replace(p, creep=replace(p.creep, per_decade=0.01))
+    ctx.progress("pzt control: creep sensitivity (1 %/decade)")
+    sc = PztSetup(pc, ctx.seed)
+    out = {}
+    for kind in ("feedforward", "pid+ff"):
+        _, met = tracking_run(sc, kind, 1.0 / SINE_FREQUENCY, ctx.seed + 20)
+        out[kind] = met
+        rows.append(Row(f"0.04 Hz sinusoid max error: {kind}, with 1 %/decade creep",
+                        THESIS_SINE_ERRORS[kind], met["max_error_pct_of_range"], "% of range",
+                        "", None, "sensitivity: creep in the true PZT (off by default), "
+                                  "present during the identification too"))
+    values["sinusoid_creep_1pct"] = out
+
+
+def _circles(ctx, s: PztSetup, rows, values, figs):
+    reach = float(s.model.copy().run(np.array([s.u_limits[1]]))[0])
+    R = CIRCLE_DIAMETER / 2
+    c = reach / 2
+    lead = 2.0
+    speeds = CIRCLE_SPEEDS[:1] if ctx.quick else CIRCLE_SPEEDS
+    out = {}
+    for v in speeds:
+        ctx.progress(f"pzt control: circle at {v * 1e6:.1f} um/s")
+        period = math.pi * CIRCLE_DIAMETER / v
+        w = 2 * math.pi / period
+
+        def ref(t, w=w):
+            if t < lead:      # lead-in: y rises smoothly to the centre line, x at the left
+                g = 0.5 * (1 - math.cos(math.pi * t / lead))
+                return np.array([c - R, c * g])
+            th = w * (t - lead)
+            return np.array([c - R * math.cos(th), c - R * math.sin(th)])
+
+        res = simulate(s.plant, s.controller("pid+ff", ref, axes=("x", "y")), lead + period,
+                       rng=np.random.default_rng(ctx.seed + 30), record_states=False)
+        on = res.t >= lead
+        pts = np.vstack([res["x"][on], res["y"][on]])
+        ce = circle_contour_error((c, c), R, pts)
+        out[v] = {"max_contour_error_um": float(ce.max() * 1e6),
+                  "rms_contour_error_um": float(np.sqrt(np.mean(ce ** 2)) * 1e6),
+                  "period_s": period}
+        rows.append(Row(f"circle 16.9 um at {v * 1e6:.1f} um/s: max contour error", None,
+                        out[v]["max_contour_error_um"], "um", "", None,
+                        f"RMS {out[v]['rms_contour_error_um']:.3f} um; thesis: no number"))
+        figs.setdefault("circles", {})[v] = (pts, c, R)
+    if len(speeds) > 1:
+        e = [out[v]["rms_contour_error_um"] for v in speeds]
+        dec = all(a >= b for a, b in zip(e, e[1:]))
+        rows.append(Row("circle RMS contour error falls as the speed falls", "yes",
+                        "yes" if dec else "no", "", "monotone", dec,
+                        "thesis: the contouring error decreases with the velocity"))
+    values["circles"] = {f"{v * 1e6:.1f}_um_per_s": d for v, d in out.items()}
+    values["circles"]["reach_um"] = reach * 1e6
+    values["circles"]["centre_um"] = c * 1e6
+
+
+def _repeat(ctx, s: PztSetup, rows, values, figs):
+    n = 5 if ctx.quick else 50
+    ramp, hold = 1.0, 0.5
+    cycle = 2 * (ramp + hold)
+
+    def ref(t):
+        tc = t % cycle
+        if tc < ramp:
+            g = 0.5 * (1 - math.cos(math.pi * tc / ramp))
+        elif tc < ramp + hold:
+            g = 1.0
+        elif tc < 2 * ramp + hold:
+            g = 0.5 * (1 + math.cos(math.pi * (tc - ramp - hold) / ramp))
+        else:
+            g = 0.0
+        return np.array([POINT[0] * g, POINT[1] * g])
+
+    ctx.progress(f"pzt control: {n} moves to (9.4, 9.4) um")
+    res = simulate(s.plant, s.controller("pid+ff", ref, axes=("x", "y")), n * cycle,
+                   rng=np.random.default_rng(ctx.seed + 40), record_states=False)
+    k_end = np.array([int(round((j * cycle + ramp + hold) / s.dt)) - 1 for j in range(n)])
+    mx, my = res["x_meas"][k_end], res["y_meas"][k_end]
+    tx, ty = res["x"][k_end], res["y"][k_end]
+    box = ((mx.max() - mx.min()) * 1e6, (my.max() - my.min()) * 1e6)
+    tbox = ((tx.max() - tx.min()) * 1e6, (ty.max() - ty.min()) * 1e6)
+    rows += [
+        Row(f"{n} moves to (9.4, 9.4) um: spread of the sensor readings", "0.35 x 0.4",
+            f"{box[0]:.3f} x {box[1]:.3f}", "um", "", None,
+            "single laser readings at the end of each hold, as the thesis records them"),
+        Row(f"{n} moves: spread of the true positions", None,
+            f"{tbox[0]:.3f} x {tbox[1]:.3f}", "um", "", None, "what the sensor noise hides"),
+        Row(f"{n} moves: mean reading minus target (x, y)", None,
+            f"{(mx.mean() - POINT[0]) * 1e6:.3f}, {(my.mean() - POINT[1]) * 1e6:.3f}", "um", "",
+            None, "integral still settling at the end of the 0.5 s hold (ki = 10 V/(um s))"),
+    ]
+    values["repeat"] = {"n": n, "measured_box_um": box, "true_box_um": tbox,
+                        "mean_error_um": [float((mx.mean() - POINT[0]) * 1e6),
+                                          float((my.mean() - POINT[1]) * 1e6)]}
+    figs["repeat"] = (mx, my)
+
+
+def _plot(ctx, figs, plots):
+    out = ctx.plot_path("pzt_control.png")
+    if out is None:
+        return
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(2, 3, figsize=(15, 8.5))
+    t, x_ol, x_cl, r = figs["step"]
+    a = ax[0, 0]
+    a.plot(t, r * 1e6, "k--", lw=0.8, label="reference")
+    a.plot(t, x_ol * 1e6, label="open loop")
+    a.plot(t, x_cl * 1e6, label="PID + FF")
+    a.set(xlabel="time (s)", ylabel="x (µm)", title="Figs 8.5 / 8.12: 9.6 µm step")
+    a.legend()
+    for k, kind in enumerate(CONTROLLER_KINDS):
+        tt, x, r = figs["sine"][kind]
+        ax[0, 1].plot(tt, (x - r) * 1e6, lw=0.6, label=kind)
+        if kind in ("open-loop", "pid+ff"):
+            ax[0, 2].plot(r * 1e6, x * 1e6, lw=0.6, label=kind)
+    ax[0, 1].set(xlabel="time (s)", ylabel="error (µm)", title="Figs 8.15-8.18: 0.04 Hz error")
+    ax[0, 1].legend()
+    ax[0, 2].set(xlabel="input displacement (µm)", ylabel="output (µm)",
+                 title="input vs output")
+    ax[0, 2].legend()
+    for v, (pts, c, R) in figs.get("circles", {}).items():
+        ax[1, 0].plot(pts[0] * 1e6, pts[1] * 1e6, lw=0.6, label=f"{v * 1e6:.1f} µm/s")
+    if figs.get("circles"):
+        th = np.linspace(0, 2 * np.pi, 400)
+        (pts, c, R) = next(iter(figs["circles"].values()))
+        ax[1, 0].plot((c + R * np.cos(th)) * 1e6, (c + R * np.sin(th)) * 1e6, "k--", lw=0.6)
+    ax[1, 0].set(xlabel="x (µm)", ylabel="y (µm)", title="Figs 8.20-8.23: circles", aspect="equal")
+    ax[1, 0].legend(fontsize=7)
+    for v, (pts, c, R) in figs.get("circles", {}).items():
+        ce = circle_contour_error((c, c), R, pts)
+        ax[1, 1].plot(np.linspace(0, 1, ce.size), ce * 1e6, lw=0.5, label=f"{v * 1e6:.1f} µm/s")
+    ax[1, 1].set(xlabel="fraction of the revolution", ylabel="contour error (µm)")
+    ax[1, 1].legend(fontsize=7)
+    mx, my = figs["repeat"]
+    ax[1, 2].plot(mx * 1e6, my * 1e6, "o", ms=3, label="sensor readings")
+    ax[1, 2].plot([POINT[0] * 1e6], [POINT[1] * 1e6], "r+", ms=12, label="target")
+    ax[1, 2].set(xlabel="X (µm)", ylabel="Y (µm)", title="Fig 8.14: repeated moves")
+    ax[1, 2].legend()
+    fig.tight_layout()
+    plots.append(save_figure(fig, out))
+
+
+def run(ctx: ExperimentContext) -> ExperimentResult:
+    p, _ = load_pzt()
+    ctx.progress("pzt control: identifying the Preisach model on the simulated stage")
+    s = PztSetup(p, ctx.seed)
+    rows: list[Row] = []
+    values: dict = {"sample_rate_hz": p.control.sample_rate,
+                    "nominal_gain_um_per_V": s.gain * 1e6,
+                    "identified_mesh_cells": s.model.n_cells}
+    figs: dict = {}
+    plots: list = []
+    ctx.progress("pzt control: steps")
+    _steps(ctx, s, rows, values, figs)
+    _sinusoid(ctx, s, rows, values, figs)
+    if not ctx.quick:
+        _creep_sensitivity(ctx, p, rows, values)
+    _circles(ctx, s, rows, values, figs)
+    _repeat(ctx, s, rows, values, figs)
+    _plot(ctx, figs, plots)
+    return ExperimentResult("pzt_control", TITLE, rows, values, plots,
+                            notes=f"Controllers discrete at {p.control.sample_rate:.0f} Hz; "
+                                  "PID gains and the amplifier are assumptions "
+                                  "(models/pzt_stage.toml).")

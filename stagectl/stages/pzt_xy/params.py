@@ -1,0 +1,197 @@
+"""Parameter schema of the simulated PZT-driven flexure stage (Huang 2011, chapters 7-8).
+
+The PAS020 actuator's ratings (stiffness, 20 um at 75 V, 71.7 V reachable) live in
+``models/flexure_xy.toml`` (issue 4); ``models/pzt_stage.toml`` holds what the
+hysteresis/control experiments add: the "true" hysteresis (a smooth Preisach density
+fitted to measured data), the drive amplifier, creep, the laser sensor and the
+controllers' sample rate and gains.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from ...params._loader import ModelFile, build, param, read_model_file, resolve_model_path
+
+__all__ = ["TrueHysteresisParams", "AmplifierParams", "CreepParams", "SensorParams",
+           "PztControlParams", "PztIdentificationParams", "PztStageParams", "load_pzt",
+           "DEFAULT_PZT_MODEL"]
+
+DEFAULT_PZT_MODEL = "pzt_stage.toml"
+
+
+@dataclass(frozen=True)
+class TrueHysteresisParams:
+    """The "true" PZT hysteresis: a smooth Preisach density (see :mod:`stagectl.stages.pzt_xy.plants`).
+
+    In normalised inputs a = (alpha - v_min)/(v_max - v_min), b likewise, the density is
+    ``(1 - r) N_h exp(k_c (a - b) + k_i (a + b - 1))`` on 0 <= b <= a <= 1 plus a
+    reversible line mass ``r N_r exp(k_r (2a - 1))`` on the diagonal, scaled so the
+    major loop spans ``free_stroke``.
+
+    Attributes
+    ----------
+    voltage_min, voltage_max : float
+        Input range of the actuator (negative/positive saturation) [V].
+    free_stroke : float
+        Free displacement at ``voltage_max`` on the major loop [m].
+    coercive_tilt : float
+        k_c [1].
+    interaction_tilt : float
+        k_i [1].
+    reversible_fraction : float
+        r [1].
+    reversible_tilt : float
+        k_r [1].
+    mesh_cells : int
+        Mesh cells used to tabulate the smooth density's Everett function [1].
+    """
+
+    voltage_min: float = param("V", check="nonnegative")
+    voltage_max: float = param("V")
+    free_stroke: float = param("m")
+    coercive_tilt: float = param("1", check="finite")
+    interaction_tilt: float = param("1", check="finite")
+    reversible_fraction: float = param("1", check="fraction")
+    reversible_tilt: float = param("1", check="finite")
+    mesh_cells: int = param("1", check="count")
+
+
+@dataclass(frozen=True)
+class AmplifierParams:
+    """Drive amplifier: second-order low-pass ``wn^2 / (s^2 + 2 zeta wn s + wn^2)``.
+
+    Attributes
+    ----------
+    natural_frequency : float
+        wn / (2 pi) [Hz].
+    damping_ratio : float
+        zeta [1].
+    voltage_max : float
+        Output rail [V] (the output is clipped to [0, voltage_max]).
+    """
+
+    natural_frequency: float = param("Hz")
+    damping_ratio: float = param("1")
+    voltage_max: float = param("V")
+
+
+@dataclass(frozen=True)
+class CreepParams:
+    """Optional logarithmic creep: gamma per decade from a bank of log-spaced lags.
+
+    Attributes
+    ----------
+    per_decade : float
+        Creep gamma, fractional growth of a step's displacement per decade of time [1]
+        (0 disables creep).
+    tau_min : float
+        Shortest lag time constant [s].
+    decades : int
+        Number of lags (one per decade from ``tau_min``) [1].
+    """
+
+    per_decade: float = param("1", check="nonnegative")
+    tau_min: float = param("s")
+    decades: int = param("1", check="count")
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """Laser displacement sensor (MTI Microtrak II, LTC-025-03).
+
+    Attributes
+    ----------
+    resolution : float
+        Quoted resolution (half-width of the +- band) [m].
+    noise_std : float
+        Standard deviation of the additive Gaussian noise of the simulation [m].
+    """
+
+    resolution: float = param("m")
+    noise_std: float = param("m", check="nonnegative")
+
+
+@dataclass(frozen=True)
+class PztControlParams:
+    """Discrete controllers of the PZT stage (thesis eq 7-10).
+
+    Attributes
+    ----------
+    sample_rate : float
+        Controller sample rate [Hz].
+    kp : float
+        Proportional gain [V/m].
+    ki : float
+        Integral gain [V/(m*s)].
+    kd : float
+        Derivative gain [V*s/m].
+    tf : float
+        Derivative filter time constant [s].
+    voltage_limit : float
+        Highest voltage the controllers may command [V] (the DAQ's 10 V -> 71.7 V).
+    """
+
+    sample_rate: float = param("Hz")
+    kp: float = param("V/m", check="nonnegative")
+    ki: float = param("V/(m*s)", check="nonnegative")
+    kd: float = param("V*s/m", check="nonnegative")
+    tf: float = param("s", check="nonnegative")
+    voltage_limit: float = param("V")
+
+
+@dataclass(frozen=True)
+class PztIdentificationParams:
+    """The identification experiment of thesis section 8.3 (Fig 8.7).
+
+    Attributes
+    ----------
+    loops : int
+        Loops of the decaying-amplitude sinusoid [1].
+    loop_period : float
+        Duration of one loop [s].
+    mesh_cells : int
+        Cells of the identified Everett mesh [1].
+    sample_rate : float
+        Rate at which the identification record is driven and sampled [Hz].
+    """
+
+    loops: int = param("1", check="count")
+    loop_period: float = param("s")
+    mesh_cells: int = param("1", check="count")
+    sample_rate: float = param("Hz")
+
+
+@dataclass(frozen=True)
+class PztStageParams:
+    """Everything ``models/pzt_stage.toml`` holds, by table."""
+
+    hysteresis: TrueHysteresisParams
+    amplifier: AmplifierParams
+    creep: CreepParams
+    sensor: SensorParams
+    control: PztControlParams
+    identification: PztIdentificationParams
+
+
+def load_pzt(path: str | Path | None = None) -> tuple[PztStageParams, ModelFile]:
+    """Load a PZT-stage model file (the bundled ``models/pzt_stage.toml`` by default).
+
+    Examples
+    --------
+    >>> p, f = load_pzt()
+    >>> p.hysteresis.voltage_max, round(p.hysteresis.free_stroke * 1e6, 3)
+    (75.0, 20.0)
+    >>> round(p.control.voltage_limit, 1)
+    71.7
+    """
+    model = read_model_file(resolve_model_path(path, DEFAULT_PZT_MODEL))
+    p = PztStageParams(
+        hysteresis=build(TrueHysteresisParams, model, "hysteresis."),
+        amplifier=build(AmplifierParams, model, "amplifier."),
+        creep=build(CreepParams, model, "creep."),
+        sensor=build(SensorParams, model, "sensor."),
+        control=build(PztControlParams, model, "control."),
+        identification=build(PztIdentificationParams, model, "identification."))
+    return p, model

@@ -1,0 +1,277 @@
+"""Simulated PZT actuators with "true" hysteresis, composed with the flexure stage.
+
+The signal chain of one axis (Huang 2011, Fig 7.11 and section 8.1) is
+
+    controller voltage -> drive amplifier (2nd-order low-pass, rails) -> PZT hysteresis
+    (smooth Preisach density) -> [optional log creep] -> free displacement d -> stage
+
+With a zero-order-hold voltage the rate-independent hysteresis output is piecewise
+constant too, so amplifier + hysteresis + creep are a discrete block
+(:class:`PztActuator`) applied to the controller's output before the simulator's hold;
+:class:`PztDrivenController` wraps "controller followed by actuators" into the
+controller protocol of :func:`stagectl.sim.simulate`, driving the flexure stage's
+inputs ``d_x``/``d_y``.  :func:`pzt_flexure_plant` gives the stage as a
+:class:`~stagectl.sim.SampledPlant` with the laser sensors' noise.
+
+The "true" hysteresis is not a mesh model: it is a Preisach operator with the smooth
+parametric density (normalised inputs a >= b in [0, 1])
+
+.. math::
+
+    \\mu(a, b) = (1 - r) N_h e^{k_c (a - b) + k_i (a + b - 1)}
+                 + r N_r e^{k_r (2a - 1)} \\delta(a - b),
+
+(:func:`smooth_density_weights`), fitted by :func:`fit_smooth_density` to the measured
+piezo loops of ``data/hysteresis_v_150_1hz.csv`` (SmartHysteresis data of
+doi:10.1063/5.0146134) and scaled to the PAS020's 20 um at 75 V.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.linalg
+from scipy.optimize import least_squares
+
+from ...errors import StagectlInputError
+from ...nonlinear.preisach import PreisachModel, density_to_everett
+from .params import AmplifierParams, CreepParams, PztStageParams, TrueHysteresisParams
+
+__all__ = ["smooth_density_weights", "smooth_preisach_model", "fit_smooth_density",
+           "PztActuator", "pzt_actuator", "PztDrivenController", "pzt_flexure_plant"]
+
+
+def smooth_density_weights(n: int, coercive_tilt: float, interaction_tilt: float,
+                           reversible_fraction: float, reversible_tilt: float, *,
+                           subdivisions: int = 3) -> np.ndarray:
+    """Relay-cell weights of the smooth density on an n-cell mesh, total weight 1.
+
+    Square cells integrate ``exp(k_c (a - b) + k_i (a + b - 1))`` by the midpoint rule
+    (``subdivisions``^2 points); the diagonal cells hold the triangle part plus the
+    reversible line mass ``exp(k_r (2a - 1))``.  Each part is normalised to total 1
+    before mixing with ``reversible_fraction``.
+    """
+    if n < 1 or not 0.0 <= reversible_fraction <= 1.0:
+        raise StagectlInputError("smooth density needs n >= 1 and 0 <= reversible_fraction <= 1")
+    s = int(subdivisions)
+    off = (np.arange(s) + 0.5) / s
+    i, j = np.tril_indices(n)
+    fa = (i[:, None, None] + off[None, :, None]) / n
+    fb = (j[:, None, None] + off[None, None, :]) / n
+    inside = (fa >= fb) | (i != j)[:, None, None]
+    dens = np.exp(coercive_tilt * (fa - fb) + interaction_tilt * (fa + fb - 1.0)) * inside
+    wh = dens.sum(axis=(1, 2))
+    wh /= wh.sum()
+    wr = np.zeros_like(wh)
+    diag = i == j
+    wr[diag] = np.exp(reversible_tilt * (2.0 * (i[diag] + 0.5) / n - 1.0))
+    wr /= wr.sum()
+    w = np.zeros((n, n))
+    w[i, j] = (1.0 - reversible_fraction) * wh + reversible_fraction * wr
+    return w
+
+
+def smooth_preisach_model(hp: TrueHysteresisParams, *, offset: float = 0.0,
+                          n_cells: int | None = None) -> PreisachModel:
+    """The "true" PZT hysteresis: voltage [V] -> free displacement [m].
+
+    Examples
+    --------
+    >>> from stagectl.stages.pzt_xy.params import load_pzt
+    >>> m = smooth_preisach_model(load_pzt()[0].hysteresis)
+    >>> round(m.output_range[1] * 1e6, 6)
+    20.0
+    """
+    n = int(hp.mesh_cells if n_cells is None else n_cells)
+    w = smooth_density_weights(n, hp.coercive_tilt, hp.interaction_tilt,
+                               hp.reversible_fraction, hp.reversible_tilt) * hp.free_stroke
+    return PreisachModel(hp.voltage_min, hp.voltage_max, density_to_everett(w), offset)
+
+
+def fit_smooth_density(u, y, *, u_range=None, n_cells: int = 60, stride: int = 1) -> dict:
+    """Fit the smooth density's shape to a measured record (least squares).
+
+    Parameters
+    ----------
+    u, y : array_like
+        Input [V] and output [m]; the record should start at the lower input limit
+        (negative saturation), e.g. at a minimum of a major-loop record.
+    u_range : (float, float) or None
+        Saturation limits the normalisation uses; None: the record's range.
+    n_cells : int
+        Mesh cells of the fitted operator.
+    stride : int
+        Use every ``stride``-th sample.
+
+    Returns
+    -------
+    dict
+        ``coercive_tilt``, ``interaction_tilt``, ``reversible_fraction``,
+        ``reversible_tilt`` (the shape), ``stroke`` and ``offset`` [m], ``rms_error`` [m],
+        ``rms_error_pct_of_range`` [%].
+    """
+    u = np.asarray(u, dtype=float)[::stride]
+    y = np.asarray(y, dtype=float)[::stride]
+    if u.size < 20 or np.any(~np.isfinite(u)) or np.any(~np.isfinite(y)):
+        raise StagectlInputError("fit_smooth_density needs at least 20 finite samples")
+    lo, hi = (float(u.min()), float(u.max())) if u_range is None else map(float, u_range)
+    scale = float(np.ptp(y)) or 1.0
+
+    def model(p):
+        kc, ki, r, kr, stroke, y0 = p
+        w = smooth_density_weights(n_cells, kc, ki, r, kr) * stroke * scale
+        return PreisachModel(lo, hi, density_to_everett(w), y0 * scale + float(y.min()))
+
+    def residual(p):
+        return (model(p).run(u) - y) / scale
+
+    p0 = [0.0, 0.0, 0.3, 0.0, 1.0, 0.0]
+    res = least_squares(residual, p0, bounds=([-20, -10, 0, -10, 0.1, -1], [20, 10, 1, 10, 10, 1]))
+    kc, ki, r, kr, stroke, y0 = res.x
+    rms = float(np.sqrt(np.mean((res.fun * scale) ** 2)))
+    return {"coercive_tilt": float(kc), "interaction_tilt": float(ki),
+            "reversible_fraction": float(r), "reversible_tilt": float(kr),
+            "stroke": float(stroke * scale), "offset": float(y0 * scale + y.min()),
+            "rms_error": rms, "rms_error_pct_of_range": 100.0 * rms / float(np.ptp(y))}
+
+
+class PztActuator:
+    """Discrete PZT actuator: amplifier low-pass, rails, true hysteresis, optional creep.
+
+    Parameters
+    ----------
+    hysteresis : PreisachModel
+        The "true" hysteresis, voltage [V] -> free displacement [m] (a copy is kept).
+    amplifier : AmplifierParams
+        Drive amplifier (second-order low-pass, output rails [0, voltage_max]).
+    dt : float
+        Sample period of the controller driving it [s] (the filter is discretised by
+        zero-order hold at this period).
+    creep : CreepParams or None
+        Log creep; None or ``per_decade = 0`` disables it.
+
+    Attributes
+    ----------
+    rail_clips_ : int
+        Samples whose amplifier output was clipped to the rails.
+    """
+
+    def __init__(self, hysteresis: PreisachModel, amplifier: AmplifierParams, dt: float,
+                 creep: CreepParams | None = None):
+        if not (math.isfinite(dt) and dt > 0):
+            raise StagectlInputError(f"actuator dt={dt} must be > 0")
+        self.hysteresis = hysteresis.copy()
+        self.v_max = min(amplifier.voltage_max, hysteresis.u_max)
+        self.v_min = max(0.0, hysteresis.u_min)
+        wn = 2.0 * math.pi * amplifier.natural_frequency
+        z = amplifier.damping_ratio
+        A = np.array([[0.0, 1.0], [-wn * wn, -2.0 * z * wn]])
+        B = np.array([[0.0], [wn * wn]])
+        M = scipy.linalg.expm(np.block([[A, B], [np.zeros((1, 3))]]) * dt)
+        self._Ad, self._Bd = M[:2, :2], M[:2, 2]
+        self.dt = float(dt)
+        self.creep = creep if (creep is not None and creep.per_decade > 0) else None
+        if self.creep is not None:
+            taus = self.creep.tau_min * 10.0 ** np.arange(self.creep.decades)
+            self._creep_a = np.exp(-dt / taus)
+        self.reset()
+
+    def reset(self, v0: float = 0.0) -> None:
+        """Rest at voltage ``v0`` (reached by rising from negative saturation)."""
+        v0 = float(np.clip(v0, self.v_min, self.v_max))
+        self._x = np.array([v0, 0.0])
+        self.hysteresis.reset(v0 if v0 > self.hysteresis.u_min else None)
+        d0 = self.hysteresis.output
+        self._creep = None if self.creep is None else np.full(self.creep.decades, d0)
+        self._creep0 = d0
+        self.rail_clips_ = 0
+        self.voltage = v0
+
+    def step(self, v_command: float) -> float:
+        """Advance one sample with the held command [V]; return the free displacement [m]."""
+        v = float(self._x[0])
+        if v > self.v_max or v < self.v_min:
+            self.rail_clips_ += 1
+            v = min(max(v, self.v_min), self.v_max)
+        self.voltage = v
+        d = self.hysteresis.step(v)
+        self._x = self._Ad @ self._x + self._Bd * float(v_command)   # x+ = Ad x + Bd u
+        if self._creep is not None:
+            # each lag c_i follows d with time constant tau_i; the sum of their growth is
+            # about gamma * d * (decades elapsed) after a step: log creep
+            extra = self.creep.per_decade * float(np.sum(self._creep - self._creep0))
+            self._creep = self._creep_a * self._creep + (1.0 - self._creep_a) * d
+            return d + extra
+        return d
+
+
+def pzt_actuator(p: PztStageParams, dt: float | None = None, *, creep: bool = True) -> PztActuator:
+    """The actuator of the model file (true hysteresis, amplifier, creep if enabled)."""
+    dt = 1.0 / p.control.sample_rate if dt is None else dt
+    return PztActuator(smooth_preisach_model(p.hysteresis), p.amplifier, dt,
+                       p.creep if creep else None)
+
+
+class PztDrivenController:
+    """Controller protocol for "voltage controller followed by PZT actuators".
+
+    Parameters
+    ----------
+    controller : object
+        A controller whose outputs are voltages (protocol of :func:`stagectl.sim.simulate`
+        except that its ``outputs`` name voltages, e.g. ``["u_x"]``).
+    actuators : sequence of PztActuator
+        One per controller output, in order.
+    outputs : sequence of str
+        The plant inputs the actuators drive (``["d_x"]`` or ``["d_x", "d_y"]``).
+
+    The wrapper reports the controller's voltages and its own ``signals`` as extra
+    signals, plus the amplifier outputs as ``v_amp_<output>``.
+    """
+
+    def __init__(self, controller, actuators, outputs):
+        self.controller = controller
+        self.actuators = list(actuators)
+        self.outputs = list(outputs)
+        if not (len(self.actuators) == len(self.outputs) == len(controller.outputs)):
+            raise StagectlInputError("PztDrivenController needs one actuator and one plant "
+                                     "input per controller output")
+        self.dt = controller.dt
+        self.inputs = list(controller.inputs)
+        self.signals = (list(controller.outputs) + list(getattr(controller, "signals", []))
+                        + [f"v_amp_{o}" for o in self.outputs])
+        for a in self.actuators:
+            if abs(a.dt - self.dt) > 1e-12 * self.dt:
+                raise StagectlInputError("actuator dt differs from the controller's dt")
+
+    def reset(self) -> None:
+        self.controller.reset()
+        for a in self.actuators:
+            a.reset()
+
+    def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        out = np.asarray(self.controller.step(t, y), dtype=float)
+        nv = len(self.actuators)
+        d = [a.step(v) for a, v in zip(self.actuators, out[:nv])]
+        vamp = [a.voltage for a in self.actuators]
+        return np.concatenate([d, out, vamp])
+
+
+def pzt_flexure_plant(flexure_params=None, pzt_params: PztStageParams | None = None, *,
+                      noise: bool = True, damping_ratio: float | None = None):
+    """The flexure XY stage driven by PZT free displacements, with laser-sensor noise.
+
+    Returns a :class:`stagectl.sim.SampledPlant` with inputs ``d_x, d_y`` [m], outputs
+    ``x, y, v_x, v_y`` and Gaussian noise of ``sensor.noise_std`` on ``x`` and ``y``.
+    """
+    from ..flexure_xy.params import load_flexure
+    from .params import load_pzt
+    from ...sim import SampledPlant
+    from ..flexure_xy.plants import flexure_xy_stage
+
+    fp = flexure_params if flexure_params is not None else load_flexure()[0]
+    pp = pzt_params if pzt_params is not None else load_pzt()[0]
+    sys = flexure_xy_stage(fp, damping_ratio=damping_ratio)
+    std = pp.sensor.noise_std if noise else 0.0
+    return SampledPlant(sys, noise_std={"x": std, "y": std} if std > 0 else None)

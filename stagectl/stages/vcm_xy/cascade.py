@@ -1,0 +1,800 @@
+r"""Cascaded current / velocity / position control with force compensation
+(Wang et al. 2014, section 3, Figs 4-11, eqs 20-30).
+
+The controller turns every force acting on the coil and the table into a control
+voltage :math:`U_c` added at the input of the current loop:
+
+.. math::
+    U_c = \underbrace{K_a a_r}_{\text{inertia, eq 21}}
+        + \underbrace{K_F\,\mathrm{sign}(v_r)}_{\text{friction, eq 22}}
+        + \underbrace{K_v (K_{v1} v_r - K_{v0} v_2)}_{\text{damping, eq 24}}
+        + \underbrace{K_p (x_r - x_2)}_{\text{spring, eq 26}}
+        + K_I \int (x_r - x_2)\,dt
+
+    i_r = K_i U_c \;\; (\text{eq 23, clamped to } \pm I_{max}), \qquad
+    u_{cmd} = G_c(s)\,(i_r - i) \;\; (\text{current PI, Fig 7}), \qquad
+    U = \frac{K_s}{T_s s + 1} u_{cmd} \;\; (\text{PWM driver, eq 20})
+
+``(x_r, v_r, a_r)`` is the reference motion profile (a
+:class:`~stagectl.trajectories.Trajectory`); ``x_2`` is the table position from
+the encoder and ``v_2`` its filtered backward difference.  The current loop runs
+every tick at ``current_rate``; the position/velocity part every
+``current_rate / position_rate`` ticks.  Both PI loops call
+:func:`stagectl.control.pid.pid_step`, in Python (:meth:`CascadeController.step`)
+and in the compiled simulation (:meth:`CascadeController.compile`) alike.
+
+Interpretation of the design rules (27)-(30)
+---------------------------------------------
+Eq 23 reads :math:`U = I/K_i = F/(K_i K_f)` in the paper's notation; the rules
+(27)-(30) all divide a force by :math:`K_i K_f`, so each compensator gain is
+"the force it must produce, per newton, times the volts per newton of the drive".
+With :math:`i_r = K_i U_c` the force per control volt is :math:`g = K_i K_F`
+[N/V] and the gains become (this module's reading, in SI):
+
+- (27) :math:`K_a = M/g` with :math:`M` the mass the motor accelerates as one
+  rigid body below the first resonance: ``Mr + M3`` (X) and ``Mr + M1 + M2`` (Y);
+- (28) :math:`K_F = F_c/g` with :math:`F_c` the total Coulomb friction (coil and
+  table shares together);
+- (29) :math:`K_v K_{v0} = C/g` with :math:`C` the servo's *equivalent damping* and
+  (30) :math:`K_p = K/g` with :math:`K` its *equivalent stiffness*: the paper says
+  the spring compensator sets "the response stiffness of the servomechanism" and
+  the damping compensator its damping.  Taking the physical K1 = 2.6e7 N/m would
+  put the position loop on the 1.5 kHz coil-table resonance, so K and C are the
+  closed-loop stiffness and damping of the rigid body, chosen from the step
+  specification (below);
+- the velocity reference gain :math:`K_{v1}` also carries the viscous friction
+  :math:`\mu v_r` of eq 5: :math:`K_v K_{v1} = (C + \mu)/g` (eq 25's
+  :math:`K_{v0} = K_{v1}` is the case :math:`\mu = 0`);
+- the integral of the following error: :math:`K_I = K \omega_I` (a PI zero at
+  :math:`\omega_I`, a fraction of the loop frequency).
+
+The loop frequency is derived from the specification: a critically damped
+(:math:`\zeta = 1`) rigid-body loop has the step error
+:math:`e(t)/H = (1 + \omega t)e^{-\omega t}`; it enters the band :math:`\pm b`
+at :math:`t_s` when :math:`(1 + \omega t_s) e^{-\omega t_s} = b/H`, which for
+``b = 1.5 um``, ``H = 2 mm`` gives :math:`\omega t_s = 9.55`.
+:func:`loop_frequency` solves it; the design settling time, damping ratio and
+integral ratio are the ``[control]`` entries of the model file
+(:class:`CascadeDesign`).
+
+Beyond the printed block diagram (each a field of :class:`CascadeGains`): the
+feed-forward terms use the reference ``Lm/Kcp + Tp/2`` ahead (the current loop's
+lag); the reference velocity of the damping loop passes the same differencing
+and filter as the measured one; the back-EMF ``U_B`` of Fig 7 is fed forward
+(``KB v_r``); the friction compensator follows eq 5's Stribeck shape with a
+linear zone ``vs/10`` around ``v_r = 0``; Y follows the coil's profile
+(:class:`CoilProfile`, with the table's Stribeck friction in the eq-32 lead,
+smoothed over :data:`~stagectl.stages.vcm_xy.coil_profile.FRICTION_SMOOTHING`) and damps
+with the coil velocity, with the coil's friction share switched with the coil's
+velocity ``v_r + d'``; optionally the integral of that velocity error, the coil's
+position error against ``x_r + d``, gets the stiffness ``Kpc`` (Y only, below).
+
+The coil-position term (Y)
+--------------------------
+The lead ``d`` of eq 32 reaches the coil only as the velocity ``v_r + d'`` of the
+damping loop and the inertia force ``m_coil d''``; whatever the coil falls behind
+(coil stiction, the current loop's voltage limit) stays behind, and the table, held
+by its friction until the link is deflected by ``F_f2/Keq`` (37-46 um), waits for
+it.  ``Kpc`` closes that integral: ``U_c += Kpc \int (v_{ref} - v_{coil}) dt =
+Kpc (x_r + d - x_{coil})`` (with the coil velocity as damping feedback; zero at
+the start).  Its design value makes the coil's own loop critically damped with the
+design damping ``C`` acting on the coil mass: ``Kpc g = C^2 / (4 (M_r + M_1))``,
+i.e. ``Kpc = Kp M / (M_r + M_1) = 1.8 Kp`` for zeta = 1 (:func:`coil_stiffness`,
+:meth:`CascadeGains.with_coil_position_term`).  It is an option, off by default
+(``Kpc = 0``): it halves the error of Y moves that start from rest at full
+acceleration (parabolic 10 mm / 0.25 s: 21.7 -> 14.4 um), but it makes the coil
+hold the nominal link deflection ``F_f2/Keq`` firmly, so a table friction off its
+nominal value leaves the table off target (Y step with half the friction: stuck
+11 um off instead of settling in 154 ms; ISO 230-2 Y with the 10 % friction
+spread: A ~ 11 um instead of 1-3 um).  X has no compliant link.
+
+Examples
+--------
+>>> from stagectl.stages.vcm_xy.params import load_vcm
+>>> p, _ = load_vcm()
+>>> g = CascadeGains.design_rule(p, "x")
+>>> round(g.Ka * g.Ki * p.KF, 3)          # = Mr + M3 [kg], eq 27
+4.306
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from ...errors import StagectlInputError
+from ...params._loader import build, param, read_model_file
+from .params import VcmStageParams
+from ...trajectories import Trajectory, check_stroke
+from .coil_profile import FRICTION_SMOOTHING, CoilProfile
+from ...control.pid import N_PARAMS, N_STATE, P_KI, P_UMAX, P_UMIN, S_I, pid_params, pid_step
+
+__all__ = ["CascadeDesign", "CascadeGains", "CascadeController", "CoilProfile", "loop_frequency",
+           "coil_stiffness", "FRICTION_SMOOTHING",
+           "step_reference", "simulate_axis",
+           "moving_mass", "required_voltage", "check_trajectory", "resolve_gains",
+           "GAIN_SETS"]
+
+GAIN_SETS = ("paper-sim", "paper-exp", "design-rule")
+_VSRC = {"encoder": 0.0, "table": 1.0, "coil": 2.0}
+
+
+@dataclass(frozen=True)
+class CascadeDesign:
+    """Design choices of :meth:`CascadeGains.design_rule` (model-file group ``[control]``).
+
+    Attributes
+    ----------
+    Ki : float
+        Current reference per control volt, eq 23 [A/V].
+    settling_time : float
+        Design settling time of the rigid-body loop into ``band`` [s].
+    band : float
+        Settling band half-width [m].
+    step_height : float
+        Step the settling time refers to [m].
+    zeta : float
+        Damping ratio of the rigid-body loop [1].
+    integral_ratio : float
+        PI zero of the position integral as a fraction of the loop frequency [1].
+    velocity_filter : float
+        Time constant of the low-pass filter on the encoder velocity [s].
+    """
+
+    Ki: float = param("A/V", default=0.1)
+    settling_time: float = param("s", default=0.06)
+    band: float = param("m", default=1.5e-6)
+    step_height: float = param("m", default=2e-3)
+    zeta: float = param("1", default=1.0)
+    integral_ratio: float = param("1", check="nonnegative", default=0.1)
+    velocity_filter: float = param("s", check="nonnegative", default=2e-4)
+
+    @classmethod
+    def from_model(cls, path=None) -> "CascadeDesign":
+        """The ``[control]`` group of a VCM model file (defaults for missing entries)."""
+        from ...params._loader import resolve_model_path
+        from .params import DEFAULT_VCM_MODEL
+
+        return build(cls, read_model_file(resolve_model_path(path, DEFAULT_VCM_MODEL)),
+                     prefix="control.")
+
+
+def loop_frequency(settling_time: float, band: float, height: float, *, order: int = 2) -> float:
+    """Natural frequency [rad/s] of ``order`` coincident real poles whose step of
+    ``height`` [m] enters ``+-band`` [m] at ``settling_time`` [s]: solves
+    :math:`(1 + z) e^{-z} = b/H` (order 2) or :math:`(1 + z + z^2/2) e^{-z} = b/H`
+    (order 3), :math:`\\omega = z / t_s` (bisection).
+
+    Examples
+    --------
+    >>> round(loop_frequency(0.06, 1.5e-6, 2e-3) * 0.06, 2)
+    9.55
+    >>> round(loop_frequency(0.06, 1.5e-6, 2e-3, order=3) * 0.06, 2)
+    11.57
+    """
+    if not (settling_time > 0 and band > 0 and height > band):
+        raise StagectlInputError("loop_frequency: need settling_time > 0 and height > band > 0")
+    d = band / height
+    lo, hi = 0.0, 100.0
+    for _ in range(200):
+        z = 0.5 * (lo + hi)
+        if (1 + z + (z * z / 2 if order == 3 else 0.0)) * math.exp(-z) > d:
+            lo = z
+        else:
+            hi = z
+    return 0.5 * (lo + hi) / settling_time
+
+
+def coil_stiffness(p: VcmStageParams, axis: str, C: float) -> float:
+    """Stiffness of the Y coil-position term [N/m]: ``C^2 / (4 (Mr + M1))``, the
+    coil (with the guiding fin) critically damped by the servo damping ``C``
+    [N*s/m]; 0 for X (no compliant link).
+
+    Examples
+    --------
+    >>> from stagectl.stages.vcm_xy.params import load_vcm
+    >>> p, _ = load_vcm()
+    >>> round(coil_stiffness(p, "y", 860.0)), coil_stiffness(p, "x", 860.0)
+    (122857, 0.0)
+    """
+    moving_mass(p, axis)                                 # rejects an unknown axis
+    return C * C / (4 * (p.Mr + p.M1)) if axis == "y" else 0.0
+
+
+def moving_mass(p: VcmStageParams, axis: str) -> float:
+    """Rigid-body mass the VCM accelerates [kg]: ``Mr + M3`` (X), ``Mr + M1 + M2`` (Y)."""
+    if axis == "x":
+        return p.Mr + p.M3
+    if axis == "y":
+        return p.Mr + p.M1 + p.M2
+    raise StagectlInputError(f"axis must be 'x' or 'y', got '{axis}'")
+
+
+@dataclass(frozen=True)
+class CascadeGains:
+    """Gains of the cascaded force-compensation controller, SI.
+
+    Attributes
+    ----------
+    Ka : float
+        Inertia compensator [V/(m/s^2)] (eq 21).
+    KF : float
+        Friction compensator [V] (eq 22).
+    Kv : float
+        Damping compensator [V*s/m] (eq 24).
+    Kv0, Kv1 : float
+        Velocity feedback and velocity reference coefficients [1] (eq 24).
+    Kp : float
+        Spring compensator [V/m] (eq 26).
+    KI : float
+        Integral of the position following error [V/(m*s)].
+    Ki : float
+        Current reference per control volt [A/V] (eq 23).
+    Kcp : float
+        Current-loop PI proportional gain [V/A].
+    Kci : float
+        Current-loop PI integral gain [V/(A*s)].
+    position_rate, current_rate : float
+        Loop rates [Hz]; ``current_rate`` must be a whole multiple.
+    velocity_filter : float
+        Time constant of the velocity low-pass filter [s].
+    velocity_feedback : str
+        ``"encoder"`` (backward difference of the table encoder, the paper's v2),
+        ``"table"`` (an ideal table velocity sensor) or ``"coil"`` (the coil
+        velocity, collocated with the motor force).
+    friction_linear_zone : float
+        ``sign(v_r)`` of the friction compensator is ``clip(v_r / v_lin, -1, 1)``
+        with this ``v_lin`` [m/s] (0: the plain sign).
+    feedforward_lead : float
+        The inertia, friction and viscous feed-forward use the reference this much
+        ahead [s]: the lag of the current loop, ``Lm / Kcp`` (its closed-loop time
+        constant with the PI zero on the coil pole) plus half an outer sample.
+    stribeck_velocity, static_ratio : float
+        With ``stribeck_velocity = vs > 0`` the friction compensator follows the
+        shape of eq 5, ``KF sign(v_r) (1 + (Fst/Fc - 1) exp(-(v_r/vs)^2))``, with
+        ``static_ratio = Fst/Fc`` [m/s], [1]; 0 gives the paper's ``KF sign(v_r)``.
+    Kpc : float
+        Coil-position term [V/m]: stiffness on the integral of the damping loop's
+        velocity error when that loop feeds back the coil velocity (Y: the coil's
+        position error against its profile ``x_r + d``); ignored with the other
+        velocity sources; 0 (X, or the behaviour before) leaves it out.
+    Kb_ff : float
+        Back-EMF feed-forward at the current-loop output [V*s/m]: ``Kb_ff v_r`` is
+        added to ``u_cmd`` (the ``U_B`` of Fig 7, ``KB / Ks``; 0 leaves it to the PI).
+    I_max : float
+        Current reference limit [A].
+    u_max : float
+        Limit of the current-loop output ``u_cmd`` [V].
+    label : str
+        Where the gains come from.
+    """
+
+    Ka: float
+    KF: float
+    Kv: float
+    Kv0: float
+    Kv1: float
+    Kp: float
+    KI: float
+    Ki: float
+    Kcp: float
+    Kci: float
+    position_rate: float
+    current_rate: float
+    velocity_filter: float
+    I_max: float
+    u_max: float
+    velocity_feedback: str = "encoder"
+    friction_linear_zone: float = 0.0
+    feedforward_lead: float = 0.0
+    Kb_ff: float = 0.0
+    stribeck_velocity: float = 0.0
+    static_ratio: float = 1.0
+    Kpc: float = 0.0
+    label: str = ""
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if f.name not in ("label", "velocity_feedback") and not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise StagectlInputError(f"cascade gain {f.name}={v!r} must be finite and >= 0")
+        for name in ("Ki", "position_rate", "current_rate", "I_max", "u_max"):
+            if getattr(self, name) <= 0:
+                raise StagectlInputError(f"cascade gain {name} must be > 0")
+        if self.velocity_feedback not in _VSRC:
+            raise StagectlInputError(f"velocity_feedback must be one of {', '.join(_VSRC)}, "
+                                     f"got {self.velocity_feedback!r}")
+        ratio = self.current_rate / self.position_rate
+        if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise StagectlInputError(f"current_rate {self.current_rate} Hz is not a whole multiple "
+                                     f"of position_rate {self.position_rate} Hz")
+
+    # -- constructors -------------------------------------------------------------------
+    @classmethod
+    def _hardware(cls, p: VcmStageParams, Ki: float, velocity_filter: float, axis: str) -> dict:
+        # Y: the guiding fin - table link (Keq, C2) is a 67 Hz mode with 0.19 damping;
+        # damping fed back from the table velocity (non-collocated) destabilises it for
+        # loop frequencies above about 100 rad/s (tests/test_cascade.py), so Y's damping
+        # compensator feeds back the coil velocity (assumed measured: the LAL300 coil
+        # has its own encoder).  X's coil and table move as one body up to 1.5 kHz: the
+        # backward difference of the table encoder, as in the paper (v2).
+        return dict(Ki=Ki, Kcp=p.Kcp, Kci=p.Kci, position_rate=p.position_rate,
+                    current_rate=p.current_rate, velocity_filter=velocity_filter,
+                    I_max=p.I_max, u_max=p.U_max / p.Ks,
+                    velocity_feedback="coil" if axis == "y" else "encoder",
+                    friction_linear_zone=p.vs / 10, stribeck_velocity=p.vs,
+                    static_ratio=p.Fst / p.Fc if p.Fc > 0 else 1.0,
+                    feedforward_lead=p.Lm / p.Kcp + 0.5 / p.position_rate,
+                    Kb_ff=p.KB / p.Ks)
+
+    @classmethod
+    def design_rule(cls, p: VcmStageParams, axis: str, design: CascadeDesign | None = None
+                    ) -> "CascadeGains":
+        """Gains from the design rules (27)-(30) and the plant parameters (see the module
+        docstring for the interpretation), with the ``[control]`` design choices."""
+        d = CascadeDesign.from_model() if design is None else design
+        M = moving_mass(p, axis)
+        g = d.Ki * p.KF                                  # force per control volt [N/V]
+        w = loop_frequency(d.settling_time, d.band, d.step_height)
+        K = M * w * w                                    # equivalent servo stiffness [N/m]
+        C = 2 * d.zeta * M * w                           # equivalent servo damping [N*s/m]
+        Kv0 = 1.0
+        Kv = C / g / Kv0                                 # eq 29
+        return cls(Ka=M / g,                             # eq 27
+                   KF=p.Fc / g,                          # eq 28
+                   Kv=Kv, Kv0=Kv0, Kv1=Kv0 * (C + p.mu) / C,
+                   Kp=K / g,                             # eq 30
+                   KI=K / g * d.integral_ratio * w,
+                   label=f"design rule (27)-(30), omega = {w:.1f} rad/s, zeta = {d.zeta:g}",
+                   **cls._hardware(p, d.Ki, d.velocity_filter, axis))
+
+    @classmethod
+    def _paper(cls, p, axis, table, label, design):
+        d = CascadeDesign.from_model() if design is None else design
+        try:
+            Ka, KF, Kv, Kp = table[axis]
+        except KeyError:
+            raise StagectlInputError(f"axis must be 'x' or 'y', got '{axis}'") from None
+        # Units assumed for the printed numbers (the paper gives none): Ka in V/(m/s^2)
+        # and KF in V (with Ki = 0.1 A/V, X's Ka = 0.5 is eq 27 for Mr + M3 = 4.3 kg);
+        # Kp in V/mm; Kv in V/(mm/s) with Kv0 = Kv1 = 0.1 (not printed).  The integral
+        # gain is not printed either: the design rule's ratio is used.
+        Kp_si = Kp * 1e3
+        w = math.sqrt(Kp_si / Ka) if Ka > 0 else 0.0
+        return cls(Ka=Ka, KF=KF, Kv=Kv * 1e3, Kv0=0.1, Kv1=0.1, Kp=Kp_si,
+                   KI=Kp_si * d.integral_ratio * w, label=label,
+                   **cls._hardware(p, d.Ki, d.velocity_filter, axis))
+
+    @classmethod
+    def paper_sim(cls, p: VcmStageParams, axis: str, design: CascadeDesign | None = None):
+        """The paper's simulation gains (section 3): X Ka=0.5, KF=5, Kv=2, Kp=21;
+        Y 0.6, 9, 3, 15 (units assumed, see the source)."""
+        return cls._paper(p, axis, {"x": (0.5, 5.0, 2.0, 21.0), "y": (0.6, 9.0, 3.0, 15.0)},
+                          "paper simulation gains (Wang et al. 2014, section 3)", design)
+
+    @classmethod
+    def paper_exp(cls, p: VcmStageParams, axis: str, design: CascadeDesign | None = None):
+        """The paper's experimental gains (section 4): X 0.6, 7, 5, 16; Y 0.8, 8, 5, 12."""
+        return cls._paper(p, axis, {"x": (0.6, 7.0, 5.0, 16.0), "y": (0.8, 8.0, 5.0, 12.0)},
+                          "paper experiment gains (Wang et al. 2014, section 4)", design)
+
+    @classmethod
+    def from_file(cls, path: str | Path, p: VcmStageParams, axis: str = "x") -> "CascadeGains":
+        """Gains from a TOML file of ``value``/``unit``/``source`` entries ``Ka`` [V/(m/s^2)],
+        ``KF`` [V], ``Kv`` [V*s/m], ``Kp`` [V/m], optional ``Kv0``, ``Kv1`` [1], ``KI``
+        [V/(m*s)], ``Ki`` [A/V], ``velocity_filter`` [s]; the current loop, rates and
+        limits come from the plant parameters ``p``."""
+        model = read_model_file(path)
+        g = build(_GainFile, model)
+        return cls(Ka=g.Ka, KF=g.KF, Kv=g.Kv, Kv0=g.Kv0, Kv1=g.Kv1, Kp=g.Kp, KI=g.KI,
+                   label=f"gains from {path}", **cls._hardware(p, g.Ki, g.velocity_filter, axis))
+
+    def with_coil_position_term(self, p: VcmStageParams, axis: str) -> "CascadeGains":
+        """The same gains with the Y coil-position term ``Kpc`` at its design value,
+        ``coil_stiffness(p, axis, C) / g`` with the damping ``C`` these gains stand for
+        (an option, off by default: see the module docstring)."""
+        g = self.Ki * p.KF
+        return dataclasses.replace(self, Kpc=coil_stiffness(p, axis, self.Kv * self.Kv0 * g) / g)
+
+    def without_compensation(self) -> "CascadeGains":
+        """The same loops with no force compensation (Ka = KF = 0, Kv1 = 0): a PID-only
+        position loop (P on the error, I, D from the measured velocity)."""
+        return dataclasses.replace(self, Ka=0.0, KF=0.0, Kv1=0.0, label=self.label + ", PID only")
+
+    def equivalent(self, p: VcmStageParams) -> dict[str, float]:
+        """Forces the gains stand for: mass [kg], friction [N], damping [N*s/m],
+        stiffness [N/m], through ``g = Ki KF`` (rules 27-30 solved for M, Fc, C, K)."""
+        g = self.Ki * p.KF
+        return {"M_kg": self.Ka * g, "Fc_N": self.KF * g, "C_Nspm": self.Kv * self.Kv0 * g,
+                "K_Npm": self.Kp * g, "KI_Npms": self.KI * g}
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class _GainFile:
+    Ka: float = param("V/(m/s^2)", check="nonnegative")
+    KF: float = param("V", check="nonnegative")
+    Kv: float = param("V*s/m", check="nonnegative")
+    Kp: float = param("V/m", check="nonnegative")
+    Kv0: float = param("1", check="nonnegative", default=1.0)
+    Kv1: float = param("1", check="nonnegative", default=1.0)
+    KI: float = param("V/(m*s)", check="nonnegative", default=0.0)
+    Ki: float = param("A/V", default=0.1)
+    velocity_filter: float = param("s", check="nonnegative", default=2e-4)
+
+
+def resolve_gains(spec: str, p: VcmStageParams, axis: str,
+                  design: CascadeDesign | None = None) -> CascadeGains:
+    """``paper-sim``, ``paper-exp``, ``design-rule`` or a path to a gain TOML file.
+
+    ``design`` is the ``[control]`` group of the model file in use (pass
+    ``CascadeDesign.from_model(path)`` for a user's model; None: the bundled one).
+    """
+    if spec == "paper-sim":
+        return CascadeGains.paper_sim(p, axis, design)
+    if spec == "paper-exp":
+        return CascadeGains.paper_exp(p, axis, design)
+    if spec == "design-rule":
+        return CascadeGains.design_rule(p, axis, design)
+    if not Path(spec).is_file():
+        raise StagectlInputError(f"--gains: '{spec}' is neither one of {', '.join(GAIN_SETS)} "
+                                 "nor an existing file")
+    return CascadeGains.from_file(spec, p, axis)
+
+
+def step_reference(initial: float, target: float, *, axis: str = "x", duration: float = 0.25,
+                   design: CascadeDesign | None = None):
+    """The motion profile of a step command: a jerk-limited move
+    (:meth:`~stagectl.trajectories.SCurveMove.with_duration`) lasting the design
+    settling time, then rest until ``duration`` [s].
+
+    The inertia, friction and damping compensators need ``(x_r, v_r, a_r)``; an ideal
+    step has none, so its compensation would be idle and friction would be left to the
+    integrator.  With the profile the table settles when the move ends if the
+    compensated loop keeps the following error inside the band.
+    """
+    from ...trajectories import Dwell, MoveSequence, SCurveMove
+
+    d = CascadeDesign.from_model() if design is None else design
+    move = SCurveMove.with_duration(initial, target, d.settling_time, axis=axis)
+    rest = duration - move.duration
+    return MoveSequence([move, Dwell(target, rest, axis=axis)]) if rest > 0 else move
+
+
+def required_voltage(traj: Trajectory, p: VcmStageParams, axis: str, *, dt: float = 1e-4
+                     ) -> float:
+    """Largest coil voltage the rigid-body model needs to follow ``traj`` [V]:
+    :math:`U = R_m i + L_m \\dot i + K_B v`, :math:`K_F i = M a + F_c\\,\\mathrm{sign}(v) + \\mu v`
+    (eqs 1, 2 and 5 with the coil and table as one body)."""
+    s = traj.sample(dt)
+    j = traj.axes.index(axis) if axis in traj.axes else 0
+    v, a = s.vel[j], s.acc[j]
+    # Coulomb friction through the same linear zone |v| < vs as the compensator
+    i = (moving_mass(p, axis) * a + p.Fc * np.clip(v / p.vs, -1, 1) + p.mu * v) / p.KF
+    di = np.gradient(i, dt) if len(i) > 1 else np.zeros_like(i)
+    return float(np.max(np.abs(p.Rm * i + p.Lm * di + p.KB * v)))
+
+
+def check_trajectory(traj: Trajectory, p: VcmStageParams, axis: str, *, margin: float = 0.9
+                     ) -> None:
+    """Raise :class:`StagectlInputError` if ``traj`` leaves the stroke or needs more
+    than ``margin`` of the supply voltage on ``axis`` (see :func:`required_voltage`)."""
+    check_stroke(traj, p.stroke)
+    U = required_voltage(traj, p, axis)
+    if U > margin * p.U_max:
+        raise StagectlInputError(
+            f"trajectory needs {U:.1f} V on axis {axis}, beyond {margin:.0%} of the "
+            f"{p.U_max:g} V supply: slow it down or shorten it")
+
+
+# ---- compiled kernel ------------------------------------------------------------------
+# params layout: [0:11] position PI, [11:22] current PI, then the scalars below
+_P_POS, _P_CUR = 0, N_PARAMS
+(_P_KA, _P_KF, _P_KV, _P_KV0, _P_KV1, _P_KIC, _P_IMAX, _P_NDIV, _P_TP,
+ _P_TFV, _P_VSRC, _P_VLIN, _P_KBFF, _P_VS, _P_FSTR, _P_KPC) = range(2 * N_PARAMS, 2 * N_PARAMS + 16)
+_NP = 2 * N_PARAMS + 16
+# state layout: [0:6] position PI, [6:12] current PI, then
+_S_POS, _S_CUR = 0, N_STATE
+(_S_XPREV, _S_VF, _S_IREF, _S_FIRST, _S_UC, _S_XRPREV, _S_VRF,
+ _S_VLEAD, _S_CERR) = range(2 * N_STATE, 2 * N_STATE + 9)
+_NS = 2 * N_STATE + 9
+
+SIGNALS = ["i_ref", "U_c", "x_ref", "v_est"]
+
+
+@njit(cache=True)
+def _cascade_kernel(k, t, y, ref, state, params, u):
+    """One tick: outer loops every NDIV ticks, current loop every tick.
+
+    ``y = [pos_table, i_coil, vel_table, vel_coil]``,
+    ``ref = [x_r(t), v_r(t), a_r(t + lead), v_r(t + lead)]``; writes
+    ``u = [u_cmd, i_ref, U_c, x_ref, v_est]``.
+
+    The reference velocity of the damping feedback goes through the same
+    differencing and filter as the measured one, so that their difference holds the
+    tracking error only; the feed-forward terms (inertia, friction, viscous part
+    of eq 24) use the reference ``lead`` seconds ahead, the lag of the current loop.
+    With the coil velocity as damping feedback the integral of its error, the
+    coil's position error, gets the stiffness ``Kpc`` (frozen with the position
+    integral at the current limit).
+    """
+    ndiv = int(params[_P_NDIV])
+    if k % ndiv == 0:
+        x = y[0]
+        Tp = params[_P_TP]
+        xr, vr, ar, vlead = ref[0], ref[1], ref[2], ref[3]
+        if state[_S_FIRST] != 0.0:
+            state[_S_XPREV] = x
+            state[_S_XRPREV] = xr
+            state[_S_FIRST] = 0.0
+        raw = (x - state[_S_XPREV]) / Tp                   # backward difference
+        raw_r = (xr - state[_S_XRPREV]) / Tp
+        if params[_P_VSRC] == 1.0:
+            raw = y[2]                                     # table velocity sensor
+            raw_r = vr
+        elif params[_P_VSRC] == 2.0:
+            raw = y[3]                                     # coil velocity sensor
+            raw_r = vr
+        tf = params[_P_TFV]
+        state[_S_VF] = (tf * state[_S_VF] + Tp * raw) / (tf + Tp)
+        state[_S_VRF] = (tf * state[_S_VRF] + Tp * raw_r) / (tf + Tp)
+        state[_S_XPREV] = x
+        state[_S_XRPREV] = xr
+        v2 = state[_S_VF]
+        vrf = state[_S_VRF]
+        cerr_before = state[_S_CERR]
+        if params[_P_VSRC] == 2.0:
+            state[_S_CERR] += Tp * (raw_r - raw)          # coil position error x_r + d - x_coil
+        # sign(v_r) of eq 22, with a linear zone |v_r| < v_lin so that the
+        # compensation fades out as the reference comes to rest
+        vlin = params[_P_VLIN]
+        if vlin > 0.0:
+            sgn = min(max(vlead / vlin, -1.0), 1.0)
+        else:
+            sgn = 0.0
+            if vlead > 0.0:
+                sgn = 1.0
+            elif vlead < 0.0:
+                sgn = -1.0
+        # optional Stribeck shape of eq 5: Fc + (Fst - Fc) exp(-(v/vs)^2), relative to Fc
+        vsb = params[_P_VS]
+        if vsb > 0.0:
+            r = vlead / vsb
+            sgn *= 1.0 + (params[_P_FSTR] - 1.0) * math.exp(-r * r)
+        pos = params[_P_POS:_P_POS + N_PARAMS]
+        spos = state[_S_POS:_S_POS + N_STATE]
+        i_before = spos[S_I]
+        u_p = pid_step(pos, spos, xr, x)                   # spring + integral, eq 26
+        kv, kv0, kv1 = params[_P_KV], params[_P_KV0], params[_P_KV1]
+        uc = (params[_P_KA] * ar + params[_P_KF] * sgn       # eqs 21, 22
+              + kv * kv0 * (vrf - v2) + kv * (kv1 - kv0) * vlead   # eq 24, split
+              + params[_P_KPC] * state[_S_CERR]
+              + u_p)
+        iref = params[_P_KIC] * uc                          # eq 23
+        imax = params[_P_IMAX]
+        if iref > imax or iref < -imax:
+            # anti-windup of the position integral: no integration into the limit
+            if (iref > imax and xr - x > 0.0) or (iref < -imax and xr - x < 0.0):
+                spos[S_I] = i_before
+                state[_S_CERR] = cerr_before
+            iref = min(max(iref, -imax), imax)
+        state[_S_IREF] = iref
+        state[_S_UC] = uc
+        state[_S_VLEAD] = vlead
+    cur = params[_P_CUR:_P_CUR + N_PARAMS]
+    scur = state[_S_CUR:_S_CUR + N_STATE]
+    u[0] = (pid_step(cur, scur, state[_S_IREF], y[1])      # current loop, Fig 7
+            + params[_P_KBFF] * state[_S_VLEAD])            # back-EMF U_B of Fig 7
+    u[1] = state[_S_IREF]
+    u[2] = state[_S_UC]
+    u[3] = ref[0]
+    u[4] = state[_S_VF]
+
+
+class CascadeController:
+    """The cascaded force-compensation controller of one VCM axis (simulator protocol).
+
+    Parameters
+    ----------
+    gains : CascadeGains
+        Gains, rates and limits.
+    trajectory : Trajectory
+        Reference motion profile; the first axis, or the axis named ``axis``, is used.
+    axis : str, optional
+        Which axis of ``trajectory`` to follow.
+    t_offset : float
+        The reference is ``trajectory(t - t_offset)`` (rest at the start before it).
+
+    Attributes
+    ----------
+    dt : float
+        Tick period = 1 / current_rate [s].
+    inputs : list of str
+        ``["pos_table", "i_coil", "vel_table", "vel_coil"]``.
+    outputs : list of str
+        ``["u_cmd"]``.
+    signals : list of str
+        Reported extras ``["i_ref", "U_c", "x_ref", "v_est"]``.
+    """
+
+    inputs = ["pos_table", "i_coil", "vel_table", "vel_coil"]
+    outputs = ["u_cmd"]
+    signals = SIGNALS
+
+    def __init__(self, gains: CascadeGains, trajectory: Trajectory, *, axis: str | None = None,
+                 t_offset: float = 0.0, coil_profile: "CoilProfile | None" = None):
+        self.gains = gains
+        self.coil_profile = coil_profile
+        self.trajectory = trajectory
+        if axis is not None and axis not in trajectory.axes:
+            raise StagectlInputError(f"trajectory has no axis '{axis}' (axes: {trajectory.axes})")
+        self.axis_index = trajectory.axes.index(axis) if axis is not None else 0
+        self.t_offset = float(t_offset)
+        self.dt = 1.0 / gains.current_rate
+        self.params = self._params()
+        self.state = np.zeros(_NS)
+        self.reset()
+
+    def _params(self) -> np.ndarray:
+        g = self.gains
+        Tp = 1.0 / g.position_rate
+        pos = pid_params(g.Kp, g.KI, 0.0, dt=Tp, tf=0.0, b=1.0, c=0.0, u_min=-math.inf,
+                         u_max=math.inf, anti_windup="none", k_aw=None)
+        cur = pid_params(g.Kcp, g.Kci, 0.0, dt=self.dt, tf=0.0, b=1.0, c=0.0, u_min=-g.u_max,
+                         u_max=g.u_max, anti_windup="clamp", k_aw=None)
+        extra = [g.Ka, g.KF, g.Kv, g.Kv0, g.Kv1, g.Ki, g.I_max,
+                 float(round(g.current_rate / g.position_rate)), Tp, g.velocity_filter,
+                 _VSRC[g.velocity_feedback], g.friction_linear_zone, g.Kb_ff,
+                 g.stribeck_velocity, g.static_ratio, g.Kpc]
+        out = np.concatenate([pos, cur, np.array(extra, dtype=float)])
+        assert out.shape == (_NP,) and pos[P_KI] == g.KI and cur[P_UMAX] == -cur[P_UMIN]
+        return out
+
+    def reset(self) -> None:
+        """Clear the loop memories (both integrators start at 0)."""
+        self.state[:] = 0.0
+        for off in (_S_POS, _S_CUR):
+            self.state[off + 3] = 1.0      # S_FIRST of each PID
+            self.state[off + 4] = 1.0      # S_MODE: automatic
+        self.state[_S_FIRST] = 1.0
+        self._k = 0
+
+    def reference(self, t) -> np.ndarray:
+        """``(N, 4)`` rows ``[x_r(t), v_r(t), a_r(t + lead), v_r(t + lead)]`` at times ``t`` [s].
+
+        With a :class:`CoilProfile` the velocity reference of the damping loop is the
+        coil's, ``v_r + d'``, and the acceleration column carries the coil's extra
+        inertia force, ``a_r + (m_coil / M) d''`` (see :class:`CoilProfile`), the
+        coil friction share switched with ``v_r + d'`` (``coil_friction``) and the
+        change of the table friction by the lead's smoothing (both as forces / M,
+        the column's scale: ``Ka = M / g``).
+        """
+        t = np.asarray(t, dtype=float) - self.t_offset
+        s = self.trajectory.evaluate(t)
+        lead = self.gains.feedforward_lead
+        f = self.trajectory.evaluate(t + lead)
+        j = self.axis_index
+        v, a = s.vel[j].copy(), f.acc[j].copy()
+        if self.coil_profile is not None:
+            d1, d2, dfric = self._coil_terms()
+            grid = self._grid
+            v += np.interp(t, grid, d1, left=0.0, right=0.0)
+            a += self.coil_profile.mass_ratio * np.interp(t + lead, grid, d2, left=0.0, right=0.0)
+            # option: the coil's share of the friction turns with the coil's velocity v_r + d'
+            cp, g = self.coil_profile, self.gains
+            vt = f.vel[j]
+            vc = vt + np.interp(t + lead, grid, d1, left=0.0, right=0.0)
+            shape = lambda w: ((np.clip(w / g.friction_linear_zone, -1, 1) if g.friction_linear_zone > 0  # noqa: E731
+                                else np.sign(w))
+                               * (1 + (g.static_ratio - 1) * np.exp(-(w / g.stribeck_velocity) ** 2)
+                                  if g.stribeck_velocity > 0 else 1.0))
+            if cp.coil_friction:
+                a += cp.F_coil * (shape(vc) - shape(vt)) / (cp.m_coil + cp.m_table)
+            if cp.friction_smoothing > 0:
+                a += np.interp(t + lead, grid, dfric, left=0.0, right=0.0) / (cp.m_coil + cp.m_table)
+        return np.ascontiguousarray(np.column_stack([s.pos[j], v, a, f.vel[j]]))
+
+    def _coil_terms(self):
+        if getattr(self, "_coil_cache", None) is None:
+            self._grid = np.arange(0.0, self.trajectory.duration + 0.5, self.dt)
+            s = self.trajectory.evaluate(self._grid)
+            j = self.axis_index
+            self._coil_cache = self.coil_profile.lead_derivatives(self._grid, s.vel[j], s.acc[j])
+        return self._coil_cache
+
+    def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        """One tick (Python path): same kernel as the compiled simulation."""
+        u = np.zeros(1 + len(SIGNALS))
+        _cascade_kernel(self._k, float(t), np.asarray(y, dtype=float), self.reference([t])[0],
+                        self.state, self.params, u)
+        self._k += 1
+        return u
+
+    def compile(self, t_ticks: np.ndarray):
+        """The compiled form for :func:`stagectl.sim.simulate`."""
+        from ...sim import CompiledController
+
+        return CompiledController(_cascade_kernel, self.params.copy(), self.state.copy(),
+                                  self.reference(t_ticks))
+
+
+def simulate_axis(p: VcmStageParams, axis: str, gains: CascadeGains, trajectory: Trajectory, *,
+                  t_final: float | None = None, traj_axis: str | None = None,
+                  friction: bool = True, noise_std: float = 0.0,
+                  rng: np.random.Generator | None = None, check: bool = True,
+                  substeps: int = 4, coil_profile: bool = True, coil_friction: bool = True,
+                  friction_smoothing: float = FRICTION_SMOOTHING):
+    """Run the cascade on one VCM axis (:func:`stagectl.stages.vcm_xy.plants.vcm_sampled_plant`)
+    following ``trajectory`` from rest at its start point.
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        Plant parameters (fields may be arrays: a batch of plants).
+    axis : {"x", "y"}
+        Which axis model.
+    gains : CascadeGains
+        Controller gains.
+    trajectory : Trajectory
+        Reference; its axis ``traj_axis`` (default: ``axis`` if present, else the first).
+    t_final : float, optional
+        Simulated time [s] (default: the trajectory's duration).
+    friction : bool
+        Stribeck friction on coil and table.
+    noise_std : float
+        Encoder noise [m] (needs ``rng``).
+    check : bool
+        Reject trajectories beyond the stroke or the supply voltage first
+        (:func:`check_trajectory`).
+    coil_profile, coil_friction : bool
+        Feed the Y axis the coil's motion profile (:class:`CoilProfile`), and with it
+        switch the coil's friction share with the coil's velocity (default on).
+    friction_smoothing : float
+        Window on the table friction of the Y lead [s] (:class:`CoilProfile`;
+        0: switched friction, the behaviour before).
+
+    Returns
+    -------
+    stagectl.sim.SimulationResult
+    """
+    from .plants import vcm_sampled_plant
+    from ...sim import simulate
+
+    if traj_axis is None:
+        traj_axis = axis if axis in trajectory.axes else trajectory.axes[0]
+    if check:
+        scalar = dataclasses.replace(p, **{f.name: float(np.ravel(getattr(p, f.name))[0])
+                                           for f in dataclasses.fields(p)})
+        sub = _AxisView(trajectory, traj_axis)
+        check_trajectory(sub, scalar, axis)
+    scalar_p = dataclasses.replace(p, **{f.name: float(np.ravel(getattr(p, f.name))[0])
+                                         for f in dataclasses.fields(p)})
+    profile = (CoilProfile.from_params(scalar_p, axis, gains.friction_linear_zone,
+                                       coil_friction=coil_friction,
+                                       friction_smoothing=friction_smoothing)
+               if coil_profile else None)
+    ctrl = CascadeController(gains, trajectory, axis=traj_axis, coil_profile=profile)
+    plant = vcm_sampled_plant(p, axis, friction=friction, noise_std=noise_std)
+    x0 = {"pos_table": float(ctrl.reference([0.0])[0, 0])}
+    T = trajectory.duration if t_final is None else t_final
+    return simulate(plant, ctrl, T, substeps=substeps, x0=x0, rng=rng)
+
+
+class _AxisView(Trajectory):
+    """One axis of a multi-axis trajectory, named ``axis``."""
+
+    def __init__(self, traj: Trajectory, axis: str):
+        self._traj, self._i = traj, traj.axes.index(axis)
+        self.axes, self.duration = (axis,), traj.duration
+
+    def _evaluate(self, t):
+        s = self._traj.evaluate(t)
+        i = self._i
+        return s.pos[i:i + 1], s.vel[i:i + 1], s.acc[i:i + 1]

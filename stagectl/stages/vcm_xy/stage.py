@@ -1,0 +1,69 @@
+"""The VCM direct-drive XY stage's entries in the stage registry: ``vcm-x``, ``vcm-y``."""
+
+from __future__ import annotations
+
+from .._registry import Experiment, Stage, StepRun
+from .params import load_vcm
+from .plants import vcm_dc_gains, vcm_x_axis, vcm_y_axis
+
+__all__ = ["STAGES", "EXPERIMENTS", "vcm_step"]
+
+
+def vcm_step(params, axis: str, *, model=None, height: float = 2e-3, start: float = 0.0,
+             duration: float = 0.25, gains: str = "design-rule", profile: str = "design") -> StepRun:
+    """A step of one VCM axis under the cascaded force-compensation controller.
+
+    Parameters
+    ----------
+    params : VcmStageParams
+        Stage parameters (from :func:`~stagectl.stages.vcm_xy.params.load_vcm`).
+    axis : {"x", "y"}
+        Axis.
+    model : str or Path, optional
+        Model file whose ``[control]`` group designs the controller (the bundled one
+        when None).
+    height, start : float
+        Step height and start position from the centre of travel [m].
+    duration : float
+        Simulated time [s].
+    gains : str
+        ``"paper-sim"``, ``"paper-exp"``, ``"design-rule"`` or a gains file.
+    profile : {"design", "ideal"}
+        Step command as the design motion profile or as an ideal step.
+
+    Returns
+    -------
+    StepRun
+    """
+    from ...trajectories import Step, check_stroke
+    from .cascade import CascadeDesign, resolve_gains, simulate_axis, step_reference
+
+    design = CascadeDesign.from_model(model)
+    g = resolve_gains(gains, params, axis, design)
+    x0, x1 = start, start + height
+    if profile == "ideal":
+        traj = Step(x0, x1, duration=duration, axis=axis)
+        check_stroke(traj, params.stroke)
+    else:
+        traj = step_reference(x0, x1, axis=axis, duration=duration, design=design)
+    r = simulate_axis(params, axis, g, traj, t_final=duration, check=profile != "ideal")
+    return StepRun(r, "pos_table", x0, x1, drive="u_cmd", drive_scale=float(params.Ks),
+                   info={"gains": str(gains), "gains_label": g.label, "profile": profile})
+
+
+def _stage(axis: str) -> Stage:
+    return Stage(
+        name=f"vcm-{axis}", model="vcm_xy.toml", load=load_vcm,
+        title=f"VCM direct-drive XY stage, {axis.upper()} axis (Wang et al. 2014)",
+        plant=vcm_x_axis if axis == "x" else vcm_y_axis,
+        step=lambda params, **kw: vcm_step(params, axis, **kw),
+        describe=lambda sys: {"dc_gain": vcm_dc_gains(sys)},
+        default_height=2e-3, default_duration=0.25, default_band=1.5e-6)
+
+
+STAGES = (_stage("x"), _stage("y"))
+
+EXPERIMENTS = (
+    Experiment("vcm_plants", "stagectl.stages.vcm_xy.experiments.plants"),
+    Experiment("vcm_paper", "stagectl.stages.vcm_xy.experiments.paper"),
+)
