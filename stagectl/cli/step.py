@@ -22,18 +22,21 @@ from ._common import print_json, quantity_type
 __all__ = ["register", "run"]
 
 
-def add_gain_args(p) -> None:
+def add_gain_args(p, default: str | None = "design-rule") -> None:
     """``--model`` and ``--gains`` (shared with ``stagectl track``)."""
     p.add_argument("--model", metavar="TOML", help="VCM model file (default: bundled vcm_xy.toml)")
-    p.add_argument("--gains", default="design-rule", metavar="SET|FILE",
-                   help="paper-sim, paper-exp, design-rule (default) or a gain TOML file")
+    p.add_argument("--gains", default=default, metavar="SET|FILE",
+                   help="VCM: paper-sim, paper-exp, design-rule (default) or a gain TOML file")
 
 
 def register(sub) -> None:
     p = sub.add_parser("step", help="step response of a VCM axis (settling, overshoot, error)",
                        description="Simulate a step of one VCM axis under the cascaded "
                                    "force-compensation controller and print its metrics.")
-    p.add_argument("--axis", choices=("x", "y"), help="axis to simulate")
+    p.add_argument("--stage", metavar="NAME",
+                   help="stage to simulate: vcm-x, vcm-y, pzt-xy or any registered stage "
+                        "with a position loop")
+    p.add_argument("--axis", choices=("x", "y"), help="shorthand for --stage vcm-x|vcm-y")
     p.add_argument("--data", metavar="CSV", help="measured step record instead of a simulation")
     p.add_argument("--time-col", default="t", help="time column of --data (name or index; default t)")
     p.add_argument("--pos-col", default="x", help="position column of --data (default x)")
@@ -44,17 +47,18 @@ def register(sub) -> None:
                    help="commanded position, for --data (e.g. 2mm)")
     p.add_argument("--t-step", type=quantity_type("s", positive=False), default=0.0,
                    help="time of the step in --data (default 0)")
-    p.add_argument("--height", type=quantity_type("m", positive=False), default=2e-3,
-                   help="step height with unit, e.g. 2mm, -500um (default 2mm)")
+    p.add_argument("--height", type=quantity_type("m", positive=False), default=None,
+                   help="step height with unit, e.g. 2mm, -500um (default: the stage's, "
+                        "2mm for the VCM axes)")
     p.add_argument("--start", type=quantity_type("m", positive=False), default=0.0,
                    help="start position from the centre of travel (default 0)")
-    p.add_argument("--band", type=quantity_type("m"), default=1.5e-6,
-                   help="settling band half-width (default 1.5um)")
-    p.add_argument("--duration", type=quantity_type("s"), default=0.25,
-                   help="simulated time (default 250ms)")
+    p.add_argument("--band", type=quantity_type("m"), default=None,
+                   help="settling band half-width (default: the stage's, 1.5um for the VCM axes)")
+    p.add_argument("--duration", type=quantity_type("s"), default=None,
+                   help="simulated time (default: the stage's, 250ms for the VCM axes)")
     p.add_argument("--profile", choices=("design", "ideal"), default="design",
                    help="step command as the design motion profile (default) or an ideal step")
-    add_gain_args(p)
+    add_gain_args(p, default=None)
     p.add_argument("--plot", metavar="FILE.png", help="save the response")
     p.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
     p.set_defaults(func=run)
@@ -67,6 +71,8 @@ def run_data(args: argparse.Namespace) -> int:
 
     if args.initial is None or args.target is None:
         raise StagectlInputError("--data needs --initial and --target")
+    if args.band is None:
+        args.band = 1.5e-6          # the paper's band (Wang et al. 2014, section 3)
     t, y = read_csv_columns(args.data, [args.time_col, args.pos_col], rows=parse_row_slice(args.rows))
     m = step_metrics(t, y, initial=args.initial, target=args.target, band=args.band,
                      t_step=args.t_step)
@@ -75,69 +81,87 @@ def run_data(args: argparse.Namespace) -> int:
         print_json(out)
     else:
         print(f"step record {args.data}: {args.initial * 1e3:g} -> {args.target * 1e3:g} mm")
-        print(f"  settling time (+-{args.band * 1e6:g} um)  {m.settling_time_s * 1e3:8.2f} ms")
+        print(f"  settling time (±{args.band * 1e6:g} µm)  {m.settling_text(width=8)}")
         print(f"  overshoot                  {m.overshoot_pct:8.3f} %  ({m.overshoot_m * 1e6:.3f} um)")
         print(f"  steady-state error         {m.steady_state_error_m * 1e6:8.3f} um")
     return 0
 
 
+def _stage_name(args) -> str:
+    """``--stage NAME``, with ``--axis x|y`` the shorthand of ``--stage vcm-x|vcm-y``."""
+    if args.axis is not None and args.stage is not None and args.stage != f"vcm-{args.axis}":
+        raise StagectlInputError(f"--axis {args.axis} means --stage vcm-{args.axis}, "
+                                 f"not --stage {args.stage}: give one of them")
+    return args.stage or f"vcm-{args.axis}"
+
+
 def run(args: argparse.Namespace) -> int:
-    from ..stages.vcm_xy.cascade import CascadeDesign, resolve_gains, simulate_axis, step_reference
     from ..metrics.step import step_metrics
-    from ..stages.vcm_xy.params import load_vcm
-    from ..trajectories import Step
+    from ..stages import get_stage
 
     if args.data is not None:
-        if args.axis is not None:
-            raise StagectlInputError("give either --axis (simulate) or --data (measured record)")
+        if args.axis is not None or args.stage is not None:
+            raise StagectlInputError("give either --stage/--axis (simulate) or --data (measured record)")
         return run_data(args)
-    if args.axis is None:
-        raise StagectlInputError("give --axis x|y to simulate, or --data FILE")
-    if args.height == 0:
+    if args.axis is None and args.stage is None:
+        raise StagectlInputError("give --stage NAME (or --axis x|y) to simulate, or --data FILE")
+    name = _stage_name(args)
+    stage = get_stage(name)
+    if stage.step is None:
+        raise StagectlInputError(f"stage '{name}' has no position loop to step")
+    height = stage.default_height if args.height is None else args.height
+    duration = stage.default_duration if args.duration is None else args.duration
+    band = stage.default_band if args.band is None else args.band
+    if height == 0:
         raise StagectlInputError("--height must not be 0")
-    params, _ = load_vcm(args.model)
-    design = CascadeDesign.from_model(args.model)      # the model's own [control] group
-    gains = resolve_gains(args.gains, params, args.axis, design)
-    x0, x1 = args.start, args.start + args.height
-    if args.profile == "ideal":
-        traj = Step(x0, x1, duration=args.duration, axis=args.axis)
-        from ..trajectories import check_stroke
-        check_stroke(traj, params.stroke)
-    else:
-        traj = step_reference(x0, x1, axis=args.axis, duration=args.duration, design=design)
-    r = simulate_axis(params, args.axis, gains, traj, t_final=args.duration,
-                      check=args.profile != "ideal")
-    m = step_metrics(r.t, r["pos_table"], initial=x0, target=x1, band=args.band)
-    out = {"axis": args.axis, "gains": args.gains, "profile": args.profile,
-           "height_m": args.height, **m.to_dict(),
-           "peak_voltage_V": float(abs(r["u_cmd"]).max() * params.Ks),
-           "peak_current_A": float(abs(r["i_coil"]).max())}
+    params, _ = stage.load(args.model)
+    kw = {"model": args.model, "height": height, "start": args.start, "duration": duration}
+    if args.gains is not None:
+        kw["gains"] = args.gains
+    if args.profile != "design":
+        kw["profile"] = args.profile
+    run_ = stage.step(params, **kw)
+    r, x0, x1 = run_.result, run_.initial, run_.target
+    m = step_metrics(r.t, r[run_.position], initial=x0, target=x1, band=band, t_step=run_.t_step)
+    out = {"stage": name, **({"axis": name[-1]} if name.startswith("vcm-") else {}),
+           "gains": run_.info.get("gains", args.gains), "profile": args.profile,
+           "height_m": height, **m.to_dict()}
+    if run_.drive is not None:
+        out[f"peak_voltage_{run_.drive_unit}"] = float(abs(r[run_.drive]).max() * run_.drive_scale)
+    if "i_coil" in r.names:
+        out["peak_current_A"] = float(abs(r["i_coil"]).max())
     if args.plot:
         import matplotlib
+
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
+        ref = next((n for n in ("x_ref", f"ref_{run_.position}") if n in r.names), None)
         fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
-        a1.plot(r.t * 1e3, r["pos_table"] * 1e3, label="table")
-        a1.plot(r.t * 1e3, r["x_ref"] * 1e3, "k--", lw=0.8, label="reference")
+        a1.plot(r.t * 1e3, r[run_.position] * 1e3, label="measured position")
+        if ref is not None:
+            a1.plot(r.t * 1e3, r[ref] * 1e3, "k--", lw=0.8, label="reference")
         a1.set_ylabel("position [mm]")
         a1.legend()
-        a2.plot(r.t * 1e3, (r["pos_table"] - x1) * 1e6)
-        a2.axhspan(-args.band * 1e6, args.band * 1e6, color="g", alpha=0.15)
-        a2.set_ylim(-10 * args.band * 1e6, 10 * args.band * 1e6)
+        a2.plot(r.t * 1e3, (r[run_.position] - x1) * 1e6, label="position - target")
+        a2.axhspan(-band * 1e6, band * 1e6, color="g", alpha=0.15, label=f"±{band * 1e6:g} µm band")
+        a2.set_ylim(-10 * band * 1e6, 10 * band * 1e6)
         a2.set_xlabel("time [ms]")
-        a2.set_ylabel("position - target [um]")
-        a1.set_title(f"{args.axis.upper()} step {args.height * 1e3:g} mm, gains {args.gains}: "
-                     f"settling {m.settling_time_s * 1e3:.1f} ms, overshoot {m.overshoot_pct:.2f} %")
+        a2.set_ylabel("position - target [µm]")
+        a2.legend()
+        a1.set_title(f"{name} step {height * 1e3:g} mm: {m.settling_text()}, "
+                     f"overshoot {m.overshoot_pct:.2f} %")
         save_figure(fig, args.plot)
     if args.json:
         print_json(out)
         return 0
-    print(f"{args.axis.upper()} step {args.height * 1e3:g} mm from {x0 * 1e3:g} mm, gains {args.gains} "
-          f"({gains.label}), profile {args.profile}")
-    print(f"  settling time (+-{args.band * 1e6:g} um)  {m.settling_time_s * 1e3:8.2f} ms")
-    print(f"  overshoot                  {m.overshoot_pct:8.3f} %  ({m.overshoot_m * 1e6:.3f} um)")
-    print(f"  steady-state error         {m.steady_state_error_m * 1e6:8.3f} um "
-          f"(max {m.steady_state_max_error_m * 1e6:.3f} um over the last {m.tail_s * 1e3:.0f} ms)")
-    print(f"  peak drive voltage         {out['peak_voltage_V']:8.2f} V")
+    label = run_.info.get("gains_label")
+    print(f"{name} step {height * 1e3:g} mm from {x0 * 1e3:g} mm, gains {out['gains']}"
+          + (f" ({label})" if label else "") + f", profile {args.profile}")
+    print(f"  settling time (±{band * 1e6:g} µm)  {m.settling_text(width=8)}")
+    print(f"  overshoot                  {m.overshoot_pct:8.3f} %  ({m.overshoot_m * 1e6:.3f} µm)")
+    print(f"  steady-state error         {m.steady_state_error_m * 1e6:8.3f} µm "
+          f"(max {m.steady_state_max_error_m * 1e6:.3f} µm over the last {m.tail_s * 1e3:.0f} ms)")
+    if run_.drive is not None:
+        print(f"  peak drive                 {out[f'peak_voltage_{run_.drive_unit}']:8.2f} {run_.drive_unit}")
     return 0

@@ -63,6 +63,8 @@ class StepMetrics:
         Largest ``|y - target|`` over the tail window [m] (the paper's "+-" figure).
     tail_s : float
         Length of the tail window [s].
+    record_s : float
+        Length of the record after the step [s] (what "not settled within" refers to).
     """
 
     initial_m: float
@@ -78,10 +80,30 @@ class StepMetrics:
     steady_state_error_m: float
     steady_state_max_error_m: float
     tail_s: float
+    record_s: float = math.nan
+
+    def settling_text(self, width: int = 0) -> str:
+        """The settling time in ms, or ``"not settled within T ms"``."""
+        if self.settled:
+            return f"{self.settling_time_s * 1e3:{width}.2f} ms"
+        return f"not settled within {self.record_s * 1e3:.0f} ms"
 
     def to_dict(self) -> dict:
-        """The fields as a plain dict (JSON-ready)."""
-        return asdict(self)
+        """The fields as a plain dict (JSON-ready).
+
+        Quantities that do not exist are ``None`` with a reason: the settling time
+        of a record that ends outside the band (``settling_reason``), the rise time
+        of a move that never reaches 90 %, the peak time without overshoot.
+        """
+        d = asdict(self)
+        if not self.settled:
+            d["settling_time_s"] = None
+            d["settling_reason"] = (f"not settled within {self.record_s:.6g} s: the record "
+                                    f"ends outside the ±{self.band_m:.6g} m band")
+        for key in ("rise_time_s", "peak_time_s"):
+            if not math.isfinite(d[key]):
+                d[key] = None
+        return d
 
 
 def _tolerance(band: float, *values: float) -> float:
@@ -207,4 +229,5 @@ def step_metrics(t, y, *, initial: float, target: float, band: float, t_step: fl
         overshoot_m=overshoot, overshoot_pct=100.0 * overshoot / abs(height),
         peak_time_s=peak_time, undershoot_m=undershoot,
         steady_state_error_m=float(np.mean(err)),
-        steady_state_max_error_m=float(np.max(np.abs(err))), tail_s=float(tail))
+        steady_state_max_error_m=float(np.max(np.abs(err))), tail_s=float(tail),
+        record_s=float(duration))

@@ -29,16 +29,15 @@ def dc_gains(sys: ct.StateSpace) -> dict[str, float]:
     >>> round(dc_gains(g)["y/u"], 4)
     0.6667
     """
-    with np.errstate(all="ignore"):
-        try:
-            G = np.atleast_2d(np.real(ct.dcgain(sys)))
-        except (np.linalg.LinAlgError, ValueError):
-            G = np.full((sys.noutputs, sys.ninputs), np.inf)
-    G = G.reshape(sys.noutputs, sys.ninputs)
     out = {}
     for i, o in enumerate(sys.output_labels):
         for j, u in enumerate(sys.input_labels):
-            g = float(G[i, j])
+            with np.errstate(all="ignore"):
+                try:
+                    g = float(np.real(ct.ss(sys.A, sys.B[:, [j]], sys.C[[i], :],
+                                            sys.D[[i]][:, [j]]).dcgain()))
+                except (np.linalg.LinAlgError, ValueError):
+                    g = float("inf")
             out[f"{o}/{u}"] = g if np.isfinite(g) else float("inf")
     return out
 
