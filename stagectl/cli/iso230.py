@@ -55,12 +55,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         if args.targets < 2 or args.cycles < 2:
             raise StagectlInputError("--targets and --cycles must be >= 2 for ISO 230-2")
-        from ..stages.vcm_xy.cascade import CascadeDesign, resolve_gains
+        from ..stages.vcm_xy.cascade import resolve_gains
         from ..stages.vcm_xy.experiments.iso import simulate_iso230
         from ..stages.vcm_xy.params import load_vcm
 
         params, _ = load_vcm(args.model)
-        design = CascadeDesign.from_model(args.model)  # the model's own [control] group
+        design = params.design  # the model's own [control] group
         gains = resolve_gains(args.gains, params, args.axis, design)
         sim = simulate_iso230(params, args.axis, gains=gains, span=args.span,
                               n_targets=args.targets, cycles=args.cycles,

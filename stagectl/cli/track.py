@@ -113,7 +113,7 @@ def run_data(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ..stages.vcm_xy.cascade import CascadeDesign, resolve_gains, simulate_axis
+    from ..stages.vcm_xy.cascade import resolve_gains, simulate_axis
     from ..metrics.tracking import tracking_errors
     from ..stages.vcm_xy.params import load_vcm
 
@@ -125,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
         raise StagectlInputError("give --trajectory to simulate, or --data FILE")
 
     params, _ = load_vcm(args.model)
-    design = CascadeDesign.from_model(args.model)      # the model's own [control] group
+    design = params.design      # the model's own [control] group
     traj = build_trajectory(args)
     axes = [a for a in (("x", "y") if args.axis == "xy" else (args.axis,)) if a in traj.axes]
     if not axes:

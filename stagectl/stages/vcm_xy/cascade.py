@@ -109,7 +109,7 @@ from numba import njit
 
 from ...errors import StagectlInputError
 from ...params._loader import build, param, read_model_file
-from .params import VcmStageParams
+from .params import CascadeDesign, VcmStageParams
 from ...trajectories import Trajectory, check_stroke
 from .coil_profile import FRICTION_SMOOTHING, CoilProfile
 from ...control.pid import N_PARAMS, N_STATE, P_KI, P_UMAX, P_UMIN, S_I, pid_params, pid_step
@@ -122,46 +122,6 @@ __all__ = ["CascadeDesign", "CascadeGains", "CascadeController", "CoilProfile", 
 
 GAIN_SETS = ("paper-sim", "paper-exp", "design-rule")
 _VSRC = {"encoder": 0.0, "table": 1.0, "coil": 2.0}
-
-
-@dataclass(frozen=True)
-class CascadeDesign:
-    """Design choices of :meth:`CascadeGains.design_rule` (model-file group ``[control]``).
-
-    Attributes
-    ----------
-    Ki : float
-        Current reference per control volt, eq 23 [A/V].
-    settling_time : float
-        Design settling time of the rigid-body loop into ``band`` [s].
-    band : float
-        Settling band half-width [m].
-    step_height : float
-        Step the settling time refers to [m].
-    zeta : float
-        Damping ratio of the rigid-body loop [1].
-    integral_ratio : float
-        PI zero of the position integral as a fraction of the loop frequency [1].
-    velocity_filter : float
-        Time constant of the low-pass filter on the encoder velocity [s].
-    """
-
-    Ki: float = param("A/V", default=0.1)
-    settling_time: float = param("s", default=0.06)
-    band: float = param("m", default=1.5e-6)
-    step_height: float = param("m", default=2e-3)
-    zeta: float = param("1", default=1.0)
-    integral_ratio: float = param("1", check="nonnegative", default=0.1)
-    velocity_filter: float = param("s", check="nonnegative", default=2e-4)
-
-    @classmethod
-    def from_model(cls, path=None) -> "CascadeDesign":
-        """The ``[control]`` group of a VCM model file (defaults for missing entries)."""
-        from ...params._loader import resolve_model_path
-        from .params import DEFAULT_VCM_MODEL
-
-        return build(cls, read_model_file(resolve_model_path(path, DEFAULT_VCM_MODEL)),
-                     prefix="control.")
 
 
 def loop_frequency(settling_time: float, band: float, height: float, *, order: int = 2) -> float:
@@ -337,7 +297,7 @@ class CascadeGains:
                     ) -> "CascadeGains":
         """Gains from the design rules (27)-(30) and the plant parameters (see the module
         docstring for the interpretation), with the ``[control]`` design choices."""
-        d = CascadeDesign.from_model() if design is None else design
+        d = p.design if design is None else design
         M = moving_mass(p, axis)
         g = d.Ki * p.KF                                  # force per control volt [N/V]
         w = loop_frequency(d.settling_time, d.band, d.step_height)
@@ -355,7 +315,7 @@ class CascadeGains:
 
     @classmethod
     def _paper(cls, p, axis, table, label, design):
-        d = CascadeDesign.from_model() if design is None else design
+        d = p.design if design is None else design
         try:
             Ka, KF, Kv, Kp = table[axis]
         except KeyError:
@@ -434,8 +394,8 @@ def resolve_gains(spec: str, p: VcmStageParams, axis: str,
                   design: CascadeDesign | None = None) -> CascadeGains:
     """``paper-sim``, ``paper-exp``, ``design-rule`` or a path to a gain TOML file.
 
-    ``design`` is the ``[control]`` group of the model file in use (pass
-    ``CascadeDesign.from_model(path)`` for a user's model; None: the bundled one).
+    ``design`` is the ``[control]`` group to design with; None: ``p.design``, the
+    group of the file ``p`` came from.
     """
     if spec == "paper-sim":
         return CascadeGains.paper_sim(p, axis, design)
@@ -770,12 +730,10 @@ def simulate_axis(p: VcmStageParams, axis: str, gains: CascadeGains, trajectory:
     if traj_axis is None:
         traj_axis = axis if axis in trajectory.axes else trajectory.axes[0]
     if check:
-        scalar = dataclasses.replace(p, **{f.name: float(np.ravel(getattr(p, f.name))[0])
-                                           for f in dataclasses.fields(p)})
+        scalar = p.first()
         sub = _AxisView(trajectory, traj_axis)
         check_trajectory(sub, scalar, axis)
-    scalar_p = dataclasses.replace(p, **{f.name: float(np.ravel(getattr(p, f.name))[0])
-                                         for f in dataclasses.fields(p)})
+    scalar_p = p.first()
     profile = (CoilProfile.from_params(scalar_p, axis, gains.friction_linear_zone,
                                        coil_friction=coil_friction,
                                        friction_smoothing=friction_smoothing)

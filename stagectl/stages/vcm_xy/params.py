@@ -2,14 +2,54 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from ...params._loader import ModelFile, build, param, read_model_file, resolve_model_path
 
-__all__ = ["VcmStageParams", "load_vcm", "DEFAULT_VCM_MODEL"]
+__all__ = ["VcmStageParams", "CascadeDesign", "load_vcm", "DEFAULT_VCM_MODEL"]
 
 DEFAULT_VCM_MODEL = "vcm_xy.toml"
+
+
+@dataclass(frozen=True)
+class CascadeDesign:
+    """Design choices of :meth:`CascadeGains.design_rule` (model-file group ``[control]``).
+
+    Attributes
+    ----------
+    Ki : float
+        Current reference per control volt, eq 23 [A/V].
+    settling_time : float
+        Design settling time of the rigid-body loop into ``band`` [s].
+    band : float
+        Settling band half-width [m].
+    step_height : float
+        Step the settling time refers to [m].
+    zeta : float
+        Damping ratio of the rigid-body loop [1].
+    integral_ratio : float
+        PI zero of the position integral as a fraction of the loop frequency [1].
+    velocity_filter : float
+        Time constant of the low-pass filter on the encoder velocity [s].
+    """
+
+    Ki: float = param("A/V", default=0.1)
+    settling_time: float = param("s", default=0.06)
+    band: float = param("m", default=1.5e-6)
+    step_height: float = param("m", default=2e-3)
+    zeta: float = param("1", default=1.0)
+    integral_ratio: float = param("1", check="nonnegative", default=0.1)
+    velocity_filter: float = param("s", check="nonnegative", default=2e-4)
+
+    @classmethod
+    def from_model(cls, path=None) -> "CascadeDesign":
+        """The ``[control]`` group of a VCM model file (defaults for missing entries)."""
+        return build(cls, read_model_file(resolve_model_path(path, DEFAULT_VCM_MODEL)),
+                     prefix="control.")
 
 
 @dataclass(frozen=True)
@@ -75,6 +115,9 @@ class VcmStageParams:
         Travel of each axis [m].
     v_max_x, v_max_y : float
         Maximum speeds [m/s].
+    design : CascadeDesign
+        The controller design choices of the same model file (its ``[control]``
+        group), so a controller designed from these parameters follows that file.
     """
 
     Rm: float = param("ohm")
@@ -106,6 +149,23 @@ class VcmStageParams:
     stroke: float = param("m")
     v_max_x: float = param("m/s")
     v_max_y: float = param("m/s")
+    design: CascadeDesign = dataclasses.field(default_factory=CascadeDesign)
+
+    def physical_fields(self) -> tuple[str, ...]:
+        """Names of the numeric (model-file) fields, the ones a batch may vary."""
+        return tuple(f.name for f in dataclasses.fields(self) if "unit" in f.metadata)
+
+    @property
+    def batched(self) -> bool:
+        """Whether any numeric field is an array (a Monte Carlo batch of stages)."""
+        return any(np.ndim(getattr(self, n)) for n in self.physical_fields())
+
+    def first(self) -> "VcmStageParams":
+        """The first draw of a batch as scalar parameters (``self`` if not batched)."""
+        if not self.batched:
+            return self
+        return dataclasses.replace(self, **{n: float(np.ravel(getattr(self, n))[0])
+                                            for n in self.physical_fields()})
 
 
 def load_vcm(path: str | Path | None = None) -> tuple[VcmStageParams, ModelFile]:
@@ -120,4 +180,5 @@ def load_vcm(path: str | Path | None = None) -> tuple[VcmStageParams, ModelFile]
     (16.0, 86.0)
     """
     model = read_model_file(resolve_model_path(path, DEFAULT_VCM_MODEL))
-    return build(VcmStageParams, model), model
+    p = build(VcmStageParams, model)
+    return dataclasses.replace(p, design=build(CascadeDesign, model, prefix="control.")), model

@@ -28,7 +28,6 @@ inputs ``F_coil`` and ``F_table`` where :func:`vcm_sampled_plant` feeds it back.
 
 from __future__ import annotations
 
-import dataclasses
 
 import control as ct
 import numpy as np
@@ -116,10 +115,10 @@ def vcm_axis_matrices(p: VcmStageParams, axis: str, *, drive: bool = False):
 
 
 def _check_scalar(p: VcmStageParams):
-    for fld in dataclasses.fields(p):
-        if np.ndim(getattr(p, fld.name)) != 0:
+    for name in p.physical_fields():
+        if np.ndim(getattr(p, name)) != 0:
             raise StagectlInputError(
-                f"{fld.name} is an array: build one system per draw, or use vcm_sampled_plant")
+                f"{name} is an array: build one system per draw, or use vcm_sampled_plant")
 
 
 def _axis_ss(p: VcmStageParams, axis: str, drive: bool) -> ct.StateSpace:
@@ -186,9 +185,8 @@ def vcm_sampled_plant(p: VcmStageParams, axis: str = "x", *, friction: bool = Tr
     batch): the plant is then batched.
     """
     axis = _axis(axis)
-    batched = any(np.ndim(getattr(p, fl.name)) for fl in dataclasses.fields(p))
-    first = dataclasses.replace(p, **{fl.name: float(np.ravel(getattr(p, fl.name))[0])
-                                      for fl in dataclasses.fields(p)}) if batched else p
+    batched = p.batched
+    first = p.first()
     sys = _axis_ss(first, axis, drive)
     A, B, C = vcm_axis_matrices(p, axis, drive=drive) if batched else (None, None, None)
     frictions = []

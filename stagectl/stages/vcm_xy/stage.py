@@ -20,8 +20,8 @@ def vcm_step(params, axis: str, *, model=None, height: float = 2e-3, start: floa
     axis : {"x", "y"}
         Axis.
     model : str or Path, optional
-        Model file whose ``[control]`` group designs the controller (the bundled one
-        when None).
+        Unused: the controller follows ``params.design``, the ``[control]`` group of
+        the file ``params`` came from.
     height, start : float
         Step height and start position from the centre of travel [m].
     duration : float
@@ -36,9 +36,9 @@ def vcm_step(params, axis: str, *, model=None, height: float = 2e-3, start: floa
     StepRun
     """
     from ...trajectories import Step, check_stroke
-    from .cascade import CascadeDesign, resolve_gains, simulate_axis, step_reference
+    from .cascade import resolve_gains, simulate_axis, step_reference
 
-    design = CascadeDesign.from_model(model)
+    design = params.design
     g = resolve_gains(gains, params, axis, design)
     x0, x1 = start, start + height
     if profile == "ideal":

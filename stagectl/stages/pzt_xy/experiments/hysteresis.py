@@ -9,7 +9,7 @@ Two parts, every figure measured in the run:
    holds major loops only (no FORCs), so the model is the NNLS density fit: identified on
    cycles 1-3 (from the first -150 V minimum), it predicts cycles 4-6; the straight line
    fitted on the same cycles is the baseline.  The file is looked up at
-   ``$STAGECTL_HYSTERESIS_DATA``, ``data/`` of the repository, then ``/work/shared/data``;
+   ``$STAGECTL_HYSTERESIS_DATA``, else the bundled copy (:mod:`stagectl.datasets`);
    without it this part is skipped (and says so).
 2. **The thesis's identification experiment on the simulated stage**: the 10-loop
    decaying sinusoid of Fig 8.7 (0-75 V) drives the simulated PZT stage (true smooth
@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..feedforward import VoltagePlayback
+from ....datasets import HYSTERESIS_DATA, data_path
 from ....io import read_csv_columns, save_figure
 from ....nonlinear.preisach import (PreisachIdentifier, decaying_sine_voltage, prediction_errors,
                                   straight_line_errors)
@@ -40,23 +41,18 @@ __all__ = ["TITLE", "run", "measured_data_path", "load_measured_loops",
 
 TITLE = "PZT hysteresis: Preisach identification, measured and simulated (Huang 2011 sec. 8.3)"
 
-DATA_NAME = "hysteresis_v_150_1hz.csv"
+DATA_NAME = HYSTERESIS_DATA
 #: Columns of the data file (0-based): time [s], displacement [um], voltage [V].
 TIME_COL, DISP_COL, VOLT_COL = 1, 2, 3
 
 
 def measured_data_path() -> Path | None:
-    """The measured hysteresis file, or None when it is not available."""
+    """The measured hysteresis file: ``$STAGECTL_HYSTERESIS_DATA`` when set, else the
+    bundled copy (:func:`stagectl.datasets.data_path`); None when it is not available."""
     env = os.environ.get("STAGECTL_HYSTERESIS_DATA")
-    repo = Path(__file__).resolve().parents[2]
-    candidates = ([Path(env)] if env else []) + [
-        repo / "data" / DATA_NAME,                     # a checkout (the file is in the repo)
-        repo.parent / "shared" / "data" / DATA_NAME,   # the team's shared folder beside it
-        Path("/work/shared/data") / DATA_NAME]
-    for c in candidates:
-        if c.is_file():
-            return c
-    return None
+    if env:
+        return Path(env) if Path(env).is_file() else None
+    return data_path(DATA_NAME)
 
 
 def load_measured_loops(path: Path):

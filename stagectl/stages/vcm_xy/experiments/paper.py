@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from ..cascade import (CascadeDesign, CascadeGains, resolve_gains, simulate_axis,
+from ..cascade import (CascadeGains, resolve_gains, simulate_axis,
                                step_reference)
 from ....io import save_figure
 from ....metrics.step import step_metrics
@@ -154,7 +154,7 @@ def _plot_tracking(ctx, runs):
 
 def run(ctx: ExperimentContext) -> ExperimentResult:
     p, _ = load_vcm()
-    design = CascadeDesign.from_model()
+    design = p.design
     res = ExperimentResult(name="vcm_paper", title=TITLE)
     rows, values = res.rows, res.values
     gains = {ax: CascadeGains.design_rule(p, ax, design) for ax in "xy"}
