@@ -50,7 +50,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``stagectl`` console script."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv == ["--version"]:               # answered before any sub-command is imported
+        from .. import __version__
+
+        print(f"stagectl {__version__}")
+        return 0
+    try:
+        parser = build_parser()
+    except KeyboardInterrupt:
+        print("stagectl: interrupted", file=sys.stderr)
+        return 130
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
