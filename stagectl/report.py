@@ -18,7 +18,10 @@ from pathlib import Path
 from typing import Any, Callable
 
 __all__ = ["Row", "ExperimentResult", "ExperimentContext", "format_table",
-           "markdown_report", "benchmark_main", "to_jsonable"]
+           "markdown_report", "benchmark_main", "to_jsonable", "mark_quick", "QUICK_NOTE"]
+
+#: What a row of a quick run says instead of a verdict.
+QUICK_NOTE = "quick mode (reduced problem size): not comparable with the paper"
 
 
 @dataclass
@@ -63,6 +66,7 @@ class ExperimentResult:
     plots: list[Path] = field(default_factory=list)
     notes: str = ""
     seconds: float = 0.0
+    quick: bool = False
 
 
 @dataclass
@@ -100,6 +104,29 @@ class ExperimentContext:
         return self.out_dir / name
 
 
+def mark_quick(res: "ExperimentResult") -> "ExperimentResult":
+    """Mark every row of a quick run that has a paper value as not comparable.
+
+    The verdict (``met``) is dropped and the note says why; the measured value stays.
+
+    Parameters
+    ----------
+    res : ExperimentResult
+        The result of an experiment run with ``quick=True``; changed in place.
+
+    Returns
+    -------
+    ExperimentResult
+        ``res``.
+    """
+    for r in res.rows:
+        if r.paper is not None and QUICK_NOTE not in r.note:
+            r.met = None
+            r.note = QUICK_NOTE + (f"; {r.note}" if r.note else "")
+    res.quick = True
+    return res
+
+
 def _fmt(v: Any) -> str:
     if v is None:
         return "—"
@@ -107,7 +134,7 @@ def _fmt(v: Any) -> str:
         return "yes" if v else "no"
     if isinstance(v, float):
         if not math.isfinite(v):
-            return str(v)
+            return "no value (see note)" if math.isnan(v) else str(v)
         if v != 0 and (abs(v) >= 1e5 or abs(v) < 1e-3):
             return f"{v:.4g}"
         return f"{v:.4g}"
@@ -140,6 +167,11 @@ def markdown_report(results: list[ExperimentResult], *, out_dir: Path | None = N
     lines = ["# stagectl reproduce report", ""]
     if header:
         lines += [header, ""]
+    quick = [(res.title, r.quantity) for res in results if res.quick for r in res.rows
+             if r.paper is not None]
+    if quick:
+        lines += [f"**Quick mode**: {len(quick)} rows ran with reduced problem sizes and are "
+                  "not comparable with the papers (marked in their notes).", ""]
     for res in results:
         lines += [f"## {res.title}", "", f"Run time: {res.seconds:.1f} s", ""]
         lines += ["| quantity | paper | stagectl | unit | target | met | note |",
@@ -196,6 +228,8 @@ def benchmark_main(run: Callable[[ExperimentContext], ExperimentResult],
     t0 = time.perf_counter()
     res = run(ctx)
     res.seconds = time.perf_counter() - t0
+    if args.quick:
+        mark_quick(res)
     if args.json:
         print(json.dumps(to_jsonable(res.values)))
     else:

@@ -140,14 +140,20 @@ def test_plot_writes_figures(run_cli, tmp_path):
 
 
 def test_experiment_quick_measures_the_paper_rows():
-    res = run_experiment("rrr_workspace",
-                         ExperimentContext(out_dir=None, quick=True, verbose=False))
+    from stagectl.stages.rrr.experiments import run
+
+    # the module's own verdicts (run_experiment would mark quick rows "not comparable")
+    res = run(ExperimentContext(out_dir=None, quick=True, verbose=False))
     assert res.rows and all(r.met is not False for r in res.rows), \
         [r.quantity for r in res.rows if r.met is False]
     v = res.values
     assert v["grid_step_um"] == pytest.approx(1.0)
     assert v["jacobians"]["theoretical"]["grid_points"] == 11 ** 3
     c = v["comparison"]["experimental"]
+    marked = run_experiment("rrr_workspace", ExperimentContext(out_dir=None, quick=True,
+                                                               verbose=False))
+    assert marked.quick and all(r.met is None and "not comparable" in r.note
+                                for r in marked.rows if r.paper is not None)
     assert c["height_ratio"] == pytest.approx(0.46, abs=0.01)
     assert c["width_ratio"] == pytest.approx(0.40, abs=0.01)
     assert c["fixed_block_area_gain"] == pytest.approx(1 / 0.49 - 1, rel=1e-9)

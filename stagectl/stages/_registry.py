@@ -238,5 +238,9 @@ def run_experiment(experiment: Experiment | str, ctx):
     t0 = time.perf_counter()
     res = mod.run(ctx)
     res.seconds = time.perf_counter() - t0
+    if ctx.quick:
+        from ..report import mark_quick
+
+        mark_quick(res)
     ctx.progress(f"{mod.TITLE}: done in {res.seconds:.1f} s")
     return res
