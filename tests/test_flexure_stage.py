@@ -187,16 +187,24 @@ def test_plant_force_drive_and_damping(params, stage):
 
 
 @pytest.mark.parametrize("field,value,match", [
-    ("l1", 0.0, "l1 must be a positive"),
-    ("l2", -1e-3, "l2 must be a positive"),
     ("t", 5e-3, "exceeds 2r"),
     ("t", 0.05e-3, "t/r = 0.025"),
-    ("r", 0.0, "notch radius r"),
 ])
 def test_bad_dimensions(params, field, value, match):
     q = dataclasses.replace(params, geometry=dataclasses.replace(params.geometry, **{field: value}))
     with pytest.raises(StagectlInputError, match=match):
         stage_compliance(q)
+
+
+@pytest.mark.parametrize("field,value,match", [
+    ("l1", 0.0, r"FlexureGeometry.l1 = 0 m must be > 0"),
+    ("l2", -1e-3, r"FlexureGeometry.l2 = -0.001 m must be > 0"),
+    ("r", 0.0, r"FlexureGeometry.r = 0 m must be > 0"),
+])
+def test_non_positive_dimension_refused_when_built(params, field, value, match):
+    # the schema validates on every construction path, not only in the model loader
+    with pytest.raises(StagectlInputError, match=match):
+        dataclasses.replace(params.geometry, **{field: value})
 
 
 def _write_model(tmp_path, old, new):

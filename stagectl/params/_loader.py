@@ -33,7 +33,7 @@ from ..errors import ModelFileError, StagectlInputError
 from ..units import to_si
 
 __all__ = ["Entry", "ModelFile", "param", "build", "read_model_file",
-           "bundled_model_path", "resolve_model_path"]
+           "bundled_model_path", "resolve_model_path", "Validated", "validate_fields"]
 
 _CHECKS = {
     "positive": (lambda v: v > 0, "must be > 0"),
@@ -106,6 +106,51 @@ def param(unit: str, *, check: str = "positive", key: str | None = None,
         raise ValueError(f"unknown check {check!r}")
     return dataclasses.field(default=default, metadata={
         "unit": unit, "check": check, "key": key, "doc": doc})
+
+
+def validate_fields(obj) -> None:
+    """Check every :func:`param` field of the dataclass instance ``obj`` against its check.
+
+    Scalars and arrays (a batch of parameter draws) are checked element by element, so
+    a schema object is valid however it was built: by the loader, by hand, or by
+    :func:`dataclasses.replace`.
+
+    Parameters
+    ----------
+    obj : dataclass instance
+        A schema object whose fields were declared with :func:`param`.
+
+    Raises
+    ------
+    StagectlInputError
+        Naming the class, the field, the value and the rule it breaks.
+    """
+    import numpy as np
+
+    for f in dataclasses.fields(obj):
+        meta = f.metadata
+        if "unit" not in meta:
+            continue
+        v = getattr(obj, f.name)
+        try:
+            a = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            raise StagectlInputError(f"{type(obj).__name__}.{f.name}: {v!r} is not a number "
+                                     f"[{meta['unit']}]") from None
+        if not np.all(np.isfinite(a)):
+            raise StagectlInputError(f"{type(obj).__name__}.{f.name}: {v!r} is not finite")
+        ok, why = _CHECKS[meta["check"]]
+        bad = [x for x in a.ravel() if not ok(float(x))]
+        if bad:
+            raise StagectlInputError(f"{type(obj).__name__}.{f.name} = {bad[0]:g} "
+                                     f"{meta['unit']} {why}")
+
+
+class Validated:
+    """Mixin of the parameter schemas: fields are checked on every construction."""
+
+    def __post_init__(self):
+        validate_fields(self)
 
 
 def _flatten(path: Path, table: Mapping[str, Any], prefix: str, out: dict[str, Entry]):

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ...errors import ModelFileError
-from ...params._loader import ModelFile, build, param, read_model_file, resolve_model_path
+from ...params._loader import Validated, ModelFile, build, param, read_model_file, resolve_model_path
 
 __all__ = ["Material", "FlexureGeometry", "PztParams", "DesignLimits", "PsoSettings",
            "FlexureStageParams", "load_flexure", "DEFAULT_FLEXURE_MODEL"]
@@ -23,7 +23,7 @@ DEFAULT_FLEXURE_MODEL = "flexure_xy.toml"
 
 
 @dataclass(frozen=True)
-class Material:
+class Material(Validated):
     """Linear-elastic material (AL7075-T6, Table 8.1).
 
     Attributes
@@ -45,7 +45,7 @@ class Material:
 
 
 @dataclass(frozen=True)
-class FlexureGeometry:
+class FlexureGeometry(Validated):
     """Dimensions of the stage (Table 8.1) and the assumed geometry of Fig 5.1.
 
     Attributes
@@ -95,7 +95,7 @@ class FlexureGeometry:
     vertical_joint_offset: float = param("m")
     driving_block_length: float = param("m")
     driving_block_width: float = param("m")
-    platform_mass: float = param("kg")
+    platform_mass: float = param("kg", check="nonnegative")
 
     @property
     def link_width(self) -> float:
@@ -110,7 +110,7 @@ class FlexureGeometry:
 
 
 @dataclass(frozen=True)
-class PztParams:
+class PztParams(Validated):
     """Piezoelectric stack actuator (Thorlabs PAS020, Table 8.2).
 
     Attributes
@@ -152,7 +152,7 @@ class PztParams:
 
 
 @dataclass(frozen=True)
-class DesignLimits:
+class DesignLimits(Validated):
     """Safety factor and the PSO problem's bounds (section 5.2).
 
     Attributes
@@ -180,7 +180,7 @@ class DesignLimits:
 
 
 @dataclass(frozen=True)
-class PsoSettings:
+class PsoSettings(Validated):
     """Particle-swarm settings of section 5.2.
 
     Attributes
@@ -240,7 +240,7 @@ class FlexureStageParams:
 
 
 @dataclass(frozen=True)
-class _Dynamics:
+class _Dynamics(Validated):
     damping_ratio: float = param("1", check="fraction")
 
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from ...params._loader import ModelFile, build, param, read_model_file, resolve_model_path
+from ...params._loader import Validated, ModelFile, build, param, read_model_file, resolve_model_path
 
 __all__ = ["TrueHysteresisParams", "AmplifierParams", "CreepParams", "SensorParams",
            "PztControlParams", "PztIdentificationParams", "PztStageParams", "load_pzt",
@@ -22,7 +22,7 @@ DEFAULT_PZT_MODEL = "pzt_stage.toml"
 
 
 @dataclass(frozen=True)
-class TrueHysteresisParams:
+class TrueHysteresisParams(Validated):
     """The "true" PZT hysteresis: a smooth Preisach density (see :mod:`stagectl.stages.pzt_xy.plants`).
 
     In normalised inputs a = (alpha - v_min)/(v_max - v_min), b likewise, the density is
@@ -59,7 +59,7 @@ class TrueHysteresisParams:
 
 
 @dataclass(frozen=True)
-class AmplifierParams:
+class AmplifierParams(Validated):
     """Drive amplifier: second-order low-pass ``wn^2 / (s^2 + 2 zeta wn s + wn^2)``.
 
     Attributes
@@ -78,7 +78,7 @@ class AmplifierParams:
 
 
 @dataclass(frozen=True)
-class CreepParams:
+class CreepParams(Validated):
     """Optional logarithmic creep: gamma per decade from a bank of log-spaced lags.
 
     Attributes
@@ -98,7 +98,7 @@ class CreepParams:
 
 
 @dataclass(frozen=True)
-class SensorParams:
+class SensorParams(Validated):
     """Laser displacement sensor (MTI Microtrak II, LTC-025-03).
 
     Attributes
@@ -114,7 +114,7 @@ class SensorParams:
 
 
 @dataclass(frozen=True)
-class PztControlParams:
+class PztControlParams(Validated):
     """Discrete controllers of the PZT stage (thesis eq 7-10).
 
     Attributes
@@ -142,7 +142,7 @@ class PztControlParams:
 
 
 @dataclass(frozen=True)
-class PztIdentificationParams:
+class PztIdentificationParams(Validated):
     """The identification experiment of thesis section 8.3 (Fig 8.7).
 
     Attributes

@@ -26,7 +26,7 @@ import numpy as np
 
 from ...errors import ModelFileError, StagectlInputError
 from ...units import to_si
-from ...params._loader import ModelFile, build, param, read_model_file, resolve_model_path
+from ...params._loader import Validated, ModelFile, build, param, read_model_file, resolve_model_path
 
 __all__ = ["ActuatorRange", "PztParams", "PreloadParams", "JacobianMatrix", "RrrStageParams", "load_rrr",
            "DEFAULT_RRR_MODEL", "RRR_OUTPUTS", "RRR_OUTPUT_UNITS"]
@@ -41,7 +41,7 @@ _ROW_SI = ("1", "1", "rad/m")
 
 
 @dataclass(frozen=True)
-class ActuatorRange:
+class ActuatorRange(Validated):
     """Stroke limits and workspace grid step of one actuator.
 
     Attributes
@@ -60,7 +60,7 @@ class ActuatorRange:
 
 
 @dataclass(frozen=True)
-class PztParams:
+class PztParams(Validated):
     """Facts of the PZT stack actuators (seed 002, section 4).
 
     Attributes
@@ -74,7 +74,7 @@ class PztParams:
 
 
 @dataclass(frozen=True)
-class PreloadParams:
+class PreloadParams(Validated):
     """The PZT preload block's give (seed 002, section 5, comparison).
 
     Attributes

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ...params._loader import ModelFile, build, param, read_model_file, resolve_model_path
+from ...params._loader import Validated, ModelFile, build, param, read_model_file, resolve_model_path
 
 __all__ = ["VcmStageParams", "CascadeDesign", "load_vcm", "DEFAULT_VCM_MODEL"]
 
@@ -16,7 +16,7 @@ DEFAULT_VCM_MODEL = "vcm_xy.toml"
 
 
 @dataclass(frozen=True)
-class CascadeDesign:
+class CascadeDesign(Validated):
     """Design choices of :meth:`CascadeGains.design_rule` (model-file group ``[control]``).
 
     Attributes
@@ -53,7 +53,7 @@ class CascadeDesign:
 
 
 @dataclass(frozen=True)
-class VcmStageParams:
+class VcmStageParams(Validated):
     """Physical, drive and servo parameters of the VCM XY stage, in SI.
 
     Keys follow the paper's symbols (Wang et al. 2014, section 2.2 and the
