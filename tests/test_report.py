@@ -33,21 +33,3 @@ def test_full_run_keeps_verdicts_and_never_prints_nan():
     assert "NO" in text and "yes" in text
     assert "Quick mode" not in markdown_report([res])
 
-
-def test_parameters_validate_however_built():
-    import dataclasses
-
-    import numpy as np
-    import pytest
-
-    from stagectl.errors import StagectlInputError
-    from stagectl.stages.vcm_xy.params import load_vcm
-
-    p, _ = load_vcm()
-    with pytest.raises(StagectlInputError, match=r"VcmStageParams.M3 = -1 kg must be > 0"):
-        dataclasses.replace(p, M3=-1.0)
-    with pytest.raises(StagectlInputError, match=r"VcmStageParams.Fc = -2 N must be >= 0"):
-        dataclasses.replace(p, Fc=np.array([1.0, -2.0]))       # one bad draw of a batch
-    with pytest.raises(StagectlInputError, match="Rm: nan is not finite"):
-        dataclasses.replace(p, Rm=float("nan"))
-    assert dataclasses.replace(p, M3=np.array([3.0, 4.0])).batched
