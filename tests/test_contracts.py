@@ -50,3 +50,23 @@ def test_controller_contract_checked_with_clear_errors():
     wrong = PIDController(DiscretePID(1.0, dt=1e-4), measure="pos", drive="u_cmd", reference=0.0)
     with pytest.raises(StagectlInputError, match="measures 'pos', which is not an output"):
         check_controller(wrong, plant)
+
+
+def test_oversized_runs_refused_before_any_work(capsys):
+    # 1e5 s at the 40 kHz current loop: 4e9 ticks, hundreds of GiB -- refused with the figure
+    from stagectl.cli import main
+
+    assert main(["step", "--axis", "x", "--duration", "1e5s"]) == 2
+    err = capsys.readouterr().err
+    assert "t_final = 100000 s" in err and "GiB of records" in err and "shorten the run" in err
+
+
+def test_bare_length_refused_with_a_hint(capsys):
+    import pytest
+
+    from stagectl.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["step", "--axis", "x", "--height", "2"])
+    assert exc.value.code == 2
+    assert "'2' has no unit: give one, e.g. 2mm" in capsys.readouterr().err

@@ -18,6 +18,13 @@ def quantity_type(si_unit: str, *, positive: bool = True):
     """argparse ``type=`` for a quantity with an optional unit suffix ("2mm", "16um")."""
 
     def convert(text: str) -> float:
+        bare = text.strip().lstrip("+-").replace(".", "", 1).replace("e", "", 1).replace(
+            "E", "", 1).replace("-", "", 1).replace("+", "", 1).isdigit()
+        if si_unit == "m" and bare and float(text) != 0:
+            # a bare 2 would be 2 m on a stage with a stroke of millimetres
+            raise argparse.ArgumentTypeError(
+                f"'{text}' has no unit: give one, e.g. {text}mm or {text}um (lengths are not "
+                "read as bare metres)")
         try:
             v = parse_quantity(text, si_unit)
         except StagectlInputError as exc:

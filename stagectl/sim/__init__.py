@@ -10,6 +10,7 @@ multi-rate controllers (python-control cannot mix timebases in one interconnect)
 
 from ._plant import SampledPlant
 from ._result import SimulationResult
-from ._simulate import CompiledController, simulate
+from ._simulate import CompiledController, check_run_size, simulate
 
-__all__ = ["SampledPlant", "SimulationResult", "CompiledController", "simulate"]
+__all__ = ["SampledPlant", "SimulationResult", "CompiledController", "simulate",
+           "check_run_size"]

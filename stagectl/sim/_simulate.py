@@ -13,7 +13,7 @@ from ._kernel import advance, measure, run_batch
 from ._plant import SampledPlant
 from ._result import SimulationResult
 
-__all__ = ["CompiledController", "simulate"]
+__all__ = ["CompiledController", "simulate", "check_run_size"]
 
 
 @dataclass
@@ -39,6 +39,46 @@ class CompiledController:
     params: np.ndarray
     state: np.ndarray
     ref: np.ndarray
+
+
+#: Largest simulation accepted: recorded floats and plant substeps (about 4 GiB of
+#: records, or an hour of compiled run time at ~0.2 us per substep).
+MAX_RECORDED_FLOATS = 5e8
+MAX_SUBSTEPS = 2e10
+
+
+def check_run_size(t_final: float, dt: float, substeps: int = 4, nb: int = 1, n: int = 8,
+                   record_states: bool = True) -> None:
+    """Refuse, before any work, a run that cannot fit in memory or time.
+
+    Parameters
+    ----------
+    t_final : float
+        Simulated time [s].
+    dt : float
+        Controller tick [s].
+    substeps : int
+        Plant substeps per tick.
+    nb : int
+        Runs in the batch.
+    n : int
+        Plant states.
+    record_states : bool
+        Whether the state trajectory is kept.
+
+    Raises
+    ------
+    StagectlInputError
+        With the size of the work and the limits.
+    """
+    ticks = t_final / dt + 1
+    floats = nb * ticks * (n * record_states + 16)
+    if floats > MAX_RECORDED_FLOATS or ticks * substeps * nb > MAX_SUBSTEPS:
+        raise StagectlInputError(
+            f"t_final = {t_final:g} s at dt = {dt:g} s is {ticks:.3g} ticks x {nb} runs: "
+            f"about {floats * 8 / 2**30:.3g} GiB of records and {ticks * substeps * nb:.3g} "
+            f"substeps, beyond the limits ({MAX_RECORDED_FLOATS * 8 / 2**30:.3g} GiB, "
+            f"{MAX_SUBSTEPS:.3g} substeps); shorten the run")
 
 
 def _batch3(a):
@@ -94,10 +134,11 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
     Tc = float(controller.dt)
     if not (math.isfinite(t_final) and t_final > 0):
         raise StagectlInputError(f"t_final={t_final} must be > 0")
-    nt = int(round(t_final / Tc)) + 1
-    t = np.arange(nt) * Tc
     n = plant.nstates
     nb = plant.batch_size
+    check_run_size(t_final, Tc, substeps, nb, n, record_states)
+    nt = int(round(t_final / Tc)) + 1
+    t = np.arange(nt) * Tc
 
     u_idx = np.array([plant.input_index(s) for s in controller.outputs], dtype=np.int64)
     meas_idx = np.array([plant.output_index(s) for s in controller.inputs], dtype=np.int64)

@@ -61,8 +61,11 @@ def pzt_step(params, *, model=None, height: float = 9.6e-6, start: float = 0.0,
     if start < 0 or start + height <= 0:
         raise StagectlInputError("pzt-xy moves from 0 upwards: give --start >= 0 and a "
                                  "positive end position")
+    from ...sim import check_run_size
+
     c = params.control
     dt = 1.0 / c.sample_rate
+    check_run_size(duration, dt)
     x0, x1 = start, start + height
     ref = lambda t: np.array([x1 if t > 0 else x0])  # noqa: E731
     ctrl = make_pzt_controller("pid", ref, dt=dt, model=None, measure=["x"], drive=["u_x"],

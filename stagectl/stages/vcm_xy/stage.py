@@ -35,8 +35,11 @@ def vcm_step(params, axis: str, *, model=None, height: float = 2e-3, start: floa
     -------
     StepRun
     """
+    from ...sim import check_run_size
     from ...trajectories import Step, check_stroke
     from .cascade import resolve_gains, simulate_axis, step_reference
+
+    check_run_size(duration, 1.0 / max(params.current_rate, params.position_rate))
 
     design = params.design
     g = resolve_gains(gains, params, axis, design)
