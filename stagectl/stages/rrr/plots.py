@@ -86,7 +86,8 @@ def plot_slices(stage: ConstantJacobianStage, slices: Sequence[Slice],
     plt = _pyplot()
     fx, lx = _axis(stage, 0)
     fy, ly = _axis(stage, 1)
-    fig, axes = plt.subplots(1, len(slices), figsize=(4.3 * len(slices), 4.2), squeeze=False)
+    fig, axes = plt.subplots(1, len(slices), figsize=(4.3 * len(slices), 4.2), squeeze=False,
+                             sharex=True, sharey=True)    # one scale: areas compare by eye
     for k, (ax, sl) in enumerate(zip(axes[0], slices)):
         if grid_points is not None and len(grid_points[k]):
             g = grid_points[k]
@@ -99,7 +100,7 @@ def plot_slices(stage: ConstantJacobianStage, slices: Sequence[Slice],
         ax.set_title(f"{chr(97 + k)}) γ = {gam:.0f} µrad, area {sl.area * 1e12:.0f} µm²")
         ax.set_xlabel(lx)
         ax.set_ylabel(ly)
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_aspect("equal", adjustable="box")
         ax.grid(alpha=0.3)
     axes[0][0].legend(loc="upper right", fontsize=8)
     fig.suptitle(f"Constant-rotation slices, {stage.name} Jacobian")

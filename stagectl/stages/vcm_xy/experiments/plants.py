@@ -72,15 +72,18 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
         import matplotlib.pyplot as plt
 
         fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
-        w = np.logspace(0, 5, 600)
+        w = 2 * np.pi * np.logspace(0, 3.5, 600)        # 1 Hz to about 3 kHz
         for axis in ("x", "y"):
             sys = vcm_axis_with_drive(p, axis)[["pos_table"], ["u_cmd"]]
             fr = sys.frequency_response(w)
             a1.loglog(w / (2 * np.pi), np.abs(fr.complex).ravel(), label=f"{axis.upper()} axis")
-            a2.semilogx(w / (2 * np.pi), np.unwrap(np.angle(fr.complex).ravel()) * 180 / np.pi)
+            ph = np.unwrap(np.angle(fr.complex).ravel()) * 180 / np.pi
+            ph -= 360.0 * np.round(ph[0] / 360.0)         # start within +-180 deg
+            a2.semilogx(w / (2 * np.pi), ph, label=f"{axis.upper()} axis")
         a1.set_ylabel("|pos / u_cmd| [m/V]")
         a1.legend()
         a2.set_ylabel("phase [deg]")
+        a2.set_yticks(np.arange(-630, 1, 90))
         a2.set_xlabel("frequency [Hz]")
         for a in (a1, a2):
             a.grid(True, which="both", alpha=0.3)
