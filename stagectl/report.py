@@ -215,6 +215,9 @@ def benchmark_main(run: Callable[[ExperimentContext], ExperimentResult],
     Prints the result table (default) or one JSON object of ``values`` (``--json``);
     ``--plots DIR`` writes the figures, ``--quick`` runs the smaller version.
     """
+    import os
+
+    os.environ.setdefault("MPLBACKEND", "Agg")          # a script's figures go to files
     ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--json", action="store_true", help="print one JSON object of the figures")
     ap.add_argument("--plots", metavar="DIR", help="write the figures (PNG) into DIR")

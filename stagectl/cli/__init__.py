@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from ..errors import StagectlInputError
@@ -51,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``stagectl`` console script."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    # the command line writes figures to files: a non-interactive backend unless the
+    # user chose one (the library itself never picks a backend)
+    os.environ.setdefault("MPLBACKEND", "Agg")
     if argv == ["--version"]:               # answered before any sub-command is imported
         from .. import __version__
 
@@ -71,7 +75,6 @@ def main(argv: list[str] | None = None) -> int:
         print("stagectl: interrupted", file=sys.stderr)
         return 130
     except BrokenPipeError:                 # output piped into head & co.
-        import os
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
 

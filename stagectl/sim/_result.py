@@ -99,14 +99,28 @@ class SimulationResult:
         return write_atomic(path, "\n".join(lines) + "\n")
 
     def plot(self, names: Sequence[str] | None = None, *, scale: dict[str, float] | None = None,
-             ax=None):
-        """Plot signals against time (ms); returns the matplotlib figure."""
-        import matplotlib
-        matplotlib.use("Agg")
+             units: dict[str, str] | None = None, ax=None):
+        """Plot signals against time [ms] with their units; returns the matplotlib figure.
+
+        Parameters
+        ----------
+        names : sequence of str, optional
+            Signals to plot, one panel each (default: the plant outputs).
+        scale : dict, optional
+            ``{name: factor}`` applied before plotting (the label then shows no unit
+            unless ``units`` names one).
+        units : dict, optional
+            ``{name: SI unit}`` of signals whose unit the name does not tell
+            (:func:`signal_unit` guesses ``m``, ``m/s``, ``A``, ``V``, ``N`` from the
+            usual names). Lengths are shown in mm or µm, whichever reads better.
+        ax : matplotlib Axes, optional
+            Draw every signal into this one axes.
+        """
         import matplotlib.pyplot as plt
 
         names = list(names) if names else list(self.outputs)
         scale = scale or {}
+        units = units or {}
         if ax is None:
             fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=(7, 1.8 * len(names) + 0.6),
                                      squeeze=False)
@@ -114,9 +128,53 @@ class SimulationResult:
         else:
             fig, axes = ax.figure, [ax] * len(names)
         for a, n in zip(axes, names):
-            y = self[n] * scale.get(n, 1.0)
-            a.plot(self.t * 1e3, y.T if self.batch else y, lw=0.8)
-            a.set_ylabel(n)
+            y = self[n]
+            unit = units.get(n) or ("" if n in scale else signal_unit(n))
+            if n in scale:
+                factor, shown = scale[n], unit
+            else:
+                factor, shown = _display(unit, float(np.nanmax(np.abs(y))) if y.size else 0.0)
+            a.plot(self.t * 1e3, (y * factor).T if self.batch else y * factor, lw=0.8)
+            a.set_ylabel(f"{n} [{shown}]" if shown else n)
             a.grid(True, alpha=0.3)
         axes[-1].set_xlabel("time [ms]")
         return fig
+
+
+_UNIT_PREFIXES = (("pos", "m"), ("x_", "m"), ("d_", "m"), ("vel", "m/s"), ("v_", "m/s"),
+                  ("i_", "A"), ("u_", "V"), ("U", "V"), ("F_", "N"), ("f_", "N"))
+
+
+def signal_unit(name: str) -> str:
+    """The SI unit a stagectl signal name implies (``""`` when it does not tell).
+
+    Parameters
+    ----------
+    name : str
+        Signal name, e.g. ``"pos_table"``, ``"i_coil"``, ``"u_cmd"``.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> signal_unit("pos_table_meas"), signal_unit("vel_coil"), signal_unit("i_coil")
+    ('m', 'm/s', 'A')
+    """
+    if name in ("x", "y", "x_meas", "y_meas", "x_ref"):
+        return "m"
+    for prefix, unit in _UNIT_PREFIXES:
+        if name.startswith(prefix):
+            return unit
+    return ""
+
+
+def _display(unit: str, peak: float) -> tuple[float, str]:
+    """Factor and unit that show a signal of this SI unit and peak readably."""
+    if unit == "m":
+        return (1e3, "mm") if peak >= 1e-3 else (1e6, "µm")
+    if unit == "m/s":
+        return (1e3, "mm/s") if peak < 1.0 else (1.0, "m/s")
+    return 1.0, unit
+
