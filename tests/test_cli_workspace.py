@@ -12,7 +12,8 @@ import pytest
 
 import stagectl.cli as cli
 from stagectl.stages import experiments, run_experiment
-from stagectl.kinematics import central_slice, compare_jacobians, rrr_stages
+from stagectl.kinematics import central_slice, compare_jacobians
+from stagectl.stages.rrr.stage import rrr_stages
 from stagectl.params._loader import bundled_model_path
 from stagectl.stages.rrr.params import load_rrr
 from stagectl.report import ExperimentContext

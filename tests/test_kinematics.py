@@ -7,8 +7,8 @@ import pytest
 from scipy.optimize import linprog
 
 from stagectl.errors import ModelFileError, StagectlInputError
-from stagectl.kinematics import (ConstantJacobianStage, central_slice,
-                                 rrr_stages)
+from stagectl.kinematics import ConstantJacobianStage, central_slice
+from stagectl.stages.rrr.stage import rrr_stages
 from stagectl.stages.rrr.params import load_rrr
 from stagectl.params._loader import bundled_model_path
 

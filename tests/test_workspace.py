@@ -7,12 +7,8 @@ import pytest
 from scipy.spatial import ConvexHull
 
 from stagectl.errors import StagectlInputError
-from stagectl.kinematics import (ConstantJacobianStage, actuator_grid, central_slice,
-                                 centre_pose, compare_jacobians, constant_slice,
-                                 exact_workspace, grid_slice, grid_workspace, largest_circle,
-                                 largest_square, max_area_level, projection_outline,
-                                 rrr_stages, slice_rotation, with_stroke_loss,
-                                 without_stroke_loss)
+from stagectl.kinematics import ConstantJacobianStage, actuator_grid, central_slice, centre_pose, compare_jacobians, constant_slice, exact_workspace, grid_slice, grid_workspace, largest_circle, largest_square, max_area_level, projection_outline, slice_rotation, with_stroke_loss, without_stroke_loss
+from stagectl.stages.rrr.stage import rrr_stages
 from stagectl.stages.rrr.params import load_rrr
 
 UM, URAD = 1e-6, 1e-6

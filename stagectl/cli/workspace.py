@@ -70,8 +70,8 @@ def _slice_dict(sl) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..kinematics import (central_slice, centre_pose, compare_jacobians, constant_slice,
-                              exact_workspace, largest_circle, largest_square, rrr_stages)
+    from ..kinematics import central_slice, centre_pose, compare_jacobians, constant_slice, exact_workspace, largest_circle, largest_square
+    from ..stages.rrr.stage import rrr_stages
     from ..stages.rrr.params import load_rrr
 
     params, model = load_rrr(args.model)

@@ -11,13 +11,13 @@
 
 from .compare import (JacobianComparison, compare_jacobians, slice_rotation, with_stroke_loss,
                       without_stroke_loss)
-from .constant_jacobian import ILL_CONDITIONED, ConstantJacobianStage, InverseSolution, rrr_stages
+from .constant_jacobian import ILL_CONDITIONED, ConstantJacobianStage, InverseSolution
 from .workspace import (Slice, WorkspacePolytope, actuator_grid, box_vertices, central_slice,
                         centre_pose, constant_slice, exact_workspace, grid_slice,
                         grid_workspace, largest_circle, largest_square, max_area_level,
                         projection_outline)
 
-__all__ = ["ConstantJacobianStage", "InverseSolution", "ILL_CONDITIONED", "rrr_stages",
+__all__ = ["ConstantJacobianStage", "InverseSolution", "ILL_CONDITIONED",
            "box_vertices", "actuator_grid", "grid_workspace", "WorkspacePolytope",
            "exact_workspace", "projection_outline", "Slice", "constant_slice",
            "centre_pose", "central_slice", "grid_slice", "max_area_level",

@@ -34,7 +34,7 @@ import numpy as np
 
 from ..errors import StagectlInputError
 
-__all__ = ["ConstantJacobianStage", "InverseSolution", "ILL_CONDITIONED", "rrr_stages"]
+__all__ = ["ConstantJacobianStage", "InverseSolution", "ILL_CONDITIONED"]
 
 #: Condition number above which :meth:`ConstantJacobianStage.inverse` switches from
 #: an exact solve to a least-squares (SVD) solution even for a square J.
@@ -318,31 +318,3 @@ class ConstantJacobianStage:
                 b = -hull.equations[:, -1]
             self._hull = (A, b, centre, scale)
         return self._hull
-
-
-def rrr_stages(params) -> dict[str, ConstantJacobianStage]:
-    """One :class:`ConstantJacobianStage` per Jacobian of a 3RRR model file.
-
-    Parameters
-    ----------
-    params : stagectl.stages.rrr.params.RrrStageParams
-        From :func:`stagectl.stages.rrr.params.load_rrr`.
-
-    Returns
-    -------
-    dict
-        ``{name: stage}`` in file order (the first is the reference).
-
-    Examples
-    --------
-    >>> from stagectl.stages.rrr.params import load_rrr
-    >>> st = rrr_stages(load_rrr()[0])["theoretical"]
-    >>> round(float(st.forward([5e-6, 5e-6, 5e-6])[2]) * 1e6, 6)  # gamma at the centre, µrad
-    -899.4
-    """
-    from ..stages.rrr.params import RRR_OUTPUT_UNITS, RRR_OUTPUTS
-
-    return {j.name: ConstantJacobianStage(j.value, params.lower, params.upper,
-                                          outputs=RRR_OUTPUTS, output_units=RRR_OUTPUT_UNITS,
-                                          inputs=params.actuator_names, name=j.name)
-            for j in params.jacobians}

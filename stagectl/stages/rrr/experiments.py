@@ -17,9 +17,8 @@ import math
 import numpy as np
 
 from ...io import save_figure
-from ...kinematics import (central_slice, centre_pose, compare_jacobians, constant_slice,
-                          exact_workspace, grid_slice, grid_workspace, largest_circle,
-                          largest_square, max_area_level, rrr_stages, without_stroke_loss)
+from ...kinematics import central_slice, centre_pose, compare_jacobians, constant_slice, exact_workspace, grid_slice, grid_workspace, largest_circle, largest_square, max_area_level, without_stroke_loss
+from .stage import rrr_stages
 from .params import load_rrr
 from ...report import ExperimentContext, ExperimentResult, Row
 

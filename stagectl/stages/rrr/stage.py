@@ -6,9 +6,10 @@ import control as ct
 import numpy as np
 
 from .._registry import Experiment, Stage
-from .params import RRR_OUTPUTS, load_rrr
+from ...kinematics import ConstantJacobianStage
+from .params import RRR_OUTPUT_UNITS, RRR_OUTPUTS, load_rrr
 
-__all__ = ["STAGES", "EXPERIMENTS", "rrr_kinematics"]
+__all__ = ["STAGES", "EXPERIMENTS", "rrr_kinematics", "rrr_stages"]
 
 
 def rrr_kinematics(params, name: str | None = None) -> ct.StateSpace:
@@ -33,6 +34,32 @@ def rrr_kinematics(params, name: str | None = None) -> ct.StateSpace:
     return ct.ss(np.zeros((0, 0)), np.zeros((0, n)), np.zeros((J.shape[0], 0)), J,
                  inputs=[f"d_{i + 1}" for i in range(n)], outputs=list(RRR_OUTPUTS),
                  name=f"rrr_{jac.name}")
+
+
+def rrr_stages(params) -> dict[str, ConstantJacobianStage]:
+    """One :class:`ConstantJacobianStage` per Jacobian of a 3RRR model file.
+
+    Parameters
+    ----------
+    params : stagectl.stages.rrr.params.RrrStageParams
+        From :func:`stagectl.stages.rrr.params.load_rrr`.
+
+    Returns
+    -------
+    dict
+        ``{name: stage}`` in file order (the first is the reference).
+
+    Examples
+    --------
+    >>> from stagectl.stages.rrr.params import load_rrr
+    >>> st = rrr_stages(load_rrr()[0])["theoretical"]
+    >>> round(float(st.forward([5e-6, 5e-6, 5e-6])[2]) * 1e6, 6)  # gamma at the centre, µrad
+    -899.4
+    """
+    return {j.name: ConstantJacobianStage(j.value, params.lower, params.upper,
+                                          outputs=RRR_OUTPUTS, output_units=RRR_OUTPUT_UNITS,
+                                          inputs=params.actuator_names, name=j.name)
+            for j in params.jacobians}
 
 
 STAGES = (Stage(name="rrr", model="rrr_3dof.toml", load=load_rrr, plant=rrr_kinematics,
