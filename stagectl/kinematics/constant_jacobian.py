@@ -27,6 +27,7 @@ False
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -34,7 +35,7 @@ import numpy as np
 
 from ..errors import StagectlInputError
 
-__all__ = ["ConstantJacobianStage", "InverseSolution", "ILL_CONDITIONED"]
+__all__ = ["ConstantJacobianStage", "InverseSolution", "ILL_CONDITIONED", "box_vertices"]
 
 #: Condition number above which :meth:`ConstantJacobianStage.inverse` switches from
 #: an exact solve to a least-squares (SVD) solution even for a square J.
@@ -43,6 +44,14 @@ ILL_CONDITIONED = 1e8
 # Relative tolerance of the reachability tests (fraction of each actuator stroke,
 # or of each output's workspace extent).
 _REL_TOL = 1e-9
+
+
+def box_vertices(lower, upper) -> np.ndarray:
+    """The 2ⁿ vertices of the box ``lower <= l <= upper``, shape (2ⁿ, n)."""
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    bits = np.array(list(itertools.product((0, 1), repeat=lower.size)), dtype=float)
+    return lower + bits * (upper - lower)
 
 
 @dataclass(frozen=True)
@@ -302,8 +311,6 @@ class ConstantJacobianStage:
         """Facet inequalities ``A z <= b`` of the workspace in scaled coordinates."""
         if self._hull is None:
             from scipy.spatial import ConvexHull
-
-            from .workspace import box_vertices
 
             pts = box_vertices(self.lower, self.upper) @ self.J.T
             centre = 0.5 * (pts.max(axis=0) + pts.min(axis=0))

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import StagectlInputError
-from .constant_jacobian import ConstantJacobianStage
+from .constant_jacobian import ConstantJacobianStage, box_vertices
 
 __all__ = ["box_vertices", "actuator_grid", "grid_workspace", "WorkspacePolytope",
            "exact_workspace", "projection_outline", "Slice", "constant_slice",
@@ -47,14 +47,6 @@ __all__ = ["box_vertices", "actuator_grid", "grid_workspace", "WorkspacePolytope
            "largest_square", "largest_circle"]
 
 _TOL = 1e-9
-
-
-def box_vertices(lower, upper) -> np.ndarray:
-    """The 2ⁿ vertices of the box ``lower <= l <= upper``, shape (2ⁿ, n)."""
-    lower = np.asarray(lower, dtype=float)
-    upper = np.asarray(upper, dtype=float)
-    bits = np.array(list(itertools.product((0, 1), repeat=lower.size)), dtype=float)
-    return lower + bits * (upper - lower)
 
 
 def actuator_grid(stage: ConstantJacobianStage, step) -> np.ndarray:
