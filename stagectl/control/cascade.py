@@ -514,7 +514,10 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
     """One tick: outer loops every NDIV ticks, current loop every tick.
 
     ``y = [pos_table, i_coil, vel_table, vel_coil]``,
-    ``ref = [x_r(t), v_r(t), a_r(t + lead), v_r(t + lead)]``; writes
+    ``ref = [x_r(t), v_r(t), a_r(t + lead), v_r(t + lead)]``, optionally followed
+    by test signals added to the position feedback of the position PI, the velocity
+    feedback of the damping term and the current feedback of the current PI
+    (columns 4-6, for a frequency-response measurement); writes
     ``u = [u_cmd, i_ref, U_c, x_ref, v_est]``.
 
     The reference velocity of the damping feedback goes through the same
@@ -571,10 +574,15 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         pos = params[_P_POS:_P_POS + N_PARAMS]
         spos = state[_S_POS:_S_POS + N_STATE]
         i_before = spos[S_I]
-        u_p = pid_step(pos, spos, xr, x)                   # spring + integral, eq 26
+        # optional test signals (frequency-response measurement): reference columns
+        # 4 and 5 are added to the position and velocity feedback of their own loop
+        ninj = ref.shape[0]
+        x_pi = x + ref[4] if ninj > 4 else x
+        v2_fb = v2 + ref[5] if ninj > 5 else v2
+        u_p = pid_step(pos, spos, xr, x_pi)                # spring + integral, eq 26
         kv, kv0, kv1 = params[_P_KV], params[_P_KV0], params[_P_KV1]
         uc = (params[_P_KA] * ar + params[_P_KF] * sgn       # eqs 21, 22
-              + kv * kv0 * (vrf - v2) + kv * (kv1 - kv0) * vlead   # eq 24, split
+              + kv * kv0 * (vrf - v2_fb) + kv * (kv1 - kv0) * vlead   # eq 24, split
               + params[_P_KPC] * state[_S_CERR]
               + u_p)
         iref = params[_P_KIC] * uc                          # eq 23
@@ -590,7 +598,8 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         state[_S_VLEAD] = vlead
     cur = params[_P_CUR:_P_CUR + N_PARAMS]
     scur = state[_S_CUR:_S_CUR + N_STATE]
-    u[0] = (pid_step(cur, scur, state[_S_IREF], y[1])      # current loop, Fig 7
+    i_fb = y[1] + ref[6] if ref.shape[0] > 6 else y[1]     # test signal (column 6)
+    u[0] = (pid_step(cur, scur, state[_S_IREF], i_fb)      # current loop, Fig 7
             + params[_P_KBFF] * state[_S_VLEAD])            # back-EMF U_B of Fig 7
     u[1] = state[_S_IREF]
     u[2] = state[_S_UC]

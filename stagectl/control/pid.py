@@ -188,13 +188,27 @@ class DiscretePID:
         if self.state[S_MODE] == 0.0:
             self.state[S_MODE] = 2.0
 
-    def to_statespace(self) -> ct.StateSpace:
+    def to_statespace(self, *, reference: str = "r", measurement: str = "y", output: str = "u",
+                      name: str = "pid") -> ct.StateSpace:
         """The linear (unsaturated) controller as a discrete python-control system.
 
-        Inputs ``r``, ``y``; output ``u``; states ``I`` (integrator), ``D``
-        (previous filtered derivative), ``ed`` (previous derivative error).  Matches
-        :meth:`step` exactly when no limit is active and the initial state is
-        ``[I0, 0, c*r0 - y0]``.
+        Parameters
+        ----------
+        reference, measurement, output : str
+            Signal names of the set-point input, the measured input and the output
+            (default ``r``, ``y``, ``u``); name them after the plant's signals
+            (e.g. ``measurement="pos_table", output="u_cmd"``) to close the loop with
+            ``control.interconnect`` by name.
+        name : str
+            System name.
+
+        Returns
+        -------
+        control.StateSpace
+            Inputs ``[reference, measurement]``, output ``[output]``; states ``I``
+            (integrator), ``D`` (previous filtered derivative), ``ed`` (previous
+            derivative error).  Matches :meth:`step` exactly when no limit is active
+            and the initial state is ``[I0, 0, c*r0 - y0]``.
         """
         kp, ki, kd, tf, b, c = (self.params[i] for i in (P_KP, P_KI, P_KD, P_TF, P_B, P_C))
         h = self.dt
@@ -203,8 +217,8 @@ class DiscretePID:
         B = np.array([[h * ki, -h * ki], [g * c, -g], [c, -1.0]])
         C = np.array([[1.0, a, -g]])
         D = np.array([[kp * b + g * c, -kp - g]])
-        return ct.ss(A, B, C, D, h, inputs=["r", "y"], outputs=["u"],
-                     states=["I", "D", "ed"], name="pid")
+        return ct.ss(A, B, C, D, h, inputs=[reference, measurement], outputs=[output],
+                     states=["I", "D", "ed"], name=name)
 
 
 class PIDController:
