@@ -228,7 +228,7 @@ def vcm_cascade_loops(p, axis: str, gains, *, delay_samples: int = 0) -> dict[st
 
 
 def notch_filter(f_hz: float, dt: float, *, depth_db: float = -30.0, width: float = 0.3,
-                 inp: str = "u", out: str = "u_notch") -> ct.StateSpace:
+                 inp: str = "u", out: str = "u_notch", name: str = "notch") -> ct.StateSpace:
     r"""Discrete notch at ``f_hz``: :math:`(s^2 + 2\zeta_z\omega s + \omega^2) /
     (s^2 + 2\zeta_p\omega s + \omega^2)` by Tustin with pre-warping at ``f_hz``.
 
@@ -244,6 +244,8 @@ def notch_filter(f_hz: float, dt: float, *, depth_db: float = -30.0, width: floa
         Damping ``zeta_p`` of the denominator (relative width) [1].
     inp, out : str
         Signal names.
+    name : str
+        System name.
     """
     if not (0 < f_hz < 0.5 / dt):
         raise StagectlInputError(f"notch frequency {f_hz} Hz must lie between 0 and the "
@@ -255,7 +257,7 @@ def notch_filter(f_hz: float, dt: float, *, depth_db: float = -30.0, width: floa
     zz = zp * 10 ** (depth_db / 20)
     c = ct.tf([1, 2 * zz * w, w * w], [1, 2 * zp * w, w * w])
     d = ct.c2d(c, dt, method="tustin", prewarp_frequency=w)
-    return ct.ss(d, inputs=[inp], outputs=[out], name="notch")
+    return ct.ss(d, inputs=[inp], outputs=[out], name=name)
 
 
 def pid_loop(pid: DiscretePID, plant: ct.StateSpace, *, measure: str, drive: str,
@@ -380,7 +382,8 @@ def pzt_pid_loops(pzt=None, flexure=None, *, axes=("x", "y"), notch_hz: float | 
             parts.append(pid)
             sig = f"u_pid_{b}"
             if notch_hz is not None:
-                parts.append(notch_filter(notch_hz, dt, inp=sig, out=f"u_notch_{b}"))
+                parts.append(notch_filter(notch_hz, dt, inp=sig, out=f"u_notch_{b}",
+                                          name=f"notch_{b}"))
                 sig = f"u_notch_{b}"
             terms = [sig]
             if feedforward:

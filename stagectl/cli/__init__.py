@@ -31,6 +31,8 @@ COMMAND_MODULES = [
     "stagectl.cli.track",
     "stagectl.cli.hysteresis",
     "stagectl.cli.pzt",
+    "stagectl.cli.loops",
+    "stagectl.cli.frf",
 ]
 
 
