@@ -225,10 +225,11 @@ class LoopMargins:
     Ms_hz, Mt_hz : float
         Where they peak [Hz].
     bandwidth_hz : float
-        Closed-loop -3 dB bandwidth of ``T`` [Hz]: below ``|T(0)|`` (the definition
-        of :func:`bandwidth`) when ``|T(0)| > 1/sqrt(2)``; for a loop whose ``T``
-        vanishes at DC (an inner loop under a closed outer loop) the highest
-        frequency where ``|T|`` falls through ``1/sqrt(2)``; nan for an unstable loop.
+        Closed-loop -3 dB bandwidth of ``T`` [Hz]: 3 dB below ``|T(0)|`` (the
+        definition of :func:`bandwidth` and ``control.bandwidth``) when ``|T(0)|``
+        is above -3 dB; for a loop whose ``T`` vanishes at DC (an inner loop under a
+        closed outer loop) the highest frequency where ``|T|`` falls through -3 dB;
+        nan for an unstable loop.
     stable : bool
         All closed-loop poles stable (left half plane / inside the unit circle, up
         to :data:`STABILITY_TOL`).
@@ -271,14 +272,14 @@ class LoopMargins:
 STABILITY_TOL = 1e-8
 
 
-def _loop_bandwidth(T: np.ndarray, w: np.ndarray, L) -> float:
+def _loop_bandwidth(T: np.ndarray, w: np.ndarray, L, T0: float) -> float:
     """-3 dB bandwidth of ``T`` [rad/s]: below the DC gain (``control.bandwidth``'s
-    definition) when ``|T(0)| > 1/sqrt(2)``, otherwise the highest frequency where
-    ``|T|`` falls through ``1/sqrt(2)`` (omega_BT of Skogestad & Postlethwaite)."""
+    definition) when ``|T(0)|`` is above -3 dB, otherwise the highest frequency where
+    ``|T|`` falls through -3 dB (omega_BT of Skogestad & Postlethwaite)."""
     mag = np.abs(T)
-    lvl = 1.0 / math.sqrt(2.0)
-    if mag[0] > lvl:
-        drop = mag[0] * lvl
+    lvl = 10 ** (-3.0 / 20)
+    if T0 > lvl:
+        drop = T0 * lvl
         below = np.nonzero(mag < drop)[0]
         if below.size == 0:
             return float("nan")
@@ -369,7 +370,12 @@ def loop_margins(L, *, name: str = "loop", omega=None) -> LoopMargins:
     else:
         growth = float(np.max(poles.real)) if poles.size else -1.0
     stable = growth < STABILITY_TOL
-    bw = _loop_bandwidth(T, w, L) if stable else float("nan")
+    if stable:
+        with np.errstate(all="ignore"):
+            T0 = abs(complex(np.squeeze(ct.dcgain(cl))))
+        bw = _loop_bandwidth(T, w, L, T0 if np.isfinite(T0) else float(np.abs(T[0])))
+    else:
+        bw = float("nan")
     hz = 1.0 / (2 * math.pi)
     return LoopMargins(name=name, crossover_hz=crossover * hz, phase_margin_deg=pm,
                        phase_margin_hz=wpm * hz, gain_margin_db=gm,
