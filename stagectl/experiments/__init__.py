@@ -23,6 +23,7 @@ EXPERIMENTS = [
     "stagectl.experiments.flexure",
     "stagectl.experiments.pzt_hysteresis",
     "stagectl.experiments.pzt_control",
+    "stagectl.experiments.loop_analysis",
 ]
 
 
