@@ -251,7 +251,10 @@ def simulated_vcm_frf(p, axis: str, gains, *, loop: str = "position",
         Number of excited lines (log-spaced bins, duplicates merged).
     rms : float, optional
         RMS of the test signal [m, m/s or A]; default 20 encoder counts, 2 % of
-        the speed, or 2 % of the current limit.
+        the speed, or 0.67 % of the current limit (at 2 % the velocity dips to
+        1.6 vs at 12 mm/s, into the Stribeck region of the friction law where it
+        depends on the velocity, and the low-gain lines of the current loop miss the
+        linear model by about 1.3 dB / 6 deg).
     friction, quantize : bool
         Stribeck friction and encoder quantisation in the simulated plant.
     substeps : int
@@ -299,7 +302,7 @@ def simulated_vcm_frf(p, axis: str, gains, *, loop: str = "position",
     lines = np.unique(np.round(np.geomspace(k_lo, k_hi, n_lines)).astype(int))
     if rms is None:
         rms = {"position": 20 * p.encoder_resolution, "velocity": 0.02 * speed,
-               "current": 0.02 * p.I_max}[loop]
+               "current": 0.02 / 3.0 * p.I_max}[loop]
     one = multisine(ns, dt_loop, lines, rms=rms, rng=rng)
     # stroke: centre +- 0.45 stroke; cruise long enough for periods + 1
     half = 0.45 * p.stroke

@@ -144,8 +144,10 @@ def bandwidth(sys, dbdrop: float = -3.0, *, omega=None) -> float:
     Examples
     --------
     >>> import control as ct
-    >>> round(bandwidth(ct.tf([1], [1, 1])), 6)          # first-order lag: 1 rad/s
+    >>> round(bandwidth(ct.tf([1], [1, 1]), -10 * math.log10(2)), 6)   # 1/sqrt(2) at 1 rad/s
     1.0
+    >>> round(bandwidth(ct.tf([1], [1, 1])), 4)          # -3 dB, control.bandwidth's default
+    0.9976
     """
     _siso(sys, "system")
     if not dbdrop < 0:
