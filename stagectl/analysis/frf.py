@@ -30,7 +30,6 @@ R. Pintelon, J. Schoukens, *System Identification: A Frequency Domain Approach*,
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import asdict, dataclass
 

@@ -34,8 +34,6 @@ Examples
 
 from __future__ import annotations
 
-from typing import Sequence
-
 import control as ct
 import numpy as np
 

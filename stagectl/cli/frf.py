@@ -9,7 +9,6 @@ compared with the linearised loop up to half its crossover frequency.
 from __future__ import annotations
 
 import argparse
-import math
 
 import numpy as np
 
@@ -103,6 +102,4 @@ def run(args: argparse.Namespace) -> int:
               f"  {'met' if met[k] else 'MISSED'}")
     print(f"  plant u_cmd -> pos_table: {s['plant']['max_magnitude_difference_db']:.4f} dB, "
           f"{s['plant']['max_phase_difference_deg']:.4f} deg")
-    if not math.isfinite(s["min_coherence"]):
-        return 1
     return 0

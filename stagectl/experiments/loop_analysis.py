@@ -11,7 +11,7 @@ import numpy as np
 
 from ..analysis.frf import simulated_vcm_frf
 from ..analysis.loops import analyse, check_nesting, pzt_pid_loops, vcm_cascade_loops
-from ..control.cascade import GAIN_SETS, resolve_gains
+from ..control.cascade import resolve_gains
 from ..errors import StagectlInputError
 from ..params import load_vcm
 from ..report import ExperimentContext, ExperimentResult, Row

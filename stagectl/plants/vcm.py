@@ -211,7 +211,10 @@ def vcm_dc_gains(sys: ct.StateSpace) -> dict[str, float]:
     """DC gains from the voltage input (``U`` or ``u_cmd``) to each output.
 
     The table position integrates the velocity (infinite DC gain, reported as
-    ``inf``); the other gains come from the system without the position state.
+    ``inf``); the other gains come from the system without the position state --
+    the same numbers as ``control.dcgain(subsystem(sys, out, u))`` with
+    :func:`stagectl.analysis.systems.subsystem`, which drops the states an output
+    cannot see (``control.dcgain(sys[[out], [u]])`` keeps the integrator: ``nan``).
     """
     u = "u_cmd" if "u_cmd" in sys.input_labels else "U"
     iu = sys.input_labels.index(u)
