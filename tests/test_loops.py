@@ -260,6 +260,20 @@ def test_simulated_frf_matches_linearised_position_loop(vcm):
     assert len(s["frequency_hz"]) >= 2 and max(s["frequency_hz"]) <= s["crossover_hz"] / 2
 
 
+def test_current_loop_fundamental_response_matches_the_multirate_simulation(vcm):
+    """The current loop sees the 10 kHz outer loops through ``upsample`` (aliases
+    dropped); on the linear plant (no friction, no quantisation) the periodic
+    multi-rate simulation agrees with it up to the crossover."""
+    g = CascadeGains.design_rule(vcm, "x")
+    r = simulated_vcm_frf(vcm, "x", g, loop="current", period=0.1, periods=2, settle=0.3,
+                          n_lines=12, friction=False, quantize=False,
+                          rng=np.random.default_rng(2))
+    s = r.summary(f_max_hz=r.crossover_hz)
+    assert max(s["frequency_hz"]) > 500
+    assert s["max_magnitude_difference_db"] < 0.05
+    assert s["max_phase_difference_deg"] < 0.5
+
+
 def test_simulated_frf_bad_input(vcm):
     g = CascadeGains.design_rule(vcm, "x")
     with pytest.raises(StagectlInputError, match="at least 3 vs"):
