@@ -285,14 +285,17 @@ def test_simulated_frf_bad_input(vcm):
 
 
 def test_cli_loops_json_and_plots(capsys, tmp_path):
-    assert main(["loops", "--stage", "vcm-x", "--gains", "paper-exp", "--json",
-                 "--plot", str(tmp_path)]) == 0
+    assert main(["loops", "--stage", "vcm-x", "--gains", "paper-exp", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert list(out["loops"]) == ["current", "velocity", "position"]
     for v in out["loops"].values():
         for key in ("crossover_hz", "phase_margin_deg", "gain_margin_db", "disk_margin", "Ms",
                     "Mt", "bandwidth_hz"):
             assert key in v
+    assert all(n["ok"] for n in out["nesting"])
+    assert main(["loops", "--stage", "pzt-xy", "--json", "--plot", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert list(out["loops"]) == ["pid_x", "pid_y"]
     assert len(out["plots"]) == 3 and all((tmp_path / p).stat().st_size > 1000
                                           for p in out["plots"])
 
