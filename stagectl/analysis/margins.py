@@ -88,7 +88,8 @@ def frequency_grid(sys, n: int = 4000, *, w_min: float | None = None,
         Number of points.
     w_min, w_max : float, optional
         Limits [rad/s]; default: two decades around the pole magnitudes, and for a
-        discrete system up to 0.999 of the Nyquist frequency.
+        discrete system up to 0.999 of the Nyquist frequency and down to at most
+        seven decades below it.
     """
     p = np.asarray(ct.poles(sys), dtype=complex)
     if ct.isdtime(sys, strict=True):
@@ -100,7 +101,7 @@ def frequency_grid(sys, n: int = 4000, *, w_min: float | None = None,
     hi = (mags.max() * 100 if mags.size else 1e4)
     if ct.isdtime(sys, strict=True):
         hi = 0.999 * math.pi / sys.dt
-        lo = min(lo, hi / 1e5)
+        lo = min(max(lo, hi * 1e-7), hi / 1e5)           # at most 12 decades
     lo = w_min if w_min is not None else lo
     hi = w_max if w_max is not None else hi
     if not 0 < lo < hi:

@@ -121,7 +121,7 @@ def _plots(loops, margins, out: Path, stem: str) -> list[str]:
 
     fig, axs = plt.subplots(1, len(loops), figsize=(4.2 * len(loops), 4.2), squeeze=False)
     for ax, (name, lp) in zip(axs[0], loops.items()):
-        w = frequency_grid(lp.L)
+        w = frequency_grid(lp.L, w_min=2 * math.pi * 0.01)
         Lw = evaluate(lp.L, w)
         ax.plot(Lw.real, Lw.imag, "b", lw=1, label="L")
         ax.plot(Lw.real, -Lw.imag, "b--", lw=0.6)
@@ -140,7 +140,7 @@ def _plots(loops, margins, out: Path, stem: str) -> list[str]:
 
     fig, axs = plt.subplots(1, len(loops), figsize=(4.2 * len(loops), 3.6), squeeze=False)
     for ax, (name, lp) in zip(axs[0], loops.items()):
-        w = frequency_grid(lp.L)
+        w = frequency_grid(lp.L, w_min=2 * math.pi * 0.1)
         Lw = evaluate(lp.L, w)
         f = w / (2 * math.pi)
         ax.semilogx(f, 20 * np.log10(np.abs(1 / (1 + Lw))), label="|S|")
