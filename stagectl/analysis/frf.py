@@ -362,10 +362,12 @@ def simulated_vcm_frf(p, axis: str, gains, *, loop: str = "position",
 
     Pd = sampled(subsystem(vcm_axis_with_drive(p, axis), "pos_table", "u_cmd"), Tc)
     P_mod = evaluate(Pd, 2 * math.pi * f)
-    return FrfResult(loop=loop, frequency_hz=f, L_measured=L_meas, L_model=L_mod,
+    out = FrfResult(loop=loop, frequency_hz=f, L_measured=L_meas, L_model=L_mod,
                      coherence=np.minimum(cy, ce), P_measured=Hp / Hu, P_model=P_mod,
                      crossover_hz=m.crossover_hz, seconds=T,
                      settings={"axis": axis, "speed_m_per_s": speed, "period_s": period,
                                "periods": int(periods), "rms": float(rms),
                                "friction": bool(friction), "quantize": bool(quantize),
                                "substeps": int(substeps), "gains": g.label})
+    out.model = model                   # the linearised Loop (not part of to_dict)
+    return out

@@ -74,9 +74,12 @@ def run(args: argparse.Namespace) -> int:
 
         fig, (a1, a2, a3) = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
         f = r.frequency_hz
-        for v, lab, sty in ((r.L_model, "linearised", "-"), (r.L_measured, "simulated H1", "o")):
-            a1.semilogx(f, 20 * np.log10(np.abs(v)), sty, label=lab)
-            a2.semilogx(f, np.degrees(np.angle(v)), sty)
+        fd = np.geomspace(f[0], f[-1], 400)
+        Ld = r.model.response(2 * np.pi * fd)
+        a1.semilogx(fd, 20 * np.log10(np.abs(Ld)), "-", label="linearised")
+        a2.semilogx(fd, np.degrees(np.unwrap(np.angle(Ld))), "-")
+        a1.semilogx(f, 20 * np.log10(np.abs(r.L_measured)), "o", label="simulated H1")
+        a2.semilogx(f, np.degrees(np.unwrap(np.angle(r.L_measured))), "o")
         a3.semilogx(f, r.coherence, "o")
         for a in (a1, a2, a3):
             a.axvline(s["f_max_hz"], color="k", ls=":", lw=0.7)

@@ -57,6 +57,18 @@ def loop_table(p) -> tuple[list[Row], dict]:
             rows.append(Row(f"{key}: inner loops faster (crossover ratios)", None,
                             ", ".join(f"{n['inner']}/{n['outer']} x{n['crossover_ratio']:.1f}"
                                       for n in nest), "", "> 1", all(n["ok"] for n in nest)))
+    # a plain discrete PID on the X axis (the loop of the simulator cross-check in
+    # stagectl.experiments.vcm_plants: kp 1e4 V/m, ki 5e4 V/(m s), kd 30 V s/m, 10 kHz)
+    from ..analysis.loops import pid_loop
+    from ..control.pid import DiscretePID
+    from ..plants.vcm import vcm_axis_with_drive
+
+    m = pid_loop(DiscretePID(1e4, 5e4, 30.0, dt=1.0 / p.position_rate, tf=2e-4),
+                 vcm_axis_with_drive(p, "x"), measure="pos_table", drive="u_cmd",
+                 name="vcm_x_pid").margins()
+    values["vcm-x pid"] = {q: getattr(m, q) for q in _KEYS}
+    rows.append(Row("vcm-x: plain PID position loop (kp 1e4, ki 5e4, kd 30)", None, _short(m), "",
+                    "closed loop stable", m.stable))
     for ff in (False, True):
         loops = pzt_pid_loops(axes=("x", "y"), feedforward=ff)
         lp = loops["pid_x"]
