@@ -1,6 +1,6 @@
 """Paper-vs-stagectl results: rows, tables, Markdown reports and benchmark CLIs.
 
-Every experiment (``stagectl.experiments.*``) returns an :class:`ExperimentResult`;
+Every experiment (each stage's ``experiments``) returns an :class:`ExperimentResult`;
 ``stagectl reproduce`` collects them into one table and a Markdown report, and each
 ``benchmarks/*.py`` script prints one with :func:`benchmark_main` (a readable table
 by default, one JSON object of its ``values`` with ``--json``).

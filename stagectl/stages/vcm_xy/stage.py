@@ -69,4 +69,5 @@ STAGES = (_stage("x"), _stage("y"))
 EXPERIMENTS = (
     Experiment("vcm_plants", "stagectl.stages.vcm_xy.experiments.plants"),
     Experiment("vcm_paper", "stagectl.stages.vcm_xy.experiments.paper"),
+    Experiment("loop_analysis", "stagectl.stages.vcm_xy.experiments.loop_analysis"),
 )
