@@ -14,9 +14,11 @@ import pytest
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from stagectl.analysis.frf import h1_estimate, multisine, simulated_vcm_frf  # noqa: E402
-from stagectl.analysis.loops import (check_nesting, analyse, notch_filter, pid_loop,  # noqa: E402
-                                     pzt_pid_loops, vcm_cascade_loops)
+from stagectl.analysis.frf import h1_estimate, multisine
+from stagectl.stages.vcm_xy.frf import simulated_vcm_frf
+from stagectl.analysis.loops import check_nesting, analyse, notch_filter, pid_loop
+from stagectl.stages.pzt_xy.loops import pzt_pid_loops
+from stagectl.stages.vcm_xy.loops import vcm_cascade_loops
 from stagectl.analysis.margins import bandwidth, evaluate, loop_margins  # noqa: E402
 from stagectl.analysis.systems import lift, sampled, subsystem, upsample  # noqa: E402
 from stagectl.cli import main  # noqa: E402

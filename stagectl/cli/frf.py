@@ -47,7 +47,7 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..analysis.frf import simulated_vcm_frf
+    from ..stages.vcm_xy.frf import simulated_vcm_frf
     from ..stages.vcm_xy.cascade import CascadeDesign, resolve_gains
     from ..stages.vcm_xy.params import load_vcm
 

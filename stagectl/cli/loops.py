@@ -74,7 +74,9 @@ def build_loops(stage: str, gains: str | None = None, *, model: str | None = Non
     delay : int
         Computation delay [samples].
     """
-    from ..analysis.loops import VCM_LOOP_ORDER, pzt_pid_loops, vcm_cascade_loops
+    from ..analysis.loops import VCM_LOOP_ORDER
+    from ..stages.pzt_xy.loops import pzt_pid_loops
+    from ..stages.vcm_xy.loops import vcm_cascade_loops
 
     if stage.startswith("vcm-"):
         from ..stages.vcm_xy.cascade import CascadeDesign, resolve_gains

@@ -9,8 +9,10 @@ import math
 
 import numpy as np
 
-from ....analysis.frf import simulated_vcm_frf
-from ....analysis.loops import analyse, check_nesting, pzt_pid_loops, vcm_cascade_loops
+from ..frf import simulated_vcm_frf
+from ....analysis.loops import analyse, check_nesting
+from ...pzt_xy.loops import pzt_pid_loops
+from ..loops import vcm_cascade_loops
 from ..cascade import resolve_gains
 from ....errors import StagectlInputError
 from ..params import load_vcm
