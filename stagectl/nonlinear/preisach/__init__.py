@@ -9,13 +9,14 @@
 from ._model import (HysteresisClipWarning, PreisachModel, density_to_everett,
                      everett_to_density)
 
-from ._identify import (PreisachIdentifier, decaying_sine_voltage, forc_voltage,
+from ._identify import (PRIOR_WEIGHTS, PreisachIdentifier, decaying_sine_voltage,
+                        forc_voltage,
                         prediction_errors, straight_line_errors, turning_points)
 from ._inverse import PreisachInverse, table_search_inverse
 from ._io import load_model, model_from_dict, model_to_dict, save_model
 
 __all__ = ["PreisachModel", "HysteresisClipWarning", "density_to_everett", "everett_to_density",
            "PreisachIdentifier", "decaying_sine_voltage", "forc_voltage", "turning_points",
-           "prediction_errors", "straight_line_errors", "PreisachInverse",
+           "prediction_errors", "straight_line_errors", "PRIOR_WEIGHTS", "PreisachInverse",
            "table_search_inverse", "save_model", "load_model", "model_to_dict",
            "model_from_dict"]

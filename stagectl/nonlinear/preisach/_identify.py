@@ -19,6 +19,21 @@ Two estimators share one interface (:class:`PreisachIdentifier`):
 
 ``method="auto"`` uses the mesh when the FORCs of the record cover every mesh row,
 else NNLS.
+
+Where the record leaves part of the Preisach plane unexcited (major loops leave the
+interior, the minor loops, to the prior), ``prior="pi"`` adds a penalty on the change of
+the density along the diagonal direction (cell (i, j) against (i+1, j+1)).  A density
+that is constant along those lines depends on alpha - beta only, which is exactly a
+Prandtl-Ishlinskii operator (a play of threshold r is the relay line alpha - beta = 2r,
+Brokate and Sprekels 1996), so the unexcited interior extrapolates as the PI model
+does, while the data may still bend the density where they reach.  Its weight is chosen
+by hold-out on the last part of the record (``prior_weight="cv"``), and the
+identification reports that held-out error (``holdout_``).
+
+References
+----------
+.. [1] M. Brokate, J. Sprekels, "Hysteresis and Phase Transitions", Springer, 1996
+   (section 2.3: the Prandtl-Ishlinskii operator as a Preisach operator).
 """
 
 from __future__ import annotations
@@ -27,13 +42,13 @@ import math
 
 import numpy as np
 from numba import njit
-from scipy.optimize import lsq_linear
+from scipy.optimize import nnls
 
 from ...errors import StagectlInputError
 from ._model import PreisachModel, density_to_everett, staircase_update
 
-__all__ = ["PreisachIdentifier", "decaying_sine_voltage", "forc_voltage", "turning_points",
-           "prediction_errors", "straight_line_errors"]
+__all__ = ["PreisachIdentifier", "PRIOR_WEIGHTS", "decaying_sine_voltage", "forc_voltage",
+           "turning_points", "prediction_errors", "straight_line_errors"]
 
 
 def decaying_sine_voltage(u_min: float, u_max: float, *, n_loops: int = 10,
@@ -220,6 +235,18 @@ class PreisachIdentifier:
     max_rows : int
         NNLS: at most this many samples enter the least-squares problem (the memory
         still sees every sample).
+    prior : {"smooth", "pi"}
+        NNLS: ``"smooth"`` penalises differences between all neighbouring cells;
+        ``"pi"`` adds a penalty on differences along the diagonal direction, the
+        Prandtl-Ishlinskii-equivalent prior (module docstring).
+    prior_weight : float or "cv"
+        Weight of the ``"pi"`` prior's penalty (relative to the data term, like
+        ``smoothing``), or ``"cv"``: the one of :data:`PRIOR_WEIGHTS` with the smallest
+        held-out error.
+    holdout_fraction : float
+        NNLS: the last fraction of the record is held out to choose ``prior_weight``
+        and to report the identification's own held-out error (the model is then
+        refitted on the whole record); 0 skips that.
 
     Attributes
     ----------
@@ -231,6 +258,11 @@ class PreisachIdentifier:
         FORCs found in the record.
     residual_rms_ : float
         RMS of the fit residual on the record [output unit].
+    holdout_ : dict or None
+        NNLS: errors on the held-out tail of the record when fitted on the rest, with
+        the memory carried through (keys of :func:`prediction_errors`, plus ``rows``).
+    prior_weight_ : float or None
+        The prior weight used (chosen by hold-out with ``prior_weight="cv"``).
 
     Examples
     --------
@@ -243,8 +275,12 @@ class PreisachIdentifier:
 
     def __init__(self, n_cells: int = 10, *, method: str = "auto", u_range=None,
                  smoothing: float = 1e-2, reversal_tolerance: float | None = None,
-                 branch_window: float = 0.25, max_rows: int = 20000):
+                 branch_window: float = 0.25, max_rows: int = 20000,
+                 prior: str = "smooth", prior_weight="cv", holdout_fraction: float = 0.2):
         self.n_cells = n_cells
+        self.prior = prior
+        self.prior_weight = prior_weight
+        self.holdout_fraction = holdout_fraction
         self.method = method
         self.u_range = u_range
         self.smoothing = smoothing
@@ -261,6 +297,13 @@ class PreisachIdentifier:
         n = int(self.n_cells)
         if n < 1:
             raise StagectlInputError("n_cells must be >= 1")
+        if self.prior not in ("smooth", "pi"):
+            raise StagectlInputError(f"unknown prior '{self.prior}' (smooth, pi)")
+        if not (self.prior_weight == "cv" or (isinstance(self.prior_weight, (int, float))
+                                              and self.prior_weight >= 0)):
+            raise StagectlInputError(f"prior_weight {self.prior_weight!r} must be >= 0 or 'cv'")
+        if not 0 <= self.holdout_fraction < 0.9:
+            raise StagectlInputError("holdout_fraction must be in [0, 0.9)")
         u, y = _check_record(u, y, t)
         if self.u_range is None:
             u_min, u_max = float(u.min()), float(u.max())
@@ -279,6 +322,8 @@ class PreisachIdentifier:
             raise StagectlInputError("identification record holds no reversal of the input "
                                      "(need at least one rise and one fall)")
         forcs = self._find_forcs(u, y, turns, u_min, u_max, tol)
+        self.holdout_ = None
+        self.prior_weight_ = None
         self.n_forcs_ = len(forcs)
         method = self.method
         if method in ("auto", "mesh"):
@@ -403,13 +448,9 @@ class PreisachIdentifier:
             for q in range(p + 1):
                 S[p * (p + 1) // 2 + q] = (cj >= q) & (ci < p)
         A = R @ S
-        scale_y = float(np.std(ys)) or 1.0
-        ymean = float(np.mean(ys))
-        b = (ys - ymean) / scale_y
-        A = A / scale_y
         # smoothness: first differences between neighbouring cells of the same kind
         cell = {(i, j): k for k, (i, j) in enumerate(zip(ci, cj))}
-        pairs = []
+        pairs, diag_pairs = [], []
         for (i, j), k in cell.items():
             for (di, dj) in ((1, 0), (0, 1)):
                 nb = (i + di, j + dj)
@@ -417,36 +458,82 @@ class PreisachIdentifier:
                     pairs.append((k, cell[nb]))
             if i == j and (i + 1, i + 1) in cell:
                 pairs.append((k, cell[(i + 1, i + 1)]))
-        D = np.zeros((len(pairs), ci.size))
-        for r, (k1, k2) in enumerate(pairs):
-            D[r, k1], D[r, k2] = 1.0, -1.0
-        lam = self.smoothing * np.linalg.norm(A) / math.sqrt(max(len(pairs), 1))
-        A_aug = np.vstack([np.hstack([A, np.ones((rows, 1))]),
-                           np.hstack([lam * D, np.zeros((len(pairs), 1))])])
-        b_aug = np.concatenate([b, np.zeros(len(pairs))])
-        lb = np.concatenate([np.zeros(ci.size), [-np.inf]])
-        ub = np.full(ci.size + 1, np.inf)
-        sol = lsq_linear(A_aug, b_aug, bounds=(lb, ub), method="bvls", lsmr_tol="auto")
+            if i > j and (i + 1, j + 1) in cell:          # along the diagonal direction
+                diag_pairs.append((k, cell[(i + 1, j + 1)]))
+
+        def diff_matrix(pp):
+            D = np.zeros((len(pp), ci.size))
+            for r, (k1, k2) in enumerate(pp):
+                D[r, k1], D[r, k2] = 1.0, -1.0
+            return D
+
+        D_iso = diff_matrix(pairs)
+        D_pi = diff_matrix(diag_pairs) if self.prior == "pi" else np.zeros((0, ci.size))
+
+        def solve(A, ys, weight):
+            # the free offset is eliminated by centring; the data rows are compressed
+            # by a QR factorisation, then Lawson-Hanson NNLS on the small system
+            scale_y = float(np.std(ys)) or 1.0
+            ymean = float(np.mean(ys))
+            cm = A.mean(axis=0)
+            Ac = (A - cm) / scale_y
+            b = (ys - ymean) / scale_y
+            norm = np.linalg.norm(Ac)
+            lam = self.smoothing * norm / math.sqrt(max(len(pairs), 1))
+            Q, Rq = np.linalg.qr(Ac)
+            blocks, rhs = [Rq, lam * D_iso], [Q.T @ b, np.zeros(D_iso.shape[0])]
+            if D_pi.shape[0]:
+                blocks.append(weight * norm / math.sqrt(D_pi.shape[0]) * D_pi)
+                rhs.append(np.zeros(D_pi.shape[0]))
+            x, _ = nnls(np.vstack(blocks), np.concatenate(rhs), maxiter=50 * ci.size)
+            return x, ymean - float(cm @ x), 0
+
+        weights = ([float(self.prior_weight)] if self.prior_weight != "cv" else
+                   list(PRIOR_WEIGHTS)) if self.prior == "pi" else [0.0]
+        best = weights[0]
+        if self.holdout_fraction > 0:
+            cut = int(round((1.0 - self.holdout_fraction) * rows))
+            if cut >= 20 and rows - cut >= 2:
+                scores = []
+                for wgt in weights:
+                    x, y0, _ = solve(A[:cut], ys[:cut], wgt)
+                    scores.append(_score(A[cut:] @ x + y0, ys[cut:]))
+                k = int(np.argmin([sc["rms_error"] for sc in scores]))
+                best = weights[k]
+                self.holdout_ = dict(scores[k], rows=[int(cut * stride), int(u.size)])
+        x, y0, status = solve(A, ys, best)
+        self.prior_weight_ = best if self.prior == "pi" else None
         w = np.zeros((n, n))
-        w[ci, cj] = sol.x[:-1]
-        y0 = ymean + sol.x[-1] * scale_y
-        self.nnls_status_ = int(sol.status)
+        w[ci, cj] = x
+        self.nnls_status_ = status
         return density_to_everett(w), float(y0)
 
 
-def prediction_errors(model: PreisachModel, u, y, *, mask=None, clip: bool = False) -> dict:
+#: Prior weights tried by ``prior_weight="cv"`` (relative to the data term).
+PRIOR_WEIGHTS = (0.0, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
+
+
+def prediction_errors(model: PreisachModel, u, y, *, mask=None, clip: bool = False,
+                      warmup=None) -> dict:
     """Errors of ``model`` run over the whole record (from negative saturation).
+
+    The model starts at negative saturation and rises to the first input (of
+    ``warmup`` if given, else of ``u``).
 
     Parameters
     ----------
-    model : PreisachModel
-        The model (a copy is run; its state is not changed).
+    model : PreisachModel or PrandtlIshlinskiiModel
+        The model (a copy is run; its state is not changed); any model with ``copy``,
+        ``reset(u0)``, ``run(u, clip=)``, ``u_min`` and ``u_max``.
     u, y : array_like
         Input [V] and measured output [m].
     mask : array_like of bool or None
         Samples that are scored (e.g. the held-out cycles); None scores all.
     clip : bool
         Clip inputs outside the model range (reported by a warning) instead of raising.
+    warmup : array_like or None
+        Inputs [V] run before ``u`` to set the memory (not scored), e.g. the earlier
+        rows of the record.
 
     Returns
     -------
@@ -456,8 +543,12 @@ def prediction_errors(model: PreisachModel, u, y, *, mask=None, clip: bool = Fal
     """
     u = np.asarray(u, dtype=float)
     y = np.asarray(y, dtype=float)
+    w = np.zeros(0) if warmup is None else np.asarray(warmup, dtype=float)
+    first = w if w.size else u
     m = model.copy()
-    m.reset(u0=float(np.clip(u[0], model.u_min, model.u_max)) if u.size else None)
+    m.reset(u0=float(np.clip(first[0], model.u_min, model.u_max)) if first.size else None)
+    if w.size:
+        m.run(w, clip=clip)
     pred = m.run(u, clip=clip)
     sel = np.ones(u.size, bool) if mask is None else np.asarray(mask, bool)
     return _score(pred[sel], y[sel])
