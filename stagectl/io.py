@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import csv
+import io as _io
 import math
 import os
 import tempfile
@@ -19,7 +20,10 @@ import numpy as np
 from .errors import DataFileError
 
 __all__ = ["write_atomic", "check_writable_dir", "save_figure", "read_csv_rows",
-           "read_csv_columns", "parse_row_slice"]
+           "read_csv_columns", "parse_row_slice", "detect_delimiter", "DELIMITERS"]
+
+#: Delimiter names accepted by :func:`read_csv_rows` (besides a single character).
+DELIMITERS = {"comma": ",", "tab": "\t", "semicolon": ";", "whitespace": None}
 
 
 def write_atomic(path: str | Path, data: str | bytes) -> Path:
@@ -92,26 +96,81 @@ def parse_row_slice(text: str | None) -> slice:
     return slice(start, stop)
 
 
-def read_csv_rows(path: str | Path, *, line_numbers: list[int] | None = None) -> list[list[str]]:
+def detect_delimiter(lines: Sequence[str]) -> str | None:
+    """The delimiter of a delimited text file from its first lines.
+
+    A comma anywhere makes it comma separated, else a tab makes it tab separated, else a
+    semicolon; otherwise runs of blanks separate the cells (None).
+
+    Parameters
+    ----------
+    lines : sequence of str
+        The first lines of the file.
+    """
+    body = [ln for ln in lines if ln.strip()]
+    for d in (",", "\t", ";"):
+        if any(d in ln for ln in body):
+            return d
+    return None
+
+
+def _delimiter(spec: str | None, path: Path, head: list[str]):
+    if spec in (None, "auto"):
+        return detect_delimiter(head)
+    if spec in DELIMITERS:
+        return DELIMITERS[spec]
+    if spec == "\\t":
+        return "\t"
+    if len(spec) == 1:
+        return spec
+    raise DataFileError(path, f"delimiter '{spec}' is not one of auto, "
+                              f"{', '.join(DELIMITERS)} or a single character")
+
+
+def read_csv_rows(path: str | Path, *, line_numbers: list[int] | None = None,
+                  delimiter: str | None = ",") -> list[list[str]]:
     """The non-empty rows of a CSV file as lists of cells; errors name the file.
 
-    If ``line_numbers`` is a list, the file line number of each returned row is
-    appended to it (blank lines are skipped, so error messages need these).
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    line_numbers : list or None
+        If a list, the file line number of each returned row is appended to it
+        (blank lines are skipped, so error messages need these).
+    delimiter : str or None
+        ``","`` (default), a name of :data:`DELIMITERS` (``"whitespace"``: runs of
+        blanks), a single character, or ``"auto"``/None: detected from the first
+        lines (:func:`detect_delimiter`).
     """
     path = Path(path)
     try:
         with open(path, newline="", encoding="utf-8") as fh:
-            reader = csv.reader(fh)
-            table = []
+            text = fh.read()
+    except FileNotFoundError:
+        raise DataFileError(path, "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise DataFileError(path, f"cannot read: {exc}") from None
+    lines = text.splitlines()
+    d = _delimiter(delimiter, path, lines[:50])
+    table = []
+    if d is None:
+        for k, ln in enumerate(lines, start=1):
+            cells = ln.split()
+            if cells:
+                table.append(cells)
+                if line_numbers is not None:
+                    line_numbers.append(k)
+    else:
+        reader = csv.reader(_io.StringIO(text, newline=""), delimiter=d)
+        try:
             for r in reader:
                 if r and any(c.strip() for c in r):
                     table.append(r)
                     if line_numbers is not None:
                         line_numbers.append(reader.line_num)
-    except FileNotFoundError:
-        raise DataFileError(path, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise DataFileError(path, f"cannot read: {exc}") from None
+        except csv.Error as exc:
+            raise DataFileError(path, f"cannot read: {exc}", row=reader.line_num) from None
     if not table:
         raise DataFileError(path, "file is empty")
     return table
@@ -133,7 +192,8 @@ def _resolve_column(path, header: list[str] | None, ncols: int, col: str | int) 
 
 def read_csv_columns(path: str | Path, columns: Sequence[str | int], *,
                      rows: slice = slice(None), header: bool | None = None,
-                     allow_nan: bool = False) -> list[np.ndarray]:
+                     allow_nan: bool = False, delimiter: str | None = ",",
+                     line_numbers: list[int] | None = None) -> list[np.ndarray]:
     """Read numeric columns from a CSV file.
 
     Parameters
@@ -149,6 +209,10 @@ def read_csv_columns(path: str | Path, columns: Sequence[str | int], *,
         not all numbers is a header).
     allow_nan : bool
         Accept empty/NaN cells instead of raising.
+    delimiter : str or None
+        As for :func:`read_csv_rows` (``"auto"`` detects it).
+    line_numbers : list or None
+        If a list, the file line number of each selected row is appended to it.
 
     Returns
     -------
@@ -157,7 +221,7 @@ def read_csv_columns(path: str | Path, columns: Sequence[str | int], *,
     """
     path = Path(path)
     lines: list[int] = []
-    table = read_csv_rows(path, line_numbers=lines)
+    table = read_csv_rows(path, line_numbers=lines, delimiter=delimiter)
 
     def numeric(cell):
         try:
@@ -176,6 +240,8 @@ def read_csv_columns(path: str | Path, columns: Sequence[str | int], *,
     selected = list(range(len(body)))[rows]
     if not selected:
         raise DataFileError(path, f"row selection {rows.start}:{rows.stop} holds no rows")
+    if line_numbers is not None:
+        line_numbers.extend(lines[i + (1 if header else 0)] for i in selected)
     out = [np.empty(len(selected)) for _ in idx]
     for k, i in enumerate(selected):
         r = body[i]

@@ -470,18 +470,27 @@ class PreisachIdentifier:
         D_iso = diff_matrix(pairs)
         D_pi = diff_matrix(diag_pairs) if self.prior == "pi" else np.zeros((0, ci.size))
 
-        def solve(A, ys, weight):
-            # the free offset is eliminated by centring; the data rows are compressed
-            # by a QR factorisation, then Lawson-Hanson NNLS on the small system
+        def prepare(A, ys):
+            # the free offset is eliminated by centring; the data term enters through a
+            # square root of its Gram matrix (eigen-decomposition, rank-revealing), so
+            # each prior weight costs one small Lawson-Hanson NNLS
             scale_y = float(np.std(ys)) or 1.0
             ymean = float(np.mean(ys))
             cm = A.mean(axis=0)
             Ac = (A - cm) / scale_y
             b = (ys - ymean) / scale_y
-            norm = np.linalg.norm(Ac)
+            G = Ac.T @ Ac
+            ev, V = np.linalg.eigh(G)
+            keep = ev > 1e-13 * max(float(ev.max()), 1e-300)
+            sq = np.sqrt(ev[keep])
+            R = sq[:, None] * V[:, keep].T
+            c = (V[:, keep].T @ (Ac.T @ b)) / sq
+            return R, c, math.sqrt(float(np.trace(G))), ymean, cm
+
+        def solve(prep, weight):
+            R, c, norm, ymean, cm = prep
             lam = self.smoothing * norm / math.sqrt(max(len(pairs), 1))
-            Q, Rq = np.linalg.qr(Ac)
-            blocks, rhs = [Rq, lam * D_iso], [Q.T @ b, np.zeros(D_iso.shape[0])]
+            blocks, rhs = [R, lam * D_iso], [c, np.zeros(D_iso.shape[0])]
             if D_pi.shape[0]:
                 blocks.append(weight * norm / math.sqrt(D_pi.shape[0]) * D_pi)
                 rhs.append(np.zeros(D_pi.shape[0]))
@@ -495,13 +504,14 @@ class PreisachIdentifier:
             cut = int(round((1.0 - self.holdout_fraction) * rows))
             if cut >= 20 and rows - cut >= 2:
                 scores = []
+                prep = prepare(A[:cut], ys[:cut])
                 for wgt in weights:
-                    x, y0, _ = solve(A[:cut], ys[:cut], wgt)
+                    x, y0, _ = solve(prep, wgt)
                     scores.append(_score(A[cut:] @ x + y0, ys[cut:]))
                 k = int(np.argmin([sc["rms_error"] for sc in scores]))
                 best = weights[k]
                 self.holdout_ = dict(scores[k], rows=[int(cut * stride), int(u.size)])
-        x, y0, status = solve(A, ys, best)
+        x, y0, status = solve(prepare(A, ys), best)
         self.prior_weight_ = best if self.prior == "pi" else None
         w = np.zeros((n, n))
         w[ci, cj] = x
