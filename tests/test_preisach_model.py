@@ -166,3 +166,52 @@ def test_bad_inputs_raise_or_clip_explicitly():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         m.run(np.array([75.0 + 1e-12]))    # within the 1e-9 tolerance: no clipping report
+
+
+def _random_history(rng, n, lo=0.0, hi=75.0):
+    return rng.uniform(lo, hi, n)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_wiping_out_on_random_histories(seed):
+    """Mayergoyz's wiping-out property: rising back to a maximum A erases every extremum
+    that a history confined to (B, A) after A left; the state equals that right after A
+    (I. D. Mayergoyz, "Mathematical models of hysteresis", IEEE Trans. Magn. 22(5), 1986)."""
+    rng = np.random.default_rng(seed)
+    m = random_model(n=10, seed=seed)
+    h1 = _random_history(rng, 30)
+    a = rng.uniform(h1[-1], 75.0)                    # a rise to a maximum a
+    h3 = _random_history(rng, 50)
+    m1 = m.copy()
+    m1.reset()
+    m1.run(np.r_[h1, a])
+    # b above the minimum the rise to a started from, so b itself wipes nothing older
+    b = rng.uniform(m1.memory[-2], a)
+    h2 = rng.uniform(b, a, 40)                       # confined to (b, a)
+    m2 = m.copy()
+    m2.reset()
+    m2.run(np.r_[h1, a, b, h2, a])
+    np.testing.assert_array_equal(m2.memory, m1.memory)
+    np.testing.assert_allclose(m2.run(h3), m1.run(h3), rtol=0, atol=1e-12 * m.everett.max())
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_congruency_on_random_histories(seed):
+    """Congruency: minor loops between the same two consecutive extrema u1 < u2, after
+    different histories, have the same shape y(u) - y(u1) (Mayergoyz 1986)."""
+    rng = np.random.default_rng(100 + seed)
+    m = random_model(n=10, seed=seed)
+    u1, u2 = np.sort(rng.uniform(10.0, 60.0, 2))
+    loop = np.r_[np.linspace(u1, u2, 40), np.linspace(u2, u1, 40)[1:]]
+    shapes = []
+    for _ in range(3):
+        top = rng.uniform(u2 + 1.0, 75.0)            # a maximum above the loop stays in memory
+        hist = np.r_[_random_history(rng, 25), top, u1]
+        mm = m.copy()
+        mm.reset()
+        y0 = mm.run(hist)[-1]
+        shapes.append(mm.run(loop) - y0)
+    for s in shapes[1:]:
+        np.testing.assert_allclose(s, shapes[0], rtol=0, atol=1e-12 * m.everett.max())
+    # and the loop closes (return-point memory)
+    assert abs(shapes[0][-1]) < 1e-12 * m.everett.max()
