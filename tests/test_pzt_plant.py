@@ -10,9 +10,10 @@ import pytest
 from stagectl.experiments.pzt_hysteresis import measured_data_path
 from stagectl.errors import StagectlInputError
 from stagectl.params.pzt import load_pzt
-from stagectl.plants.pzt import (PztActuator, PztDrivenController, fit_smooth_density,
-                                 pzt_actuator, pzt_flexure_plant, smooth_density_weights,
-                                 smooth_preisach_model)
+from stagectl.plants.pzt import (PztActuator, PztDrivenController, StackHysteresis,
+                                 fit_smooth_density, fit_stack_hysteresis, pzt_actuator,
+                                 pzt_flexure_plant, smooth_density_weights,
+                                 smooth_preisach_model, stack_hysteresis)
 
 DATA = measured_data_path() or Path("hysteresis_v_150_1hz.csv (not found)")
 
@@ -95,21 +96,21 @@ def test_amplifier_step_has_the_calibrated_overshoot(params):
     """Linear part (eq: OS = exp(-zeta pi / sqrt(1 - zeta^2))): 9.88 % of Fig 8.5."""
     z = params.amplifier.damping_ratio
     assert 100 * math.exp(-z * math.pi / math.sqrt(1 - z * z)) == pytest.approx(9.88, abs=0.05)
-    act = pzt_actuator(params, 1e-3)
+    act = pzt_actuator(params, 1e-3, creep=False)
     v = []
     for _ in range(3000):
         act.step(30.0)
         v.append(act.voltage)
     assert max(v) / 30.0 - 1 == pytest.approx(0.0988, abs=0.003)
     # static: the displacement is the true hysteresis of the settled voltage
-    m = smooth_preisach_model(params.hysteresis)
+    m = stack_hysteresis(params, 1e-3)
     d = act.step(30.0)
     assert act.voltage == pytest.approx(30.0, abs=1e-6)
     assert d == pytest.approx(m.copy().run(np.array(v + [30.0]))[-1], rel=1e-9)
 
 
 def test_amplifier_rails_clip_and_count(params):
-    act = pzt_actuator(params, 1e-3)
+    act = pzt_actuator(params, 1e-3, creep=False, true_model="preisach")
     v, d = [], []
     for _ in range(2000):
         d.append(act.step(74.0))    # the amplifier overshoots past the 75 V rail
@@ -152,3 +153,38 @@ def test_flexure_plant_gain_and_noise(params):
     g = ct.dcgain(plant.sys)
     assert g[0, 0] == pytest.approx(0.904, abs=0.002)     # issue 4: J k_p / (k_p + K_in)
     assert plant.noise_std == {"x": params.sensor.noise_std, "y": params.sensor.noise_std}
+
+
+@pytest.mark.skipif(not DATA.is_file(), reason="measured hysteresis data file not available")
+def test_model_file_stack_shape_is_the_fit_to_the_measured_data(params):
+    """models/pzt_stage.toml [stack]: the fit re-run on the measured loops gives the file's
+    values, and the rate term lowers the fit error (0.52 % -> 0.17 % of range)."""
+    from stagectl.experiments.pzt_hysteresis import load_measured_loops
+    v, x, mins = load_measured_loops(DATA)
+    a = int(mins[0])
+    fit = fit_stack_hysteresis(v[a::10], x[a::10], 10 / 5000, u_range=(v.min(), v.max()))
+    st = params.stack
+    for key in ("threshold_decay", "static_fraction", "asymmetry", "rate_time"):
+        assert fit[key] == pytest.approx(getattr(st, key), abs=2e-3 + 2e-3 * abs(fit[key])), key
+    assert fit["rms_error_pct_of_range"] < 0.3
+
+
+def test_stack_hysteresis_is_rate_dependent_and_spans_the_stroke(params):
+    """Outside the Preisach class: the loop widens with the frequency (rate-dependent
+    thresholds, Al Janaideh & Krejci 2013); a slow ramp reaches the 20 um stroke."""
+    widths = []
+    for f in (0.05, 1.0):
+        dt = 1e-3
+        t = np.arange(0, 1 / f, dt)
+        v = 37.5 - 37.5 * np.cos(2 * np.pi * f * t)
+        m = stack_hysteresis(params, dt)
+        d = m.run(v)
+        half = t.size // 2
+        up = np.interp(37.5, v[:half], d[:half])
+        down = np.interp(37.5, v[half:][::-1], d[half:][::-1])
+        widths.append((down - up) / np.ptp(d))
+    assert widths[0] > 0.05 and widths[1] > 1.3 * widths[0]
+    m = StackHysteresis(params.stack, 0.0, 75.0, 20e-6, 1e-3)
+    assert m.run(np.linspace(0, 75, 200001))[-1] == pytest.approx(20e-6, rel=1e-3)
+    c = m.copy()
+    np.testing.assert_array_equal(c.run(np.full(5, 30.0)), m.run(np.full(5, 30.0)))

@@ -2,8 +2,9 @@
 controllers, circular contouring and repeated point moves (Huang 2011, sections 8.2-8.4).
 
 The stage is simulated (models/pzt_stage.toml + models/flexure_xy.toml): a PZT per axis
-whose true hysteresis is a smooth Preisach density fitted to measured piezo loops, a
-drive amplifier, the flexure dynamics and laser-sensor noise.  The controllers use the
+whose true hysteresis is a rate-dependent Prandtl-Ishlinskii stack model with log creep
+(its shape fitted to measured piezo loops; not of the Preisach class), a drive
+amplifier, the flexure dynamics and laser-sensor noise.  The controllers use the
 10-cell Preisach model identified in the run by the thesis's decaying-sinusoid
 experiment (:func:`stagectl.experiments.pzt_hysteresis.identify_on_simulated_stage`),
 so the feed-forward sees a model that is not the plant.  Errors are the true platform
@@ -166,21 +167,23 @@ def _sinusoid(ctx, s: PztSetup, rows, values, figs):
 
 
 def _creep_sensitivity(ctx, p: PztStageParams, rows, values):
-    """The sinusoid with 1 %/decade log creep in the true PZT (identified with it too)."""
+    """The sinusoid with twice the model file's log creep (identified with it too)."""
     from dataclasses import replace
 
-    pc = replace(p, creep=replace(p.creep, per_decade=0.01))
-    ctx.progress("pzt control: creep sensitivity (1 %/decade)")
+    gamma = 2.0 * p.creep.per_decade or 0.01
+    pc = replace(p, creep=replace(p.creep, per_decade=gamma))
+    ctx.progress(f"pzt control: creep sensitivity ({100 * gamma:.0f} %/decade)")
     sc = PztSetup(pc, ctx.seed)
     out = {}
     for kind in ("feedforward", "pid+ff"):
         _, met = tracking_run(sc, kind, 1.0 / SINE_FREQUENCY, ctx.seed + 20)
         out[kind] = met
-        rows.append(Row(f"0.04 Hz sinusoid max error: {kind}, with 1 %/decade creep",
-                        THESIS_SINE_ERRORS[kind], met["max_error_pct_of_range"], "% of range",
-                        "", None, "sensitivity: creep in the true PZT (off by default), "
-                                  "present during the identification too"))
-    values["sinusoid_creep_1pct"] = out
+        rows.append(Row(f"0.04 Hz sinusoid max error: {kind}, with {100 * gamma:.0f} %/decade "
+                        "creep", THESIS_SINE_ERRORS[kind], met["max_error_pct_of_range"],
+                        "% of range", "", None,
+                        f"sensitivity: creep in the true PZT ({100 * p.creep.per_decade:.0f} "
+                        "%/decade by default), present during the identification too"))
+    values["sinusoid_creep_sensitivity"] = dict(out, per_decade=gamma)
 
 
 def _circles(ctx, s: PztSetup, rows, values, figs):

@@ -12,8 +12,9 @@ Two parts, every figure measured in the run:
    ``$STAGECTL_HYSTERESIS_DATA``, ``data/`` of the repository, then ``/work/shared/data``;
    without it this part is skipped (and says so).
 2. **The thesis's identification experiment on the simulated stage**: the 10-loop
-   decaying sinusoid of Fig 8.7 (0-75 V) drives the simulated PZT stage (true smooth
-   hysteresis, amplifier, flexure dynamics, laser-sensor noise; models/pzt_stage.toml);
+   decaying sinusoid of Fig 8.7 (0-75 V) drives the simulated PZT stage (true
+   rate-dependent PI stack hysteresis with creep, amplifier, flexure dynamics,
+   laser-sensor noise; models/pzt_stage.toml);
    the FORCs of the measured platform displacement give the 10-cell data mesh of Fig 8.9;
    the model then predicts the response to the open-loop test of Fig 8.3/8.4 (0.05 Hz,
    0-71.7 V) with an inner minor loop, the comparison of Figs 8.10/8.11.
@@ -197,7 +198,7 @@ def _part_simulated(ctx, rows, values, plots, p):
         Row("simulated: open-loop range at 71.7 V (X)", 19.2, rng_um, "um", "", None,
             "20 um PAS020 x stage gain 0.904 (issue 4 model); thesis measured 19.2 um"),
         Row("simulated: max hysteresis width", 15.0, width, "% of range", "", None,
-            "thesis Fig 8.4: about 15 %; the true density fitted to the measured file"),
+            "thesis Fig 8.4: about 15 %; the true stack model fitted to the measured file"),
         Row("simulated: model vs 'measured' loops, RMS", None, e["rms_error_pct_of_range"],
             "% of range", "", None, "Figs 8.10/8.11 (thesis: qualitative 'high similarity')"),
         Row("simulated: model vs 'measured' loops, max", None, e["max_error_pct_of_range"],
@@ -245,5 +246,5 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     return ExperimentResult("pzt_hysteresis", TITLE, rows, values, plots,
                             notes="Measured data: SmartHysteresis hysteresis_v_150_1hz.csv "
                                   "(doi:10.1063/5.0146134). The simulated stage's true "
-                                  "hysteresis is a smooth density fitted to that file, not the "
-                                  "identified mesh.")
+                                  "hysteresis is a rate-dependent PI stack model with creep "
+                                  "fitted to that file, not of the identified Preisach class.")

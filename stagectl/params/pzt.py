@@ -14,7 +14,7 @@ from pathlib import Path
 
 from ._loader import ModelFile, build, param, read_model_file, resolve_model_path
 
-__all__ = ["TrueHysteresisParams", "AmplifierParams", "CreepParams", "SensorParams",
+__all__ = ["TrueHysteresisParams", "StackHysteresisParams", "AmplifierParams", "CreepParams", "SensorParams",
            "PztControlParams", "PztIdentificationParams", "PztStageParams", "load_pzt",
            "DEFAULT_PZT_MODEL"]
 
@@ -56,6 +56,40 @@ class TrueHysteresisParams:
     reversible_fraction: float = param("1", check="fraction")
     reversible_tilt: float = param("1", check="finite")
     mesh_cells: int = param("1", check="count")
+
+
+@dataclass(frozen=True)
+class StackHysteresisParams:
+    """The default "true" PZT hysteresis: a rate-dependent, asymmetric Prandtl–Ishlinskii
+    stack model (see :class:`stagectl.plants.pzt.StackHysteresis`).
+
+    In the normalised input a = (v - v_min)/(v_max - v_min) the output is
+    ``free_stroke * [(1 - s) P(a) + s (a + k_a a (1 - a))]`` with ``P`` a sum of plays of
+    thresholds ``r_i (1 + tau |da/dt|)``, ``r_i = (i + 1/2) r_max / n``, weights
+    proportional to ``exp(-r_i / lambda)``.
+
+    Attributes
+    ----------
+    operators : int
+        Number of plays n [1].
+    max_threshold : float
+        r_max, largest threshold as a fraction of the input range [1].
+    threshold_decay : float
+        lambda, decay of the play weights with the threshold [1].
+    static_fraction : float
+        s, share of the memoryless (reversible) part [1].
+    asymmetry : float
+        k_a in [-1, 1], curvature of the memoryless part [1].
+    rate_time : float
+        tau, growth of the thresholds with the normalised input rate [s].
+    """
+
+    operators: int = param("1", check="count")
+    max_threshold: float = param("1", check="fraction")
+    threshold_decay: float = param("1")
+    static_fraction: float = param("1", check="fraction")
+    asymmetry: float = param("1", check="finite")
+    rate_time: float = param("s", check="nonnegative")
 
 
 @dataclass(frozen=True)
@@ -173,6 +207,7 @@ class PztStageParams:
     sensor: SensorParams
     control: PztControlParams
     identification: PztIdentificationParams
+    stack: StackHysteresisParams
 
 
 def load_pzt(path: str | Path | None = None) -> tuple[PztStageParams, ModelFile]:
@@ -193,5 +228,6 @@ def load_pzt(path: str | Path | None = None) -> tuple[PztStageParams, ModelFile]
         creep=build(CreepParams, model, "creep."),
         sensor=build(SensorParams, model, "sensor."),
         control=build(PztControlParams, model, "control."),
-        identification=build(PztIdentificationParams, model, "identification."))
+        identification=build(PztIdentificationParams, model, "identification."),
+        stack=build(StackHysteresisParams, model, "stack."))
     return p, model

@@ -3,7 +3,7 @@
 The signal chain of one axis (Huang 2011, Fig 7.11 and section 8.1) is
 
     controller voltage -> drive amplifier (2nd-order low-pass, rails) -> PZT hysteresis
-    (smooth Preisach density) -> [optional log creep] -> free displacement d -> stage
+    (rate-dependent asymmetric PI stack model) -> [log creep] -> free displacement d -> stage
 
 With a zero-order-hold voltage the rate-independent hysteresis output is piecewise
 constant too, so amplifier + hysteresis + creep are a discrete block
@@ -13,8 +13,16 @@ controller protocol of :func:`stagectl.sim.simulate`, driving the flexure stage'
 inputs ``d_x``/``d_y``.  :func:`pzt_flexure_plant` gives the stage as a
 :class:`~stagectl.sim.SampledPlant` with the laser sensors' noise.
 
-The "true" hysteresis is not a mesh model: it is a Preisach operator with the smooth
-parametric density (normalised inputs a >= b in [0, 1])
+The "true" hysteresis (:class:`StackHysteresis`, the default of :func:`pzt_actuator`) is
+of another model class than the Preisach model the controllers identify: a
+Prandtl–Ishlinskii stack model whose play thresholds grow with the input rate
+(rate-dependent PI, Al Janaideh and Krejci 2013) beside an asymmetric memoryless part,
+its shape fitted by :func:`fit_stack_hysteresis` to the measured piezo loops, followed by
+the log creep of :class:`PztActuator`.  Rate dependence and creep are outside the
+Preisach class, so identification and compensation face a real model mismatch.
+
+The previous "true" hysteresis, still available (``true_model="preisach"``), is a
+Preisach operator with the smooth parametric density (normalised inputs a >= b in [0, 1])
 
 .. math::
 
@@ -24,6 +32,15 @@ parametric density (normalised inputs a >= b in [0, 1])
 (:func:`smooth_density_weights`), fitted by :func:`fit_smooth_density` to the measured
 piezo loops of ``data/hysteresis_v_150_1hz.csv`` (SmartHysteresis data of
 doi:10.1063/5.0146134) and scaled to the PAS020's 20 um at 75 V.
+
+References
+----------
+.. [1] M. Al Janaideh, P. Krejci, "Inverse rate-dependent Prandtl-Ishlinskii model for
+   feedforward compensation of hysteresis in a piezomicropositioning actuator",
+   IEEE/ASME Trans. Mechatronics 18(5), 1498-1507, 2013.
+.. [2] G.-Y. Gu, L.-M. Zhu, C.-Y. Su, "Modeling and compensation of asymmetric
+   hysteresis nonlinearity for piezoceramic actuators with a modified Prandtl-Ishlinskii
+   model", IEEE Trans. Industrial Electronics 61(3), 1583-1595, 2014.
 """
 
 from __future__ import annotations
@@ -32,13 +49,16 @@ import math
 
 import numpy as np
 import scipy.linalg
+from numba import njit
 from scipy.optimize import least_squares
 
 from ..errors import StagectlInputError
 from ..nonlinear.preisach import PreisachModel, density_to_everett
-from ..params.pzt import AmplifierParams, CreepParams, PztStageParams, TrueHysteresisParams
+from ..params.pzt import (AmplifierParams, CreepParams, PztStageParams, StackHysteresisParams,
+                          TrueHysteresisParams)
 
 __all__ = ["smooth_density_weights", "smooth_preisach_model", "fit_smooth_density",
+           "StackHysteresis", "stack_hysteresis", "fit_stack_hysteresis",
            "PztActuator", "pzt_actuator", "PztDrivenController", "pzt_flexure_plant"]
 
 
@@ -136,13 +156,218 @@ def fit_smooth_density(u, y, *, u_range=None, n_cells: int = 60, stride: int = 1
             "rms_error": rms, "rms_error_pct_of_range": 100.0 * rms / float(np.ptp(y))}
 
 
+# ----------------------------------------------------------------------------- stack model
+
+@njit(cache=True)
+def _stack_kernel(a, dt, z, a_prev, r, w, rate_time, out):
+    """Rate-dependent plays on normalised inputs ``a``; ``out`` = sum w_i z_i; returns the
+    last input (the rate of sample t is |a[t] - a[t-1]| / dt)."""
+    for t in range(a.shape[0]):
+        x = a[t]
+        sc = 1.0 + rate_time * abs(x - a_prev) / dt
+        a_prev = x
+        s = 0.0
+        for i in range(r.shape[0]):
+            ri = r[i] * sc
+            zi = z[i]
+            if zi < x - ri:
+                zi = x - ri
+            elif zi > x + ri:
+                zi = x + ri
+            z[i] = zi
+            s += w[i] * zi
+        out[t] = s
+    return a_prev
+
+
+def _stack_thresholds(n: int, max_threshold: float, decay: float):
+    r = (np.arange(n) + 0.5) / n * max_threshold
+    w = np.exp(-r / decay)
+    return r, w / np.sum(w * (1.0 - 2.0 * r))     # quasi-static major loop spans 1
+
+
+class StackHysteresis:
+    """Rate-dependent asymmetric Prandtl–Ishlinskii model of a PZT stack, voltage -> m.
+
+    With ``a = (v - v_min) / (v_max - v_min)`` the free displacement is
+
+    ``d = D [(1 - s) (P(a) - P_0) + s (a + k_a a (1 - a))]``,
+
+    ``P`` a weighted sum of play operators whose thresholds ``r_i (1 + tau |da/dt|)``
+    widen with the input rate (Al Janaideh and Krejci 2013), ``P_0`` its value at
+    negative saturation, and the memoryless part bent by ``k_a`` (asymmetric branches,
+    monotone for ``|k_a| <= 1``; Gu et al. 2014 use a polynomial).  The rate is the
+    input change per sample over ``dt``, so the model is a discrete-time block.
+
+    Parameters
+    ----------
+    sp : StackHysteresisParams
+        Shape (see the model file's ``[stack]`` table).
+    v_min, v_max : float
+        Input range [V].
+    stroke : float
+        D, the quasi-static major-loop span [m].
+    dt : float
+        Sample period [s].
+
+    Examples
+    --------
+    >>> from stagectl.params.pzt import load_pzt
+    >>> p = load_pzt()[0]
+    >>> m = StackHysteresis(p.stack, 0.0, 75.0, 20e-6, 1e-3)
+    >>> round(m.run(np.linspace(0, 75, 75001))[-1] * 1e6, 3)      # 1 s ramp to 75 V
+    20.0
+    """
+
+    def __init__(self, sp: StackHysteresisParams, v_min: float, v_max: float, stroke: float,
+                 dt: float):
+        if not (math.isfinite(dt) and dt > 0) or not v_max > v_min:
+            raise StagectlInputError("stack hysteresis needs dt > 0 and v_max > v_min")
+        if abs(sp.asymmetry) > 1:
+            raise StagectlInputError(f"stack asymmetry {sp.asymmetry} must lie in [-1, 1]")
+        self.sp = sp
+        self.u_min = float(v_min)
+        self.u_max = float(v_max)
+        self.stroke = float(stroke)
+        self.dt = float(dt)
+        self._r, self._w = _stack_thresholds(sp.operators, sp.max_threshold,
+                                             sp.threshold_decay)
+        self._p0 = float(np.sum(self._w * self._r))
+        self._buf = np.empty(1)
+        self.reset()
+
+    def copy(self) -> "StackHysteresis":
+        """An independent copy in the same state."""
+        c = StackHysteresis(self.sp, self.u_min, self.u_max, self.stroke, self.dt)
+        c._z, c._a, c._y = self._z.copy(), self._a, self._y
+        return c
+
+    def reset(self, u0: float | None = None) -> None:
+        """Negative saturation; then, if given, a quasi-static rise to ``u0`` [V]."""
+        self._z = self._r.copy()
+        self._a = 0.0
+        self._y = 0.0
+        if u0 is not None:
+            a0 = (min(max(float(u0), self.u_min), self.u_max) - self.u_min) / (
+                self.u_max - self.u_min)
+            self._a = _stack_kernel(np.array([a0]), 1.0, self._z, a0, self._r, self._w, 0.0,
+                                    self._buf)
+            self._y = self._out(a0, self._buf[0])
+
+    def _out(self, a, P):
+        s, ka = self.sp.static_fraction, self.sp.asymmetry
+        return self.stroke * ((1.0 - s) * (P - self._p0) + s * (a + ka * a * (1.0 - a)))
+
+    @property
+    def output(self) -> float:
+        """The current free displacement [m]."""
+        return self._y
+
+    def run(self, v) -> np.ndarray:
+        """Apply voltages ``v`` [V] (one per ``dt``, clipped to the range); return [m].
+
+        Parameters
+        ----------
+        v : array_like
+            Voltages [V].
+        """
+        v = np.atleast_1d(np.asarray(v, dtype=float))
+        a = np.ascontiguousarray((np.clip(v, self.u_min, self.u_max) - self.u_min)
+                                 / (self.u_max - self.u_min))
+        P = np.empty_like(a)
+        self._a = _stack_kernel(a, self.dt, self._z, self._a, self._r, self._w,
+                                self.sp.rate_time, P)
+        y = self._out(a, P)
+        if y.size:
+            self._y = float(y[-1])
+        return y
+
+    def step(self, v: float) -> float:
+        """Apply one voltage [V]; return the free displacement [m]."""
+        return float(self.run(np.array([v]))[0])
+
+
+def stack_hysteresis(p: PztStageParams, dt: float) -> StackHysteresis:
+    """The model file's stack hysteresis (range and stroke of ``[hysteresis]``).
+
+    Parameters
+    ----------
+    p : PztStageParams
+        The PZT stage parameters.
+    dt : float
+        Sample period [s].
+    """
+    hp = p.hysteresis
+    return StackHysteresis(p.stack, hp.voltage_min, hp.voltage_max, hp.free_stroke, dt)
+
+
+def fit_stack_hysteresis(u, y, dt: float, *, u_range=None, operators: int = 20,
+                         max_threshold: float = 0.45, rate: bool = True) -> dict:
+    """Fit the stack model's shape to a measured record (nonlinear least squares).
+
+    Parameters
+    ----------
+    u, y : array_like
+        Voltage [V] and displacement [m], sampled every ``dt``; the record should start
+        at the lower input limit (e.g. at a minimum of a major-loop record).
+    dt : float
+        Sample period [s].
+    u_range : (float, float) or None
+        Input range for the normalisation; None: the record's.
+    operators, max_threshold : int, float
+        Fixed play grid.
+    rate : bool
+        Fit the rate dependence (False: ``rate_time = 0``).
+
+    Returns
+    -------
+    dict
+        ``threshold_decay``, ``static_fraction``, ``asymmetry``, ``rate_time`` (the
+        shape), ``stroke``, ``offset`` [m], ``rms_error`` [m], ``rms_error_pct_of_range``.
+    """
+    u = np.asarray(u, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if u.size < 20 or np.any(~np.isfinite(u)) or np.any(~np.isfinite(y)):
+        raise StagectlInputError("fit_stack_hysteresis needs at least 20 finite samples")
+    lo, hi = (float(u.min()), float(u.max())) if u_range is None else map(float, u_range)
+    scale = float(np.ptp(y)) or 1.0
+
+    def model(q):
+        lam, s, ka, tau, stroke, y0 = q
+        sp = StackHysteresisParams(operators, max_threshold, lam, s, ka, tau)
+        m = StackHysteresis(sp, lo, hi, stroke * scale, dt)
+        m.reset(u[0])
+        return m.run(u) + y0 * scale
+
+    def residual(q):
+        q = list(q)
+        if not rate:
+            q.insert(3, 0.0)
+        return (model(q) - y) / scale
+
+    q0 = [0.1, 0.5, 0.0] + ([0.01] if rate else []) + [1.0, float(y.min()) / scale]
+    lb = [1e-3, 0.0, -1.0] + ([0.0] if rate else []) + [0.2, -10.0]
+    ub = [5.0, 1.0, 1.0] + ([2.0] if rate else []) + [5.0, 10.0]
+    res = least_squares(residual, q0, bounds=(lb, ub))
+    q = list(res.x)
+    if not rate:
+        q.insert(3, 0.0)
+    rms = float(np.sqrt(np.mean((res.fun * scale) ** 2)))
+    return {"threshold_decay": float(q[0]), "static_fraction": float(q[1]),
+            "asymmetry": float(q[2]), "rate_time": float(q[3]), "stroke": float(q[4] * scale),
+            "offset": float(q[5] * scale), "rms_error": rms,
+            "rms_error_pct_of_range": 100.0 * rms / float(np.ptp(y))}
+
+
 class PztActuator:
     """Discrete PZT actuator: amplifier low-pass, rails, true hysteresis, optional creep.
 
     Parameters
     ----------
-    hysteresis : PreisachModel
-        The "true" hysteresis, voltage [V] -> free displacement [m] (a copy is kept).
+    hysteresis : StackHysteresis or PreisachModel
+        The "true" hysteresis, voltage [V] -> free displacement [m] (a copy is kept;
+        any object with ``copy``, ``reset(u0)``, ``output``, ``step(v)``, ``u_min``,
+        ``u_max``; a :class:`StackHysteresis` must have the actuator's ``dt``).
     amplifier : AmplifierParams
         Drive amplifier (second-order low-pass, output rails [0, voltage_max]).
     dt : float
@@ -206,11 +431,30 @@ class PztActuator:
         return d
 
 
-def pzt_actuator(p: PztStageParams, dt: float | None = None, *, creep: bool = True) -> PztActuator:
-    """The actuator of the model file (true hysteresis, amplifier, creep if enabled)."""
+def pzt_actuator(p: PztStageParams, dt: float | None = None, *, creep: bool = True,
+                 true_model: str = "stack") -> PztActuator:
+    """The actuator of the model file (true hysteresis, amplifier, creep if enabled).
+
+    Parameters
+    ----------
+    p : PztStageParams
+        The PZT stage parameters.
+    dt : float or None
+        Sample period [s]; None: the controller's.
+    creep : bool
+        Include the model file's log creep.
+    true_model : {"stack", "preisach"}
+        The true hysteresis: the rate-dependent PI stack model (default) or the smooth
+        Preisach density (a model of the class the controllers identify).
+    """
     dt = 1.0 / p.control.sample_rate if dt is None else dt
-    return PztActuator(smooth_preisach_model(p.hysteresis), p.amplifier, dt,
-                       p.creep if creep else None)
+    if true_model == "stack":
+        hyst = stack_hysteresis(p, dt)
+    elif true_model == "preisach":
+        hyst = smooth_preisach_model(p.hysteresis)
+    else:
+        raise StagectlInputError(f"unknown true_model '{true_model}' (stack, preisach)")
+    return PztActuator(hyst, p.amplifier, dt, p.creep if creep else None)
 
 
 class PztDrivenController:
