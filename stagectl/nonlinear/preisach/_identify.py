@@ -520,7 +520,7 @@ class PreisachIdentifier:
 
 
 #: Prior weights tried by ``prior_weight="cv"`` (relative to the data term).
-PRIOR_WEIGHTS = (0.0, 0.01, 0.03, 0.1, 0.3, 1.0, 3.0)
+PRIOR_WEIGHTS = (0.0, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0)
 
 
 def prediction_errors(model: PreisachModel, u, y, *, mask=None, clip: bool = False,
