@@ -142,3 +142,35 @@ def test_real_data_held_out_cycles():
     assert e["rms_error_pct_of_range"] <= 1.5
     assert 4.0 < line["rms_error_pct_of_range"] < 6.0
     assert e["rms_error_pct_of_range"] < 0.25 * line["rms_error_pct_of_range"]
+
+
+def test_pi_prior_makes_the_density_pi_like_and_reports_its_hold_out():
+    """prior="pi": a strong diagonal-direction penalty leaves a density that depends on
+    alpha - beta only (a Prandtl-Ishlinskii operator, Brokate & Sprekels 1996 sec. 2.3);
+    with prior_weight="cv" the weight is one of PRIOR_WEIGHTS and the hold-out is reported
+    and equals an independent re-scoring of the tail."""
+    from stagectl.nonlinear.preisach import PRIOR_WEIGHTS, everett_to_density
+    true = random_model(seed=5)
+    t = np.arange(0, 4, 0.002)
+    u = 37.5 - 37.5 * np.cos(2 * np.pi * t)
+    y = true.copy().run(u)
+    strong = PreisachIdentifier(10, method="nnls", prior="pi", prior_weight=1e4).fit(u, y)
+    w = everett_to_density(strong.model_.everett)
+    spread = max(np.ptp(np.diagonal(w, -k)) for k in range(1, 9))
+    free = everett_to_density(PreisachIdentifier(10, method="nnls", prior="smooth")
+                              .fit(u, y).model_.everett)
+    free_spread = max(np.ptp(np.diagonal(free, -k)) for k in range(1, 9))
+    assert spread < 1e-3 * w.max() < free_spread
+    cv = PreisachIdentifier(10, method="nnls", prior="pi").fit(u, y)
+    assert cv.prior_weight_ in PRIOR_WEIGHTS
+    a, b = cv.holdout_["rows"]
+    assert b == u.size and abs(a - 0.8 * u.size) <= 1
+    assert 0 <= cv.holdout_["rms_error"] < 0.05 * np.ptp(y)
+    part = PreisachIdentifier(10, method="nnls", prior="pi", prior_weight=cv.prior_weight_,
+                              holdout_fraction=0, u_range=(u.min(), u.max())).fit(u[:a], y[:a])
+    again = prediction_errors(part.model_, u, y, mask=np.arange(u.size) >= a)
+    assert again["rms_error"] == pytest.approx(cv.holdout_["rms_error"], rel=1e-6)
+    with pytest.raises(StagectlInputError, match="unknown prior"):
+        PreisachIdentifier(10, method="nnls", prior="flat").fit(u, y)
+    with pytest.raises(StagectlInputError, match="prior_weight"):
+        PreisachIdentifier(10, method="nnls", prior="pi", prior_weight=-1).fit(u, y)

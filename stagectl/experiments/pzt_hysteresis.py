@@ -29,6 +29,7 @@ import numpy as np
 
 from ..control.feedforward import VoltagePlayback
 from ..io import read_csv_columns, save_figure
+from ..nonlinear.prandtl_ishlinskii import PrandtlIshlinskiiIdentifier
 from ..nonlinear.preisach import (PreisachIdentifier, decaying_sine_voltage, prediction_errors,
                                   straight_line_errors)
 from ..params.pzt import PztStageParams, load_pzt
@@ -127,6 +128,8 @@ def _part_measured(ctx, rows, values, plots):
     e = prediction_errors(ident.model_, u, y, mask=~train)
     e_tr = prediction_errors(ident.model_, u, y, mask=train)
     line = straight_line_errors(u, y, train_mask=train, test_mask=~train)
+    pi_ident = PrandtlIshlinskiiIdentifier(10).fit(u[train], y[train])
+    e_pi = prediction_errors(pi_ident.model_, u, y, mask=~train)
     smooth = fit_smooth_density(u, y, u_range=(float(v.min()), float(v.max())), stride=10)
     n_cycles = int(mins.size - 1)
     split_txt = (f"identified on rows {a}:{split} (cycles 1-3), predicted rows {split}:{v.size} "
@@ -137,6 +140,10 @@ def _part_measured(ctx, rows, values, plots):
             e["rms_error_pct_of_range"] <= 1.5, split_txt),
         Row("measured: held-out max error, Preisach", None, e["max_error_pct_of_range"],
             "% of range", "", None, "includes the 0.05 um sensor noise of the file"),
+        Row("measured: held-out RMS error, Prandtl-Ishlinskii (10 thresholds)", None,
+            e_pi["rms_error_pct_of_range"], "% of range", "", None,
+            f"peer model, same split; Preisach / PI = "
+            f"{e['rms_error_pct_of_range'] / e_pi['rms_error_pct_of_range']:.3f}"),
         Row("measured: held-out RMS error, straight line", 4.9, line["rms_error_pct_of_range"],
             "% of range", "", None, "baseline (issue 5 quotes about 4.9 %)"),
         Row("measured: training RMS error, Preisach", None, e_tr["rms_error_pct_of_range"],
@@ -148,6 +155,7 @@ def _part_measured(ctx, rows, values, plots):
     values["measured_data"] = {
         "file": str(path), "train_rows": [a, split], "test_rows": [split, int(v.size)],
         "preisach_test": e, "preisach_train": e_tr, "straight_line_test": line,
+        "prandtl_ishlinskii_test": e_pi,
         "smooth_fit": smooth, "range_um": e["range"] * 1e6}
     out = ctx.plot_path("pzt_measured_holdout.png")
     if out is not None:
