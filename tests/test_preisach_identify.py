@@ -11,6 +11,7 @@ from stagectl.experiments.pzt_hysteresis import measured_data_path
 from stagectl.errors import ModelFileError, StagectlInputError
 from stagectl.nonlinear.preisach import (PreisachIdentifier, PreisachModel,
                                          decaying_sine_voltage, density_to_everett,
+                                         everett_to_density,
                                          forc_voltage, load_model, prediction_errors,
                                          save_model, straight_line_errors)
 
@@ -144,23 +145,31 @@ def test_real_data_held_out_cycles():
     assert e["rms_error_pct_of_range"] < 0.25 * line["rms_error_pct_of_range"]
 
 
-def test_pi_prior_makes_the_density_pi_like_and_reports_its_hold_out():
-    """prior="pi": a strong diagonal-direction penalty leaves a density that depends on
-    alpha - beta only (a Prandtl-Ishlinskii operator, Brokate & Sprekels 1996 sec. 2.3);
-    with prior_weight="cv" the weight is one of PRIOR_WEIGHTS and the hold-out is reported
-    and equals an independent re-scoring of the tail."""
-    from stagectl.nonlinear.preisach import PRIOR_WEIGHTS, everett_to_density
+def test_pi_prior_pulls_to_the_pi_equivalent_density_and_reports_its_hold_out():
+    """prior="pi": the prior mean is the Preisach density of a PI model identified on the
+    record (plays = relay lines alpha - beta = 2r, Brokate & Sprekels 1996 sec. 2.3): a
+    strong prior returns it, and that mesh model predicts like the PI model itself; with
+    prior_weight="cv" the weight is one of PRIOR_WEIGHTS and the reported hold-out equals
+    an independent re-scoring of the tail."""
+    from stagectl.nonlinear.preisach import PRIOR_WEIGHTS
+    from stagectl.nonlinear.prandtl_ishlinskii import PrandtlIshlinskiiIdentifier
     true = random_model(seed=5)
     t = np.arange(0, 4, 0.002)
     u = 37.5 - 37.5 * np.cos(2 * np.pi * t)
     y = true.copy().run(u)
-    strong = PreisachIdentifier(10, method="nnls", prior="pi", prior_weight=1e4).fit(u, y)
-    w = everett_to_density(strong.model_.everett)
-    spread = max(np.ptp(np.diagonal(w, -k)) for k in range(1, 9))
-    free = everett_to_density(PreisachIdentifier(10, method="nnls", prior="smooth")
-                              .fit(u, y).model_.everett)
-    free_spread = max(np.ptp(np.diagonal(free, -k)) for k in range(1, 9))
-    assert spread < 1e-3 * w.max() < free_spread
+    strong = PreisachIdentifier(10, method="nnls", prior="pi", prior_weight=1e5).fit(u, y)
+    ci, cj = np.tril_indices(10)
+    w = everett_to_density(strong.model_.everett)[ci, cj]
+    np.testing.assert_allclose(w, strong.prior_density_, atol=1e-3 * w.max())
+    pim = PrandtlIshlinskiiIdentifier(10, holdout_fraction=0).fit(u, y).model_
+    ramp = np.r_[np.linspace(0, 75, 300), np.linspace(75, 0, 300)]     # nodes every 7.5 V
+    ramp = np.round(ramp / 7.5) * 7.5
+    a = strong.model_.copy()
+    a.reset()
+    b = pim.copy()
+    b.reset()
+    pa, pb = a.run(ramp), b.run(ramp)
+    assert np.max(np.abs((pa - pa[0]) - (pb - pb[0]))) < 2e-3 * np.ptp(y)
     cv = PreisachIdentifier(10, method="nnls", prior="pi").fit(u, y)
     assert cv.prior_weight_ in PRIOR_WEIGHTS
     a, b = cv.holdout_["rows"]

@@ -21,14 +21,15 @@ Two estimators share one interface (:class:`PreisachIdentifier`):
 else NNLS.
 
 Where the record leaves part of the Preisach plane unexcited (major loops leave the
-interior, the minor loops, to the prior), ``prior="pi"`` adds a penalty on the change of
-the density along the diagonal direction (cell (i, j) against (i+1, j+1)).  A density
-that is constant along those lines depends on alpha - beta only, which is exactly a
-Prandtl-Ishlinskii operator (a play of threshold r is the relay line alpha - beta = 2r,
-Brokate and Sprekels 1996), so the unexcited interior extrapolates as the PI model
-does, while the data may still bend the density where they reach.  Its weight is chosen
-by hold-out on the last part of the record (``prior_weight="cv"``), and the
-identification reports that held-out error (``holdout_``).
+interior, the minor loops, to the prior), ``prior="pi"`` takes as prior mean the
+Preisach density equivalent to a Prandtl-Ishlinskii model identified on the same record
+(a play of threshold r is the relay line alpha - beta = 2r, Brokate and Sprekels 1996):
+the smoothness penalty acts on the deviation from it and a ridge term of weight
+``prior_weight`` on its size, so cells the data do not reach keep the PI values and the
+interior extrapolates as the PI model does, while the data may still move the density
+where they reach.  The weight is chosen by hold-out on the last part of the record
+(``prior_weight="cv"``), and the identification reports that held-out error
+(``holdout_``).
 
 References
 ----------
@@ -45,7 +46,7 @@ from numba import njit
 from scipy.optimize import nnls
 
 from ...errors import StagectlInputError
-from ._model import PreisachModel, density_to_everett, staircase_update
+from ._model import PreisachModel, density_to_everett, everett_to_density, staircase_update
 
 __all__ = ["PreisachIdentifier", "PRIOR_WEIGHTS", "decaying_sine_voltage", "forc_voltage",
            "turning_points", "prediction_errors", "straight_line_errors"]
@@ -236,11 +237,10 @@ class PreisachIdentifier:
         NNLS: at most this many samples enter the least-squares problem (the memory
         still sees every sample).
     prior : {"smooth", "pi"}
-        NNLS: ``"smooth"`` penalises differences between all neighbouring cells;
-        ``"pi"`` adds a penalty on differences along the diagonal direction, the
-        Prandtl-Ishlinskii-equivalent prior (module docstring).
+        NNLS: ``"smooth"`` penalises differences between neighbouring cells (prior mean
+        zero); ``"pi"`` takes the PI-equivalent density as prior mean (module docstring).
     prior_weight : float or "cv"
-        Weight of the ``"pi"`` prior's penalty (relative to the data term, like
+        Weight of the ``"pi"`` prior's ridge term (relative to the data term, like
         ``smoothing``), or ``"cv"``: the one of :data:`PRIOR_WEIGHTS` with the smallest
         held-out error.
     holdout_fraction : float
@@ -263,6 +263,9 @@ class PreisachIdentifier:
         the memory carried through (keys of :func:`prediction_errors`, plus ``rows``).
     prior_weight_ : float or None
         The prior weight used (chosen by hold-out with ``prior_weight="cv"``).
+    prior_density_ : ndarray or None
+        ``prior="pi"``: the PI-equivalent cell weights (lower-triangle order of
+        ``numpy.tril_indices``) [output unit].
 
     Examples
     --------
@@ -324,6 +327,7 @@ class PreisachIdentifier:
         forcs = self._find_forcs(u, y, turns, u_min, u_max, tol)
         self.holdout_ = None
         self.prior_weight_ = None
+        self.prior_density_ = None
         self.n_forcs_ = len(forcs)
         method = self.method
         if method in ("auto", "mesh"):
@@ -450,7 +454,7 @@ class PreisachIdentifier:
         A = R @ S
         # smoothness: first differences between neighbouring cells of the same kind
         cell = {(i, j): k for k, (i, j) in enumerate(zip(ci, cj))}
-        pairs, diag_pairs = [], []
+        pairs = []
         for (i, j), k in cell.items():
             for (di, dj) in ((1, 0), (0, 1)):
                 nb = (i + di, j + dj)
@@ -458,17 +462,15 @@ class PreisachIdentifier:
                     pairs.append((k, cell[nb]))
             if i == j and (i + 1, i + 1) in cell:
                 pairs.append((k, cell[(i + 1, i + 1)]))
-            if i > j and (i + 1, j + 1) in cell:          # along the diagonal direction
-                diag_pairs.append((k, cell[(i + 1, j + 1)]))
-
-        def diff_matrix(pp):
-            D = np.zeros((len(pp), ci.size))
-            for r, (k1, k2) in enumerate(pp):
-                D[r, k1], D[r, k2] = 1.0, -1.0
-            return D
-
-        D_iso = diff_matrix(pairs)
-        D_pi = diff_matrix(diag_pairs) if self.prior == "pi" else np.zeros((0, ci.size))
+        D_iso = np.zeros((len(pairs), ci.size))
+        for r, (k1, k2) in enumerate(pairs):
+            D_iso[r, k1], D_iso[r, k2] = 1.0, -1.0
+        # prior mean: zero (plain smoothing) or the PI-equivalent density
+        def prior_mean(k):
+            # from the first k samples only, so that the hold-out stays unseen
+            if self.prior != "pi":
+                return np.zeros(ci.size)
+            return _pi_prior_density(u[:k], y[:k], u_min, u_max, n, self.max_rows)[ci, cj]
 
         def prepare(A, ys):
             # the free offset is eliminated by centring; the data term enters through a
@@ -487,13 +489,17 @@ class PreisachIdentifier:
             c = (V[:, keep].T @ (Ac.T @ b)) / sq
             return R, c, math.sqrt(float(np.trace(G))), ymean, cm
 
-        def solve(prep, weight):
+        def solve(prep, weight, w_prior):
+            # penalties act on the deviation from the prior mean: smoothness of it and,
+            # for the PI prior, its size (ridge), so unexcited cells keep the PI values
             R, c, norm, ymean, cm = prep
             lam = self.smoothing * norm / math.sqrt(max(len(pairs), 1))
-            blocks, rhs = [R, lam * D_iso], [c, np.zeros(D_iso.shape[0])]
-            if D_pi.shape[0]:
-                blocks.append(weight * norm / math.sqrt(D_pi.shape[0]) * D_pi)
-                rhs.append(np.zeros(D_pi.shape[0]))
+            blocks = [R, lam * D_iso]
+            rhs = [c, lam * (D_iso @ w_prior)]
+            if self.prior == "pi":
+                lam_pi = weight * norm / math.sqrt(ci.size)
+                blocks.append(lam_pi * np.eye(ci.size))
+                rhs.append(lam_pi * w_prior)
             x, _ = nnls(np.vstack(blocks), np.concatenate(rhs), maxiter=50 * ci.size)
             return x, ymean - float(cm @ x), 0
 
@@ -505,18 +511,41 @@ class PreisachIdentifier:
             if cut >= 20 and rows - cut >= 2:
                 scores = []
                 prep = prepare(A[:cut], ys[:cut])
+                w_cut = prior_mean(cut * stride)
                 for wgt in weights:
-                    x, y0, _ = solve(prep, wgt)
+                    x, y0, _ = solve(prep, wgt, w_cut)
                     scores.append(_score(A[cut:] @ x + y0, ys[cut:]))
                 k = int(np.argmin([sc["rms_error"] for sc in scores]))
                 best = weights[k]
                 self.holdout_ = dict(scores[k], rows=[int(cut * stride), int(u.size)])
-        x, y0, status = solve(prepare(A, ys), best)
+        w_prior = prior_mean(u.size)
+        if self.prior == "pi":
+            self.prior_density_ = w_prior
+        x, y0, status = solve(prepare(A, ys), best, w_prior)
         self.prior_weight_ = best if self.prior == "pi" else None
         w = np.zeros((n, n))
         w[ci, cj] = x
         self.nnls_status_ = status
         return density_to_everett(w), float(y0)
+
+
+def _pi_prior_density(u, y, u_min, u_max, n, max_rows):
+    """Cell weights of the Preisach mesh equivalent to a PI model fitted to the record.
+
+    A play of threshold r with weight w is the relay line alpha - beta = 2r, so the PI
+    operator's Everett function is ``w_0 d + sum_i w_i max(d - 2 r_i, 0)``, ``d = alpha -
+    beta``; its node values give the cell weights (non-negative: the function is convex).
+    """
+    from ..prandtl_ishlinskii import PrandtlIshlinskiiIdentifier
+
+    pim = PrandtlIshlinskiiIdentifier(10, u_range=(u_min, u_max), max_rows=max_rows,
+                                      holdout_fraction=0).fit(u, y).model_
+    lv = u_min + (u_max - u_min) / n * np.arange(n + 1)
+    d = np.maximum(lv[:, None] - lv[None, :], 0.0)
+    E = pim.linear_weight * d
+    for r, w in zip(pim.thresholds, pim.weights):
+        E += w * np.maximum(d - 2.0 * r, 0.0)
+    return np.maximum(everett_to_density(np.tril(E, -1)), 0.0)
 
 
 #: Prior weights tried by ``prior_weight="cv"`` (relative to the data term).
