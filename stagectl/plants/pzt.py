@@ -215,8 +215,11 @@ class StackHysteresis:
     >>> from stagectl.params.pzt import load_pzt
     >>> p = load_pzt()[0]
     >>> m = StackHysteresis(p.stack, 0.0, 75.0, 20e-6, 1e-3)
-    >>> round(m.run(np.linspace(0, 75, 75001))[-1] * 1e6, 3)      # 1 s ramp to 75 V
+    >>> float(round(m.run(np.linspace(0, 75, 750001))[-1] * 1e6, 3))   # 750 s ramp to 75 V
     20.0
+    >>> m.reset()
+    >>> float(round(m.run(np.linspace(0, 75, 751))[-1] * 1e6, 3))      # 0.75 s: wider loop
+    19.593
     """
 
     def __init__(self, sp: StackHysteresisParams, v_min: float, v_max: float, stroke: float,
