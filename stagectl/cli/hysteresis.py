@@ -355,6 +355,6 @@ def invert(args: argparse.Namespace) -> int:
               f"{out['voltage_range_V'][1]:.4g} V) -> {args.out}")
         if n_cl:
             print(f"{n_cl} desired samples were out of reach and clipped to the voltage limits "
-                  f"{inv.u_limits[0]:.4g}-{inv.u_limits[1]:.4g} V (first at file row "
+                  f"[{inv.u_limits[0]:.4g}, {inv.u_limits[1]:.4g}] V (first at file row "
                   f"{out['first_clipped_row']})")
     return 0

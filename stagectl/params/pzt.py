@@ -14,8 +14,8 @@ from pathlib import Path
 
 from ._loader import ModelFile, build, param, read_model_file, resolve_model_path
 
-__all__ = ["TrueHysteresisParams", "StackHysteresisParams", "AmplifierParams", "CreepParams", "SensorParams",
-           "PztControlParams", "PztIdentificationParams", "PztStageParams", "load_pzt",
+__all__ = ["TrueHysteresisParams", "StackHysteresisParams", "AmplifierParams", "CreepParams",
+           "SensorParams", "PztControlParams", "PztIdentificationParams", "PztStageParams", "load_pzt",
            "DEFAULT_PZT_MODEL"]
 
 DEFAULT_PZT_MODEL = "pzt_stage.toml"
