@@ -2,9 +2,10 @@
 
 The PAS020 actuator's ratings (stiffness, 20 um at 75 V, 71.7 V reachable) live in
 ``models/flexure_xy.toml`` (issue 4); ``models/pzt_stage.toml`` holds what the
-hysteresis/control experiments add: the "true" hysteresis (a smooth Preisach density
-fitted to measured data), the drive amplifier, creep, the laser sensor and the
-controllers' sample rate and gains.
+hysteresis/control experiments add: the "true" hysteresis (a rate-dependent
+Prandtl-Ishlinskii stack model, and the alternative smooth Preisach density, both fitted
+to measured data), the drive amplifier, creep, the laser sensor and the controllers'
+sample rate and gains.
 """
 
 from __future__ import annotations
