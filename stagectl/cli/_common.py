@@ -11,7 +11,7 @@ from ..errors import StagectlInputError
 from ..report import to_jsonable
 from ..units import parse_quantity
 
-__all__ = ["quantity_type", "print_json", "positive_int", "seed_int"]
+__all__ = ["quantity_type", "print_json", "positive_int", "seed_int", "nonnegative_int"]
 
 
 def quantity_type(si_unit: str, *, positive: bool = True):
@@ -48,6 +48,8 @@ def _whole_number(minimum: int, what: str):
 positive_int = _whole_number(1, "count")
 #: argparse ``type=`` for a random seed: a whole number >= 0
 seed_int = _whole_number(0, "seed")
+#: argparse ``type=`` for a count that may be zero (e.g. samples of delay)
+nonnegative_int = _whole_number(0, "count")
 
 
 def print_json(obj: Any) -> None:

@@ -31,19 +31,9 @@ from ..nonlinear.preisach import (HysteresisClipWarning, prediction_errors,
                                   straight_line_errors)
 from ..nonlinear.preisach._identify import _score
 from ..units import to_si
-from ._common import positive_int, print_json
+from ._common import nonnegative_int, positive_int, print_json
 
 __all__ = ["register", "identify", "validate", "invert"]
-
-
-def _nonneg_int(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{v} must be >= 0")
-    return v
 
 
 def _io_args(p, *, voltage=True):
@@ -88,7 +78,7 @@ def register(sub) -> None:
                     help="PI: thresholds including the linear term (default 10)")
     pi.add_argument("--input-range", metavar="VMIN:VMAX",
                     help="model voltage range (in --voltage-unit); default: the rows' range")
-    pi.add_argument("--lag", type=_nonneg_int, default=0, metavar="N",
+    pi.add_argument("--lag", type=nonnegative_int, default=0, metavar="N",
                     help="displacement lags the voltage by N rows (sensor delay)")
     pi.add_argument("--time-col", metavar="C", help="time column, checked to increase")
     pi.set_defaults(func=identify)
@@ -97,7 +87,7 @@ def register(sub) -> None:
     pv.add_argument("--model", required=True, metavar="MODEL", help="model file (JSON)")
     pv.add_argument("--warmup-rows", metavar="START:STOP",
                     help="rows whose voltages drive the memory before --rows (not scored)")
-    pv.add_argument("--lag", type=_nonneg_int, default=0, metavar="N",
+    pv.add_argument("--lag", type=nonnegative_int, default=0, metavar="N",
                     help="displacement lags the voltage by N rows (sensor delay)")
     pv.add_argument("--clip", action="store_true",
                     help="clip voltages outside the model's range (reported) instead of failing")
