@@ -11,6 +11,7 @@ from stagectl.stages.pzt_xy.experiments.hysteresis import measured_data_path
 from stagectl.errors import ModelFileError, StagectlInputError
 from stagectl.nonlinear.preisach import (PreisachIdentifier, PreisachModel,
                                          decaying_sine_voltage, density_to_everett,
+                                         everett_to_density,
                                          forc_voltage, load_model, prediction_errors,
                                          save_model, straight_line_errors)
 
@@ -142,3 +143,43 @@ def test_real_data_held_out_cycles():
     assert e["rms_error_pct_of_range"] <= 1.5
     assert 4.0 < line["rms_error_pct_of_range"] < 6.0
     assert e["rms_error_pct_of_range"] < 0.25 * line["rms_error_pct_of_range"]
+
+
+def test_pi_prior_pulls_to_the_pi_equivalent_density_and_reports_its_hold_out():
+    """prior="pi": the prior mean is the Preisach density of a PI model identified on the
+    record (plays = relay lines alpha - beta = 2r, Brokate & Sprekels 1996 sec. 2.3): a
+    strong prior returns it, and that mesh model predicts like the PI model itself; with
+    prior_weight="cv" the weight is one of PRIOR_WEIGHTS and the reported hold-out equals
+    an independent re-scoring of the tail."""
+    from stagectl.nonlinear.preisach import PRIOR_WEIGHTS
+    from stagectl.nonlinear.prandtl_ishlinskii import PrandtlIshlinskiiIdentifier
+    true = random_model(seed=5)
+    t = np.arange(0, 4, 0.002)
+    u = 37.5 - 37.5 * np.cos(2 * np.pi * t)
+    y = true.copy().run(u)
+    strong = PreisachIdentifier(10, method="nnls", prior="pi", prior_weight=1e5).fit(u, y)
+    ci, cj = np.tril_indices(10)
+    w = everett_to_density(strong.model_.everett)[ci, cj]
+    np.testing.assert_allclose(w, strong.prior_density_, atol=1e-3 * w.max())
+    pim = PrandtlIshlinskiiIdentifier(10, holdout_fraction=0).fit(u, y).model_
+    ramp = np.r_[np.linspace(0, 75, 300), np.linspace(75, 0, 300)]     # nodes every 7.5 V
+    ramp = np.round(ramp / 7.5) * 7.5
+    a = strong.model_.copy()
+    a.reset()
+    b = pim.copy()
+    b.reset()
+    pa, pb = a.run(ramp), b.run(ramp)
+    assert np.max(np.abs((pa - pa[0]) - (pb - pb[0]))) < 2e-3 * np.ptp(y)
+    cv = PreisachIdentifier(10, method="nnls", prior="pi").fit(u, y)
+    assert cv.prior_weight_ in PRIOR_WEIGHTS
+    a, b = cv.holdout_["rows"]
+    assert b == u.size and abs(a - 0.8 * u.size) <= 1
+    assert 0 <= cv.holdout_["rms_error"] < 0.05 * np.ptp(y)
+    part = PreisachIdentifier(10, method="nnls", prior="pi", prior_weight=cv.prior_weight_,
+                              holdout_fraction=0, u_range=(u.min(), u.max())).fit(u[:a], y[:a])
+    again = prediction_errors(part.model_, u, y, mask=np.arange(u.size) >= a)
+    assert again["rms_error"] == pytest.approx(cv.holdout_["rms_error"], rel=1e-6)
+    with pytest.raises(StagectlInputError, match="unknown prior"):
+        PreisachIdentifier(10, method="nnls", prior="flat").fit(u, y)
+    with pytest.raises(StagectlInputError, match="prior_weight"):
+        PreisachIdentifier(10, method="nnls", prior="pi", prior_weight=-1).fit(u, y)

@@ -19,6 +19,22 @@ Two estimators share one interface (:class:`PreisachIdentifier`):
 
 ``method="auto"`` uses the mesh when the FORCs of the record cover every mesh row,
 else NNLS.
+
+Where the record leaves part of the Preisach plane unexcited (major loops leave the
+interior, the minor loops, to the prior), ``prior="pi"`` takes as prior mean the
+Preisach density equivalent to a Prandtl-Ishlinskii model identified on the same record
+(a play of threshold r is the relay line alpha - beta = 2r, Brokate and Sprekels 1996):
+the smoothness penalty acts on the deviation from it and a ridge term of weight
+``prior_weight`` on its size, so cells the data do not reach keep the PI values and the
+interior extrapolates as the PI model does, while the data may still move the density
+where they reach.  The weight is chosen by hold-out on the last part of the record
+(``prior_weight="cv"``), and the identification reports that held-out error
+(``holdout_``).
+
+References
+----------
+.. [1] M. Brokate, J. Sprekels, "Hysteresis and Phase Transitions", Springer, 1996
+   (section 2.3: the Prandtl-Ishlinskii operator as a Preisach operator).
 """
 
 from __future__ import annotations
@@ -27,13 +43,13 @@ import math
 
 import numpy as np
 from numba import njit
-from scipy.optimize import lsq_linear
+from scipy.optimize import nnls
 
 from ...errors import StagectlInputError
-from ._model import PreisachModel, density_to_everett, staircase_update
+from ._model import PreisachModel, density_to_everett, everett_to_density, staircase_update
 
-__all__ = ["PreisachIdentifier", "decaying_sine_voltage", "forc_voltage", "turning_points",
-           "prediction_errors", "straight_line_errors"]
+__all__ = ["PreisachIdentifier", "PRIOR_WEIGHTS", "decaying_sine_voltage", "forc_voltage",
+           "turning_points", "prediction_errors", "straight_line_errors"]
 
 
 def decaying_sine_voltage(u_min: float, u_max: float, *, n_loops: int = 10,
@@ -220,6 +236,17 @@ class PreisachIdentifier:
     max_rows : int
         NNLS: at most this many samples enter the least-squares problem (the memory
         still sees every sample).
+    prior : {"smooth", "pi"}
+        NNLS: ``"smooth"`` penalises differences between neighbouring cells (prior mean
+        zero); ``"pi"`` takes the PI-equivalent density as prior mean (module docstring).
+    prior_weight : float or "cv"
+        Weight of the ``"pi"`` prior's ridge term (relative to the data term, like
+        ``smoothing``), or ``"cv"``: the one of :data:`PRIOR_WEIGHTS` with the smallest
+        held-out error.
+    holdout_fraction : float
+        NNLS: the last fraction of the record is held out to choose ``prior_weight``
+        and to report the identification's own held-out error (the model is then
+        refitted on the whole record); 0 skips that.
 
     Attributes
     ----------
@@ -231,6 +258,14 @@ class PreisachIdentifier:
         FORCs found in the record.
     residual_rms_ : float
         RMS of the fit residual on the record [output unit].
+    holdout_ : dict or None
+        NNLS: errors on the held-out tail of the record when fitted on the rest, with
+        the memory carried through (keys of :func:`prediction_errors`, plus ``rows``).
+    prior_weight_ : float or None
+        The prior weight used (chosen by hold-out with ``prior_weight="cv"``).
+    prior_density_ : ndarray or None
+        ``prior="pi"``: the PI-equivalent cell weights (lower-triangle order of
+        ``numpy.tril_indices``) [output unit].
 
     Examples
     --------
@@ -243,8 +278,12 @@ class PreisachIdentifier:
 
     def __init__(self, n_cells: int = 10, *, method: str = "auto", u_range=None,
                  smoothing: float = 1e-2, reversal_tolerance: float | None = None,
-                 branch_window: float = 0.25, max_rows: int = 20000):
+                 branch_window: float = 0.25, max_rows: int = 20000,
+                 prior: str = "smooth", prior_weight="cv", holdout_fraction: float = 0.2):
         self.n_cells = n_cells
+        self.prior = prior
+        self.prior_weight = prior_weight
+        self.holdout_fraction = holdout_fraction
         self.method = method
         self.u_range = u_range
         self.smoothing = smoothing
@@ -261,6 +300,13 @@ class PreisachIdentifier:
         n = int(self.n_cells)
         if n < 1:
             raise StagectlInputError("n_cells must be >= 1")
+        if self.prior not in ("smooth", "pi"):
+            raise StagectlInputError(f"unknown prior '{self.prior}' (smooth, pi)")
+        if not (self.prior_weight == "cv" or (isinstance(self.prior_weight, (int, float))
+                                              and self.prior_weight >= 0)):
+            raise StagectlInputError(f"prior_weight {self.prior_weight!r} must be >= 0 or 'cv'")
+        if not 0 <= self.holdout_fraction < 0.9:
+            raise StagectlInputError("holdout_fraction must be in [0, 0.9)")
         u, y = _check_record(u, y, t)
         if self.u_range is None:
             u_min, u_max = float(u.min()), float(u.max())
@@ -279,6 +325,9 @@ class PreisachIdentifier:
             raise StagectlInputError("identification record holds no reversal of the input "
                                      "(need at least one rise and one fall)")
         forcs = self._find_forcs(u, y, turns, u_min, u_max, tol)
+        self.holdout_ = None
+        self.prior_weight_ = None
+        self.prior_density_ = None
         self.n_forcs_ = len(forcs)
         method = self.method
         if method in ("auto", "mesh"):
@@ -403,10 +452,6 @@ class PreisachIdentifier:
             for q in range(p + 1):
                 S[p * (p + 1) // 2 + q] = (cj >= q) & (ci < p)
         A = R @ S
-        scale_y = float(np.std(ys)) or 1.0
-        ymean = float(np.mean(ys))
-        b = (ys - ymean) / scale_y
-        A = A / scale_y
         # smoothness: first differences between neighbouring cells of the same kind
         cell = {(i, j): k for k, (i, j) in enumerate(zip(ci, cj))}
         pairs = []
@@ -417,36 +462,117 @@ class PreisachIdentifier:
                     pairs.append((k, cell[nb]))
             if i == j and (i + 1, i + 1) in cell:
                 pairs.append((k, cell[(i + 1, i + 1)]))
-        D = np.zeros((len(pairs), ci.size))
+        D_iso = np.zeros((len(pairs), ci.size))
         for r, (k1, k2) in enumerate(pairs):
-            D[r, k1], D[r, k2] = 1.0, -1.0
-        lam = self.smoothing * np.linalg.norm(A) / math.sqrt(max(len(pairs), 1))
-        A_aug = np.vstack([np.hstack([A, np.ones((rows, 1))]),
-                           np.hstack([lam * D, np.zeros((len(pairs), 1))])])
-        b_aug = np.concatenate([b, np.zeros(len(pairs))])
-        lb = np.concatenate([np.zeros(ci.size), [-np.inf]])
-        ub = np.full(ci.size + 1, np.inf)
-        sol = lsq_linear(A_aug, b_aug, bounds=(lb, ub), method="bvls", lsmr_tol="auto")
+            D_iso[r, k1], D_iso[r, k2] = 1.0, -1.0
+        # prior mean: zero (plain smoothing) or the PI-equivalent density
+        def prior_mean(k):
+            # from the first k samples only, so that the hold-out stays unseen
+            if self.prior != "pi":
+                return np.zeros(ci.size)
+            return _pi_prior_density(u[:k], y[:k], u_min, u_max, n, self.max_rows)[ci, cj]
+
+        def prepare(A, ys):
+            # the free offset is eliminated by centring; the data term enters through a
+            # square root of its Gram matrix (eigen-decomposition, rank-revealing), so
+            # each prior weight costs one small Lawson-Hanson NNLS
+            scale_y = float(np.std(ys)) or 1.0
+            ymean = float(np.mean(ys))
+            cm = A.mean(axis=0)
+            Ac = (A - cm) / scale_y
+            b = (ys - ymean) / scale_y
+            G = Ac.T @ Ac
+            ev, V = np.linalg.eigh(G)
+            keep = ev > 1e-13 * max(float(ev.max()), 1e-300)
+            sq = np.sqrt(ev[keep])
+            R = sq[:, None] * V[:, keep].T
+            c = (V[:, keep].T @ (Ac.T @ b)) / sq
+            return R, c, math.sqrt(float(np.trace(G))), ymean, cm
+
+        def solve(prep, weight, w_prior):
+            # penalties act on the deviation from the prior mean: smoothness of it and,
+            # for the PI prior, its size (ridge), so unexcited cells keep the PI values
+            R, c, norm, ymean, cm = prep
+            lam = self.smoothing * norm / math.sqrt(max(len(pairs), 1))
+            blocks = [R, lam * D_iso]
+            rhs = [c, lam * (D_iso @ w_prior)]
+            if self.prior == "pi":
+                lam_pi = weight * norm / math.sqrt(ci.size)
+                blocks.append(lam_pi * np.eye(ci.size))
+                rhs.append(lam_pi * w_prior)
+            x, _ = nnls(np.vstack(blocks), np.concatenate(rhs), maxiter=50 * ci.size)
+            return x, ymean - float(cm @ x), 0
+
+        weights = ([float(self.prior_weight)] if self.prior_weight != "cv" else
+                   list(PRIOR_WEIGHTS)) if self.prior == "pi" else [0.0]
+        best = weights[0]
+        if self.holdout_fraction > 0:
+            cut = int(round((1.0 - self.holdout_fraction) * rows))
+            if cut >= 20 and rows - cut >= 2:
+                scores = []
+                prep = prepare(A[:cut], ys[:cut])
+                w_cut = prior_mean(cut * stride)
+                for wgt in weights:
+                    x, y0, _ = solve(prep, wgt, w_cut)
+                    scores.append(_score(A[cut:] @ x + y0, ys[cut:]))
+                k = int(np.argmin([sc["rms_error"] for sc in scores]))
+                best = weights[k]
+                self.holdout_ = dict(scores[k], rows=[int(cut * stride), int(u.size)])
+        w_prior = prior_mean(u.size)
+        if self.prior == "pi":
+            self.prior_density_ = w_prior
+        x, y0, status = solve(prepare(A, ys), best, w_prior)
+        self.prior_weight_ = best if self.prior == "pi" else None
         w = np.zeros((n, n))
-        w[ci, cj] = sol.x[:-1]
-        y0 = ymean + sol.x[-1] * scale_y
-        self.nnls_status_ = int(sol.status)
+        w[ci, cj] = x
+        self.nnls_status_ = status
         return density_to_everett(w), float(y0)
 
 
-def prediction_errors(model: PreisachModel, u, y, *, mask=None, clip: bool = False) -> dict:
+def _pi_prior_density(u, y, u_min, u_max, n, max_rows):
+    """Cell weights of the Preisach mesh equivalent to a PI model fitted to the record.
+
+    A play of threshold r with weight w is the relay line alpha - beta = 2r, so the PI
+    operator's Everett function is ``w_0 d + sum_i w_i max(d - 2 r_i, 0)``, ``d = alpha -
+    beta``; its node values give the cell weights (non-negative: the function is convex).
+    """
+    from ..prandtl_ishlinskii import PrandtlIshlinskiiIdentifier
+
+    pim = PrandtlIshlinskiiIdentifier(10, u_range=(u_min, u_max), max_rows=max_rows,
+                                      holdout_fraction=0).fit(u, y).model_
+    lv = u_min + (u_max - u_min) / n * np.arange(n + 1)
+    d = np.maximum(lv[:, None] - lv[None, :], 0.0)
+    E = pim.linear_weight * d
+    for r, w in zip(pim.thresholds, pim.weights):
+        E += w * np.maximum(d - 2.0 * r, 0.0)
+    return np.maximum(everett_to_density(np.tril(E, -1)), 0.0)
+
+
+#: Prior weights tried by ``prior_weight="cv"`` (relative to the data term).
+PRIOR_WEIGHTS = (0.0, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 30.0, 100.0)
+
+
+def prediction_errors(model: PreisachModel, u, y, *, mask=None, clip: bool = False,
+                      warmup=None) -> dict:
     """Errors of ``model`` run over the whole record (from negative saturation).
+
+    The model starts at negative saturation and rises to the first input (of
+    ``warmup`` if given, else of ``u``).
 
     Parameters
     ----------
-    model : PreisachModel
-        The model (a copy is run; its state is not changed).
+    model : PreisachModel or PrandtlIshlinskiiModel
+        The model (a copy is run; its state is not changed); any model with ``copy``,
+        ``reset(u0)``, ``run(u, clip=)``, ``u_min`` and ``u_max``.
     u, y : array_like
         Input [V] and measured output [m].
     mask : array_like of bool or None
         Samples that are scored (e.g. the held-out cycles); None scores all.
     clip : bool
         Clip inputs outside the model range (reported by a warning) instead of raising.
+    warmup : array_like or None
+        Inputs [V] run before ``u`` to set the memory (not scored), e.g. the earlier
+        rows of the record.
 
     Returns
     -------
@@ -456,8 +582,12 @@ def prediction_errors(model: PreisachModel, u, y, *, mask=None, clip: bool = Fal
     """
     u = np.asarray(u, dtype=float)
     y = np.asarray(y, dtype=float)
+    w = np.zeros(0) if warmup is None else np.asarray(warmup, dtype=float)
+    first = w if w.size else u
     m = model.copy()
-    m.reset(u0=float(np.clip(u[0], model.u_min, model.u_max)) if u.size else None)
+    m.reset(u0=float(np.clip(first[0], model.u_min, model.u_max)) if first.size else None)
+    if w.size:
+        m.run(w, clip=clip)
     pred = m.run(u, clip=clip)
     sel = np.ones(u.size, bool) if mask is None else np.asarray(mask, bool)
     return _score(pred[sel], y[sel])

@@ -12,8 +12,9 @@ Two parts, every figure measured in the run:
    ``$STAGECTL_HYSTERESIS_DATA``, else the bundled copy (:mod:`stagectl.datasets`);
    without it this part is skipped (and says so).
 2. **The thesis's identification experiment on the simulated stage**: the 10-loop
-   decaying sinusoid of Fig 8.7 (0-75 V) drives the simulated PZT stage (true smooth
-   hysteresis, amplifier, flexure dynamics, laser-sensor noise; models/pzt_stage.toml);
+   decaying sinusoid of Fig 8.7 (0-75 V) drives the simulated PZT stage (true
+   rate-dependent PI stack hysteresis with creep, amplifier, flexure dynamics,
+   laser-sensor noise; models/pzt_stage.toml);
    the FORCs of the measured platform displacement give the 10-cell data mesh of Fig 8.9;
    the model then predicts the response to the open-loop test of Fig 8.3/8.4 (0.05 Hz,
    0-71.7 V) with an inner minor loop, the comparison of Figs 8.10/8.11.
@@ -26,9 +27,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..feedforward import VoltagePlayback
 from ....datasets import HYSTERESIS_DATA, data_path
+from ..feedforward import VoltagePlayback
 from ....io import read_csv_columns, save_figure
+from ....nonlinear.prandtl_ishlinskii import PrandtlIshlinskiiIdentifier
 from ....nonlinear.preisach import (PreisachIdentifier, decaying_sine_voltage, prediction_errors,
                                   straight_line_errors)
 from ..params import PztStageParams, load_pzt
@@ -122,6 +124,8 @@ def _part_measured(ctx, rows, values, plots):
     e = prediction_errors(ident.model_, u, y, mask=~train)
     e_tr = prediction_errors(ident.model_, u, y, mask=train)
     line = straight_line_errors(u, y, train_mask=train, test_mask=~train)
+    pi_ident = PrandtlIshlinskiiIdentifier(10).fit(u[train], y[train])
+    e_pi = prediction_errors(pi_ident.model_, u, y, mask=~train)
     smooth = fit_smooth_density(u, y, u_range=(float(v.min()), float(v.max())), stride=10)
     n_cycles = int(mins.size - 1)
     split_txt = (f"identified on rows {a}:{split} (cycles 1-3), predicted rows {split}:{v.size} "
@@ -132,6 +136,10 @@ def _part_measured(ctx, rows, values, plots):
             e["rms_error_pct_of_range"] <= 1.5, split_txt),
         Row("measured: held-out max error, Preisach", None, e["max_error_pct_of_range"],
             "% of range", "", None, "includes the 0.05 um sensor noise of the file"),
+        Row("measured: held-out RMS error, Prandtl-Ishlinskii (10 thresholds)", None,
+            e_pi["rms_error_pct_of_range"], "% of range", "", None,
+            f"peer model, same split; Preisach / PI = "
+            f"{e['rms_error_pct_of_range'] / e_pi['rms_error_pct_of_range']:.3f}"),
         Row("measured: held-out RMS error, straight line", 4.9, line["rms_error_pct_of_range"],
             "% of range", "", None, "baseline (issue 5 quotes about 4.9 %)"),
         Row("measured: training RMS error, Preisach", None, e_tr["rms_error_pct_of_range"],
@@ -143,6 +151,7 @@ def _part_measured(ctx, rows, values, plots):
     values["measured_data"] = {
         "file": str(path), "train_rows": [a, split], "test_rows": [split, int(v.size)],
         "preisach_test": e, "preisach_train": e_tr, "straight_line_test": line,
+        "prandtl_ishlinskii_test": e_pi,
         "smooth_fit": smooth, "range_um": e["range"] * 1e6}
     out = ctx.plot_path("pzt_measured_holdout.png")
     if out is not None:
@@ -193,7 +202,7 @@ def _part_simulated(ctx, rows, values, plots, p):
         Row("simulated: open-loop range at 71.7 V (X)", 19.2, rng_um, "um", "", None,
             "20 um PAS020 x stage gain 0.904 (issue 4 model); thesis measured 19.2 um"),
         Row("simulated: max hysteresis width", 15.0, width, "% of range", "", None,
-            "thesis Fig 8.4: about 15 %; the true density fitted to the measured file"),
+            "thesis Fig 8.4: about 15 %; the true stack model fitted to the measured file"),
         Row("simulated: model vs 'measured' loops, RMS", None, e["rms_error_pct_of_range"],
             "% of range", "", None, "Figs 8.10/8.11 (thesis: qualitative 'high similarity')"),
         Row("simulated: model vs 'measured' loops, max", None, e["max_error_pct_of_range"],
@@ -241,5 +250,5 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     return ExperimentResult("pzt_hysteresis", TITLE, rows, values, plots,
                             notes="Measured data: SmartHysteresis hysteresis_v_150_1hz.csv "
                                   "(doi:10.1063/5.0146134). The simulated stage's true "
-                                  "hysteresis is a smooth density fitted to that file, not the "
-                                  "identified mesh.")
+                                  "hysteresis is a rate-dependent PI stack model with creep "
+                                  "fitted to that file, not of the identified Preisach class.")
