@@ -33,6 +33,8 @@ def register(sub) -> None:
     p.add_argument("--plots", metavar="DIR", help="write the hinge-formula and Fig 5.2 figures")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run_flexure)
+    from .flexure_fea import register_fea
+    register_fea(p.add_subparsers(dest="flexure_command", metavar="SUBCOMMAND"))
 
     d = sub.add_parser("design", help="design optimisation (target: flexure)",
                        description="Optimise a stage design.")

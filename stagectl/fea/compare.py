@@ -222,7 +222,7 @@ def stage_fea(p: FlexureStageParams, *, mesh_size: float = DEFAULT_MESH_SIZE,
     }
     if keep:
         out["_fields"] = dict(model=mo, u_input_y=uA, u_100=u100, von_mises=vm, shapes=shapes,
-                              u_platform_moment=uPm)
+                              u_platform_moment=uPm, freqs=freqs.tolist(), labels=labels)
     return out
 
 

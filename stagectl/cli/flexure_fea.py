@@ -1,0 +1,121 @@
+"""``stagectl flexure fea``: finite-element check of the 4-PP flexure stage (gmsh + scikit-fem)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..errors import StagectlInputError
+from ..mechanics.hinges import FORMULA_SETS
+from ..params.flexure import load_flexure
+from ._common import print_json, quantity_type
+
+__all__ = ["register_fea", "run_fea"]
+
+
+def register_fea(sub) -> None:
+    """Add ``fea`` to the ``stagectl flexure`` sub-commands."""
+    p = sub.add_parser("fea", help="finite-element check (gmsh mesh, scikit-fem plane stress)",
+                       description="Mesh the double four-bar P joint and the whole 4-PP stage from "
+                                   "the model file's dimensions, solve plane-stress elasticity "
+                                   "(quadratic triangles) for the driving and platform load cases, "
+                                   "the stress at f = [100, 100] N and the first four modes, and "
+                                   "print them beside the compliance-matrix model.")
+    p.add_argument("--model", metavar="FILE", help="model file instead of the bundled "
+                                                   "models/flexure_xy.toml")
+    p.add_argument("--mesh-size", type=quantity_type("m"), default=None, metavar="SIZE",
+                   help="element size away from the notches, e.g. 2mm (default 2 mm; the "
+                        "notches get 1/8 of it)")
+    p.add_argument("--notch-size", type=quantity_type("m"), default=None, metavar="SIZE",
+                   help="element size on the notch arcs (default mesh size / 8)")
+    p.add_argument("--platform-wall", type=quantity_type("m"), default=None, metavar="SIZE",
+                   help="assumed platform wall beside each joint pocket (default 10 mm)")
+    p.add_argument("--hinge-formula", choices=FORMULA_SETS, default="thesis",
+                   help="hinge formula set of the analytic model (default: thesis)")
+    p.add_argument("--plot", metavar="DIR", help="write deformed shapes, stress map and mode shapes")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run_fea)
+
+
+def _need_fea() -> None:
+    try:
+        import gmsh  # noqa: F401
+        import skfem  # noqa: F401
+    except ImportError as exc:
+        raise StagectlInputError(f"the finite-element check needs gmsh and scikit-fem "
+                                 f"(pip install 'stagectl[fea]'): {exc}") from None
+
+
+def run_fea(args: argparse.Namespace) -> int:
+    from ..fea.compare import DEFAULT_MESH_SIZE, DEFAULT_PLATFORM_WALL, fea_comparison
+
+    _need_fea()
+    p, mf = load_flexure(args.model)
+    out_dir = None if args.plot is None else Path(args.plot)
+    if out_dir is not None:
+        from ..io import check_writable_dir
+        out_dir = check_writable_dir(out_dir)
+
+    def progress(msg):
+        print(f"  fea: {msg}", file=sys.stderr, flush=True)
+
+    d = fea_comparison(p, mesh_size=args.mesh_size or DEFAULT_MESH_SIZE,
+                       notch_size=args.notch_size,
+                       platform_wall=args.platform_wall or DEFAULT_PLATFORM_WALL,
+                       formula=args.hinge_formula, keep=out_dir is not None,
+                       progress=None if args.quiet else progress)
+    d["model_file"] = str(mf.path)
+    fields = d.pop("_fields", None)
+    if out_dir is not None:
+        import matplotlib
+        matplotlib.use("Agg")
+        from ..fea.plots import write_plots
+
+        d["plots"] = [str(x) for x in write_plots(fields, out_dir)]
+    if args.json:
+        print_json(d)
+        return 0
+    print(format_comparison(d))
+    return 0
+
+
+def format_comparison(d: dict) -> str:
+    """The FEA / analytic / thesis-FEA table as text."""
+    a, th = d["analytic"], d["thesis_fea"]
+    rows = [("P-joint compliance [um/N]", "p_joint_compliance_um_per_N"),
+            ("P-joint cross-axis error [%]", "p_joint_cross_axis_pct"),
+            ("input compliance [um/N]", "input_compliance_um_per_N"),
+            ("displacement loss [%]", "displacement_loss_pct"),
+            ("output compliance [um/N]", "output_compliance_um_per_N"),
+            ("rotational compliance [mrad/(N m)]", "rotational_compliance_mrad_per_Nm"),
+            ("crosstalk [%]", "crosstalk_pct"),
+            ("max von Mises at [100,100] N [MPa]", "max_von_mises_MPa_at_100N")]
+
+    def fmt(v):
+        return "-" if v is None else f"{v:.4g}"
+
+    lines = [f"4-PP flexure stage, finite elements vs compliance matrix ({d['model_file']})",
+             f"  mesh {d['mesh_size_mm']:g} mm (notches {d['notch_size_mm']:.3g} mm): "
+             f"{d['n_elements']} triangles (P joint {d['n_elements_p_joint']}), "
+             f"{d['seconds']:.1f} s",
+             f"  {'':36s} {'FEA':>10s} {'analytic':>10s} {'thesis FEA':>10s}"]
+    for label, key in rows:
+        lines.append(f"  {label:36s} {fmt(d[key]):>10s} {fmt(a.get(key)):>10s} "
+                     f"{fmt(th.get(key)):>10s}")
+    fa = a["mode_frequencies_hz"]
+    for k, f in enumerate(d["mode_frequencies_hz"]):
+        lines.append(f"  {'mode ' + str(k + 1) + ' [Hz] (' + d['mode_shapes'][k] + ')':36s} "
+                     f"{f:>10.1f} {fmt(fa[k]) if k < len(fa) else '-':>10s} "
+                     f"{th['mode_frequencies_hz'][k]:>10.1f}")
+    lines.append("  with the PZT stacks as springs: "
+                 + ", ".join(f"{f:.0f}" for f in d["mode_frequencies_with_pzt_hz"]) + " Hz")
+    dec = d["input_decoupling"]
+    lines.append(f"  input decoupling (X driving point per Y output): x {dec['x_pct']:.3g} %, "
+                 f"y {dec['y_pct']:.3g} %, rotation {dec['rotation_mrad_per_um']:.3g} mrad/um")
+    lines.append(f"  analytic first mode with the FEA geometry's masses: "
+                 f"{a['mode_frequency_fea_masses_hz']:.1f} Hz "
+                 f"(equivalent mass {a['equivalent_mass_fea_geometry_g']:.1f} g vs "
+                 f"{a['equivalent_mass_g']:.1f} g in the model file)")
+    return "\n".join(lines)
