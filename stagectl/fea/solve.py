@@ -101,22 +101,22 @@ class PlaneStressModel:
             raise StagectlInputError(f"region {name!r} holds no elements (mesh too coarse?)")
         b = Basis(self.skmesh, self.basis.elem, elements=idx, intorder=4)
         area = float(b.dx.sum())
-        xc = float((b.global_coordinates().value[0] * b.dx).sum() / area)
-        yc = float((b.global_coordinates().value[1] * b.dx).sum() / area)
-        X = b.global_coordinates().value
+        X = b.mapping.F(b.X, tind=b.tind)        # quadrature points (2, nel, nqp) [m]
+        xc = float((X[0] * b.dx).sum() / area)
+        yc = float((X[1] * b.dx).sum() / area)
         ip = float((((X[0] - xc) ** 2 + (X[1] - yc) ** 2) * b.dx).sum())
 
         @LinearForm
         def gx(v, w):
-            return v.value[0] / area
+            return v[0] / area
 
         @LinearForm
         def gy(v, w):
-            return v.value[1] / area
+            return v[1] / area
 
         @LinearForm
         def gt(v, w):
-            return (-(w.x[1] - yc) * v.value[0] + (w.x[0] - xc) * v.value[1]) / ip
+            return (-(w.x[1] - yc) * v[0] + (w.x[0] - xc) * v[1]) / ip
 
         return np.column_stack([asm(gx, b), asm(gy, b), asm(gt, b)])
 
@@ -141,11 +141,11 @@ class PlaneStressModel:
 
         @LinearForm
         def gx(v, w):
-            return v.value[0] / L
+            return v[0] / L
 
         @LinearForm
         def gy(v, w):
-            return v.value[1] / L
+            return v[1] / L
 
         return np.column_stack([asm(gx, fb), asm(gy, fb)])
 
