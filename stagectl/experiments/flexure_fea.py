@@ -1,0 +1,164 @@
+"""Finite-element check of the 4-PP flexure stage against the thesis's ANSYS figures
+(Huang 2011, chapter 6) and the compliance-matrix model.
+
+Every FEA value is computed in the run: gmsh meshes the P joint and the stage from the
+model file's dimensions, scikit-fem solves plane stress with quadratic triangles.  The
+thesis's figures are the reference column; the analytic (compliance-matrix) value is
+in the note.  The stage layout beyond Table 8.1 (joint offsets, platform shape) is
+assumed (Fig 5.1 was lost), so the rows that depend on it -- the rotational output
+compliance and modes 3 and 4 -- say which dimension drives them.  With
+``ctx.quick`` only the coarse default mesh runs; otherwise the mesh-convergence study
+(three refinements) runs and the table shows the finest mesh.
+"""
+
+from __future__ import annotations
+
+import time
+
+from ..params.flexure import load_flexure
+from ..report import ExperimentContext, ExperimentResult, Row
+
+__all__ = ["TITLE", "run", "REFINEMENTS", "convergence"]
+
+TITLE = "Flexure stage finite-element check (Huang 2011 ch. 6: ANSYS figures)"
+
+#: Element sizes of the convergence study [m] (notches get 1/8 of each).
+REFINEMENTS = (2.0e-3, 1.4e-3, 1.0e-3)
+
+#: (row label, key, unit, relative tolerance against the thesis FEA)
+_ROWS = [("P-joint compliance (Fig 6.3)", "p_joint_compliance_um_per_N", "um/N", 0.10),
+         ("input compliance (Fig 6.8)", "input_compliance_um_per_N", "um/N", 0.10),
+         ("output compliance, y (Fig 6.11)", "output_compliance_um_per_N", "um/N", 0.10),
+         ("rotational output compliance (Fig 6.11)", "rotational_compliance_mrad_per_Nm",
+          "mrad/(N m)", 0.10),
+         ("max von Mises at f = [100, 100] N (Fig 6.12)", "max_von_mises_MPa_at_100N", "MPa", 0.10)]
+
+_NOTES = {
+    "rotational_compliance_mrad_per_Nm":
+        "set by the assumed chain spacing d and joint offsets (Fig 5.1 lost)",
+    "mode3": "platform rotation: set by the assumed platform shape (platform_wall)",
+    "mode4": "in the assumed cross-shaped platform, its arms bend; the thesis's platform differs",
+}
+
+#: Headline figures followed in the convergence study.
+CONVERGENCE_KEYS = ("p_joint_compliance_um_per_N", "input_compliance_um_per_N",
+                    "output_compliance_um_per_N", "rotational_compliance_mrad_per_Nm",
+                    "max_von_mises_MPa_at_100N", "mode_1_hz", "mode_3_hz")
+
+
+def _flat(d: dict) -> dict:
+    out = {k: d[k] for k in CONVERGENCE_KEYS if k in d}
+    out["mode_1_hz"] = d["mode_frequencies_hz"][0]
+    out["mode_3_hz"] = d["mode_frequencies_hz"][2]
+    return out
+
+
+def convergence(p, sizes=REFINEMENTS, progress=None, keep_last: bool = False):
+    """Run the comparison at each element size.
+
+    Parameters
+    ----------
+    p : FlexureStageParams
+        Stage parameters.
+    sizes : sequence of float
+        Element sizes [m], coarse to fine.
+    progress : callable, optional
+        Called with progress messages.
+    keep_last : bool
+        Keep the finest run's fields (for plots).
+
+    Returns
+    -------
+    rows : list of dict
+        One row per size (size, elements, headline figures, time).
+    finest : dict
+        The full :func:`~stagectl.fea.compare.fea_comparison` result of the finest mesh.
+    """
+    from ..fea.compare import fea_comparison
+
+    rows, d = [], None
+    for i, h in enumerate(sizes):
+        t0 = time.perf_counter()
+        d = fea_comparison(p, mesh_size=h, keep=keep_last and i == len(sizes) - 1,
+                           progress=progress)
+        rows.append(dict(mesh_size_mm=h * 1e3, notch_size_mm=d["notch_size_mm"],
+                         n_elements=d["n_elements"], n_elements_p_joint=d["n_elements_p_joint"],
+                         seconds=time.perf_counter() - t0, **_flat(d)))
+    return rows, d
+
+
+def _change(rows: list[dict]) -> dict:
+    a, b = rows[-2], rows[-1]
+    return {k: abs(b[k] - a[k]) / abs(b[k]) * 100.0 for k in CONVERGENCE_KEYS}
+
+
+def format_convergence(rows: list[dict]) -> str:
+    """The mesh-convergence table as text."""
+    names = ("size mm", "elements", "P joint", "input", "output", "rot.", "vM MPa", "mode1", "mode3",
+             "time s")
+    lines = ["mesh convergence (um/N, mrad/(N m), MPa, Hz):",
+             "  " + " ".join(f"{n:>9s}" for n in names)]
+    for r in rows:
+        vals = [f"{r['mesh_size_mm']:9.2f}", f"{r['n_elements']:9d}"]
+        vals += [f"{r[k]:9.4g}" for k in CONVERGENCE_KEYS] + [f"{r['seconds']:9.1f}"]
+        lines.append("  " + " ".join(vals))
+    if len(rows) >= 2:
+        ch = _change(rows)
+        lines.append("  change between the two finest meshes [%]: "
+                     + ", ".join(f"{k} {v:.2f}" for k, v in ch.items()))
+    return "\n".join(lines)
+
+
+def run(ctx: ExperimentContext) -> ExperimentResult:
+    res = ExperimentResult(name="flexure_fea", title=TITLE)
+    try:
+        import gmsh  # noqa: F401
+        import skfem  # noqa: F401
+    except ImportError:
+        res.notes = "skipped: the finite-element check needs pip install 'stagectl[fea]'"
+        return res
+    from ..fea.compare import DEFAULT_MESH_SIZE
+
+    p, _ = load_flexure()
+    keep = ctx.out_dir is not None
+    sizes = (DEFAULT_MESH_SIZE,) if ctx.quick else REFINEMENTS
+    rows, d = convergence(p, sizes, progress=lambda s: ctx.progress("fea: " + s), keep_last=keep)
+    fields = d.pop("_fields", None)
+    th, an = d["thesis_fea"], d["analytic"]
+    for label, key, unit, tol in _ROWS:
+        v, ref = d[key], th[key]
+        res.rows.append(Row(f"{label}, FEA", ref, v, unit, f"within {tol:.0%}",
+                            abs(v - ref) <= tol * abs(ref),
+                            f"analytic {an[key]:.4g}" + (f"; {_NOTES[key]}" if key in _NOTES else "")))
+    res.rows.append(Row("displacement loss d_iy -> d_oy (Fig 6.8)", th["displacement_loss_pct"],
+                        d["displacement_loss_pct"], "%", "", None, ""))
+    res.rows.append(Row("P-joint cross-axis error (Fig 6.3)", th["p_joint_cross_axis_pct"],
+                        d["p_joint_cross_axis_pct"], "%", "", None,
+                        "largest transverse motion of a block point"))
+    res.rows.append(Row("output crosstalk (Fig 6.10)", "< 1", d["crosstalk_pct"], "%", "< 1",
+                        d["crosstalk_pct"] < 1.0, f"analytic {an['crosstalk_pct']:.2g}"))
+    for k, (f, ref) in enumerate(zip(d["mode_frequencies_hz"], th["mode_frequencies_hz"])):
+        note = d["mode_shapes"][k]
+        if k == 0:
+            note += f"; analytic {an['mode_frequencies_hz'][0]:.1f} (calibrated m_p), " \
+                    f"{an['mode_frequency_fea_masses_hz']:.1f} with the FEA geometry's masses"
+        if k in (2, 3):
+            note += "; " + _NOTES[f"mode{k + 1}"]
+        res.rows.append(Row(f"mode {k + 1} (Fig 6.13)", ref, f, "Hz", "within 10%",
+                            abs(f - ref) <= 0.10 * ref, note))
+    res.values = {"fea": {k: v for k, v in d.items() if k not in ("p_joint", "stage")},
+                  "stage": d["stage"], "p_joint": d["p_joint"]}
+    res.values["mesh_size_mm"] = d["mesh_size_mm"]
+    res.values["convergence"] = rows
+    if len(rows) >= 2:
+        ch = _change(rows)
+        res.values["convergence_change_pct"] = ch
+        worst = max(ch, key=ch.get)
+        res.rows.append(Row("largest change between the two finest meshes", None, ch[worst], "%",
+                            "< 2", ch[worst] < 2.0, worst))
+        res.notes = format_convergence(rows)
+    if keep:
+        from ..fea.plots import write_plots
+
+        res.plots = write_plots(fields, ctx.out_dir)
+    return res
