@@ -86,6 +86,9 @@ def format_comparison(d: dict) -> str:
     a, th = d["analytic"], d["thesis_fea"]
     rows = [("P-joint compliance [um/N]", "p_joint_compliance_um_per_N"),
             ("P-joint cross-axis error [%]", "p_joint_cross_axis_pct"),
+            ("double parallelogram [um/N]", "double_parallelogram_compliance_um_per_N"),
+            ("double parallelogram cross-axis [%]", "double_parallelogram_cross_axis_pct"),
+            ("stiffness ratio DFB / DP", "double_four_bar_stiffness_ratio"),
             ("input compliance [um/N]", "input_compliance_um_per_N"),
             ("displacement loss [%]", "displacement_loss_pct"),
             ("output compliance [um/N]", "output_compliance_um_per_N"),

@@ -21,6 +21,7 @@ EXPERIMENTS = [
     "stagectl.experiments.vcm_paper",
     "stagectl.experiments.rrr_workspace",
     "stagectl.experiments.flexure",
+    "stagectl.experiments.flexure_fea",
     "stagectl.experiments.pzt_hysteresis",
     "stagectl.experiments.pzt_control",
 ]

@@ -6,9 +6,10 @@ model file's dimensions, scikit-fem solves plane stress with quadratic triangles
 thesis's figures are the reference column; the analytic (compliance-matrix) value is
 in the note.  The stage layout beyond Table 8.1 (joint offsets, platform shape) is
 assumed (Fig 5.1 was lost), so the rows that depend on it -- the rotational output
-compliance and modes 3 and 4 -- say which dimension drives them.  With
-``ctx.quick`` only the coarse default mesh runs; otherwise the mesh-convergence study
-(three refinements) runs and the table shows the finest mesh.
+compliance and modes 3 and 4 -- say which dimension drives them.  :func:`run` (used by
+``stagectl reproduce``) runs the coarse default mesh; :func:`run_study` (the benchmark)
+adds the mesh-convergence study (three refinements; the table then shows the finest
+mesh) and the sensitivity to the assumed dimensions.
 """
 
 from __future__ import annotations
@@ -18,7 +19,8 @@ import time
 from ..params.flexure import load_flexure
 from ..report import ExperimentContext, ExperimentResult, Row
 
-__all__ = ["TITLE", "run", "REFINEMENTS", "convergence"]
+__all__ = ["TITLE", "run", "run_study", "REFINEMENTS", "ASSUMPTIONS", "convergence",
+           "sensitivity"]
 
 TITLE = "Flexure stage finite-element check (Huang 2011 ch. 6: ANSYS figures)"
 
@@ -109,7 +111,81 @@ def format_convergence(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+#: Assumed dimensions varied by :func:`sensitivity`: (label, geometry changes [m],
+#: platform wall [m]).
+ASSUMPTIONS = [("as in the model file", {}, 10e-3),
+               ("platform_wall 5 mm", {}, 5e-3),
+               ("platform_wall 20 mm", {}, 20e-3),
+               ("chain_offset 7 mm (stem 14 mm)", {"chain_offset": 7e-3}, 10e-3),
+               ("chain_spacing 8 mm", {"chain_spacing": 8e-3}, 10e-3),
+               ("chain_spacing 12 mm", {"chain_spacing": 12e-3}, 10e-3)]
+
+
+def sensitivity(p, mesh_size: float = 3e-3, progress=None) -> list[dict]:
+    """FEA and analytic figures with each assumed dimension of :data:`ASSUMPTIONS` changed.
+
+    Parameters
+    ----------
+    p : FlexureStageParams
+        Stage parameters.
+    mesh_size : float
+        Element size [m] (coarse: the trends matter here).
+    progress : callable, optional
+        Called with progress messages.
+    """
+    from ..fea.compare import stage_fea, with_geometry
+    from ..mechanics.summary import flexure_summary
+
+    rows = []
+    for label, changes, wall in ASSUMPTIONS:
+        q = with_geometry(p, **changes)
+        d = stage_fea(q, mesh_size=mesh_size, platform_wall=wall, progress=progress)
+        s = flexure_summary(q)
+        rows.append(dict(case=label, output_compliance_um_per_N=d["output_compliance_um_per_N"],
+                         rotational_compliance_mrad_per_Nm=d["rotational_compliance_mrad_per_Nm"],
+                         rotational_compliance_analytic=s["rotational_compliance_mrad_per_Nm"],
+                         mode_frequencies_hz=d["mode_frequencies_hz"],
+                         platform_mass_g=d["masses_g"]["platform"]))
+    return rows
+
+
+def format_sensitivity(rows: list[dict], mesh_size_mm: float) -> str:
+    """The assumed-dimension table as text."""
+    lines = [f"assumed dimensions (mesh {mesh_size_mm:g} mm): output um/N, rotational "
+             "mrad/(N m) FEA | analytic, modes 1-4 Hz, platform g",
+             f"  {'case':32s} {'output':>7s} {'rot FEA':>8s} {'rot an.':>8s} "
+             f"{'mode 1':>7s} {'mode 2':>7s} {'mode 3':>7s} {'mode 4':>7s} {'m_p':>6s}"]
+    for r in rows:
+        f = r["mode_frequencies_hz"]
+        lines.append(f"  {r['case']:32s} {r['output_compliance_um_per_N']:7.4f} "
+                     f"{r['rotational_compliance_mrad_per_Nm']:8.4f} "
+                     f"{r['rotational_compliance_analytic']:8.4f} "
+                     + " ".join(f"{x:7.0f}" for x in f[:4]) + f" {r['platform_mass_g']:6.1f}")
+    return "\n".join(lines)
+
+
 def run(ctx: ExperimentContext) -> ExperimentResult:
+    """The comparison at the coarse default mesh (``stagectl reproduce``).
+
+    Parameters
+    ----------
+    ctx : ExperimentContext
+    """
+    return _run(ctx, study=False)
+
+
+def run_study(ctx: ExperimentContext) -> ExperimentResult:
+    """The comparison at the finest of :data:`REFINEMENTS`, the convergence table and the
+    sensitivity to the assumed dimensions (``ctx.quick``: the coarse mesh only).
+
+    Parameters
+    ----------
+    ctx : ExperimentContext
+    """
+    return _run(ctx, study=not ctx.quick)
+
+
+def _run(ctx: ExperimentContext, study: bool) -> ExperimentResult:
     res = ExperimentResult(name="flexure_fea", title=TITLE)
     try:
         import gmsh  # noqa: F401
@@ -121,7 +197,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
 
     p, _ = load_flexure()
     keep = ctx.out_dir is not None
-    sizes = (DEFAULT_MESH_SIZE,) if ctx.quick else REFINEMENTS
+    sizes = REFINEMENTS if study else (DEFAULT_MESH_SIZE,)
     rows, d = convergence(p, sizes, progress=lambda s: ctx.progress("fea: " + s), keep_last=keep)
     fields = d.pop("_fields", None)
     th, an = d["thesis_fea"], d["analytic"]
@@ -130,6 +206,13 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
         res.rows.append(Row(f"{label}, FEA", ref, v, unit, f"within {tol:.0%}",
                             abs(v - ref) <= tol * abs(ref),
                             f"analytic {an[key]:.4g}" + (f"; {_NOTES[key]}" if key in _NOTES else "")))
+    res.rows.append(Row("double four-bar / double parallelogram stiffness (Fig 6.5)",
+                        "about 4", d["double_four_bar_stiffness_ratio"], "1", "", None,
+                        f"analytic {an['double_four_bar_stiffness_ratio']:.3g}; DP "
+                        f"{d['double_parallelogram_compliance_um_per_N']:.4g} um/N"))
+    res.rows.append(Row("double parallelogram cross-axis error (Fig 6.5)",
+                        th["double_parallelogram_cross_axis_pct"],
+                        d["double_parallelogram_cross_axis_pct"], "%", "", None, ""))
     res.rows.append(Row("displacement loss d_iy -> d_oy (Fig 6.8)", th["displacement_loss_pct"],
                         d["displacement_loss_pct"], "%", "", None, ""))
     res.rows.append(Row("P-joint cross-axis error (Fig 6.3)", th["p_joint_cross_axis_pct"],
@@ -146,8 +229,10 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
             note += "; " + _NOTES[f"mode{k + 1}"]
         res.rows.append(Row(f"mode {k + 1} (Fig 6.13)", ref, f, "Hz", "within 10%",
                             abs(f - ref) <= 0.10 * ref, note))
-    res.values = {"fea": {k: v for k, v in d.items() if k not in ("p_joint", "stage")},
-                  "stage": d["stage"], "p_joint": d["p_joint"]}
+    res.values = {"fea": {k: v for k, v in d.items()
+                          if k not in ("p_joint", "stage", "double_parallelogram")},
+                  "stage": d["stage"], "p_joint": d["p_joint"],
+                  "double_parallelogram": d["double_parallelogram"]}
     res.values["mesh_size_mm"] = d["mesh_size_mm"]
     res.values["convergence"] = rows
     if len(rows) >= 2:
@@ -157,6 +242,9 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
         res.rows.append(Row("largest change between the two finest meshes", None, ch[worst], "%",
                             "< 2", ch[worst] < 2.0, worst))
         res.notes = format_convergence(rows)
+        sens = sensitivity(p, progress=lambda s: ctx.progress("fea: " + s))
+        res.values["sensitivity"] = sens
+        res.notes += "\n\n" + format_sensitivity(sens, 3.0)
     if keep:
         from ..fea.plots import write_plots
 

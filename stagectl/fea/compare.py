@@ -27,7 +27,8 @@ import time
 import numpy as np
 
 from ..params.flexure import FlexureStageParams
-from .geometry import (mesh_layout, p_joint_layout, stage_layout, FeaMesh)
+from .geometry import (FeaMesh, double_parallelogram_layout, mesh_layout, p_joint_layout,
+                       stage_layout)
 from .solve import PlaneStressModel, build_model
 
 __all__ = ["THESIS_FEA", "p_joint_fea", "stage_fea", "fea_comparison", "DEFAULT_MESH_SIZE",
@@ -42,6 +43,8 @@ DEFAULT_PLATFORM_WALL = 10e-3
 THESIS_FEA = {
     "p_joint_compliance_um_per_N": 0.808,
     "p_joint_cross_axis_pct": 0.27,
+    "double_parallelogram_cross_axis_pct": 0.73,
+    "double_four_bar_stiffness_ratio": 4.0,     # "about four times as high"
     "input_compliance_um_per_N": 0.225,
     "displacement_loss_pct": 5.28,
     "output_compliance_um_per_N": 0.218,
@@ -81,8 +84,9 @@ def p_joint_fea(p: FlexureStageParams, *, mesh_size: float = DEFAULT_MESH_SIZE,
         Stage parameters.
     mesh_size, notch_size : float
         Element sizes [m] (:func:`~.geometry.mesh_layout`).
-    which : {"transverse", "vertical"}
-        Link length ``l1`` or ``l2``.
+    which : {"transverse", "vertical", "double_parallelogram"}
+        The transverse (``l1``) or vertical (``l2``) double four-bar, or a double
+        parallelogram with the transverse joint's chains (Fig 6.4).
     progress : callable, optional
         Called with progress messages.
 
@@ -95,7 +99,9 @@ def p_joint_fea(p: FlexureStageParams, *, mesh_size: float = DEFAULT_MESH_SIZE,
     """
     say = progress or _quiet
     t0 = time.perf_counter()
-    mesh = mesh_layout(p_joint_layout(p.geometry, which=which), mesh_size, notch_size,
+    lay = (double_parallelogram_layout(p.geometry) if which == "double_parallelogram"
+           else p_joint_layout(p.geometry, which=which))
+    mesh = mesh_layout(lay, mesh_size, notch_size,
                        progress=lambda s: say("P joint " + s))
     mo = _model(mesh, p, say)
     g_edge = mo.edge_operator("drive")[:, 0]
@@ -234,6 +240,7 @@ def _analytic(p: FlexureStageParams, formula: str, fea_masses_g: dict | None) ->
     out = {
         "p_joint_compliance_um_per_N": s["p_joint_compliance_um_per_N"],
         "double_parallelogram_compliance_um_per_N": s["double_parallelogram_compliance_um_per_N"],
+        "double_four_bar_stiffness_ratio": s["double_four_bar_stiffness_ratio"],
         "input_compliance_um_per_N": s["input_compliance_um_per_N"],
         "output_compliance_um_per_N": s["output_compliance_um_per_N"],
         "rotational_compliance_mrad_per_Nm": s["rotational_compliance_mrad_per_Nm"],
@@ -284,11 +291,16 @@ def fea_comparison(p: FlexureStageParams, *, mesh_size: float = DEFAULT_MESH_SIZ
         ``p_joint``/``stage`` details.
     """
     pj = p_joint_fea(p, mesh_size=mesh_size, notch_size=notch_size, progress=progress)
+    dp = p_joint_fea(p, mesh_size=mesh_size, notch_size=notch_size, which="double_parallelogram",
+                     progress=progress)
     st = stage_fea(p, mesh_size=mesh_size, notch_size=notch_size, platform_wall=platform_wall,
                    keep=keep, progress=progress)
     out = {
         "p_joint_compliance_um_per_N": pj["compliance_um_per_N"],
         "p_joint_cross_axis_pct": pj["cross_axis_pct"],
+        "double_parallelogram_compliance_um_per_N": dp["compliance_um_per_N"],
+        "double_parallelogram_cross_axis_pct": dp["cross_axis_pct"],
+        "double_four_bar_stiffness_ratio": dp["compliance_um_per_N"] / pj["compliance_um_per_N"],
     }
     for k in ("input_compliance_um_per_N", "displacement_loss_pct", "output_compliance_um_per_N",
               "rotational_compliance_mrad_per_Nm", "crosstalk_pct", "max_von_mises_MPa_at_100N",
@@ -301,8 +313,9 @@ def fea_comparison(p: FlexureStageParams, *, mesh_size: float = DEFAULT_MESH_SIZ
     out["analytic"] = _analytic(p, formula, st["masses_g"])
     out["thesis_fea"] = dict(THESIS_FEA)
     out["p_joint"] = pj
+    out["double_parallelogram"] = dp
     out["stage"] = {k: v for k, v in st.items() if k not in out or k == "n_elements"}
-    out["seconds"] = pj["seconds"] + st["seconds"]["total"]
+    out["seconds"] = pj["seconds"] + dp["seconds"] + st["seconds"]["total"]
     if keep:
         out["_fields"] = st.pop("_fields")
         out["stage"].pop("_fields", None)

@@ -35,7 +35,8 @@ import numpy as np
 from ..errors import StagectlInputError
 from ..params.flexure import FlexureGeometry
 
-__all__ = ["Notch", "Layout", "FeaMesh", "p_joint_layout", "stage_layout",
+__all__ = ["Notch", "Layout", "FeaMesh", "p_joint_layout", "double_parallelogram_layout",
+           "limb_layout", "stage_layout", "check_geometry",
            "cantilever_layout", "notch_hinge_layout", "mesh_layout", "CLEARANCE",
            "FIXED_BAR_WIDTH"]
 
@@ -228,6 +229,50 @@ def p_joint_layout(g: FlexureGeometry, *, which: str = "transverse") -> Layout:
         lay.fixed.append(name)
     lay.edges["drive"] = ((half, -a), (half, a))
     lay.info = dict(kind="p_joint", which=which)
+    return lay
+
+
+def double_parallelogram_layout(g: FlexureGeometry) -> Layout:
+    """A double parallelogram P joint (Fig 2.2b, thesis Fig 6.4) with the same chains.
+
+    The motion stage (centre, ``|y| <= a``) hangs on two chains at ``x = +-d/2`` from a
+    secondary stage below them, which hangs on two chains at ``x = +-d`` from the
+    clamped base beside the motion stage -- the reading of
+    :func:`stagectl.mechanics.mechanisms.double_parallelogram`.
+
+    Parameters
+    ----------
+    g : FlexureGeometry
+        Dimensions [m]; ``l1`` is the link length.
+
+    Returns
+    -------
+    Layout
+        Regions ``block`` (motion stage), ``secondary``, ``ground_left``/``ground_right``;
+        edge ``drive`` (the motion stage's right face).
+    """
+    check_geometry(g)
+    r, t, a, d = (1e3 * v for v in (g.r, g.t, g.chain_offset, g.chain_spacing))
+    l = 1e3 * g.l1
+    bw = 2 * r + t
+    if d / 2 + bw / 2 + CLEARANCE / 2 > d - bw / 2:
+        raise StagectlInputError(
+            f"geometry.chain_spacing = {d:g} mm: the inner and outer links of a double "
+            f"parallelogram overlap; it must exceed {2 * bw + CLEARANCE:.4g} mm")
+    lay = Layout()
+    half = d / 2 + bw / 2
+    lay.add_rect(-half, -a, half, a, region="block")
+    for sx in (-1, 1):
+        _chain(lay, sx * d / 2, a, -1, r, t, l)
+        _chain(lay, sx * d, a, -1, r, t, l)
+    bottom = a + 4 * r + l
+    lay.add_rect(-(d + bw / 2), -bottom - FIXED_BAR_WIDTH, d + bw / 2, -bottom, region="secondary")
+    for sx, name in ((-1, "ground_left"), (1, "ground_right")):
+        x0, x1 = sx * (d - bw / 2), sx * (d + bw / 2 + FIXED_BAR_WIDTH)
+        lay.add_rect(x0, -a, x1, a + FIXED_BAR_WIDTH, region=name)
+        lay.fixed.append(name)
+    lay.edges["drive"] = ((half, -a), (half, a))
+    lay.info = dict(kind="double_parallelogram")
     return lay
 
 

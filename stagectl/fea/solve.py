@@ -225,7 +225,8 @@ class PlaneStressModel:
         OP = spla.LinearOperator((n, n), matvec=opinv, dtype=float)
         A = spla.LinearOperator((n, n), matvec=amul, dtype=float)
         v0 = np.ones(n)      # deterministic start vector
-        lam, vec = spla.eigsh(A, k=k, M=Mff, sigma=0.0, which="LM", OPinv=OP, v0=v0)
+        lam, vec = spla.eigsh(A, k=k, M=Mff, sigma=0.0, which="LM", OPinv=OP, v0=v0,
+                              ncv=max(2 * k + 1, 20), tol=1e-10)
         order = np.argsort(lam)
         lam, vec = lam[order], vec[:, order]
         shapes = np.zeros((self.K.shape[0], k))
