@@ -186,6 +186,8 @@ def stage_fea(p: FlexureStageParams, *, mesh_size: float = DEFAULT_MESH_SIZE,
     vm = mo.von_mises(u100)
     hinge = mo.hinge_elements()
     vm_h = float(vm[hinge].max())
+    k_max = int(np.argmax(np.where(hinge, vm.max(axis=1), -1.0)))
+    where = mo.skmesh.p[:, mo.skmesh.t[:, k_max]].mean(axis=1) * 1e3
     vm_all = float(vm.max())
     # worst of the four sign combinations of +-100 N, for reference
     vm_any = max(float(mo.von_mises(100.0 * (sa * uA + sb * uB))[hinge].max())
@@ -215,6 +217,7 @@ def stage_fea(p: FlexureStageParams, *, mesh_size: float = DEFAULT_MESH_SIZE,
                              "rotation_mrad_per_um": abs(float(e_b[2])) * 1e3 / (float(d_oy) * 1e6)},
         "max_von_mises_MPa_at_100N": vm_h / 1e6,
         "max_von_mises_MPa_at_100N_anywhere": vm_all / 1e6,
+        "max_von_mises_location_mm": where.tolist(),
         "max_von_mises_MPa_at_100N_worst_signs": vm_any / 1e6,
         "mode_frequencies_hz": freqs.tolist(),
         "mode_shapes": labels,

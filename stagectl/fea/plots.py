@@ -72,8 +72,15 @@ def plot_stress(model, u, vm, title: str):
     """
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8, 7))
-    _draw(ax, model, u, 0.0, vm.max(axis=1) / 1e6, "von Mises [MPa]", cmap="inferno")
+    fig, (ax, zoom) = plt.subplots(1, 2, figsize=(15, 7))
+    values = vm.max(axis=1) / 1e6
+    for a in (ax, zoom):
+        _draw(a, model, u, 0.0, values, "von Mises [MPa]", cmap="inferno")
+    k = int(np.argmax(values))
+    cx, cy = model.skmesh.p[:, model.skmesh.t[:, k]].mean(axis=1) * 1e3
+    zoom.set_xlim(cx - 6, cx + 6)
+    zoom.set_ylim(cy - 6, cy + 6)
+    zoom.set_title(f"most stressed notch, at ({cx:.1f}, {cy:.1f}) mm")
     ax.set_title(f"{title}: max {vm.max() / 1e6:.1f} MPa")
     return fig
 
