@@ -6,21 +6,16 @@ import math
 import re
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-pytest.importorskip("gmsh")
-pytest.importorskip("skfem")
-
-from stagectl.cli import main  # noqa: E402
-from stagectl.errors import StagectlInputError  # noqa: E402
-from stagectl.fea.compare import p_joint_fea  # noqa: E402
-from stagectl.fea.geometry import (cantilever_layout, mesh_layout, notch_hinge_layout,  # noqa: E402
+from stagectl.cli import main
+from stagectl.errors import StagectlInputError
+from stagectl.fea.compare import p_joint_fea
+from stagectl.fea.geometry import (cantilever_layout, mesh_layout, notch_hinge_layout,
                                    p_joint_layout, stage_layout)
-from stagectl.fea.solve import build_model  # noqa: E402
-from stagectl.mechanics.hinges import (rotational_compliance_exact,  # noqa: E402
-                                       rotational_compliance_yong)
-from stagectl.params.flexure import load_flexure  # noqa: E402
+from stagectl.fea.solve import build_model
+from stagectl.mechanics.hinges import rotational_compliance_exact, rotational_compliance_yong
+from stagectl.params.flexure import load_flexure
 
 MODEL = Path(__file__).resolve().parents[1] / "models" / "flexure_xy.toml"
 E, NU, RHO, W = 71.7e9, 0.33, 2810.0, 10e-3        # AL7075-T6 (Huang 2011, Table 8.1)

@@ -15,7 +15,12 @@ __all__ = ["register_fea", "run_fea"]
 
 
 def register_fea(sub) -> None:
-    """Add ``fea`` to the ``stagectl flexure`` sub-commands."""
+    """Add ``fea`` to the ``stagectl flexure`` sub-commands.
+
+    Parameters
+    ----------
+    sub : argparse subparsers action
+    """
     p = sub.add_parser("fea", help="finite-element check (gmsh mesh, scikit-fem plane stress)",
                        description="Mesh the double four-bar P joint and the whole 4-PP stage from "
                                    "the model file's dimensions, solve plane-stress elasticity "
@@ -46,9 +51,18 @@ def _need_fea() -> None:
     except ImportError as exc:
         raise StagectlInputError(f"the finite-element check needs gmsh and scikit-fem "
                                  f"(pip install 'stagectl[fea]'): {exc}") from None
+    except OSError as exc:          # the gmsh wheel loads X11/OpenGL client libraries
+        raise StagectlInputError(f"gmsh cannot load a system library ({exc}); on Debian/Ubuntu "
+                                 "install libglu1-mesa libxcursor1 libxft2 libxinerama1") from None
 
 
 def run_fea(args: argparse.Namespace) -> int:
+    """Run ``stagectl flexure fea``; returns the exit status.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+    """
     from ..fea.compare import DEFAULT_MESH_SIZE, DEFAULT_PLATFORM_WALL, fea_comparison
 
     _need_fea()
@@ -82,7 +96,13 @@ def run_fea(args: argparse.Namespace) -> int:
 
 
 def format_comparison(d: dict) -> str:
-    """The FEA / analytic / thesis-FEA table as text."""
+    """The FEA / analytic / thesis-FEA table as text.
+
+    Parameters
+    ----------
+    d : dict
+        :func:`stagectl.fea.compare.fea_comparison` result with ``model_file``.
+    """
     a, th = d["analytic"], d["thesis_fea"]
     rows = [("P-joint compliance [um/N]", "p_joint_compliance_um_per_N"),
             ("P-joint cross-axis error [%]", "p_joint_cross_axis_pct"),

@@ -95,7 +95,13 @@ def _change(rows: list[dict]) -> dict:
 
 
 def format_convergence(rows: list[dict]) -> str:
-    """The mesh-convergence table as text."""
+    """The mesh-convergence table as text.
+
+    Parameters
+    ----------
+    rows : list of dict
+        :func:`convergence` rows.
+    """
     names = ("size mm", "elements", "P joint", "input", "output", "rot.", "vM MPa", "mode1", "mode3",
              "time s")
     lines = ["mesh convergence (um/N, mrad/(N m), MPa, Hz):",
@@ -150,7 +156,15 @@ def sensitivity(p, mesh_size: float = 3e-3, progress=None) -> list[dict]:
 
 
 def format_sensitivity(rows: list[dict], mesh_size_mm: float) -> str:
-    """The assumed-dimension table as text."""
+    """The assumed-dimension table as text.
+
+    Parameters
+    ----------
+    rows : list of dict
+        :func:`sensitivity` rows.
+    mesh_size_mm : float
+        Element size used [mm].
+    """
     lines = [f"assumed dimensions (mesh {mesh_size_mm:g} mm): output um/N, rotational "
              "mrad/(N m) FEA | analytic, modes 1-4 Hz, platform g",
              f"  {'case':32s} {'output':>7s} {'rot FEA':>8s} {'rot an.':>8s} "
@@ -190,8 +204,8 @@ def _run(ctx: ExperimentContext, study: bool) -> ExperimentResult:
     try:
         import gmsh  # noqa: F401
         import skfem  # noqa: F401
-    except ImportError:
-        res.notes = "skipped: the finite-element check needs pip install 'stagectl[fea]'"
+    except (ImportError, OSError) as exc:
+        res.notes = f"skipped: the finite-element check needs pip install 'stagectl[fea]' ({exc})"
         return res
     from ..fea.compare import DEFAULT_MESH_SIZE
 

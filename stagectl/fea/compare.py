@@ -31,7 +31,8 @@ from .geometry import (FeaMesh, double_parallelogram_layout, mesh_layout, p_join
                        stage_layout)
 from .solve import PlaneStressModel, build_model
 
-__all__ = ["THESIS_FEA", "p_joint_fea", "stage_fea", "fea_comparison", "DEFAULT_MESH_SIZE",
+__all__ = ["THESIS_FEA", "p_joint_fea", "stage_fea", "fea_comparison", "with_geometry",
+           "DEFAULT_MESH_SIZE",
            "DEFAULT_PLATFORM_WALL", "HEADLINE_KEYS"]
 
 #: Coarse default element size (away from the notches; notches get 1/8 of it) [m].
@@ -326,5 +327,12 @@ def fea_comparison(p: FlexureStageParams, *, mesh_size: float = DEFAULT_MESH_SIZ
 
 
 def with_geometry(p: FlexureStageParams, **changes: float) -> FlexureStageParams:
-    """A copy of ``p`` with some geometry fields replaced (SI values)."""
+    """A copy of ``p`` with some geometry fields replaced.
+
+    Parameters
+    ----------
+    p : FlexureStageParams
+    **changes : float
+        Geometry field -> new value (SI).
+    """
     return dataclasses.replace(p, geometry=dataclasses.replace(p.geometry, **changes))

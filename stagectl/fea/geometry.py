@@ -58,7 +58,15 @@ class Notch:
     t: float
 
     def contains(self, pts: np.ndarray, margin: float = 0.0) -> np.ndarray:
-        """Points (2, N) [mm] inside the notch block ``2r`` long and ``2r + t`` wide."""
+        """Points inside the notch block ``2r`` long and ``2r + t`` wide.
+
+        Parameters
+        ----------
+        pts : ndarray (2, N)
+            Points [mm].
+        margin : float
+            Grow the block by this much on every side [mm].
+        """
         d = pts - np.asarray(self.centre)[:, None]
         u = np.asarray(self.axis)
         along = np.abs(u[0] * d[0] + u[1] * d[1])
@@ -96,13 +104,32 @@ class Layout:
     info: dict = field(default_factory=dict)
 
     def add_rect(self, x0, y0, x1, y1, disks=(), region=None):
+        """Add a rectangle solid.
+
+        Parameters
+        ----------
+        x0, y0, x1, y1 : float
+            Opposite corners [mm].
+        disks : sequence
+            Cuts made in this solid only (disks ``(xc, yc, r)`` or shapes).
+        region : str, optional
+            Also register the rectangle as a named region.
+        """
         rect = (min(x0, x1), min(y0, y1), max(x0, x1), max(y0, y1))
         self.solids.append(("rect", rect, list(disks)))
         if region is not None:
             self.regions[region] = _rect_poly(rect)
 
     def transformed(self, angle_deg: int, suffix: str) -> "Layout":
-        """This layout turned by a multiple of 90 degrees about the origin; names get ``suffix``."""
+        """This layout turned by a multiple of 90 degrees about the origin.
+
+        Parameters
+        ----------
+        angle_deg : int
+            0, 90, 180 or 270.
+        suffix : str
+            Appended to every region, edge and fixed name.
+        """
         c, s = _cos_sin(angle_deg)
         out = self.mapped(lambda p: (c * p[0] - s * p[1], s * p[0] + c * p[1]), suffix)
         out.notches = [Notch(n.centre, (c * n.axis[0] - s * n.axis[1], s * n.axis[0] + c * n.axis[1]),
@@ -110,7 +137,16 @@ class Layout:
         return out
 
     def mapped(self, f, suffix: str = "") -> "Layout":
-        """This layout with every point moved by ``f`` (a rotation by k*90 deg or a shift)."""
+        """This layout with every point moved by ``f``.
+
+        Parameters
+        ----------
+        f : callable
+            Maps a point ``(x, y)`` to its new place (a rotation by k * 90 deg or a shift;
+            rectangles stay axis-aligned).
+        suffix : str
+            Appended to every name.
+        """
         out = Layout()
         out.solids = [(*_map_shape(k, d, f), [_map_cut(ct, f) for ct in cuts])
                       for k, d, cuts in self.solids]
@@ -124,6 +160,12 @@ class Layout:
         return out
 
     def extend(self, other: "Layout") -> None:
+        """Add another layout's solids, notches and names to this one.
+
+        Parameters
+        ----------
+        other : Layout
+        """
         self.solids += other.solids
         self.notches += other.notches
         self.regions.update(other.regions)

@@ -78,7 +78,13 @@ class PlaneStressModel:
 
     # --- regions ----------------------------------------------------------------------------
     def elements_in(self, name: str) -> np.ndarray:
-        """Indices of the triangles whose centroid lies in region ``name``."""
+        """Indices of the triangles whose centroid lies in a region.
+
+        Parameters
+        ----------
+        name : str
+            Region of the layout (its ``exclude`` polygons are taken out).
+        """
         poly = self.mesh.layout.regions.get(name)
         if poly is None:
             raise KeyError(name)
@@ -93,6 +99,11 @@ class PlaneStressModel:
 
         Used as a load (a unit force spread over the area, a unit moment as a linear
         shear field) and as the work-conjugate measurement.
+
+        Parameters
+        ----------
+        name : str
+            Region of the layout.
         """
         from skfem import Basis, LinearForm, asm
 
@@ -121,7 +132,13 @@ class PlaneStressModel:
         return np.column_stack([asm(gx, b), asm(gy, b), asm(gt, b)])
 
     def edge_operator(self, name: str) -> np.ndarray:
-        """``(ndof, 2)``: mean ``ux``, ``uy`` over a boundary segment (a traction load)."""
+        """``(ndof, 2)``: mean ``ux``, ``uy`` over a boundary segment (a traction load).
+
+        Parameters
+        ----------
+        name : str
+            Edge of the layout.
+        """
         from skfem import FacetBasis, LinearForm, asm
 
         (x0, y0), (x1, y1) = (np.asarray(p) * 1e-3 for p in self.mesh.layout.edges[name])
@@ -150,7 +167,13 @@ class PlaneStressModel:
         return np.column_stack([asm(gx, fb), asm(gy, fb)])
 
     def mass_of(self, name: str) -> float:
-        """Mass of a region [kg] (its triangles' area times density and thickness)."""
+        """Mass of a region [kg] (its triangles' area times density and thickness).
+
+        Parameters
+        ----------
+        name : str
+            Region of the layout.
+        """
         idx = self.elements_in(name)
         return float((self._areas()[idx] * self.element_density[idx]).sum() * self.w)
 
@@ -171,7 +194,13 @@ class PlaneStressModel:
         return self._lu
 
     def solve(self, B: np.ndarray) -> np.ndarray:
-        """Displacements [m] for load vectors ``B`` (ndof,) or (ndof, k) [N]."""
+        """Displacements [m] for load vectors.
+
+        Parameters
+        ----------
+        B : ndarray (ndof,) or (ndof, k)
+            Load vectors [N]; entries on clamped degrees of freedom are ignored.
+        """
         B = np.asarray(B, dtype=float)
         one = B.ndim == 1
         B2 = B[:, None] if one else B
@@ -234,7 +263,13 @@ class PlaneStressModel:
         return np.sqrt(np.maximum(lam, 0.0)) / (2 * math.pi), shapes
 
     def von_mises(self, u: np.ndarray) -> np.ndarray:
-        """Von Mises stress [Pa] at the three vertices of every triangle, shape (nel, 3)."""
+        """Von Mises stress [Pa] at the three vertices of every triangle, shape (nel, 3).
+
+        Parameters
+        ----------
+        u : ndarray (ndof,)
+            Displacements [m].
+        """
         from skfem import Basis
 
         X = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
