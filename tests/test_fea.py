@@ -144,3 +144,16 @@ def test_cli_bad_mesh_size_exit_2(capsys):
         main(["flexure", "fea", "--mesh-size", "-1mm"])
     assert exc.value.code == 2
     assert "--mesh-size" in capsys.readouterr().err
+
+
+def test_analytic_with_stem_reduces_to_the_rigid_model(params):
+    """A stiff stem (1 m wide) gives back stagectl.mechanics' output compliance (eq 3-36);
+    the layout's 10 mm stem makes the platform rotation several times more compliant."""
+    from stagectl.fea.compare import analytic_with_stem
+    from stagectl.mechanics.mechanisms import stage_compliance
+
+    out = stage_compliance(params).output
+    rigid = analytic_with_stem(params, 1.0)
+    assert rigid["rotational_compliance_mrad_per_Nm"] == pytest.approx(out[2, 2] * 1e3, rel=1e-4)
+    assert rigid["output_compliance_um_per_N"] == pytest.approx(out[1, 1] * 1e6, rel=1e-4)
+    assert analytic_with_stem(params, 10e-3)["rotational_compliance_mrad_per_Nm"] > 3 * out[2, 2] * 1e3

@@ -137,6 +137,9 @@ def format_comparison(d: dict) -> str:
     dec = d["input_decoupling"]
     lines.append(f"  input decoupling (X driving point per Y output): x {dec['x_pct']:.3g} %, "
                  f"y {dec['y_pct']:.3g} %, rotation {dec['rotation_mrad_per_um']:.3g} mrad/um")
+    ws = a["with_stem"]
+    lines.append(f"  analytic with the layout's stem as a beam: output {ws['output_compliance_um_per_N']:.4g}"
+                 f" um/N, rotational {ws['rotational_compliance_mrad_per_Nm']:.4g} mrad/(N m)")
     lines.append(f"  analytic first mode with the FEA geometry's masses: "
                  f"{a['mode_frequency_fea_masses_hz']:.1f} Hz "
                  f"(equivalent mass {a['equivalent_mass_fea_geometry_g']:.1f} g vs "

@@ -37,7 +37,8 @@ _ROWS = [("P-joint compliance (Fig 6.3)", "p_joint_compliance_um_per_N", "um/N",
 
 _NOTES = {
     "rotational_compliance_mrad_per_Nm":
-        "set by the assumed chain spacing d and joint offsets (Fig 5.1 lost)",
+        "set by the assumed stem joining E to the transverse joint (its width follows "
+        "chain_offset); the analytic model takes it as rigid",
     "mode3": "platform rotation: set by the assumed platform shape (platform_wall)",
     "mode4": "in the assumed cross-shaped platform, its arms bend; the thesis's platform differs",
 }
@@ -139,7 +140,7 @@ def sensitivity(p, mesh_size: float = 3e-3, progress=None) -> list[dict]:
     progress : callable, optional
         Called with progress messages.
     """
-    from ..fea.compare import stage_fea, with_geometry
+    from ..fea.compare import analytic_with_stem, stage_fea, with_geometry
     from ..mechanics.summary import flexure_summary
 
     rows = []
@@ -147,9 +148,11 @@ def sensitivity(p, mesh_size: float = 3e-3, progress=None) -> list[dict]:
         q = with_geometry(p, **changes)
         d = stage_fea(q, mesh_size=mesh_size, platform_wall=wall, progress=progress)
         s = flexure_summary(q)
+        ws = analytic_with_stem(q, d["geometry_mm"]["stem_width_mm"] * 1e-3)
         rows.append(dict(case=label, output_compliance_um_per_N=d["output_compliance_um_per_N"],
                          rotational_compliance_mrad_per_Nm=d["rotational_compliance_mrad_per_Nm"],
                          rotational_compliance_analytic=s["rotational_compliance_mrad_per_Nm"],
+                         rotational_compliance_analytic_stem=ws["rotational_compliance_mrad_per_Nm"],
                          mode_frequencies_hz=d["mode_frequencies_hz"],
                          platform_mass_g=d["masses_g"]["platform"]))
     return rows
@@ -166,14 +169,15 @@ def format_sensitivity(rows: list[dict], mesh_size_mm: float) -> str:
         Element size used [mm].
     """
     lines = [f"assumed dimensions (mesh {mesh_size_mm:g} mm): output um/N, rotational "
-             "mrad/(N m) FEA | analytic, modes 1-4 Hz, platform g",
-             f"  {'case':32s} {'output':>7s} {'rot FEA':>8s} {'rot an.':>8s} "
+             "mrad/(N m) FEA | analytic | analytic with stem beam, modes 1-4 Hz, platform g",
+             f"  {'case':32s} {'output':>7s} {'rot FEA':>8s} {'rot an.':>8s} {'rot stem':>8s} "
              f"{'mode 1':>7s} {'mode 2':>7s} {'mode 3':>7s} {'mode 4':>7s} {'m_p':>6s}"]
     for r in rows:
         f = r["mode_frequencies_hz"]
         lines.append(f"  {r['case']:32s} {r['output_compliance_um_per_N']:7.4f} "
                      f"{r['rotational_compliance_mrad_per_Nm']:8.4f} "
                      f"{r['rotational_compliance_analytic']:8.4f} "
+                     f"{r['rotational_compliance_analytic_stem']:8.4f} "
                      + " ".join(f"{x:7.0f}" for x in f[:4]) + f" {r['platform_mass_g']:6.1f}")
     return "\n".join(lines)
 
@@ -219,7 +223,10 @@ def _run(ctx: ExperimentContext, study: bool) -> ExperimentResult:
         v, ref = d[key], th[key]
         res.rows.append(Row(f"{label}, FEA", ref, v, unit, f"within {tol:.0%}",
                             abs(v - ref) <= tol * abs(ref),
-                            f"analytic {an[key]:.4g}" + (f"; {_NOTES[key]}" if key in _NOTES else "")))
+                            f"analytic {an[key]:.4g}"
+                            + (f" ({an['with_stem'][key]:.4g} with the stem as a beam)"
+                               if key in an["with_stem"] else "")
+                            + (f"; {_NOTES[key]}" if key in _NOTES else "")))
     res.rows.append(Row("double four-bar / double parallelogram stiffness (Fig 6.5)",
                         "about 4", d["double_four_bar_stiffness_ratio"], "1", "", None,
                         f"analytic {an['double_four_bar_stiffness_ratio']:.3g}; DP "

@@ -32,6 +32,7 @@ from .geometry import (FeaMesh, double_parallelogram_layout, mesh_layout, p_join
 from .solve import PlaneStressModel, build_model
 
 __all__ = ["THESIS_FEA", "p_joint_fea", "stage_fea", "fea_comparison", "with_geometry",
+           "analytic_with_stem",
            "DEFAULT_MESH_SIZE",
            "DEFAULT_PLATFORM_WALL", "HEADLINE_KEYS"]
 
@@ -236,7 +237,52 @@ def stage_fea(p: FlexureStageParams, *, mesh_size: float = DEFAULT_MESH_SIZE,
     return out
 
 
-def _analytic(p: FlexureStageParams, formula: str, fea_masses_g: dict | None) -> dict:
+def analytic_with_stem(p: FlexureStageParams, stem_width: float, *,
+                       formula: str = "thesis") -> dict:
+    """The compliance-matrix output compliance with a flexible stem in every limb.
+
+    The finite-element layout joins the driving block to the transverse joint's moving
+    block through a stem ``vertical_joint_offset - transverse_joint_offset`` long; the
+    analytic model of :mod:`stagectl.mechanics.mechanisms` takes that body as rigid.
+    Here it is an Euler-Bernoulli beam (end-loaded cantilever compliance, thesis eq
+    3-16 form) in series between the two P joints.
+
+    Parameters
+    ----------
+    p : FlexureStageParams
+    stem_width : float
+        In-plane width of the stem [m].
+    formula : str
+        Hinge formula set.
+
+    Returns
+    -------
+    dict
+        ``output_compliance_um_per_N``, ``rotational_compliance_mrad_per_Nm``.
+    """
+    from ..mechanics.compliance import parallel, rotate, serial, transform
+    from ..mechanics.hinges import hinge_compliance
+    from ..mechanics.mechanisms import double_four_bar
+
+    g, E = p.geometry, p.material.E
+    Ch = hinge_compliance(E, g.w, g.r, g.t, formula=formula)
+    yT, yV = g.transverse_joint_offset, g.vertical_joint_offset
+    L, A, I = yV - yT, stem_width * g.w, g.w * stem_width ** 3 / 12.0
+    beam = np.array([[L / (E * A), 0.0, 0.0],
+                     [0.0, L ** 3 / (3 * E * I), L ** 2 / (2 * E * I)],
+                     [0.0, L ** 2 / (2 * E * I), L / (E * I)]])
+    limb = serial(transform(double_four_bar(Ch, g.l1, g.r, g.chain_spacing, g.chain_offset),
+                            (0.0, -yT), 0.0),
+                  transform(double_four_bar(Ch, g.l2, g.r, g.chain_spacing, g.chain_offset),
+                            (0.0, -yV), math.pi / 2),
+                  transform(beam, (0.0, -yT), math.pi / 2))     # beam along +y, end at the TJ
+    out = parallel(*(rotate(limb, k * math.pi / 2) for k in range(4)))
+    return {"output_compliance_um_per_N": float(out[1, 1]) * 1e6,
+            "rotational_compliance_mrad_per_Nm": float(out[2, 2]) * 1e3}
+
+
+def _analytic(p: FlexureStageParams, formula: str, fea_masses_g: dict | None,
+              stem_width: float | None = None) -> dict:
     from ..mechanics.dynamics import lagrange_model
     from ..mechanics.summary import flexure_summary
 
@@ -254,6 +300,8 @@ def _analytic(p: FlexureStageParams, formula: str, fea_masses_g: dict | None) ->
         "mode_frequencies_hz": s["natural_frequencies_hz"],
         "equivalent_mass_g": s["equivalent_mass_g"],
     }
+    if stem_width is not None:
+        out["with_stem"] = analytic_with_stem(p, stem_width, formula=formula)
     if fea_masses_g is not None:
         # the Lagrange model (eq 4-12) with the finite-element geometry's bodies
         lm = lagrange_model(p, formula=formula)
@@ -314,7 +362,8 @@ def fea_comparison(p: FlexureStageParams, *, mesh_size: float = DEFAULT_MESH_SIZ
     out["n_elements_p_joint"] = pj["n_elements"]
     out["mesh_size_mm"] = mesh_size * 1e3
     out["notch_size_mm"] = (mesh_size / 8.0 if notch_size is None else notch_size) * 1e3
-    out["analytic"] = _analytic(p, formula, st["masses_g"])
+    out["analytic"] = _analytic(p, formula, st["masses_g"],
+                                stem_width=st["geometry_mm"]["stem_width_mm"] * 1e-3)
     out["thesis_fea"] = dict(THESIS_FEA)
     out["p_joint"] = pj
     out["double_parallelogram"] = dp
