@@ -125,8 +125,8 @@ def format_comparison(d: dict) -> str:
              f"{d['seconds']:.1f} s",
              f"  {'':36s} {'FEA':>10s} {'analytic':>10s} {'thesis FEA':>10s}"]
     for label, key in rows:
-        lines.append(f"  {label:36s} {fmt(d[key]):>10s} {fmt(a.get(key)):>10s} "
-                     f"{fmt(th.get(key)):>10s}")
+        ref = "< 1" if key == "crosstalk_pct" else fmt(th.get(key))      # an upper bound
+        lines.append(f"  {label:36s} {fmt(d[key]):>10s} {fmt(a.get(key)):>10s} {ref:>10s}")
     fa = a["mode_frequencies_hz"]
     for k, f in enumerate(d["mode_frequencies_hz"]):
         lines.append(f"  {'mode ' + str(k + 1) + ' [Hz] (' + d['mode_shapes'][k] + ')':36s} "
