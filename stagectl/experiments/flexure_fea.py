@@ -39,7 +39,7 @@ _NOTES = {
     "rotational_compliance_mrad_per_Nm":
         "set by the assumed stem joining E to the transverse joint (its width follows "
         "chain_offset); the analytic model takes it as rigid",
-    "mode3": "platform rotation: set by the assumed platform shape (platform_wall)",
+    "mode3": "set by the assumed platform shape (platform_wall)",
     "mode4": "in the assumed cross-shaped platform, its arms bend; the thesis's platform differs",
 }
 
