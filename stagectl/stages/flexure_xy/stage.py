@@ -12,4 +12,5 @@ STAGES = (Stage(name="flexure-xy", model="flexure_xy.toml", load=load_flexure,
                 plant=flexure_xy_stage,
                 title="Compliant 4-PP XY flexure stage, Lagrange model (Huang 2011)"),)
 
-EXPERIMENTS = (Experiment("flexure", "stagectl.stages.flexure_xy.experiments"),)
+EXPERIMENTS = (Experiment("flexure", "stagectl.stages.flexure_xy.experiments"),
+               Experiment("flexure_fea", "stagectl.stages.flexure_xy.fea_experiment"))
