@@ -188,6 +188,25 @@ class DiscretePID:
         if self.state[S_MODE] == 0.0:
             self.state[S_MODE] = 2.0
 
+    def _gain_text(self) -> str:
+        from .._repr import format_number as n, format_quantity
+
+        pr = self.params
+        parts = [f"kp={n(pr[P_KP])} u/y", f"ki={n(pr[P_KI])} u/(y*s)",
+                 f"kd={n(pr[P_KD])} u*s/y", f"dt={format_quantity(pr[P_DT], 's')}"]
+        if pr[P_KD] > 0:
+            parts.append(f"tf={format_quantity(pr[P_TF], 's')}")
+        if pr[P_B] != 1.0 or pr[P_C] != 0.0:
+            parts.append(f"b={n(pr[P_B])}, c={n(pr[P_C])}")
+        if math.isfinite(pr[P_UMIN]) or math.isfinite(pr[P_UMAX]):
+            parts.append(f"u in [{n(pr[P_UMIN])}, {n(pr[P_UMAX])}]")
+            aw = next(k for k, v in ANTI_WINDUP.items() if v == pr[P_AW])
+            parts.append(f"anti_windup={aw!r}")
+        return ", ".join(parts)
+
+    def __repr__(self) -> str:
+        return f"DiscretePID({self._gain_text()})"
+
     def to_statespace(self) -> ct.StateSpace:
         """The linear (unsaturated) controller as a discrete python-control system.
 
@@ -232,6 +251,13 @@ class PIDController:
     @property
     def dt(self) -> float:
         return self.pid.dt
+
+    def __repr__(self) -> str:
+        ref = self.reference
+        ref = (f"{getattr(ref, '__name__', type(ref).__name__)}(t)" if callable(ref)
+               else f"{float(ref):g}")
+        return (f"PIDController(y={self.inputs[0]} -> u={self.outputs[0]}, reference={ref}, "
+                f"{self.pid._gain_text()})")
 
     def _ref(self, t):
         if callable(self.reference):

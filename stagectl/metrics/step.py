@@ -105,6 +105,38 @@ class StepMetrics:
                 d[key] = None
         return d
 
+    def _settling_phrase(self) -> str:
+        from .._repr import format_quantity
+
+        if self.settled:
+            return f"settling {format_quantity(self.settling_time_s, 's')}"
+        return f"not settled within {format_quantity(self.record_s, 's')}"
+
+    def __repr__(self) -> str:
+        from .._repr import format_quantity as q
+
+        return (f"StepMetrics({q(self.initial_m, 'm')} -> {q(self.target_m, 'm')}, "
+                f"{self._settling_phrase()} (band ±{q(self.band_m, 'm')}), "
+                f"overshoot {self.overshoot_pct:.3g} % ({q(self.overshoot_m, 'm')}), "
+                f"steady-state error {q(self.steady_state_error_m, 'm')} "
+                f"(max {q(self.steady_state_max_error_m, 'm')}))")
+
+    def _repr_html_(self) -> str:
+        from .._repr import format_quantity as q, html_table
+
+        rise = q(self.rise_time_s, "s") if math.isfinite(self.rise_time_s) else "90 % not reached"
+        rows = [("step", f"{q(self.initial_m, 'm')} -> {q(self.target_m, 'm')}"),
+                ("settling band", f"±{q(self.band_m, 'm')}"),
+                ("settling time", q(self.settling_time_s, "s") if self.settled
+                 else f"not settled within {q(self.record_s, 's')}"),
+                ("rise time (10-90 %)", rise),
+                ("overshoot", f"{self.overshoot_pct:.3g} % ({q(self.overshoot_m, 'm')})"),
+                ("undershoot", q(self.undershoot_m, "m")),
+                ("steady-state error (mean, max)",
+                 f"{q(self.steady_state_error_m, 'm')}, {q(self.steady_state_max_error_m, 'm')}"),
+                ("tail window", q(self.tail_s, "s"))]
+        return html_table(rows, header=("quantity", "value"), caption="StepMetrics")
+
 
 def _tolerance(band: float, *values: float) -> float:
     # a few ulps of the magnitudes involved: a quantised sample on the band edge is inside

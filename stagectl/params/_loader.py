@@ -94,6 +94,17 @@ class ModelFile:
         return {k: {"value": e.value, "unit": e.unit, "source": e.source}
                 for k, e in self.entries.items() if k.startswith(prefix)}
 
+    def __repr__(self) -> str:
+        title = self.meta.get("title") if isinstance(self.meta, Mapping) else None
+        n_assumed = sum(1 for e in self.entries.values() if e.assumed)
+        text = f"ModelFile('{self.path}'"
+        if title:
+            text += f", title={str(title)!r}"
+        text += f", {len(self.entries)} entries, {n_assumed} assumed"
+        if self.raw:
+            text += f", raw tables: {', '.join(sorted(self.raw))}"
+        return text + ")"
+
 
 def param(unit: str, *, check: str = "positive", key: str | None = None,
           default: Any = dataclasses.MISSING, doc: str = "") -> Any:

@@ -44,6 +44,40 @@ class SimulationResult:
         self.states = states
         self.batch = batch
 
+    def __repr__(self) -> str:
+        from .._repr import format_quantity, name_list
+
+        nt = len(self.t)
+        duration = float(self.t[-1] - self.t[0]) if nt > 1 else 0.0
+        dt = float(self.t[1] - self.t[0]) if nt > 1 else float("nan")
+        runs = (f"batch of {next(iter(self.outputs.values())).shape[0]} runs"
+                if self.batch and self.outputs else "single run")
+        lines = [f"SimulationResult({format_quantity(duration, 's')}, {nt} samples "
+                 f"(dt {format_quantity(dt, 's')}), {runs}"]
+        for group in ("outputs", "measured", "inputs", "signals", "states"):
+            lines.append(f"  {group + ':':9s} {name_list(getattr(self, group))}")
+        return "\n".join(lines) + ")"
+
+    def _repr_html_(self) -> str:
+        from .._repr import format_number, format_quantity, html_table
+
+        groups = {"outputs": self.outputs, "measured": self.measured, "inputs": self.inputs,
+                  "signals": self.signals}
+        rows = []
+        for group, d in groups.items():
+            for name, v in d.items():
+                v = np.asarray(v)
+                rows.append((name if group != "measured" else f"{name}_meas", group,
+                             format_number(np.min(v)), format_number(np.max(v)),
+                             format_number(v[..., -1]) if v.ndim == 1 else "per run"))
+        nt = len(self.t)
+        duration = float(self.t[-1] - self.t[0]) if nt > 1 else 0.0
+        runs = "batch" if self.batch else "single run"
+        caption = (f"SimulationResult: {format_quantity(duration, 's')}, {nt} samples, {runs}, "
+                   f"{len(self.states)} states (SI units)")
+        return html_table(rows, header=("signal", "group", "min", "max", "final"),
+                          caption=caption)
+
     def _all(self) -> dict[str, np.ndarray]:
         d = {}
         d.update(self.outputs)

@@ -376,6 +376,18 @@ class CascadeGains:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    def __repr__(self) -> str:
+        from ..._repr import format_number as n, format_quantity as q
+
+        text = (f"CascadeGains({self.label!r}: Ka={n(self.Ka)} V/(m/s^2), KF={n(self.KF)} V, "
+                f"Kv={n(self.Kv)} V*s/m, Kv0={n(self.Kv0)}, Kv1={n(self.Kv1)}, "
+                f"Kp={n(self.Kp)} V/m, KI={n(self.KI)} V/(m*s)")
+        if self.Kpc:
+            text += f", Kpc={n(self.Kpc)} V/m"
+        return (text + f"; Ki={n(self.Ki)} A/V, current PI Kcp={n(self.Kcp)} V/A, "
+                f"Kci={n(self.Kci)} V/(A*s); {q(self.position_rate, 'Hz')} / "
+                f"{q(self.current_rate, 'Hz')}, velocity from {self.velocity_feedback!r})")
+
 
 @dataclass(frozen=True)
 class _GainFile:
