@@ -53,6 +53,7 @@ _LAZY = {
     "PztDrivenController": "stagectl.stages.pzt_xy.plants",
     "stage_compliance": "stagectl.stages.flexure_xy.mechanisms",
     "natural_frequencies": "stagectl.stages.flexure_xy.dynamics",
+    "design_check": "stagectl.stages.flexure_xy.limits",
     "load_rrr": "stagectl.stages.rrr.params",
     # core
     "read_model_file": "stagectl.params", "param": "stagectl.params", "build": "stagectl.params",
