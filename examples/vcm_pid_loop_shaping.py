@@ -20,8 +20,10 @@ band and sticks: the proportional force on a few tens of micrometres is below th
 breakaway force, so nothing moves until the integrator has unwound far enough for
 the motor force to beat the static friction; then the table slides in.  The stuck
 interval adds directly to the settling time (the script measures it: the time the
-table rests outside the band).  Without friction the same gains settle in about
-half the time.  That gap is why the stage's own controller is a cascade with
+table rests outside the band): the integrator has to swing from the force that
+kept the table moving to the static friction the other way, about 2 x 9 N, at the
+rate ``ki`` times a ten-micrometre error.  Without friction the same gains settle
+an order of magnitude sooner.  That gap is why the stage's own controller is a cascade with
 friction and inertia compensation (see ``vcm_cascade_circle.py``).
 
 Run ``python examples/vcm_pid_loop_shaping.py`` (``--help`` for options).
@@ -42,19 +44,25 @@ def design_pid(P: ct.StateSpace, crossover_hz: float, phase_margin_deg: float, *
                integral_factor: float = 4.0, filter_factor: float = 10.0):
     """Parallel PID gains ``(kp, ki, kd, tf)`` giving ``|C P| = 1`` at the crossover
     frequency [Hz] with the requested phase margin [deg]."""
+    from scipy.optimize import brentq
+
     wc = 2 * np.pi * crossover_hz
     Ti = integral_factor / wc                 # integral zero a factor below crossover [s]
     tf = 1.0 / (filter_factor * wc)           # derivative filter pole above crossover [s]
-    phase = np.degrees(np.angle(P(1j * wc)))
-    # lead the derivative must supply: margin - (180 + plant phase) + integral and filter lags
-    lead = (phase_margin_deg - 180.0 - phase + np.degrees(np.arctan(1 / (wc * Ti)))
-            + np.degrees(np.arctan(wc * tf)))
-    if not 0 < lead < 80:
-        raise ValueError(f"needs {lead:.0f} deg of lead at {crossover_hz} Hz: pick another crossover")
-    Td = np.tan(np.radians(lead)) / wc
     s = ct.tf("s")
-    shape = 1 + 1 / (Ti * s) + Td * s / (tf * s + 1)
-    kp = 1.0 / abs(shape(1j * wc) * P(1j * wc))
+
+    def shape(Td):                            # the PID with kp = 1
+        return 1 + 1 / (Ti * s) + Td * s / (tf * s + 1)
+
+    def margin(Td):                           # phase margin at wc [deg] minus the target
+        return 180.0 + np.degrees(np.angle(shape(Td)(1j * wc) * P(1j * wc))) - phase_margin_deg
+
+    Td_max = 1.0 / wc * 20
+    if margin(0.0) > 0 or margin(Td_max) < 0:
+        raise ValueError(f"a PID cannot give {phase_margin_deg} deg at {crossover_hz} Hz "
+                         "with these zeros: pick another crossover")
+    Td = brentq(margin, 0.0, Td_max, xtol=1e-12)   # derivative time for the margin [s]
+    kp = 1.0 / abs(shape(Td)(1j * wc) * P(1j * wc))
     return kp, kp / Ti, kp * Td, tf
 
 
@@ -73,7 +81,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--phase-margin", type=float, default=55.0, help="phase margin [deg]")
     ap.add_argument("--setpoint-weight", type=float, default=0.5,
                     help="set-point weight b of the proportional term (1: plain PID)")
-    ap.add_argument("--duration", type=float, default=0.5, help="simulated time [s]")
+    ap.add_argument("--duration", type=float, default=1.0, help="simulated time [s]")
     ap.add_argument("--quick", action="store_true", help="(the simulation is already fast)")
     ap.add_argument("--plot", help="save a figure of the two step responses to this file")
     args = ap.parse_args(argv)
@@ -127,6 +135,9 @@ def main(argv=None) -> dict:
         print(f"  -> friction makes the settling {fr.settling_time_s / nofr.settling_time_s:.2f} "
               "times longer: the table sticks after the overshoot until the integrator "
               "unwinds past the breakaway force.")
+    elif nofr.settled:
+        print(f"  -> with friction the table is still stuck {fr.steady_state_error_m * 1e6:+.1f} um "
+              f"off target when the record ends ({fr.settling_text()}).")
 
     if args.plot:
         import matplotlib.pyplot as plt
