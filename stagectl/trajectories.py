@@ -108,6 +108,11 @@ class Trajectory:
         """Position [m], velocity [m/s] and acceleration [m/s^2] at times ``t`` [s].
 
         Outside ``[0, duration]`` the trajectory rests at its start or end point.
+
+        Parameters
+        ----------
+        t : float or array_like, shape (N,)
+            Times [s].
         """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         tc = np.clip(t, 0.0, self.duration)
@@ -120,7 +125,15 @@ class Trajectory:
         return TrajectorySample(t, p, v, a, tuple(self.axes))
 
     def sample(self, dt: float, t_final: float | None = None) -> TrajectorySample:
-        """Evaluate on the grid ``0, dt, 2 dt, ...`` up to ``t_final`` (default: duration)."""
+        """Evaluate on the grid ``0, dt, 2 dt, ...`` up to ``t_final`` (default: duration).
+
+        Parameters
+        ----------
+        dt : float
+            Grid step [s].
+        t_final : float, optional
+            End of the grid [s] (default: the duration).
+        """
         dt = _positive("dt", dt)
         t_final = self.duration if t_final is None else _finite("t_final", t_final)
         n = int(math.floor(t_final / dt + 1e-9)) + 1
@@ -138,7 +151,13 @@ class Trajectory:
 
     def limits(self, dt: float = 1e-4) -> dict[str, np.ndarray]:
         """Extremes sampled every ``dt``: ``pos_min``, ``pos_max``, ``vel_max``, ``acc_max``
-        (the last two are absolute values), one entry per axis."""
+        (the last two are absolute values), one entry per axis.
+
+        Parameters
+        ----------
+        dt : float
+            Sampling step [s].
+        """
         s = self.sample(dt)
         return {"pos_min": s.pos.min(axis=1), "pos_max": s.pos.max(axis=1),
                 "vel_max": np.abs(s.vel).max(axis=1), "acc_max": np.abs(s.acc).max(axis=1)}
@@ -194,6 +213,13 @@ class Step(Trajectory):
         return p, z, z
 
     def evaluate(self, t) -> TrajectorySample:
+        """Position [m] (the step at ``t > 0``), zero velocity and acceleration.
+
+        Parameters
+        ----------
+        t : float or array_like, shape (N,)
+            Times [s].
+        """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         p = np.where(t > 0.0, self.target, self.initial)[None, :]
         z = np.zeros_like(p)
@@ -385,6 +411,15 @@ class SCurveMove(Trajectory):
         no constant-acceleration or cruise phase, i.e. ``v_max = 2D/T``,
         ``a_max = 8D/T^2``, ``j_max = 32D/T^3`` (``D = |end - start|``).
 
+        Parameters
+        ----------
+        start, end : float
+            Start and end positions [m].
+        duration : float
+            Duration ``T`` of the move [s].
+        axis : str
+            Axis name.
+
         Examples
         --------
         >>> m = SCurveMove.with_duration(0.0, 2e-3, 0.06)
@@ -413,7 +448,17 @@ class SCurveMove(Trajectory):
 
 
 class Dwell(Trajectory):
-    """Rest at ``position`` [m] for ``duration`` [s] (one axis)."""
+    """Rest at ``position`` [m] for ``duration`` [s] (one axis).
+
+    Parameters
+    ----------
+    position : float
+        Rest position [m].
+    duration : float
+        Rest time [s].
+    axis : str
+        Axis name.
+    """
 
     def __init__(self, position: float, duration: float, *, axis: str = "x"):
         self.position = _finite("position", position)
@@ -539,7 +584,7 @@ class Circle(Trajectory):
     centre : (float, float)
         Centre [m].
     turns : float
-        Number of revolutions.
+        Number of revolutions [1].
     phase : float
         Start angle [rad] (0: start at ``(c_x + r, c_y)``).
     """
@@ -717,6 +762,15 @@ def load_trajectory_csv(path: str | Path, *, time_column: str = "t",
     a cubic spline.  Axes whose column is missing are left out, but at least one
     must be present.  A missing or non-numeric cell raises
     :class:`~stagectl.errors.DataFileError` naming the row and column.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
+    time_column : str
+        Name of the time column [s].
+    axes : sequence of str
+        Names of the position columns to read [m].
     """
     from .io import read_csv_columns, read_csv_rows
 

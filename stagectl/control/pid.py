@@ -163,7 +163,13 @@ class DiscretePID:
         return float(self.state[S_I])
 
     def reset(self, u0: float = 0.0) -> None:
-        """Clear the memory; the integrator starts at ``u0``, automatic mode."""
+        """Clear the memory; the integrator starts at ``u0``, automatic mode.
+
+        Parameters
+        ----------
+        u0 : float
+            Initial integrator value and last output [u].
+        """
         self.state[:] = 0.0
         self.state[S_I] = u0
         self.state[S_U] = u0
@@ -171,16 +177,41 @@ class DiscretePID:
         self.state[S_MODE] = 1.0
 
     def step(self, r: float, y: float) -> float:
-        """One sample: reference ``r`` and measurement ``y`` in, output out."""
+        """One sample: reference ``r`` and measurement ``y`` in, output out.
+
+        Parameters
+        ----------
+        r : float
+            Reference (set-point) this sample [y].
+        y : float
+            Measurement this sample [y].
+
+        Returns
+        -------
+        float
+            The limited controller output [u].
+        """
         return pid_step(self.params, self.state, float(r), float(y))
 
     def disable(self, u_manual: float) -> None:
-        """Manual mode: output ``u_manual`` while the controller tracks it."""
+        """Manual mode: output ``u_manual`` while the controller tracks it.
+
+        Parameters
+        ----------
+        u_manual : float
+            Output held in manual mode [u].
+        """
         self.state[S_MODE] = 0.0
         self.state[S_U] = float(u_manual)
 
     def set_manual_output(self, u_manual: float) -> None:
-        """Change the manual output (manual mode only)."""
+        """Change the manual output (manual mode only).
+
+        Parameters
+        ----------
+        u_manual : float
+            New manual output [u].
+        """
         self.state[S_U] = float(u_manual)
 
     def enable(self) -> None:
@@ -268,9 +299,34 @@ class PIDController:
         self.pid.reset()
 
     def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        """One sample of the loop (the simulator's Python path).
+
+        Parameters
+        ----------
+        t : float
+            Time of the sample [s].
+        y : ndarray, shape (1,)
+            The measured plant output ``measure`` [y].
+
+        Returns
+        -------
+        ndarray, shape (1,)
+            The command for the plant input ``drive`` [u].
+        """
         return np.array([self.pid.step(float(self._ref(np.array(t))), y[0])])
 
     def compile(self, t_ticks: np.ndarray):
+        """The compiled form for :func:`stagectl.sim.simulate`.
+
+        Parameters
+        ----------
+        t_ticks : ndarray, shape (nt,)
+            Times of the controller ticks [s]; the reference is sampled at them.
+
+        Returns
+        -------
+        stagectl.sim.CompiledController
+        """
         from ..sim import CompiledController
 
         ref = np.ascontiguousarray(self._ref(t_ticks), dtype=float)[:, None]

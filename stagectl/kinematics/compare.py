@@ -49,26 +49,26 @@ class JacobianComparison:
     reference, other : str
         Stage names.
     width_ratio, height_ratio, area_ratio : float
-        Central-slice width (x extent), height (y extent) and area, other / reference.
+        Central-slice width (x extent), height (y extent) and area, other / reference [1].
     rotation : float
         Rotation of the other central slice relative to the reference [rad]
         (counter-clockwise positive), from the best similarity fit.
     scale : float
-        Scale of that similarity fit.
+        Scale of that similarity fit [1].
     fit_rms : float
         RMS vertex misfit of the similarity fit, relative to the other slice's size
-        (0 when the shapes differ only by rotation and scale).
+        (0 when the shapes differ only by rotation and scale) [1].
     matched_vertices : int
         Vertices used by the fit (those on the same box face in both slices).
     range_ratios : tuple of float
-        Extent of each output over the whole workspace, other / reference.
+        Extent of each output over the whole workspace, other / reference [1].
     stroke_factor_area, stroke_factor_width, stroke_factor_height : float
         Uniform fraction of the actuator strokes that, applied to the reference,
         reproduces the other's central-slice area (``sqrt(area_ratio)``), width or
-        height.
+        height [1].
     stroke_loss : float
         ``1 - stroke_factor_area``: the share of each actuator's stroke lost (e.g. to
-        a yielding preload block) that would explain the area difference.
+        a yielding preload block) that would explain the area difference [1].
     """
 
     reference: str
@@ -98,6 +98,11 @@ def slice_rotation(reference: Slice, other: Slice) -> tuple[float, float, float,
     cutting plane crosses a given box edge, so the same edge gives corresponding
     vertices in both slices); the fit is Umeyama's (1991) closed form:
     ``min_{s, R, t} sum |y_k - (s R x_k + t)|²``.
+
+    Parameters
+    ----------
+    reference, other : Slice
+        The two slices (vertices [m], box faces).
 
     Returns
     -------
@@ -167,6 +172,13 @@ def with_stroke_loss(stage: ConstantJacobianStage, loss: float) -> ConstantJacob
     A preload block that gives way by ``loss · Δl`` while the PZT extends by ``Δl``
     (seed 002, section 5: just over 3 µm per 10 µm, ``loss ≈ 0.3``) leaves the
     mechanism ``(1 - loss) Δl``: the effective Jacobian is ``(1 - loss) J``.
+
+    Parameters
+    ----------
+    stage : ConstantJacobianStage
+        The stage (Jacobian and stroke limits, SI).
+    loss : float
+        Fraction of each actuator's elongation lost, in [0, 1) [1].
     """
     if not 0 <= loss < 1:
         raise StagectlInputError(f"stroke loss must lie in [0, 1), got {loss}")
@@ -178,6 +190,13 @@ def without_stroke_loss(stage: ConstantJacobianStage, loss: float) -> ConstantJa
 
     Seed 002, section 5: were the preload block "fixed solidly the experimental
     workspace would be over 30 % larger".
+
+    Parameters
+    ----------
+    stage : ConstantJacobianStage
+        The stage (Jacobian and stroke limits, SI).
+    loss : float
+        Measured fraction of each actuator's elongation lost, in [0, 1) [1].
     """
     if not 0 <= loss < 1:
         raise StagectlInputError(f"stroke loss must lie in [0, 1), got {loss}")

@@ -58,7 +58,7 @@ class InverseSolution:
         ``J @ actuators - pose`` per output [output SI unit]; zero when the pose is
         in the range of J.
     condition_number : float
-        2-norm condition number of J (largest / smallest singular value).
+        2-norm condition number of J (largest / smallest singular value) [1].
     method : str
         ``"solve"`` (square, well-conditioned) or ``"lstsq"``.
     within_limits : ndarray of bool, shape () or (N,)
@@ -175,13 +175,29 @@ class ConstantJacobianStage:
                 f"outputs={list(self.outputs)}, cond={self.condition_number:.3g})")
 
     def with_jacobian(self, J, *, name: str | None = None) -> "ConstantJacobianStage":
-        """The same stage (limits, names) with another Jacobian ``J``."""
+        """The same stage (limits, names) with another Jacobian ``J``.
+
+        Parameters
+        ----------
+        J : array_like, shape (m, n)
+            The new Jacobian [output SI unit per m].
+        name : str, optional
+            Label of the new stage (default: this stage's).
+        """
         return ConstantJacobianStage(J, self.lower, self.upper, outputs=self.outputs,
                                      output_units=self.output_units, inputs=self.inputs,
                                      name=name or self.name)
 
     def with_strokes(self, lower, upper, *, name: str | None = None) -> "ConstantJacobianStage":
-        """The same stage with other stroke limits [m]."""
+        """The same stage with other stroke limits [m].
+
+        Parameters
+        ----------
+        lower, upper : array_like, shape (n,)
+            New actuator stroke limits [m].
+        name : str, optional
+            Label of the new stage (default: this stage's).
+        """
         return ConstantJacobianStage(self.J, lower, upper, outputs=self.outputs,
                                      output_units=self.output_units, inputs=self.inputs,
                                      name=name or self.name)
@@ -255,7 +271,13 @@ class ConstantJacobianStage:
         return InverseSolution(l, residual, self.condition_number, method, ok)
 
     def within_limits(self, actuators) -> np.ndarray:
-        """Whether each actuator vector respects the stroke limits (tolerance 1e-9 of the stroke)."""
+        """Whether each actuator vector respects the stroke limits (tolerance 1e-9 of the stroke).
+
+        Parameters
+        ----------
+        actuators : array_like, shape (n,) or (N, n)
+            Actuator elongations [m].
+        """
         l, single = self._as_points(actuators, self.n_actuators, "actuator elongations")
         tol = _REL_TOL * self.stroke
         ok = np.all((l >= self.lower - tol) & (l <= self.upper + tol), axis=1)

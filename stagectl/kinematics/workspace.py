@@ -50,7 +50,13 @@ _TOL = 1e-9
 
 
 def box_vertices(lower, upper) -> np.ndarray:
-    """The 2ⁿ vertices of the box ``lower <= l <= upper``, shape (2ⁿ, n)."""
+    """The 2ⁿ vertices of the box ``lower <= l <= upper``, shape (2ⁿ, n).
+
+    Parameters
+    ----------
+    lower, upper : array_like, shape (n,)
+        Box limits [m].
+    """
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
     bits = np.array(list(itertools.product((0, 1), repeat=lower.size)), dtype=float)
@@ -90,7 +96,15 @@ def actuator_grid(stage: ConstantJacobianStage, step) -> np.ndarray:
 
 
 def grid_workspace(stage: ConstantJacobianStage, step) -> np.ndarray:
-    """Poses of :func:`actuator_grid` (the point clouds of seed 002, Figs 4 and 6) [SI]."""
+    """Poses of :func:`actuator_grid` (the point clouds of seed 002, Figs 4 and 6) [SI].
+
+    Parameters
+    ----------
+    stage : ConstantJacobianStage
+        The stage (Jacobian and stroke limits, SI).
+    step : float or array_like, shape (n,)
+        Grid step of each actuator [m] (:func:`actuator_grid`).
+    """
     return stage.forward(actuator_grid(stage, step))
 
 
@@ -122,6 +136,11 @@ def exact_workspace(stage: ConstantJacobianStage) -> WorkspacePolytope:
     The range of output i is ``sum_j min/max(J_ij l_j, J_ij u_j)``, reached at a box
     vertex; the centre is ``J (lower + upper) / 2`` (the image of the box is
     centrally symmetric about it).
+
+    Parameters
+    ----------
+    stage : ConstantJacobianStage
+        The stage (Jacobian and stroke limits, SI).
     """
     pts = stage.forward(box_vertices(stage.lower, stage.upper))
     lo = np.minimum(stage.J * stage.lower, stage.J * stage.upper).sum(axis=1)
@@ -148,6 +167,13 @@ def projection_outline(polytope: WorkspacePolytope, i: int, j: int) -> np.ndarra
 
     Exact: the projection of a polytope is the convex hull of its projected vertices
     (the views of seed 002, Figs 4a-c and 6a-c).
+
+    Parameters
+    ----------
+    polytope : WorkspacePolytope
+        The workspace (:func:`exact_workspace`).
+    i, j : int
+        Indices of the two outputs of the view.
     """
     pts = polytope.points[:, [i, j]]
     idx = _hull_2d(pts)
@@ -225,7 +251,13 @@ class Slice:
         return A, np.einsum("ij,ij->i", A, v)
 
     def contains(self, xy) -> np.ndarray:
-        """Whether each (x, y) point [m] lies in the slice (tolerance 1e-9 of its size)."""
+        """Whether each (x, y) point [m] lies in the slice (tolerance 1e-9 of its size).
+
+        Parameters
+        ----------
+        xy : array_like, shape (2,) or (N, 2)
+            Points in the plane of the slice [m].
+        """
         xy = np.atleast_2d(np.asarray(xy, dtype=float))
         A, b = self.halfspaces()
         tol = _TOL * max(self.width, self.height)
@@ -318,12 +350,23 @@ def centre_pose(stage: ConstantJacobianStage) -> np.ndarray:
     """Pose at mid-stroke of every actuator, ``J (lower + upper) / 2`` [SI].
 
     Seed 002, section 5: Δl = (5, 5, 5) µm is "the centre of the workspace".
+
+    Parameters
+    ----------
+    stage : ConstantJacobianStage
+        The stage (Jacobian and stroke limits, SI).
     """
     return stage.forward(0.5 * (stage.lower + stage.upper))
 
 
 def central_slice(stage: ConstantJacobianStage) -> Slice:
-    """The slice through :func:`centre_pose` (seed 002, Fig 8)."""
+    """The slice through :func:`centre_pose` (seed 002, Fig 8).
+
+    Parameters
+    ----------
+    stage : ConstantJacobianStage
+        The stage (Jacobian and stroke limits, SI).
+    """
     return constant_slice(stage, centre_pose(stage)[2:])
 
 
@@ -360,6 +403,11 @@ def max_area_level(stage: ConstantJacobianStage) -> tuple[float, float]:
     square root of the section area of a convex body is concave along parallel
     sections (Brunn-Minkowski), so the search is unimodal.
 
+    Parameters
+    ----------
+    stage : ConstantJacobianStage
+        The stage (Jacobian and stroke limits, SI).
+
     Returns
     -------
     level : float
@@ -391,6 +439,11 @@ def largest_circle(sl: Slice) -> tuple[np.ndarray, float]:
 
     ``max r`` subject to ``a_i · c + r <= b_i`` for every edge (unit normals a_i).
 
+    Parameters
+    ----------
+    sl : Slice
+        A slice of the workspace (:func:`constant_slice`).
+
     Returns
     -------
     centre : ndarray, shape (2,)
@@ -417,6 +470,13 @@ def largest_square(sl: Slice, angle: float = 0.0) -> tuple[np.ndarray, float]:
     ``max h`` subject to ``a_i · (c + h d_k) <= b_i`` for the four corner
     directions ``d_k = R(angle) (±1, ±1)`` and every edge: with a convex polygon,
     the square is inside when its corners are.
+
+    Parameters
+    ----------
+    sl : Slice
+        A slice of the workspace (:func:`constant_slice`).
+    angle : float
+        Orientation of the square's sides to the x axis [rad].
 
     Returns
     -------

@@ -318,6 +318,17 @@ def hinge_factors(E, w, r, t, *, formula: str = "thesis", on_range: str = "raise
 def hinge_compliance(E, w, r, t, *, formula: str = "thesis", on_range: str = "raise"):
     """The 3x3 end-frame compliance matrix (thesis eq 3-17) [m/N, 1/N, rad/(N m)].
 
+    Parameters
+    ----------
+    E : float
+        Young's modulus [Pa].
+    w, r, t : float
+        Width (plate thickness), notch radius, minimum thickness [m].
+    formula : {"thesis", "exact", "paros_weisbord"}
+        Formula set (see the module docstring).
+    on_range : {"raise", "warn", "ignore"}
+        Handling of t/r outside the set's validity range.
+
     Examples
     --------
     >>> C = hinge_compliance(71.7e9, 10e-3, 2e-3, 0.67e-3, formula="exact")

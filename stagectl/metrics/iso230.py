@@ -167,10 +167,10 @@ def iso230_2(target, direction, run, measured, *, target_resolution: float = 1e-
     target : array_like, shape (K,)
         Target position of each record [m].
     direction : array_like or str, shape (K,)
-        ``'+'``/``'-'`` (or +1/-1): approach direction of each record.
+        ``'+'``/``'-'`` (or +1/-1): approach direction of each record (a label, no unit).
     run : array_like, shape (K,)
         Run number of each record (a run holds at most one record per target and
-        direction).
+        direction; a label, no unit).
     measured : array_like, shape (K,)
         Measured position of each record [m].
     target_resolution : float

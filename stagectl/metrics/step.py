@@ -51,7 +51,7 @@ class StepMetrics:
     overshoot_m : float
         Largest excursion past the target in the direction of the move [m] (>= 0).
     overshoot_pct : float
-        ``overshoot_m`` in percent of ``|target - initial|``.
+        ``overshoot_m`` in percent of ``|target - initial|`` [%].
     peak_time_s : float
         Time of the largest excursion past the target, from the step [s]
         (``nan`` without overshoot).
@@ -83,7 +83,13 @@ class StepMetrics:
     record_s: float = math.nan
 
     def settling_text(self, width: int = 0) -> str:
-        """The settling time in ms, or ``"not settled within T ms"``."""
+        """The settling time in ms, or ``"not settled within T ms"``.
+
+        Parameters
+        ----------
+        width : int
+            Field width of the number (characters).
+        """
         if self.settled:
             return f"{self.settling_time_s * 1e3:{width}.2f} ms"
         return f"not settled within {self.record_s * 1e3:.0f} ms"

@@ -183,7 +183,17 @@ def contour_error(path, points, *, k: int = 8) -> np.ndarray:
 
 def circle_contour_error(centre, radius: float, points) -> np.ndarray:
     """Distance of each point to the circle of ``centre`` [m] and ``radius`` [m]:
-    ``| |p - c| - r |``."""
+    ``| |p - c| - r |``.
+
+    Parameters
+    ----------
+    centre : (float, float)
+        Circle centre [m].
+    radius : float
+        Circle radius [m].
+    points : array_like, shape (2, N)
+        Measured points [m].
+    """
     pts = _as_2d("points", points)
     if pts.shape[0] != 2:
         raise StagectlInputError("circle_contour_error needs two-axis (x, y) data")

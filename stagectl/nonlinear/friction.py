@@ -73,7 +73,13 @@ class StribeckFriction:
                 raise StagectlInputError(f"StribeckFriction.{name}={getattr(self, name)} is invalid")
 
     def force(self, v):
-        """Friction force at velocity ``v`` (opposing it; 0 at ``v == 0``) [N]."""
+        """Friction force at velocity ``v`` (opposing it; 0 at ``v == 0``) [N].
+
+        Parameters
+        ----------
+        v : float or array_like
+            Velocity [m/s].
+        """
         v = np.asarray(v, dtype=float)
         return -np.sign(v) * stribeck_magnitude(np.abs(v), *np.broadcast_arrays(
             np.asarray(self.Fc, float), np.asarray(self.Fst, float), np.asarray(self.vs, float)))

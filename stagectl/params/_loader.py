@@ -51,13 +51,13 @@ class Entry:
     Attributes
     ----------
     value : float
-        The value as written in the file, in ``unit``.
+        The value as written in the file [``unit``].
     unit : str
         The unit as written in the file.
     source : str
         Where the value comes from (paper + equation/table, or ``assumed: why``).
     si_value : float
-        ``value`` converted to SI.
+        ``value`` converted to SI [SI unit of ``unit``].
     """
 
     value: float
@@ -75,7 +75,19 @@ class Entry:
 class ModelFile:
     """A parsed model file: its path, ``[meta]`` table, flattened entries and the
     top-level tables asked for as ``raw_tables`` (non-scalar data such as matrices,
-    which their own schema reads and validates)."""
+    which their own schema reads and validates).
+
+    Parameters
+    ----------
+    path : Path
+        The file.
+    meta : mapping
+        Its ``[meta]`` table (title, reference).
+    entries : mapping of str to Entry
+        Parameters by dotted key.
+    raw : mapping
+        The top-level tables read as ``raw_tables``, untouched.
+    """
 
     path: Path
     meta: Mapping[str, Any]
@@ -83,14 +95,26 @@ class ModelFile:
     raw: Mapping[str, Any] = dataclasses.field(default_factory=dict)
 
     def entry(self, key: str) -> Entry:
-        """The entry ``key``; raises :class:`ModelFileError` if it is missing."""
+        """The entry ``key``; raises :class:`ModelFileError` if it is missing.
+
+        Parameters
+        ----------
+        key : str
+            Dotted key of the entry (e.g. ``x_axis.Ks``).
+        """
         try:
             return self.entries[key]
         except KeyError:
             raise ModelFileError(self.path, key, "missing") from None
 
     def sources(self, prefix: str = "") -> dict[str, dict[str, Any]]:
-        """``{key: {value, unit, source}}`` for reports and ``--json`` output."""
+        """``{key: {value, unit, source}}`` for reports and ``--json`` output.
+
+        Parameters
+        ----------
+        prefix : str
+            Only the keys starting with it.
+        """
         return {k: {"value": e.value, "unit": e.unit, "source": e.source}
                 for k, e in self.entries.items() if k.startswith(prefix)}
 
@@ -112,6 +136,19 @@ def param(unit: str, *, check: str = "positive", key: str | None = None,
 
     ``check`` is one of ``positive``, ``nonnegative``, ``finite``, ``fraction``,
     ``count``.  ``key`` defaults to the field name.
+
+    Parameters
+    ----------
+    unit : str
+        SI unit the file value must convert to (``"m"``, ``"V/(m*s)"``, ``"1"``).
+    check : {"positive", "nonnegative", "finite", "fraction", "count"}
+        The check the SI value must pass.
+    key : str, optional
+        Key in the model file (default: the field name).
+    default : optional
+        Value when the file has no entry (default: the entry is required).
+    doc : str
+        Meaning of the field.
     """
     if check not in _CHECKS:
         raise ValueError(f"unknown check {check!r}")
@@ -156,6 +193,13 @@ def read_model_file(path: str | Path, *, raw_tables: tuple[str, ...] = ()) -> Mo
 
     Top-level tables named in ``raw_tables`` are not parameters: they are handed
     back untouched in :attr:`ModelFile.raw` (a missing one is absent there).
+
+    Parameters
+    ----------
+    path : str or Path
+        The model file (TOML).
+    raw_tables : tuple of str
+        Top-level tables to hand back unparsed.
     """
     path = Path(path)
     try:
@@ -183,6 +227,15 @@ def build(cls, model: ModelFile, prefix: str = ""):
     Each field declared with :func:`param` is read from key ``prefix + key``,
     converted to SI, checked against the field's unit and check.  Fields without
     :func:`param` metadata are left to their defaults.
+
+    Parameters
+    ----------
+    cls : type
+        The frozen dataclass schema.
+    model : ModelFile
+        The parsed file (:func:`read_model_file`).
+    prefix : str
+        Key prefix of the schema's entries (``"x_axis."``).
     """
     kwargs = {}
     for f in dataclasses.fields(cls):
@@ -211,6 +264,11 @@ def bundled_model_path(name: str) -> Path:
 
     Works for an editable install (the repository's ``models/``) and a wheel
     (copied into ``stagectl/_bundled_models``).
+
+    Parameters
+    ----------
+    name : str
+        File name in ``models/`` (``"vcm_xy.toml"``).
     """
     packaged = resources.files("stagectl") / "_bundled_models" / name
     if packaged.is_file():
@@ -222,5 +280,13 @@ def bundled_model_path(name: str) -> Path:
 
 
 def resolve_model_path(path: str | Path | None, default_name: str) -> Path:
-    """``path`` if given, else the bundled model ``default_name``."""
+    """``path`` if given, else the bundled model ``default_name``.
+
+    Parameters
+    ----------
+    path : str or Path or None
+        A user's model file, or None.
+    default_name : str
+        The bundled model's file name.
+    """
     return Path(path) if path is not None else bundled_model_path(default_name)

@@ -43,7 +43,7 @@ class SampledPlant:
         ``{output: std}`` of additive Gaussian measurement noise [output units].
     A, B, C : ndarray, optional
         Batched matrices of shapes ``(nb, n, n)``, ``(nb, n, m)``, ``(nb, p, n)``
-        overriding ``sys``'s (a Monte Carlo set of parameter draws).
+        overriding ``sys``'s (a Monte Carlo set of parameter draws) [SI units of ``sys``].
     """
 
     def __init__(self, sys: ct.StateSpace, *, frictions: Sequence[StribeckFriction] = (),
@@ -91,9 +91,31 @@ class SampledPlant:
         return len(self.state_names)
 
     def input_index(self, name: str) -> int:
+        """Index of the plant input ``name``.
+
+        Parameters
+        ----------
+        name : str
+            Input signal name.
+
+        Returns
+        -------
+        int
+        """
         return _index(self.input_names, name, "plant input")
 
     def output_index(self, name: str) -> int:
+        """Index of the plant output ``name``.
+
+        Parameters
+        ----------
+        name : str
+            Output signal name.
+
+        Returns
+        -------
+        int
+        """
         return _index(self.output_names, name, "plant output")
 
     def discretize(self, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -102,6 +124,11 @@ class SampledPlant:
         Returns ``(Ad, Bd)`` of shapes ``(nb, n, n)`` and ``(nb, n, m)``, from the
         matrix exponential of ``[[A, B], [0, 0]] h`` (batched).  Remembered per ``h``
         (the plant's matrices are not meant to change after construction).
+
+        Parameters
+        ----------
+        h : float
+            Substep [s].
         """
         cache = self.__dict__.setdefault("_discretized", {})
         if h in cache:

@@ -33,6 +33,15 @@ class SimulationResult:
 
     ``result[name]`` looks ``name`` up in outputs, inputs, signals, states, and
     ``NAME_meas`` in measured.
+
+    Parameters
+    ----------
+    t : ndarray, shape (nt,)
+        Tick times [s].
+    outputs, measured, inputs, signals, states : dict of str to ndarray
+        The signals of each group (see Attributes) [SI units of the plant].
+    batch : bool
+        Whether the arrays hold a batch of runs, shape ``(nb, nt)``.
     """
 
     def __init__(self, t, outputs, measured, inputs, signals, states, *, batch: bool):
@@ -113,7 +122,13 @@ class SimulationResult:
         return pd.DataFrame(self._all(), index=pd.Index(self.t, name="t"))
 
     def run(self, i: int) -> "SimulationResult":
-        """Run ``i`` of a batch as a single-run result."""
+        """Run ``i`` of a batch as a single-run result.
+
+        Parameters
+        ----------
+        i : int
+            Index of the run in the batch.
+        """
         if not self.batch:
             raise ValueError("not a batch result")
         pick = lambda d: {k: v[i] for k, v in d.items()}  # noqa: E731
@@ -121,7 +136,13 @@ class SimulationResult:
                                 pick(self.signals), pick(self.states), batch=False)
 
     def to_csv(self, path: str | Path) -> Path:
-        """Write a single run as CSV (header row of names, SI units), atomically."""
+        """Write a single run as CSV (header row of names, SI units), atomically.
+
+        Parameters
+        ----------
+        path : str or Path
+            Output file.
+        """
         from ..io import write_atomic
 
         if self.batch:
@@ -134,7 +155,17 @@ class SimulationResult:
 
     def plot(self, names: Sequence[str] | None = None, *, scale: dict[str, float] | None = None,
              ax=None):
-        """Plot signals against time (ms); returns the matplotlib figure."""
+        """Plot signals against time (ms); returns the matplotlib figure.
+
+        Parameters
+        ----------
+        names : sequence of str, optional
+            Signals to plot, one panel each (default: the plant outputs).
+        scale : dict of str to float, optional
+            Factor per signal applied before plotting (``{"pos_table": 1e3}`` for mm) [1].
+        ax : matplotlib.axes.Axes, optional
+            Plot every signal into this axes instead of a new figure.
+        """
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt

@@ -28,11 +28,11 @@ class CompiledController:
         writes the plant inputs (first ``len(outputs)`` entries of ``u``) and any
         extra reported signals (the rest of ``u``).
     params : ndarray
-        ``(np,)`` or batched ``(nb, np)`` parameters.
+        ``(np,)`` or batched ``(nb, np)`` parameters [SI, the kernel's layout].
     state : ndarray
-        ``(ns,)`` or ``(nb, ns)`` initial state.
+        ``(ns,)`` or ``(nb, ns)`` initial state [SI, the kernel's layout].
     ref : ndarray
-        ``(nt, nr)`` or ``(nb, nt, nr)`` reference samples at the ticks.
+        ``(nt, nr)`` or ``(nb, nt, nr)`` reference samples at the ticks [SI].
     """
 
     kernel: Callable
@@ -71,7 +71,8 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
     substeps : int
         Plant substeps per controller tick.
     x0 : array or mapping, optional
-        Initial plant state (``(n,)``, ``(nb, n)`` or ``{state_name: value}``).
+        Initial plant state (``(n,)``, ``(nb, n)`` or ``{state_name: value}``) [SI units
+        of the plant's states].
     rng : numpy.random.Generator, optional
         Source of the measurement noise (required when the plant has noise).
     disturbances : mapping, optional

@@ -51,7 +51,8 @@ class StepRun:
     drive_unit : str
         Unit of the drive signal (``"V"`` by default).
     drive_scale : float
-        Factor from the recorded drive signal to ``drive_unit`` (1 by default).
+        Factor from the recorded drive signal to ``drive_unit`` (1 by default)
+        [``drive_unit`` per unit of the recorded signal].
     t_step : float
         Time of the step [s].
     info : dict
@@ -143,7 +144,15 @@ _loaded = False
 
 
 def register_stage(stage: Stage, *, replace: bool = False) -> Stage:
-    """Add ``stage`` to the registry (``replace=True`` to redefine a name)."""
+    """Add ``stage`` to the registry (``replace=True`` to redefine a name).
+
+    Parameters
+    ----------
+    stage : Stage
+        The stage entry.
+    replace : bool
+        Redefine an existing name.
+    """
     if not isinstance(stage, Stage):
         raise TypeError(f"register_stage needs a Stage, got {type(stage).__name__}")
     if stage.name in _STAGES and not replace and _STAGES[stage.name] is not stage:
@@ -153,7 +162,13 @@ def register_stage(stage: Stage, *, replace: bool = False) -> Stage:
 
 
 def register_experiment(experiment: Experiment) -> Experiment:
-    """Add ``experiment`` to the experiments ``stagectl reproduce`` runs."""
+    """Add ``experiment`` to the experiments ``stagectl reproduce`` runs.
+
+    Parameters
+    ----------
+    experiment : Experiment
+        The experiment entry.
+    """
     _EXPERIMENTS[experiment.name] = experiment
     return experiment
 
@@ -196,7 +211,13 @@ def stage_names() -> list[str]:
 
 
 def get_stage(name: str) -> Stage:
-    """The stage called ``name``; a clear error listing the known ones otherwise."""
+    """The stage called ``name``; a clear error listing the known ones otherwise.
+
+    Parameters
+    ----------
+    name : str
+        Stage name (``"vcm-x"``, ``"flexure-xy"``, ...).
+    """
     known = stages()
     if name not in known:
         raise StagectlInputError(f"unknown stage '{name}' (known stages: {', '.join(known)})")
@@ -210,7 +231,13 @@ def experiments() -> list[Experiment]:
 
 
 def get_experiment(name: str) -> Experiment:
-    """The experiment called ``name``."""
+    """The experiment called ``name``.
+
+    Parameters
+    ----------
+    name : str
+        Experiment name.
+    """
     for ex in experiments():
         if ex.name == name:
             return ex

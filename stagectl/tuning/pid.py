@@ -109,7 +109,7 @@ class PidTuner:
         Constant value of the plant's second input (if it has one) during the step,
         e.g. ``-Fc`` on a force input for friction opposing a positive move [input units].
     starts : sequence of float
-        Multipliers of the nominal gains used as starting points.
+        Multipliers of the nominal gains used as starting points [1].
     """
 
     def __init__(self, *, dt: float, horizon: float, step: float, u_max: float,
@@ -178,7 +178,16 @@ class PidTuner:
 
     # -- evaluation shared by both optimisers --------------------------------------
     def evaluate(self, plant: ct.StateSpace, gains) -> dict:
-        """Step response of the linear loop with ``gains`` via :func:`stagectl.sim.simulate`."""
+        """Step response of the linear loop with ``gains`` via :func:`stagectl.sim.simulate`.
+
+        Parameters
+        ----------
+        plant : control.StateSpace
+            Continuous-time plant with one output, the driven input first and optionally a
+            disturbance input second (discretised at the tuner's ``dt``).
+        gains : sequence of float
+            ``(kp, ki, kd)`` [u/y, u/(y*s), u*s/y].
+        """
         names = ["u", "d"][:plant.ninputs]
         sp = SampledPlant(ct.ss(plant.A, plant.B, plant.C, 0, inputs=names, outputs=["y"]))
         pid = DiscretePID(*(max(float(v), 0.0) for v in gains), dt=self.dt, tf=self.tf)
@@ -200,7 +209,16 @@ class PidTuner:
                 "spectral_radius": self.spectral_radius(A, B, C, gains)}
 
     def spectral_radius(self, A, B, C, gains) -> float:
-        """Largest closed-loop eigenvalue magnitude of plant + PID (linear)."""
+        """Largest closed-loop eigenvalue magnitude of plant + PID (linear).
+
+        Parameters
+        ----------
+        A, B, C : ndarray
+            Discretised plant matrices at the tuner's ``dt``, driven input only [SI units
+            of the plant].
+        gains : sequence of float
+            ``(kp, ki, kd)`` [u/y, u/(y*s), u*s/y].
+        """
         pid = DiscretePID(*(max(float(v), 0.0) for v in gains), dt=self.dt, tf=self.tf).to_statespace()
         P = ct.ss(A, B[:, None], C[None, :], 0, self.dt, inputs=["u"], outputs=["y"])
         cl = ct.interconnect([P, pid], inputs=["r"], outputs=["y"])
@@ -214,7 +232,14 @@ class PidTuner:
 
     # -- optimisers -------------------------------------------------------------------
     def tune(self, plant: ct.StateSpace) -> "PidTuner":
-        """Gradient-based tuning (CasADi + IPOPT); sets ``result_`` and ``gains_``."""
+        """Gradient-based tuning (CasADi + IPOPT); sets ``result_`` and ``gains_``.
+
+        Parameters
+        ----------
+        plant : control.StateSpace
+            Continuous-time plant with one output, the driven input first and optionally a
+            disturbance input second (discretised at the tuner's ``dt``).
+        """
         self._validate(plant)
         t0 = time.perf_counter()
         A, B, C, Wd = self._loop_matrices(plant)
@@ -262,7 +287,18 @@ class PidTuner:
 
     def tune_derivative_free(self, plant: ct.StateSpace, *, max_evaluations: int = 2000,
                              penalty: float = 1e3) -> TuningResult:
-        """The peer: Nelder-Mead on ``J + penalty * violation^2`` from the same nominal start."""
+        """The peer: Nelder-Mead on ``J + penalty * violation^2`` from the same nominal start.
+
+        Parameters
+        ----------
+        plant : control.StateSpace
+            Continuous-time plant with one output, the driven input first and optionally a
+            disturbance input second (discretised at the tuner's ``dt``).
+        max_evaluations : int
+            Most cost evaluations.
+        penalty : float
+            Weight of the squared constraint violation [1].
+        """
         self._validate(plant)
         t0 = time.perf_counter()
         scale = self._nominal(plant)

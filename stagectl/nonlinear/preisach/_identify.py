@@ -254,7 +254,17 @@ class PreisachIdentifier:
 
     # ------------------------------------------------------------------ public
     def fit(self, u, y, t=None) -> "PreisachIdentifier":
-        """Identify the model from input ``u`` [V] and output ``y`` [m] (time ``t`` optional)."""
+        """Identify the model from input ``u`` [V] and output ``y`` [m] (time ``t`` optional).
+
+        Parameters
+        ----------
+        u : array_like, shape (N,)
+            Input record [V].
+        y : array_like, shape (N,)
+            Output record [m].
+        t : array_like, shape (N,), optional
+            Sample times [s] (checked to increase).
+        """
         if self.method not in ("auto", "mesh", "nnls"):
             raise StagectlInputError(f"unknown identification method '{self.method}' "
                                      "(auto, mesh, nnls)")

@@ -149,7 +149,13 @@ class PreisachInverse:
         self.clipped_ = 0
 
     def reset(self, u0: float | None = None) -> None:
-        """Negative saturation, then (if given) rise to ``u0`` [V]."""
+        """Negative saturation, then (if given) rise to ``u0`` [V].
+
+        Parameters
+        ----------
+        u0 : float, optional
+            Voltage to rise to from negative saturation [V].
+        """
         self.model.reset(u0)
         self.clipped_ = 0
 
@@ -167,6 +173,13 @@ class PreisachInverse:
 
         Returns the voltages [V] (and, with ``return_clipped``, a bool array marking the
         samples that were clipped to a voltage limit).
+
+        Parameters
+        ----------
+        y_desired : array_like, shape (N,)
+            Desired outputs, in order [m].
+        return_clipped : bool
+            Also return the mask of samples clipped to a voltage limit.
         """
         yd = np.ascontiguousarray(np.atleast_1d(np.asarray(y_desired, dtype=float)))
         bad = ~np.isfinite(yd)
@@ -190,7 +203,13 @@ class PreisachInverse:
         return (u, clipped.astype(bool)) if return_clipped else u
 
     def step(self, y_desired: float) -> float:
-        """Voltage for one desired output [m] -> [V]."""
+        """Voltage for one desired output [m] -> [V].
+
+        Parameters
+        ----------
+        y_desired : float
+            Desired output [m].
+        """
         return float(self.run(np.array([y_desired]))[0])
 
 

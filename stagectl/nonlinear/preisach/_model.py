@@ -309,9 +309,11 @@ class PreisachModel:
         density : callable
             Vectorised density [output unit / input unit^2] over alpha >= beta.
         u_min, u_max : float
-            Input range.
+            Input range [input unit].
         n_cells : int
             Mesh cells per axis.
+        offset : float
+            Output at negative saturation [output unit].
         subdivisions : int
             Midpoint-rule points per cell edge used for the integration.
         """
@@ -344,7 +346,13 @@ class PreisachModel:
 
     # -- state ----------------------------------------------------------------------
     def reset(self, u0: float | None = None) -> None:
-        """Negative saturation (all relays off); then, if given, rise to ``u0``."""
+        """Negative saturation (all relays off); then, if given, rise to ``u0``.
+
+        Parameters
+        ----------
+        u0 : float, optional
+            Input to rise to from negative saturation [input unit].
+        """
         self._stack[:] = 0.0
         self._psum[:] = 0.0
         self._stack[0] = self.u_min
@@ -381,7 +389,13 @@ class PreisachModel:
 
     # -- evaluation -----------------------------------------------------------------
     def everett_at(self, alpha, beta):
-        """Interpolated Everett function Y(alpha, beta), alpha >= beta (eq 7-8)."""
+        """Interpolated Everett function Y(alpha, beta), alpha >= beta (eq 7-8).
+
+        Parameters
+        ----------
+        alpha, beta : float or array_like
+            Switching-up and switching-down inputs, ``alpha >= beta`` [input unit].
+        """
         a = np.atleast_1d(np.asarray(alpha, dtype=float))
         b = np.atleast_1d(np.asarray(beta, dtype=float))
         a, b = np.broadcast_arrays(a, b)
@@ -397,6 +411,15 @@ class PreisachModel:
         NaN always raises.  Values outside ``[u_min, u_max]`` (beyond a 1e-9 relative
         tolerance) raise :class:`StagectlInputError`, or with ``clip=True`` are clipped
         and reported by a :class:`HysteresisClipWarning` and ``clipped_``.
+
+        Parameters
+        ----------
+        u : float or array_like
+            Inputs [input unit].
+        clip : bool
+            Clip out-of-range inputs (reported) instead of raising.
+        name : str
+            What the inputs are, for the error message.
         """
         u = np.ascontiguousarray(np.atleast_1d(np.asarray(u, dtype=float)))
         if np.any(~np.isfinite(u)):
@@ -444,7 +467,15 @@ class PreisachModel:
             self._grow()
 
     def step(self, u: float, *, clip: bool = False) -> float:
-        """Apply one input sample; return the output."""
+        """Apply one input sample; return the output.
+
+        Parameters
+        ----------
+        u : float
+            Input sample [input unit].
+        clip : bool
+            Clip an out-of-range input (reported) instead of raising.
+        """
         return float(self.run(np.array([u], dtype=float), clip=clip)[0])
 
     def _grow(self) -> None:

@@ -153,7 +153,17 @@ def lagrange_model(p: FlexureStageParams, *, formula: str = "thesis",
 
 def natural_frequencies(p: FlexureStageParams, *, formula: str = "thesis",
                         on_range: str = "raise") -> np.ndarray:
-    """The two natural frequencies of eq 4-17 [Hz], ascending."""
+    """The two natural frequencies of eq 4-17 [Hz], ascending.
+
+    Parameters
+    ----------
+    p : FlexureStageParams
+        Stage parameters.
+    formula : {"thesis", "exact", "paros_weisbord"}
+        Hinge formula set.
+    on_range : {"raise", "warn", "ignore"}
+        Handling of t/r outside the formula set's validity range.
+    """
     return lagrange_model(p, formula=formula, on_range=on_range).frequencies_hz
 
 

@@ -235,7 +235,13 @@ class FlexureStageParams:
     damping_ratio: float
 
     def with_dimensions(self, **dims: float) -> "FlexureStageParams":
-        """A copy with new ``r``, ``t``, ``l1``, ``l2`` [m]."""
+        """A copy with new ``r``, ``t``, ``l1``, ``l2`` [m].
+
+        Parameters
+        ----------
+        **dims : float
+            New values of ``r``, ``t``, ``l1``, ``l2`` [m] (the others unchanged).
+        """
         return dataclasses.replace(self, geometry=self.geometry.with_dimensions(**dims))
 
 
@@ -248,6 +254,11 @@ def load_flexure(path: str | Path | None = None) -> tuple[FlexureStageParams, Mo
     """Load a flexure-stage model file (the bundled ``models/flexure_xy.toml`` by default).
 
     Returns the validated parameters and the parsed file (for sources and units).
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A model file of the same schema; None: the bundled one.
 
     Examples
     --------

@@ -101,7 +101,13 @@ class InverseFeedforward:
         self.inverse.reset()
 
     def step(self, y_desired: float) -> float:
-        """Voltage for one desired displacement [m] -> [V]."""
+        """Voltage for one desired displacement [m] -> [V].
+
+        Parameters
+        ----------
+        y_desired : float
+            Desired displacement [m].
+        """
         return self.inverse.step(y_desired)
 
 
@@ -202,6 +208,21 @@ class FeedforwardPIDController:
                 obj.reset()
 
     def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        """One sample of every axis.
+
+        Parameters
+        ----------
+        t : float
+            Time of the sample [s].
+        y : ndarray, shape (n_axes,)
+            Measured displacements [m].
+
+        Returns
+        -------
+        ndarray
+            The voltages [V], then the signals: references [m], feed-forward and PID
+            voltages [V].
+        """
         r = np.atleast_1d(np.asarray(self.reference(t), dtype=float))
         n = len(self.inputs)
         lo, hi = self.u_limits
@@ -310,5 +331,19 @@ class VoltagePlayback:
         """Nothing to forget."""
 
     def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        """The voltages of the tick at ``t``.
+
+        Parameters
+        ----------
+        t : float
+            Time of the sample [s].
+        y : ndarray
+            Measured outputs (recorded, not used) [SI].
+
+        Returns
+        -------
+        ndarray, shape (n_axes,)
+            Voltages [V].
+        """
         k = min(int(round(t / self.dt)), self.voltages.shape[0] - 1)
         return self.voltages[k].copy()

@@ -165,7 +165,23 @@ class PztIdentificationParams:
 
 @dataclass(frozen=True)
 class PztStageParams:
-    """Everything ``models/pzt_stage.toml`` holds, by table."""
+    """Everything ``models/pzt_stage.toml`` holds, by table.
+
+    Attributes
+    ----------
+    hysteresis : TrueHysteresisParams
+        The stack's true hysteresis (``[hysteresis]``).
+    amplifier : AmplifierParams
+        Drive amplifier (``[amplifier]``).
+    creep : CreepParams
+        Log creep (``[creep]``).
+    sensor : SensorParams
+        Displacement sensor (``[sensor]``).
+    control : PztControlParams
+        Controller settings (``[control]``).
+    identification : PztIdentificationParams
+        Identification experiment (``[identification]``).
+    """
 
     hysteresis: TrueHysteresisParams
     amplifier: AmplifierParams
@@ -177,6 +193,11 @@ class PztStageParams:
 
 def load_pzt(path: str | Path | None = None) -> tuple[PztStageParams, ModelFile]:
     """Load a PZT-stage model file (the bundled ``models/pzt_stage.toml`` by default).
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A model file of the same schema; None: the bundled one.
 
     Examples
     --------

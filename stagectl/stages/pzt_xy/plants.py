@@ -178,7 +178,13 @@ class PztActuator:
         self.reset()
 
     def reset(self, v0: float = 0.0) -> None:
-        """Rest at voltage ``v0`` (reached by rising from negative saturation)."""
+        """Rest at voltage ``v0`` (reached by rising from negative saturation).
+
+        Parameters
+        ----------
+        v0 : float
+            Voltage to rest at [V].
+        """
         v0 = float(np.clip(v0, self.v_min, self.v_max))
         self._x = np.array([v0, 0.0])
         self.hysteresis.reset(v0 if v0 > self.hysteresis.u_min else None)
@@ -189,7 +195,13 @@ class PztActuator:
         self.voltage = v0
 
     def step(self, v_command: float) -> float:
-        """Advance one sample with the held command [V]; return the free displacement [m]."""
+        """Advance one sample with the held command [V]; return the free displacement [m].
+
+        Parameters
+        ----------
+        v_command : float
+            Commanded voltage, held over the sample [V].
+        """
         v = float(self._x[0])
         if v > self.v_max or v < self.v_min:
             self.rail_clips_ += 1
@@ -207,7 +219,17 @@ class PztActuator:
 
 
 def pzt_actuator(p: PztStageParams, dt: float | None = None, *, creep: bool = True) -> PztActuator:
-    """The actuator of the model file (true hysteresis, amplifier, creep if enabled)."""
+    """The actuator of the model file (true hysteresis, amplifier, creep if enabled).
+
+    Parameters
+    ----------
+    p : PztStageParams
+        Stage parameters (:func:`~stagectl.stages.pzt_xy.params.load_pzt`).
+    dt : float, optional
+        Sample period of the driving controller [s]; default ``1 / control.sample_rate``.
+    creep : bool
+        Include the log creep of the model file.
+    """
     dt = 1.0 / p.control.sample_rate if dt is None else dt
     return PztActuator(smooth_preisach_model(p.hysteresis), p.amplifier, dt,
                        p.creep if creep else None)
@@ -251,6 +273,21 @@ class PztDrivenController:
             a.reset()
 
     def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        """One sample: the controller's voltages through the actuators.
+
+        Parameters
+        ----------
+        t : float
+            Time of the sample [s].
+        y : ndarray
+            Measured plant outputs, in the order of ``inputs`` [m].
+
+        Returns
+        -------
+        ndarray
+            Free PZT displacements [m], then the controller's voltages [V] and signals, and
+            the amplifier outputs [V].
+        """
         out = np.asarray(self.controller.step(t, y), dtype=float)
         nv = len(self.actuators)
         d = [a.step(v) for a, v in zip(self.actuators, out[:nv])]
@@ -264,6 +301,17 @@ def pzt_flexure_plant(flexure_params=None, pzt_params: PztStageParams | None = N
 
     Returns a :class:`stagectl.sim.SampledPlant` with inputs ``d_x, d_y`` [m], outputs
     ``x, y, v_x, v_y`` and Gaussian noise of ``sensor.noise_std`` on ``x`` and ``y``.
+
+    Parameters
+    ----------
+    flexure_params : FlexureStageParams, optional
+        The flexure stage; None: the bundled model file.
+    pzt_params : PztStageParams, optional
+        The PZT stage (sensor noise); None: the bundled model file.
+    noise : bool
+        Add the sensor noise ``sensor.noise_std`` [m] on ``x`` and ``y``.
+    damping_ratio : float, optional
+        Modal damping ratio [1]; None: the flexure model file's.
     """
     from ..flexure_xy.params import load_flexure
     from .params import load_pzt

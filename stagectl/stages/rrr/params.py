@@ -149,7 +149,13 @@ class RrrStageParams:
         return tuple(j.name for j in self.jacobians)
 
     def jacobian(self, name: str) -> JacobianMatrix:
-        """The Jacobian called ``name``."""
+        """The Jacobian called ``name``.
+
+        Parameters
+        ----------
+        name : str
+            Jacobian name (``"theoretical"``, ``"experimental"``).
+        """
         for j in self.jacobians:
             if j.name == name:
                 return j
@@ -222,6 +228,11 @@ def load_rrr(path: str | Path | None = None) -> tuple[RrrStageParams, ModelFile]
     """Load a 3RRR model file (the bundled ``models/rrr_3dof.toml`` by default).
 
     Returns the validated parameters and the parsed scalar entries (for sources).
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A model file of the same schema; None: the bundled one.
 
     Examples
     --------

@@ -296,7 +296,18 @@ class CascadeGains:
     def design_rule(cls, p: VcmStageParams, axis: str, design: CascadeDesign | None = None
                     ) -> "CascadeGains":
         """Gains from the design rules (27)-(30) and the plant parameters (see the module
-        docstring for the interpretation), with the ``[control]`` design choices."""
+        docstring for the interpretation), with the ``[control]`` design choices.
+
+        Parameters
+        ----------
+        p : VcmStageParams
+            Stage parameters (plant, drive, loop rates, ``[control]`` design group).
+        axis : {"x", "y"}
+            Which axis.
+        design : CascadeDesign, optional
+            Design choices (settling time, band, damping, integral ratio, ``Ki``); None:
+            ``p.design``, the ``[control]`` group of the file ``p`` came from.
+        """
         d = p.design if design is None else design
         M = moving_mass(p, axis)
         g = d.Ki * p.KF                                  # force per control volt [N/V]
@@ -333,13 +344,35 @@ class CascadeGains:
     @classmethod
     def paper_sim(cls, p: VcmStageParams, axis: str, design: CascadeDesign | None = None):
         """The paper's simulation gains (section 3): X Ka=0.5, KF=5, Kv=2, Kp=21;
-        Y 0.6, 9, 3, 15 (units assumed, see the source)."""
+        Y 0.6, 9, 3, 15 (units assumed, see the source).
+
+        Parameters
+        ----------
+        p : VcmStageParams
+            Stage parameters (plant, drive, loop rates, ``[control]`` design group).
+        axis : {"x", "y"}
+            Which axis.
+        design : CascadeDesign, optional
+            Design choices (settling time, band, damping, integral ratio, ``Ki``); None:
+            ``p.design``, the ``[control]`` group of the file ``p`` came from.
+        """
         return cls._paper(p, axis, {"x": (0.5, 5.0, 2.0, 21.0), "y": (0.6, 9.0, 3.0, 15.0)},
                           "paper simulation gains (Wang et al. 2014, section 3)", design)
 
     @classmethod
     def paper_exp(cls, p: VcmStageParams, axis: str, design: CascadeDesign | None = None):
-        """The paper's experimental gains (section 4): X 0.6, 7, 5, 16; Y 0.8, 8, 5, 12."""
+        """The paper's experimental gains (section 4): X 0.6, 7, 5, 16; Y 0.8, 8, 5, 12.
+
+        Parameters
+        ----------
+        p : VcmStageParams
+            Stage parameters (plant, drive, loop rates, ``[control]`` design group).
+        axis : {"x", "y"}
+            Which axis.
+        design : CascadeDesign, optional
+            Design choices (settling time, band, damping, integral ratio, ``Ki``); None:
+            ``p.design``, the ``[control]`` group of the file ``p`` came from.
+        """
         return cls._paper(p, axis, {"x": (0.6, 7.0, 5.0, 16.0), "y": (0.8, 8.0, 5.0, 12.0)},
                           "paper experiment gains (Wang et al. 2014, section 4)", design)
 
@@ -348,7 +381,17 @@ class CascadeGains:
         """Gains from a TOML file of ``value``/``unit``/``source`` entries ``Ka`` [V/(m/s^2)],
         ``KF`` [V], ``Kv`` [V*s/m], ``Kp`` [V/m], optional ``Kv0``, ``Kv1`` [1], ``KI``
         [V/(m*s)], ``Ki`` [A/V], ``velocity_filter`` [s]; the current loop, rates and
-        limits come from the plant parameters ``p``."""
+        limits come from the plant parameters ``p``.
+
+        Parameters
+        ----------
+        path : str or Path
+            The gain file (TOML, entries with value, unit and source).
+        p : VcmStageParams
+            Stage parameters (plant, drive, loop rates, ``[control]`` design group).
+        axis : {"x", "y"}
+            Which axis.
+        """
         model = read_model_file(path)
         g = build(_GainFile, model)
         return cls(Ka=g.Ka, KF=g.KF, Kv=g.Kv, Kv0=g.Kv0, Kv1=g.Kv1, Kp=g.Kp, KI=g.KI,
@@ -357,7 +400,15 @@ class CascadeGains:
     def with_coil_position_term(self, p: VcmStageParams, axis: str) -> "CascadeGains":
         """The same gains with the Y coil-position term ``Kpc`` at its design value,
         ``coil_stiffness(p, axis, C) / g`` with the damping ``C`` these gains stand for
-        (an option, off by default: see the module docstring)."""
+        (an option, off by default: see the module docstring).
+
+        Parameters
+        ----------
+        p : VcmStageParams
+            Stage parameters (plant, drive, loop rates, ``[control]`` design group).
+        axis : {"x", "y"}
+            Which axis.
+        """
         g = self.Ki * p.KF
         return dataclasses.replace(self, Kpc=coil_stiffness(p, axis, self.Kv * self.Kv0 * g) / g)
 
@@ -368,7 +419,13 @@ class CascadeGains:
 
     def equivalent(self, p: VcmStageParams) -> dict[str, float]:
         """Forces the gains stand for: mass [kg], friction [N], damping [N*s/m],
-        stiffness [N/m], through ``g = Ki KF`` (rules 27-30 solved for M, Fc, C, K)."""
+        stiffness [N/m], through ``g = Ki KF`` (rules 27-30 solved for M, Fc, C, K).
+
+        Parameters
+        ----------
+        p : VcmStageParams
+            Stage parameters (plant, drive, loop rates, ``[control]`` design group).
+        """
         g = self.Ki * p.KF
         return {"M_kg": self.Ka * g, "Fc_N": self.KF * g, "C_Nspm": self.Kv * self.Kv0 * g,
                 "K_Npm": self.Kp * g, "KI_Npms": self.KI * g}
@@ -408,6 +465,17 @@ def resolve_gains(spec: str, p: VcmStageParams, axis: str,
 
     ``design`` is the ``[control]`` group to design with; None: ``p.design``, the
     group of the file ``p`` came from.
+
+    Parameters
+    ----------
+    spec : str
+        ``"paper-sim"``, ``"paper-exp"``, ``"design-rule"`` or a gain file.
+    p : VcmStageParams
+        Stage parameters (plant, drive, loop rates, ``[control]`` design group).
+    axis : {"x", "y"}
+        Which axis.
+    design : CascadeDesign, optional
+        Design choices (settling time, band, damping, integral ratio, ``Ki``); None: ``p.design``, the ``[control]`` group of the file ``p`` came from.
     """
     if spec == "paper-sim":
         return CascadeGains.paper_sim(p, axis, design)
@@ -431,6 +499,18 @@ def step_reference(initial: float, target: float, *, axis: str = "x", duration: 
     step has none, so its compensation would be idle and friction would be left to the
     integrator.  With the profile the table settles when the move ends if the
     compensated loop keeps the following error inside the band.
+
+    Parameters
+    ----------
+    initial, target : float
+        Start and end of the step [m].
+    axis : str
+        Axis name of the trajectory.
+    duration : float
+        Total length: the move, then rest [s].
+    design : CascadeDesign, optional
+        Supplies the move's duration (``settling_time``); None: the bundled model file's
+        ``[control]`` group.
     """
     from ...trajectories import Dwell, MoveSequence, SCurveMove
 
@@ -582,7 +662,10 @@ class CascadeController:
     axis : str, optional
         Which axis of ``trajectory`` to follow.
     t_offset : float
-        The reference is ``trajectory(t - t_offset)`` (rest at the start before it).
+        The reference is ``trajectory(t - t_offset)`` (rest at the start before it) [s].
+    coil_profile : CoilProfile, optional
+        The coil's motion profile for the Y axis (:class:`CoilProfile`); None: the
+        damping loop follows the table's reference velocity.
 
     Attributes
     ----------
@@ -647,6 +730,11 @@ class CascadeController:
         coil friction share switched with ``v_r + d'`` (``coil_friction``) and the
         change of the table friction by the lead's smoothing (both as forces / M,
         the column's scale: ``Ka = M / g``).
+
+        Parameters
+        ----------
+        t : float or array_like, shape (N,)
+            Times [s].
         """
         t = np.asarray(t, dtype=float) - self.t_offset
         s = self.trajectory.evaluate(t)
@@ -682,7 +770,15 @@ class CascadeController:
         return self._coil_cache
 
     def step(self, t: float, y: np.ndarray) -> np.ndarray:
-        """One tick (Python path): same kernel as the compiled simulation."""
+        """One tick (Python path): same kernel as the compiled simulation.
+
+        Parameters
+        ----------
+        t : float
+            Time of the tick [s].
+        y : ndarray, shape (4,)
+            Measured ``pos_table`` [m], ``i_coil`` [A], ``vel_table``, ``vel_coil`` [m/s].
+        """
         u = np.zeros(1 + len(SIGNALS))
         _cascade_kernel(self._k, float(t), np.asarray(y, dtype=float), self.reference([t])[0],
                         self.state, self.params, u)
@@ -690,7 +786,13 @@ class CascadeController:
         return u
 
     def compile(self, t_ticks: np.ndarray):
-        """The compiled form for :func:`stagectl.sim.simulate`."""
+        """The compiled form for :func:`stagectl.sim.simulate`.
+
+        Parameters
+        ----------
+        t_ticks : ndarray, shape (nt,)
+            Times of the ticks [s]; the reference is sampled at them.
+        """
         from ...sim import CompiledController
 
         return CompiledController(_cascade_kernel, self.params.copy(), self.state.copy(),
@@ -731,6 +833,13 @@ def simulate_axis(p: VcmStageParams, axis: str, gains: CascadeGains, trajectory:
     friction_smoothing : float
         Window on the table friction of the Y lead [s] (:class:`CoilProfile`;
         0: switched friction, the behaviour before).
+    traj_axis : str, optional
+        Axis of ``trajectory`` to follow (default: ``axis`` if the trajectory has it,
+        else its first).
+    rng : numpy.random.Generator, optional
+        Source of the encoder noise (required with ``noise_std > 0``).
+    substeps : int
+        Plant substeps per current-loop tick.
 
     Returns
     -------

@@ -47,7 +47,13 @@ class CascadeDesign:
 
     @classmethod
     def from_model(cls, path=None) -> "CascadeDesign":
-        """The ``[control]`` group of a VCM model file (defaults for missing entries)."""
+        """The ``[control]`` group of a VCM model file (defaults for missing entries).
+
+        Parameters
+        ----------
+        path : str or Path, optional
+            A model file of the same schema; None: the bundled one.
+        """
         return build(cls, read_model_file(resolve_model_path(path, DEFAULT_VCM_MODEL)),
                      prefix="control.")
 
@@ -172,6 +178,11 @@ def load_vcm(path: str | Path | None = None) -> tuple[VcmStageParams, ModelFile]
     """Load a VCM stage model file (the bundled ``models/vcm_xy.toml`` by default).
 
     Returns the validated parameters and the parsed file (for sources and units).
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A model file of the same schema; None: the bundled one.
 
     Examples
     --------

@@ -141,6 +141,11 @@ def vcm_x_axis(p: VcmStageParams) -> ct.StateSpace:
     ``p2_flux`` [V*s], ``p6_coil`` [kg*m/s], ``q9_K1`` [m], ``p12_table`` [kg*m/s],
     ``pos_table`` [m].
 
+    Parameters
+    ----------
+    p : VcmStageParams
+        Stage parameters (:func:`~stagectl.stages.vcm_xy.params.load_vcm`), scalar fields.
+
     Examples
     --------
     >>> from stagectl.stages.vcm_xy.params import load_vcm
@@ -153,12 +158,24 @@ def vcm_x_axis(p: VcmStageParams) -> ct.StateSpace:
 
 def vcm_y_axis(p: VcmStageParams) -> ct.StateSpace:
     """Y axis with its decoupling mechanism (guiding fin M1, Keq/C2 link to table M2),
-    same signals as :func:`vcm_x_axis` (Wang et al. 2014, eqs 15-17)."""
+    same signals as :func:`vcm_x_axis` (Wang et al. 2014, eqs 15-17).
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        Stage parameters (:func:`~stagectl.stages.vcm_xy.params.load_vcm`), scalar fields.
+    """
     return _axis_ss(p, "y", drive=False)
 
 
 def vcm_drive(p: VcmStageParams) -> ct.StateSpace:
-    """PWM driver of eq 20, ``G_PWM = Ks / (Ts s + 1)``: ``u_cmd`` [V] in, ``U`` [V] out."""
+    """PWM driver of eq 20, ``G_PWM = Ks / (Ts s + 1)``: ``u_cmd`` [V] in, ``U`` [V] out.
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        Stage parameters (:func:`~stagectl.stages.vcm_xy.params.load_vcm`), scalar fields.
+    """
     _check_scalar(p)
     return ct.ss([[-1 / p.Ts]], [[p.Ks / p.Ts]], [[1.0]], [[0.0]], inputs=["u_cmd"],
                  outputs=["U"], states=["U_pwm"], name="pwm")
@@ -169,6 +186,13 @@ def vcm_axis_with_drive(p: VcmStageParams, axis: str = "x") -> ct.StateSpace:
 
     Equivalent to ``ct.interconnect([vcm_drive(p), vcm_x_axis(p)], ...)`` with
     clean state names (a test checks the equivalence).
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        Stage parameters (:func:`~stagectl.stages.vcm_xy.params.load_vcm`), scalar fields.
+    axis : {"x", "y"}
+        Which axis model.
     """
     return _axis_ss(p, axis, drive=True)
 
@@ -183,6 +207,21 @@ def vcm_sampled_plant(p: VcmStageParams, axis: str = "x", *, friction: bool = Tr
     ``encoder_resolution`` and optional Gaussian noise of ``noise_std`` [m] on
     ``pos_table``.  Parameter fields may be arrays of one length (a Monte Carlo
     batch): the plant is then batched.
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        Stage parameters; fields may be arrays of one length (a batch).
+    axis : {"x", "y"}
+        Which axis model.
+    friction : bool
+        Stribeck friction on coil and table.
+    quantize : bool
+        Quantise ``pos_table`` to ``encoder_resolution``.
+    noise_std : float
+        Standard deviation of the encoder noise [m] (0: none).
+    drive : bool
+        Include the PWM driver (input ``u_cmd``) or drive the coil voltage ``U``.
     """
     axis = _axis(axis)
     batched = p.batched
@@ -210,6 +249,11 @@ def vcm_dc_gains(sys: ct.StateSpace) -> dict[str, float]:
 
     The table position integrates the velocity (infinite DC gain, reported as
     ``inf``); the other gains come from the system without the position state.
+
+    Parameters
+    ----------
+    sys : control.StateSpace
+        An axis model (:func:`vcm_x_axis`, :func:`vcm_y_axis`).
     """
     u = "u_cmd" if "u_cmd" in sys.input_labels else "U"
     iu = sys.input_labels.index(u)
