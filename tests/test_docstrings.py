@@ -41,6 +41,7 @@ def _public_objects():
         mod = importlib.import_module(pkg)
         for name in getattr(mod, "__all__", []):
             obj = getattr(mod, name)
+            obj = getattr(obj, "py_func", obj)          # a numba-compiled function
             if (inspect.isclass(obj) or inspect.isfunction(obj)) and \
                     getattr(obj, "__module__", "").startswith("stagectl"):
                 seen.setdefault(f"{obj.__module__}.{obj.__qualname__}", obj)
@@ -97,17 +98,70 @@ def test_the_walk_finds_the_public_api():
     assert len(CALLABLES) > 150
 
 
-@pytest.mark.parametrize("qual, obj, doc, is_dc", CALLABLES, ids=[c[0] for c in CALLABLES])
-def test_parameters_documented(qual, obj, doc, is_dc):
+def _problems(qual, obj, doc, is_dc) -> list[str]:
+    """What is wrong with the documentation of ``obj``'s parameters (empty: nothing)."""
     args = _arguments(obj)
     if not args:
-        return
-    assert doc, f"{qual} has no docstring"
+        return []
+    if not doc:
+        return [f"{qual} has no docstring"]
     documented = _documented(doc, dataclass=is_dc)
     missing = [p.name for p in args if p.name not in documented]
-    assert not missing, f"{qual}: parameters not documented: {', '.join(missing)}"
+    if missing:
+        return [f"{qual}: parameters not documented: {', '.join(missing)}"]
     no_unit = [p.name for p in args
                if _NUMERIC.search(documented[p.name][0] or "")
                and "bool" not in (documented[p.name][0] or "")
                and not _UNIT.search(documented[p.name][1] + documented[p.name][0])]
-    assert not no_unit, f"{qual}: numeric parameters without a [unit]: {', '.join(no_unit)}"
+    if no_unit:
+        return [f"{qual}: numeric parameters without a [unit]: {', '.join(no_unit)}"]
+    return []
+
+
+@pytest.mark.parametrize("qual, obj, doc, is_dc", CALLABLES, ids=[c[0] for c in CALLABLES])
+def test_parameters_documented(qual, obj, doc, is_dc):
+    problems = _problems(qual, obj, doc, is_dc)
+    assert not problems, problems[0]
+
+
+def _undocumented(a, b, *, scale=1.0, **options):
+    """Two of four parameters documented, one without a unit.
+
+    Parameters
+    ----------
+    a : float
+        Length [m].
+    scale : float
+        A factor.
+    """
+
+
+@dataclasses.dataclass
+class _Fields:
+    """Fields documented as attributes.
+
+    Attributes
+    ----------
+    x : float
+        Position [m].
+    n : int
+        A count.
+    """
+
+    x: float
+    n: int
+
+
+def test_the_checker_catches_what_it_should():
+    doc = _undocumented.__doc__
+    assert _problems("f", _undocumented, doc, False) == \
+        ["f: parameters not documented: b, options"]
+    fixed = doc.replace("    scale : float", "    b : str\n        Name.\n    **options\n"
+                        "        Passed on.\n    scale : float")
+    assert _problems("f", _undocumented, fixed, False) == \
+        ["f: numeric parameters without a [unit]: scale"]
+    assert _problems("f", _undocumented, fixed.replace("A factor.", "A factor [1]."), False) == []
+    assert _problems("f", _undocumented, None, False) == ["f has no docstring"]
+    # dataclass fields count as documented under Attributes only for dataclasses
+    assert _problems("C", _Fields, _Fields.__doc__, True) == []
+    assert _problems("C", _Fields, _Fields.__doc__, False) == ["C: parameters not documented: x, n"]

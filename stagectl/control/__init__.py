@@ -1,6 +1,20 @@
-"""Controllers: discrete PID, cascaded force compensation, feed-forward.
+"""Control laws: the discrete PID (:mod:`~stagectl.control.pid`).
 
-Import from the modules, e.g. ``from stagectl.control.pid import DiscretePID``.
+Stage-specific controllers live with their stage (the VCM cascade in
+:mod:`stagectl.stages.vcm_xy.cascade`, the PZT feed-forward in
+:mod:`stagectl.stages.pzt_xy.feedforward`).  The names below are imported on first use.
 """
 
-__all__: list[str] = []
+from .._lazy import attach
+
+#: public name -> module that defines it
+_LAZY = {
+    "DiscretePID": ".pid",
+    "PIDController": ".pid",
+    "pid_step": ".pid",
+    "pid_params": ".pid",
+    "ANTI_WINDUP": ".pid",
+}
+
+__all__ = list(_LAZY)
+__getattr__, __dir__ = attach(__name__, _LAZY)

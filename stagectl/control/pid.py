@@ -61,7 +61,19 @@ ANTI_WINDUP = {"none": 0.0, "clamp": 1.0, "backcalc": 2.0}
 
 @njit(cache=True)
 def pid_step(params, state, r, y):
-    """One PID sample: returns the (limited) output and updates ``state`` in place."""
+    """One PID sample: returns the (limited) output and updates ``state`` in place.
+
+    Parameters
+    ----------
+    params : ndarray, shape (N_PARAMS,)
+        Parameters in the layout ``P_*`` (:func:`pid_params`) [SI, per entry].
+    state : ndarray, shape (N_STATE,)
+        State in the layout ``S_*``, updated in place [u, per entry].
+    r : float
+        Reference this sample [y].
+    y : float
+        Measurement this sample [y].
+    """
     h = params[P_DT]
     ed = params[P_C] * r - y
     if state[S_FIRST] != 0.0:
@@ -96,7 +108,25 @@ def pid_step(params, state, r, y):
 
 
 def pid_params(kp, ki, kd, *, dt, tf, b, c, u_min, u_max, anti_windup, k_aw) -> np.ndarray:
-    """Validated parameter array for :func:`pid_step` (see the layout constants)."""
+    """Validated parameter array for :func:`pid_step` (see the layout constants).
+
+    Parameters
+    ----------
+    kp, ki, kd : float
+        Proportional [u/y], integral [u/(y*s)] and derivative [u*s/y] gains, >= 0.
+    dt : float
+        Sample period [s].
+    tf : float
+        Derivative filter time constant [s] (0: backward difference).
+    b, c : float
+        Set-point weights of the proportional and derivative terms [1].
+    u_min, u_max : float
+        Output limits [u].
+    anti_windup : {"clamp", "backcalc", "none"}
+        Anti-windup strategy.
+    k_aw : float or None
+        Back-calculation gain [1/s]; None: ``ki/kp``.
+    """
     for name, v in (("kp", kp), ("ki", ki), ("kd", kd)):
         if not math.isfinite(v) or v < 0:
             raise StagectlInputError(f"PID gain {name}={v} must be finite and >= 0")

@@ -131,6 +131,15 @@ def run_filter(kf: KalmanFilter, z: np.ndarray, u: np.ndarray | None = None) -> 
     """Filter a record: ``update(z_k)`` then ``predict(u_k)`` for each sample.
 
     Returns the filtered (a-posteriori) states ``(N, n)`` and their variances ``(N, n)``.
+
+    Parameters
+    ----------
+    kf : filterpy.kalman.KalmanFilter
+        The filter (state and covariance are advanced in place).
+    z : array_like, shape (N,)
+        Measurements [SI unit of the measured output].
+    u : array_like, shape (N,) or (N, m), optional
+        Known inputs for ``predict`` [SI units of the inputs].
     """
     z = np.asarray(z, dtype=float).ravel()
     if not np.all(np.isfinite(z)):
@@ -150,6 +159,11 @@ def steady_state_gain(kf: KalmanFilter) -> np.ndarray:
     """Stationary Kalman gain ``K`` (filter form) from the discrete Riccati equation.
 
     ``P = F P Fᵀ - F P Hᵀ (H P Hᵀ + R)⁻¹ H P Fᵀ + Q``, ``K = P Hᵀ (H P Hᵀ + R)⁻¹``.
+
+    Parameters
+    ----------
+    kf : filterpy.kalman.KalmanFilter
+        The filter (``F``, ``H``, ``Q``, ``R``).
     """
     P = scipy.linalg.solve_discrete_are(kf.F.T, kf.H.T, kf.Q, kf.R)
     S = kf.H @ P @ kf.H.T + kf.R

@@ -1,7 +1,28 @@
-"""Mechanics of compliant stages: hinge compliance, the compliance-matrix method, the
-4-PP flexure stage (Huang 2011), its design limits, Lagrange dynamics and optimisation.
-
-Import from the modules, e.g. ``from stagectl.stages.flexure_xy.mechanisms import stage_compliance``.
+"""Mechanics of compliant mechanisms: flexure hinge compliance
+(:mod:`~stagectl.mechanics.hinges`), the compliance-matrix method
+(:mod:`~stagectl.mechanics.compliance`) and particle-swarm optimisation
+(:mod:`~stagectl.mechanics.pso`).  The 4-PP flexure stage built from them is
+:mod:`stagectl.stages.flexure_xy`.  The names below are imported on first use.
 """
 
-__all__: list[str] = []
+from .._lazy import attach
+
+#: public name -> module that defines it
+_LAZY = {
+    "hinge_compliance": ".hinges",
+    "hinge_factors": ".hinges",
+    "HingeFactors": ".hinges",
+    "hinge_compliance_quad": ".hinges",
+    "check_hinge_dimensions": ".hinges",
+    "FORMULA_SETS": ".hinges",
+    "transformation": ".compliance",
+    "transform": ".compliance",
+    "rotate": ".compliance",
+    "serial": ".compliance",
+    "parallel": ".compliance",
+    "stiffness": ".compliance",
+    "ParticleSwarm": ".pso",
+}
+
+__all__ = list(_LAZY)
+__getattr__, __dir__ = attach(__name__, _LAZY)

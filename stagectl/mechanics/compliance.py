@@ -56,6 +56,17 @@ def transform(C, position, angle=0.0, *, inverse: bool = False):
 
     With ``inverse=True``, ``C`` is given in frame j and the result is in frame i
     (``C_i = T^-1 C_j T^-T``).
+
+    Parameters
+    ----------
+    C : ndarray, shape (3, 3)
+        Compliance [m/N, 1/N, rad/(N m)] (numbers or CasADi symbols).
+    position : (float, float)
+        Origin of frame i in frame j [m].
+    angle : float
+        Rotation of frame i relative to frame j [rad].
+    inverse : bool
+        ``C`` is given in frame j; return it in frame i.
     """
     T = transformation(position, angle)
     if inverse:
@@ -64,12 +75,26 @@ def transform(C, position, angle=0.0, *, inverse: bool = False):
 
 
 def rotate(C, angle):
-    """``C`` rotated by ``angle`` about the frame origin (thesis eqs 3-25, 3-33..3-35)."""
+    """``C`` rotated by ``angle`` about the frame origin (thesis eqs 3-25, 3-33..3-35).
+
+    Parameters
+    ----------
+    C : ndarray, shape (3, 3)
+        Compliance [m/N, 1/N, rad/(N m)].
+    angle : float
+        Rotation [rad].
+    """
     return transform(C, (0.0, 0.0), angle)
 
 
 def serial(*compliances):
-    """Serial connection: compliances (in one common frame) add (eq 3-8)."""
+    """Serial connection: compliances (in one common frame) add (eq 3-8).
+
+    Parameters
+    ----------
+    *compliances : ndarray, shape (3, 3)
+        Compliances in one common frame [m/N, 1/N, rad/(N m)].
+    """
     if not compliances:
         raise ValueError("serial() needs at least one compliance")
     total = compliances[0]
@@ -79,12 +104,23 @@ def serial(*compliances):
 
 
 def stiffness(C):
-    """The stiffness ``K = C^-1``."""
+    """The stiffness ``K = C^-1``.
+
+    Parameters
+    ----------
+    C : ndarray, shape (3, 3)
+        Compliance [m/N, 1/N, rad/(N m)].
+    """
     return namespace(C).inv(C)
 
 
 def parallel(*compliances):
     """Parallel connection: stiffnesses (in one common frame) add (eq 3-14).
+
+    Parameters
+    ----------
+    *compliances : ndarray, shape (3, 3)
+        Compliances in one common frame [m/N, 1/N, rad/(N m)].
 
     Examples
     --------

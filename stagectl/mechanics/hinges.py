@@ -348,6 +348,13 @@ def hinge_compliance_quad(E, w, r, t) -> np.ndarray:
     ``C_y,Fy = int (2r - s)^2 ds/(E I)``, ``C_x,Fx = int ds/(E w t(s))``.
     Independent of the closed forms; used as the reference in the tests.
 
+    Parameters
+    ----------
+    E : float
+        Young's modulus [Pa].
+    w, r, t : float
+        Width (plate thickness), notch radius, minimum thickness [m].
+
     Examples
     --------
     >>> C = hinge_compliance_quad(71.7e9, 10e-3, 2e-3, 0.67e-3)

@@ -45,23 +45,24 @@ class ParticleSwarm:
     particles : int
         Swarm size (24 in the thesis).
     inertia : (float, float)
-        Start and end inertia weight (0.9 -> 0.4).
+        Start and end inertia weight (0.9 -> 0.4) [1].
     inertia_epochs : int
         Epochs over which the inertia decreases (1500).
     c1, c2 : float
-        Local and global acceleration constants (2, 2).
+        Local and global acceleration constants (2, 2) [1].
     max_iterations : int
         Iteration limit (2000).
     stall_epochs : int
         Epochs without improvement before stopping (250).
     tolerance : float
-        Relative improvement of the best value counted as progress.
+        Relative improvement of the best value counted as progress [1].
     velocity_limit : float
-        Largest velocity per dimension as a fraction of the box size.
+        Largest velocity per dimension as a fraction of the box size [1].
     penalty : float
-        Weight of the quadratic constraint penalty.
+        Weight of the quadratic constraint penalty [objective unit per constraint
+        unit squared].
     feasibility_tol : float
-        Largest constraint value still counted as satisfied.
+        Largest constraint value still counted as satisfied [constraint unit].
 
     Attributes (after :meth:`minimize`)
     -----------------------------------
@@ -131,6 +132,8 @@ class ParticleSwarm:
         progress : callable, optional
             ``progress(iteration, best_value)``, called every ``progress_every``
             iterations.
+        progress_every : int
+            Iterations between two ``progress`` calls.
 
         Returns
         -------

@@ -57,27 +57,27 @@ class Iso230Result:
     Attributes
     ----------
     targets : ndarray, shape (m,)
-        Target positions ``P_i``, increasing.
+        Target positions ``P_i``, increasing [m].
     mean_up, mean_down : ndarray, shape (m,)
-        Mean deviations per target and direction.
+        Mean deviations per target and direction [m].
     std_up, std_down : ndarray, shape (m,)
-        Sample standard deviations (``ddof = 1``).
+        Sample standard deviations (``ddof = 1``) [m].
     reversal : ndarray, shape (m,)
-        ``B_i = mean_up - mean_down``.
+        ``B_i = mean_up - mean_down`` [m].
     repeat_up, repeat_down, repeat : ndarray, shape (m,)
-        ``R_i_up``, ``R_i_down`` and ``R_i``.
+        ``R_i_up``, ``R_i_down`` and ``R_i`` [m].
     n_up, n_down : ndarray of int
-        Runs per target and direction.
+        Runs per target and direction (counts, no unit).
     A, A_up, A_down : float
-        Accuracy (bidirectional and one-way).
+        Accuracy (bidirectional and one-way) [m].
     R, R_up, R_down : float
-        Repeatability.
+        Repeatability [m].
     E, E_up, E_down : float
-        Systematic positioning error.
+        Systematic positioning error [m].
     B : float
-        Largest reversal value ``max |B_i|``.
+        Largest reversal value ``max |B_i|`` [m].
     M : float
-        Mean bidirectional positioning error.
+        Mean bidirectional positioning error [m].
     """
 
     targets: np.ndarray
@@ -121,6 +121,15 @@ class Iso230Result:
         """Deviation curves as in Wang et al. 2014, Fig 16: mean and +-2s per direction.
 
         Returns the matplotlib figure.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Axes to draw into (default: a new figure).
+        scale : float
+            Factor from metres to the plotted unit [``unit``/m].
+        unit : str
+            Label of the plotted unit.
         """
         import matplotlib
         matplotlib.use("Agg")
@@ -249,6 +258,11 @@ def read_iso230_csv(path: str | Path) -> Iso230Result:
     The file has a header row ``target,direction,run,measured`` (any column order;
     target and measured in metres, direction ``+`` or ``-``, run a number).
     Errors name the file, row and column.
+
+    Parameters
+    ----------
+    path : str or Path
+        The CSV file.
     """
     path = Path(path)
     lines: list[int] = []

@@ -153,6 +153,15 @@ def _tolerance(band: float, *values: float) -> float:
 def within_band(y, target: float, band: float) -> np.ndarray:
     """Boolean mask of samples with ``|y - target| <= band`` (edge inclusive, round-off tolerant).
 
+    Parameters
+    ----------
+    y : array_like
+        Samples [m].
+    target : float
+        Centre of the band [m].
+    band : float
+        Band half-width [m].
+
     Examples
     --------
     >>> q = 0.5e-6
@@ -170,6 +179,19 @@ def settling_time(t, y, *, target: float, band: float, t_step: float = 0.0) -> f
 
     Returns 0 if the response never leaves the band after ``t_step`` and ``nan`` if
     it ends outside it.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times [s].
+    y : array_like, shape (N,)
+        Response [m].
+    target : float
+        Commanded position [m].
+    band : float
+        Settling band half-width [m].
+    t_step : float
+        Time of the step [s].
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)

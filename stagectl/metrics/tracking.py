@@ -35,7 +35,17 @@ __all__ = ["AxisTracking", "TrackingMetrics", "tracking_errors", "contour_error"
 
 @dataclass(frozen=True)
 class AxisTracking:
-    """Following error of one axis [m]."""
+    """Following error of one axis [m].
+
+    Attributes
+    ----------
+    max_abs : float
+        Largest ``|e|`` [m].
+    rms : float
+        RMS of ``e`` [m].
+    max_pos, max_neg : float
+        Largest and smallest (most negative) ``e`` [m].
+    """
 
     max_abs: float
     rms: float
@@ -53,9 +63,11 @@ class TrackingMetrics:
         Following error statistics per axis.
     max_contour_error : float
         Largest distance of the measured path to the reference path (``nan`` with
-        one axis).
+        one axis) [m].
     rms_contour_error : float
-        RMS of that distance.
+        RMS of that distance [m].
+    errors : dict of str to ndarray
+        The error signals: per axis ``e``, and ``"contour"`` with two axes [m].
     """
 
     axes: dict[str, AxisTracking]

@@ -1,7 +1,25 @@
 """Nonlinear elements: Stribeck friction, Preisach hysteresis (encoder quantisation and
 noise are part of :class:`stagectl.sim.SampledPlant`).
 
-Import from the modules, e.g. ``from stagectl.nonlinear.friction import StribeckFriction``.
+The names below are imported on first use (``stagectl.nonlinear.PreisachModel``).
 """
 
-__all__: list[str] = []
+from .._lazy import attach
+
+#: public name -> module that defines it
+_LAZY = {
+    "StribeckFriction": ".friction",
+    "stribeck_magnitude": ".friction",
+    "PreisachModel": ".preisach",
+    "PreisachIdentifier": ".preisach",
+    "PreisachInverse": ".preisach",
+    "HysteresisClipWarning": ".preisach",
+    "decaying_sine_voltage": ".preisach",
+    "forc_voltage": ".preisach",
+    "table_search_inverse": ".preisach",
+    "save_model": ".preisach",
+    "load_model": ".preisach",
+}
+
+__all__ = list(_LAZY)
+__getattr__, __dir__ = attach(__name__, _LAZY)

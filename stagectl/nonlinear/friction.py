@@ -37,7 +37,17 @@ __all__ = ["StribeckFriction", "stribeck_magnitude"]
 def stribeck_magnitude(v, Fc, Fst, vs):
     """Magnitude of the eq-5 friction at speed ``|v|`` (no viscous term) [N].
 
-    Compiled for scalars (the simulator's inner loop) and arrays alike."""
+    Compiled for scalars (the simulator's inner loop) and arrays alike.
+
+    Parameters
+    ----------
+    v : float or ndarray
+        Speed ``|v|`` [m/s].
+    Fc, Fst : float or ndarray
+        Coulomb and static friction [N].
+    vs : float or ndarray
+        Stribeck velocity [m/s].
+    """
     r = v / vs
     return Fc + (Fst - Fc) * np.exp(-r * r)
 

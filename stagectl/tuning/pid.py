@@ -52,7 +52,7 @@ class TuningResult:
     kp, ki, kd : float
         Gains [u/m], [u/(m*s)], [u*s/m].
     cost : float
-        Objective ``J`` at the gains (linear loop).
+        Objective ``J`` at the gains (linear loop) [1].
     feasible : bool
         Whether every constraint holds (within 1e-6 relative).
     max_overshoot : float
@@ -60,13 +60,13 @@ class TuningResult:
     max_u : float
         Largest ``|u|`` [u].
     spectral_radius : float
-        Largest closed-loop eigenvalue magnitude (< 1: stable).
+        Largest closed-loop eigenvalue magnitude (< 1: stable) [1].
     solver : str
         Which optimiser and its return status.
     evaluations : int
         Objective evaluations (IPOPT iterations for CasADi).
     seconds : float
-        Wall time of the tuning.
+        Wall time of the tuning [s].
     """
 
     kp: float

@@ -84,6 +84,15 @@ def forc_voltage(u_min: float, u_max: float, n_cells: int, *, samples_per_cell: 
     """First-order reversal curves on the mesh rows: rise to each node alpha_i, back to u_min.
 
     Returns the voltage sequence [V] (triangular ramps, peaks increasing).
+
+    Parameters
+    ----------
+    u_min, u_max : float
+        Voltage range [V].
+    n_cells : int
+        Mesh cells (one reversal curve per mesh row).
+    samples_per_cell : int
+        Samples per cell width of each ramp.
     """
     h = (u_max - u_min) / n_cells
     parts = [np.array([u_min])]

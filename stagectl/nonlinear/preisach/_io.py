@@ -72,13 +72,29 @@ def model_from_dict(data: dict, source: str = "<dict>") -> PreisachModel:
 
 
 def save_model(model: PreisachModel, path: str | Path, info: dict[str, Any] | None = None) -> Path:
-    """Write ``model`` to ``path`` as JSON (atomically); return the path."""
+    """Write ``model`` to ``path`` as JSON (atomically); return the path.
+
+    Parameters
+    ----------
+    model : PreisachModel
+        The model.
+    path : str or Path
+        Output file (JSON).
+    info : dict, optional
+        Free-form information stored beside the model (units, source).
+    """
     text = json.dumps(model_to_dict(model, info), indent=1)
     return write_atomic(path, text + "\n")
 
 
 def load_model(path: str | Path) -> PreisachModel:
-    """Read a model written by :func:`save_model`."""
+    """Read a model written by :func:`save_model`.
+
+    Parameters
+    ----------
+    path : str or Path
+        A JSON file written by :func:`save_model`.
+    """
     path = Path(path)
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
