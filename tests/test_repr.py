@@ -118,3 +118,16 @@ def test_cascade_gains_repr():
     assert "Kpc" not in text
     gy = sc.CascadeGains.design_rule(p, "y").with_coil_position_term(p, "y")
     assert f"Kpc={gy.Kpc:.4g} V/m" in repr(gy)
+
+
+def test_tracking_metrics_repr():
+    th = np.linspace(0, 2 * np.pi, 2001)
+    ref = np.vstack([np.cos(th), np.sin(th)]) * 8e-3
+    meas = ref * (1 + 1e-4)                     # 0.8 um outside the circle
+    m = sc.tracking_errors(ref, meas)
+    assert repr(m) == (f"TrackingMetrics(x: max 800 nm, rms {m.axes['x'].rms * 1e9:.4g} nm; "
+                       f"y: max 800 nm, rms {m.axes['y'].rms * 1e9:.4g} nm; "
+                       f"contour: max 800 nm, rms {m.rms_contour_error * 1e9:.4g} nm)")
+    one = sc.tracking_errors(ref[:1], meas[:1], axes=("x",))
+    assert "contour" not in repr(one) and "contour" not in one._repr_html_()
+    assert "<td>contour error</td><td>800 nm</td>" in m._repr_html_()

@@ -85,6 +85,25 @@ class TrackingMetrics:
         out["rms_contour_error_m"] = self.rms_contour_error
         return out
 
+    def __repr__(self) -> str:
+        from .._repr import format_quantity as q
+
+        parts = [f"{ax}: max {q(m.max_abs, 'm')}, rms {q(m.rms, 'm')}" for ax, m in self.axes.items()]
+        if np.isfinite(self.max_contour_error):
+            parts.append(f"contour: max {q(self.max_contour_error, 'm')}, "
+                         f"rms {q(self.rms_contour_error, 'm')}")
+        return "TrackingMetrics(" + "; ".join(parts) + ")"
+
+    def _repr_html_(self) -> str:
+        from .._repr import format_quantity as q, html_table
+
+        rows = [(f"following error {ax}", q(m.max_abs, "m"), q(m.rms, "m"))
+                for ax, m in self.axes.items()]
+        if np.isfinite(self.max_contour_error):
+            rows.append(("contour error", q(self.max_contour_error, "m"),
+                         q(self.rms_contour_error, "m")))
+        return html_table(rows, header=("", "max |e|", "rms"), caption="TrackingMetrics")
+
 
 def _as_2d(name: str, a) -> np.ndarray:
     a = np.asarray(a, dtype=float)
