@@ -21,8 +21,8 @@ breakaway force, so nothing moves until the integrator has unwound far enough fo
 the motor force to beat the static friction; then the table slides in.  The stuck
 interval adds directly to the settling time (the script measures it: the time the
 table rests outside the band): the integrator has to swing from the force that
-kept the table moving to the static friction the other way, about 2 x 9 N, at the
-rate ``ki`` times a ten-micrometre error.  Without friction the same gains settle
+kept the table moving to the breakaway force the other way, at the slow rate of
+``ki`` times the ten-micrometre overshoot.  Without friction the same gains settle
 an order of magnitude sooner.  That gap is why the stage's own controller is a cascade with
 friction and inertia compensation (see ``vcm_cascade_circle.py``).
 
