@@ -131,3 +131,11 @@ def test_tracking_metrics_repr():
     one = sc.tracking_errors(ref[:1], meas[:1], axes=("x",))
     assert "contour" not in repr(one) and "contour" not in one._repr_html_()
     assert "<td>contour error</td><td>800 nm</td>" in m._repr_html_()
+
+
+def test_model_file_html_lists_every_entry_with_its_source():
+    _, model = sc.load_vcm()
+    h = model._repr_html_()
+    assert h.count("<tr>") == 1 + len(model.entries)
+    e = model.entry("Rm")
+    assert f"<td>Rm</td><td>{e.value:g}</td><td>{e.unit}</td>" in h

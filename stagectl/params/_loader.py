@@ -129,6 +129,14 @@ class ModelFile:
             text += f", raw tables: {', '.join(sorted(self.raw))}"
         return text + ")"
 
+    def _repr_html_(self) -> str:
+        from .._repr import html_table
+
+        title = self.meta.get("title") if isinstance(self.meta, Mapping) else None
+        rows = [(k, f"{e.value:g}", e.unit, e.source) for k, e in self.entries.items()]
+        return html_table(rows, header=("key", "value", "unit", "source"),
+                          caption=f"{title or 'model file'}: {self.path}")
+
 
 def param(unit: str, *, check: str = "positive", key: str | None = None,
           default: Any = dataclasses.MISSING, doc: str = "") -> Any:
