@@ -61,7 +61,19 @@ ANTI_WINDUP = {"none": 0.0, "clamp": 1.0, "backcalc": 2.0}
 
 @njit(cache=True)
 def pid_step(params, state, r, y):
-    """One PID sample: returns the (limited) output and updates ``state`` in place."""
+    """One PID sample: returns the (limited) output and updates ``state`` in place.
+
+    Parameters
+    ----------
+    params : ndarray, shape (N_PARAMS,)
+        Parameters in the layout ``P_*`` (:func:`pid_params`) [SI, per entry].
+    state : ndarray, shape (N_STATE,)
+        State in the layout ``S_*``, updated in place [u, per entry].
+    r : float
+        Reference this sample [y].
+    y : float
+        Measurement this sample [y].
+    """
     h = params[P_DT]
     ed = params[P_C] * r - y
     if state[S_FIRST] != 0.0:
@@ -96,7 +108,25 @@ def pid_step(params, state, r, y):
 
 
 def pid_params(kp, ki, kd, *, dt, tf, b, c, u_min, u_max, anti_windup, k_aw) -> np.ndarray:
-    """Validated parameter array for :func:`pid_step` (see the layout constants)."""
+    """Validated parameter array for :func:`pid_step` (see the layout constants).
+
+    Parameters
+    ----------
+    kp, ki, kd : float
+        Proportional [u/y], integral [u/(y*s)] and derivative [u*s/y] gains, >= 0.
+    dt : float
+        Sample period [s].
+    tf : float
+        Derivative filter time constant [s] (0: backward difference).
+    b, c : float
+        Set-point weights of the proportional and derivative terms [1].
+    u_min, u_max : float
+        Output limits [u].
+    anti_windup : {"clamp", "backcalc", "none"}
+        Anti-windup strategy.
+    k_aw : float or None
+        Back-calculation gain [1/s]; None: ``ki/kp``.
+    """
     for name, v in (("kp", kp), ("ki", ki), ("kd", kd)):
         if not math.isfinite(v) or v < 0:
             raise StagectlInputError(f"PID gain {name}={v} must be finite and >= 0")
@@ -163,7 +193,13 @@ class DiscretePID:
         return float(self.state[S_I])
 
     def reset(self, u0: float = 0.0) -> None:
-        """Clear the memory; the integrator starts at ``u0``, automatic mode."""
+        """Clear the memory; the integrator starts at ``u0``, automatic mode.
+
+        Parameters
+        ----------
+        u0 : float
+            Initial integrator value and last output [u].
+        """
         self.state[:] = 0.0
         self.state[S_I] = u0
         self.state[S_U] = u0
@@ -171,22 +207,66 @@ class DiscretePID:
         self.state[S_MODE] = 1.0
 
     def step(self, r: float, y: float) -> float:
-        """One sample: reference ``r`` and measurement ``y`` in, output out."""
+        """One sample: reference ``r`` and measurement ``y`` in, output out.
+
+        Parameters
+        ----------
+        r : float
+            Reference (set-point) this sample [y].
+        y : float
+            Measurement this sample [y].
+
+        Returns
+        -------
+        float
+            The limited controller output [u].
+        """
         return pid_step(self.params, self.state, float(r), float(y))
 
     def disable(self, u_manual: float) -> None:
-        """Manual mode: output ``u_manual`` while the controller tracks it."""
+        """Manual mode: output ``u_manual`` while the controller tracks it.
+
+        Parameters
+        ----------
+        u_manual : float
+            Output held in manual mode [u].
+        """
         self.state[S_MODE] = 0.0
         self.state[S_U] = float(u_manual)
 
     def set_manual_output(self, u_manual: float) -> None:
-        """Change the manual output (manual mode only)."""
+        """Change the manual output (manual mode only).
+
+        Parameters
+        ----------
+        u_manual : float
+            New manual output [u].
+        """
         self.state[S_U] = float(u_manual)
 
     def enable(self) -> None:
         """Automatic mode, with a bumpless transfer from the last output."""
         if self.state[S_MODE] == 0.0:
             self.state[S_MODE] = 2.0
+
+    def _gain_text(self) -> str:
+        from .._repr import format_number as n, format_quantity
+
+        pr = self.params
+        parts = [f"kp={n(pr[P_KP])} u/y", f"ki={n(pr[P_KI])} u/(y*s)",
+                 f"kd={n(pr[P_KD])} u*s/y", f"dt={format_quantity(pr[P_DT], 's')}"]
+        if pr[P_KD] > 0:
+            parts.append(f"tf={format_quantity(pr[P_TF], 's')}")
+        if pr[P_B] != 1.0 or pr[P_C] != 0.0:
+            parts.append(f"b={n(pr[P_B])}, c={n(pr[P_C])}")
+        if math.isfinite(pr[P_UMIN]) or math.isfinite(pr[P_UMAX]):
+            parts.append(f"u in [{n(pr[P_UMIN])}, {n(pr[P_UMAX])}]")
+            aw = next(k for k, v in ANTI_WINDUP.items() if v == pr[P_AW])
+            parts.append(f"anti_windup={aw!r}")
+        return ", ".join(parts)
+
+    def __repr__(self) -> str:
+        return f"DiscretePID({self._gain_text()})"
 
     def to_statespace(self, *, reference: str = "r", measurement: str = "y", output: str = "u",
                       name: str = "pid") -> ct.StateSpace:
@@ -247,6 +327,13 @@ class PIDController:
     def dt(self) -> float:
         return self.pid.dt
 
+    def __repr__(self) -> str:
+        ref = self.reference
+        ref = (f"{getattr(ref, '__name__', type(ref).__name__)}(t)" if callable(ref)
+               else f"{float(ref):g}")
+        return (f"PIDController(y={self.inputs[0]} -> u={self.outputs[0]}, reference={ref}, "
+                f"{self.pid._gain_text()})")
+
     def _ref(self, t):
         if callable(self.reference):
             return np.broadcast_to(np.asarray(self.reference(t), dtype=float), np.shape(t))
@@ -256,9 +343,34 @@ class PIDController:
         self.pid.reset()
 
     def step(self, t: float, y: np.ndarray) -> np.ndarray:
+        """One sample of the loop (the simulator's Python path).
+
+        Parameters
+        ----------
+        t : float
+            Time of the sample [s].
+        y : ndarray, shape (1,)
+            The measured plant output ``measure`` [y].
+
+        Returns
+        -------
+        ndarray, shape (1,)
+            The command for the plant input ``drive`` [u].
+        """
         return np.array([self.pid.step(float(self._ref(np.array(t))), y[0])])
 
     def compile(self, t_ticks: np.ndarray):
+        """The compiled form for :func:`stagectl.sim.simulate`.
+
+        Parameters
+        ----------
+        t_ticks : ndarray, shape (nt,)
+            Times of the controller ticks [s]; the reference is sampled at them.
+
+        Returns
+        -------
+        stagectl.sim.CompiledController
+        """
         from ..sim import CompiledController
 
         ref = np.ascontiguousarray(self._ref(t_ticks), dtype=float)[:, None]

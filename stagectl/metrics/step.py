@@ -51,7 +51,7 @@ class StepMetrics:
     overshoot_m : float
         Largest excursion past the target in the direction of the move [m] (>= 0).
     overshoot_pct : float
-        ``overshoot_m`` in percent of ``|target - initial|``.
+        ``overshoot_m`` in percent of ``|target - initial|`` [%].
     peak_time_s : float
         Time of the largest excursion past the target, from the step [s]
         (``nan`` without overshoot).
@@ -83,7 +83,13 @@ class StepMetrics:
     record_s: float = math.nan
 
     def settling_text(self, width: int = 0) -> str:
-        """The settling time in ms, or ``"not settled within T ms"``."""
+        """The settling time in ms, or ``"not settled within T ms"``.
+
+        Parameters
+        ----------
+        width : int
+            Field width of the number (characters).
+        """
         if self.settled:
             return f"{self.settling_time_s * 1e3:{width}.2f} ms"
         return f"not settled within {self.record_s * 1e3:.0f} ms"
@@ -105,6 +111,38 @@ class StepMetrics:
                 d[key] = None
         return d
 
+    def _settling_phrase(self) -> str:
+        from .._repr import format_quantity
+
+        if self.settled:
+            return f"settling {format_quantity(self.settling_time_s, 's')}"
+        return f"not settled within {format_quantity(self.record_s, 's')}"
+
+    def __repr__(self) -> str:
+        from .._repr import format_quantity as q
+
+        return (f"StepMetrics({q(self.initial_m, 'm')} -> {q(self.target_m, 'm')}, "
+                f"{self._settling_phrase()} (band ±{q(self.band_m, 'm')}), "
+                f"overshoot {self.overshoot_pct:.3g} % ({q(self.overshoot_m, 'm')}), "
+                f"steady-state error {q(self.steady_state_error_m, 'm')} "
+                f"(max {q(self.steady_state_max_error_m, 'm')}))")
+
+    def _repr_html_(self) -> str:
+        from .._repr import format_quantity as q, html_table
+
+        rise = q(self.rise_time_s, "s") if math.isfinite(self.rise_time_s) else "90 % not reached"
+        rows = [("step", f"{q(self.initial_m, 'm')} -> {q(self.target_m, 'm')}"),
+                ("settling band", f"±{q(self.band_m, 'm')}"),
+                ("settling time", q(self.settling_time_s, "s") if self.settled
+                 else f"not settled within {q(self.record_s, 's')}"),
+                ("rise time (10-90 %)", rise),
+                ("overshoot", f"{self.overshoot_pct:.3g} % ({q(self.overshoot_m, 'm')})"),
+                ("undershoot", q(self.undershoot_m, "m")),
+                ("steady-state error (mean, max)",
+                 f"{q(self.steady_state_error_m, 'm')}, {q(self.steady_state_max_error_m, 'm')}"),
+                ("tail window", q(self.tail_s, "s"))]
+        return html_table(rows, header=("quantity", "value"), caption="StepMetrics")
+
 
 def _tolerance(band: float, *values: float) -> float:
     # a few ulps of the magnitudes involved: a quantised sample on the band edge is inside
@@ -114,6 +152,15 @@ def _tolerance(band: float, *values: float) -> float:
 
 def within_band(y, target: float, band: float) -> np.ndarray:
     """Boolean mask of samples with ``|y - target| <= band`` (edge inclusive, round-off tolerant).
+
+    Parameters
+    ----------
+    y : array_like
+        Samples [m].
+    target : float
+        Centre of the band [m].
+    band : float
+        Band half-width [m].
 
     Examples
     --------
@@ -132,6 +179,19 @@ def settling_time(t, y, *, target: float, band: float, t_step: float = 0.0) -> f
 
     Returns 0 if the response never leaves the band after ``t_step`` and ``nan`` if
     it ends outside it.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+        Sample times [s].
+    y : array_like, shape (N,)
+        Response [m].
+    target : float
+        Commanded position [m].
+    band : float
+        Settling band half-width [m].
+    t_step : float
+        Time of the step [s].
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)

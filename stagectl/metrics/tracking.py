@@ -35,7 +35,17 @@ __all__ = ["AxisTracking", "TrackingMetrics", "tracking_errors", "contour_error"
 
 @dataclass(frozen=True)
 class AxisTracking:
-    """Following error of one axis [m]."""
+    """Following error of one axis [m].
+
+    Attributes
+    ----------
+    max_abs : float
+        Largest ``|e|`` [m].
+    rms : float
+        RMS of ``e`` [m].
+    max_pos, max_neg : float
+        Largest and smallest (most negative) ``e`` [m].
+    """
 
     max_abs: float
     rms: float
@@ -53,9 +63,11 @@ class TrackingMetrics:
         Following error statistics per axis.
     max_contour_error : float
         Largest distance of the measured path to the reference path (``nan`` with
-        one axis).
+        one axis) [m].
     rms_contour_error : float
-        RMS of that distance.
+        RMS of that distance [m].
+    errors : dict of str to ndarray
+        The error signals: per axis ``e``, and ``"contour"`` with two axes [m].
     """
 
     axes: dict[str, AxisTracking]
@@ -72,6 +84,25 @@ class TrackingMetrics:
         out["max_contour_error_m"] = self.max_contour_error
         out["rms_contour_error_m"] = self.rms_contour_error
         return out
+
+    def __repr__(self) -> str:
+        from .._repr import format_quantity as q
+
+        parts = [f"{ax}: max {q(m.max_abs, 'm')}, rms {q(m.rms, 'm')}" for ax, m in self.axes.items()]
+        if np.isfinite(self.max_contour_error):
+            parts.append(f"contour: max {q(self.max_contour_error, 'm')}, "
+                         f"rms {q(self.rms_contour_error, 'm')}")
+        return "TrackingMetrics(" + "; ".join(parts) + ")"
+
+    def _repr_html_(self) -> str:
+        from .._repr import format_quantity as q, html_table
+
+        rows = [(f"following error {ax}", q(m.max_abs, "m"), q(m.rms, "m"))
+                for ax, m in self.axes.items()]
+        if np.isfinite(self.max_contour_error):
+            rows.append(("contour error", q(self.max_contour_error, "m"),
+                         q(self.rms_contour_error, "m")))
+        return html_table(rows, header=("", "max |e|", "rms"), caption="TrackingMetrics")
 
 
 def _as_2d(name: str, a) -> np.ndarray:
@@ -183,7 +214,17 @@ def contour_error(path, points, *, k: int = 8) -> np.ndarray:
 
 def circle_contour_error(centre, radius: float, points) -> np.ndarray:
     """Distance of each point to the circle of ``centre`` [m] and ``radius`` [m]:
-    ``| |p - c| - r |``."""
+    ``| |p - c| - r |``.
+
+    Parameters
+    ----------
+    centre : (float, float)
+        Circle centre [m].
+    radius : float
+        Circle radius [m].
+    points : array_like, shape (2, N)
+        Measured points [m].
+    """
     pts = _as_2d("points", points)
     if pts.shape[0] != 2:
         raise StagectlInputError("circle_contour_error needs two-axis (x, y) data")

@@ -37,7 +37,17 @@ __all__ = ["StribeckFriction", "stribeck_magnitude"]
 def stribeck_magnitude(v, Fc, Fst, vs):
     """Magnitude of the eq-5 friction at speed ``|v|`` (no viscous term) [N].
 
-    Compiled for scalars (the simulator's inner loop) and arrays alike."""
+    Compiled for scalars (the simulator's inner loop) and arrays alike.
+
+    Parameters
+    ----------
+    v : float or ndarray
+        Speed ``|v|`` [m/s].
+    Fc, Fst : float or ndarray
+        Coulomb and static friction [N].
+    vs : float or ndarray
+        Stribeck velocity [m/s].
+    """
     r = v / vs
     return Fc + (Fst - Fc) * np.exp(-r * r)
 
@@ -73,7 +83,13 @@ class StribeckFriction:
                 raise StagectlInputError(f"StribeckFriction.{name}={getattr(self, name)} is invalid")
 
     def force(self, v):
-        """Friction force at velocity ``v`` (opposing it; 0 at ``v == 0``) [N]."""
+        """Friction force at velocity ``v`` (opposing it; 0 at ``v == 0``) [N].
+
+        Parameters
+        ----------
+        v : float or array_like
+            Velocity [m/s].
+        """
         v = np.asarray(v, dtype=float)
         return -np.sign(v) * stribeck_magnitude(np.abs(v), *np.broadcast_arrays(
             np.asarray(self.Fc, float), np.asarray(self.Fst, float), np.asarray(self.vs, float)))

@@ -100,6 +100,15 @@ def forc_voltage(u_min: float, u_max: float, n_cells: int, *, samples_per_cell: 
     """First-order reversal curves on the mesh rows: rise to each node alpha_i, back to u_min.
 
     Returns the voltage sequence [V] (triangular ramps, peaks increasing).
+
+    Parameters
+    ----------
+    u_min, u_max : float
+        Voltage range [V].
+    n_cells : int
+        Mesh cells (one reversal curve per mesh row).
+    samples_per_cell : int
+        Samples per cell width of each ramp.
     """
     h = (u_max - u_min) / n_cells
     parts = [np.array([u_min])]
@@ -242,11 +251,11 @@ class PreisachIdentifier:
     prior_weight : float or "cv"
         Weight of the ``"pi"`` prior's ridge term (relative to the data term, like
         ``smoothing``), or ``"cv"``: the one of :data:`PRIOR_WEIGHTS` with the smallest
-        held-out error.
+        held-out error [1].
     holdout_fraction : float
         NNLS: the last fraction of the record is held out to choose ``prior_weight``
         and to report the identification's own held-out error (the model is then
-        refitted on the whole record); 0 skips that.
+        refitted on the whole record); 0 skips that [1].
 
     Attributes
     ----------
@@ -293,7 +302,17 @@ class PreisachIdentifier:
 
     # ------------------------------------------------------------------ public
     def fit(self, u, y, t=None) -> "PreisachIdentifier":
-        """Identify the model from input ``u`` [V] and output ``y`` [m] (time ``t`` optional)."""
+        """Identify the model from input ``u`` [V] and output ``y`` [m] (time ``t`` optional).
+
+        Parameters
+        ----------
+        u : array_like, shape (N,)
+            Input record [V].
+        y : array_like, shape (N,)
+            Output record [m].
+        t : array_like, shape (N,), optional
+            Sample times [s] (checked to increase).
+        """
         if self.method not in ("auto", "mesh", "nnls"):
             raise StagectlInputError(f"unknown identification method '{self.method}' "
                                      "(auto, mesh, nnls)")

@@ -200,7 +200,25 @@ class PztIdentificationParams(Validated):
 
 @dataclass(frozen=True)
 class PztStageParams:
-    """Everything ``models/pzt_stage.toml`` holds, by table."""
+    """Everything ``models/pzt_stage.toml`` holds, by table.
+
+    Attributes
+    ----------
+    hysteresis : TrueHysteresisParams
+        The stack's true hysteresis (``[hysteresis]``).
+    amplifier : AmplifierParams
+        Drive amplifier (``[amplifier]``).
+    creep : CreepParams
+        Log creep (``[creep]``).
+    sensor : SensorParams
+        Displacement sensor (``[sensor]``).
+    control : PztControlParams
+        Controller settings (``[control]``).
+    identification : PztIdentificationParams
+        Identification experiment (``[identification]``).
+    stack : StackHysteresisParams
+        The default true hysteresis, a rate-dependent PI stack model (``[stack]``).
+    """
 
     hysteresis: TrueHysteresisParams
     amplifier: AmplifierParams
@@ -213,6 +231,11 @@ class PztStageParams:
 
 def load_pzt(path: str | Path | None = None) -> tuple[PztStageParams, ModelFile]:
     """Load a PZT-stage model file (the bundled ``models/pzt_stage.toml`` by default).
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        A model file of the same schema; None: the bundled one.
 
     Examples
     --------
