@@ -119,7 +119,12 @@ class SampledPlant:
         return out
 
     def friction_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Friction parameters ``(nb or 1, nf, 3)`` = (Fc, Fst, vs), input and output indices."""
+        """Friction parameters ``(nb or 1, nf, 3)`` = (Fc, Fst, vs), input and output indices.
+
+        Remembered (read-only arrays), like :meth:`discretize`."""
+        cached = self.__dict__.get("_friction_arrays")
+        if cached is not None:
+            return cached
         nf = len(self.frictions)
         nb = max((np.size(getattr(f, k)) for f in self.frictions for k in ("Fc", "Fst", "vs")),
                  default=1)
@@ -129,4 +134,7 @@ class SampledPlant:
                 fr[:, j, c] = np.broadcast_to(np.asarray(getattr(f, k), dtype=float).ravel(), (nb,))
         fin = np.array([self.input_index(f.force_input) for f in self.frictions], dtype=np.int64)
         fvel = np.array([self.output_index(f.velocity_output) for f in self.frictions], dtype=np.int64)
+        for a in (fr, fin, fvel):
+            a.setflags(write=False)
+        self._friction_arrays = (fr, fin, fvel)
         return fr, fin, fvel

@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Callable, Mapping
 
 import numpy as np
 
 from ..errors import StagectlInputError
-from ._kernel import advance, measure, run_batch
+from ._kernel import advance, kernels, measure
 from ._plant import SampledPlant
 from ._result import SimulationResult
 
@@ -41,6 +43,17 @@ class CompiledController:
     ref: np.ndarray
 
 
+def _threads(threads: int | None) -> int:
+    if threads is None:
+        try:
+            return len(os.sched_getaffinity(0))
+        except AttributeError:                      # not on Linux
+            return os.cpu_count() or 1
+    if not (isinstance(threads, (int, np.integer)) and threads >= 1):
+        raise StagectlInputError(f"threads={threads} must be a whole number >= 1")
+    return int(threads)
+
+
 def _batch3(a):
     a = np.ascontiguousarray(a, dtype=float)
     return a[None] if a.ndim == 2 else a
@@ -49,7 +62,8 @@ def _batch3(a):
 def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int = 4,
              x0=None, rng: np.random.Generator | None = None,
              disturbances: Mapping[str, float | Callable | np.ndarray] | None = None,
-             record_states: bool = True, compiled: bool | None = None) -> SimulationResult:
+             record_states: bool = True, compiled: bool | None = None,
+             threads: int | None = None) -> SimulationResult:
     """Simulate a continuous plant under a discrete controller.
 
     The plant's linear part is discretised exactly (matrix exponential) over a
@@ -82,6 +96,10 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
     compiled : bool, optional
         Force (True) or avoid (False) the compiled path; default: compiled when the
         controller has ``compile``.
+    threads : int, optional
+        Threads the compiled path spreads a batch over (each run is independent, so
+        the result does not depend on it); default: every core available to the
+        process.  A single run uses one.
 
     Returns
     -------
@@ -167,13 +185,23 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
         ref = _batch3(cc.ref)
         if ref.shape[1] != nt:
             raise StagectlInputError(f"controller reference has {ref.shape[1]} ticks, need {nt}")
-        run_batch(cc.kernel, Ad, Bu, Bf, Bdist, plant.C, meas_idx, quant, noise, lo, hi,
-                  f_vel, fr, dist, x0a, cparams, cstate, ref, int(substeps), Tc, nu,
-                  out_y, out_ym, out_u, out_x)
+        run_batch = kernels(n, len(f_in), len(plant.output_names), nu, len(d_idx))
+        args = (cc.kernel, Ad, Bu, Bf, Bdist, plant.C, meas_idx, quant, noise, lo, hi,
+                f_vel, fr, dist, x0a, cparams, cstate, ref, int(substeps), Tc, nu,
+                out_y, out_ym, out_u, out_x)
+        nthreads = min(nb, _threads(threads))
+        if nthreads <= 1:
+            run_batch(*args, 0, nb)
+        else:
+            edges = np.linspace(0, nb, nthreads + 1).astype(int)
+            with ThreadPoolExecutor(nthreads) as pool:
+                for fut in [pool.submit(run_batch, *args, int(a), int(b))
+                            for a, b in zip(edges[:-1], edges[1:])]:
+                    fut.result()
     else:
         pick = lambda a, b: a[b] if a.shape[0] > 1 else a[0]  # noqa: E731
         f = np.zeros(len(f_in))
-        work = np.empty(n + 2 * len(f_in))
+        work = np.empty(n + 3 * len(f_in))
         for b in range(nb):
             controller.reset()
             Adb, Bub, Bfb, Bdb, Cb, frb = (pick(a, b) for a in (Ad, Bu, Bf, Bdist, C, fr))
@@ -184,7 +212,7 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
             ym = np.zeros(len(meas_idx))
             for k in range(nt):
                 y = Cb @ x
-                measure(y, meas_idx, quant, noiseb[k if noiseb.shape[0] > 1 else 0], ym)
+                measure(y, meas_idx, quant, noiseb, k, ym)
                 u = np.asarray(controller.step(t[k], ym.copy()), dtype=float).ravel()
                 if u.shape[0] != nu + len(extra):
                     raise StagectlInputError(f"controller.step returned {u.shape[0]} values, "
