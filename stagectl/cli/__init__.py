@@ -31,6 +31,7 @@ COMMAND_MODULES = [
     "stagectl.cli.track",
     "stagectl.cli.hysteresis",
     "stagectl.cli.pzt",
+    "stagectl.cli.sweep",
 ]
 
 

@@ -1,0 +1,417 @@
+"""What a study can run: one adapter per stage.
+
+- ``vcm_xy``: a step of one VCM axis (Wang et al. 2014) under a position PID
+  (``controller.type = "pid"``) or the cascaded force-compensation controller
+  (``"cascade"``, gains ``design-rule``, ``paper-sim``, ``paper-exp`` or a gains file
+  written by ``stagectl tune``).  The controller is designed for the nominal model;
+  each sample's plant takes its own parameter values (a chunk runs as one batched
+  simulation).  Metrics: the step metrics of :func:`stagectl.metrics.step.step_metrics`,
+  peak drive voltage and coil current.
+- ``flexure_xy``: the analytic model of the 4-PP flexure stage (Huang 2011, chapters
+  3-5): first natural frequency (eq 4-17), input stiffness and the design constraints
+  (bending and axial stress, buckling, t/r) over the notch-hinge dimensions.
+
+Every adapter validates its tables, gives the nominal values and units of its
+parameters and evaluates a chunk of samples into columns.  A sample whose evaluation
+fails is recorded with ``status = "failed"`` and the reason; a simulation that
+diverges with ``status = "unstable"``.
+
+References
+----------
+.. [1] S. Wang et al., "Modeling and control of a VCM direct-drive XY stage", 2014.
+.. [2] H. Huang, "Design and control of a compliant XY piezo stage", MSc thesis, 2011.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..errors import StagectlInputError
+
+__all__ = ["get_stage", "STAGES", "STATUS_OK", "STATUS_FAILED", "STATUS_UNSTABLE"]
+
+STATUS_OK, STATUS_FAILED, STATUS_UNSTABLE = "ok", "failed", "unstable"
+
+
+def _err(where: str, key: str, msg: str) -> StagectlInputError:
+    return StagectlInputError(f"{where}: {key}: {msg}")
+
+
+def _only(tab: dict, allowed: set, section: str, where: str) -> None:
+    extra = sorted(set(tab) - allowed)
+    if extra:
+        raise _err(where, f"{section}.{extra[0]}",
+                   f"unknown entry (known: {', '.join(sorted(allowed))})")
+
+
+def _model_path(tab: dict, where: str, base: Path | None) -> str | None:
+    m = tab.get("model")
+    if m is None:
+        return None
+    if not isinstance(m, str):
+        raise _err(where, "stage.model", "must be a path string")
+    p = Path(m)
+    if not p.is_absolute() and base is not None:
+        p = base / p
+    if not p.is_file():
+        raise _err(where, "stage.model", f"model file '{m}' does not exist")
+    return str(p.resolve())
+
+
+def _checks(schema) -> dict[str, str]:
+    return {f.name: f.metadata.get("check", "finite") for f in dataclasses.fields(schema)
+            if "check" in f.metadata}
+
+
+def _invalid(name: str, v: float, check: str) -> str | None:
+    from ..params._loader import _CHECKS
+
+    if not math.isfinite(v):
+        return f"{name} = {v!r} is not finite"
+    ok, msg = _CHECKS[check]
+    return None if ok(v) else f"{name} = {v:.6g} {msg}"
+
+
+class _Result:
+    """Columns of one evaluated chunk."""
+
+    def __init__(self, n: int, metrics):
+        self.metrics = {m: np.full(n, np.nan) for m in metrics}
+        self.status = [STATUS_OK] * n
+        self.reason = [""] * n
+
+    def fail(self, k: int, status: str, reason: str) -> None:
+        self.status[k] = status
+        self.reason[k] = reason
+        for v in self.metrics.values():
+            v[k] = np.nan
+
+    def columns(self) -> dict[str, Any]:
+        return {**self.metrics, "status": self.status, "reason": self.reason}
+
+
+# ---- VCM XY stage ----------------------------------------------------------------------
+
+_STEP_METRICS = ("settling_time_s", "overshoot_pct", "overshoot_m", "rise_time_s",
+                 "undershoot_m", "steady_state_error_m", "steady_state_max_error_m", "settled",
+                 "peak_voltage_V", "peak_current_A")
+#: a run whose position leaves this many step heights around the target diverged
+_DIVERGED = 100.0
+
+
+@functools.lru_cache(maxsize=8)
+def _vcm(model: str | None):
+    from ..params import load_vcm
+
+    return load_vcm(model)[0]
+
+
+class VcmStage:
+    name = "vcm_xy"
+    fixed_parameters = {
+        "U_max": "it sets the drive limit shared by a batch",
+        "Ks": "it sets the drive limit shared by a batch",
+        "encoder_resolution": "it sets the quantiser shared by a batch",
+    }
+    default_worst = {"settled": "min"}
+
+    @property
+    def units(self) -> dict[str, str]:
+        from ..params.vcm import VcmStageParams
+
+        return {f.name: f.metadata["unit"] for f in dataclasses.fields(VcmStageParams)}
+
+    def check_stage(self, tab: dict, where: str, base) -> dict:
+        _only(tab, {"name", "model", "axis"}, "stage", where)
+        axis = tab.get("axis", "x")
+        if axis not in ("x", "y"):
+            raise _err(where, "stage.axis", f"{axis!r} must be \"x\" or \"y\"")
+        model = _model_path(tab, where, base)
+        try:
+            _vcm(model)
+        except StagectlInputError as exc:
+            raise StagectlInputError(f"{where}: stage.model: {exc}") from None
+        return {"name": self.name, "model": model, "axis": axis}
+
+    def nominal(self, stage: dict) -> dict[str, float]:
+        p = _vcm(stage["model"])
+        return {f.name: float(getattr(p, f.name)) for f in dataclasses.fields(p)}
+
+    def check_controller(self, tab: dict, where: str, base, stage: dict) -> dict:
+        from .study import quantity
+
+        kind = tab.get("type", "pid")
+        p = _vcm(stage["model"])
+        if kind == "pid":
+            _only(tab, {"type", "kp", "ki", "kd", "tf", "dt", "anti_windup"}, "controller", where)
+            if "kp" not in tab:
+                raise _err(where, "controller.kp", "missing (position PID gain [V/m])")
+            out = {"type": "pid"}
+            for k, unit in (("kp", None), ("ki", None), ("kd", None)):
+                v = quantity(tab.get(k, 0.0), unit, f"controller.{k}", where)
+                if v < 0:
+                    raise _err(where, f"controller.{k}", f"{v:g} must be >= 0")
+                out[k] = v
+            out["dt"] = quantity(tab.get("dt", 1.0 / p.position_rate), "s", "controller.dt", where)
+            out["tf"] = quantity(tab.get("tf", out["dt"]), "s", "controller.tf", where)
+            if out["dt"] <= 0 or out["tf"] < 0:
+                raise _err(where, "controller.dt", "dt must be > 0 and tf >= 0")
+            aw = tab.get("anti_windup", "clamp")
+            if aw not in ("clamp", "backcalc", "none"):
+                raise _err(where, "controller.anti_windup", f"{aw!r} is not clamp, backcalc or none")
+            out["anti_windup"] = aw
+            return out
+        if kind == "cascade":
+            _only(tab, {"type", "gains"}, "controller", where)
+            gains = tab.get("gains", "design-rule")
+            if not isinstance(gains, str):
+                raise _err(where, "controller.gains", "must be a gain-set name or a file path")
+            from ..control.cascade import GAIN_SETS
+
+            if gains not in GAIN_SETS:
+                g = Path(gains)
+                if not g.is_absolute() and base is not None:
+                    g = base / g
+                if not g.is_file():
+                    raise _err(where, "controller.gains", f"'{gains}' is neither one of "
+                                                          f"{', '.join(GAIN_SETS)} nor a file")
+                gains = str(g.resolve())
+            out = {"type": "cascade", "gains": gains}
+            from ..control.cascade import CascadeDesign, resolve_gains
+
+            try:
+                resolve_gains(gains, p, stage["axis"], CascadeDesign.from_model(stage["model"]))
+            except StagectlInputError as exc:
+                raise StagectlInputError(f"{where}: controller.gains: {exc}") from None
+            return out
+        raise _err(where, "controller.type", f"{kind!r} is not pid or cascade")
+
+    def check_experiment(self, tab: dict, where: str) -> dict:
+        from .study import quantity
+
+        kind = tab.get("type", "step")
+        if kind != "step":
+            raise _err(where, "experiment.type", f"{kind!r}: stage vcm_xy runs \"step\"")
+        _only(tab, {"type", "height", "start", "duration", "band", "substeps"}, "experiment", where)
+        out = {"type": "step",
+               "height": quantity(tab.get("height", 2e-3), "m", "experiment.height", where),
+               "start": quantity(tab.get("start", 0.0), "m", "experiment.start", where),
+               "duration": quantity(tab.get("duration", 0.2), "s", "experiment.duration", where),
+               "band": quantity(tab.get("band", 1.5e-6), "m", "experiment.band", where)}
+        out["substeps"] = tab.get("substeps", 4)
+        if isinstance(out["substeps"], bool) or not isinstance(out["substeps"], int) \
+                or out["substeps"] < 1:
+            raise _err(where, "experiment.substeps", f"{out['substeps']!r} must be a whole number >= 1")
+        if out["height"] == 0:
+            raise _err(where, "experiment.height", "must not be 0")
+        if out["duration"] <= 0 or out["band"] <= 0:
+            raise _err(where, "experiment.duration", "duration and band must be > 0")
+        return out
+
+    def metrics(self, experiment: dict) -> tuple[str, ...]:
+        return _STEP_METRICS
+
+    def _cascade(self, stage, ctrl, x0, x1, duration):
+        from ..control.cascade import (CascadeController, CascadeDesign, resolve_gains,
+                                       step_reference)
+        from ..control.coil_profile import CoilProfile
+
+        p = _vcm(stage["model"])
+        design = CascadeDesign.from_model(stage["model"])
+        gains = resolve_gains(ctrl["gains"], p, stage["axis"], design)
+        traj = step_reference(x0, x1, axis=stage["axis"], duration=duration, design=design)
+        profile = CoilProfile.from_params(p, stage["axis"], gains.friction_linear_zone)
+        return CascadeController(gains, traj, axis=stage["axis"], coil_profile=profile)
+
+    def _controller(self, study):
+        from ..control.pid import DiscretePID, PIDController
+
+        ex, ctrl, stage = study.experiment, study.controller, study.stage
+        x0, x1 = ex["start"], ex["start"] + ex["height"]
+        if ctrl["type"] == "cascade":
+            return self._cascade(stage, ctrl, x0, x1, ex["duration"])
+        p = _vcm(stage["model"])
+        lim = p.U_max / p.Ks
+        pid = DiscretePID(ctrl["kp"], ctrl["ki"], ctrl["kd"], dt=ctrl["dt"], tf=ctrl["tf"],
+                          u_min=-lim, u_max=lim, anti_windup=ctrl["anti_windup"])
+        return PIDController(pid, measure="pos_table", drive="u_cmd", reference=x1)
+
+    def evaluate(self, study, indices, values: dict[str, np.ndarray]) -> dict[str, Any]:
+        from ..metrics.step import step_metrics
+        from ..params.vcm import VcmStageParams
+        from ..plants.vcm import vcm_sampled_plant
+        from ..sim import simulate
+
+        n = len(indices)
+        res = _Result(n, study.metrics)
+        p0 = _vcm(study.stage["model"])
+        checks = _checks(VcmStageParams)
+        good = []
+        for k in range(n):
+            bad = next((msg for name in values
+                        if (msg := _invalid(name, float(values[name][k]), checks.get(name, "finite")))),
+                       None)
+            if bad:
+                res.fail(k, STATUS_FAILED, bad)
+            else:
+                good.append(k)
+        ex = study.experiment
+        x0, x1 = ex["start"], ex["start"] + ex["height"]
+
+        def run(ks):
+            pb = dataclasses.replace(p0, **{name: np.asarray(v)[ks] for name, v in values.items()})
+            plant = vcm_sampled_plant(pb, study.stage["axis"])
+            r = simulate(plant, self._controller(study), ex["duration"], substeps=ex["substeps"],
+                         x0={"pos_table": x0}, record_states=False, threads=1)
+            return r.t, np.atleast_2d(r["pos_table"]), np.atleast_2d(r["u_cmd"]), \
+                np.atleast_2d(r["i_coil"])
+
+        runs = []
+        if good:
+            try:
+                runs.append((good, run(good)))
+            except Exception:                 # isolate the sample(s) that break the batch
+                for k in good:
+                    try:
+                        runs.append(([k], run([k])))
+                    except Exception as exc:  # noqa: BLE001 - recorded, not raised
+                        res.fail(k, STATUS_FAILED, f"{type(exc).__name__}: {exc}")
+        for ks, (t, pos, u, cur) in runs:
+            for j, k in enumerate(ks):
+                y = pos[j]
+                if not np.all(np.isfinite(y)) or \
+                        np.max(np.abs(y - x1)) > _DIVERGED * abs(ex["height"]):
+                    res.fail(k, STATUS_UNSTABLE, "position diverged (non-finite or beyond "
+                                                 f"{_DIVERGED:g} step heights)")
+                    continue
+                m = step_metrics(t, y, initial=x0, target=x1, band=ex["band"]).to_dict()
+                m["settled"] = float(m["settled"])
+                m["peak_voltage_V"] = float(np.max(np.abs(u[j])) * p0.Ks)
+                m["peak_current_A"] = float(np.max(np.abs(cur[j])))
+                for name in study.metrics:
+                    res.metrics[name][k] = m[name]
+        return res.columns()
+
+
+# ---- flexure XY stage ------------------------------------------------------------------
+
+@functools.lru_cache(maxsize=8)
+def _flexure(model: str | None):
+    from ..params.flexure import load_flexure
+
+    return load_flexure(model)[0]
+
+
+class FlexureStage:
+    name = "flexure_xy"
+    fixed_parameters: dict[str, str] = {}
+    default_worst = {"frequency_hz": "min", "feasible": "min"}
+    _GEOMETRY = ("r", "t", "w", "l1", "l2", "platform_mass")
+    _MATERIAL = ("E", "density", "yield_strength")
+
+    @property
+    def units(self) -> dict[str, str]:
+        from ..params.flexure import FlexureGeometry, Material
+
+        u = {f.name: f.metadata["unit"] for f in dataclasses.fields(FlexureGeometry)}
+        u.update({f.name: f.metadata["unit"] for f in dataclasses.fields(Material)})
+        return {k: u[k] for k in self._GEOMETRY + self._MATERIAL}
+
+    def check_stage(self, tab: dict, where: str, base) -> dict:
+        _only(tab, {"name", "model"}, "stage", where)
+        model = _model_path(tab, where, base)
+        try:
+            _flexure(model)
+        except StagectlInputError as exc:
+            raise StagectlInputError(f"{where}: stage.model: {exc}") from None
+        return {"name": self.name, "model": model}
+
+    def nominal(self, stage: dict) -> dict[str, float]:
+        p = _flexure(stage["model"])
+        out = {k: float(getattr(p.geometry, k)) for k in self._GEOMETRY}
+        out.update({k: float(getattr(p.material, k)) for k in self._MATERIAL})
+        return out
+
+    def check_controller(self, tab: dict, where: str, base, stage: dict) -> dict:
+        if tab:
+            raise _err(where, "[controller]", "stage flexure_xy has no controller")
+        return {}
+
+    def check_experiment(self, tab: dict, where: str) -> dict:
+        kind = tab.get("type", "design")
+        if kind != "design":
+            raise _err(where, "experiment.type", f"{kind!r}: stage flexure_xy runs \"design\"")
+        _only(tab, {"type", "formula", "force"}, "experiment", where)
+        from ..mechanics.hinges import FORMULA_SETS
+
+        formula = tab.get("formula", "thesis")
+        if formula not in FORMULA_SETS:
+            raise _err(where, "experiment.formula", f"{formula!r} is not one of {', '.join(FORMULA_SETS)}")
+        force = tab.get("force", "operating")
+        if not isinstance(force, str):
+            raise _err(where, "experiment.force", "must be a string")
+        return {"type": "design", "formula": formula, "force": force}
+
+    def metrics(self, experiment: dict) -> tuple[str, ...]:
+        from ..mechanics.limits import CONSTRAINT_NAMES
+
+        return ("frequency_hz", "input_stiffness_N_per_m", "max_constraint", "feasible") + \
+            tuple(f"g_{c}" for c in CONSTRAINT_NAMES)
+
+    def evaluate(self, study, indices, values: dict[str, np.ndarray]) -> dict[str, Any]:
+        from ..mechanics.design import evaluate_design
+        from ..params.flexure import FlexureGeometry, Material
+
+        n = len(indices)
+        res = _Result(n, study.metrics)
+        p0 = _flexure(study.stage["model"])
+        checks = {**_checks(FlexureGeometry), **_checks(Material)}
+        ex = study.experiment
+        for k in range(n):
+            v = {name: float(values[name][k]) for name in values}
+            bad = next((msg for name, x in v.items() if (msg := _invalid(name, x, checks[name]))), None)
+            if bad:
+                res.fail(k, STATUS_FAILED, bad)
+                continue
+            geo = dataclasses.replace(p0.geometry, **{a: b for a, b in v.items() if a in self._GEOMETRY})
+            mat = dataclasses.replace(p0.material, **{a: b for a, b in v.items() if a in self._MATERIAL})
+            p = dataclasses.replace(p0, geometry=geo, material=mat)
+            try:
+                f, ks, cons = evaluate_design(p, [geo.r, geo.t, geo.l1, geo.l2],
+                                              formula=ex["formula"], force=ex["force"])
+            except Exception as exc:          # noqa: BLE001 - recorded, not raised
+                res.fail(k, STATUS_FAILED, f"{type(exc).__name__}: {exc}")
+                continue
+            if not (math.isfinite(f) and math.isfinite(ks)):
+                res.fail(k, STATUS_FAILED, "non-finite frequency or stiffness")
+                continue
+            g = max(cons.values())
+            m = {"frequency_hz": f, "input_stiffness_N_per_m": ks, "max_constraint": g,
+                 "feasible": float(g <= 0.0), **{f"g_{c}": x for c, x in cons.items()}}
+            for name in study.metrics:
+                res.metrics[name][k] = m[name]
+        return res.columns()
+
+
+STAGES = {s.name: s for s in (VcmStage(), FlexureStage())}
+
+
+def get_stage(name: Any, where: str = "<study>"):
+    """The adapter of stage ``name`` (``vcm_xy`` or ``flexure_xy``).
+
+    Parameters
+    ----------
+    name : str
+        ``[stage] name`` of a study.
+    where : str
+        File name for error messages.
+    """
+    if name not in STAGES:
+        raise _err(where, "stage.name", f"{name!r} is not one of {', '.join(STAGES)}")
+    return STAGES[name]
