@@ -12,10 +12,10 @@ Example studies ship in ``stagectl/sweep/studies`` (:func:`bundled_studies`).
 """
 
 from .runner import BACKENDS, RunSummary, evaluate_chunk, run_study
-from .store import ResultStore, read_results
+from .store import ResultStore, read_results, same_rows
 from .study import Study, bundled_studies, bundled_study_path, load_study, parse_study
 from .summary import plot_summary, summarize
 
 __all__ = ["Study", "load_study", "parse_study", "bundled_studies", "bundled_study_path",
            "run_study", "evaluate_chunk", "RunSummary", "BACKENDS", "ResultStore",
-           "read_results", "summarize", "plot_summary"]
+           "read_results", "same_rows", "summarize", "plot_summary"]

@@ -21,6 +21,7 @@ Backends:
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import sys
 import time
@@ -52,8 +53,7 @@ def evaluate_chunk(study, start: int, stop: int) -> dict:
     """
     idx = np.arange(start, stop, dtype=np.int64)
     values = study.sample_values(idx)
-    with _one_blas_thread():
-        cols = get_stage(study.stage["name"]).evaluate(study, idx, values)
+    cols = get_stage(study.stage["name"]).evaluate(study, idx, values)
     return {"index": idx, **values, **cols}
 
 
@@ -165,7 +165,7 @@ def _cores() -> int:
 
 def run_study(study, out, *, backend: str = "local", workers: int | None = None,
               scheduler: str | None = None, chunk: int | None = None, progress: bool = False,
-              on_chunk: Callable[[int, int], None] | None = None) -> RunSummary:
+              on_chunk: Callable[[int, int], None] | None = None, client=None) -> RunSummary:
     """Run (or resume) a study into a result folder.
 
     Parameters
@@ -186,12 +186,14 @@ def run_study(study, out, *, backend: str = "local", workers: int | None = None,
         Show a progress bar on stderr.
     on_chunk : callable, optional
         Called as ``on_chunk(start, stop)`` after each chunk is written.
+    client : distributed.Client, optional
+        An existing Dask client to use (implies ``dask``; left open).
 
     Returns
     -------
     RunSummary
     """
-    if scheduler is not None:
+    if scheduler is not None or client is not None:
         backend = "dask"
     if backend not in BACKENDS:
         raise StagectlInputError(f"--backend {backend!r} is not one of {', '.join(BACKENDS)}")
@@ -216,9 +218,10 @@ def run_study(study, out, *, backend: str = "local", workers: int | None = None,
 
     try:
         if tasks and backend == "local":
-            _run_local(study, tasks, nworkers, finished)
+            with _one_blas_thread():
+                _run_local(study, tasks, nworkers, finished)
         elif tasks:
-            nworkers = _run_dask(study, tasks, workers, scheduler, finished)
+            nworkers = _run_dask(study, tasks, workers, scheduler, finished, client)
     finally:
         bar.close()
     elapsed = time.perf_counter() - t0
@@ -266,15 +269,19 @@ def _dask_client(workers, scheduler):
             return Client(scheduler, timeout="10s"), None
         except (OSError, TimeoutError) as exc:
             raise StagectlInputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+    # worker processes start with one BLAS/OpenMP thread (Dask's default environment)
     cluster = LocalCluster(n_workers=workers or _cores(), threads_per_worker=1,
-                           processes=True, dashboard_address=None)
+                           processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
     return Client(cluster), cluster
 
 
-def _run_dask(study, tasks, workers, scheduler, finished) -> int:
+def _run_dask(study, tasks, workers, scheduler, finished, client=None) -> int:
     from distributed import as_completed as dask_completed
 
-    client, cluster = _dask_client(workers, scheduler)
+    own = client is None
+    cluster = None
+    if own:
+        client, cluster = _dask_client(workers, scheduler)
     try:
         n = len(client.scheduler_info().get("workers", {})) or (workers or 0)
         key = study_hash(study)[:12]
@@ -290,8 +297,9 @@ def _run_dask(study, tasks, workers, scheduler, finished) -> int:
             raise
         return n
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
 
 

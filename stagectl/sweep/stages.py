@@ -69,13 +69,21 @@ def _checks(schema) -> dict[str, str]:
             if "check" in f.metadata}
 
 
-def _invalid(name: str, v: float, check: str) -> str | None:
+def _check_values(values: dict[str, np.ndarray], checks: dict[str, str], res: "_Result") -> list[int]:
+    """Mark samples with a parameter outside its model-file check as failed; the rest."""
     from ..params._loader import _CHECKS
 
-    if not math.isfinite(v):
-        return f"{name} = {v!r} is not finite"
-    ok, msg = _CHECKS[check]
-    return None if ok(v) else f"{name} = {v:.6g} {msg}"
+    n = len(res.status)
+    good = np.ones(n, dtype=bool)
+    for name, arr in values.items():
+        ok, msg = _CHECKS[checks.get(name, "finite")]
+        arr = np.asarray(arr, dtype=float)
+        fine = np.isfinite(arr) & np.fromiter((bool(ok(x)) for x in arr.tolist()), bool, n)
+        for k in np.nonzero(~fine & good)[0]:
+            res.fail(int(k), STATUS_FAILED, f"{name} = {arr[k]:.6g} " +
+                     (msg if np.isfinite(arr[k]) else "is not finite"))
+        good &= fine
+    return np.nonzero(good)[0].tolist()
 
 
 class _Result:
@@ -101,6 +109,7 @@ class _Result:
 _STEP_METRICS = ("settling_time_s", "overshoot_pct", "overshoot_m", "rise_time_s",
                  "undershoot_m", "steady_state_error_m", "steady_state_max_error_m", "settled",
                  "peak_voltage_V", "peak_current_A")
+_STEP_FIELDS = _STEP_METRICS[:-3]
 #: a run whose position leaves this many step heights around the target diverged
 _DIVERGED = 100.0
 
@@ -251,16 +260,7 @@ class VcmStage:
         n = len(indices)
         res = _Result(n, study.metrics)
         p0 = _vcm(study.stage["model"])
-        checks = _checks(VcmStageParams)
-        good = []
-        for k in range(n):
-            bad = next((msg for name in values
-                        if (msg := _invalid(name, float(values[name][k]), checks.get(name, "finite")))),
-                       None)
-            if bad:
-                res.fail(k, STATUS_FAILED, bad)
-            else:
-                good.append(k)
+        good = _check_values(values, _checks(VcmStageParams), res)
         ex = study.experiment
         x0, x1 = ex["start"], ex["start"] + ex["height"]
 
@@ -290,8 +290,9 @@ class VcmStage:
                     res.fail(k, STATUS_UNSTABLE, "position diverged (non-finite or beyond "
                                                  f"{_DIVERGED:g} step heights)")
                     continue
-                m = step_metrics(t, y, initial=x0, target=x1, band=ex["band"]).to_dict()
-                m["settled"] = float(m["settled"])
+                sm = step_metrics(t, y, initial=x0, target=x1, band=ex["band"])
+                m = {f: getattr(sm, f) for f in _STEP_FIELDS}
+                m["settled"] = float(sm.settled)
                 m["peak_voltage_V"] = float(np.max(np.abs(u[j])) * p0.Ks)
                 m["peak_current_A"] = float(np.max(np.abs(cur[j])))
                 for name in study.metrics:
@@ -371,14 +372,9 @@ class FlexureStage:
         n = len(indices)
         res = _Result(n, study.metrics)
         p0 = _flexure(study.stage["model"])
-        checks = {**_checks(FlexureGeometry), **_checks(Material)}
         ex = study.experiment
-        for k in range(n):
+        for k in _check_values(values, {**_checks(FlexureGeometry), **_checks(Material)}, res):
             v = {name: float(values[name][k]) for name in values}
-            bad = next((msg for name, x in v.items() if (msg := _invalid(name, x, checks[name]))), None)
-            if bad:
-                res.fail(k, STATUS_FAILED, bad)
-                continue
             geo = dataclasses.replace(p0.geometry, **{a: b for a, b in v.items() if a in self._GEOMETRY})
             mat = dataclasses.replace(p0.material, **{a: b for a, b in v.items() if a in self._MATERIAL})
             p = dataclasses.replace(p0, geometry=geo, material=mat)

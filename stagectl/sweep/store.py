@@ -25,7 +25,7 @@ import numpy as np
 from ..errors import StagectlInputError
 from ..io import write_atomic
 
-__all__ = ["ResultStore", "read_results", "study_hash"]
+__all__ = ["ResultStore", "read_results", "study_hash", "same_rows"]
 
 _PART = re.compile(r"^part-(\d{9})-(\d{9})\.parquet$")
 
@@ -164,3 +164,25 @@ def read_results(folder):
         types = [pa.int64()] + [pa.float64()] * (len(cols) - 3) + [pa.string(), pa.string()]
         return pa.table({c: pa.array([], type=t) for c, t in zip(cols, types)}), meta
     return pa.concat_tables(tables), meta
+
+
+def same_rows(a, b) -> bool:
+    """Whether two result tables hold the same rows, bit for bit (NaN equal to NaN).
+
+    Parameters
+    ----------
+    a, b : pyarrow.Table
+        Tables from :func:`read_results`.
+    """
+    if a.schema != b.schema or a.num_rows != b.num_rows:
+        return False
+    for name in a.column_names:
+        x = a.column(name).to_numpy(zero_copy_only=False)
+        y = b.column(name).to_numpy(zero_copy_only=False)
+        if x.dtype.kind == "f":
+            # same bits: NaN matches NaN, and -0.0 differs from 0.0
+            if not np.array_equal(x.view(np.int64), y.view(np.int64)):
+                return False
+        elif not np.array_equal(x, y):
+            return False
+    return True
