@@ -13,6 +13,17 @@ on coil and table, 0.5 µm encoder quantisation, a discrete PID position loop at
   difference between the two trajectories cross-checks the compiled kernel.
 - batch: 1000 Monte Carlo draws of the plant parameters (masses, stiffness, damping,
   friction ±10 % (1 sigma), seeded), one ``simulate`` call.
+- C reference: the same loop in plain C (``speed_sim_ref.c``, sizes as compile-time
+  constants), compiled with ``gcc -O3`` (or ``cc``) in a temporary folder at benchmark
+  time and fed the same matrices; its trajectory is compared with stagectl's sample by
+  sample.  Skipped, with a message, when no C compiler is found.  ns per substep =
+  best-of-N time of one 0.2 s run / (ticks x substeps), for the C loop, for
+  ``simulate()`` (the whole call) and for its compiled loop alone.
+- batch throughput: runs per second of a perturbed batch on one thread and on every
+  core (``simulate(..., threads=)``), best of interleaved repeats; the tables must be
+  identical.
+
+The machine may be shared: every comparison is measured in this run, best of N.
 
 Run ``python benchmarks/speed_sim.py`` for a table, ``--json`` for one JSON object.
 """
@@ -20,7 +31,11 @@ Run ``python benchmarks/speed_sim.py`` for a table, ``--json`` for one JSON obje
 from __future__ import annotations
 
 import dataclasses
+import os
+import shutil
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -34,6 +49,7 @@ from stagectl.params import load_vcm  # noqa: E402
 from stagectl.plants.vcm import vcm_sampled_plant  # noqa: E402
 from stagectl.report import ExperimentContext, ExperimentResult, Row, benchmark_main  # noqa: E402
 from stagectl.sim import simulate  # noqa: E402
+from stagectl.sim import _simulate as _sim_module  # noqa: E402
 
 TC = 1e-4          # 10 kHz position loop
 T_FINAL = 0.2
@@ -112,6 +128,68 @@ def _timed(fn) -> float:
     return time.perf_counter() - t0
 
 
+C_SOURCE = Path(__file__).with_name("speed_sim_ref.c")
+
+
+def c_reference(plant, loop, nt: int, reps: int, ctx) -> dict | None:
+    """Compile and run the C loop; ``None`` (with a message) without a C compiler."""
+    cc = shutil.which("gcc") or shutil.which("cc")
+    if cc is None:
+        ctx.progress("no C compiler (gcc/cc) found: C reference skipped")
+        return None
+    Ad, Bd = (a[0] for a in plant.discretize(TC / SUBSTEPS))
+    fr, fin, fvel = plant.friction_arrays()
+    C = plant.C[0]
+    Cv, Bf, Bu = C[fvel], Bd[:, fin], Bd[:, plant.input_index("u_cmd")]
+    W = Cv @ Bf
+    lo, hi = plant.input_limits["u_cmd"]
+    loop.reset()
+    n, nf, ny = Ad.shape[0], len(fin), C.shape[0]
+    with tempfile.TemporaryDirectory(prefix="stagectl-cref-") as d:
+        exe, fin_, fout = (os.path.join(d, f) for f in ("ref", "in.bin", "out.bin"))
+        np.concatenate([[nt, SUBSTEPS, reps, 0], Ad.ravel(), Bu, Bf.ravel(), C.ravel(),
+                        Cv.ravel(), W.ravel(), fr[0].ravel(), loop.pid.params, loop.pid.state,
+                        [plant.quantization["pos_table"], lo, hi, STEP]]).astype(float).tofile(fin_)
+        try:
+            subprocess.run([cc, "-O3", f"-DN={n}", f"-DNF={nf}", f"-DNY={ny}",
+                            f"-DIMEAS={plant.output_index('pos_table')}", "-o", exe, str(C_SOURCE),
+                            "-lm"], check=True, capture_output=True, text=True)
+        except (OSError, subprocess.CalledProcessError) as exc:
+            ctx.progress(f"C reference skipped: {cc} failed ({getattr(exc, 'stderr', exc)})")
+            return None
+        best = np.inf
+        for _ in range(3):                      # a few launches: the least disturbed one
+            subprocess.run([exe, fin_, fout], check=True)
+            o = np.fromfile(fout)
+            if o[0] < best:
+                best, out = o[0], o
+    y = out[1:1 + nt * ny].reshape(nt, ny)
+    off = 1 + nt * ny
+    return {"s": float(best), "compiler": cc, "pos": y[:, plant.output_index("pos_table")],
+            "u": out[off + nt:off + 2 * nt], "x": out[off + 2 * nt:].reshape(nt, n)}
+
+
+def compiled_loop_call(plant, loop, t_final):
+    """The compiled loop of one ``simulate`` call, as a function to time on its own."""
+    captured = {}
+    original = _sim_module.kernels
+
+    def capture(*shape):
+        run_batch = original(*shape)
+
+        def call(*args):
+            captured["args"] = args
+            return run_batch(*args)
+        captured["fn"] = run_batch
+        return call
+    _sim_module.kernels = capture
+    try:
+        simulate(plant, loop, t_final, substeps=SUBSTEPS)
+    finally:
+        _sim_module.kernels = original
+    return lambda: captured["fn"](*captured["args"])
+
+
 def run(ctx: ExperimentContext) -> ExperimentResult:
     p, _ = load_vcm()
     plant = vcm_sampled_plant(p, "x")
@@ -146,6 +224,55 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     final = batch["pos_table"][:, -1]
     ctx.progress(f"batch of {n_batch}: {batch_s:.2f} s")
 
+    # ---- ns per substep: C reference, simulate(), the compiled loop alone ------------------
+    nsub = T.size * SUBSTEPS
+    reps = 10 if ctx.quick else 30
+    cref = c_reference(plant, make_loop(), T.size, reps, ctx)
+    kernel_only = compiled_loop_call(plant, loop, T_FINAL)
+    sim_s = kern_s = np.inf
+    for _ in range(reps):                        # interleaved, best of N
+        sim_s = min(sim_s, _timed(lambda: simulate(plant, loop, T_FINAL, substeps=SUBSTEPS)))
+        kern_s = min(kern_s, _timed(kernel_only))
+    # per run inside a batch: 8 perturbed plants in one call, one thread
+    small = vcm_sampled_plant(dataclasses.replace(p, **{k: v[:8] for k, v in draws.items()}), "x")
+    simulate(small, make_loop(), T_FINAL, substeps=SUBSTEPS, record_states=False, threads=1)
+    per_run_s = min(_timed(lambda: simulate(small, make_loop(), T_FINAL, substeps=SUBSTEPS,
+                                            record_states=False, threads=1))
+                    for _ in range(max(3, reps // 4))) / 8
+    ns = {"stagectl": sim_s / nsub * 1e9, "kernel": kern_s / nsub * 1e9,
+          "batch_run": per_run_s / nsub * 1e9}
+    c_ns = cref["s"] / nsub * 1e9 if cref else None
+    if cref:
+        c_same = bool(np.array_equal(cref["pos"], res["pos_table"])
+                      and np.array_equal(cref["u"], res["u_cmd"])
+                      and np.array_equal(cref["x"], np.column_stack(
+                          [res.states[k] for k in plant.state_names])))
+        c_diff = float(np.max(np.abs(cref["pos"] - res["pos_table"])))
+        ctx.progress(f"C {c_ns:.1f} ns/substep, stagectl {ns['stagectl']:.1f} (loop alone "
+                     f"{ns['kernel']:.1f}), per run in a batch {ns['batch_run']:.1f}")
+
+    # ---- batch throughput on one thread and on every core -----------------------------------
+    nthr = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    n_tp = 40 if ctx.quick else 200
+    tp_plant = vcm_sampled_plant(dataclasses.replace(p, **{k: v[:n_tp] for k, v in draws.items()}), "x")
+    tp_plant.discretize(TC / SUBSTEPS)
+    best = {1: np.inf, nthr: np.inf}
+    cpu = {1: np.inf, nthr: np.inf}          # CPU time of the process at the best wall time
+    tables = {}
+    for _ in range(3 if ctx.quick else 5):
+        for th in (1, nthr):
+            t0, c0 = time.perf_counter(), time.process_time()
+            r = simulate(tp_plant, make_loop(), T_FINAL, substeps=SUBSTEPS, record_states=False,
+                         threads=th)
+            wall = time.perf_counter() - t0
+            if wall < best[th]:
+                best[th], cpu[th] = wall, time.process_time() - c0
+            tables[th] = r["pos_table"]
+    rps1, rpsn = n_tp / best[1], n_tp / best[nthr]
+    batch_same = bool(np.array_equal(tables[1], tables[nthr]))
+    ctx.progress(f"batch of {n_tp}: {rps1:.0f} runs/s on 1 thread, {rpsn:.0f} on {nthr} "
+                 f"(CPU/wall {cpu[1] / best[1]:.2f} and {cpu[nthr] / best[nthr]:.2f})")
+
     ratio = python_control_s / stagectl_s
     rows = [
         Row("stagectl, one 0.2 s run (after compilation, best of 20)", None, stagectl_s * 1e3, "ms"),
@@ -157,11 +284,55 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
         Row(f"batch of {n_batch} perturbed runs", None, batch_s, "s",
             "< 10" if n_batch == 1000 else "", (batch_s < 10) if n_batch == 1000 else None),
         Row("batch: spread of final position (max-min)", None, float(np.ptp(final)) * 1e6, "µm"),
+        Row("stagectl simulate(), ns per substep (whole call)", None, ns["stagectl"], "ns"),
+        Row("stagectl compiled loop alone, ns per substep", None, ns["kernel"], "ns"),
+        Row("stagectl per run in a batch of 8, ns per substep", None, ns["batch_run"], "ns"),
     ]
     values = {"stagectl_s": stagectl_s, "stagectl_first_call_s": first_call_s,
               "python_control_s": python_control_s, "ratio": ratio,
               "max_difference_m": max_diff, f"batch_{n_batch}_s": batch_s,
-              "batch_size": n_batch, "ticks": int(T.size), "substeps": SUBSTEPS}
+              "batch_size": n_batch, "ticks": int(T.size), "substeps": SUBSTEPS,
+              "stagectl_ns_per_substep": ns["stagectl"],
+              "stagectl_loop_ns_per_substep": ns["kernel"],
+              "stagectl_batch_run_ns_per_substep": ns["batch_run"],
+              "c_ns_per_substep": c_ns, "c_compiler": cref["compiler"] if cref else None,
+              "batch_runs_per_s_1core": rps1, "batch_runs_per_s_all": rpsn,
+              "batch_threads_all": nthr, "batch_throughput_size": n_tp,
+              "batch_all_over_1core": rpsn / rps1, "batch_threads_identical": batch_same,
+              # cores this process actually got (CPU time / wall time): on a machine busy
+              # with other work the all-core figure cannot exceed this share
+              "batch_cpu_per_wall_1core": cpu[1] / best[1],
+              "batch_cpu_per_wall_all": cpu[nthr] / best[nthr],
+              "batch_cpu_ms_per_run_1core": cpu[1] / n_tp * 1e3,
+              "batch_cpu_ms_per_run_all": cpu[nthr] / n_tp * 1e3}
+    if cref:
+        rs, rk, rb = ns["stagectl"] / c_ns, ns["kernel"] / c_ns, ns["batch_run"] / c_ns
+        rows += [
+            Row(f"C reference ({Path(cref['compiler']).name} -O3), ns per substep", None, c_ns, "ns"),
+            Row("stagectl simulate() / C", None, rs, "x", "<= 1.5", rs <= 1.5),
+            Row("stagectl compiled loop / C", None, rk, "x", "<= 1.5", rk <= 1.5),
+            Row("stagectl per run in a batch / C", None, rb, "x", "<= 1.5", rb <= 1.5),
+            Row("C and stagectl trajectories identical (position, drive, states)", None,
+                float(c_same), "", "== 1", c_same),
+        ]
+        values.update({"stagectl_over_c": rs, "stagectl_loop_over_c": rk,
+                       "stagectl_batch_run_over_c": rb, "c_trajectory_identical": c_same,
+                       "c_max_difference_m": c_diff})
+    else:
+        values.update({"stagectl_over_c": None, "c_trajectory_identical": None})
+    speedup = rpsn / rps1
+    rows += [
+        Row(f"batch of {n_tp}, runs per second on 1 thread (best of repeats)", None, rps1, "1/s"),
+        Row(f"batch of {n_tp}, runs per second on {nthr} threads", None, rpsn, "1/s"),
+        Row(f"all cores / one core (target on 2 cores)", None, speedup, "x",
+            ">= 1.7" if nthr == 2 else "", (speedup >= 1.7) if nthr == 2 else None),
+        Row("batch table identical on 1 and all threads", None, float(batch_same), "", "== 1",
+            batch_same),
+        Row(f"cores obtained (CPU time / wall) on 1 and on {nthr} threads", None,
+            f"{cpu[1] / best[1]:.2f} / {cpu[nthr] / best[nthr]:.2f}", ""),
+        Row(f"CPU time per run on 1 and on {nthr} threads", None,
+            f"{cpu[1] / n_tp * 1e3:.3f} / {cpu[nthr] / n_tp * 1e3:.3f}", "ms"),
+    ]
     if n_batch != 1000:
         values["batch_1000_s"] = None
     return ExperimentResult("speed_sim", "Simulator speed: stagectl vs python-control "
