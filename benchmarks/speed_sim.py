@@ -18,7 +18,9 @@ on coil and table, 0.5 µm encoder quantisation, a discrete PID position loop at
   time and fed the same matrices; its trajectory is compared with stagectl's sample by
   sample.  Skipped, with a message, when no C compiler is found.  ns per substep =
   best-of-N time of one 0.2 s run / (ticks x substeps), for the C loop, for
-  ``simulate()`` (the whole call) and for its compiled loop alone.
+  ``simulate()`` (the whole call), for its compiled loop alone and per run of a batch
+  of 8; timed on the calling thread's CPU clock on both sides (a shared machine
+  preempts long calls; wall-clock figures are reported beside them).
 - batch throughput: runs per second of a perturbed batch on one thread and on every
   core (``simulate(..., threads=)``), best of interleaved repeats; the tables must be
   identical.
@@ -128,6 +130,14 @@ def _timed(fn) -> float:
     return time.perf_counter() - t0
 
 
+def _timed_both(fn) -> tuple[float, float]:
+    """Wall time and CPU time of this thread (which excludes the time the scheduler gives
+    to other processes on a shared machine) of one call [s]."""
+    t0, c0 = time.perf_counter(), time.thread_time()
+    fn()
+    return time.perf_counter() - t0, time.thread_time() - c0
+
+
 C_SOURCE = Path(__file__).with_name("speed_sim_ref.c")
 
 
@@ -157,15 +167,16 @@ def c_reference(plant, loop, nt: int, reps: int, ctx) -> dict | None:
         except (OSError, subprocess.CalledProcessError) as exc:
             ctx.progress(f"C reference skipped: {cc} failed ({getattr(exc, 'stderr', exc)})")
             return None
-        best = np.inf
+        best = best_cpu = np.inf
         for _ in range(3):                      # a few launches: the least disturbed one
             subprocess.run([exe, fin_, fout], check=True)
             o = np.fromfile(fout)
-            if o[0] < best:
-                best, out = o[0], o
+            best, best_cpu = min(best, o[0]), min(best_cpu, o[1])
+            out = o[1:]
     y = out[1:1 + nt * ny].reshape(nt, ny)
     off = 1 + nt * ny
-    return {"s": float(best), "compiler": cc, "pos": y[:, plant.output_index("pos_table")],
+    return {"s": float(best), "cpu_s": float(best_cpu), "compiler": cc,
+            "pos": y[:, plant.output_index("pos_table")],
             "u": out[off + nt:off + 2 * nt], "x": out[off + 2 * nt:].reshape(nt, n)}
 
 
@@ -229,19 +240,27 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     reps = 10 if ctx.quick else 30
     cref = c_reference(plant, make_loop(), T.size, reps, ctx)
     kernel_only = compiled_loop_call(plant, loop, T_FINAL)
-    sim_s = kern_s = np.inf
-    for _ in range(reps):                        # interleaved, best of N
-        sim_s = min(sim_s, _timed(lambda: simulate(plant, loop, T_FINAL, substeps=SUBSTEPS)))
-        kern_s = min(kern_s, _timed(kernel_only))
     # per run inside a batch: 8 perturbed plants in one call, one thread
     small = vcm_sampled_plant(dataclasses.replace(p, **{k: v[:8] for k, v in draws.items()}), "x")
     simulate(small, make_loop(), T_FINAL, substeps=SUBSTEPS, record_states=False, threads=1)
-    per_run_s = min(_timed(lambda: simulate(small, make_loop(), T_FINAL, substeps=SUBSTEPS,
-                                            record_states=False, threads=1))
-                    for _ in range(max(3, reps // 4))) / 8
-    ns = {"stagectl": sim_s / nsub * 1e9, "kernel": kern_s / nsub * 1e9,
-          "batch_run": per_run_s / nsub * 1e9}
-    c_ns = cref["s"] / nsub * 1e9 if cref else None
+    best = {k: [np.inf, np.inf] for k in ("stagectl", "kernel", "batch_run")}
+    calls = {"stagectl": lambda: simulate(plant, loop, T_FINAL, substeps=SUBSTEPS),
+             "kernel": kernel_only,
+             "batch_run": lambda: simulate(small, make_loop(), T_FINAL, substeps=SUBSTEPS,
+                                           record_states=False, threads=1)}
+    for _ in range(reps):                        # interleaved, best of N
+        for k, fn in calls.items():
+            w, c = _timed_both(fn)
+            per = 8 if k == "batch_run" else 1
+            best[k] = [min(best[k][0], w / per), min(best[k][1], c / per)]
+    if cref:                                     # the C loop again, after the stagectl timings
+        again = c_reference(plant, make_loop(), T.size, reps, ctx)
+        cref["s"], cref["cpu_s"] = min(cref["s"], again["s"]), min(cref["cpu_s"], again["cpu_s"])
+    # headline figures from CPU time (both sides measured the same way); wall time beside
+    ns = {k: v[1] / nsub * 1e9 for k, v in best.items()}
+    ns_wall = {k: v[0] / nsub * 1e9 for k, v in best.items()}
+    c_ns = cref["cpu_s"] / nsub * 1e9 if cref else None
+    c_ns_wall = cref["s"] / nsub * 1e9 if cref else None
     if cref:
         c_same = bool(np.array_equal(cref["pos"], res["pos_table"])
                       and np.array_equal(cref["u"], res["u_cmd"])
@@ -284,9 +303,12 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
         Row(f"batch of {n_batch} perturbed runs", None, batch_s, "s",
             "< 10" if n_batch == 1000 else "", (batch_s < 10) if n_batch == 1000 else None),
         Row("batch: spread of final position (max-min)", None, float(np.ptp(final)) * 1e6, "µm"),
-        Row("stagectl simulate(), ns per substep (whole call)", None, ns["stagectl"], "ns"),
-        Row("stagectl compiled loop alone, ns per substep", None, ns["kernel"], "ns"),
-        Row("stagectl per run in a batch of 8, ns per substep", None, ns["batch_run"], "ns"),
+        Row("stagectl simulate(), ns per substep (whole call; CPU, best of N)", None,
+            ns["stagectl"], "ns", note=f"wall {ns_wall['stagectl']:.1f}"),
+        Row("stagectl compiled loop alone, ns per substep", None, ns["kernel"], "ns",
+            note=f"wall {ns_wall['kernel']:.1f}"),
+        Row("stagectl per run in a batch of 8, ns per substep", None, ns["batch_run"], "ns",
+            note=f"wall {ns_wall['batch_run']:.1f}"),
     ]
     values = {"stagectl_s": stagectl_s, "stagectl_first_call_s": first_call_s,
               "python_control_s": python_control_s, "ratio": ratio,
@@ -296,6 +318,10 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
               "stagectl_loop_ns_per_substep": ns["kernel"],
               "stagectl_batch_run_ns_per_substep": ns["batch_run"],
               "c_ns_per_substep": c_ns, "c_compiler": cref["compiler"] if cref else None,
+              "stagectl_ns_per_substep_wall": ns_wall["stagectl"],
+              "stagectl_loop_ns_per_substep_wall": ns_wall["kernel"],
+              "stagectl_batch_run_ns_per_substep_wall": ns_wall["batch_run"],
+              "c_ns_per_substep_wall": c_ns_wall, "ns_per_substep_clock": "thread CPU time",
               "batch_runs_per_s_1core": rps1, "batch_runs_per_s_all": rpsn,
               "batch_threads_all": nthr, "batch_throughput_size": n_tp,
               "batch_all_over_1core": rpsn / rps1, "batch_threads_identical": batch_same,
@@ -308,7 +334,8 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     if cref:
         rs, rk, rb = ns["stagectl"] / c_ns, ns["kernel"] / c_ns, ns["batch_run"] / c_ns
         rows += [
-            Row(f"C reference ({Path(cref['compiler']).name} -O3), ns per substep", None, c_ns, "ns"),
+            Row(f"C reference ({Path(cref['compiler']).name} -O3), ns per substep", None, c_ns, "ns",
+                note=f"wall {c_ns_wall:.1f}"),
             Row("stagectl simulate() / C", None, rs, "x", "<= 1.5", rs <= 1.5),
             Row("stagectl compiled loop / C", None, rk, "x", "<= 1.5", rk <= 1.5),
             Row("stagectl per run in a batch / C", None, rb, "x", "<= 1.5", rb <= 1.5),

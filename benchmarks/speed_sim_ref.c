@@ -6,7 +6,8 @@
  * Sizes are compile-time constants: -DN=states -DNF=friction elements -DNY=outputs
  * -DIMEAS=measured output.  Usage: ref IN OUT.  IN holds float64: nt, nsub, reps, 0, Ad,
  * Bu, Bf, C, Cv, W, fr, PID params (11), PID state (6), quantum, u_lo, u_hi, reference.
- * OUT: best time of reps runs [s], then y (nt x NY), ym, u, x (nt x N). */
+ * OUT: best wall and best thread-CPU time of reps runs [s], then y (nt x NY), ym, u,
+ * x (nt x N). */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -136,17 +137,22 @@ int main(int argc, char **argv)
     fclose(fp);
     double *oy = malloc(sizeof(double) * nt * NY), *oym = malloc(sizeof(double) * nt);
     double *ou = malloc(sizeof(double) * nt), *ox = malloc(sizeof(double) * nt * N);
-    double best = 1e300;
+    double best = 1e300, best_cpu = 1e300;
     for (int rep = 0; rep < reps; rep++) {
-        struct timespec t0, t1;
+        struct timespec t0, t1, c0, c1;
         clock_gettime(CLOCK_MONOTONIC, &t0);
+        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c0);
         run(nt, nsub, oy, oym, ou, ox);
+        clock_gettime(CLOCK_THREAD_CPUTIME_ID, &c1);
         clock_gettime(CLOCK_MONOTONIC, &t1);
         double dt = (t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec);
+        double dc = (c1.tv_sec - c0.tv_sec) + 1e-9 * (c1.tv_nsec - c0.tv_nsec);
         if (dt < best) best = dt;
+        if (dc < best_cpu) best_cpu = dc;
     }
     FILE *fo = fopen(argv[2], "wb");
     fwrite(&best, sizeof(double), 1, fo);
+    fwrite(&best_cpu, sizeof(double), 1, fo);
     fwrite(oy, sizeof(double), nt * NY, fo);
     fwrite(oym, sizeof(double), nt, fo);
     fwrite(ou, sizeof(double), nt, fo);

@@ -276,7 +276,8 @@ def advance(x, ud, Ad, Bf, Cv, W, fr, nsub, f, work):
     f : ndarray
         ``(nf,)`` friction forces of the last substep (output).
     work : ndarray
-        Scratch space of at least ``n + 3 nf`` floats.
+        Scratch space of ``n + 3 nf`` floats (the generated loop keeps its temporaries
+        in registers and leaves it untouched).
     """
     _advance_kernel(x.shape[0], fr.shape[0])(x, ud, Ad, Bf, Cv, W, fr, int(nsub), f, work)
 

@@ -171,10 +171,11 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
 
     extra = list(getattr(controller, "signals", []))
     nu = len(u_idx)
-    out_y = np.zeros((nb, nt, len(plant.output_names)))
-    out_ym = np.zeros((nb, nt, len(meas_idx)))
-    out_u = np.zeros((nb, nt, nu + len(extra)))
-    out_x = np.zeros((nb, nt if record_states else 0, n))
+    # every entry is written by the loop (compiled or not)
+    out_y = np.empty((nb, nt, len(plant.output_names)))
+    out_ym = np.empty((nb, nt, len(meas_idx)))
+    out_u = np.empty((nb, nt, nu + len(extra)))
+    out_x = np.empty((nb, nt if record_states else 0, n))
 
     use_compiled = hasattr(controller, "compile") if compiled is None else compiled
     if use_compiled:

@@ -40,8 +40,19 @@ def _pa():
 
 
 def study_hash(study) -> str:
-    """SHA-256 of what determines a study's rows (its text)."""
-    return hashlib.sha256(study.source.encode("utf-8")).hexdigest()
+    """SHA-256 of what determines a study's rows: its text, sample count and model file.
+
+    Parameters
+    ----------
+    study : Study
+        The study.
+    """
+    h = hashlib.sha256(study.source.encode("utf-8"))
+    h.update(f"\nsamples={study.samples}\n".encode())
+    model = study.stage.get("model")
+    if model:
+        h.update(Path(model).read_bytes())
+    return h.hexdigest()
 
 
 class ResultStore:
