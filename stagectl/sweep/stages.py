@@ -87,7 +87,7 @@ def _check_values(values: dict[str, np.ndarray], checks: dict[str, str], res: "_
 
 
 class _Result:
-    """Columns of one evaluated chunk."""
+    """Columns of one evaluated chunk: metrics (nan until set), status and reason."""
 
     def __init__(self, n: int, metrics):
         self.metrics = {m: np.full(n, np.nan) for m in metrics}
@@ -122,6 +122,12 @@ def _vcm(model: str | None):
 
 
 class VcmStage:
+    """Adapter of the VCM XY stage: a step of one axis under a PID or the cascade.
+
+    Varied parameters are fields of :class:`stagectl.params.vcm.VcmStageParams` (except
+    those that set limits shared by a batch, :attr:`fixed_parameters`).
+    """
+
     name = "vcm_xy"
     fixed_parameters = {
         "U_max": "it sets the drive limit shared by a batch",
@@ -310,6 +316,12 @@ def _flexure(model: str | None):
 
 
 class FlexureStage:
+    """Adapter of the 4-PP flexure stage: the analytic design model at each sample.
+
+    Varied parameters: the hinge and link dimensions ``r, t, w, l1, l2``, the platform
+    mass and the material's ``E``, ``density``, ``yield_strength``.
+    """
+
     name = "flexure_xy"
     fixed_parameters: dict[str, str] = {}
     default_worst = {"frequency_hz": "min", "feasible": "min"}
