@@ -187,16 +187,20 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
         if ref.shape[1] != nt:
             raise StagectlInputError(f"controller reference has {ref.shape[1]} ticks, need {nt}")
         run_batch = kernels(n, len(f_in), len(plant.output_names), nu, len(d_idx))
-        args = (cc.kernel, Ad, Bu, Bf, Bdist, plant.C, meas_idx, quant, noise, lo, hi,
-                f_vel, fr, dist, x0a, cparams, cstate, ref, int(substeps), Tc, nu,
-                out_y, out_ym, out_u, out_x)
+        def args(ref_rows):
+            return (cc.kernel, Ad, Bu, Bf, Bdist, plant.C, meas_idx, quant, noise, lo, hi,
+                    f_vel, fr, dist, x0a, cparams, cstate, ref_rows, int(substeps), Tc, nu,
+                    out_y, out_ym, out_u, out_x)
         nthreads = min(nb, _threads(threads))
         if nthreads <= 1:
-            run_batch(*args, 0, nb)
+            run_batch(*args(ref), 0, nb)
         else:
+            # each thread its own copy of the reference: the loop takes a view of it per
+            # tick, and views of one shared array would bounce its reference count between
+            # the cores
             edges = np.linspace(0, nb, nthreads + 1).astype(int)
             with ThreadPoolExecutor(nthreads) as pool:
-                for fut in [pool.submit(run_batch, *args, int(a), int(b))
+                for fut in [pool.submit(run_batch, *args(ref.copy()), int(a), int(b))
                             for a, b in zip(edges[:-1], edges[1:])]:
                     fut.result()
     else:
