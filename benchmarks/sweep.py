@@ -60,7 +60,7 @@ def run(ctx: ExperimentContext, samples: int | None = None) -> ExperimentResult:
 
         t0 = time.perf_counter()
         cluster = LocalCluster(n_workers=WORKERS, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.ERROR)
+                               dashboard_address=":0", silence_logs=logging.CRITICAL)
         client = Client(cluster)
         try:
             client.run(_warm, study)

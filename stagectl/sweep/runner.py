@@ -269,9 +269,10 @@ def _dask_client(workers, scheduler):
             return Client(scheduler, timeout="10s"), None
         except (OSError, TimeoutError) as exc:
             raise StagectlInputError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
-    # worker processes start with one BLAS/OpenMP thread (Dask's default environment)
+    # worker processes start with one BLAS/OpenMP thread (Dask's default environment);
+    # their log stays quiet (task errors come back through the futures)
     cluster = LocalCluster(n_workers=workers or _cores(), threads_per_worker=1,
-                           processes=True, dashboard_address=":0", silence_logs=logging.ERROR)
+                           processes=True, dashboard_address=":0", silence_logs=logging.CRITICAL)
     return Client(cluster), cluster
 
 
