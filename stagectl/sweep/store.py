@@ -71,8 +71,13 @@ class ResultStore:
         self.folder = Path(folder)
         self.study = study
         self.chunks = self.folder / "chunks"
+        from .stages import get_stage
+
+        units = get_stage(study.stage["name"]).units
         meta = {"name": study.name, "kind": study.kind, "samples": study.samples,
-                "parameters": study.parameter_names, "metrics": list(study.metrics),
+                "parameters": study.parameter_names,
+                "units": {p: units.get(p, "") for p in study.parameter_names},
+                "metrics": list(study.metrics),
                 "worst": study.worst, "grid_shape": list(study.grid_shape),
                 "study_sha256": study_hash(study)}
         mpath = self.folder / "meta.json"

@@ -58,6 +58,11 @@ def sensitivity(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return rho, src
 
 
+def _display(unit: str) -> tuple[float, str]:
+    # lengths in mm at the plot edge, everything else in its SI unit
+    return (1e3, "mm") if unit == "m" else (1.0, unit or "-")
+
+
 def summarize(folder, *, worst: int = 5) -> dict:
     """Statistics of a finished or partial result folder.
 
@@ -150,7 +155,9 @@ def plot_summary(folder, plot_dir) -> list[Path]:
             for q, ls in (("p50", "-"), ("p95", "--")):
                 ax.axvline(st[q], color="k", ls=ls, lw=0.8, label=q)
             ax.legend(fontsize=7)
-        ax.set_title(m, fontsize=9)
+        missing = s["metrics"][m]["missing"]
+        ax.set_title(m + (f" ({v.size} finite, {missing} without a value)" if missing else ""),
+                     fontsize=9)
         ax.set_ylabel("samples")
     for ax in axes.ravel()[len(metrics):]:
         ax.set_visible(False)
@@ -179,18 +186,20 @@ def plot_summary(folder, plot_dir) -> list[Path]:
         ia, ib = np.unravel_index(idx, shape)
         a_vals[ia, ib] = _col(table, params[0])
         b_vals[ia, ib] = _col(table, params[1])
+        units = meta.get("units", {})
+        (sa, ua), (sb, ub) = (_display(units.get(p, "")) for p in params)
         for m in metrics:
             Z = np.full(shape, np.nan)
             v = _col(table, m).astype(float)
             Z[ia, ib] = np.where(ok, v, np.nan)
             fig, ax = plt.subplots(figsize=(5.5, 4.2))
-            pc = ax.pcolormesh(b_vals * 1e3, a_vals * 1e3, Z, shading="nearest", cmap="viridis")
+            pc = ax.pcolormesh(b_vals * sb, a_vals * sa, Z, shading="nearest", cmap="viridis")
             fig.colorbar(pc, ax=ax, label=m)
             if np.isfinite(Z).sum() > 4 and np.nanmin(Z) < np.nanmax(Z):
-                cs = ax.contour(b_vals * 1e3, a_vals * 1e3, Z, colors="w", linewidths=0.6)
+                cs = ax.contour(b_vals * sb, a_vals * sa, Z, colors="w", linewidths=0.6)
                 ax.clabel(cs, fontsize=7)
-            ax.set_xlabel(f"{params[1]} [mm]")
-            ax.set_ylabel(f"{params[0]} [mm]")
+            ax.set_xlabel(f"{params[1]} [{ub}]")
+            ax.set_ylabel(f"{params[0]} [{ua}]")
             ax.set_title(f"{meta['name']}: {m}")
             written.append(save_figure(fig, plot_dir / f"map_{m}.png"))
     return written
