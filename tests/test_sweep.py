@@ -154,6 +154,42 @@ def test_sweep_matches_a_direct_simulation(vcm, vcm_reference):
                                                   rel=1e-9)
 
 
+def test_tracking_study_matches_a_direct_simulation(tmp_path):
+    # an S-curve move of 1 mm in 40 ms under the PID; one sample recomputed by hand
+    from stagectl.control.pid import DiscretePID, PIDController
+    from stagectl.metrics.tracking import tracking_errors
+    from stagectl.params import load_vcm
+    from stagectl.plants.vcm import vcm_sampled_plant
+    from stagectl.sim import simulate
+    from stagectl.trajectories import SCurveMove
+
+    text = (VCM_STUDY.replace('height = "2mm"', 'type = "track"\ndistance = "1mm"\n'
+                              'move_time = "40ms"')
+            .replace('collect = ["overshoot_pct", "rise_time_s", "steady_state_error_m", '
+                     '"peak_voltage_V"]', 'collect = ["tracking_max_abs_m", "tracking_rms_m", '
+                     '"final_error_m"]')
+            .replace("samples = 12", "samples = 4"))
+    study = parse_study(text, where="t_track.toml")
+    run_study(study, tmp_path / "a", workers=1)
+    run_study(study, tmp_path / "b", workers=2, chunk=1)
+    t = read_results(tmp_path / "a")[0]
+    assert same_rows(t, read_results(tmp_path / "b")[0])
+    assert t.column("status").to_pylist() == ["ok"] * 4
+    P, _ = load_vcm()
+    v = study.sample_values([2])
+    p = dataclasses.replace(P, **{k: float(x[0]) for k, x in v.items()})
+    move = SCurveMove.with_duration(0.0, 1e-3, 0.04)
+    lim = P.U_max / P.Ks
+    loop = PIDController(DiscretePID(1e4, 5e4, 30.0, dt=1e-4, tf=2e-4, u_min=-lim, u_max=lim),
+                         measure="pos_table", drive="u_cmd",
+                         reference=lambda tt: move.evaluate(np.atleast_1d(tt)).pos[0])
+    r = simulate(vcm_sampled_plant(p, "x"), loop, 0.06)
+    e = tracking_errors(move.evaluate(r.t).pos, r["pos_table"][None], axes=("x",))
+    assert t.column("tracking_max_abs_m")[2].as_py() == pytest.approx(e.axes["x"].max_abs,
+                                                                       rel=1e-9)
+    assert t.column("tracking_rms_m")[2].as_py() == pytest.approx(e.axes["x"].rms, rel=1e-9)
+
+
 def test_interrupted_study_resumes_to_the_same_table(vcm, vcm_reference, tmp_path):
     class Stop(Exception):
         pass

@@ -1,12 +1,14 @@
 """What a study can run: one adapter per stage.
 
-- ``vcm_xy``: a step of one VCM axis (Wang et al. 2014) under a position PID
-  (``controller.type = "pid"``) or the cascaded force-compensation controller
-  (``"cascade"``, gains ``design-rule``, ``paper-sim``, ``paper-exp`` or a gains file
-  written by ``stagectl tune``).  The controller is designed for the nominal model;
-  each sample's plant takes its own parameter values (a chunk runs as one batched
-  simulation).  Metrics: the step metrics of :func:`stagectl.metrics.step.step_metrics`,
-  peak drive voltage and coil current.
+- ``vcm_xy``: a step (``experiment.type = "step"``) or a jerk-limited S-curve move
+  (``"track"``: ``distance`` in ``move_time``, then rest) of one VCM axis (Wang et al.
+  2014) under a position PID (``controller.type = "pid"``) or the cascaded
+  force-compensation controller (``"cascade"``, gains ``design-rule``, ``paper-sim``,
+  ``paper-exp`` or a gains file written by ``stagectl tune``).  The controller is
+  designed for the nominal model; each sample's plant takes its own parameter values (a
+  chunk runs as one batched simulation).  Metrics: the step metrics of
+  :func:`stagectl.metrics.step.step_metrics`, or the following error of
+  :func:`stagectl.metrics.tracking.tracking_errors`; peak drive voltage and coil current.
 - ``flexure_xy``: the analytic model of the 4-PP flexure stage (Huang 2011, chapters
   3-5): first natural frequency (eq 4-17), input stiffness and the design constraints
   (bending and axial stress, buckling, t/r) over the notch-hinge dimensions.
@@ -110,6 +112,8 @@ _STEP_METRICS = ("settling_time_s", "overshoot_pct", "overshoot_m", "rise_time_s
                  "undershoot_m", "steady_state_error_m", "steady_state_max_error_m", "settled",
                  "peak_voltage_V", "peak_current_A")
 _STEP_FIELDS = _STEP_METRICS[:-3]
+_TRACK_METRICS = ("tracking_max_abs_m", "tracking_rms_m", "final_error_m", "peak_voltage_V",
+                  "peak_current_A")
 #: a run whose position leaves this many step heights around the target diverged
 _DIVERGED = 100.0
 
@@ -211,54 +215,79 @@ class VcmStage:
         from .study import quantity
 
         kind = tab.get("type", "step")
-        if kind != "step":
-            raise _err(where, "experiment.type", f"{kind!r}: stage vcm_xy runs \"step\"")
-        _only(tab, {"type", "height", "start", "duration", "band", "substeps"}, "experiment", where)
-        out = {"type": "step",
-               "height": quantity(tab.get("height", 2e-3), "m", "experiment.height", where),
+        if kind not in ("step", "track"):
+            raise _err(where, "experiment.type", f"{kind!r}: stage vcm_xy runs \"step\" or "
+                                                  "\"track\"")
+        common = {"type", "start", "duration", "substeps"}
+        if kind == "step":
+            _only(tab, common | {"height", "band"}, "experiment", where)
+        else:
+            _only(tab, common | {"distance", "move_time"}, "experiment", where)
+        out = {"type": kind,
                "start": quantity(tab.get("start", 0.0), "m", "experiment.start", where),
-               "duration": quantity(tab.get("duration", 0.2), "s", "experiment.duration", where),
-               "band": quantity(tab.get("band", 1.5e-6), "m", "experiment.band", where)}
+               "duration": quantity(tab.get("duration", 0.2), "s", "experiment.duration", where)}
+        if kind == "step":
+            out["height"] = quantity(tab.get("height", 2e-3), "m", "experiment.height", where)
+            out["band"] = quantity(tab.get("band", 1.5e-6), "m", "experiment.band", where)
+            if out["band"] <= 0:
+                raise _err(where, "experiment.band", "must be > 0")
+        else:
+            # a jerk-limited S-curve move of `distance` in `move_time`, then rest
+            out["height"] = quantity(tab.get("distance", 5e-3), "m", "experiment.distance", where)
+            out["move_time"] = quantity(tab.get("move_time", 0.1), "s", "experiment.move_time",
+                                        where)
+            if not 0 < out["move_time"] <= out["duration"]:
+                raise _err(where, "experiment.move_time", "must be > 0 and <= duration")
         out["substeps"] = tab.get("substeps", 4)
         if isinstance(out["substeps"], bool) or not isinstance(out["substeps"], int) \
                 or out["substeps"] < 1:
             raise _err(where, "experiment.substeps", f"{out['substeps']!r} must be a whole number >= 1")
         if out["height"] == 0:
-            raise _err(where, "experiment.height", "must not be 0")
-        if out["duration"] <= 0 or out["band"] <= 0:
-            raise _err(where, "experiment.duration", "duration and band must be > 0")
+            raise _err(where, "experiment.height" if kind == "step" else "experiment.distance",
+                       "must not be 0")
+        if out["duration"] <= 0:
+            raise _err(where, "experiment.duration", "must be > 0")
         return out
 
     def metrics(self, experiment: dict) -> tuple[str, ...]:
-        return _STEP_METRICS
+        return _STEP_METRICS if experiment["type"] == "step" else _TRACK_METRICS
 
-    def _cascade(self, stage, ctrl, x0, x1, duration):
-        from ..control.cascade import (CascadeController, CascadeDesign, resolve_gains,
-                                       step_reference)
+    def _trajectory(self, study):
+        """The reference: the step command (cascade: its design motion profile) or the move."""
+        from ..control.cascade import CascadeDesign, step_reference
+        from ..trajectories import SCurveMove
+
+        ex, stage = study.experiment, study.stage
+        x0, x1 = ex["start"], ex["start"] + ex["height"]
+        if ex["type"] == "track":
+            return SCurveMove.with_duration(x0, x1, ex["move_time"], axis=stage["axis"])
+        if study.controller["type"] == "cascade":
+            return step_reference(x0, x1, axis=stage["axis"], duration=ex["duration"],
+                                  design=CascadeDesign.from_model(stage["model"]))
+        return None                                  # the PID takes the ideal step
+
+    def _controller(self, study, traj):
+        from ..control.cascade import CascadeController, CascadeDesign, resolve_gains
         from ..control.coil_profile import CoilProfile
-
-        p = _vcm(stage["model"])
-        design = CascadeDesign.from_model(stage["model"])
-        gains = resolve_gains(ctrl["gains"], p, stage["axis"], design)
-        traj = step_reference(x0, x1, axis=stage["axis"], duration=duration, design=design)
-        profile = CoilProfile.from_params(p, stage["axis"], gains.friction_linear_zone)
-        return CascadeController(gains, traj, axis=stage["axis"], coil_profile=profile)
-
-    def _controller(self, study):
         from ..control.pid import DiscretePID, PIDController
 
-        ex, ctrl, stage = study.experiment, study.controller, study.stage
-        x0, x1 = ex["start"], ex["start"] + ex["height"]
-        if ctrl["type"] == "cascade":
-            return self._cascade(stage, ctrl, x0, x1, ex["duration"])
+        ctrl, stage = study.controller, study.stage
         p = _vcm(stage["model"])
+        if ctrl["type"] == "cascade":
+            gains = resolve_gains(ctrl["gains"], p, stage["axis"],
+                                  CascadeDesign.from_model(stage["model"]))
+            profile = CoilProfile.from_params(p, stage["axis"], gains.friction_linear_zone)
+            return CascadeController(gains, traj, axis=stage["axis"], coil_profile=profile)
         lim = p.U_max / p.Ks
         pid = DiscretePID(ctrl["kp"], ctrl["ki"], ctrl["kd"], dt=ctrl["dt"], tf=ctrl["tf"],
                           u_min=-lim, u_max=lim, anti_windup=ctrl["anti_windup"])
-        return PIDController(pid, measure="pos_table", drive="u_cmd", reference=x1)
+        ref = (study.experiment["start"] + study.experiment["height"] if traj is None
+               else (lambda t: traj.evaluate(np.atleast_1d(t)).pos[0]))
+        return PIDController(pid, measure="pos_table", drive="u_cmd", reference=ref)
 
     def evaluate(self, study, indices, values: dict[str, np.ndarray]) -> dict[str, Any]:
         from ..metrics.step import step_metrics
+        from ..metrics.tracking import tracking_errors
         from ..params.vcm import VcmStageParams
         from ..plants.vcm import vcm_sampled_plant
         from ..sim import simulate
@@ -269,11 +298,13 @@ class VcmStage:
         good = _check_values(values, _checks(VcmStageParams), res)
         ex = study.experiment
         x0, x1 = ex["start"], ex["start"] + ex["height"]
+        traj = self._trajectory(study)
 
         def run(ks):
             pb = dataclasses.replace(p0, **{name: np.asarray(v)[ks] for name, v in values.items()})
             plant = vcm_sampled_plant(pb, study.stage["axis"])
-            r = simulate(plant, self._controller(study), ex["duration"], substeps=ex["substeps"],
+            r = simulate(plant, self._controller(study, traj), ex["duration"],
+                         substeps=ex["substeps"],
                          x0={"pos_table": x0}, record_states=False, threads=1)
             return r.t, np.atleast_2d(r["pos_table"]), np.atleast_2d(r["u_cmd"]), \
                 np.atleast_2d(r["i_coil"])
@@ -288,6 +319,7 @@ class VcmStage:
                         runs.append(([k], run([k])))
                     except Exception as exc:  # noqa: BLE001 - recorded, not raised
                         res.fail(k, STATUS_FAILED, f"{type(exc).__name__}: {exc}")
+        ref = None
         for ks, (t, pos, u, cur) in runs:
             for j, k in enumerate(ks):
                 y = pos[j]
@@ -296,9 +328,17 @@ class VcmStage:
                     res.fail(k, STATUS_UNSTABLE, "position diverged (non-finite or beyond "
                                                  f"{_DIVERGED:g} step heights)")
                     continue
-                sm = step_metrics(t, y, initial=x0, target=x1, band=ex["band"])
-                m = {f: getattr(sm, f) for f in _STEP_FIELDS}
-                m["settled"] = float(sm.settled)
+                if ex["type"] == "step":
+                    sm = step_metrics(t, y, initial=x0, target=x1, band=ex["band"])
+                    m = {f: getattr(sm, f) for f in _STEP_FIELDS}
+                    m["settled"] = float(sm.settled)
+                else:
+                    if ref is None:
+                        ref = traj.evaluate(t).pos[0]
+                    e = tracking_errors(ref[None], y[None], axes=("pos",), contour=False)
+                    m = {"tracking_max_abs_m": e.axes["pos"].max_abs,
+                         "tracking_rms_m": e.axes["pos"].rms,
+                         "final_error_m": float(abs(y[-1] - x1))}
                 m["peak_voltage_V"] = float(np.max(np.abs(u[j])) * p0.Ks)
                 m["peak_current_A"] = float(np.max(np.abs(cur[j])))
                 for name in study.metrics:
