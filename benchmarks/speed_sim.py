@@ -351,7 +351,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     rows += [
         Row(f"batch of {n_tp}, runs per second on 1 thread (best of repeats)", None, rps1, "1/s"),
         Row(f"batch of {n_tp}, runs per second on {nthr} threads", None, rpsn, "1/s"),
-        Row(f"all cores / one core (target on 2 cores)", None, speedup, "x",
+        Row("all cores / one core (target on 2 cores)", None, speedup, "x",
             ">= 1.7" if nthr == 2 else "", (speedup >= 1.7) if nthr == 2 else None),
         Row("batch table identical on 1 and all threads", None, float(batch_same), "", "== 1",
             batch_same),
