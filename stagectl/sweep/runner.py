@@ -202,27 +202,38 @@ def run_study(study, out, *, backend: str = "local", workers: int | None = None,
     chunk = study.chunk if chunk is None else chunk
     if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
         raise StagectlInputError(f"--chunk {chunk!r} must be a whole number >= 1")
-    store = ResultStore(out, study)
-    tasks = store.pending(chunk)
-    done_before = study.samples - sum(b - a for a, b in tasks)
-    nworkers = workers or _cores()
-    bar = _Progress(study.samples, done_before, progress)
-    t0 = time.perf_counter()
-
-    def finished(start, stop, cols):
-        store.write(start, stop, cols)
-        bar.update(stop - start)
-        if on_chunk is not None:
-            on_chunk(start, stop)
-
+    owned = []                                   # client and cluster this call starts
+    if backend == "dask" and client is None and scheduler is not None:
+        client, _ = _dask_client(workers, scheduler)          # unreachable: fail before output
+        owned.append(client)
     try:
-        if tasks and backend == "local":
-            with _one_blas_thread():
-                _run_local(study, tasks, nworkers, finished)
-        elif tasks:
-            nworkers = _run_dask(study, tasks, workers, scheduler, finished, client)
+        store = ResultStore(out, study)
+        tasks = store.pending(chunk)
+        if backend == "dask" and client is None and tasks:
+            client, cluster = _dask_client(workers, None)
+            owned += [client, cluster]
+        done_before = study.samples - sum(b - a for a, b in tasks)
+        nworkers = workers or _cores()
+        bar = _Progress(study.samples, done_before, progress)
+        t0 = time.perf_counter()
+
+        def finished(start, stop, cols):
+            store.write(start, stop, cols)
+            bar.update(stop - start)
+            if on_chunk is not None:
+                on_chunk(start, stop)
+
+        try:
+            if tasks and backend == "local":
+                with _one_blas_thread():
+                    _run_local(study, tasks, nworkers, finished)
+            elif tasks:
+                nworkers = _run_dask(study, tasks, client, finished)
+        finally:
+            bar.close()
     finally:
-        bar.close()
+        for obj in owned:
+            obj.close()
     elapsed = time.perf_counter() - t0
     table, _ = read_results(out)
     status = np.asarray(table.column("status").to_pylist(), dtype=object)
@@ -275,31 +286,19 @@ def _dask_client(workers, scheduler):
     return Client(cluster), cluster
 
 
-def _run_dask(study, tasks, workers, scheduler, finished, client=None) -> int:
+def _run_dask(study, tasks, client, finished) -> int:
     from distributed import as_completed as dask_completed
 
-    own = client is None
-    cluster = None
-    if own:
-        client, cluster = _dask_client(workers, scheduler)
+    n = len(client.scheduler_info().get("workers", {}))
+    key = study_hash(study)[:12]
+    futures = [client.submit(_dask_task, study, a, b, key=f"stagectl-sweep-{key}-{a}-{b}",
+                             pure=False) for a, b in tasks]
     try:
-        n = len(client.scheduler_info().get("workers", {})) or (workers or 0)
-        key = study_hash(study)[:12]
-        futures = [client.submit(_dask_task, study, a, b, key=f"stagectl-sweep-{key}-{a}-{b}",
-                                 pure=False) for a, b in tasks]
-        try:
-            for fut in dask_completed(futures):
-                a, b, cols = fut.result()
-                finished(a, b, cols)
-                fut.release()
-        except BaseException:
-            client.cancel(futures)
-            raise
-        return n
-    finally:
-        if own:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-
-
+        for fut in dask_completed(futures):
+            a, b, cols = fut.result()
+            finished(a, b, cols)
+            fut.release()
+    except BaseException:
+        client.cancel(futures)
+        raise
+    return n
