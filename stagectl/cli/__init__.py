@@ -34,6 +34,7 @@ COMMAND_MODULES = [
     "stagectl.cli.pzt",
     "stagectl.cli.loops",
     "stagectl.cli.frf",
+    "stagectl.cli.sweep",
 ]
 
 
