@@ -26,7 +26,8 @@ def add_gain_args(p) -> None:
     """``--model`` and ``--gains`` (shared with ``stagectl track``)."""
     p.add_argument("--model", metavar="TOML", help="VCM model file (default: bundled vcm_xy.toml)")
     p.add_argument("--gains", default="design-rule", metavar="SET|FILE",
-                   help="paper-sim, paper-exp, design-rule (default) or a gain TOML file")
+                   help="paper-sim, paper-exp, design-rule (default) or a gain TOML file "
+                        "(e.g. written by stagectl tune --out)")
 
 
 def register(sub) -> None:
@@ -104,9 +105,11 @@ def run(args: argparse.Namespace) -> int:
         from ..trajectories import check_stroke
         check_stroke(traj, params.stroke)
     else:
-        traj = step_reference(x0, x1, axis=args.axis, duration=args.duration, design=design)
+        traj = step_reference(x0, x1, axis=args.axis, duration=args.duration, design=design,
+                              gains=gains, params=params)
+    # a voltage-limited profile (tuned gains) is feasible by construction
     r = simulate_axis(params, args.axis, gains, traj, t_final=args.duration,
-                      check=args.profile != "ideal")
+                      check=args.profile != "ideal" and gains.profile_voltage == 0)
     m = step_metrics(r.t, r["pos_table"], initial=x0, target=x1, band=args.band)
     out = {"axis": args.axis, "gains": args.gains, "profile": args.profile,
            "height_m": args.height, **m.to_dict(),

@@ -258,6 +258,16 @@ class CascadeGains:
         With ``stribeck_velocity = vs > 0`` the friction compensator follows the
         shape of eq 5, ``KF sign(v_r) (1 + (Fst/Fc - 1) exp(-(v_r/vs)^2))``, with
         ``static_ratio = Fst/Fc`` [m/s], [1]; 0 gives the paper's ``KF sign(v_r)``.
+    move_time : float
+        Duration of a step's S-curve motion profile [s] (:func:`step_reference`); 0:
+        the design settling time of the model's ``[control]`` group.
+    profile_voltage : float
+        With ``profile_voltage > 0`` a step's motion profile is the minimum-time move
+        of the rigid body under this voltage [V]
+        (:func:`stagectl.tuning.profiles.voltage_limited_step`) instead of an S-curve.
+    U_supply : float
+        Supply voltage the gains were tuned for [V]: :func:`simulate_axis` limits the
+        coil voltage to ``min(U_max, U_supply)``; 0: the plant's ``U_max``.
     Kpc : float
         Coil-position term [V/m]: stiffness on the integral of the damping loop's
         velocity error when that loop feeds back the coil velocity (Y: the coil's
@@ -296,6 +306,9 @@ class CascadeGains:
     stribeck_velocity: float = 0.0
     static_ratio: float = 1.0
     Kpc: float = 0.0
+    move_time: float = 0.0
+    profile_voltage: float = 0.0
+    U_supply: float = 0.0
     label: str = ""
 
     def __post_init__(self):
@@ -446,11 +459,16 @@ def resolve_gains(spec: str, p: VcmStageParams, axis: str,
     if not Path(spec).is_file():
         raise StagectlInputError(f"--gains: '{spec}' is neither one of {', '.join(GAIN_SETS)} "
                                  "nor an existing file")
+    from ..tuning.gains_file import is_gains_file, read_gains_file
+
+    if is_gains_file(spec):            # written by stagectl tune: says its stage and controller
+        return read_gains_file(spec, stage=f"vcm-{axis}", controller="cascade").cascade_gains()
     return CascadeGains.from_file(spec, p, axis)
 
 
 def step_reference(initial: float, target: float, *, axis: str = "x", duration: float = 0.25,
-                   design: CascadeDesign | None = None):
+                   design: CascadeDesign | None = None, gains: CascadeGains | None = None,
+                   params: VcmStageParams | None = None):
     """The motion profile of a step command: a jerk-limited move
     (:meth:`~stagectl.trajectories.SCurveMove.with_duration`) lasting the design
     settling time, then rest until ``duration`` [s].
@@ -459,10 +477,23 @@ def step_reference(initial: float, target: float, *, axis: str = "x", duration: 
     step has none, so its compensation would be idle and friction would be left to the
     integrator.  With the profile the table settles when the move ends if the
     compensated loop keeps the following error inside the band.
+
+    ``gains`` with ``profile_voltage > 0`` (and ``params``, the plant the profile is
+    computed for) give the minimum-time move under that voltage; with
+    ``move_time > 0`` the S-curve lasts ``move_time``.
     """
     from ..trajectories import Dwell, MoveSequence, SCurveMove
 
     d = CascadeDesign.from_model() if design is None else design
+    if gains is not None and gains.profile_voltage > 0:
+        if params is None:
+            raise StagectlInputError("step_reference: a voltage-limited profile needs params")
+        from ..tuning.profiles import voltage_limited_step
+
+        return voltage_limited_step(params, axis, initial, target, gains.profile_voltage,
+                                    duration=duration)
+    if gains is not None and gains.move_time > 0:
+        d = dataclasses.replace(d, settling_time=gains.move_time)
     move = SCurveMove.with_duration(initial, target, d.settling_time, axis=axis)
     rest = duration - move.duration
     return MoveSequence([move, Dwell(target, rest, axis=axis)]) if rest > 0 else move
@@ -767,6 +798,8 @@ def simulate_axis(p: VcmStageParams, axis: str, gains: CascadeGains, trajectory:
     from ..plants.vcm import vcm_sampled_plant
     from ..sim import simulate
 
+    if gains.U_supply > 0:
+        p = dataclasses.replace(p, U_max=np.minimum(p.U_max, gains.U_supply))
     if traj_axis is None:
         traj_axis = axis if axis in trajectory.axes else trajectory.axes[0]
     if check:

@@ -1,0 +1,633 @@
+r"""Robust tuning of the VCM cascade (:mod:`stagectl.control.cascade`) with CasADi/IPOPT.
+
+The sampled-data loop that :class:`~stagectl.control.cascade.CascadeController`
+runs is rolled out symbolically over a set of plant scenarios
+(:mod:`stagectl.tuning.scenarios`): the outer position/velocity part every
+``Tp = 1/position_rate`` and, inside it, ``ndiv`` ticks of the current PI around
+the zero-order-hold discretisation of the axis behind its PWM driver.  The kernel's
+arithmetic is mirrored term by term (filtered backward-difference or coil
+velocity, filtered reference velocity, eq-22 friction compensation with its linear
+zone and Stribeck shape, eq-24 split, position PI, eq 23, current PI and back-EMF
+feed-forward), with two smooth surrogates where the simulator switches:
+
+- friction on coil and table: :math:`F(v) = \tanh(v/\varepsilon)\,(F_c + (F_{st}-F_c)
+  e^{-(v/v_s)^2})` (the simulator's stick/slip rule and eq 5 in the limit
+  :math:`\varepsilon \to 0`);
+- the drive limit: a smooth clip :math:`u - s(u - U) + s(-u - U)` with
+  :math:`s(x) = \tfrac{1}{k}\log(1 + e^{kx})`.
+
+The decision vector is the compensation and loop gains ``Ka, KF, Kv, Kv1, Kp, KI``
+and the velocity-filter time constant (scaled by a starting set, bounded), with
+the step's reference profile fixed per solve: the minimum-time move under a fraction
+of the supply (:mod:`stagectl.tuning.profiles`), the fractions ``profile_fractions``
+each a starting point.  Objectives (``objective``):
+
+``settle``
+    the time spent outside the band (tightened by ``band_margin``), smoothed in the
+    log of the error, :math:`T^{(j)} = T_p \sum_k \mathrm{sigmoid}(\log(e_k^2/b^2)/\kappa)`
+    (for a response that stays in the band once in, its settling time), plus
+    ``log_weight`` times the smoothed log excess (a gradient where the error is
+    outside the band throughout); minimise
+    :math:`w T^{(0)} + (1 - w)\,\mathrm{mean}_j T^{(j)}` (nominal first).
+``itae``
+    :math:`\mathrm{mean}_j \sum_k t_k |e_k|` (smoothed absolute value).
+``track``
+    :math:`\mathrm{mean}_j \sqrt{\mathrm{mean}_k e_k^2}` over the given trajectory.
+
+Constraints: overshoot of the nominal step, peak drive voltage (before the smooth
+clip, every tick, every scenario), peak current reference, and the peak
+sensitivity :math:`M_s = \max_\omega |1/(1 + L(e^{j\omega T_p}))|` of the
+linearised loop, broken at the current reference, with the current loop lifted to
+the outer rate (``|1 + L|^2 >= 1/Ms_max^2`` on a frequency grid, every scenario).
+IPOPT gets exact first derivatives from CasADi's algorithmic differentiation and a
+limited-memory Hessian.
+
+References
+----------
+.. [1] F. Wang et al., "Dynamic modeling and control of a novel XY positioning stage
+   for semiconductor packaging", Trans. Inst. Meas. Control 37(2), 2014.
+.. [2] J. A. E. Andersson et al., "CasADi: a software framework for nonlinear
+   optimization and optimal control", Math. Prog. Comp. 11, 2019.
+.. [3] K. J. Astrom, T. Hagglund, *Advanced PID Control*, ISA, 2006 (Ms as a
+   robustness measure, section 4.4).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+from ..control.cascade import CascadeController, CascadeGains, moving_mass
+from ..errors import StagectlInputError
+from ..plants.vcm import vcm_axis_matrices
+
+__all__ = ["CascadeProblem", "CascadeTuner", "CascadeTuningResult", "TUNED_FIELDS",
+           "lifted_loop", "peak_sensitivity", "InfeasibleTuningError"]
+
+#: the gain fields the tuner moves (scaled by the starting set)
+TUNED_FIELDS = ("Ka", "KF", "Kv", "Kv1", "Kp", "KI", "velocity_filter")
+
+
+class InfeasibleTuningError(StagectlInputError):
+    """No start met the constraints; ``report`` names the binding one(s)."""
+
+    def __init__(self, message: str, report: dict):
+        super().__init__(message)
+        self.report = report
+
+
+@dataclass(frozen=True)
+class CascadeProblem:
+    """What to tune for.
+
+    Parameters
+    ----------
+    objective : {"settle", "itae", "track"}
+        Cost (see the module docstring).
+    height : float
+        Step height [m] (settle, itae).
+    band : float
+        Settling band half-width [m].
+    max_overshoot : float
+        Overshoot limit of the nominal step, fraction of the height [1].
+    u_max : float
+        Drive command limit (the supply the gains are tuned for, over ``Ks``) [V].
+    ms_max : float
+        Limit on the peak sensitivity of the linearised loop [1] (``inf``: none).
+    horizon : float
+        Rolled-out time [s].
+    profile_fractions : tuple of float
+        Voltages of the step's minimum-time motion profile tried, as fractions of
+        ``u_max``, each a start [1].
+    move_times : tuple of float
+        Durations of the step's S-curve profile tried instead (when not empty), each a
+        start [s] (Y: the compliant fin-table link rings after the bang-bang move).
+    gain_bounds : tuple of float
+        Each tuned gain within ``[lo, hi]`` times its starting value [1].
+    voltage_headroom : float
+        The drive clips at ``u_max`` (smoothly in the rollout); the command before the
+        clip at the last current-loop tick of each outer period (after the current
+        loop's answer to the new reference) may ask at most ``voltage_headroom * u_max`` [1].
+    band_softness : float
+        ``kappa`` of the settle surrogate [1].
+    log_weight : float
+        Weight of the log-excess term of the settle surrogate [1].
+    tuned : tuple of str
+        Which of :data:`TUNED_FIELDS` move (the others stay at the start).
+    hessian : {"exact", "limited-memory"}
+        IPOPT's Hessian: CasADi's exact second derivatives or L-BFGS.
+    jit : bool
+        Compile the NLP functions to C (needs a C compiler; falls back if absent).
+    band_margin : float
+        The band of the surrogate is ``band_margin * band`` [1].
+    nominal_weight : float
+        Weight ``w`` of the nominal plant's settling time in the settle cost [1].
+    friction_eps : float
+        Velocity scale of the tanh friction surrogate [m/s].
+    trajectory : Trajectory, optional
+        Reference of the ``track`` objective.
+    max_iter : int
+        IPOPT iterations per start.
+    """
+
+    objective: str = "settle"
+    height: float = 2e-3
+    band: float = 1.5e-6
+    max_overshoot: float = 0.01
+    u_max: float = 24.0
+    ms_max: float = 2.0
+    horizon: float = 0.06
+    profile_fractions: tuple = (0.8, 0.86)
+    move_times: tuple = ()
+    gain_bounds: tuple = (0.1, 30.0)
+    voltage_headroom: float = 1.25
+    band_softness: float = 0.5
+    log_weight: float = 0.05
+    tuned: tuple = ("Kv", "Kp", "KI", "velocity_filter")
+    hessian: str = "limited-memory"
+    jit: bool = False
+    band_margin: float = 0.6
+    nominal_weight: float = 0.5
+    friction_eps: float = 1e-3
+    trajectory: object = None
+    max_iter: int = 60
+
+    def __post_init__(self):
+        if self.objective not in ("settle", "itae", "track"):
+            raise StagectlInputError(f"--objective must be settle, itae or track, got '{self.objective}'")
+        for name in ("height", "band", "u_max", "horizon", "ms_max", "friction_eps"):
+            v = getattr(self, name)
+            if not (v > 0):
+                raise StagectlInputError(f"{name}={v} must be > 0")
+        if not 0 <= self.max_overshoot < 1:
+            raise StagectlInputError(f"max overshoot {self.max_overshoot} must be in [0, 1)")
+        if self.objective == "track" and self.trajectory is None:
+            raise StagectlInputError("the track objective needs a trajectory")
+        if any(not (0 < f < 1) for f in self.profile_fractions):
+            raise StagectlInputError(f"profile fractions {self.profile_fractions} must lie in (0, 1)")
+
+    def to_dict(self) -> dict:
+        d = {k: getattr(self, k) for k in ("objective", "height", "band", "max_overshoot", "u_max",
+                                             "ms_max", "horizon", "band_margin", "nominal_weight",
+                                             "friction_eps")}
+        d["profile_fractions"] = list(self.profile_fractions)
+        d["move_times"] = list(self.move_times)
+        d["gain_bounds"] = list(self.gain_bounds)
+        return d
+
+
+@dataclass
+class CascadeTuningResult:
+    """Outcome of :meth:`CascadeTuner.tune`.
+
+    Attributes
+    ----------
+    gains : CascadeGains
+        The tuned gains (``move_time`` and ``U_supply`` set).
+    cost : float
+        Objective of the surrogate at the optimum.
+    solver_status : str
+        IPOPT's return status of the kept start.
+    iterations : int
+        IPOPT iterations over all starts.
+    seconds : float
+        Wall time.
+    ms : float
+        Largest peak sensitivity over the scenarios (linearised loop).
+    surrogate : dict
+        Per-scenario surrogate figures (settling-time variables, peak voltage).
+    starts : list of dict
+        Every start: move time, status, cost.
+    """
+
+    gains: CascadeGains
+    cost: float
+    solver_status: str
+    iterations: int
+    seconds: float
+    ms: float
+    surrogate: dict
+    starts: list = field(default_factory=list)
+
+
+def _zoh(A, B, dt):
+    n, m = A.shape[0], B.shape[1]
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = A * dt, B * dt
+    E = scipy.linalg.expm(M)
+    return E[:n, :n], E[:n, n:]
+
+
+def _plant(p, axis, dt):
+    A, B, C = vcm_axis_matrices(p, axis, drive=True)
+    Ad, Bd = _zoh(A, B, dt)
+    return Ad, Bd, C
+
+
+def lifted_loop(p, axis: str, gains: CascadeGains):
+    """The current loop closed around the plant and lifted to the outer rate.
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        Plant parameters (scalars).
+    axis : {"x", "y"}
+        Axis.
+    gains : CascadeGains
+        Rates and the current PI (``Kcp``, ``Kci``).
+
+    Returns
+    -------
+    (A4, B4, C2) : arrays
+        State update over one outer period from the held current reference, and the
+        rows of ``[pos_table, vel_coil]`` (friction and limits left out).
+    """
+    dt = 1.0 / gains.current_rate
+    ndiv = int(round(gains.current_rate / gains.position_rate))
+    Ad, Bd, C = _plant(p, axis, dt)
+    n = Ad.shape[0]
+    ci = C[2]                                            # coil current row
+    Acl = np.zeros((n + 1, n + 1))
+    Acl[:n, :n] = Ad - gains.Kcp * np.outer(Bd[:, 0], ci)
+    Acl[:n, n] = Bd[:, 0]
+    Acl[n, :n] = -dt * gains.Kci * ci
+    Acl[n, n] = 1.0
+    Bcl = np.concatenate([gains.Kcp * Bd[:, 0], [dt * gains.Kci]])
+    A4, B4 = np.eye(n + 1), np.zeros(n + 1)
+    for _ in range(ndiv):
+        A4, B4 = Acl @ A4, Acl @ B4 + Bcl
+    C2 = np.zeros((2, n + 1))
+    C2[0, :n], C2[1, :n] = C[0], C[3]
+    return A4, B4, C2
+
+
+def _plant_response(p, axis, gains, w):
+    A4, B4, C2 = lifted_loop(p, axis, gains)
+    Tp = 1.0 / gains.position_rate
+    z = np.exp(1j * w * Tp)
+    I = np.eye(A4.shape[0])
+    return np.array([C2 @ np.linalg.solve(zi * I - A4, B4) for zi in z]), z   # (nw, 2)
+
+
+def _one_plus_L(th, P, z, Tp, coil, Ki, Kv0, lib=np):
+    """Real and imaginary parts of ``1 + L`` on the grid ``z`` (plant responses ``P``,
+    ``(nw, 2)`` for ``[pos, vel_coil]``), in real arithmetic so that ``th`` may be
+    CasADi symbols."""
+    _, _, Kv, _, Kp, KI, tf = th
+    cst = (lambda a: ca.DM(a)) if lib is ca else (lambda a: np.asarray(a))
+    q = 1.0 / z
+    c1 = 1.0 / (z - 1.0)
+    A1, A2 = Ki * P[:, 0], Ki * Tp * c1 * P[:, 0]
+    G = Ki * Kv0 * (P[:, 1] if coil else (1 - q) / Tp * P[:, 0])
+    a = Tp / (tf + Tp)
+    Dr = 1 - (1 - a) * cst(q.real)
+    Di = -(1 - a) * cst(q.imag)
+    D2 = Dr * Dr + Di * Di
+    Fr, Fi = a * Dr / D2, -a * Di / D2
+    re = 1 + Kp * cst(A1.real) + KI * cst(A2.real) + Kv * (Fr * cst(G.real) - Fi * cst(G.imag))
+    im = Kp * cst(A1.imag) + KI * cst(A2.imag) + Kv * (Fr * cst(G.imag) + Fi * cst(G.real))
+    return re, im
+
+
+def peak_sensitivity(p, axis: str, gains: CascadeGains, *, n: int = 400) -> float:
+    """Peak sensitivity ``Ms`` of the linearised cascade loop (broken at the current
+    reference, current loop lifted to the outer rate, friction left out).
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        Plant parameters (scalars).
+    axis : {"x", "y"}
+        Axis.
+    gains : CascadeGains
+        Gains.
+    n : int
+        Frequency grid points (log-spaced up to Nyquist).
+    """
+    Tp = 1.0 / gains.position_rate
+    w = np.logspace(0, math.log10(0.999 * math.pi / Tp), n)
+    P, z = _plant_response(p, axis, gains, w)
+    th = [gains.Ka, gains.KF, gains.Kv, gains.Kv1, gains.Kp, gains.KI, gains.velocity_filter]
+    re, im = _one_plus_L(th, P, z, Tp, gains.velocity_feedback == "coil", gains.Ki, gains.Kv0)
+    return float(np.max(1.0 / np.hypot(re, im)))
+
+
+def _smooth_max(x, k: float = 300.0):
+    """Log-sum-exp maximum of the entries of a row (over-estimates by at most
+    ``log(n)/k``)."""
+    m = ca.mmax(x)
+    return m + ca.log(ca.sum2(ca.exp(k * (x - m)))) / k
+
+
+def _smooth_abs(x, d):
+    return ca.sqrt(x * x + d * d)
+
+
+def _smooth_clip(u, U, k):
+    sp = lambda x: ca.log1p(ca.exp(-ca.fabs(k * x))) / k + ca.fmax(x, 0)   # noqa: E731 (stable softplus)
+    return u - sp(u - U) + sp(-u - U)
+
+
+class CascadeTuner:
+    """Tune the cascade of one VCM axis over a scenario set.
+
+    Parameters
+    ----------
+    problem : CascadeProblem
+        Objective and constraints.
+    progress : callable, optional
+        Called with one line of text per block of IPOPT iterations and per start.
+    progress_every : int
+        IPOPT iterations per progress line.
+    """
+
+    def __init__(self, problem: CascadeProblem, *, progress: Callable[[str], None] | None = None,
+                 progress_every: int = 10):
+        self.problem = problem
+        self.progress = progress or (lambda s: None)
+        self.progress_every = progress_every
+
+    # -- reference -----------------------------------------------------------------------
+    def _reference(self, p, axis, gains, N):
+        """Rows [x_r, v_r, a_r(t+lead), v_r(t+lead)] at the outer ticks (the controller's own)."""
+        from ..control.cascade import CoilProfile, step_reference
+
+        pr = self.problem
+        if pr.objective == "track":
+            traj = pr.trajectory
+        else:
+            traj = step_reference(0.0, pr.height, axis=axis, duration=pr.horizon + 0.05,
+                                  gains=gains, params=p)
+        profile = CoilProfile.from_params(p, axis, gains.friction_linear_zone) if axis == "y" else None
+        ctrl = CascadeController(gains, traj, coil_profile=profile)
+        t = np.arange(N) / gains.position_rate
+        ref = ctrl.reference(t)
+        return ref - np.array([ref[0, 0], 0, 0, 0]), t, traj
+
+    # -- rollout -------------------------------------------------------------------------
+    def _step_function(self, axis, base: CascadeGains, n):
+        """One outer period; symbolic plant matrices (per scenario) as parameters."""
+        pr = self.problem
+        ndiv = int(round(base.current_rate / base.position_rate))
+        Tp, dt = 1.0 / base.position_rate, 1.0 / base.current_rate
+        coil = base.velocity_feedback == "coil"
+        z = ca.SX.sym("z", n + 6)            # plant, vf, vrf, xprev, xrprev, Ipos, Icur
+        th = ca.SX.sym("th", 7)
+        ref = ca.SX.sym("ref", 4)
+        pp = ca.SX.sym("pp", n * n + 3 * n + 5 * n + 4)  # Ad, Bd, C, [Fc, Fst, share, vs]
+        Ad = ca.reshape(pp[:n * n], n, n)
+        Bd = ca.reshape(pp[n * n:n * n + 3 * n], n, 3)
+        C = ca.reshape(pp[n * n + 3 * n:n * n + 8 * n], 5, n)
+        Fc, Fst, share, vs = (pp[n * n + 8 * n + i] for i in range(4))
+        Ka, KF, Kv, Kv1, Kp, KI, tf = (th[i] for i in range(7))
+        x, vf, vrf, xprev, xrprev, Ipos, Icur = (z[:n], z[n], z[n + 1], z[n + 2], z[n + 3], z[n + 4],
+                                                 z[n + 5])
+        xr, vr, ar, vlead = ref[0], ref[1], ref[2], ref[3]
+        y = ca.mtimes(C, x)
+        pos = y[0]
+        if coil:
+            raw, raw_r = y[3], vr
+        else:
+            raw, raw_r = (pos - xprev) / Tp, (xr - xrprev) / Tp
+        vf = (tf * vf + Tp * raw) / (tf + Tp)
+        vrf = (tf * vrf + Tp * raw_r) / (tf + Tp)
+        vlin = base.friction_linear_zone
+        sgn = ca.fmin(ca.fmax(vlead / vlin, -1), 1) if vlin > 0 else ca.sign(vlead)
+        if base.stribeck_velocity > 0:
+            sgn = sgn * (1 + (base.static_ratio - 1) * ca.exp(-(vlead / base.stribeck_velocity) ** 2))
+        e = xr - pos
+        uc = Ka * ar + KF * sgn + Kv * base.Kv0 * (vrf - vf) + Kv * (Kv1 - base.Kv0) * vlead + Kp * e + Ipos
+        iref = base.Ki * uc
+        Ipos_n = Ipos + Tp * KI * e
+        eps = pr.friction_eps
+
+        def fric(v):
+            return ca.tanh(v / eps) * (Fc + (Fst - Fc) * ca.exp(-(v / vs) ** 2))
+
+        upre = []
+        for _ in range(ndiv):
+            yi = ca.mtimes(C, x)
+            ei = iref - yi[2]
+            upi = base.Kcp * ei + Icur
+            u = upi + base.Kb_ff * vlead
+            upre.append(u)
+            us = _smooth_clip(u, pr.u_max, 20.0 / pr.u_max * 10)
+            F_coil = -share * fric(yi[3])
+            F_table = -(1 - share) * fric(yi[1])
+            x = ca.mtimes(Ad, x) + Bd[:, 0] * us + Bd[:, 1] * F_coil + Bd[:, 2] * F_table
+            Icur = Icur + dt * base.Kci * ei
+        zn = ca.vertcat(x, vf, vrf, pos, xr, Ipos_n, Icur)
+        out = ca.vertcat(pos, iref, *upre)
+        return ca.Function("outer", [z, ref, th, pp], [zn, out]), ndiv
+
+    def _scenario_vector(self, p, axis, dt):
+        Ad, Bd, C = _plant(p, axis, dt)
+        return np.concatenate([Ad.ravel(order="F"), Bd.ravel(order="F"), C.ravel(order="F"),
+                               [p.Fc, p.Fst, p.friction_coil_share, p.vs]])
+
+    # -- the solve -----------------------------------------------------------------------
+    def tune(self, scenarios, axis: str, start: CascadeGains) -> CascadeTuningResult:
+        """Solve from ``start`` (one start per move time) over ``scenarios``.
+
+        Parameters
+        ----------
+        scenarios : sequence of VcmStageParams
+            Plants; the first is the nominal one.
+        axis : {"x", "y"}
+            Axis.
+        start : CascadeGains
+            Starting gains (also the scale of the decision vector and the source of
+            the fixed hardware entries: rates, current PI, feed-forward lead).
+        """
+        pr = self.problem
+        t0 = time.perf_counter()
+        plants = list(scenarios)
+        S = len(plants)
+        base = dataclasses.replace(start, U_supply=pr.u_max * plants[0].Ks)
+        dt, Tp = 1.0 / base.current_rate, 1.0 / base.position_rate
+        horizon = pr.trajectory.duration if pr.objective == "track" else pr.horizon
+        N = int(round(horizon / Tp))
+        n = vcm_axis_matrices(plants[0], axis, drive=True)[0].shape[0]
+        f, ndiv = self._step_function(axis, base, n)
+        roll = f.mapaccum("roll", N)
+        PP = np.column_stack([self._scenario_vector(q, axis, dt) for q in plants])
+        scale = np.array([getattr(base, k) if k != "Kv" else base.Kv for k in TUNED_FIELDS])
+        scale = np.where(scale > 0, scale, 1.0)
+        s = ca.MX.sym("s", 7)
+        th = ca.exp(s) * ca.DM(scale)          # log-scaled gains
+        # Ms grid: numeric plant responses, symbolic controller
+        w = np.logspace(1, math.log10(0.95 * math.pi / Tp), 60)
+        coil = base.velocity_feedback == "coil"
+        t_k = np.arange(N) * Tp
+        lo, hi = pr.gain_bounds
+
+        best, starts, iters = None, [], 0
+        if pr.objective == "track":
+            start_list = [{}]
+        elif pr.move_times:
+            start_list = [{"move_time": T, "profile_voltage": 0.0} for T in pr.move_times]
+        else:
+            start_list = [{"profile_voltage": f * pr.u_max * plants[0].Ks, "move_time": 0.0}
+                          for f in pr.profile_fractions]
+        for prof in start_list:
+            tag = (f"profile {prof['profile_voltage']:.1f} V" if prof.get("profile_voltage")
+                   else f"S-curve {prof['move_time'] * 1e3:.1f} ms" if prof.get("move_time") else "track")
+            ref, _, _ = self._reference(plants[0], axis, dataclasses.replace(base, **prof), N)
+            REF = ca.DM(ref.T)
+            g, lbg, ubg, names = [], [], [], []
+            ts = ca.MX.sym("ts", 0)
+            costs = []
+            target = pr.height if pr.objective != "track" else None
+            for j in range(S):
+                _, out = roll(ca.DM.zeros(n + 6), REF, ca.repmat(th, 1, N), ca.repmat(ca.DM(PP[:, j]), 1, N))
+                pos, iref, U = out[0, :], out[1, :], out[2:, :]
+                e = (pos - (target if target is not None else REF[0, :]))
+                if pr.objective == "settle":
+                    b = pr.band * pr.band_margin
+                    lr = (ca.log(e * e + (0.05 * b) ** 2) - math.log(b * b)) / pr.band_softness
+                    sp = ca.log1p(ca.exp(-ca.fabs(lr))) + ca.fmax(lr, 0)      # softplus
+                    costs.append(ca.sum2(1 / (1 + ca.exp(-lr)) + pr.log_weight * sp) * Tp)
+                elif pr.objective == "itae":
+                    costs.append(ca.sum2(ca.DM(t_k).T * _smooth_abs(e, 0.1 * pr.band)) * Tp / pr.height)
+                else:
+                    costs.append(ca.sqrt(ca.sum2(e * e) / N + 1e-18) / pr.band)
+                if j == 0 and pr.objective != "track":
+                    g.append(_smooth_max((pos - pr.height) / pr.height / max(pr.max_overshoot, 1e-4)))
+                    lbg.append([-np.inf])
+                    ubg.append([1.0])
+                    names += ["overshoot"]
+                Uv = U[-1, :] / (pr.u_max * pr.voltage_headroom)
+                g.append(_smooth_max(ca.horzcat(Uv, -Uv)))
+                lbg.append([-np.inf])
+                ubg.append([1.0])
+                names += ["peak voltage"]
+                g.append(_smooth_max(ca.horzcat(iref, -iref) / base.I_max))
+                lbg.append([-np.inf])
+                ubg.append([1.0])
+                names += ["peak current"]
+                if math.isfinite(pr.ms_max):
+                    P, z = _plant_response(plants[j], axis, base, w)
+                    re, im = _one_plus_L([th[i] for i in range(7)], P, z, Tp, coil, base.Ki,
+                                         base.Kv0, lib=ca)
+                    g.append(re * re + im * im)
+                    lbg.append(np.full(len(z), 1.0 / pr.ms_max ** 2))
+                    ubg.append(np.full(len(z), np.inf))
+                    names += ["Ms"] * len(z)
+            if pr.objective == "settle":
+                wn = pr.nominal_weight if S > 1 else 1.0
+                J = (wn * costs[0] + (1 - wn) * sum(costs) / S) / 0.01
+            else:
+                J = sum(costs) / S
+            xdec = ca.vertcat(s, ts)
+            nlp = {"x": xdec, "f": J, "g": ca.vertcat(*g)}
+            lbx = np.concatenate([np.full(7, math.log(lo)), np.zeros(ts.shape[0])])
+            ubx = np.concatenate([np.full(7, math.log(hi)), np.full(ts.shape[0], 2 * horizon)])
+            fixed = [i for i, k in enumerate(TUNED_FIELDS) if k not in pr.tuned]
+            lbx[fixed] = ubx[fixed] = 0.0
+            cb = _Progress(self.progress, self.progress_every, xdec.shape[0], nlp["g"].shape[0],
+                           tag)
+            solver = ca.nlpsol("cascade_tune", "ipopt", nlp, {
+                "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                "ipopt.max_iter": pr.max_iter, "ipopt.hessian_approximation": pr.hessian,
+                "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
+                "iteration_callback": cb, "ipopt.mu_strategy": "adaptive", "ipopt.mu_init": 1e-3, **_jit_options(pr.jit)})
+            x0 = np.concatenate([np.zeros(7), np.full(ts.shape[0], 1.2 * horizon)])
+            fg = ca.Function("fg", [xdec], [J, nlp["g"]])
+            J0, g0 = (np.asarray(v).ravel() for v in fg(x0))
+            self.debug_ = (fg, x0, xdec, J)
+            v0 = np.maximum(np.concatenate(lbg) - g0, 0) + np.maximum(g0 - np.concatenate(ubg), 0)
+            worst0 = {}
+            for nm, v in zip(names, v0):
+                worst0[nm] = max(worst0.get(nm, 0.0), float(v))
+            self.progress(f"  start: cost {float(J0[0]):.4g}, violations "
+                          + ", ".join(f"{k} {v:.3g}" for k, v in worst0.items() if v > 0) or "none")
+            sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
+            st = solver.stats()
+            iters += int(st.get("iter_count", 0))
+            gval = np.asarray(sol["g"]).ravel()
+            viol = np.maximum(np.concatenate(lbg) - gval, 0) + np.maximum(gval - np.concatenate(ubg), 0)
+            status = st["return_status"]
+            ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level") or (
+                status == "Maximum_Iterations_Exceeded" and float(np.max(viol)) < 1e-4)
+            xs = np.asarray(sol["x"]).ravel()
+            entry = {"profile": tag, "status": status, "cost": float(sol["f"]),
+                     "max_violation": float(np.max(viol)), "iterations": int(st.get("iter_count", 0))}
+            if not ok:
+                bind = {}
+                for nm, v in zip(names, viol):
+                    bind[nm] = max(bind.get(nm, 0.0), float(v))
+                entry["binding"] = sorted((k for k, v in bind.items() if v > 1e-6),
+                                          key=lambda k: -bind[k])
+            starts.append(entry)
+            self.progress(f"  start ({tag}): {status}, cost {entry['cost']:.4g}, "
+                          f"{entry['iterations']} iterations")
+            if ok and (best is None or entry["cost"] < best[0]):
+                best = (entry["cost"], xs, status, prof)
+        if best is None:
+            binding = [b for e in starts for b in e.get("binding", [])]
+            names_b = ", ".join(dict.fromkeys(binding)) or "unknown"
+            raise InfeasibleTuningError(
+                f"no gains meet the constraints on the scenario set; binding: {names_b} "
+                f"(relax --max-overshoot/--umax/--ms, widen the move time or the horizon)",
+                {"starts": starts})
+        _, xs, status, prof = best
+        vals = dict(zip(TUNED_FIELDS, np.exp(xs[:7]) * scale))
+        gains = dataclasses.replace(base, **vals, **prof,
+                                    label=f"tuned (CasADi/IPOPT, {pr.objective}, {S} scenarios)")
+        ms = max(peak_sensitivity(q, axis, gains) for q in plants)
+        sur = {}
+        return CascadeTuningResult(gains, best[0], status, iters, time.perf_counter() - t0, ms, sur,
+                                   starts)
+
+
+def _jit_options(on: bool) -> dict:
+    import shutil
+
+    if not on or shutil.which("gcc") is None and shutil.which("cc") is None:
+        return {}
+    return {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}}
+
+
+class _Progress(ca.Callback):
+    """IPOPT iteration callback: one line every ``every`` iterations."""
+
+    def __init__(self, emit, every, nx, ng, tag):
+        ca.Callback.__init__(self)
+        self.emit, self.every, self.nx, self.ng, self.tag = emit, every, nx, ng, tag
+        self.k = 0
+        self.construct("progress", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        n = ca.nlpsol_out(i)
+        if n in ("f",):
+            return ca.Sparsity.scalar()
+        if n in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if n in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        self.k += 1
+        if self.k % self.every == 0 or self.k == 1:
+            self.emit(f"  IPOPT {self.tag}: iteration {self.k}, cost {float(arg[1]):.5g}")
+        return [0]
