@@ -4,45 +4,76 @@ nonlinear plant (friction, quantisation, saturation)."""
 from __future__ import annotations
 
 import argparse
+import copy
+import sys
+from pathlib import Path
 from datetime import datetime, timezone
 
 import numpy as np
 
 from ..control.pid import DiscretePID, PIDController
-from ..io import save_figure, write_atomic
+from ..errors import StagectlInputError
+from ..io import save_figure
 from ..metrics.step import step_metrics
 from ..params import load_vcm
-from ..params.pid import PidGains, pid_gains_toml
 from ..plants.vcm import vcm_axis_with_drive, vcm_sampled_plant
 from ..sim import simulate
 from ..tuning.pid import PidTuner
-from ._common import print_json, quantity_type
+from ._common import print_json, positive_int, quantity_type, seed_int
 
 __all__ = ["register", "tune_vcm"]
 
 
 def register(sub) -> None:
-    p = sub.add_parser("tune", help="tune the VCM position PID with CasADi/IPOPT",
-                       description="Tune kp, ki, kd of the discrete position PID of a VCM axis "
-                                   "on its linear model (step + friction load, overshoot, "
-                                   "voltage and settling-band constraints) with CasADi/IPOPT, "
-                                   "then run the step on the nonlinear plant.")
-    p.add_argument("--axis", choices=["x", "y"], default="x")
+    p = sub.add_parser("tune", help="tune the controller of a stage (CasADi/IPOPT), verified on "
+                                    "the nonlinear simulator",
+                       description="Tune the VCM cascade (or a position PID) with CasADi/IPOPT "
+                                   "over a set of plant scenarios (friction, masses, named "
+                                   "parameters), then verify the gains on the full nonlinear "
+                                   "sampled-data simulator (nominal plant and a Monte Carlo set) "
+                                   "and write them with what they were tuned for and the "
+                                   "verified metrics.")
+    p.add_argument("--stage", choices=["vcm-x", "vcm-y", "pzt-xy"],
+                   help="stage to tune (default vcm-x; --axis x|y is the same as vcm-x|vcm-y)")
+    p.add_argument("--axis", choices=["x", "y"], help="VCM axis (older form of --stage)")
+    p.add_argument("--controller", choices=["cascade", "pid"], default="cascade",
+                   help="controller structure (default cascade, the one step/track/iso230 run)")
+    p.add_argument("--objective", choices=["settle", "itae", "track"], default="settle",
+                   help="settle: time outside the band; itae; track: RMS error on a 16 mm circle")
     p.add_argument("--model", metavar="FILE", help="VCM model file (default: bundled)")
-    p.add_argument("--step", type=quantity_type("m"), default=2e-3, help="step height (default 2mm)")
-    p.add_argument("--overshoot", type=quantity_type("1", positive=False), default=0.01,
-                   help="allowed overshoot (default 1%%)")
+    p.add_argument("--height", "--step", dest="step", type=quantity_type("m"), default=2e-3,
+                   help="step height (default 2mm)")
+    p.add_argument("--max-overshoot", "--overshoot", dest="overshoot",
+                   type=quantity_type("1", positive=False), default=0.01,
+                   help="allowed overshoot of the nominal step (default 1%%)")
     p.add_argument("--band", type=quantity_type("m"), default=1.5e-6, help="settling band (default 1.5um)")
+    p.add_argument("--umax", type=quantity_type("V"), default=24.0,
+                   help="supply voltage to tune for, <= the model's U_max (default 24V)")
+    p.add_argument("--ms", type=float, default=2.0,
+                   help="limit on the peak sensitivity Ms of the linearised loop (default 2)")
+    p.add_argument("--scenarios", type=positive_int, default=16,
+                   help="plant scenarios of the tuning problem (default 16)")
+    p.add_argument("--perturb", action="append", default=[], metavar="NAME=LO:HI",
+                   help="also vary plant parameter NAME by a factor in [LO, HI] (repeatable)")
+    p.add_argument("--friction-range", default="0.5:2", metavar="LO:HI",
+                   help="friction factor range of the scenarios (default 0.5:2)")
+    p.add_argument("--mass-spread", type=quantity_type("1", positive=False), default=0.2,
+                   help="mass spread of the scenarios (default 20%%)")
+    p.add_argument("--mc", type=seed_int, default=200,
+                   help="perturbed plants of the verification (default 200)")
+    p.add_argument("--seed", type=seed_int, default=2014, help="seed of the Monte Carlo plants")
+    p.add_argument("--max-iter", type=positive_int, default=20, help="IPOPT iterations per start")
     p.add_argument("--settle", type=quantity_type("s"), default=None,
-                   help="require settling into the band by this time (e.g. 60ms)")
-    p.add_argument("--horizon", type=quantity_type("s"), default=0.12, help="tuning horizon (default 120ms)")
+                   help="PID only: require settling into the band by this time (e.g. 60ms)")
+    p.add_argument("--horizon", type=quantity_type("s"), default=None,
+                   help="rolled-out time (default 40ms cascade, 120ms PID)")
     p.add_argument("--rate", type=quantity_type("Hz"), default=None,
-                   help="position-loop rate (default: the model's position_rate)")
+                   help="PID only: position-loop rate (default: the model's position_rate)")
     p.add_argument("--no-friction-load", action="store_true",
-                   help="tune without the Coulomb-friction load on the table")
+                   help="PID only: tune without the Coulomb-friction load on the table")
     p.add_argument("--compare", action="store_true",
-                   help="also run the derivative-free peer (Nelder-Mead) and report ratios")
-    p.add_argument("--out", metavar="FILE", help="write the gains (TOML model-file format)")
+                   help="also solve the problem derivative-free (Nelder-Mead on the simulator)")
+    p.add_argument("--out", metavar="FILE", help="write the gains file (TOML)")
     p.add_argument("--plot", metavar="FILE.png", help="save the step responses")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -59,21 +90,27 @@ def tune_vcm(params, axis: str, *, step: float, overshoot: float, band: float,
                      disturbance=-np.sign(step) * params.Fc if friction_load else 0.0)
     tuner.tune(sys)
     r = tuner.result_
-    lin = tuner.evaluate(sys, r.gains)
+    # the checks run long enough to settle (the step command's 250 ms), not just the
+    # tuning horizon: a settling time is reported whether or not --settle was given
+    check = copy.copy(tuner)
+    check.horizon = max(0.25, 1.5 * horizon)
+    lin = check.evaluate(sys, r.gains)
     lin_m = step_metrics(lin["t"], lin["y"], initial=0.0, target=step, band=band)
     pid = DiscretePID(*r.gains, dt=dt, tf=tuner.tf, u_min=-params.U_max, u_max=params.U_max)
     res = simulate(vcm_sampled_plant(params, axis),
                    PIDController(pid, measure="pos_table", drive="u_cmd", reference=step),
-                   1.5 * horizon)
-    nl_m = step_metrics(res.t, res["pos_table_meas"], initial=0.0, target=step, band=band)
+                   check.horizon)
+    nl_m = step_metrics(res.t, res["pos_table"], initial=0.0, target=step, band=band)
     out = {
         "axis": axis, "kp_V_per_m": r.kp, "ki_V_per_m_s": r.ki, "kd_V_s_per_m": r.kd,
         "tf_s": tuner.tf, "dt_s": dt, "cost": r.cost, "feasible": r.feasible,
         "solver": r.solver, "iterations": r.evaluations, "seconds": r.seconds,
         "spectral_radius": r.spectral_radius,
-        "linear": {"settling_time_s": lin_m.settling_time_s, "overshoot_pct": lin_m.overshoot_pct,
+        "linear": {"settling_time_s": lin_m.settling_time_s, "settled": lin_m.settled,
+                   "overshoot_pct": lin_m.overshoot_pct,
                    "peak_voltage_V": r.max_u},
-        "nonlinear": {"settling_time_s": nl_m.settling_time_s, "overshoot_pct": nl_m.overshoot_pct,
+        "nonlinear": {"settling_time_s": nl_m.settling_time_s, "settled": nl_m.settled,
+                      "overshoot_pct": nl_m.overshoot_pct,
                       "steady_state_error_m": nl_m.steady_state_error_m,
                       "peak_voltage_V": float(np.max(np.abs(res["u_cmd"])))},
     }
@@ -87,47 +124,225 @@ def tune_vcm(params, axis: str, *, step: float, overshoot: float, band: float,
     return out, tuner, {"linear": lin, "nonlinear": res}
 
 
+def _emit(quiet: bool):
+    def emit(line: str) -> None:
+        print(line, file=sys.stderr, flush=True)
+    return emit
+
+
+def _stage(args) -> str:
+    if args.stage and args.axis and args.stage != f"vcm-{args.axis}":
+        raise StagectlInputError(f"--stage {args.stage} and --axis {args.axis} disagree: give one")
+    return args.stage or f"vcm-{args.axis or 'x'}"
+
+
+def _spec(args):
+    from ..tuning.scenarios import ScenarioSpec, parse_perturbation
+
+    try:
+        lo, hi = (float(v) for v in args.friction_range.split(":", 1))
+    except ValueError:
+        raise StagectlInputError(f"--friction-range '{args.friction_range}': expected LO:HI, e.g. 0.5:2") from None
+    return ScenarioSpec(friction=(lo, hi), mass=args.mass_spread,
+                        extra=dict(parse_perturbation(t) for t in args.perturb))
+
+
+def cascade_problem(args, axis: str, Ks: float):
+    """The :class:`~stagectl.tuning.cascade.CascadeProblem` the arguments describe."""
+    from ..tuning.cascade import CascadeProblem
+
+    traj = None
+    if args.objective == "track":
+        from ..trajectories import Circle, TimeWarp
+
+        traj = TimeWarp(Circle(16e-3, 0.05, turns=1.0), 0.1)
+    kw = {"move_times": (0.036, 0.042)} if axis == "y" else {}
+    return CascadeProblem(objective=args.objective, height=args.step, band=args.band,
+                          max_overshoot=args.overshoot, u_max=args.umax / Ks, ms_max=args.ms,
+                          horizon=args.horizon or 0.04, trajectory=traj, max_iter=args.max_iter,
+                          **kw)
+
+
+def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, object]:
+    """Tune, verify (and compare); returns (summary dict, tuned CascadeGains)."""
+    import dataclasses
+    import time
+
+    from ..control.cascade import CascadeDesign, CascadeGains
+    from ..tuning.cascade import CascadeTuner
+    from ..tuning.scenarios import tuning_scenarios
+    from ..tuning.verify import verify_step
+
+    if args.umax > params.U_max:
+        raise StagectlInputError(f"--umax {args.umax:g} V is above the model's supply U_max "
+                                 f"{params.U_max:g} V")
+    t0 = time.perf_counter()
+    spec = _spec(args)
+    scen = tuning_scenarios(params, args.scenarios, spec, seed=args.seed)
+    plants = [q for q, _ in scen]
+    problem = cascade_problem(args, axis, params.Ks)
+    start = CascadeGains.design_rule(params, axis, CascadeDesign.from_model(model_path))
+    emit(f"tuning the VCM {axis.upper()} cascade ({args.objective}) over {len(plants)} plant "
+         f"scenarios with CasADi/IPOPT")
+    res = CascadeTuner(problem, progress=emit).tune(plants, axis, start)
+    tuning_s = time.perf_counter() - t0
+    emit(f"tuned in {tuning_s:.1f} s ({res.iterations} IPOPT iterations, {res.solver_status}); "
+         f"verifying on the nonlinear simulator")
+    ver = verify_step(params, axis, res.gains, height=args.step, band=args.band, n_mc=args.mc,
+                      spec=spec, seed=args.seed, progress=emit)
+    g = res.gains
+    out = {"stage": f"vcm-{axis}", "controller": "cascade", "objective": args.objective,
+           "gains": {k: getattr(g, k) for k in ("Ka", "KF", "Kv", "Kv0", "Kv1", "Kp", "KI",
+                                                 "velocity_filter", "profile_voltage", "move_time",
+                                                 "U_supply")},
+           "settling_time_s": ver["settling_time_s"],
+           "settling_time_p95_s": ver.get("settling_time_p95_s"),
+           "overshoot_pct": ver["overshoot_pct"], "peak_voltage_V": ver["peak_voltage_V"],
+           "ms": res.ms, "tuning_time_s": tuning_s, "solver_status": res.solver_status,
+           "iterations": res.iterations, "surrogate_cost": res.cost, "starts": res.starts,
+           "scenarios": len(plants), "verified": ver, "constraints": problem.to_dict()}
+    if args.objective == "track":
+        from ..control.cascade import simulate_axis
+
+        r = simulate_axis(params, axis, g, problem.trajectory, traj_axis=axis)
+        e = r["pos_table"] - r["x_ref"]
+        out["verified"]["track_rms_m"] = float(np.sqrt(np.mean(e ** 2)))
+        out["verified"]["track_max_m"] = float(np.max(np.abs(e)))
+    if args.compare:
+        from ..tuning.baseline import derivative_free_cascade, simulator_cost
+
+        emit("derivative-free peer: Nelder-Mead on the full simulator")
+        first = dict(problem.move_times and {"move_time": problem.move_times[0]}
+                     or {"profile_voltage": problem.profile_fractions[0] * problem.u_max * params.Ks})
+        base = dataclasses.replace(start, U_supply=problem.u_max * params.Ks, **first)
+        bl = derivative_free_cascade(plants, axis, base, problem, progress=emit)
+        casadi_cost = simulator_cost(plants, axis, g, problem)
+        out.update({"casadi_s": tuning_s, "baseline_s": bl["seconds"], "casadi_cost": casadi_cost,
+                    "baseline_cost": bl["cost"], "baseline_evaluations": bl["evaluations"],
+                    "time_ratio_baseline_over_casadi": bl["seconds"] / tuning_s,
+                    "cost_ratio_baseline_over_casadi": bl["cost"] / casadi_cost})
+        bv = verify_step(params, axis, bl["gains"], height=args.step, band=args.band, n_mc=0)
+        out["baseline_verified"] = {k: bv[k] for k in ("settling_time_s", "overshoot_pct",
+                                                       "peak_voltage_V")}
+    return out, g
+
+
 def run(args: argparse.Namespace) -> int:
-    params, mf = load_vcm(args.model)
-    rate = args.rate or params.position_rate
-    out, tuner, sig = tune_vcm(params, args.axis, step=args.step, overshoot=args.overshoot,
-                               band=args.band, settle=args.settle, horizon=args.horizon,
-                               rate=rate, friction_load=not args.no_friction_load,
-                               compare=args.compare)
+    from ..tuning.gains_file import cascade_file, file_sha256, write_gains_file
+
+    stage = _stage(args)
     if args.out:
-        g = PidGains(tuner.result_.kp, tuner.result_.ki, tuner.result_.kd, tuner.tf, 1.0 / rate)
-        stamp = datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
-        write_atomic(args.out, pid_gains_toml(g, f"stagectl tune ({tuner.result_.solver}), {stamp}", {
-            "title": f"VCM {args.axis.upper()} position PID", "model": str(mf.path)}))
+        from ..io import check_writable_dir
+        check_writable_dir(Path(args.out).resolve().parent)
+    if stage == "pzt-xy":
+        raise StagectlInputError("--stage pzt-xy: use stagectl pzt for the PZT PID+FF; "
+                                 "stagectl tune covers the VCM axes")
+    axis = stage[-1]
+    params, mf = load_vcm(args.model)
+    emit = _emit(args.json)
+    if args.controller == "pid":
+        return run_pid(args, params, mf, axis, emit)
+    out, g = tune_cascade(params, args.model, axis, args, emit)
+    if args.out:
+        meta = {"title": f"VCM {axis.upper()} cascade, tuned for the {args.objective} objective",
+                "model": str(mf.path), "model_sha256": file_sha256(mf.path),
+                "solver": "casadi/ipopt", "solver_status": out["solver_status"]}
+        tuning = {**{k: v for k, v in out["constraints"].items()}, "scenarios": out["scenarios"],
+                  "scenario_friction": list(_spec(args).friction),
+                  "scenario_mass": args.mass_spread,
+                  "scenario_extra": ", ".join(args.perturb), "scenario_seed": args.seed,
+                  "tuning_time_s": out["tuning_time_s"], "ms": out["ms"]}
+        write_gains_file(args.out, cascade_file(g, stage, meta=meta, tuning=tuning,
+                                                verified=out["verified"]),
+                         source=f"stagectl tune --stage {stage} ({out['solver_status']})")
         out["gains_file"] = args.out
     if args.plot:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
-        lin, res = sig["linear"], sig["nonlinear"]
-        a1.plot(lin["t"] * 1e3, lin["y"] * 1e3, label="linear model (tuned on)")
-        a1.plot(res.t * 1e3, res["pos_table_meas"] * 1e3, label="nonlinear plant (encoder)")
-        a1.set_ylabel("position [mm]")
-        a1.legend()
-        a2.plot(res.t * 1e3, res["u_cmd"])
-        a2.set_ylabel("u_cmd [V]")
-        a2.set_xlabel("time [ms]")
-        save_figure(fig, args.plot)
+        _plot_step(params, axis, g, args)
     if args.json:
         print_json(out)
         return 0
-    print(f"VCM {args.axis.upper()} position PID tuned by {out['solver']} in {out['seconds']:.2f} s "
+    v = out["verified"]
+    print(f"VCM {axis.upper()} cascade tuned ({args.objective}, {out['scenarios']} scenarios) in "
+          f"{out['tuning_time_s']:.1f} s: {out['solver_status']}, Ms {out['ms']:.2f}")
+    print("  " + "  ".join(f"{k}={out['gains'][k]:.5g}" for k in ("Ka", "KF", "Kv", "Kv1", "Kp", "KI",
+                                                               "velocity_filter")))
+    print(f"  verified nominal 2 mm step: settling {_ms(v['settling_time_s'])}, overshoot "
+          f"{v['overshoot_pct']:.3f} %, peak {v['peak_voltage_V']:.1f} V")
+    if "settling_time_p95_s" in v:
+        print(f"  verified over {v['monte_carlo_plants']} perturbed plants: p95 settling "
+              f"{_ms(v['settling_time_p95_s'])}, median {_ms(v['settling_time_median_s'])}, "
+              f"{100 * v['settled_fraction']:.0f} % settled within {v['duration_s'] * 1e3:.0f} ms")
+    if "casadi_cost" in out:
+        print(f"  derivative-free peer: cost {out['baseline_cost'] * 1e3:.2f} ms in "
+              f"{out['baseline_s']:.1f} s; CasADi cost {out['casadi_cost'] * 1e3:.2f} ms in "
+              f"{out['casadi_s']:.1f} s")
+    if args.out:
+        print(f"  gains written to {args.out}")
+    return 0
+
+
+def _ms(t):
+    return "not settled" if t is None else f"{t * 1e3:.2f} ms"
+
+
+def _plot_step(params, axis, g, args):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ..tuning.verify import step_run
+
+    (m,), r, _ = step_run(params, axis, g, height=args.step, band=args.band)
+    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
+    a1.plot(r.t * 1e3, r["pos_table"] * 1e3, label="table")
+    a1.plot(r.t * 1e3, r["x_ref"] * 1e3, "k--", lw=0.8, label="reference")
+    a1.set_ylabel("position [mm]")
+    a1.legend()
+    a2.plot(r.t * 1e3, (r["pos_table"] - args.step) * 1e6)
+    a2.axhspan(-args.band * 1e6, args.band * 1e6, color="g", alpha=0.15)
+    a2.set_ylim(-10 * args.band * 1e6, 10 * args.band * 1e6)
+    a2.set_ylabel("error [um]")
+    a2.set_xlabel("time [ms]")
+    save_figure(fig, args.plot)
+
+
+def run_pid(args, params, mf, axis, emit) -> int:
+    """The position PID on the linear axis model (with the friction load), verified on
+    the nonlinear plant over a record long enough to settle."""
+    from ..tuning.gains_file import GainsFile, file_sha256, write_gains_file
+
+    rate = args.rate or params.position_rate
+    emit(f"tuning the VCM {axis.upper()} position PID with CasADi/IPOPT")
+    out, tuner, sig = tune_vcm(params, axis, step=args.step, overshoot=args.overshoot,
+                               band=args.band, settle=args.settle, horizon=args.horizon or 0.12,
+                               rate=rate, friction_load=not args.no_friction_load,
+                               compare=args.compare)
+    nl = out["nonlinear"]
+    out.update({"stage": f"vcm-{axis}", "controller": "pid",
+                "settling_time_s": nl["settling_time_s"], "settling_time_p95_s": None,
+                "overshoot_pct": nl["overshoot_pct"], "peak_voltage_V": nl["peak_voltage_V"],
+                "tuning_time_s": out["seconds"], "solver_status": out["solver"]})
+    if args.out:
+        r = tuner.result_
+        meta = {"title": f"VCM {axis.upper()} position PID", "model": str(mf.path),
+                "model_sha256": file_sha256(mf.path), "solver": "casadi/ipopt",
+                "solver_status": r.solver}
+        write_gains_file(args.out, GainsFile("pid", f"vcm-{axis}",
+                                             {"kp": r.kp, "ki": r.ki, "kd": r.kd, "tf": tuner.tf,
+                                              "dt": 1.0 / rate}, meta,
+                                             {"objective": "weighted squared error", "height": args.step,
+                                              "band": args.band, "max_overshoot": args.overshoot},
+                                             {k: v for k, v in nl.items() if v is not None}))
+        out["gains_file"] = args.out
+    if args.json:
+        print_json(out)
+        return 0
+    print(f"VCM {axis.upper()} position PID tuned by {out['solver']} in {out['seconds']:.2f} s "
           f"({out['iterations']} iterations)")
     print(f"  kp = {out['kp_V_per_m']:.6g} V/m   ki = {out['ki_V_per_m_s']:.6g} V/(m s)   "
           f"kd = {out['kd_V_s_per_m']:.6g} V s/m   (tf = {out['tf_s'] * 1e6:.0f} us)")
     for k in ("linear", "nonlinear"):
         m = out[k]
-        print(f"  {k:9s}: settling {m['settling_time_s'] * 1e3:7.2f} ms, overshoot "
+        print(f"  {k:9s}: settling {_ms(m['settling_time_s'])}, overshoot "
               f"{m['overshoot_pct']:.3f} %, peak {m['peak_voltage_V']:.1f} V")
-    if "derivative_free" in out:
-        d = out["derivative_free"]
-        print(f"  Nelder-Mead peer: cost {d['cost']:.5g} (CasADi {out['cost']:.5g}), "
-              f"{d['seconds']:.2f} s, {d['evaluations']} evaluations, feasible={d['feasible']}")
     return 0

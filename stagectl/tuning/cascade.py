@@ -123,6 +123,8 @@ class CascadeProblem:
         Which of :data:`TUNED_FIELDS` move (the others stay at the start).
     hessian : {"exact", "limited-memory"}
         IPOPT's Hessian: CasADi's exact second derivatives or L-BFGS.
+    expand : bool
+        Expand the NLP to CasADi's scalar graph (faster evaluations, more memory).
     jit : bool
         Compile the NLP functions to C (needs a C compiler; falls back if absent).
     band_margin : float
@@ -143,8 +145,8 @@ class CascadeProblem:
     max_overshoot: float = 0.01
     u_max: float = 24.0
     ms_max: float = 2.0
-    horizon: float = 0.06
-    profile_fractions: tuple = (0.8, 0.86)
+    horizon: float = 0.04
+    profile_fractions: tuple = (0.8, 0.83)
     move_times: tuple = ()
     gain_bounds: tuple = (0.1, 30.0)
     voltage_headroom: float = 1.25
@@ -153,11 +155,12 @@ class CascadeProblem:
     tuned: tuple = ("Kv", "Kp", "KI", "velocity_filter")
     hessian: str = "limited-memory"
     jit: bool = False
+    expand: bool = False
     band_margin: float = 0.6
     nominal_weight: float = 0.5
     friction_eps: float = 1e-3
     trajectory: object = None
-    max_iter: int = 60
+    max_iter: int = 20
 
     def __post_init__(self):
         if self.objective not in ("settle", "itae", "track"):
@@ -460,14 +463,21 @@ class CascadeTuner:
         PP = np.column_stack([self._scenario_vector(q, axis, dt) for q in plants])
         scale = np.array([getattr(base, k) if k != "Kv" else base.Kv for k in TUNED_FIELDS])
         scale = np.where(scale > 0, scale, 1.0)
-        s = ca.MX.sym("s", 7)
-        th = ca.exp(s) * ca.DM(scale)          # log-scaled gains
+        free = [i for i, k in enumerate(TUNED_FIELDS) if k in pr.tuned]
+        nf = len(free)
+        s = ca.MX.sym("s", nf)
+        ths = [float(v) for v in scale]
+        for j, i in enumerate(free):
+            ths[i] = ca.exp(s[j]) * scale[i]    # log-scaled gains
+        th = ca.vertcat(*ths)
         # Ms grid: numeric plant responses, symbolic controller
         w = np.logspace(1, math.log10(0.95 * math.pi / Tp), 60)
         coil = base.velocity_feedback == "coil"
         t_k = np.arange(N) * Tp
         lo, hi = pr.gain_bounds
 
+        responses = ([_plant_response(q, axis, base, w) for q in plants]
+                     if math.isfinite(pr.ms_max) else None)
         best, starts, iters = None, [], 0
         if pr.objective == "track":
             start_list = [{}]
@@ -513,8 +523,8 @@ class CascadeTuner:
                 ubg.append([1.0])
                 names += ["peak current"]
                 if math.isfinite(pr.ms_max):
-                    P, z = _plant_response(plants[j], axis, base, w)
-                    re, im = _one_plus_L([th[i] for i in range(7)], P, z, Tp, coil, base.Ki,
+                    P, z = responses[j]
+                    re, im = _one_plus_L(ths, P, z, Tp, coil, base.Ki,
                                          base.Kv0, lib=ca)
                     g.append(re * re + im * im)
                     lbg.append(np.full(len(z), 1.0 / pr.ms_max ** 2))
@@ -527,18 +537,16 @@ class CascadeTuner:
                 J = sum(costs) / S
             xdec = ca.vertcat(s, ts)
             nlp = {"x": xdec, "f": J, "g": ca.vertcat(*g)}
-            lbx = np.concatenate([np.full(7, math.log(lo)), np.zeros(ts.shape[0])])
-            ubx = np.concatenate([np.full(7, math.log(hi)), np.full(ts.shape[0], 2 * horizon)])
-            fixed = [i for i, k in enumerate(TUNED_FIELDS) if k not in pr.tuned]
-            lbx[fixed] = ubx[fixed] = 0.0
+            lbx = np.concatenate([np.full(nf, math.log(lo)), np.zeros(ts.shape[0])])
+            ubx = np.concatenate([np.full(nf, math.log(hi)), np.full(ts.shape[0], 2 * horizon)])
             cb = _Progress(self.progress, self.progress_every, xdec.shape[0], nlp["g"].shape[0],
                            tag)
             solver = ca.nlpsol("cascade_tune", "ipopt", nlp, {
                 "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.max_iter": pr.max_iter, "ipopt.hessian_approximation": pr.hessian,
                 "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
-                "iteration_callback": cb, "ipopt.mu_strategy": "adaptive", "ipopt.mu_init": 1e-3, **_jit_options(pr.jit)})
-            x0 = np.concatenate([np.zeros(7), np.full(ts.shape[0], 1.2 * horizon)])
+                "iteration_callback": cb, "expand": pr.expand, "ipopt.mu_strategy": "adaptive", "ipopt.mu_init": 1e-3, **_jit_options(pr.jit)})
+            x0 = np.concatenate([np.zeros(nf), np.full(ts.shape[0], 1.2 * horizon)])
             fg = ca.Function("fg", [xdec], [J, nlp["g"]])
             J0, g0 = (np.asarray(v).ravel() for v in fg(x0))
             self.debug_ = (fg, x0, xdec, J)
@@ -578,7 +586,7 @@ class CascadeTuner:
                 f"(relax --max-overshoot/--umax/--ms, widen the move time or the horizon)",
                 {"starts": starts})
         _, xs, status, prof = best
-        vals = dict(zip(TUNED_FIELDS, np.exp(xs[:7]) * scale))
+        vals = {TUNED_FIELDS[i]: float(np.exp(xs[j]) * scale[i]) for j, i in enumerate(free)}
         gains = dataclasses.replace(base, **vals, **prof,
                                     label=f"tuned (CasADi/IPOPT, {pr.objective}, {S} scenarios)")
         ms = max(peak_sensitivity(q, axis, gains) for q in plants)

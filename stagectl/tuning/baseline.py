@@ -1,0 +1,117 @@
+"""The derivative-free peer of :class:`stagectl.tuning.cascade.CascadeTuner`.
+
+The same decision vector (the log-scaled tuned gains, the other gains and the step
+profile of the start kept), scipy's Nelder-Mead, every evaluation one batched run of
+the full nonlinear simulator over the tuning scenarios; the cost is
+:func:`stagectl.tuning.verify.settling_cost` of the simulated settling times plus a
+penalty on the nominal overshoot beyond the limit and on ``Ms`` beyond its limit.
+Both optimisers' results are scored with the same simulator cost
+(:func:`simulator_cost`), so the comparison is like for like.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Callable
+
+import numpy as np
+import scipy.optimize
+
+from .cascade import TUNED_FIELDS, CascadeProblem, peak_sensitivity
+from .scenarios import batch_params
+from .verify import settling_cost, step_run
+
+__all__ = ["simulator_cost", "derivative_free_cascade"]
+
+
+def simulator_cost(plants, axis: str, gains, problem: CascadeProblem, *, duration: float = 0.1,
+                   penalty: float = 1.0) -> float:
+    """Settling cost of ``gains`` on the full simulator over ``plants`` (nominal first) [s].
+
+    Parameters
+    ----------
+    plants : sequence of VcmStageParams
+        Scenario plants; the first is the nominal one.
+    axis : {"x", "y"}
+        Axis.
+    gains : CascadeGains
+        Gains.
+    problem : CascadeProblem
+        Height, band, overshoot and Ms limits, nominal weight.
+    duration : float
+        Simulated time [s] (an unsettled plant counts ``2 duration``).
+    penalty : float
+        Seconds of cost per unit of relative constraint excess [s].
+    """
+    ms, _, _ = step_run(batch_params(list(plants)), axis, gains, height=problem.height,
+                        band=problem.band, duration=duration, nominal=plants[0])
+    ts = [m.settling_time_s for m in ms]
+    cost = settling_cost(ts, duration, problem.nominal_weight)
+    over = max(ms[0].overshoot_pct / 100 / max(problem.max_overshoot, 1e-4) - 1, 0.0)
+    Ms = peak_sensitivity(plants[0], axis, gains)
+    ms_ex = max(Ms / problem.ms_max - 1, 0.0) if math.isfinite(problem.ms_max) else 0.0
+    return cost + penalty * (over + ms_ex)
+
+
+def derivative_free_cascade(plants, axis: str, start, problem: CascadeProblem, *,
+                            max_evaluations: int = 200, duration: float = 0.1,
+                            progress: Callable[[str], None] | None = None) -> dict:
+    """Nelder-Mead on :func:`simulator_cost` from ``start`` (its step profile kept).
+
+    Parameters
+    ----------
+    plants : sequence of VcmStageParams
+        Scenario plants, nominal first.
+    axis : {"x", "y"}
+        Axis.
+    start : CascadeGains
+        Starting gains, with the step profile to use.
+    problem : CascadeProblem
+        The problem (its ``tuned`` fields move; ``gain_bounds`` bound them).
+    max_evaluations : int
+        Simulator evaluations.
+    duration : float
+        Simulated time per evaluation [s].
+    progress : callable, optional
+        One line every 25 evaluations.
+
+    Returns
+    -------
+    dict
+        ``gains``, ``cost`` (simulator cost), ``evaluations``, ``seconds``, ``message``.
+    """
+    emit = progress or (lambda s: None)
+    t0 = time.perf_counter()
+    names = [k for k in TUNED_FIELDS if k in problem.tuned]
+    scale = np.array([getattr(start, k) or 1.0 for k in names])
+    lo, hi = (math.log(b) for b in problem.gain_bounds)
+    count = [0]
+    best = [math.inf, None]
+
+    def gains_of(x):
+        return dataclasses.replace(start, **dict(zip(names, np.exp(np.clip(x, lo, hi)) * scale)))
+
+    def f(x):
+        count[0] += 1
+        try:
+            c = simulator_cost(plants, axis, gains_of(x), problem, duration=duration)
+        except Exception:          # an unstable trial can break the simulation: a bad point
+            c = 1e3
+        c += float(np.sum(np.maximum(x - hi, 0) + np.maximum(lo - x, 0)))
+        if c < best[0]:
+            best[:] = [c, x.copy()]
+        if count[0] % 25 == 0:
+            emit(f"  Nelder-Mead: evaluation {count[0]}, best simulator cost {best[0] * 1e3:.2f} ms")
+        return c
+
+    x0 = np.zeros(len(names))
+    simplex = np.vstack([x0] + [x0 + 0.5 * np.eye(len(names))[i] for i in range(len(names))])
+    r = scipy.optimize.minimize(f, x0, method="Nelder-Mead",
+                                options={"maxfev": max_evaluations, "initial_simplex": simplex,
+                                         "xatol": 1e-3, "fatol": 1e-5})
+    g = gains_of(best[1])
+    return {"gains": dataclasses.replace(g, label="tuned (Nelder-Mead on the simulator)"),
+            "cost": float(best[0]), "evaluations": count[0], "seconds": time.perf_counter() - t0,
+            "message": str(r.message)}
