@@ -129,8 +129,10 @@ def verify_step(p, axis: str, gains, *, height: float = 2e-3, band: float = 1.5e
         ms, peaks = ms[1:], peaks[1:]
         ts = np.array([_ts(x, duration) for x in ms])
         os_ = np.array([x.overshoot_pct for x in ms])
-        p95 = float(np.percentile(ts, 95)) if np.isfinite(np.percentile(ts, 95)) else None
-        med = float(np.median(ts)) if np.isfinite(np.median(ts)) else None
+        # percentiles as sample values (an unsettled plant is +inf, no interpolation)
+        q95, q50 = (float(np.quantile(ts, q, method="inverted_cdf")) for q in (0.95, 0.5))
+        p95 = q95 if math.isfinite(q95) else None
+        med = q50 if math.isfinite(q50) else None
         out.update({"monte_carlo_plants": n_mc, "monte_carlo_seed": seed,
                     "settling_time_p95_s": p95, "settling_time_median_s": med,
                     "settling_time_max_s": float(ts.max()) if np.isfinite(ts.max()) else None,

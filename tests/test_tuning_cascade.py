@@ -1,0 +1,183 @@
+"""Robust cascade tuning: the CasADi rollout against the simulator, a known optimum,
+infeasibility reports, the gains file and its use by the CLIs."""
+
+import dataclasses
+import json
+import math
+
+import control as ct
+import numpy as np
+import pytest
+
+from stagectl import cli
+from stagectl.control.cascade import CascadeGains, resolve_gains
+from stagectl.errors import StagectlInputError
+from stagectl.params import load_vcm
+from stagectl.tuning.cascade import (TUNED_FIELDS, CascadeProblem, CascadeTuner,
+                                     InfeasibleTuningError, peak_sensitivity)
+from stagectl.tuning.gains_file import GainsFile, cascade_file, read_gains_file, write_gains_file
+from stagectl.tuning.pid import PidTuner
+from stagectl.tuning.scenarios import ScenarioSpec, monte_carlo_scenarios, tuning_scenarios
+from stagectl.tuning.verify import step_run, verify_step
+
+P, MODEL = load_vcm()
+
+
+def tuned_like(axis="x", **kw):
+    """Design-rule gains with the 24 V supply and the voltage-limited step profile."""
+    g = CascadeGains.design_rule(P, axis)
+    return dataclasses.replace(g, U_supply=24.0, profile_voltage=0.8 * 24.0, **kw)
+
+
+def run(monkeypatch, capsys, *args):
+    try:
+        rc = cli.main(list(args))
+    except SystemExit as exc:
+        rc = exc.code
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+# -- a known optimum ------------------------------------------------------------------
+def test_pid_tuner_finds_the_deadbeat_optimum_of_an_integrator():
+    # y' = c u sampled with ZOH: y[k+1] = y[k] + c h u[k].  With P control the error
+    # obeys e[k+1] = (1 - c h kp) e[k], so the (time-weighted) squared error is least
+    # for the deadbeat gain kp = 1/(c h) with ki = kd = 0: the error is 0 from the first
+    # sample on, and no other gains reach it (the k = 0 term cannot change).
+    c, h = 50.0, 1e-3
+    plant = ct.ss([[0.0]], [[c]], [[1.0]], [[0.0]])
+    # starts: multiples of the tuner's nominal gains (half the actuator range on the
+    # step, kp = 500) that lie on the stable side (c h kp < 2)
+    tu = PidTuner(dt=h, horizon=0.05, step=1.0, u_max=1e3, overshoot=0.01, starts=(0.02, 0.06))
+    tu.tune(plant)
+    kp, ki, kd = tu.gains_
+    assert kp == pytest.approx(1 / (c * h), rel=1e-5)
+    # integral and derivative action negligible against P over the horizon
+    assert ki * 0.05 < 1e-3 * kp and kd < 1e-3 * kp * h
+    # the analytic minimum: only the k = 0 sample (error = step) is left, J = 1/N
+    assert tu.result_.cost == pytest.approx(1 / 50, rel=1e-6)
+
+
+# -- the rollout is the simulator's loop --------------------------------------------
+@pytest.mark.parametrize("axis, tol", [("x", 5e-6), ("y", 2e-5)])
+def test_rollout_matches_nonlinear_simulator(axis, tol):
+    import casadi as ca
+    from stagectl.plants.vcm import vcm_axis_matrices
+
+    g = tuned_like(axis) if axis == "x" else dataclasses.replace(
+        CascadeGains.design_rule(P, axis), U_supply=24.0, move_time=0.045)
+    tu = CascadeTuner(CascadeProblem(horizon=0.04))
+    n = vcm_axis_matrices(P, axis, drive=True)[0].shape[0]
+    f, _ = tu._step_function(axis, g, n)
+    N = 400
+    ref, _, _ = tu._reference(P, axis, g, N)
+    th = np.array([getattr(g, k) for k in TUNED_FIELDS])
+    pp = tu._scenario_vector(P, axis, 1 / g.current_rate)
+    _, out = f.mapaccum("r", N)(np.zeros(n + 6), ref.T, np.tile(th[:, None], (1, N)),
+                               np.tile(pp[:, None], (1, N)))
+    (m,), r, _ = step_run(P, axis, g, duration=0.0399)
+    pos_sim = r["pos_table"][::4][:N]
+    pos_sur = np.asarray(out[0, :]).ravel()
+    # the move (2 mm) agrees to 0.25 % (X) / 1 % (Y); the friction differs near rest
+    # (tanh surrogate against the simulator's stick/slip rule; Y: table behind the
+    # compliant link sticks and slips during the move)
+    assert np.max(np.abs(pos_sur - pos_sim)) < tol
+    assert abs(pos_sur[-1] - 2e-3) < 2e-5
+
+
+def test_peak_sensitivity_cross_checked_with_python_control():
+    # the same lifted loop through python-control's frequency response
+    from stagectl.tuning.cascade import lifted_loop
+
+    g = CascadeGains.design_rule(P, "x")
+    A4, B4, C2 = lifted_loop(P, "x", g)
+    Tp = 1 / g.position_rate
+    plant = ct.ss(A4, B4[:, None], C2[:1], 0, Tp)
+    z = ct.tf([1, 0], [1], Tp)
+    a = Tp / (g.velocity_filter + Tp)
+    F = a / (1 - (1 - a) / z)
+    C = g.Ki * (g.Kp + Tp * g.KI / (z - 1) + g.Kv * g.Kv0 * F * (1 - 1 / z) / Tp)
+    w = np.logspace(0, np.log10(0.999 * np.pi / Tp), 400)
+    L = (C * plant).frequency_response(w).complex.ravel()
+    assert peak_sensitivity(P, "x", g) == pytest.approx(np.max(1 / np.abs(1 + L)), rel=1e-6)
+
+
+# -- infeasible constraints ---------------------------------------------------------
+def test_infeasible_constraint_is_named():
+    pr = CascadeProblem(horizon=0.03, ms_max=1.0, max_iter=8, profile_fractions=(0.8,))
+    with pytest.raises(InfeasibleTuningError, match="binding: .*Ms") as exc:
+        CascadeTuner(pr).tune([P], "x", CascadeGains.design_rule(P, "x"))
+    assert exc.value.report["starts"][0]["binding"][0] == "Ms"
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"objective": "fastest"}, "objective"), ({"max_overshoot": 1.5}, "overshoot"),
+    ({"profile_fractions": (1.2,)}, "profile fractions"), ({"objective": "track"}, "trajectory"),
+])
+def test_bad_problem(kw, match):
+    with pytest.raises(StagectlInputError, match=match):
+        CascadeProblem(**kw)
+
+
+# -- scenarios ---------------------------------------------------------------------
+def test_scenarios_ranges_and_determinism():
+    sc = tuning_scenarios(P, 16)
+    assert sc[0][0] == P and len(sc) == 16
+    f = np.array([d["friction"] for _, d in sc])
+    assert f.min() == 0.5 and f.max() == 2.0
+    mc1 = monte_carlo_scenarios(P, 50, seed=7)
+    mc2 = monte_carlo_scenarios(P, 50, seed=7)
+    assert [d for _, d in mc1] == [d for _, d in mc2]
+    m = np.array([d["M3"] for _, d in mc1])
+    assert 0.8 <= m.min() and m.max() <= 1.2
+    q, d = mc1[3]
+    assert q.Fc == pytest.approx(P.Fc * d["friction"]) and q.M3 == pytest.approx(P.M3 * d["M3"])
+    with pytest.raises(StagectlInputError, match="'Kq' is not a plant parameter"):
+        tuning_scenarios(P, 4, ScenarioSpec(extra={"Kq": (0.9, 1.1)}))
+
+
+# -- gains file ----------------------------------------------------------------------
+def test_gains_file_round_trip(tmp_path):
+    g = tuned_like("x", Kp=3.1e4, KI=4.2e5)
+    f = write_gains_file(tmp_path / "g.toml", cascade_file(
+        g, "vcm-x", meta={"model_sha256": "abc"}, tuning={"objective": "settle", "scenarios": 16},
+        verified={"settling_time_s": 0.025, "settling_time_p95_s": None}))
+    gf = read_gains_file(f, stage="vcm-x", controller="cascade")
+    assert dataclasses.replace(gf.cascade_gains(), label="") == dataclasses.replace(g, label="")
+    assert gf.tuning == {"objective": "settle", "scenarios": 16}
+    assert gf.verified == {"settling_time_s": 0.025} and gf.meta["model_sha256"] == "abc"
+    assert resolve_gains(str(f), P, "x").Kp == 3.1e4
+
+
+def test_wrong_stage_or_controller_gains_file(tmp_path, monkeypatch, capsys):
+    fx = write_gains_file(tmp_path / "x.toml", cascade_file(tuned_like("x"), "vcm-x"))
+    fp = write_gains_file(tmp_path / "p.toml", GainsFile("pid", "vcm-x", {
+        "kp": 2e4, "ki": 1e5, "kd": 80.0, "tf": 2e-4, "dt": 1e-4}))
+    rc, _, err = run(monkeypatch, capsys, "step", "--axis", "y", "--gains", str(fx))
+    assert rc == 2 and "is for stage vcm-x" in err and "not for vcm-y" in err
+    rc, _, err = run(monkeypatch, capsys, "iso230", "--axis", "x", "--gains", str(fp))
+    assert rc == 2 and "holds a pid controller" in err
+    with pytest.raises(StagectlInputError, match="for stage vcm-x"):
+        read_gains_file(fx, stage="pzt-xy")
+
+
+def test_step_cli_gives_the_verified_settling_time(tmp_path, monkeypatch, capsys):
+    # feedback gains as `stagectl tune --stage vcm-x` found them (they settle)
+    g = tuned_like("x", Kv=167.3, Kp=3.666e4, KI=4.834e5, velocity_filter=2.4e-5)
+    ver = verify_step(P, "x", g, n_mc=0)
+    f = write_gains_file(tmp_path / "g.toml", cascade_file(g, "vcm-x", verified=ver))
+    rc, out, _ = run(monkeypatch, capsys, "step", "--axis", "x", "--gains", str(f), "--json")
+    assert rc == 0
+    d = json.loads(out)
+    assert ver["settling_time_s"] is not None
+    assert d["settling_time_s"] == read_gains_file(f).verified["settling_time_s"]
+    assert d["peak_voltage_V"] <= 24.0 + 1e-9
+
+
+def test_tune_cli_bad_input(monkeypatch, capsys):
+    rc, _, err = run(monkeypatch, capsys, "tune", "--stage", "vcm-x", "--axis", "y")
+    assert rc == 2 and "disagree" in err
+    rc, _, err = run(monkeypatch, capsys, "tune", "--stage", "vcm-x", "--umax", "60V")
+    assert rc == 2 and "above the model's supply" in err
+    rc, _, err = run(monkeypatch, capsys, "tune", "--perturb", "Keq")
+    assert rc == 2 and "NAME=LO:HI" in err
