@@ -1,0 +1,131 @@
+"""Robust cascade tuning: CasADi/IPOPT against a derivative-free peer, and the verified
+metrics of paper, design-rule and tuned gains (VCM, 2 mm step and 16 mm circle).
+
+The problem is ``stagectl tune --stage vcm-x`` (and ``vcm-y``): the cascade over 16
+plant scenarios (friction 0.5-2x, masses +-20 %), settle objective, overshoot <= 1 %,
+|U| <= 24 V, Ms <= 2.  The peer is scipy's Nelder-Mead with every evaluation a batched
+run of the full nonlinear simulator over the same 16 plants, from the same start;
+both gain sets are scored with the same simulator cost (w ts_nominal + (1 - w)
+mean ts, unsettled = 2 x the record).  Every figure below is simulated in this run
+on the full nonlinear sampled-data simulator; the Monte Carlo sets are 200 seeded
+perturbed plants.  ``--quick``: X only, 4 scenarios, 50 Monte Carlo plants.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from stagectl.report import ExperimentContext, ExperimentResult, Row, benchmark_main  # noqa: E402
+
+PAPER_MS = {"x": 63.0, "y": 65.0}      # Wang et al. 2014, section 3 (simulated 2 mm steps)
+
+
+def _args(quick: bool, compare: bool, seed: int) -> argparse.Namespace:
+    return argparse.Namespace(step=2e-3, band=1.5e-6, overshoot=0.01, umax=24.0, ms=2.0,
+                              scenarios=4 if quick else 16, perturb=[], friction_range="0.5:2",
+                              mass_spread=0.2, mc=50 if quick else 200, seed=seed, max_iter=20,
+                              horizon=None, objective="settle", compare=compare)
+
+
+def _circle_errors(p, axis, gains):
+    from stagectl.control.cascade import simulate_axis
+    from stagectl.trajectories import Circle, TimeWarp
+
+    traj = TimeWarp(Circle(16e-3, 0.05, turns=1.0), 0.1)
+    r = simulate_axis(p, axis, gains, traj, traj_axis=axis)
+    e = r["pos_table"] - r["x_ref"]
+    return float(np.max(np.abs(e))), float(np.sqrt(np.mean(e ** 2)))
+
+
+def _ms(v):
+    return None if v is None else v * 1e3
+
+
+def run(ctx: ExperimentContext) -> ExperimentResult:
+    from stagectl.cli.tune import tune_cascade
+    from stagectl.control.cascade import resolve_gains
+    from stagectl.params import load_vcm
+    from stagectl.tuning.verify import verify_step
+
+    p, _ = load_vcm()
+    rows, values = [], {}
+    for axis in (("x",) if ctx.quick else ("x", "y")):
+        args = _args(ctx.quick, compare=axis == "x", seed=2014)
+        ctx.progress(f"{axis}: tuning (CasADi) and verifying")
+        out, tuned = tune_cascade(p, None, axis, args, ctx.progress)
+        v = out["verified"]
+        sets = {"paper-sim": resolve_gains("paper-sim", p, axis),
+                "design-rule": resolve_gains("design-rule", p, axis), "tuned": tuned}
+        ver = {}
+        for name, g in sets.items():
+            ctx.progress(f"{axis}: verifying {name} gains (step, Monte Carlo, circle)")
+            m = v if name == "tuned" else verify_step(p, axis, g, n_mc=args.mc, seed=args.seed)
+            cmax, crms = _circle_errors(p, axis, g)
+            ver[name] = {"step_settling_s": m["settling_time_s"],
+                         "step_overshoot_pct": m["overshoot_pct"],
+                         "step_peak_voltage_V": m["peak_voltage_V"],
+                         "step_settling_p95_s": m.get("settling_time_p95_s"),
+                         "step_settled_fraction": m.get("settled_fraction"),
+                         "circle16_max_error_m": cmax, "circle16_rms_error_m": crms}
+        values[axis] = {"verified": ver, "tuning_time_s": out["tuning_time_s"],
+                        "solver_status": out["solver_status"], "ms": out["ms"],
+                        "gains": out["gains"]}
+        A = axis.upper()
+        t = ver["tuned"]
+        rows += [
+            Row(f"{A} tuned: 2 mm step settling (±1.5 µm, nominal)", PAPER_MS[axis],
+                _ms(t["step_settling_s"]), "ms", "<= 35",
+                t["step_settling_s"] is not None and t["step_settling_s"] <= 0.035,
+                "verified on the nonlinear simulator; paper value for reference"),
+            Row(f"{A} tuned: overshoot (nominal)", None, t["step_overshoot_pct"], "%", "<= 1",
+                t["step_overshoot_pct"] <= 1.0),
+            Row(f"{A} tuned: peak voltage (nominal)", None, t["step_peak_voltage_V"], "V", "<= 24",
+                t["step_peak_voltage_V"] <= 24.0 + 1e-9),
+            Row(f"{A} tuned: p95 settling over {args.mc} perturbed plants", None,
+                _ms(t["step_settling_p95_s"]), "ms", "<= 50",
+                t["step_settling_p95_s"] is not None and t["step_settling_p95_s"] <= 0.05,
+                f"settled within 250 ms: {100 * t['step_settled_fraction']:.0f} % (— = p95 plant "
+                "never settles)"),
+            Row(f"{A} tuning time ({args.scenarios} scenarios)", None, out["tuning_time_s"], "s",
+                "<= 60", out["tuning_time_s"] <= 60, out["solver_status"]),
+        ]
+        for name in ("paper-sim", "design-rule"):
+            g = ver[name]
+            rows.append(Row(f"{A} {name}: step settling / p95 / circle max error", None,
+                            f"{_fmt_ms(g['step_settling_s'])} / {_fmt_ms(g['step_settling_p95_s'])} / "
+                            f"{g['circle16_max_error_m'] * 1e6:.2f} µm", "",
+                            note=f"{g['step_peak_voltage_V']:.0f} V peak (the stage's 48 V supply)"))
+        rows.append(Row(f"{A} tuned: 16 mm circle max |error|", None,
+                        t["circle16_max_error_m"] * 1e6, "µm",
+                        note=f"RMS {t['circle16_rms_error_m'] * 1e6:.2f} µm (tuned for the step)"))
+        if "casadi_cost" in out:
+            cr = out["cost_ratio_baseline_over_casadi"]
+            tr = out["time_ratio_baseline_over_casadi"]
+            values.update({k: out[k] for k in ("casadi_s", "baseline_s", "casadi_cost", "baseline_cost")})
+            values["cost_ratio_baseline_over_casadi"] = cr
+            values["time_ratio_baseline_over_casadi"] = tr
+            values["baseline_verified"] = out["baseline_verified"]
+            rows += [
+                Row("X simulator cost: CasADi / Nelder-Mead", None,
+                    f"{out['casadi_cost'] * 1e3:.2f} / {out['baseline_cost'] * 1e3:.2f}", "ms"),
+                Row("X cost ratio Nelder-Mead / CasADi", None, cr, "x", ">= 1", cr >= 1.0),
+                Row("X time ratio Nelder-Mead / CasADi", None, tr, "x", ">= 5", tr >= 5.0,
+                    f"CasADi {out['casadi_s']:.1f} s, Nelder-Mead {out['baseline_s']:.1f} s "
+                    f"({out['baseline_evaluations']} simulator runs)"),
+            ]
+    return ExperimentResult("tuning", "Robust VCM cascade tuning (CasADi/IPOPT vs Nelder-Mead), verified",
+                            rows, values)
+
+
+def _fmt_ms(t):
+    return "—" if t is None else f"{t * 1e3:.1f} ms"
+
+
+if __name__ == "__main__":
+    sys.exit(benchmark_main(run, description=__doc__.splitlines()[0]))
