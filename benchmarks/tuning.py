@@ -28,6 +28,7 @@ PAPER_MS = {"x": 63.0, "y": 65.0}      # Wang et al. 2014, section 3 (simulated 
 
 def _args(quick: bool, compare: bool, seed: int) -> argparse.Namespace:
     return argparse.Namespace(step=2e-3, band=1.5e-6, overshoot=0.01, umax=24.0, ms=2.0,
+                              voltage_headroom=1.25,
                               scenarios=4 if quick else 16, perturb=[], friction_range="0.5:2",
                               mass_spread=0.2, mc=50 if quick else 200, seed=seed, max_iter=20,
                               horizon=None, objective="settle", compare=compare)
@@ -51,6 +52,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     from stagectl.cli.tune import tune_cascade
     from stagectl.control.cascade import resolve_gains
     from stagectl.params import load_vcm
+    from stagectl.tuning.cascade import InfeasibleTuningError
     from stagectl.tuning.verify import verify_step
 
     p, _ = load_vcm()
@@ -58,7 +60,18 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     for axis in (("x",) if ctx.quick else ("x", "y")):
         args = _args(ctx.quick, compare=axis == "x", seed=2014)
         ctx.progress(f"{axis}: tuning (CasADi) and verifying")
-        out, tuned = tune_cascade(p, None, axis, args, ctx.progress)
+        relaxed = None
+        try:
+            out, tuned = tune_cascade(p, None, axis, args, ctx.progress)
+        except InfeasibleTuningError as exc:
+            # the default problem has no feasible start: say so, then relax it
+            relaxed = {"voltage_headroom": 3.0, "ms": 8.0}
+            rows.append(Row(f"{axis.upper()} default problem (Ms <= 2, command <= 1.25 x 24 V)",
+                            None, "infeasible", "", note=str(exc).split(";")[1].strip()))
+            values[f"{axis}_default_problem"] = {"feasible": False, "message": str(exc)}
+            vars(args).update(relaxed)
+            ctx.progress(f"{axis}: infeasible ({exc}); relaxed to {relaxed}")
+            out, tuned = tune_cascade(p, None, axis, args, ctx.progress)
         v = out["verified"]
         sets = {"paper-sim": resolve_gains("paper-sim", p, axis),
                 "design-rule": resolve_gains("design-rule", p, axis), "tuned": tuned}
@@ -73,10 +86,10 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
                          "step_settling_p95_s": m.get("settling_time_p95_s"),
                          "step_settled_fraction": m.get("settled_fraction"),
                          "circle16_max_error_m": cmax, "circle16_rms_error_m": crms}
-        values[axis] = {"verified": ver, "tuning_time_s": out["tuning_time_s"],
+        values[axis] = {"verified": ver, "tuning_time_s": out["tuning_time_s"], "relaxed": relaxed,
                         "solver_status": out["solver_status"], "ms": out["ms"],
                         "gains": out["gains"]}
-        A = axis.upper()
+        A = axis.upper() + (" (relaxed: Ms <= 8, command <= 3 x 24 V)" if relaxed else "")
         t = ver["tuned"]
         rows += [
             Row(f"{A} tuned: 2 mm step settling (±1.5 µm, nominal)", PAPER_MS[axis],

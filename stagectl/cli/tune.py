@@ -51,6 +51,9 @@ def register(sub) -> None:
                    help="supply voltage to tune for, <= the model's U_max (default 24V)")
     p.add_argument("--ms", type=float, default=2.0,
                    help="limit on the peak sensitivity Ms of the linearised loop (default 2)")
+    p.add_argument("--voltage-headroom", type=float, default=1.25,
+                   help="the drive command before the clip may reach this times --umax "
+                        "(default 1.25)")
     p.add_argument("--scenarios", type=positive_int, default=16,
                    help="plant scenarios of the tuning problem (default 16)")
     p.add_argument("--perturb", action="append", default=[], metavar="NAME=LO:HI",
@@ -160,7 +163,7 @@ def cascade_problem(args, axis: str, Ks: float):
     return CascadeProblem(objective=args.objective, height=args.step, band=args.band,
                           max_overshoot=args.overshoot, u_max=args.umax / Ks, ms_max=args.ms,
                           horizon=args.horizon or 0.04, trajectory=traj, max_iter=args.max_iter,
-                          **kw)
+                          voltage_headroom=getattr(args, "voltage_headroom", 1.25), **kw)
 
 
 def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, object]:

@@ -125,6 +125,10 @@ class CascadeProblem:
         IPOPT's Hessian: CasADi's exact second derivatives or L-BFGS.
     expand : bool
         Expand the NLP to CasADi's scalar graph (faster evaluations, more memory).
+    voltage_skip : float
+        The voltage constraint starts this late [s]: the first samples carry the start
+        transient of the reference (Y: the coil profile's lead), which the tuned gains
+        do not change.
     jit : bool
         Compile the NLP functions to C (needs a C compiler; falls back if absent).
     band_margin : float
@@ -154,6 +158,7 @@ class CascadeProblem:
     log_weight: float = 0.05
     tuned: tuple = ("Kv", "Kp", "KI", "velocity_filter")
     hessian: str = "limited-memory"
+    voltage_skip: float = 1e-3
     jit: bool = False
     expand: bool = False
     band_margin: float = 0.6
@@ -165,7 +170,8 @@ class CascadeProblem:
     def __post_init__(self):
         if self.objective not in ("settle", "itae", "track"):
             raise StagectlInputError(f"--objective must be settle, itae or track, got '{self.objective}'")
-        for name in ("height", "band", "u_max", "horizon", "ms_max", "friction_eps"):
+        for name in ("height", "band", "u_max", "horizon", "ms_max", "friction_eps",
+                     "voltage_headroom"):
             v = getattr(self, name)
             if not (v > 0):
                 raise StagectlInputError(f"{name}={v} must be > 0")
@@ -513,7 +519,8 @@ class CascadeTuner:
                     lbg.append([-np.inf])
                     ubg.append([1.0])
                     names += ["overshoot"]
-                Uv = U[-1, :] / (pr.u_max * pr.voltage_headroom)
+                k0 = int(round(pr.voltage_skip / Tp))
+                Uv = U[-1, k0:] / (pr.u_max * pr.voltage_headroom)
                 g.append(_smooth_max(ca.horzcat(Uv, -Uv)))
                 lbg.append([-np.inf])
                 ubg.append([1.0])
