@@ -30,7 +30,7 @@ def _args(quick: bool, compare: bool, seed: int) -> argparse.Namespace:
     return argparse.Namespace(step=2e-3, band=1.5e-6, overshoot=0.01, umax=24.0, ms=2.0,
                               voltage_headroom=1.25,
                               scenarios=4 if quick else 16, perturb=[], friction_range="0.5:2",
-                              mass_spread=0.2, mc=50 if quick else 200, seed=seed, max_iter=20,
+                              mass_spread=0.2, mc=50 if quick else 200, seed=seed, max_iter=12,
                               horizon=None, objective="settle", compare=compare)
 
 

@@ -65,7 +65,7 @@ def register(sub) -> None:
     p.add_argument("--mc", type=seed_int, default=200,
                    help="perturbed plants of the verification (default 200)")
     p.add_argument("--seed", type=seed_int, default=2014, help="seed of the Monte Carlo plants")
-    p.add_argument("--max-iter", type=positive_int, default=20, help="IPOPT iterations per start")
+    p.add_argument("--max-iter", type=positive_int, default=12, help="IPOPT iterations per start")
     p.add_argument("--settle", type=quantity_type("s"), default=None,
                    help="PID only: require settling into the band by this time (e.g. 60ms)")
     p.add_argument("--horizon", type=quantity_type("s"), default=None,
@@ -187,7 +187,10 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
     start = CascadeGains.design_rule(params, axis, CascadeDesign.from_model(model_path))
     emit(f"tuning the VCM {axis.upper()} cascade ({args.objective}) over {len(plants)} plant "
          f"scenarios with CasADi/IPOPT")
-    res = CascadeTuner(problem, progress=emit).tune(plants, axis, start)
+    from ..tuning.baseline import simulator_cost
+
+    res = CascadeTuner(problem, progress=emit,
+                       select=lambda g: simulator_cost(plants, axis, g, problem)).tune(plants, axis, start)
     tuning_s = time.perf_counter() - t0
     emit(f"tuned in {tuning_s:.1f} s ({res.iterations} IPOPT iterations, {res.solver_status}); "
          f"verifying on the nonlinear simulator")

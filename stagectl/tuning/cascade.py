@@ -12,7 +12,8 @@ feed-forward), with two smooth surrogates where the simulator switches:
 
 - friction on coil and table: :math:`F(v) = \tanh(v/\varepsilon)\,(F_c + (F_{st}-F_c)
   e^{-(v/v_s)^2})` (the simulator's stick/slip rule and eq 5 in the limit
-  :math:`\varepsilon \to 0`);
+  :math:`\varepsilon \to 0`), linearly implicit over each tick (a 2x2 solve for the
+  coil and table forces) so that a steep tanh holds the body at rest;
 - the drive limit: a smooth clip :math:`u - s(u - U) + s(-u - U)` with
   :math:`s(x) = \tfrac{1}{k}\log(1 + e^{kx})`.
 
@@ -109,6 +110,9 @@ class CascadeProblem:
     move_times : tuple of float
         Durations of the step's S-curve profile tried instead (when not empty), each a
         start [s] (Y: the compliant fin-table link rings after the bang-bang move).
+    gain_starts : tuple
+        Starting points in gain space, each ``((field, multiplier), ...)`` of the
+        starting gains; every profile is tried with every one.
     gain_bounds : tuple of float
         Each tuned gain within ``[lo, hi]`` times its starting value [1].
     voltage_headroom : float
@@ -129,6 +133,10 @@ class CascadeProblem:
         The voltage constraint starts this late [s]: the first samples carry the start
         transient of the reference (Y: the coil profile's lead), which the tuned gains
         do not change.
+    friction_implicit : bool
+        Friction of the rollout linearly implicit over each tick (allows a steep tanh,
+        ``friction_eps`` far below the Stribeck velocity: the surrogate then holds at
+        rest as the simulator's stick rule does, instead of creeping).
     jit : bool
         Compile the NLP functions to C (needs a C compiler; falls back if absent).
     band_margin : float
@@ -150,8 +158,9 @@ class CascadeProblem:
     u_max: float = 24.0
     ms_max: float = 2.0
     horizon: float = 0.04
-    profile_fractions: tuple = (0.8, 0.83)
+    profile_fractions: tuple = (0.8,)
     move_times: tuple = ()
+    gain_starts: tuple = ((), (("Kp", 2.0), ("KI", 10.0)))
     gain_bounds: tuple = (0.1, 30.0)
     voltage_headroom: float = 1.25
     band_softness: float = 0.5
@@ -159,13 +168,14 @@ class CascadeProblem:
     tuned: tuple = ("Kv", "Kp", "KI", "velocity_filter")
     hessian: str = "limited-memory"
     voltage_skip: float = 1e-3
+    friction_implicit: bool = True
     jit: bool = False
     expand: bool = False
     band_margin: float = 0.6
     nominal_weight: float = 0.5
-    friction_eps: float = 1e-3
+    friction_eps: float = 2e-5
     trajectory: object = None
-    max_iter: int = 20
+    max_iter: int = 12
 
     def __post_init__(self):
         if self.objective not in ("settle", "itae", "track"):
@@ -355,11 +365,18 @@ class CascadeTuner:
         Called with one line of text per block of IPOPT iterations and per start.
     progress_every : int
         IPOPT iterations per progress line.
+    select : callable, optional
+        ``select(gains) -> float``: scores each start's IPOPT solution and each feasible
+        start point itself (e.g. on the full simulator,
+        :func:`stagectl.tuning.baseline.simulator_cost`); the lowest is kept (the
+        result's ``solver_status`` says when that is a start point). Default: the
+        surrogate cost of the IPOPT solutions.
     """
 
     def __init__(self, problem: CascadeProblem, *, progress: Callable[[str], None] | None = None,
-                 progress_every: int = 10):
+                 progress_every: int = 10, select: Callable | None = None):
         self.problem = problem
+        self.select = select
         self.progress = progress or (lambda s: None)
         self.progress_every = progress_every
 
@@ -420,6 +437,18 @@ class CascadeTuner:
         def fric(v):
             return ca.tanh(v / eps) * (Fc + (Fst - Fc) * ca.exp(-(v / vs) ** 2))
 
+        def dfric(v):
+            th_ = ca.tanh(v / eps)
+            ex = ca.exp(-(v / vs) ** 2)
+            return ((1 - th_ * th_) / eps * (Fc + (Fst - Fc) * ex)
+                    + th_ * (Fst - Fc) * ex * (-2 * v / vs ** 2))
+
+        # velocity rows of the coil and the table, and their response to the friction
+        # forces over one tick (for the linearly implicit friction below)
+        cv, ct_ = C[3, :], C[1, :]
+        beta = [[ca.mtimes(cv, Bd[:, 1]), ca.mtimes(cv, Bd[:, 2])],
+                [ca.mtimes(ct_, Bd[:, 1]), ca.mtimes(ct_, Bd[:, 2])]]
+        shares = (share, 1 - share)
         upre = []
         for _ in range(ndiv):
             yi = ca.mtimes(C, x)
@@ -428,9 +457,23 @@ class CascadeTuner:
             u = upi + base.Kb_ff * vlead
             upre.append(u)
             us = _smooth_clip(u, pr.u_max, 20.0 / pr.u_max * 10)
-            F_coil = -share * fric(yi[3])
-            F_table = -(1 - share) * fric(yi[1])
-            x = ca.mtimes(Ad, x) + Bd[:, 0] * us + Bd[:, 1] * F_coil + Bd[:, 2] * F_table
+            xf = ca.mtimes(Ad, x) + Bd[:, 0] * us
+            v0 = (yi[3], yi[1])
+            f0 = [-s_ * fric(v) for s_, v in zip(shares, v0)]
+            if pr.friction_implicit:
+                # F = f(v0) + f'(v0) (v1 - v0), v1 = v_free + beta F: a 2x2 solve per tick,
+                # stable for a steep tanh (a stiction-like hold at rest)
+                d = [-s_ * dfric(v) for s_, v in zip(shares, v0)]
+                vfree = (ca.mtimes(cv, xf), ca.mtimes(ct_, xf))
+                r0 = [f0[i] + d[i] * (vfree[i] - v0[i]) for i in range(2)]
+                a11, a12 = 1 - d[0] * beta[0][0], -d[0] * beta[0][1]
+                a21, a22 = -d[1] * beta[1][0], 1 - d[1] * beta[1][1]
+                det = a11 * a22 - a12 * a21
+                F_coil = (a22 * r0[0] - a12 * r0[1]) / det
+                F_table = (a11 * r0[1] - a21 * r0[0]) / det
+            else:
+                F_coil, F_table = f0
+            x = xf + Bd[:, 1] * F_coil + Bd[:, 2] * F_table
             Icur = Icur + dt * base.Kci * ei
         zn = ca.vertcat(x, vf, vrf, pos, xr, Ipos_n, Icur)
         out = ca.vertcat(pos, iref, *upre)
@@ -484,7 +527,7 @@ class CascadeTuner:
 
         responses = ([_plant_response(q, axis, base, w) for q in plants]
                      if math.isfinite(pr.ms_max) else None)
-        best, starts, iters = None, [], 0
+        cands, starts, iters = [], [], 0
         if pr.objective == "track":
             start_list = [{}]
         elif pr.move_times:
@@ -492,9 +535,12 @@ class CascadeTuner:
         else:
             start_list = [{"profile_voltage": f * pr.u_max * plants[0].Ks, "move_time": 0.0}
                           for f in pr.profile_fractions]
-        for prof in start_list:
+        combos = [(prof, dict(gs)) for prof in start_list for gs in pr.gain_starts]
+        for prof, gmul in combos:
             tag = (f"profile {prof['profile_voltage']:.1f} V" if prof.get("profile_voltage")
                    else f"S-curve {prof['move_time'] * 1e3:.1f} ms" if prof.get("move_time") else "track")
+            if gmul:
+                tag += ", " + ", ".join(f"{k} x{v:g}" for k, v in gmul.items())
             ref, _, _ = self._reference(plants[0], axis, dataclasses.replace(base, **prof), N)
             REF = ca.DM(ref.T)
             g, lbg, ubg, names = [], [], [], []
@@ -553,7 +599,8 @@ class CascadeTuner:
                 "ipopt.max_iter": pr.max_iter, "ipopt.hessian_approximation": pr.hessian,
                 "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
                 "iteration_callback": cb, "expand": pr.expand, "ipopt.mu_strategy": "adaptive", "ipopt.mu_init": 1e-3, **_jit_options(pr.jit)})
-            x0 = np.concatenate([np.zeros(nf), np.full(ts.shape[0], 1.2 * horizon)])
+            x0 = np.concatenate([[math.log(gmul.get(TUNED_FIELDS[i], 1.0)) for i in free],
+                                 np.full(ts.shape[0], 1.2 * horizon)])
             fg = ca.Function("fg", [xdec], [J, nlp["g"]])
             J0, g0 = (np.asarray(v).ravel() for v in fg(x0))
             self.debug_ = (fg, x0, xdec, J)
@@ -583,8 +630,23 @@ class CascadeTuner:
             starts.append(entry)
             self.progress(f"  start ({tag}): {status}, cost {entry['cost']:.4g}, "
                           f"{entry['iterations']} iterations")
-            if ok and (best is None or entry["cost"] < best[0]):
-                best = (entry["cost"], xs, status, prof)
+            if ok:
+                cands.append((entry["cost"], xs, status, prof, entry))
+            if self.select is not None and float(np.max(v0)) <= 1e-6:
+                # the start itself, when it meets the constraints, competes on the simulator
+                cands.append((float(J0[0]), x0, "start point (IPOPT not kept)", prof,
+                              {"profile": tag + " (start point)"}))
+                starts.append(cands[-1][4])
+        best = None
+        for c in cands:
+            score = c[0]
+            if self.select is not None:
+                vals = {TUNED_FIELDS[i]: float(np.exp(c[1][j]) * scale[i]) for j, i in enumerate(free)}
+                score = self.select(dataclasses.replace(base, **vals, **c[3]))
+                c[4]["simulator_cost"] = score
+                self.progress(f"  start ({c[4]['profile']}): simulator cost {score * 1e3:.2f} ms")
+            if best is None or score < best[0]:
+                best = (score, c[1], c[2], c[3], c[0])
         if best is None:
             binding = [b for e in starts for b in e.get("binding", [])]
             names_b = ", ".join(dict.fromkeys(binding)) or "unknown"
@@ -592,13 +654,13 @@ class CascadeTuner:
                 f"no gains meet the constraints on the scenario set; binding: {names_b} "
                 f"(relax --max-overshoot/--umax/--ms, widen the move time or the horizon)",
                 {"starts": starts})
-        _, xs, status, prof = best
+        _, xs, status, prof, sur_cost = best
         vals = {TUNED_FIELDS[i]: float(np.exp(xs[j]) * scale[i]) for j, i in enumerate(free)}
         gains = dataclasses.replace(base, **vals, **prof,
                                     label=f"tuned (CasADi/IPOPT, {pr.objective}, {S} scenarios)")
         ms = max(peak_sensitivity(q, axis, gains) for q in plants)
         sur = {}
-        return CascadeTuningResult(gains, best[0], status, iters, time.perf_counter() - t0, ms, sur,
+        return CascadeTuningResult(gains, sur_cost, status, iters, time.perf_counter() - t0, ms, sur,
                                    starts)
 
 
