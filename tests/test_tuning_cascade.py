@@ -162,7 +162,7 @@ def test_wrong_stage_or_controller_gains_file(tmp_path, monkeypatch, capsys):
 
 
 def test_step_cli_gives_the_verified_settling_time(tmp_path, monkeypatch, capsys):
-    # feedback gains as `stagectl tune --stage vcm-x` found them (they settle)
+    # feedback gains of one `stagectl tune --stage vcm-x` run (they settle on the nominal plant)
     g = tuned_like("x", Kv=167.3, Kp=3.666e4, KI=4.834e5, velocity_filter=2.4e-5)
     ver = verify_step(P, "x", g, n_mc=0)
     f = write_gains_file(tmp_path / "g.toml", cascade_file(g, "vcm-x", verified=ver))
