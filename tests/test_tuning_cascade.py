@@ -110,6 +110,19 @@ def test_infeasible_constraint_is_named():
     assert exc.value.report["starts"][0]["binding"][0] == "Ms"
 
 
+@pytest.mark.parametrize("objective", ["itae", "track"])
+def test_other_objectives_run_and_keep_constraints(objective):
+    from stagectl.trajectories import Circle, TimeWarp
+
+    traj = TimeWarp(Circle(16e-3, 0.05), 0.1) if objective == "track" else None
+    pr = CascadeProblem(objective=objective, horizon=0.03, max_iter=3, trajectory=traj,
+                        profile_fractions=(0.8,), gain_starts=((),))
+    res = CascadeTuner(pr).tune([P], "x", CascadeGains.design_rule(P, "x"))
+    assert math.isfinite(res.cost) and res.cost > 0 and res.ms <= 2.0 + 1e-6
+    assert all(lo * 0.999 <= getattr(res.gains, k) / getattr(CascadeGains.design_rule(P, "x"), k)
+               <= hi * 1.001 for k in pr.tuned for lo, hi in [pr.gain_bounds])
+
+
 @pytest.mark.parametrize("kw, match", [
     ({"objective": "fastest"}, "objective"), ({"max_overshoot": 1.5}, "overshoot"),
     ({"profile_fractions": (1.2,)}, "profile fractions"), ({"objective": "track"}, "trajectory"),

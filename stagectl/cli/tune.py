@@ -151,7 +151,17 @@ def _spec(args):
 
 
 def cascade_problem(args, axis: str, Ks: float):
-    """The :class:`~stagectl.tuning.cascade.CascadeProblem` the arguments describe."""
+    """The :class:`~stagectl.tuning.cascade.CascadeProblem` the arguments describe.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``stagectl tune`` arguments.
+    axis : {"x", "y"}
+        VCM axis (Y starts from S-curve step profiles).
+    Ks : float
+        PWM driver gain (the supply over ``Ks`` is the drive command limit) [V/V].
+    """
     from ..tuning.cascade import CascadeProblem
 
     traj = None
@@ -162,12 +172,27 @@ def cascade_problem(args, axis: str, Ks: float):
     kw = {"move_times": (0.036, 0.042)} if axis == "y" else {}
     return CascadeProblem(objective=args.objective, height=args.step, band=args.band,
                           max_overshoot=args.overshoot, u_max=args.umax / Ks, ms_max=args.ms,
-                          horizon=args.horizon or 0.04, trajectory=traj, max_iter=args.max_iter,
+                          horizon=args.horizon or (0.15 if traj is not None else 0.04),
+                          trajectory=traj, max_iter=args.max_iter,
                           voltage_headroom=getattr(args, "voltage_headroom", 1.25), **kw)
 
 
 def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, object]:
-    """Tune, verify (and compare); returns (summary dict, tuned CascadeGains)."""
+    """Tune, verify (and compare); returns (summary dict, tuned CascadeGains).
+
+    Parameters
+    ----------
+    params : VcmStageParams
+        Nominal plant.
+    model_path : str or None
+        Model file whose ``[control]`` group gives the starting (design-rule) gains.
+    axis : {"x", "y"}
+        VCM axis.
+    args : argparse.Namespace
+        ``stagectl tune`` arguments.
+    emit : callable
+        Progress lines.
+    """
     import dataclasses
     import time
 

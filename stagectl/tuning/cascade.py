@@ -137,8 +137,6 @@ class CascadeProblem:
         Friction of the rollout linearly implicit over each tick (allows a steep tanh,
         ``friction_eps`` far below the Stribeck velocity: the surrogate then holds at
         rest as the simulator's stick rule does, instead of creeping).
-    jit : bool
-        Compile the NLP functions to C (needs a C compiler; falls back if absent).
     band_margin : float
         The band of the surrogate is ``band_margin * band`` [1].
     nominal_weight : float
@@ -169,7 +167,6 @@ class CascadeProblem:
     hessian: str = "limited-memory"
     voltage_skip: float = 1e-3
     friction_implicit: bool = True
-    jit: bool = False
     expand: bool = False
     band_margin: float = 0.6
     nominal_weight: float = 0.5
@@ -504,7 +501,8 @@ class CascadeTuner:
         S = len(plants)
         base = dataclasses.replace(start, U_supply=pr.u_max * plants[0].Ks)
         dt, Tp = 1.0 / base.current_rate, 1.0 / base.position_rate
-        horizon = pr.trajectory.duration if pr.objective == "track" else pr.horizon
+        # track: the first `horizon` seconds of the trajectory
+        horizon = min(pr.trajectory.duration, pr.horizon) if pr.objective == "track" else pr.horizon
         N = int(round(horizon / Tp))
         n = vcm_axis_matrices(plants[0], axis, drive=True)[0].shape[0]
         f, ndiv = self._step_function(axis, base, n)
@@ -598,12 +596,12 @@ class CascadeTuner:
                 "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                 "ipopt.max_iter": pr.max_iter, "ipopt.hessian_approximation": pr.hessian,
                 "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
-                "iteration_callback": cb, "expand": pr.expand, "ipopt.mu_strategy": "adaptive", "ipopt.mu_init": 1e-3, **_jit_options(pr.jit)})
+                "iteration_callback": cb, "expand": pr.expand, "ipopt.mu_strategy": "adaptive",
+                "ipopt.mu_init": 1e-3})
             x0 = np.concatenate([[math.log(gmul.get(TUNED_FIELDS[i], 1.0)) for i in free],
                                  np.full(ts.shape[0], 1.2 * horizon)])
             fg = ca.Function("fg", [xdec], [J, nlp["g"]])
             J0, g0 = (np.asarray(v).ravel() for v in fg(x0))
-            self.debug_ = (fg, x0, xdec, J)
             v0 = np.maximum(np.concatenate(lbg) - g0, 0) + np.maximum(g0 - np.concatenate(ubg), 0)
             worst0 = {}
             for nm, v in zip(names, v0):
@@ -662,14 +660,6 @@ class CascadeTuner:
         sur = {}
         return CascadeTuningResult(gains, sur_cost, status, iters, time.perf_counter() - t0, ms, sur,
                                    starts)
-
-
-def _jit_options(on: bool) -> dict:
-    import shutil
-
-    if not on or shutil.which("gcc") is None and shutil.which("cc") is None:
-        return {}
-    return {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}}
 
 
 class _Progress(ca.Callback):

@@ -18,7 +18,6 @@ names both when they differ.  :func:`write_gains_file` writes atomically.
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import json
 import math
@@ -32,6 +31,7 @@ from ..params._loader import read_model_file
 from ..units import to_si
 
 __all__ = ["GainsFile", "write_gains_file", "read_gains_file", "is_gains_file", "file_sha256",
+           "cascade_file",
            "CASCADE_UNITS", "PID_UNITS", "FORMAT", "STAGES", "CONTROLLERS"]
 
 FORMAT = "stagectl-gains"
@@ -240,5 +240,3 @@ def cascade_file(gains, stage: str, *, meta=None, tuning=None, verified=None) ->
     return GainsFile("cascade", stage, d, dict(meta or {}), dict(tuning or {}), dict(verified or {}))
 
 
-__all__.append("cascade_file")
-_ = dataclasses
