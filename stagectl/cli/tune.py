@@ -67,7 +67,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=seed_int, default=2014, help="seed of the Monte Carlo plants")
     p.add_argument("--max-iter", type=positive_int, default=12, help="IPOPT iterations per start")
     p.add_argument("--settle", type=quantity_type("s"), default=None,
-                   help="PID only: require settling into the band by this time (e.g. 60ms)")
+                   help="PID only: require settling into the band by this time (default: half "
+                        "the horizon, 60ms)")
     p.add_argument("--horizon", type=quantity_type("s"), default=None,
                    help="rolled-out time (default 40ms cascade, 120ms PID)")
     p.add_argument("--rate", type=quantity_type("Hz"), default=None,
@@ -344,8 +345,11 @@ def run_pid(args, params, mf, axis, emit) -> int:
 
     rate = args.rate or params.position_rate
     emit(f"tuning the VCM {axis.upper()} position PID with CasADi/IPOPT")
+    horizon = args.horizon or 0.12
+    # without a settling requirement the squared-error optimum need not enter the band
+    # at all: the band constraint is always posed (default from half the horizon on)
     out, tuner, sig = tune_vcm(params, axis, step=args.step, overshoot=args.overshoot,
-                               band=args.band, settle=args.settle, horizon=args.horizon or 0.12,
+                               band=args.band, settle=args.settle or 0.5 * horizon, horizon=horizon,
                                rate=rate, friction_load=not args.no_friction_load,
                                compare=args.compare)
     nl = out["nonlinear"]
