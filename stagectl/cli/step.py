@@ -26,7 +26,8 @@ def add_gain_args(p, default: str | None = "design-rule") -> None:
     """``--model`` and ``--gains`` (shared with ``stagectl track``)."""
     p.add_argument("--model", metavar="TOML", help="VCM model file (default: bundled vcm_xy.toml)")
     p.add_argument("--gains", default=default, metavar="SET|FILE",
-                   help="VCM: paper-sim, paper-exp, design-rule (default) or a gain TOML file")
+                   help="VCM: paper-sim, paper-exp, design-rule (default) or a gain TOML file "
+                        "(e.g. written by stagectl tune --out)")
 
 
 def register(sub) -> None:

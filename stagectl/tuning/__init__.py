@@ -1,4 +1,13 @@
-"""Gain tuning with CasADi (:mod:`~stagectl.tuning.pid`; imported on first use)."""
+"""Gain tuning with CasADi.
+
+- :mod:`stagectl.tuning.pid`: a discrete position PID on a linear plant;
+- :mod:`stagectl.tuning.cascade`: the VCM cascade over plant scenarios
+  (:mod:`~stagectl.tuning.scenarios`), verified on the nonlinear simulator
+  (:mod:`~stagectl.tuning.verify`), with a derivative-free peer
+  (:mod:`~stagectl.tuning.baseline`) and step profiles (:mod:`~stagectl.tuning.profiles`);
+- :mod:`stagectl.tuning.gains_file`: the gains file ``stagectl tune --out`` writes;
+- :func:`stagectl.stages.vcm_xy.time_optimal.vcm_minimum_time_move`: the minimum-time move.
+"""
 
 from .._lazy import attach
 

@@ -48,8 +48,11 @@ def vcm_step(params, axis: str, *, model=None, height: float = 2e-3, start: floa
         traj = Step(x0, x1, duration=duration, axis=axis)
         check_stroke(traj, params.stroke)
     else:
-        traj = step_reference(x0, x1, axis=axis, duration=duration, design=design)
-    r = simulate_axis(params, axis, g, traj, t_final=duration, check=profile != "ideal")
+        traj = step_reference(x0, x1, axis=axis, duration=duration, design=design, gains=g,
+                              params=params)
+    # a voltage-limited profile (tuned gains) is feasible by construction
+    r = simulate_axis(params, axis, g, traj, t_final=duration,
+                      check=profile != "ideal" and g.profile_voltage == 0)
     return StepRun(r, "pos_table", x0, x1, drive="u_cmd", drive_scale=float(params.Ks),
                    info={"gains": str(gains), "gains_label": g.label, "profile": profile})
 
