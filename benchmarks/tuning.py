@@ -52,8 +52,8 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     from stagectl.cli.tune import tune_cascade
     from stagectl.stages.vcm_xy.cascade import resolve_gains
     from stagectl.stages.vcm_xy.params import load_vcm
-    from stagectl.tuning.cascade import InfeasibleTuningError
-    from stagectl.tuning.verify import verify_step
+    from stagectl.stages.vcm_xy.tuning.cascade import InfeasibleTuningError
+    from stagectl.stages.vcm_xy.tuning.verify import verify_step
 
     p, _ = load_vcm()
     rows, values = [], {}

@@ -13,12 +13,12 @@ from stagectl import cli
 from stagectl.stages.vcm_xy.cascade import CascadeGains, resolve_gains
 from stagectl.errors import StagectlInputError
 from stagectl.stages.vcm_xy.params import load_vcm
-from stagectl.tuning.cascade import (TUNED_FIELDS, CascadeProblem, CascadeTuner,
+from stagectl.stages.vcm_xy.tuning.cascade import (TUNED_FIELDS, CascadeProblem, CascadeTuner,
                                      InfeasibleTuningError, peak_sensitivity)
 from stagectl.tuning.gains_file import GainsFile, cascade_file, read_gains_file, write_gains_file
 from stagectl.tuning.pid import PidTuner
 from stagectl.tuning.scenarios import ScenarioSpec, monte_carlo_scenarios, tuning_scenarios
-from stagectl.tuning.verify import step_run, verify_step
+from stagectl.stages.vcm_xy.tuning.verify import step_run, verify_step
 
 P, MODEL = load_vcm()
 
@@ -61,7 +61,6 @@ def test_pid_tuner_finds_the_deadbeat_optimum_of_an_integrator():
 # -- the rollout is the simulator's loop --------------------------------------------
 @pytest.mark.parametrize("axis, tol", [("x", 5e-6), ("y", 2e-5)])
 def test_rollout_matches_nonlinear_simulator(axis, tol):
-    import casadi as ca
     from stagectl.stages.vcm_xy.plants import vcm_axis_matrices
 
     g = tuned_like(axis) if axis == "x" else dataclasses.replace(
@@ -87,7 +86,7 @@ def test_rollout_matches_nonlinear_simulator(axis, tol):
 
 def test_peak_sensitivity_cross_checked_with_python_control():
     # the same lifted loop through python-control's frequency response
-    from stagectl.tuning.cascade import lifted_loop
+    from stagectl.stages.vcm_xy.tuning.cascade import lifted_loop
 
     g = CascadeGains.design_rule(P, "x")
     A4, B4, C2 = lifted_loop(P, "x", g)

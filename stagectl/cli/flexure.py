@@ -130,7 +130,7 @@ def run_flexure(args: argparse.Namespace) -> int:
         f"  workspace              {w[0]:.3g} x {w[1]:.3g} um at {d['workspace_voltage_V']:g} V",
         f"  max hinge stress       {d['max_stress_MPa']:.4g} MPa (allowable "
         f"{d['stress_MPa']['allowable']:.4g} MPa)",
-        f"  limits                 "
+        "  limits                 "
         + ("all met" if d["feasible"] else "VIOLATED: " + ", ".join(
             k for k, v in d["constraints"].items() if v > 1e-9))
         + (f"; within 1 % or beyond: {', '.join(d['active_constraints'])}"

@@ -7,7 +7,6 @@ import argparse
 import copy
 import sys
 from pathlib import Path
-from datetime import datetime, timezone
 
 import numpy as np
 
@@ -152,7 +151,7 @@ def _spec(args):
 
 
 def cascade_problem(args, axis: str, Ks: float):
-    """The :class:`~stagectl.tuning.cascade.CascadeProblem` the arguments describe.
+    """The :class:`~stagectl.stages.vcm_xy.tuning.cascade.CascadeProblem` the arguments describe.
 
     Parameters
     ----------
@@ -163,7 +162,7 @@ def cascade_problem(args, axis: str, Ks: float):
     Ks : float
         PWM driver gain (the supply over ``Ks`` is the drive command limit) [V/V].
     """
-    from ..tuning.cascade import CascadeProblem
+    from ..stages.vcm_xy.tuning.cascade import CascadeProblem
 
     traj = None
     if args.objective == "track":
@@ -198,9 +197,9 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
     import time
 
     from ..stages.vcm_xy.cascade import CascadeDesign, CascadeGains
-    from ..tuning.cascade import CascadeTuner
+    from ..stages.vcm_xy.tuning.cascade import CascadeTuner
     from ..tuning.scenarios import tuning_scenarios
-    from ..tuning.verify import verify_step
+    from ..stages.vcm_xy.tuning.verify import verify_step
 
     if args.umax > params.U_max:
         raise StagectlInputError(f"--umax {args.umax:g} V is above the model's supply U_max "
@@ -213,7 +212,7 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
     start = CascadeGains.design_rule(params, axis, CascadeDesign.from_model(model_path))
     emit(f"tuning the VCM {axis.upper()} cascade ({args.objective}) over {len(plants)} plant "
          f"scenarios with CasADi/IPOPT")
-    from ..tuning.baseline import simulator_cost
+    from ..stages.vcm_xy.tuning.baseline import simulator_cost
 
     res = CascadeTuner(problem, progress=emit,
                        select=lambda g: simulator_cost(plants, axis, g, problem)).tune(plants, axis, start)
@@ -241,7 +240,7 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
         out["verified"]["track_rms_m"] = float(np.sqrt(np.mean(e ** 2)))
         out["verified"]["track_max_m"] = float(np.max(np.abs(e)))
     if args.compare:
-        from ..tuning.baseline import derivative_free_cascade, simulator_cost
+        from ..stages.vcm_xy.tuning.baseline import derivative_free_cascade
 
         emit("derivative-free peer: Nelder-Mead on the full simulator")
         first = dict(problem.move_times and {"move_time": problem.move_times[0]}
@@ -322,7 +321,7 @@ def _plot_step(params, axis, g, args):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..tuning.verify import step_run
+    from ..stages.vcm_xy.tuning.verify import step_run
 
     (m,), r, _ = step_run(params, axis, g, height=args.step, band=args.band)
     fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))

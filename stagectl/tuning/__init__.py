@@ -1,10 +1,10 @@
 """Gain tuning with CasADi.
 
 - :mod:`stagectl.tuning.pid`: a discrete position PID on a linear plant;
-- :mod:`stagectl.tuning.cascade`: the VCM cascade over plant scenarios
+- :mod:`stagectl.stages.vcm_xy.tuning.cascade`: the VCM cascade over plant scenarios
   (:mod:`~stagectl.tuning.scenarios`), verified on the nonlinear simulator
-  (:mod:`~stagectl.tuning.verify`), with a derivative-free peer
-  (:mod:`~stagectl.tuning.baseline`) and step profiles (:mod:`~stagectl.tuning.profiles`);
+  (:mod:`~stagectl.stages.vcm_xy.tuning.verify`), with a derivative-free peer
+  (:mod:`~stagectl.stages.vcm_xy.tuning.baseline`) and step profiles (:mod:`~stagectl.stages.vcm_xy.tuning.profiles`);
 - :mod:`stagectl.tuning.gains_file`: the gains file ``stagectl tune --out`` writes;
 - :func:`stagectl.stages.vcm_xy.time_optimal.vcm_minimum_time_move`: the minimum-time move.
 """

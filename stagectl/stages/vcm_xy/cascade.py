@@ -224,7 +224,7 @@ class CascadeGains:
     profile_voltage : float
         With ``profile_voltage > 0`` a step's motion profile is the minimum-time move
         of the rigid body under this voltage [V]
-        (:func:`stagectl.tuning.profiles.voltage_limited_step`) instead of an S-curve.
+        (:func:`stagectl.stages.vcm_xy.tuning.profiles.voltage_limited_step`) instead of an S-curve.
     U_supply : float
         Supply voltage the gains were tuned for [V]: :func:`simulate_axis` limits the
         coil voltage to ``min(U_max, U_supply)``; 0: the plant's ``U_max``.
@@ -545,7 +545,7 @@ def step_reference(initial: float, target: float, *, axis: str = "x", duration: 
     if gains is not None and gains.profile_voltage > 0:
         if params is None:
             raise StagectlInputError("step_reference: a voltage-limited profile needs params")
-        from ...tuning.profiles import voltage_limited_step
+        from .tuning.profiles import voltage_limited_step
 
         return voltage_limited_step(params, axis, initial, target, gains.profile_voltage,
                                     duration=duration)

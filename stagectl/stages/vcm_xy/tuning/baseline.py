@@ -1,9 +1,9 @@
-"""The derivative-free peer of :class:`stagectl.tuning.cascade.CascadeTuner`.
+"""The derivative-free peer of :class:`stagectl.stages.vcm_xy.tuning.cascade.CascadeTuner`.
 
 The same decision vector (the log-scaled tuned gains, the other gains and the step
 profile of the start kept), scipy's Nelder-Mead, every evaluation one batched run of
 the full nonlinear simulator over the tuning scenarios; the cost is
-:func:`stagectl.tuning.verify.settling_cost` of the simulated settling times plus a
+:func:`stagectl.stages.vcm_xy.tuning.verify.settling_cost` of the simulated settling times plus a
 penalty on the nominal overshoot beyond the limit and on ``Ms`` beyond its limit.
 Both optimisers' results are scored with the same simulator cost
 (:func:`simulator_cost`), so the comparison is like for like.
@@ -20,7 +20,7 @@ import numpy as np
 import scipy.optimize
 
 from .cascade import TUNED_FIELDS, CascadeProblem, peak_sensitivity
-from .scenarios import batch_params
+from ....tuning.scenarios import batch_params
 from .verify import settling_cost, step_run
 
 __all__ = ["simulator_cost", "derivative_free_cascade"]

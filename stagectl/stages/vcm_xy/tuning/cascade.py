@@ -20,7 +20,7 @@ feed-forward), with two smooth surrogates where the simulator switches:
 The decision vector is the compensation and loop gains ``Ka, KF, Kv, Kv1, Kp, KI``
 and the velocity-filter time constant (scaled by a starting set, bounded), with
 the step's reference profile fixed per solve: the minimum-time move under a fraction
-of the supply (:mod:`stagectl.tuning.profiles`), the fractions ``profile_fractions``
+of the supply (:mod:`stagectl.stages.vcm_xy.tuning.profiles`), the fractions ``profile_fractions``
 each a starting point.  Objectives (``objective``):
 
 ``settle``
@@ -65,9 +65,9 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from ..stages.vcm_xy.cascade import CascadeController, CascadeGains, moving_mass
-from ..errors import StagectlInputError
-from ..stages.vcm_xy.plants import vcm_axis_matrices
+from ..cascade import CascadeController, CascadeGains
+from ....errors import StagectlInputError
+from ..plants import vcm_axis_matrices
 
 __all__ = ["CascadeProblem", "CascadeTuner", "CascadeTuningResult", "TUNED_FIELDS",
            "lifted_loop", "peak_sensitivity", "InfeasibleTuningError"]
@@ -365,7 +365,7 @@ class CascadeTuner:
     select : callable, optional
         ``select(gains) -> float``: scores each start's IPOPT solution and each feasible
         start point itself (e.g. on the full simulator,
-        :func:`stagectl.tuning.baseline.simulator_cost`); the lowest is kept (the
+        :func:`stagectl.stages.vcm_xy.tuning.baseline.simulator_cost`); the lowest is kept (the
         result's ``solver_status`` says when that is a start point). Default: the
         surrogate cost of the IPOPT solutions.
     """
@@ -380,7 +380,7 @@ class CascadeTuner:
     # -- reference -----------------------------------------------------------------------
     def _reference(self, p, axis, gains, N):
         """Rows [x_r, v_r, a_r(t+lead), v_r(t+lead)] at the outer ticks (the controller's own)."""
-        from ..stages.vcm_xy.cascade import CoilProfile, step_reference
+        from ..cascade import CoilProfile, step_reference
 
         pr = self.problem
         if pr.objective == "track":

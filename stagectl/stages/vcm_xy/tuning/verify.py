@@ -15,8 +15,8 @@ from typing import Callable
 
 import numpy as np
 
-from ..metrics.step import step_metrics
-from .scenarios import ScenarioSpec, batch_params, monte_carlo_scenarios
+from ....metrics.step import step_metrics
+from ....tuning.scenarios import ScenarioSpec, batch_params, monte_carlo_scenarios
 
 __all__ = ["step_run", "verify_step", "settling_cost"]
 
@@ -47,7 +47,7 @@ def step_run(p, axis: str, gains, *, height: float = 2e-3, start: float = 0.0,
     -------
     (list of StepMetrics, SimulationResult, peak voltages [V])
     """
-    from ..stages.vcm_xy.cascade import simulate_axis, step_reference
+    from ..cascade import simulate_axis, step_reference
 
     nominal = p if nominal is None else nominal
     traj = step_reference(start, start + height, axis=axis, duration=duration, gains=gains,

@@ -16,15 +16,15 @@ import functools
 
 import numpy as np
 
-from ..errors import StagectlInputError
-from ..trajectories import Dwell, MoveSequence, SampledTrajectory
+from ....errors import StagectlInputError
+from ....trajectories import Dwell, MoveSequence, SampledTrajectory
 
 __all__ = ["voltage_limited_move", "voltage_limited_step"]
 
 
 @functools.lru_cache(maxsize=32)
 def _move(M, KF, KB, Rm, Lm, mu, Fc, U, distance):
-    from ..stages.vcm_xy.time_optimal import minimum_time_move
+    from ..time_optimal import minimum_time_move
 
     m = minimum_time_move(M=M, KF=KF, KB=KB, Rm=Rm, Lm=Lm, mu=mu, U_max=U, distance=distance,
                           Fc=Fc, n_intervals=200)
@@ -52,7 +52,7 @@ def voltage_limited_move(p, axis: str, start: float, end: float, U_profile: floa
     U_profile : float
         Voltage the profile may use [V].
     """
-    from ..stages.vcm_xy.cascade import moving_mass
+    from ..cascade import moving_mass
 
     d = float(end - start)
     if d == 0:
