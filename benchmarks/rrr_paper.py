@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""3RRR workspace, theoretical vs experimental Jacobian: paper (seed 002) vs stagectl.
+"""3RRR workspace, theoretical vs experimental Jacobian: paper (3RRR workspace paper) vs stagectl.
 
 Prints the table of ``stagectl.stages.rrr.experiments`` (``--json`` for its
 values, ``--plots DIR`` for Figs 4-8, ``--quick`` for a 1 µm grid).

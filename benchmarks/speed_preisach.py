@@ -10,7 +10,7 @@ All three run at the same discretisation, 100 levels (a 100-cell Everett mesh, i
 - relay grid: ``tests/relay_grid.py`` (one numba loop over all 5050 relays per sample,
   the test reference).
 
-Targets (issue 5): forward >= 200 000 samples/s, inverse >= 50 000 samples/s, forward
+Targets: forward >= 200 000 samples/s, inverse >= 50 000 samples/s, forward
 >= 50x the relay grid.  ``--json`` prints ``forward_samples_per_s``,
 ``inverse_samples_per_s``, ``relay_grid_samples_per_s``, ``ratio``.
 """

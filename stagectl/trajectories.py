@@ -6,7 +6,7 @@ Every trajectory is a :class:`Trajectory`: named axes, a duration, and
 end, at rest).  Coordinates are measured from the centre of travel, so a stroke
 ``S`` allows ``|x| <= S/2`` (:func:`check_stroke`).
 
-What is here (Wang et al. 2014, sections 3-4, and DESIGN.md section 2):
+What is here (Wang et al. 2014, sections 3-4, and):
 
 - :class:`Step` - an ideal position step (the paper's 2 mm step tests, Figs 12, 14);
 - :class:`ParabolicMove` - point-to-point move whose velocity is a parabola in time
@@ -610,7 +610,7 @@ class Circle(Trajectory):
 
 
 class ComplexTrajectory(Trajectory):
-    """The smooth trajectory of Wang et al. 2014, eq 37 (as reconstructed in DESIGN.md):
+    """The smooth trajectory of Wang et al. 2014, eq 37 (reconstructed from the garbled print):
 
     .. math::
         x_r = 4\\sin(\\pi t - \\pi/2) + 2\\sin(8\\pi t - \\pi/2), \\quad

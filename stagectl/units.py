@@ -46,7 +46,7 @@ UNITS: dict[str, tuple[float, str]] = {
     "Pa": (1.0, "Pa"), "MPa": (1e6, "Pa"), "GPa": (1e9, "Pa"),
     "rad": (1.0, "rad"), "mrad": (1e-3, "rad"), "urad": (1e-6, "rad"), "µrad": (1e-6, "rad"),
     "rad/(N*m)": (1.0, "rad/(N*m)"), "deg": (math.pi / 180.0, "rad"),
-    # PZT drive gains (issue 5)
+    # PZT drive gains
     "V/um": (1e6, "V/m"), "V/(um*s)": (1e6, "V/(m*s)"), "V*s/um": (1e6, "V*s/m"),
     "rad/m": (1.0, "rad/m"), "urad/um": (1.0, "rad/m"), "µrad/µm": (1.0, "rad/m"), "um/um": (1.0, "1"), "µm/µm": (1.0, "1"),
     # dimensionless

@@ -1,11 +1,11 @@
-"""``stagectl workspace``: workspace of a constant-Jacobian stage (3RRR, seed 002).
+"""``stagectl workspace``: workspace of a constant-Jacobian stage (the 3RRR workspace paper).
 
 For each Jacobian of the model file: centre pose, ranges of x, y and gamma, the
 central constant-rotation slice (width, height, area, largest square and circle),
 optional extra slices; then the comparison of every other Jacobian with the first
 (width, height and area ratios of the central slices, relative rotation, the
 stroke loss that would explain the difference).  ``--plot DIR`` writes the figures
-of seed 002, Figs 4-8.
+of the 3RRR workspace paper, Figs 4-8.
 """
 
 from __future__ import annotations
@@ -46,7 +46,7 @@ def register(sub) -> None:
         "workspace", help="workspace of a constant-Jacobian stage (3RRR): slices, comparison",
         description="Workspace of the 3RRR stage for every Jacobian of the model file: centre "
                     "pose, x/y/gamma ranges, exact central slice at constant rotation, and "
-                    "the comparison of each Jacobian with the first (seed 002).")
+                    "the comparison of each Jacobian with the first (3RRR workspace paper).")
     p.add_argument("--model", default=None, metavar="PATH",
                    help="model file (default: the bundled models/rrr_3dof.toml)")
     p.add_argument("--slices", action="append", type=_rotation_list, default=None,

@@ -6,7 +6,7 @@
   rotation slices, largest square/circle;
 - :mod:`~stagectl.kinematics.compare`: two Jacobians of one stage compared
   (slice ratios, relative rotation, stroke loss);
-- :mod:`~stagectl.stages.rrr.plots`: the figures of seed 002 (Figs 4-8).
+- :mod:`~stagectl.stages.rrr.plots`: the figures of the 3RRR workspace paper (Figs 4-8).
 """
 
 from .compare import (JacobianComparison, compare_jacobians, slice_rotation, with_stroke_loss,

@@ -135,7 +135,7 @@ def compare_jacobians(reference: ConstantJacobianStage,
                       other: ConstantJacobianStage) -> JacobianComparison:
     """Compare the central slices and workspaces of two Jacobians of one stage.
 
-    Implements the comparison of seed 002, section 5 and Fig 8.
+    Implements the comparison of the 3RRR workspace paper, section 5 and Fig 8.
 
     Parameters
     ----------
@@ -170,7 +170,7 @@ def with_stroke_loss(stage: ConstantJacobianStage, loss: float) -> ConstantJacob
     """The stage when each actuator loses a fraction ``loss`` of its elongation.
 
     A preload block that gives way by ``loss · Δl`` while the PZT extends by ``Δl``
-    (seed 002, section 5: just over 3 µm per 10 µm, ``loss ≈ 0.3``) leaves the
+    (the 3RRR workspace paper, section 5: just over 3 µm per 10 µm, ``loss ≈ 0.3``) leaves the
     mechanism ``(1 - loss) Δl``: the effective Jacobian is ``(1 - loss) J``.
 
     Parameters

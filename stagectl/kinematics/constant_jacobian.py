@@ -2,7 +2,7 @@
 
 A compliant stage whose actuator strokes are small against its link lengths is
 configuration-invariant: its output displacements are a constant linear map of the
-actuator elongations (seed 002, eq 1),
+actuator elongations (the 3RRR workspace paper, eq 1),
 
 .. math::
 
@@ -90,7 +90,7 @@ class InverseSolution:
 class ConstantJacobianStage:
     """A stage whose outputs are a constant linear map of its actuator elongations.
 
-    Implements seed 002, eq (1): ``pose = J @ l`` with ``lower <= l <= upper``.
+    Implements the 3RRR workspace paper, eq (1): ``pose = J @ l`` with ``lower <= l <= upper``.
 
     Parameters
     ----------
@@ -231,7 +231,7 @@ class ConstantJacobianStage:
 
     # -------------------------------------------------------------- kinematics
     def forward(self, actuators) -> np.ndarray:
-        """Output pose of actuator elongations (seed 002, eq 1: ``p = J l``).
+        """Output pose of actuator elongations (the 3RRR workspace paper, eq 1: ``p = J l``).
 
         Parameters
         ----------
@@ -248,7 +248,7 @@ class ConstantJacobianStage:
         return p[0] if single else p
 
     def inverse(self, poses) -> InverseSolution:
-        """Actuator elongations giving ``poses`` (inverse of seed 002, eq 1).
+        """Actuator elongations giving ``poses`` (inverse of the 3RRR workspace paper, eq 1).
 
         A square J whose condition number is below :data:`ILL_CONDITIONED` is solved
         exactly (``l = J⁻¹ p``); a non-square or ill-conditioned J gets the

@@ -1,6 +1,6 @@
 """Workspace of a constant-Jacobian stage: grid, exact polytope, slices, inscribed shapes.
 
-The workspace of a stage ``p = J l`` with ``lower <= l <= upper`` (seed 002, eq 1) is
+The workspace of a stage ``p = J l`` with ``lower <= l <= upper`` (the 3RRR workspace paper, eq 1) is
 the image of the actuator box under J, a convex polytope (a zonotope).  Seed 002,
 section 5 samples it on a grid (every actuator 0-10 µm in 0.5 µm steps) and shows
 x-y, x-gamma and y-gamma views and slices at constant rotation.  Here the same
@@ -50,7 +50,7 @@ _TOL = 1e-9
 
 
 def actuator_grid(stage: ConstantJacobianStage, step) -> np.ndarray:
-    """Every combination of actuator elongations on a grid (seed 002, section 5).
+    """Every combination of actuator elongations on a grid (the 3RRR workspace paper, section 5).
 
     Parameters
     ----------
@@ -82,7 +82,7 @@ def actuator_grid(stage: ConstantJacobianStage, step) -> np.ndarray:
 
 
 def grid_workspace(stage: ConstantJacobianStage, step) -> np.ndarray:
-    """Poses of :func:`actuator_grid` (the point clouds of seed 002, Figs 4 and 6) [SI].
+    """Poses of :func:`actuator_grid` (the point clouds of the 3RRR workspace paper, Figs 4 and 6) [SI].
 
     Parameters
     ----------
@@ -152,7 +152,7 @@ def projection_outline(polytope: WorkspacePolytope, i: int, j: int) -> np.ndarra
     """Outline (CCW vertices) of the workspace projected on outputs ``i`` and ``j`` [SI].
 
     Exact: the projection of a polytope is the convex hull of its projected vertices
-    (the views of seed 002, Figs 4a-c and 6a-c).
+    (the views of the 3RRR workspace paper, Figs 4a-c and 6a-c).
 
     Parameters
     ----------
@@ -267,7 +267,7 @@ def _level_array(stage: ConstantJacobianStage, level) -> np.ndarray:
 def constant_slice(stage: ConstantJacobianStage, level=None) -> Slice:
     """Exact section of the workspace at constant outputs beyond (x, y).
 
-    Implements the slices of seed 002, Figs 5 and 7 ("workspace area in the x-y
+    Implements the slices of the 3RRR workspace paper, Figs 5 and 7 ("workspace area in the x-y
     plane at different angles of rotation") as a plane cut of the actuator box:
     with ``G = J[2:]`` (k rows) the section is ``{l in box : G l = level}``; each of
     its vertices lies on a k-face of the box (k actuators free, the others at a
@@ -346,7 +346,7 @@ def centre_pose(stage: ConstantJacobianStage) -> np.ndarray:
 
 
 def central_slice(stage: ConstantJacobianStage) -> Slice:
-    """The slice through :func:`centre_pose` (seed 002, Fig 8).
+    """The slice through :func:`centre_pose` (the 3RRR workspace paper, Fig 8).
 
     Parameters
     ----------

@@ -2,8 +2,7 @@
 
 Wang et al. 2014 (section 4, Fig 16) measure the VCM stage "after the ISO standard":
 7 targets over 12 mm, 5 bidirectional cycles.  With targets ``P_i`` (i = 1..m),
-runs ``j = 1..n`` in each direction and deviations ``x_ij = measured - target``
-(DESIGN.md section 5):
+runs ``j = 1..n`` in each direction and deviations ``x_ij = measured - target``:
 
 .. math::
     \\bar x_{i\\uparrow} = \\frac{1}{n}\\sum_j x_{ij\\uparrow}, \\quad
@@ -131,8 +130,6 @@ class Iso230Result:
         unit : str
             Label of the plotted unit.
         """
-        import matplotlib
-        matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
         if ax is None:

@@ -97,7 +97,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
             "zero by the model's exact symmetry (FEA/experiment see machining asymmetry)"),
         Row("hinge C_th empirical / exact (t/r = 0.335)", 1.12, float(Ct[2, 2] / Ce[2, 2]), "1",
             "within 2 %", _within(float(Ct[2, 2] / Ce[2, 2]), 1.12, 0.02),
-            "DESIGN.md: exact about 11 % stiffer"),
+            "exact about 11 % stiffer"),
         Row("PSO optimum t", 0.678, t_mm, "mm", "within 2 %", _within(t_mm, 0.678, 0.02),
             "thesis 5.2; input-stiffness constraint active"),
         Row("PSO optimum r, l1, l2", "2, 5, 5", f"{r_mm:.3f}, {l1_mm:.3f}, {l2_mm:.3f}", "mm",

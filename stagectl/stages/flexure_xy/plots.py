@@ -17,8 +17,6 @@ __all__ = ["plot_frequency_maps", "plot_pso_convergence", "plot_hinge_formulas"]
 
 
 def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
 

@@ -1,7 +1,7 @@
 """Parameter schema of the simulated PZT-driven flexure stage (Huang 2011, chapters 7-8).
 
 The PAS020 actuator's ratings (stiffness, 20 um at 75 V, 71.7 V reachable) live in
-``models/flexure_xy.toml`` (issue 4); ``models/pzt_stage.toml`` holds what the
+``models/flexure_xy.toml``; ``models/pzt_stage.toml`` holds what the
 hysteresis/control experiments add: the "true" hysteresis (a rate-dependent
 Prandtl-Ishlinskii stack model, and the alternative smooth Preisach density, both fitted
 to measured data), the drive amplifier, creep, the laser sensor and the controllers'

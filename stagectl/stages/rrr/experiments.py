@@ -1,4 +1,4 @@
-"""3RRR workspace, theoretical vs experimental Jacobian (seed 002, section 5, Figs 4-8).
+"""3RRR workspace, theoretical vs experimental Jacobian (the 3RRR workspace paper, section 5, Figs 4-8).
 
 Runs the paper's workspace study on both Jacobians of ``models/rrr_3dof.toml``:
 the 0.5 µm actuator grid, the exact polytope, the slices at the paper's rotations,
@@ -24,9 +24,9 @@ from ...report import ExperimentContext, ExperimentResult, Row
 
 __all__ = ["TITLE", "run", "PAPER"]
 
-TITLE = "3RRR workspace: theoretical vs experimental Jacobian (seed 002)"
+TITLE = "3RRR workspace: theoretical vs experimental Jacobian (3RRR workspace paper)"
 
-#: The paper's figures (seed 002, section 5), for the "paper" column only.
+#: The paper's figures (the 3RRR workspace paper, section 5), for the "paper" column only.
 PAPER = {
     # centre of the workspace, gamma at Δl = (5, 5, 5) µm [µrad] (section 5, Figs 5 and 7)
     "centre_gamma_urad": {"theoretical": -900.0, "experimental": -382.0},

@@ -1,8 +1,8 @@
-"""Parameter schema and loader of the 3RRR compliant micro-motion stage (seed 002).
+"""Parameter schema and loader of the 3RRR compliant micro-motion stage (3RRR workspace paper).
 
 The model file (``models/rrr_3dof.toml``) holds
 
-- ``[matrices.NAME]``: constant Jacobians (seed 002, eq 1-2), each with ``value``
+- ``[matrices.NAME]``: constant Jacobians (the 3RRR workspace paper, eq 1-2), each with ``value``
   (rows of numbers: x, y, gamma), ``unit`` (one unit per row, e.g.
   ``["um/um", "um/um", "urad/um"]``) and ``source``.  The first matrix is the
   reference of comparisons (the theoretical one in the bundled file);
@@ -33,7 +33,7 @@ __all__ = ["ActuatorRange", "PztParams", "PreloadParams", "JacobianMatrix", "Rrr
 
 DEFAULT_RRR_MODEL = "rrr_3dof.toml"
 
-#: Output coordinates of the 3RRR stage and their SI units (seed 002, eq 1).
+#: Output coordinates of the 3RRR stage and their SI units (the 3RRR workspace paper, eq 1).
 RRR_OUTPUTS = ("x", "y", "gamma")
 RRR_OUTPUT_UNITS = ("m", "m", "rad")
 # SI unit of each Jacobian row: output unit per metre of actuator elongation.
@@ -51,7 +51,7 @@ class ActuatorRange(Validated):
     max : float
         Upper stroke limit [m].
     step : float
-        Increment of the workspace grid [m] (seed 002, section 5: 0.5 µm).
+        Increment of the workspace grid [m] (the 3RRR workspace paper, section 5: 0.5 µm).
     """
 
     min: float = param("m", check="finite")
@@ -61,7 +61,7 @@ class ActuatorRange(Validated):
 
 @dataclass(frozen=True)
 class PztParams(Validated):
-    """Facts of the PZT stack actuators (seed 002, section 4).
+    """Facts of the PZT stack actuators (the 3RRR workspace paper, section 4).
 
     Attributes
     ----------
@@ -75,7 +75,7 @@ class PztParams(Validated):
 
 @dataclass(frozen=True)
 class PreloadParams(Validated):
-    """The PZT preload block's give (seed 002, section 5, comparison).
+    """The PZT preload block's give (the 3RRR workspace paper, section 5, comparison).
 
     Attributes
     ----------

@@ -1,4 +1,4 @@
-"""Figures of seed 002: workspace views (Figs 4, 6), slices (Figs 5, 7), overlay (Fig 8).
+"""Figures of the 3RRR workspace paper: workspace views (Figs 4, 6), slices (Figs 5, 7), overlay (Fig 8).
 
 Each function returns a matplotlib figure (Agg backend) in µm and µrad; save it with
 :func:`stagectl.io.save_figure`.  Grid points (the paper's 0.5 µm actuator grid)
@@ -20,9 +20,6 @@ _SCALE = {"m": (1e6, "µm"), "rad": (1e6, "µrad")}
 
 
 def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt
@@ -39,7 +36,7 @@ def _closed(v: np.ndarray) -> np.ndarray:
 
 
 def plot_workspace_views(stage: ConstantJacobianStage, grid_poses: np.ndarray | None = None):
-    """Top (x-y), front (x-γ) and side (y-γ) views of the workspace (seed 002, Figs 4, 6).
+    """Top (x-y), front (x-γ) and side (y-γ) views of the workspace (the 3RRR workspace paper, Figs 4, 6).
 
     Parameters
     ----------
@@ -72,7 +69,7 @@ def plot_workspace_views(stage: ConstantJacobianStage, grid_poses: np.ndarray | 
 
 def plot_slices(stage: ConstantJacobianStage, slices: Sequence[Slice],
                 grid_points: Sequence[np.ndarray] | None = None):
-    """Slices at constant rotation (seed 002, Figs 5, 7).
+    """Slices at constant rotation (the 3RRR workspace paper, Figs 5, 7).
 
     Parameters
     ----------
@@ -109,7 +106,7 @@ def plot_slices(stage: ConstantJacobianStage, slices: Sequence[Slice],
 
 
 def plot_central_slices(slices: Mapping[str, Slice]):
-    """Central slices of several Jacobians overlaid (seed 002, Fig 8).
+    """Central slices of several Jacobians overlaid (the 3RRR workspace paper, Fig 8).
 
     Parameters
     ----------

@@ -8,7 +8,7 @@ fin M1 -> Keq/C2 -> table M2, states ``p2, p6, q9, p12 = M1 v_fin, q15, p18 = M2
 plus the position.
 
 What was verified against the paper's bond-graph equations (6)-(11) (the extracted
-text is garbled; the matrices follow DESIGN.md section 2, re-derived here from the
+text is garbled; the matrices follow, re-derived here from the
 junction equations):
 
 - electrical 1-junction: ``U = Rm i + Lm di/dt + KB v_coil`` (eq 1) gives row 1;

@@ -273,8 +273,6 @@ def _plot(ctx, figs, plots):
     out = ctx.plot_path("pzt_control.png")
     if out is None:
         return
-    import matplotlib
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(2, 3, figsize=(15, 8.5))

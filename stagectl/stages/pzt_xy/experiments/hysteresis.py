@@ -141,7 +141,7 @@ def _part_measured(ctx, rows, values, plots):
             f"peer model, same split; Preisach / PI = "
             f"{e['rms_error_pct_of_range'] / e_pi['rms_error_pct_of_range']:.3f}"),
         Row("measured: held-out RMS error, straight line", 4.9, line["rms_error_pct_of_range"],
-            "% of range", "", None, "baseline (issue 5 quotes about 4.9 %)"),
+            "% of range", "", None, "baseline (an earlier measurement gave about 4.9 %)"),
         Row("measured: training RMS error, Preisach", None, e_tr["rms_error_pct_of_range"],
             "% of range"),
         Row("measured: smooth-density fit RMS error (the simulated PZT's shape)", None,
@@ -155,8 +155,6 @@ def _part_measured(ctx, rows, values, plots):
         "smooth_fit": smooth, "range_um": e["range"] * 1e6}
     out = ctx.plot_path("pzt_measured_holdout.png")
     if out is not None:
-        import matplotlib
-        matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
         m = ident.model_.copy()
@@ -200,7 +198,7 @@ def _part_simulated(ctx, rows, values, plots, p):
         Row("simulated: FORCs found in the 10-loop record", 10, ident.n_forcs_, "", "== 10",
             ident.n_forcs_ == 10, "thesis Fig 8.8: 10 loops"),
         Row("simulated: open-loop range at 71.7 V (X)", 19.2, rng_um, "um", "", None,
-            "20 um PAS020 x stage gain 0.904 (issue 4 model); thesis measured 19.2 um"),
+            "20 um PAS020 x stage gain 0.904 (stage model); thesis measured 19.2 um"),
         Row("simulated: max hysteresis width", 15.0, width, "% of range", "", None,
             "thesis Fig 8.4: about 15 %; the true stack model fitted to the measured file"),
         Row("simulated: model vs 'measured' loops, RMS", None, e["rms_error_pct_of_range"],
@@ -214,8 +212,6 @@ def _part_simulated(ctx, rows, values, plots, p):
                            "mesh_cells": model.n_cells}
     out = ctx.plot_path("pzt_identification.png")
     if out is not None:
-        import matplotlib
-        matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
         fig = plt.figure(figsize=(14, 4.2))

@@ -32,7 +32,7 @@ __all__ = ["TITLE", "run", "step_test", "track", "TRACKING_CASES", "PAPER"]
 
 TITLE = "VCM XY stage: force-compensation control, trajectories, ISO test (Wang et al. 2014)"
 
-#: The paper's figures (Wang et al. 2014, sections 3-4; DESIGN.md section 2).
+#: The paper's figures (Wang et al. 2014, sections 3-4).
 PAPER = {
     "step_sim": {"x": (63.0, 1.1), "y": (65.0, 0.5)},     # settling ms, overshoot %
     "step_exp": {"x": (64.0, 0.7), "y": (62.0, 0.8)},
@@ -99,8 +99,6 @@ TRACKING_CASES = _cases(False)
 
 
 def _plot_steps(ctx, steps):
-    import matplotlib
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axs = plt.subplots(2, 2, figsize=(11, 7))
@@ -122,8 +120,6 @@ def _plot_steps(ctx, steps):
 
 
 def _plot_tracking(ctx, runs):
-    import matplotlib
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     paths = []

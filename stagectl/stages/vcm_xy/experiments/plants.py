@@ -62,13 +62,11 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     for U, ref in ((24.0, 20.5), (p.U_max, 14.3 if p.U_max == 48.0 else None)):
         t = vcm_minimum_time_move(p, "x", U_max=U).duration
         rows.append(Row(f"X: minimum-time 2 mm rest-to-rest move, |U| <= {U:g} V (rigid body)", ref,
-                        t * 1e3, "ms", note="reference: DESIGN.md estimate; the paper's 2 mm step "
+                        t * 1e3, "ms", note="reference: rigid-body estimate; the paper's 2 mm step "
                                            "settles in 63-64 ms"))
         values[f"x_min_time_2mm_{U:g}V_s"] = t
     path = ctx.plot_path("vcm_plants_bode.png")
     if path is not None:
-        import matplotlib
-        matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
         fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(7, 5))
