@@ -98,6 +98,11 @@ def _cases(quick: bool) -> list[tuple[str, str, Trajectory]]:
 TRACKING_CASES = _cases(False)
 
 
+def _settle_ms(m):
+    """Settling time in ms for a table row, or "not settled within T ms"."""
+    return m.settling_time_s * 1e3 if m.settled else m.settling_text()
+
+
 def _plot_steps(ctx, steps):
     import matplotlib.pyplot as plt
 
@@ -107,13 +112,15 @@ def _plot_steps(ctx, steps):
             axs[0, j].plot(s["t"] * 1e3, s["pos"] * 1e3, label=label)
             axs[1, j].plot(s["t"] * 1e3, (s["pos"] - HEIGHT) * UM, label=label)
         ref = steps[ax]["design-rule"]
-        axs[0, j].plot(ref["t"] * 1e3, ref["ref"] * 1e3, "k--", lw=0.8, label="step profile (reference)")
+        # the reference under the curves (thin grey), so the design-rule curve stays visible
+        axs[0, j].plot(ref["t"] * 1e3, ref["ref"] * 1e3, color="0.6", lw=2.5, alpha=0.5,
+                       zorder=0, label="step profile (reference)")
         axs[0, j].set_title(f"{ax.upper()} axis, 2 mm step")
         axs[0, j].set_ylabel("position [mm]")
-        axs[1, j].axhspan(-1.5, 1.5, color="g", alpha=0.15, label="+-1.5 um")
+        axs[1, j].axhspan(-1.5, 1.5, color="g", alpha=0.15, label="±1.5 µm band")
         axs[1, j].set_ylim(-15, 15)
         axs[1, j].set_xlabel("time [ms]")
-        axs[1, j].set_ylabel("position - target [um]")
+        axs[1, j].set_ylabel("position - target [µm]")
         axs[0, j].legend(fontsize=7)
         axs[1, j].legend(fontsize=7)
     return save_figure(fig, ctx.plot_path("vcm_step_responses.png"))
@@ -128,11 +135,18 @@ def _plot_tracking(ctx, runs):
         for j, ax in enumerate(axes):
             axs[i, 0].plot(sig["t"], (sig["meas"][j] - sig["ref"][j]) * UM, label=f"{ax} error")
         axs[i, 0].set_title(name, fontsize=9)
-        axs[i, 0].set_ylabel("error [um]")
+        axs[i, 0].set_ylabel("error [µm]")
         axs[i, 0].legend(fontsize=7)
         if len(axes) == 2:
-            axs[i, 1].plot(sig["ref"][0] * 1e3, sig["ref"][1] * 1e3, "k--", lw=0.8, label="reference")
-            axs[i, 1].plot(sig["meas"][0] * 1e3, sig["meas"][1] * 1e3, lw=0.8, label="table")
+            # contour error magnified along the path: the reference path plus the error
+            # vector scaled so that 10 µm shows as a tenth of the path's size
+            rx, ry = sig["ref"][0], sig["ref"][1]
+            ex, ey = sig["meas"][0] - rx, sig["meas"][1] - ry
+            size = max(np.ptp(rx), np.ptp(ry), 1e-9)
+            gain = 0.1 * size / 10e-6
+            axs[i, 1].plot(rx * 1e3, ry * 1e3, color="0.6", lw=2.0, alpha=0.6, label="reference")
+            axs[i, 1].plot((rx + gain * ex) * 1e3, (ry + gain * ey) * 1e3, lw=0.8,
+                           label=f"table, error x{gain:.0f}")
             axs[i, 1].set_aspect("equal", adjustable="datalim")
             axs[i, 1].set_xlabel("x [mm]")
             axs[i, 1].set_ylabel("y [mm]")
@@ -166,12 +180,16 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
             s = step_test(p, ax, g)
             m = s["metrics"]
             steps[ax][key] = s
-            ts = m.settling_time_s * 1e3
+            ts = _settle_ms(m)
             sse = m.steady_state_max_error_m * UM
             note = "" if key == "design-rule" else "paper gains, units assumed (see cascade.py)"
-            rows.append(Row(f"{ax.upper()} 2 mm step settling (+-1.5 um), {key} gains", paper[0], ts,
+            if key == "design-rule":
+                note = (f"the step follows the design's {design.settling_time * 1e3:g} ms motion "
+                        "profile ([control] settling_time): the comparison with the paper mostly "
+                        "reflects that choice")
+            rows.append(Row(f"{ax.upper()} 2 mm step settling (±1.5 µm), {key} gains", paper[0], ts,
                             "ms", "50-75" if key == "design-rule" else "",
-                            (50 <= ts <= 75) if key == "design-rule" else None, note))
+                            (m.settled and 50 <= ts <= 75) if key == "design-rule" else None, note))
             rows.append(Row(f"{ax.upper()} 2 mm step overshoot, {key} gains", paper[1], m.overshoot_pct,
                             "%", "<= 1.5" if key == "design-rule" else "",
                             (m.overshoot_pct <= 1.5) if key == "design-rule" else None))
@@ -186,7 +204,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
         steps[ax]["ideal step"] = s
         m = s["metrics"]
         rows.append(Row(f"{ax.upper()} ideal 2 mm step (no profile), settling", PAPER["step_sim"][ax][0],
-                        m.settling_time_s * 1e3, "ms", "", None,
+                        _settle_ms(m), "ms", "", None,
                         f"overshoot {m.overshoot_pct:.2f} %; friction left to the integrator"))
         values[f"step_{ax}_ideal"] = m.to_dict()
         # sensitivity to the friction the compensator does not know (printed Fst < Fc)
@@ -194,7 +212,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
             pf = dataclasses.replace(p, Fc=p.Fc * fs, Fst=p.Fst * fs)
             m = step_test(pf, ax, gains[ax], friction=fs > 0)["metrics"]
             rows.append(Row(f"{ax.upper()} step settling, plant friction x{fs:g} (gains for x1)", None,
-                            m.settling_time_s * 1e3, "ms", "", None,
+                            _settle_ms(m), "ms", "", None,
                             f"overshoot {m.overshoot_pct:.2f} %, final error "
                             f"{m.steady_state_error_m * UM:.2f} um"))
             values[f"step_{ax}_friction_x{fs:g}"] = m.to_dict()
@@ -246,7 +264,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
                 m = step_metrics(r.t, r["pos_table"], initial=0.0, target=HEIGHT, band=BAND)
                 rows.append(Row(f"Y 2 mm step settling, {label}" + (f", plant friction x{fs:g}" if fs != 1 else ""),
                                 PAPER["step_sim"]["y"][0] if fs == 1 else None,
-                                m.settling_time_s * 1e3, "ms", "", None,
+                                _settle_ms(m), "ms", "", None,
                                 f"overshoot {m.overshoot_pct:.2f} %, final error "
                                 f"{m.steady_state_error_m * UM:.2f} um"))
                 values[f"step_y_{tag}_friction_x{fs:g}"] = m.to_dict()
