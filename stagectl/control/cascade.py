@@ -509,7 +509,9 @@ _NS = 2 * N_STATE + 9
 SIGNALS = ["i_ref", "U_c", "x_ref", "v_est"]
 
 
-@njit(cache=True)
+# not cached: it compiles in pid_step (control/pid.py), and numba keys a cached kernel on
+# its own source file only, so an edit there would leave a stale copy here
+@njit
 def _cascade_kernel(k, t, y, ref, state, params, u):
     """One tick: outer loops every NDIV ticks, current loop every tick.
 

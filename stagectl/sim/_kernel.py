@@ -32,7 +32,9 @@ def _matvec(M, v, out):
         out[i] = s
 
 
-@njit(cache=True)
+# not cached: it compiles in stribeck_magnitude (nonlinear/friction.py), and numba keys a cached kernel on
+# its own source file only, so an edit there would leave a stale copy here
+@njit
 def _friction(v0, vfree, W, fr, f):
     nf = fr.shape[0]
     for j in range(nf):
@@ -63,7 +65,9 @@ def _friction(v0, vfree, W, fr, f):
                 f[j] = -math.copysign(fmax, vw)
 
 
-@njit(cache=True)
+# not cached: it compiles in stribeck_magnitude (nonlinear/friction.py), through _friction, and numba keys a cached kernel on
+# its own source file only, so an edit there would leave a stale copy here
+@njit
 def advance(x, ud, Ad, Bf, Cv, W, fr, nsub, f, work):
     """``nsub`` substeps from ``x`` (in place) with the held input term ``ud = Bd u``.
 

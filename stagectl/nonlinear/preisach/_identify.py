@@ -124,7 +124,9 @@ def turning_points(u: np.ndarray, tolerance: float) -> np.ndarray:
     return np.unique(np.array(idx))
 
 
-@njit(cache=True)
+# not cached: it compiles in staircase_update (_model.py), and numba keys a cached kernel on
+# its own source file only, so an edit there would leave a stale copy here
+@njit
 def _regressor_kernel(u, stride, u0, h, n, R):
     """Coefficients of the Everett node values in the output, sample by sample.
 

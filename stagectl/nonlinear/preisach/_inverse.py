@@ -24,7 +24,9 @@ from ._model import PreisachModel, _advance, everett_interp
 __all__ = ["PreisachInverse", "table_search_inverse"]
 
 
-@njit(cache=True)
+# not cached: it compiles in everett_interp (_model.py), and numba keys a cached kernel on
+# its own source file only, so an edit there would leave a stale copy here
+@njit
 def _trial(stack, psum, d, x, E, u0, h, n):
     """Output above the offset if the input moved monotonically from stack[d] to x.
 
@@ -56,7 +58,9 @@ def _trial(stack, psum, d, x, E, u0, h, n):
     return base - everett_interp(E, u0, h, n, stack[k - 1], x)
 
 
-@njit(cache=True)
+# not cached: it compiles in _advance (_model.py), and numba keys a cached kernel on
+# its own source file only, so an edit there would leave a stale copy here
+@njit
 def _inverse_kernel(yd, u_out, clipped, start, stack, psum, depth, E, u0, h, n, offset,
                     lo_lim, hi_lim, xtol, ytol):
     """Bisection inverse for ``yd[start:]``; returns the next index (early if stack full)."""
