@@ -53,9 +53,48 @@ def test_hand_computed(key, value_um):
 def test_per_target_table():
     res = iso230_2(*_table())
     assert res.targets.tolist() == [0.0, 2e-3, 4e-3]
-    assert res.mean_up / UM == pytest.approx([2, 1, -1])
-    assert res.std_down / UM == pytest.approx([1, 0, 2])
-    assert res.n_up.tolist() == [3, 3, 3]
+    # the per-target values of the comments on HAND and EXPECTED
+    per_target = {
+        "mean_up": [2, 1, -1], "mean_down": [0, 2, -2],
+        "std_up": [1, S3, 1], "std_down": [1, 0, 2],
+        "reversal": [2, -1, 1],                                  # B_i
+        "repeat_up": [4, 4 * S3, 4], "repeat_down": [4, 0, 8],   # 4 s_i
+        # R_i = max(2 s_up + 2 s_down + |B_i|, R_up, R_down)
+        "repeat": [6, max(2 * S3 + 1, 4 * S3), max(2 + 4 + 1, 4, 8)],
+    }
+    for key, want in per_target.items():
+        assert getattr(res, key) / UM == pytest.approx(want, rel=1e-9, abs=1e-9), key
+    assert res.n_up.tolist() == [3, 3, 3] and res.n_down.tolist() == [3, 3, 3]
+
+
+# A table where the reversal |B_i| sets R (a stage with backlash larger than its scatter):
+# deviations in um, 2 targets x 4 runs each way, hand-computed below.
+BACKLASH = {
+    (0.0, "+"): [5, 6, 5, 6], (0.0, "-"): [-5, -6, -5, -6],     # mean 5.5 | -5.5
+    (1e-3, "+"): [3, 3, 4, 2], (1e-3, "-"): [-1, -1, -1, -1],   # mean 3, | mean -1, s 0
+}
+S4 = math.sqrt(1.0 / 3.0)                  # s of [5, 6, 5, 6]: sqrt(4 * 0.25 / 3)
+S_2 = math.sqrt(2.0 / 3.0)                 # s of [3, 3, 4, 2]: sqrt(2 / 3)
+
+
+def test_reversal_sets_repeatability():
+    res = iso230_2(*_table(BACKLASH))
+    assert res.reversal / UM == pytest.approx([11.0, 4.0], rel=1e-12)
+    assert res.std_up / UM == pytest.approx([S4, S_2], rel=1e-12)
+    assert res.std_down / UM == pytest.approx([S4, 0.0], rel=1e-12, abs=1e-12)
+    # R_i = 2 s_up + 2 s_down + |B_i| (the 4 s terms are smaller): 4 S4 + 11 and 2 S_2 + 4
+    want_R = [4 * S4 + 11.0, 2 * S_2 + 4.0]
+    assert res.repeat / UM == pytest.approx(want_R, rel=1e-12)
+    assert res.R / UM == pytest.approx(4 * S4 + 11.0, rel=1e-12)
+    assert res.R_up / UM == pytest.approx(4 * S_2, rel=1e-12)
+    assert res.R_down / UM == pytest.approx(4 * S4, rel=1e-12)
+    assert res.B / UM == pytest.approx(11.0, rel=1e-12)
+    # E: means 5.5, 3 (up), -5.5, -1 (down); M: x_i = 0, 1
+    assert (res.E / UM, res.E_up / UM, res.E_down / UM, res.M / UM) == pytest.approx(
+        (11.0, 2.5, 4.5, 1.0), rel=1e-12)
+    # A_down: max(-5.5 + 2 S4, -1) - min(-5.5 - 2 S4, -1) = -1 + 5.5 + 2 S4
+    assert res.A_down / UM == pytest.approx(4.5 + 2 * S4, rel=1e-12)
+    assert res.A / UM == pytest.approx(5.5 + 2 * S4 + 5.5 + 2 * S4, rel=1e-12)
 
 
 def test_csv_matches_arrays(tmp_path):

@@ -1,4 +1,4 @@
-"""Anti-windup of stagectl.control.pid.DiscretePID (issue 3): under saturation the
+"""Anti-windup of stagectl.control.pid.DiscretePID: under saturation the
 integrator stays bounded, and the loop recovers faster than without anti-windup.
 
 The plant is a first-order lag y' = (u - y)/tau, discretised exactly (ZOH), with the
@@ -43,20 +43,65 @@ def recovery_time(t, y, t_sat=2.0, r_low=0.5, tol=0.02):
     return t[bad[-1] + 1] - t_sat if bad.size else 0.0
 
 
-# (strategy, largest |integrator| allowed during saturation): with clamping the
-# integrator stops when u saturates (it can exceed u_max only by the P part it
-# balances: u = kp e + I -> I <= u_max + kp |e_max| = 1 + 2*3); back-calculation
-# tracks I -> u_sat - kp e, bounded the same way.
-BOUNDED = [("clamp", 7.0), ("backcalc", 7.0)]
+def run_profile(anti_windup, profile, t_end):
+    """Set-point ``profile(t)``; returns time, output and integrator traces."""
+    pid = DiscretePID(2.0, ki=20.0, dt=DT, u_min=-1.0, u_max=1.0, anti_windup=anti_windup)
+    n = int(round(t_end / DT))
+    t = np.arange(n) * DT
+    y, integ, x = np.zeros(n), np.zeros(n), 0.0
+    for k in range(n):
+        u = pid.step(profile(t[k]), x)
+        integ[k] = pid.integral
+        y[k] = x
+        x = A * x + (1 - A) * u
+    return t, y, integ
 
 
-@pytest.mark.parametrize("strategy, bound", BOUNDED)
-def test_integrator_bounded_under_saturation(strategy, bound):
+@pytest.mark.parametrize("sign", [1.0, -1.0], ids=["upper", "lower"])
+def test_clamp_holds_integrator_at_both_limits(sign):
+    # r = 0.9 sign (reachable: y -> r, I -> r since e -> 0), then r = 3 sign from t = 1 s
+    # (unreachable): u = kp (3 - 0.9) + 0.9 > 1 saturates at once and clamping must hold
+    # I where it was (near 0.9 sign: 0.8995 measured at the switch) while the error
+    # drives it into the limit
+    t, y, integ = run_profile("clamp", lambda tk: sign * (0.9 if tk < 1.0 else 3.0), 2.0)
+    at_switch = integ[t < 1.0][-1]
+    assert at_switch == pytest.approx(0.9 * sign, abs=2e-3)
+    sat = t >= 1.0
+    assert np.max(np.abs(integ[sat])) <= abs(at_switch) + 1e-9
+    assert np.max(np.abs(integ[sat] - at_switch)) <= 1e-9
+    assert y[-1] == pytest.approx(sign * 1.0, abs=1e-6)       # output held at the limit
+    _, _, integ_none = run_profile("none", lambda tk: sign * (0.9 if tk < 1.0 else 3.0), 2.0)
+    # without anti-windup: I grows by ki (3 - 1) per second of saturation -> ~ 0.9 + 40
+    assert sign * integ_none[-1] > 35.0
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0], ids=["upper", "lower"])
+def test_backcalc_integrator_settles_at_the_limit(sign):
+    # at saturation the back-calculation gain k_aw = ki / kp balances the error:
+    # ki e + k_aw (u_sat - u) = 0 with u = kp e + I  ->  I = u_sat + (ki / k_aw - kp) e = u_sat
+    t, y, integ = run("backcalc", r_high=3.0 * sign, r_low=0.5 * sign)
+    sat = t < 2.0
+    assert integ[sat][-1] == pytest.approx(sign * 1.0, abs=1e-6)
+    assert np.max(np.abs(integ[sat])) <= 1.0 + 1e-6
+
+
+@pytest.mark.parametrize("strategy", ["none", "clamp", "backcalc"])
+def test_lower_limit_mirrors_upper(strategy):
+    # the plant and the limits are symmetric: the run to -r is the mirror of the run to +r
     t, y, integ = run(strategy)
-    assert np.max(np.abs(integ[t < 2.0])) <= bound
-    _, _, integ_none = run("none")
-    # without anti-windup it keeps growing: ki * (r - y) * t ~ 20 * 2 * 2 = 80
-    assert np.max(np.abs(integ_none)) > 30.0
+    _, y_m, integ_m = run(strategy, r_high=-3.0, r_low=-0.5)
+    np.testing.assert_allclose(y_m, -y, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(integ_m, -integ, rtol=0, atol=1e-9)
+
+
+def test_clamp_integrator_stays_zero_when_saturated_from_the_start():
+    # kp |r| = 6 > u_max: saturated from the first sample, so clamping never integrates
+    for sign in (1.0, -1.0):
+        t, _, integ = run("clamp", r_high=3.0 * sign, r_low=0.5 * sign)
+        assert np.max(np.abs(integ[t < 2.0])) <= 1e-12
+        _, _, integ_none = run("none", r_high=3.0 * sign, r_low=0.5 * sign)
+        # without anti-windup: ki (r - y) integrated over 2 s, measured 81.0
+        assert sign * integ_none[t < 2.0][-1] > 70.0
 
 
 @pytest.mark.parametrize("strategy", ["clamp", "backcalc"])
