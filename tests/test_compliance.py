@@ -59,6 +59,40 @@ def test_rotation_quarter_turns():
     assert C2[0, 0] == pytest.approx(C[0, 0]) and C2[1, 1] == pytest.approx(C[1, 1])
 
 
+@pytest.mark.parametrize("angle", [0.3, -0.7, math.pi / 6, 2.0])
+def test_rotation_by_any_angle(angle):
+    # a body whose frame is turned by `angle`: a wrench W_j given in frame j is R^T W_j in
+    # the body's frame i, the body deflects by C R^T W_j there, R C R^T W_j in frame j
+    # (R = rotation about z, [[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    C = _spd(np.random.default_rng(11))
+    c, s = math.cos(angle), math.sin(angle)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    assert np.allclose(rotate(C, angle), Rz @ C @ Rz.T, rtol=1e-12, atol=1e-15 * abs(C).max())
+    # a spring compliant along its own x only: turned by `angle`, the compliance is
+    # largest along (cos, sin) and the cross term is (a - b) c s
+    a, b = 2e-6, 1e-8
+    D = rotate(np.diag([a, b, 0.05]), angle)
+    assert D[0, 0] == pytest.approx(a * c * c + b * s * s, rel=1e-12)
+    assert D[1, 1] == pytest.approx(a * s * s + b * c * c, rel=1e-12)
+    assert D[0, 1] == pytest.approx((a - b) * c * s, rel=1e-12)
+    assert D[0, 2] == 0.0 and D[1, 2] == 0.0
+    assert not np.allclose(D, np.diag([a, b, 0.05]))
+    # rotating by angle then by -angle is the identity
+    assert np.allclose(rotate(rotate(C, angle), -angle), C, rtol=1e-12, atol=1e-15 * abs(C).max())
+
+
+@pytest.mark.parametrize("pos", [(0.01, 0.0), (0.0, -0.02), (0.03, 0.01)])
+def test_translation_of_a_pure_rotational_compliance(pos):
+    # a pure rotational compliance (theta = c Mz) at frame i, whose origin is at p in
+    # frame j: a force at j's origin is a moment (py Fx - px Fy) about i's, and j's origin
+    # then moves by (py, -px) theta (as in the test above), so C_j = c v v^T, v = (py, -px, 1)
+    cth = 0.07
+    C = np.diag([0.0, 0.0, cth])
+    px, py = pos
+    v = np.array([py, -px, 1.0])
+    assert np.allclose(transform(C, pos), cth * np.outer(v, v), rtol=1e-12, atol=1e-18)
+
+
 @pytest.mark.parametrize("n", [1, 2, 4, 7])
 def test_serial_and_parallel_of_identical_elements(n):
     C = _spd(np.random.default_rng(n))
@@ -68,9 +102,9 @@ def test_serial_and_parallel_of_identical_elements(n):
 
 
 def test_empty_combinations_raise():
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="serial.*at least one"):
         serial()
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="parallel.*at least one"):
         parallel()
 
 

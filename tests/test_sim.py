@@ -1,6 +1,7 @@
 """Sampled-data simulator: cross-checks against python-control and internal consistency."""
 
 import dataclasses
+import math
 
 import control as ct
 import numpy as np
@@ -103,10 +104,54 @@ class ConstantForce:
         return np.array([self.force])
 
 
-@pytest.mark.parametrize("force, moves", [(2.9, False), (-2.9, False), (3.1, True)])
+@pytest.mark.parametrize("force, moves", [(2.9, False), (-2.9, False), (3.1, True), (-3.1, True),
+                                          (2.1, False), (-2.1, False)])
 def test_friction_sticks_below_breakaway(force, moves):
+    # Fst = 3 N holds the mass against any force below it in either direction (also
+    # above Fc = 2 N); above it the mass slides the way it is pushed
     res = simulate(one_mass(), ConstantForce(force), 0.2)
     assert (np.max(np.abs(res["pos"])) > 1e-4) == moves
+    if moves:
+        assert np.sign(res["pos"][-1]) == np.sign(force)
+        assert np.all(np.sign(force) * res["vel"] >= -1e-12)      # never pushed backwards
+    else:
+        assert np.max(np.abs(res["pos"])) == 0.0
+
+
+def _stribeck(v, Fc=2.0, Fst=3.0, vs=0.01):
+    # eq 5 of Wang et al. 2014 without the viscous term, written out independently
+    return Fc + (Fst - Fc) * math.exp(-((v / vs) ** 2))
+
+
+@pytest.mark.parametrize("v", [0.25e-2, 0.5e-2, 1.5e-2, 2.5e-2, -0.5e-2, -1.5e-2])
+def test_stribeck_law_away_from_vs(v):
+    fr = StribeckFriction("vel", "F_fric", Fc=2.0, Fst=3.0, vs=0.01)
+    assert float(fr.force(v)) == pytest.approx(-math.copysign(_stribeck(abs(v)), v), rel=1e-12)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_simulated_friction_follows_stribeck_law_while_sliding(sign):
+    # a unit mass pushed by 3.5 N (> Fst) accelerates at F - F_f(v): the acceleration
+    # seen in the record at speeds from 0.2 vs to 4 vs is the Stribeck law's
+    F = 3.5 * sign
+    res = simulate(one_mass(), ConstantForce(F), 0.08, substeps=20)
+    v = res["vel"]
+    acc = np.diff(v) / np.diff(res.t)
+    vm = 0.5 * (v[1:] + v[:-1])
+    sel = (np.abs(vm) > 0.2e-2) & (np.abs(vm) < 4e-2)
+    assert np.count_nonzero(sel) > 20
+    want = np.array([sign * (3.5 - _stribeck(abs(w))) for w in vm[sel]])
+    np.testing.assert_allclose(acc[sel], want, rtol=0, atol=0.01)
+
+
+def test_measurement_rounds_to_nearest_count():
+    # the encoder reading is the position rounded to the nearest count (not truncated)
+    plant = vcm_sampled_plant(P, "x")
+    res = simulate(plant, pid_loop(), 0.02)
+    q = P.encoder_resolution
+    np.testing.assert_allclose(res["pos_table_meas"], np.round(res["pos_table"] / q) * q,
+                               rtol=0, atol=1e-3 * q)
+    assert np.max(np.abs(res["pos_table_meas"] - res["pos_table"])) <= 0.5 * q * (1 + 1e-9)
 
 
 def test_friction_slides_with_coulomb_force():
@@ -134,6 +179,10 @@ def test_quantisation_and_saturation():
     counts = res["pos_table_meas"] / q
     np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)
     assert np.max(np.abs(res["u_cmd"])) == pytest.approx(P.U_max)
+    # and the lower limit: a step down saturates at -U_max
+    res = simulate(plant, pid_loop(ref=-2e-3, kp=1e6, ki=0.0, kd=0.0), 0.02)
+    assert np.min(res["u_cmd"]) == pytest.approx(-P.U_max)
+    assert np.max(res["u_cmd"]) <= P.U_max
 
 
 def test_result_access():
