@@ -1,4 +1,4 @@
-"""Command line of issue 3: ``stagectl step``, ``track``, ``iso230`` and
+"""Command line: ``stagectl step``, ``track``, ``iso230`` and
 ``reproduce --only vcm_paper --quick``; JSON keys, files written, bad input -> exit 2."""
 
 import json
@@ -26,10 +26,31 @@ def test_step_json(capsys, tmp_path):
     assert png.stat().st_size > 1000
 
 
-def test_step_down_from_offset_and_paper_gains(capsys):
+def test_step_down_from_offset(capsys):
+    out = run_json(capsys, ["step", "--axis", "y", "--height=-1mm", "--start", "3mm", "--json"])
+    assert out["initial_m"] == pytest.approx(3e-3, rel=1e-12)
+    assert out["target_m"] == pytest.approx(2e-3, rel=1e-12)
+    # the design-rule gains meet the design targets going down as well (measured: 56 ms,
+    # 0 % overshoot, 0.56 um steady-state error, 43.6 V peak)
+    assert out["settled"] is True
+    assert 0.05 <= out["settling_time_s"] <= 0.075
+    assert out["overshoot_pct"] <= 1.5
+    assert abs(out["steady_state_error_m"]) <= 1.5e-6
+    assert out["steady_state_max_error_m"] <= 1.5e-6
+    assert out["peak_voltage_V"] <= 48.0
+
+
+def test_step_with_paper_gains_reports_what_happens(capsys):
+    # the paper's simulation gains (units assumed) are not tuned for this model: the Y step
+    # overshoots (measured 26.6 % on this 1 mm step) and does not settle; the CLI must say
+    # so rather than print the design-rule run
     out = run_json(capsys, ["step", "--axis", "y", "--height=-1mm", "--start", "3mm",
                             "--gains", "paper-sim", "--json"])
-    assert out["initial_m"] == pytest.approx(3e-3) and out["target_m"] == pytest.approx(2e-3)
+    assert out["gains"] == "paper-sim"
+    assert out["overshoot_pct"] == pytest.approx(100 * out["overshoot_m"] / 1e-3, rel=1e-9)
+    assert out["settled"] is (out["settling_time_s"] is not None)
+    assert out["overshoot_pct"] > 1.5 and out["settled"] is False
+    assert out["peak_voltage_V"] <= 48.0 + 1e-9
 
 
 def test_track_circle_json(capsys):
@@ -81,10 +102,29 @@ def test_iso230_data(capsys, tmp_path):
 def test_iso230_simulated_small(capsys):
     out = run_json(capsys, ["iso230", "--axis", "y", "--targets", "3", "--cycles", "2",
                             "--range", "4mm", "--json"])
-    for k in ("A", "R", "E", "B", "M", "A_up", "A_down", "R_up", "R_down", "E_up", "E_down"):
-        assert k in out and out[k] >= 0
-    assert out["A"] >= out["A_up"] and out["R"] >= out["R_down"]
     assert out["error_sources"]["seed"] == 20141
+    # the figures follow from the printed per-target table (ISO 230-2, the formulas of
+    # stagectl.metrics.iso230 written out again)
+    t = {k: np.array(v) for k, v in out["per_target"].items()}
+    assert t["target"].tolist() == pytest.approx([-2e-3, 0.0, 2e-3], abs=1e-12)
+    assert t["B"] == pytest.approx(t["mean_up"] - t["mean_down"], rel=1e-9, abs=1e-15)
+    R_i = np.maximum.reduce([2 * t["std_up"] + 2 * t["std_down"] + np.abs(t["B"]),
+                             4 * t["std_up"], 4 * t["std_down"]])
+    assert t["R"] == pytest.approx(R_i, rel=1e-9)
+    assert out["R"] == pytest.approx(R_i.max(), rel=1e-9)
+    assert out["R_up"] == pytest.approx(4 * t["std_up"].max(), rel=1e-9)
+    hi = max(np.max(t["mean_up"] + 2 * t["std_up"]), np.max(t["mean_down"] + 2 * t["std_down"]))
+    lo = min(np.min(t["mean_up"] - 2 * t["std_up"]), np.min(t["mean_down"] - 2 * t["std_down"]))
+    assert out["A"] == pytest.approx(hi - lo, rel=1e-9)
+    assert out["B"] == pytest.approx(np.max(np.abs(t["B"])), rel=1e-9)
+    # a servo that holds the +-1.5 um band with 0.5 um counts and the seeded error model:
+    # measured A = 1.21 um, R = 0.92 um, B = 0.10 um, E = 0.50 um (Wang et al. 2014 Fig 16
+    # measure Y: A = 1.5 um, R = 0.8 um; the error model's amplitudes are assumed, so this
+    # is a regression bound on this seed, not a reproduction of the paper)
+    assert 0.5e-6 <= out["A"] <= 1.5e-6
+    assert 0.3e-6 <= out["R"] <= 1.2e-6
+    assert out["B"] <= 0.3e-6
+    assert out["E"] <= out["A"] and out["M"] <= out["E"]
 
 
 @pytest.mark.parametrize("argv, match", [
@@ -112,9 +152,10 @@ def test_bad_files_exit_2(capsys, tmp_path):
 
 
 def test_unit_suffix_errors_are_argparse_errors(capsys):
-    with pytest.raises(SystemExit) as exc:
+    with pytest.raises(SystemExit, match="^2$") as exc:
         main(["step", "--axis", "x", "--height", "2parsecs"])
     assert exc.value.code == 2
+    assert "--height" in capsys.readouterr().err
 
 
 def test_reproduce_vcm_paper_quick(capsys, tmp_path):
@@ -172,11 +213,8 @@ def test_step_uses_the_models_control_group(capsys, tmp_path):
     assert slow["settling_time_s"] > base["settling_time_s"] + 0.005
 
 
-def test_bad_control_group_is_an_error(tmp_path):
-    import subprocess
-    import sys
-
+def test_bad_control_group_is_an_error(capsys, tmp_path):
     f = _model_with(tmp_path, "control.Ki", "0.0")
-    proc = subprocess.run([sys.executable, "-m", "stagectl", "step", "--axis", "x", "--model", str(f)],
-                          capture_output=True, text=True)
-    assert proc.returncode == 2 and "control.Ki" in proc.stderr and "Traceback" not in proc.stderr
+    assert main(["step", "--axis", "x", "--model", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "control.Ki" in err and "Traceback" not in err

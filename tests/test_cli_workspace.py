@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -154,9 +153,14 @@ def test_experiment_quick_measures_the_paper_rows():
     assert np.isfinite(c["rotation_deg"])
 
 
-def test_benchmark_script_json():
-    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / "rrr_paper.py"), "--json", "--quick"],
-                          capture_output=True, text=True, timeout=120, cwd=REPO)
-    assert proc.returncode == 0, proc.stderr
-    v = json.loads(proc.stdout)
+def test_benchmark_script_json(capsys, monkeypatch):
+    # the benchmark script, run in-process as ``python benchmarks/rrr_paper.py --json --quick``
+    import runpy
+
+    monkeypatch.setattr(sys, "argv", ["rrr_paper.py", "--json", "--quick"])
+    with pytest.raises(SystemExit, match="^0$"):
+        runpy.run_path(str(REPO / "benchmarks" / "rrr_paper.py"), run_name="__main__")
+    v = json.loads(capsys.readouterr().out)
+    # a round trip of the input, not a prediction: the model file's experimental Jacobian
+    # times (5, 5, 5) um, 5 (-25.433 - 24.975 - 26.073) = -382.405 urad (the paper's -382)
     assert v["jacobians"]["experimental"]["centre_um_urad"][2] == pytest.approx(-382.405, abs=1e-6)

@@ -239,8 +239,9 @@ def test_cli_errors(capsys, tmp_path):
     bad = _write_model(tmp_path, '[geometry.t]\nvalue = 0.67', '[geometry.t]\nvalue = 0.05')
     assert main(["flexure", "--model", str(bad)]) == 2
     assert "t/r" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit, match="^2$"):
         main(["flexure", "--hinge-formula", "nonsense"])
+    assert "invalid choice: 'nonsense'" in capsys.readouterr().err
 
 
 def test_cli_design_flexure(capsys):

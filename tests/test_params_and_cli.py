@@ -72,16 +72,17 @@ def test_cli_plant_json(capsys, name, nstates):
     assert "Wang" in d["model_source"]
 
 
-def test_cli_bad_model_exit_2(tmp_path):
+def test_cli_bad_model_exit_2(capsys, tmp_path):
     f = tmp_path / "bad.toml"
     f.write_text(replace_entry("M3", "-4.0"))
-    proc = subprocess.run([sys.executable, "-m", "stagectl", "plant", "vcm-x", "--model", str(f)],
-                          capture_output=True, text=True)
-    assert proc.returncode == 2
-    assert "M3" in proc.stderr and str(f) in proc.stderr and "Traceback" not in proc.stderr
+    assert main(["plant", "vcm-x", "--model", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert "M3" in err and str(f) in err and "Traceback" not in err
 
 
 def test_cli_bad_argument_exit_2():
+    # the one entry-point smoke test through ``python -m stagectl`` (the others call main())
     proc = subprocess.run([sys.executable, "-m", "stagectl", "plant", "vcm-z"],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "invalid choice: 'vcm-z'" in proc.stderr

@@ -91,7 +91,7 @@ def test_bad_settings(bounds, kwargs, exc, match):
 
 
 def test_rng_must_be_a_generator():
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError, match="numpy.random.Generator"):
         ParticleSwarm().minimize(sphere, [(0, 1)], rng=np.random.RandomState(0))
 
 

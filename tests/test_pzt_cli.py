@@ -90,6 +90,7 @@ def test_pzt_track_json(capsys):
     assert code == 0
     assert {"max_error_pct_of_range", "rms_error_um"} <= set(out)
     assert out["max_error_pct_of_range"] < 3.0
-    with pytest.raises(SystemExit) as exc:               # argparse rejects the choice
+    with pytest.raises(SystemExit, match="^2$") as exc:  # argparse rejects the choice
         main(["pzt", "track", "--controller", "magic"])
     assert exc.value.code == 2
+    assert "invalid choice: 'magic'" in capsys.readouterr().err

@@ -60,7 +60,7 @@ def test_smooth_density_weights_normalised_and_nonnegative():
     w = smooth_density_weights(40, 0.5, -0.2, 0.6, 0.1)
     assert w.sum() == pytest.approx(1.0)
     assert np.all(w >= 0) and np.all(np.triu(w, 1) == 0)
-    with pytest.raises(StagectlInputError):
+    with pytest.raises(StagectlInputError, match="reversible_fraction"):
         smooth_density_weights(10, 0, 0, 1.5, 0)
 
 
