@@ -41,9 +41,14 @@ def test_design_rules_27_to_30(axis, mass):
     assert kpc * f == pytest.approx(C * C / (4 * (P.Mr + P.M1)) if axis == "y" else 0.0)
 
 
-def test_paper_x_inertia_gain_is_rule_27():
-    # Wang et al. 2014: Ka = 0.5 (X, simulation); rule 27 with Mr + M3 and Ki = 0.1 A/V
-    assert CascadeGains.design_rule(P, "x").Ka == pytest.approx(0.5, rel=2e-3)
+def test_ki_calibration_round_trip():
+    # a calibration, not a prediction: the model file's Ki (0.1 A/V) is derived from the
+    # paper's X gain Ka = 0.5 (Wang et al. 2014, section 3) through rule 27, Ki KF = M / Ka.
+    # Round trip: the Ki that Ka = 0.5 gives, fed back through rule 27, returns Ka = 0.5
+    ki = moving_mass(P, "x") / (0.5 * P.KF)
+    assert ki == pytest.approx(D.Ki, rel=2e-3)            # the stored, rounded value
+    g = CascadeGains.design_rule(P, "x", dataclasses.replace(D, Ki=ki))
+    assert g.Ka == pytest.approx(0.5, rel=1e-6)
 
 
 # z from scipy.optimize.brentq on the same equations (independent solver)

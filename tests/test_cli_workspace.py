@@ -44,17 +44,19 @@ def test_workspace_registered():
     assert "stagectl.experiments.rrr_workspace" in EXPERIMENTS
 
 
-# (Jacobian, field, paper value, tolerance) — seed 002 section 5: centre of the workspace
-# at Δl = (5, 5, 5) µm, γ = -900 µrad (theoretical) and -382 µrad (experimental)
-CENTRE_CASES = [("theoretical", -900.0, 4.5), ("experimental", -382.0, 1.9)]
+# seed 002 section 5: centre of the workspace at Δl = (5, 5, 5) µm, γ = -900 µrad
+# (theoretical) and -382 µrad (experimental).  Those are the paper's own Jacobians times
+# 5 µm (an echo of the input), so the CLI is checked exactly against that product of the
+# model file's Jacobian: 15·(-59.96) = -899.4 and 5·(-25.433 - 24.975 - 26.073) = -382.405
+CENTRE_CASES = [("theoretical", -899.4), ("experimental", -382.405)]
 
 
-@pytest.mark.parametrize("name, paper_gamma, tol", CENTRE_CASES)
-def test_json_centre_matches_paper(run_cli, name, paper_gamma, tol):
+@pytest.mark.parametrize("name, gamma_urad", CENTRE_CASES)
+def test_json_centre_is_the_jacobian_product(run_cli, name, gamma_urad):
     rc, out, err = run_cli("workspace", "--model", str(bundled_model_path("rrr_3dof.toml")), "--json")
     assert rc == 0, err
     j = json.loads(out)["jacobians"][name]
-    assert j["centre"]["gamma_urad"] == pytest.approx(paper_gamma, abs=tol)
+    assert j["centre"]["gamma_urad"] == pytest.approx(gamma_urad, rel=1e-6)
     for key in ("x_range_um", "y_range_um", "gamma_range_urad"):
         assert len(j[key]) == 2 and j[key][0] < j[key][1]
 
@@ -149,6 +151,7 @@ def test_experiment_quick_measures_the_paper_rows():
     c = v["comparison"]["experimental"]
     assert c["height_ratio"] == pytest.approx(0.46, abs=0.01)
     assert c["width_ratio"] == pytest.approx(0.40, abs=0.01)
+    # a round trip of the input preload loss 0.3: area gain 1 / (1 - 0.3)^2 - 1
     assert c["fixed_block_area_gain"] == pytest.approx(1 / 0.49 - 1, rel=1e-9)
     assert np.isfinite(c["rotation_deg"])
 

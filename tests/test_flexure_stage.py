@@ -60,14 +60,19 @@ def test_jacobian_within_one_percent_of_identity(stage):
     assert stage.jacobian[1, 1] == pytest.approx(stage.jacobian_thesis, rel=1e-9)   # eq 3-51
 
 
-def test_first_natural_frequency(params):
-    # thesis section 5.2: 719.49 Hz.  The platform mass is calibrated to it; this checks
-    # that the stored calibration is the one the model reproduces.
+def test_platform_mass_calibration_round_trip(params):
+    # a calibration, not a prediction: the platform mass is chosen so that the model gives
+    # the thesis's 719.49 Hz (section 5.2).  Round trip: the mass that calibrates to the
+    # model's own frequency is the stored mass
     f = lagrange_model(params).frequencies_hz
-    assert _rel(f[0], 719.49) <= 0.03
-    assert f[0] == pytest.approx(f[1], rel=1e-9)
+    assert f[0] == pytest.approx(f[1], rel=1e-9)             # symmetric stage: X = Y
+    assert calibrate_platform_mass(params, f[0]) == pytest.approx(
+        params.geometry.platform_mass, rel=1e-6)
+    # and the stored mass is the calibration to 719.49 Hz rounded to 4 digits (0.2152 kg;
+    # measured 0.215219), so the frequency is 719.49 Hz within that rounding (f ~ m^-1/2)
     assert calibrate_platform_mass(params, 719.49) == pytest.approx(
-        params.geometry.platform_mass, rel=2e-3)
+        params.geometry.platform_mass, abs=0.5e-4)
+    assert f[0] == pytest.approx(719.49, rel=0.5 * 0.5e-4 / params.geometry.platform_mass)
 
 
 def test_eq_4_12_mass_against_consistent_mass(params, stage):

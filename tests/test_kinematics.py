@@ -25,6 +25,8 @@ def stages():
 # Seed 002, eq (1)-(2) and section 5: Δl = (5, 5, 5) µm is the centre of the workspace,
 # γ = -900 µrad (theoretical), -382 µrad (experimental); the paper rounds, the exact
 # products are 15·(-59.96) = -899.4 and 5·(-25.433 - 24.975 - 26.073) = -382.405.
+# These are round trips of the input (the model file's Jacobians are the paper's), not
+# predictions: the paper's γ values are the same products, so they are checked exactly.
 FORWARD_CASES = [
     ("theoretical", (5, 5, 5), (0.0, 0.0, -899.4), 1e-9),
     ("experimental", (5, 5, 5), (0.52, 0.8815, -382.405), 1e-9),
@@ -38,14 +40,6 @@ FORWARD_CASES = [
 def test_forward_paper_jacobians(stages, name, l_um, pose, tol):
     p = stages[name].forward(np.array(l_um) * UM) * 1e6
     np.testing.assert_allclose(p, pose, atol=tol)
-
-
-# Seed 002 section 5 (rounded to the µrad in the text): within 0.5 %
-@pytest.mark.parametrize("name, paper_gamma_urad", [("theoretical", -900.0),
-                                                    ("experimental", -382.0)])
-def test_centre_rotation_matches_paper(stages, name, paper_gamma_urad):
-    g = stages[name].forward([5 * UM] * 3)[2] * 1e6
-    assert abs(g - paper_gamma_urad) <= 0.005 * abs(paper_gamma_urad)
 
 
 # ---------------------------------------------------------------- round trips

@@ -42,7 +42,8 @@ def major_loop(model, n=600):
 # (quantity, thesis value, tolerance): the true hysteresis, fitted to measured loops and
 # scaled to the PAS020, against the thesis's figures
 @pytest.mark.parametrize("quantity,ref,tol", [
-    ("free stroke at 75 V [um]", 20.0, 1e-9),          # Table 8.2 (scaled to it)
+    # a calibration round trip: the model is scaled to Table 8.2's 20 um free stroke
+    ("free stroke at 75 V [um]", 20.0, 1e-9),
     ("max hysteresis width [% of range]", 15.0, 5.0),  # Fig 8.4: "about 15 %" (prediction)
 ])
 def test_true_hysteresis_against_thesis(params, quantity, ref, tol):
@@ -91,16 +92,30 @@ def test_model_file_shape_is_the_fit_to_the_measured_data(params):
     assert fit["rms_error_pct_of_range"] < 1.0
 
 
-def test_amplifier_step_has_the_calibrated_overshoot(params):
-    """Linear part (eq: OS = exp(-zeta pi / sqrt(1 - zeta^2))): 9.88 % of Fig 8.5."""
-    z = params.amplifier.damping_ratio
-    assert 100 * math.exp(-z * math.pi / math.sqrt(1 - z * z)) == pytest.approx(9.88, abs=0.05)
+def _overshoot(z):
+    return math.exp(-z * math.pi / math.sqrt(1 - z * z))
+
+
+def test_amplifier_damping_calibration_round_trip(params):
+    # a calibration, not a prediction: the model file's damping ratio is chosen to give
+    # the 9.88 % overshoot of the thesis's open-loop step (Fig 8.5), through
+    # zeta = -ln(OS) / sqrt(pi^2 + ln(OS)^2).  Round trip of that formula, and the stored
+    # value is its rounding to 3 digits
+    ln = math.log(0.0988)
+    z = -ln / math.sqrt(math.pi ** 2 + ln ** 2)
+    assert 100 * _overshoot(z) == pytest.approx(9.88, rel=1e-6)
+    assert params.amplifier.damping_ratio == pytest.approx(z, abs=5e-4)
+
+
+def test_amplifier_step_overshoot_is_the_second_order_formula(params):
+    # cross-path: the sampled amplifier model's step overshoot against the continuous
+    # second-order formula at the stored damping ratio (measured 0.0988973 vs 0.0988987)
     act = pzt_actuator(params, 1e-3)
     v = []
     for _ in range(3000):
         act.step(30.0)
         v.append(act.voltage)
-    assert max(v) / 30.0 - 1 == pytest.approx(0.0988, abs=0.003)
+    assert max(v) / 30.0 - 1 == pytest.approx(_overshoot(params.amplifier.damping_ratio), rel=1e-4)
     # static: the displacement is the true hysteresis of the settled voltage
     m = smooth_preisach_model(params.hysteresis)
     d = act.step(30.0)

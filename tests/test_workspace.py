@@ -102,17 +102,17 @@ def test_central_slice_ratios_match_paper(stages, field, ref, tol):
     assert getattr(cmp, field) == pytest.approx(ref, abs=tol)
 
 
-# seed 002 section 5: the largest constant-rotation slice is the one through the centre
-# (-900 µrad theoretical, -382 µrad experimental); the polytope is centrally symmetric,
-# so the bounded search must land on J·(5, 5, 5) µm to 1e-4 of the rotation range.
-@pytest.mark.parametrize("name, paper_urad", [("theoretical", -900.0), ("experimental", -382.0)])
-def test_largest_slice_is_central(stages, name, paper_urad):
+# seed 002 section 5: the largest constant-rotation slice is the one through the centre;
+# the polytope is centrally symmetric, so the bounded search must land on J·(5, 5, 5) µm
+# to 1e-4 of the rotation range.  (The paper's -900 / -382 µrad are that same product of
+# its own Jacobians, an echo of the input, so they are not compared here.)
+@pytest.mark.parametrize("name", ["theoretical", "experimental"])
+def test_largest_slice_is_central(stages, name):
     st = stages[name]
     g, area = max_area_level(st)
     span = np.ptp(exact_workspace(st).ranges[2])
     assert abs(g - centre_pose(st)[2]) <= 1e-4 * span
-    assert abs(g / URAD - paper_urad) <= 0.005 * abs(paper_urad)
-    assert area >= constant_slice(st, paper_urad * URAD).area * (1 - 1e-9)
+    assert area >= constant_slice(st, centre_pose(st)[2]).area * (1 - 1e-9)
     for f in (0.9, 1.1):
         assert constant_slice(st, f * g).area < area
 
@@ -218,6 +218,8 @@ def test_paper_comparison_is_rotated_and_preload_explains_part(stages):
     assert abs(np.degrees(cmp.rotation)) > 1.0
     assert cmp.stroke_loss > 0.3  # the preload give alone does not close the gap
     fixed = compare_jacobians(stages["theoretical"], without_stroke_loss(stages["experimental"], 0.3))
+    # a round trip of the input loss 0.3: strokes / 0.7 scale the slice by 1 / 0.7 in
+    # x and y, its area by 1 / (1 - 0.3)^2 = 1 / 0.49 exactly
     assert fixed.area_ratio == pytest.approx(cmp.area_ratio / 0.49, rel=1e-9)
     with pytest.raises(StagectlInputError, match="shapes"):
         compare_jacobians(stages["theoretical"],
