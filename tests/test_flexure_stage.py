@@ -36,12 +36,15 @@ def _rel(a, b):
     return abs(a - b) / abs(b)
 
 
-# (quantity, thesis value, tolerance) - Huang 2011 sections 5.2, 6.1, 6.2 (compliance-model values)
+# (quantity, thesis value, tolerance) - Huang 2011 sections 5.2, 6.1, 6.2 (compliance-model
+# values).  Predicted, not calibrated: they follow from the geometry and the hinge formulas
+# (the platform mass, the one calibrated quantity, does not enter).  Measured differences:
+# -0.89 %, +0.99 %, +0.90 %, -0.04 %; the tolerances stay close to them
 THESIS_ROWS = [
-    ("input_stiffness_N_per_um", 4.85, 0.05),           # section 5.2 / 8.1
-    ("input_compliance_um_per_N", 0.206, 0.05),          # section 6.2
-    ("output_compliance_um_per_N", 0.205, 0.05),         # section 6.2
-    ("p_joint_compliance_um_per_N", 0.818, 0.02),        # section 6.1
+    ("input_stiffness_N_per_um", 4.85, 0.015),          # section 5.2 / 8.1
+    ("input_compliance_um_per_N", 0.206, 0.015),         # section 6.2
+    ("output_compliance_um_per_N", 0.205, 0.015),        # section 6.2
+    ("p_joint_compliance_um_per_N", 0.818, 0.002),       # section 6.1
 ]
 
 
@@ -85,7 +88,8 @@ def test_eq_4_12_mass_against_consistent_mass(params, stage):
     assert Mc[0, 0] < M[0, 0]
     assert _rel(Mc[0, 0], M[0, 0]) < 0.02
     m_p = params.geometry.platform_mass
-    assert M[0, 0] - Mc[0, 0] == pytest.approx(m_p * (1 - stage.jacobian[1, 1] ** 2), rel=0.25)
+    # measured 4.3 % apart (the links' share of the difference)
+    assert M[0, 0] - Mc[0, 0] == pytest.approx(m_p * (1 - stage.jacobian[1, 1] ** 2), rel=0.06)
 
 
 @pytest.mark.parametrize("formula", FORMULA_SETS)
