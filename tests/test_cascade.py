@@ -89,6 +89,22 @@ def test_step_meets_issue_targets(axis):
     assert np.max(np.abs(r["u_cmd"])) * P.Ks <= P.U_max + 1e-9
 
 
+def test_current_limit_acts_the_same_both_ways():
+    # the X plant, its friction and the cascade are odd-symmetric, so a step down is the
+    # mirror of the step up, also while the current limit holds (0.3 A here; the unlimited
+    # 2 mm step peaks at 0.41 A) and the anti-windup freezes the position integral there
+    g = dataclasses.replace(CascadeGains.design_rule(P, "x"), I_max=0.3)
+    up, down = (simulate_axis(P, "x", g, step_reference(0.0, h, axis="x", duration=0.2))
+                for h in (2e-3, -2e-3))
+    assert np.max(up["i_ref"]) == pytest.approx(0.3, rel=1e-12)
+    assert np.min(down["i_ref"]) == pytest.approx(-0.3, rel=1e-12)
+    for name in ("pos_table", "i_ref", "u_cmd"):
+        np.testing.assert_allclose(down[name], -up[name], rtol=0,
+                                   atol=1e-12 * np.max(np.abs(up[name])), err_msg=name)
+    m = step_metrics(up.t, up["pos_table"], initial=0.0, target=2e-3, band=1.5e-6)
+    assert m.overshoot_pct <= 1.5                      # no wind-up overshoot (measured 0 %)
+
+
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_force_compensation_beats_pid_only(axis):
     g = CascadeGains.design_rule(P, axis)

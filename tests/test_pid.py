@@ -4,7 +4,7 @@ import control as ct
 import numpy as np
 import pytest
 
-from stagectl.control.pid import DiscretePID
+from stagectl.control.pid import S_D, DiscretePID
 from stagectl.errors import StagectlInputError
 
 
@@ -39,6 +39,25 @@ def test_bumpless_enable():
     u = pid.step(1.0, 0.2)
     assert u == pytest.approx(3.0)                  # no bump at the transfer
     assert pid.step(1.0, 0.2) == pytest.approx(3.0 + 0.01 * 5.0 * 0.8)
+
+
+def test_bumpless_enable_with_moving_measurement_and_derivative():
+    # the measurement ramps while the controller is in manual: at the transfer the
+    # filtered derivative is not zero, and the integrator must absorb it as well as P
+    pid = DiscretePID(2.0, 5.0, 0.5, dt=0.01, tf=0.02)
+    pid.disable(3.0)
+    y = 0.0
+    for _ in range(10):
+        y += 0.01
+        assert pid.step(1.0, y) == 3.0
+    pid.enable()
+    y += 0.01
+    assert pid.step(1.0, y) == pytest.approx(3.0, abs=1e-12)
+    d = pid.state[S_D]
+    assert abs(d) > 0.1                       # the derivative term did act at the transfer
+    # the integrator took up the rest: I = u - P - D (then advanced by h ki e)
+    assert pid.integral == pytest.approx(3.0 - 2.0 * (1.0 - y) - d + 0.01 * 5.0 * (1.0 - y),
+                                         rel=1e-12)
 
 
 @pytest.mark.parametrize("kw, match", [
