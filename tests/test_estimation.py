@@ -64,3 +64,28 @@ def test_bad_input():
                      process_noise={}, resolution=1e-6)
     with pytest.raises(StagectlInputError, match="NaN"):
         run_filter(encoder_kalman(DT, resolution=1e-6, accel_std=1.0), np.array([0.0, np.nan]))
+
+
+@pytest.mark.parametrize("order", [2, 3])
+def test_kinematic_model_is_the_exact_discretisation(order):
+    # x' = A x with A the chain of integrators: F = expm(A dt) (independent of the closed
+    # form [1, dt, dt^2/2; 0, 1, dt; 0, 0, 1] written in the module)
+    import scipy.linalg
+
+    kf = encoder_kalman(DT, resolution=0.5e-6, accel_std=1.0, order=order)
+    A = np.eye(order, k=1)
+    np.testing.assert_allclose(kf.F, scipy.linalg.expm(A * DT), rtol=1e-12, atol=1e-20)
+    np.testing.assert_array_equal(kf.H, np.eye(1, order))
+
+
+def test_measurement_variance_is_the_quantisation_noise():
+    # rounding to a count q adds an error uniform on +-q/2 (variance q^2/12) to any signal
+    # that moves over many counts; the filter's R is that plus the white noise variance
+    q, sigma = 0.5e-6, 0.2e-6
+    rng = np.random.default_rng(7)
+    x = np.cumsum(rng.normal(0, 3e-6, 200_000))
+    z = np.round((x + rng.normal(0, sigma, x.size)) / q) * q
+    emp = np.var(z - x)
+    kf = encoder_kalman(DT, resolution=q, accel_std=1.0, noise_std=sigma)
+    assert kf.R[0, 0] == pytest.approx(q * q / 12 + sigma * sigma, rel=1e-12)
+    assert kf.R[0, 0] == pytest.approx(emp, rel=0.02)

@@ -107,3 +107,19 @@ def test_nan_samples_rejected():
     y[10] = np.nan
     with pytest.raises(StagectlInputError, match="NaN"):
         step_metrics(T, y, initial=0.0, target=1e-3, band=1e-6)
+
+
+def test_steady_state_window_is_the_tail():
+    # the error is +1 um over [0.8, 0.9) s and +3 um from 0.9 s: a 0.1 s tail (the default,
+    # 10 % of the record, and given explicitly) sees only the +3 um
+    t = np.linspace(0.0, 1.0, 1001)
+    y = np.where(t < 0.5, 2e-3 * t / 0.5, 2e-3)
+    y = y + np.where(t >= 0.8, 1e-6, 0.0) + np.where(t >= 0.9, 2e-6, 0.0)
+    for tail in (None, 0.1):
+        m = step_metrics(t, y, initial=0.0, target=2e-3, band=5e-6, tail=tail)
+        assert m.tail_s == pytest.approx(0.1, rel=1e-12)
+        assert m.steady_state_error_m == pytest.approx(3e-6, rel=1e-9)
+        assert m.steady_state_max_error_m == pytest.approx(3e-6, rel=1e-9)
+    m = step_metrics(t, y, initial=0.0, target=2e-3, band=5e-6, tail=0.2)
+    # 0.8 .. 1.0 s: 100 samples at +1 um, 101 at +3 um
+    assert m.steady_state_error_m == pytest.approx((100 * 1e-6 + 101 * 3e-6) / 201, rel=1e-9)

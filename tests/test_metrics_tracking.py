@@ -59,3 +59,13 @@ def test_contour_error_line_offset():
 def test_bad_input(ref, meas, match):
     with pytest.raises(StagectlInputError, match=match):
         tracking_errors(ref, meas)
+
+
+@pytest.mark.parametrize("centre", [(0.01, -0.02), (-3e-3, 5e-3)])
+def test_circle_contour_error_off_centre(centre):
+    # points at radius R + d around a centre away from the origin: the distance is |d|
+    R = 4e-3
+    th = np.linspace(0, 2 * np.pi, 37)
+    d = 1e-6 * np.sin(3 * th)
+    pts = np.vstack([centre[0] + (R + d) * np.cos(th), centre[1] + (R + d) * np.sin(th)])
+    np.testing.assert_allclose(circle_contour_error(centre, R, pts), np.abs(d), rtol=0, atol=1e-15)

@@ -166,3 +166,20 @@ def test_bad_inputs_raise_or_clip_explicitly():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         m.run(np.array([75.0 + 1e-12]))    # within the 1e-9 tolerance: no clipping report
+
+
+@pytest.mark.parametrize("frac", [0.3, 0.7])
+def test_output_continuous_at_a_reversal_inside_a_cell(frac):
+    # Y(a, a) = 0 (thesis eq 7-8): a reversal by a vanishing amount leaves the output where
+    # it was, also inside a diagonal (triangular) cell of the Everett mesh, and a small
+    # minor loop within one cell has an output change of the order of its size
+    m = random_model()
+    h = m.h
+    a = m.u_min + (5 + frac) * h
+    m.reset()
+    y_a = m.run(np.array([a]))[-1]
+    for delta in (1e-9 * h, 1e-6 * h):
+        m2 = m.copy()
+        y_b = m2.run(np.array([a - delta]))[-1]
+        # the change must be of the order of delta / h times the Everett values
+        assert abs(y_b - y_a) <= 10 * (delta / h) * np.abs(m.everett).max()

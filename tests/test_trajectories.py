@@ -29,6 +29,7 @@ CASES = [
     ("S-curve 10 mm", SCurveMove(0.0, 10e-3, v_max=0.2, a_max=5.0, j_max=500.0), 1e-7, 1e-2),
     ("S-curve short, v_max not reached", SCurveMove(1e-3, -1e-3, v_max=1.0, a_max=5.0, j_max=500.0), 1e-7, 1e-2),
     ("model step order 3", ModelStep(0.0, 2e-3, omega=190.0, order=3, duration=0.1), 1e-6, 1e-2),
+    ("model step order 2, down", ModelStep(1e-3, -1e-3, omega=150.0, order=2, duration=0.1), 1e-6, 1e-2),
     ("circle 16 mm, 50 mm/s, ramped", TimeWarp(Circle(16e-3, 0.05), 0.1), 1e-6, 1e-3),
     ("eq 37", ComplexTrajectory(duration=1.0), 1e-6, 1e-3),
 ]

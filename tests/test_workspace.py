@@ -224,3 +224,15 @@ def test_paper_comparison_is_rotated_and_preload_explains_part(stages):
     with pytest.raises(StagectlInputError, match="shapes"):
         compare_jacobians(stages["theoretical"],
                           ConstantJacobianStage(np.eye(2), [0, 0], [1, 1]))
+
+
+def test_grid_slice_holds_every_fixed_output():
+    # a 4-output stage (J = I, strokes 0..1): a slice fixes outputs 3 and 4, and a grid
+    # pose belongs to it only if both lie in their bands: 3 x 3 of the 3^4 grid poses
+    st = ConstantJacobianStage(np.eye(4), [0.0] * 4, [1.0] * 4)
+    xy = grid_slice(st, [0.5, 0.5], 0.5, 0.1)
+    assert len(xy) == 9
+    assert sorted(map(tuple, np.round(xy, 12))) == [(a, b) for a in (0.0, 0.5, 1.0)
+                                                    for b in (0.0, 0.5, 1.0)]
+    assert len(grid_slice(st, [0.5, 1.0], 0.5, 0.1)) == 9
+    assert len(grid_slice(st, [0.5, 0.75], 0.5, 0.1)) == 0
