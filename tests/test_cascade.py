@@ -77,7 +77,9 @@ def test_compiled_and_python_paths_agree(axis):
 
 
 # Issue 3 targets for the design-rule gains on the 2 mm step (Wang et al. 2014, section 3:
-# X 63 ms / 1.1 %, Y 65 ms / 0.5 %, +-1.5 um steady state)
+# X 63 ms / 1.1 %, Y 65 ms / 0.5 %, +-1.5 um steady state).  Design targets, predicted:
+# the gains are computed for a 60 ms settling time (the model's [control] group), nothing
+# is calibrated to the simulated step
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_step_meets_issue_targets(axis):
     g = CascadeGains.design_rule(P, axis)
@@ -177,7 +179,8 @@ def test_coil_profile_friction_smoothing_is_zero_phase():
 
 
 def test_y_friction_lead_cuts_circle_error():
-    # half a 4 mm circle at 12.6 mm/s (Wang et al. 2014 Fig 16: +-3 um; issue 3: +-5 um);
+    # half a 4 mm circle at 12.6 mm/s (Wang et al. 2014 Fig 16: +-3 um; issue 3: +-5 um;
+    # predicted: nothing in the model is calibrated to a circle);
     # the previous Y lead (switched friction, coil friction on v_r) misses it by a
     # factor two, measured 11.2 um on the full circle
     g = CascadeGains.design_rule(P, "y")

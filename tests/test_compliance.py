@@ -128,14 +128,15 @@ def test_parallelogram_is_four_k_theta_over_l_squared(formula, tol):
 
 
 def test_double_four_bar_matches_thesis():
-    # thesis section 6.1: compliance-matrix value 0.818 um/N (FEA 0.808 um/N)
+    # thesis section 6.1: compliance-matrix value 0.818 um/N (FEA 0.808 um/N); predicted
+    # from the hinge formulas and the geometry (measured 0.8177 um/N)
     C = double_four_bar(hinge_compliance(E, W, R, T), L, R, D, A)
-    assert C[0, 0] * 1e6 == pytest.approx(0.818, rel=0.01)
+    assert C[0, 0] * 1e6 == pytest.approx(0.818, rel=0.002)
 
 
 @pytest.mark.parametrize("formula", FORMULA_SETS)
 def test_double_four_bar_about_four_times_double_parallelogram(formula):
-    # thesis section 6.1 (FEA, Fig 6.5): "about four times as high"
+    # thesis section 6.1 (FEA, Fig 6.5): "about four times as high" (predicted)
     C = hinge_compliance(E, W, R, T, formula=formula)
     ratio = double_parallelogram(C, L, R, D, A)[0, 0] / double_four_bar(C, L, R, D, A)[0, 0]
     assert 3.5 <= ratio <= 4.5

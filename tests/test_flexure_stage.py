@@ -260,7 +260,9 @@ def test_cli_design_flexure(capsys):
                 "active_constraints"):
         assert key in d
     assert "input_stiffness" in d["active_constraints"]
-    assert d["t_mm"] == pytest.approx(0.678, rel=0.02)            # thesis section 5.2
+    # thesis section 5.2: 0.678 mm; predicted (the PSO optimum of the model; measured
+    # 0.681 mm)
+    assert d["t_mm"] == pytest.approx(0.678, rel=0.01)
     assert abs(d["pso_vs_ipopt_frequency_difference_hz"]) < 0.05
 
 

@@ -62,7 +62,8 @@ def test_empirical_rotational_compliance_vs_beam(quad):
     assert ratio[RATIOS.index(0.335)] == pytest.approx(1.12, abs=0.01)
 
 
-# thesis section 3.2 values at the prototype (DESIGN.md section 3)
+# thesis section 3.2 values at the prototype (predicted: the formulas evaluated at the
+# prototype dimensions, nothing calibrated)
 @pytest.mark.parametrize("func,ref,tol", [
     (rotational_compliance_yong, 0.0813, 0.001),       # rad/(N m), eq 3-21
     (rotational_compliance_exact, 0.0726, 0.001),      # Wu & Zhou
