@@ -123,3 +123,17 @@ def test_steady_state_window_is_the_tail():
     m = step_metrics(t, y, initial=0.0, target=2e-3, band=5e-6, tail=0.2)
     # 0.8 .. 1.0 s: 100 samples at +1 um, 101 at +3 um
     assert m.steady_state_error_m == pytest.approx((100 * 1e-6 + 101 * 3e-6) / 201, rel=1e-9)
+
+
+@pytest.mark.parametrize("initial, target", [(0.0, 2e-3), (3e-3, 1e-3)])
+def test_undershoot_against_the_move(initial, target):
+    # a record that first moves 2 um the wrong way (a non-minimum-phase start), then
+    # steps: the undershoot is 2 um for steps up and down, and 0 without the dip
+    sgn = math.copysign(1.0, target - initial)
+    t = np.linspace(0.0, 0.1, 1001)
+    rise = initial + (target - initial) * (1 - np.exp(-np.clip(t - 0.01, 0, None) / TAU))
+    dip = np.where(t < 0.01, -sgn * 2e-6 * np.sin(np.pi * t / 0.01), 0.0)
+    m = step_metrics(t, rise + dip, initial=initial, target=target, band=10e-6)
+    assert m.undershoot_m == pytest.approx(2e-6, rel=1e-9)
+    m0 = step_metrics(t, rise, initial=initial, target=target, band=10e-6)
+    assert m0.undershoot_m == 0.0
