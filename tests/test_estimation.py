@@ -89,3 +89,28 @@ def test_measurement_variance_is_the_quantisation_noise():
     kf = encoder_kalman(DT, resolution=q, accel_std=1.0, noise_std=sigma)
     assert kf.R[0, 0] == pytest.approx(q * q / 12 + sigma * sigma, rel=1e-12)
     assert kf.R[0, 0] == pytest.approx(emp, rel=0.02)
+
+
+def test_model_filter_matrices_are_the_zoh_model():
+    # F, B from the matrix exponential of [[A, B], [0, 0]] (independent of python-control's
+    # c2d); H picks the measured output; Q = G W G^T with G the noise inputs' columns; the
+    # steady-state gain equals python-control's dlqe with (G, W) given separately
+    import scipy.linalg
+
+    sys = vcm_axis_with_drive(P, "x")
+    names = list(sys.input_labels)
+    kf = model_kalman(sys, DT, measure="pos_table", controls=["u_cmd"],
+                      process_noise={"F_table": 5.0, "F_coil": 2.0}, resolution=0.5e-6)
+    n, m = sys.nstates, sys.ninputs
+    M = np.zeros((n + m, n + m))
+    M[:n, :n], M[:n, n:] = sys.A, sys.B
+    E = scipy.linalg.expm(M * DT)
+    F, Bd = E[:n, :n], E[:n, n:]
+    np.testing.assert_allclose(kf.F, F, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(kf.B, Bd[:, [names.index("u_cmd")]], rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(kf.H, sys.C[[sys.output_labels.index("pos_table")], :], rtol=0, atol=0)
+    G = Bd[:, [names.index("F_table"), names.index("F_coil")]]
+    W = np.diag([25.0, 4.0])
+    np.testing.assert_allclose(kf.Q, G @ W @ G.T, rtol=1e-9, atol=1e-30)
+    L, _, _ = ct.dlqe(F, G, kf.H, W, kf.R)
+    np.testing.assert_allclose(kf.F @ steady_state_gain(kf), L, rtol=1e-5, atol=1e-12)
