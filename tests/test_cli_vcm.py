@@ -104,19 +104,20 @@ def test_iso230_simulated_small(capsys):
                             "--range", "4mm", "--json"])
     assert out["error_sources"]["seed"] == 20141
     # the figures follow from the printed per-target table (ISO 230-2, the formulas of
-    # stagectl.metrics.iso230 written out again)
+    # stagectl.metrics.iso230 written out again; abs=0 because pytest.approx's default
+    # absolute tolerance, 1e-12, is 1e-6 of these figures)
     t = {k: np.array(v) for k, v in out["per_target"].items()}
     assert t["target"].tolist() == pytest.approx([-2e-3, 0.0, 2e-3], abs=1e-12)
     assert t["B"] == pytest.approx(t["mean_up"] - t["mean_down"], rel=1e-9, abs=1e-15)
     R_i = np.maximum.reduce([2 * t["std_up"] + 2 * t["std_down"] + np.abs(t["B"]),
                              4 * t["std_up"], 4 * t["std_down"]])
-    assert t["R"] == pytest.approx(R_i, rel=1e-9)
-    assert out["R"] == pytest.approx(R_i.max(), rel=1e-9)
-    assert out["R_up"] == pytest.approx(4 * t["std_up"].max(), rel=1e-9)
+    assert t["R"] == pytest.approx(R_i, rel=1e-9, abs=0)
+    assert out["R"] == pytest.approx(R_i.max(), rel=1e-9, abs=0)
+    assert out["R_up"] == pytest.approx(4 * t["std_up"].max(), rel=1e-9, abs=0)
     hi = max(np.max(t["mean_up"] + 2 * t["std_up"]), np.max(t["mean_down"] + 2 * t["std_down"]))
     lo = min(np.min(t["mean_up"] - 2 * t["std_up"]), np.min(t["mean_down"] - 2 * t["std_down"]))
-    assert out["A"] == pytest.approx(hi - lo, rel=1e-9)
-    assert out["B"] == pytest.approx(np.max(np.abs(t["B"])), rel=1e-9)
+    assert out["A"] == pytest.approx(hi - lo, rel=1e-9, abs=0)
+    assert out["B"] == pytest.approx(np.max(np.abs(t["B"])), rel=1e-9, abs=0)
     # a servo that holds the +-1.5 um band with 0.5 um counts and the seeded error model:
     # measured A = 1.21 um, R = 0.92 um, B = 0.10 um, E = 0.50 um (Wang et al. 2014 Fig 16
     # measure Y: A = 1.5 um, R = 0.8 um; the error model's amplitudes are assumed, so this

@@ -87,8 +87,9 @@ def test_measurement_variance_is_the_quantisation_noise():
     z = np.round((x + rng.normal(0, sigma, x.size)) / q) * q
     emp = np.var(z - x)
     kf = encoder_kalman(DT, resolution=q, accel_std=1.0, noise_std=sigma)
-    assert kf.R[0, 0] == pytest.approx(q * q / 12 + sigma * sigma, rel=1e-12)
-    assert kf.R[0, 0] == pytest.approx(emp, rel=0.02)
+    # abs=0: pytest.approx's default absolute tolerance (1e-12) exceeds these variances
+    assert kf.R[0, 0] == pytest.approx(q * q / 12 + sigma * sigma, rel=1e-12, abs=0)
+    assert kf.R[0, 0] == pytest.approx(emp, rel=0.02, abs=0)
 
 
 def test_model_filter_matrices_are_the_zoh_model():

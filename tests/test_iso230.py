@@ -123,6 +123,19 @@ def test_invariants_random(seed):
                 run.append(j)
                 measured.append(P[i] + bias[i] + rev * rng.uniform(0, 2) + rng.normal(0, 1e-6))
     r = iso230_2(target, direction, run, measured)
+    # the scalars from the per-target table (ISO 230-2 section 2, written out again)
+    mu, md, su, sd = r.mean_up, r.mean_down, r.std_up, r.std_down
+    both = np.concatenate([mu, md])
+    for key, want in (("E", both.max() - both.min()), ("E_up", np.ptp(mu)), ("E_down", np.ptp(md)),
+                      ("M", np.ptp((mu + md) / 2)), ("B", np.max(np.abs(mu - md))),
+                      ("R_up", 4 * su.max()), ("R_down", 4 * sd.max()),
+                      ("R", np.max(np.maximum(2 * su + 2 * sd + np.abs(mu - md),
+                                              4 * np.maximum(su, sd)))),
+                      ("A", max(np.max(mu + 2 * su), np.max(md + 2 * sd))
+                       - min(np.min(mu - 2 * su), np.min(md - 2 * sd))),
+                      ("A_up", np.max(mu + 2 * su) - np.min(mu - 2 * su)),
+                      ("A_down", np.max(md + 2 * sd) - np.min(md - 2 * sd))):
+        assert getattr(r, key) == pytest.approx(want, rel=1e-12, abs=0), key
     eps = 1e-18
     assert r.E + eps >= r.E_up and r.E + eps >= r.E_down
     assert r.A + eps >= r.A_up and r.A + eps >= r.A_down

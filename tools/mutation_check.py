@@ -55,7 +55,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 COPY = ("stagectl", "tests", "models", "data", "conftest.py", "pyproject.toml")
-TIMEOUT_S = 900
+TIMEOUT_S = 300
 
 
 @dataclass
@@ -287,8 +287,8 @@ MUTATIONS = [
              "undershoot = max(float(np.max(sgn * (yy - initial))), 0.0) + 0.0", "undershoot direction"),
     Mutation("I5", _I, "E=float(np.max(both_mean) - np.min(both_mean)),",
              "E=float(np.max(mu) - np.min(md)),", "bidirectional systematic error"),
-    Mutation("PI3", _PI, "if m + 1 < n and abs(yd[k] - y_r[m + 1]) < best:",
-             "if m + 1 < n and abs(yd[k] - y_r[m + 1]) > best:", "table search walks the wrong way"),
+    Mutation("PI3", _PI, "        out[k] = u_r[m]", "        out[k] = u_r[min(m + 1, n - 1)]",
+             "table search returns the neighbouring entry"),
     Mutation("H5", _H, "+ 12 * s ** 2 * (2 * s + 1) / (4 * s + 1) ** 2.5 * ns.arctan(ns.sqrt(4 * s + 1)))",
              "+ 12 * s ** 2 * (2 * s + 1) / (4 * s + 1) ** 2.5 * ns.arctan(ns.sqrt(4 * s + 2)))",
              "Wu & Zhou rotational compliance"),
