@@ -26,17 +26,17 @@ tests by default).
 
 Why a home-made tool and not mutmut or cosmic-ray: both generate operator mutations
 over whole files and drive the test runner themselves.  Here most of the core is
-numba-compiled, and a useful check needs (a) a fresh numba cache for every mutant
-(a cached kernel that compiles in a function of another module does not see an edit
-there, so a mutant could be reported "missed" while never having run), (b) a curated
-list of semantically meaningful one-line mutations (anti-windup clauses, signs of
-friction and coordinate transforms, formula constants) rather than thousands of
-operator swaps, most of which would run minutes of numba compilation each on a
-shared 2-core machine, and (c) a mapping from each mutation to the tests that should
-catch it, so a run costs minutes, not hours.  Both tools mutate in place or through
-import hooks that numba's compiled-code cache and ``inspect``-based source lookup do
-not follow reliably.  A plain copy-edit-run loop does all three with the standard
-library.
+numba-compiled: mutmut 3 wraps every function in a Python trampoline that selects the
+active mutant at run time, which an ``@njit`` kernel cannot compile in nopython mode;
+cosmic-ray edits the files in place, where a warm numba cache can keep running the
+unmutated copy of a kernel that compiles in the mutated function (a mutant "survives"
+without ever having run).  A useful check here needs (a) a fresh numba cache for every
+mutant, (b) a curated list of meaningful one-line mutations (anti-windup clauses, signs
+of friction and coordinate transforms, formula constants) rather than thousands of
+operator swaps, each costing tens of seconds of compilation on a shared 2-core machine,
+and (c) a mapping from each mutation to the tests that should catch it, so that a run
+costs about 20 minutes, not hours.  A plain copy-edit-run loop does all three with the
+standard library.
 """
 
 from __future__ import annotations

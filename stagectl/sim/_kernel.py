@@ -32,8 +32,8 @@ def _matvec(M, v, out):
         out[i] = s
 
 
-# not cached: it compiles in stribeck_magnitude (nonlinear/friction.py), and numba keys a cached kernel on
-# its own source file only, so an edit there would leave a stale copy here
+# not cached: it compiles in stribeck_magnitude (nonlinear/friction.py), and numba keys
+# a cached kernel on its own source file only, so an edit there would leave a stale copy
 @njit
 def _friction(v0, vfree, W, fr, f):
     nf = fr.shape[0]
@@ -65,8 +65,8 @@ def _friction(v0, vfree, W, fr, f):
                 f[j] = -math.copysign(fmax, vw)
 
 
-# not cached: it compiles in stribeck_magnitude (nonlinear/friction.py), through _friction, and numba keys a cached kernel on
-# its own source file only, so an edit there would leave a stale copy here
+# not cached: it compiles in stribeck_magnitude (nonlinear/friction.py) through
+# _friction (see there)
 @njit
 def advance(x, ud, Ad, Bf, Cv, W, fr, nsub, f, work):
     """``nsub`` substeps from ``x`` (in place) with the held input term ``ud = Bd u``.
