@@ -3,6 +3,7 @@ text occurs exactly once in its module, changes it, and names mapped test files 
 exist, so a refactoring cannot silently turn mutations into no-ops."""
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 _spec = importlib.util.spec_from_file_location("mutation_check", ROOT / "tools" / "mutation_check.py")
 mc = importlib.util.module_from_spec(_spec)
+sys.modules.setdefault("mutation_check", mc)        # dataclasses look the module up there
 _spec.loader.exec_module(mc)
 
 
