@@ -115,8 +115,9 @@ def test_invariants_random(seed):
     P = np.sort(rng.uniform(0, 0.05, m))
     target, direction, run, measured = [], [], [], []
     bias = rng.normal(0, 2e-6, m)
+    flip = rng.choice([-1.0, 1.0], m)          # reversal either way: B_i of either sign
     for i in range(m):
-        for d, rev in (("+", 1e-6), ("-", -1e-6)):
+        for d, rev in (("+", flip[i] * 1e-6), ("-", -flip[i] * 1e-6)):
             for j in range(n):
                 target.append(P[i])
                 direction.append(d)

@@ -55,6 +55,39 @@ def test_inverse_rejects_nan_and_bad_limits():
         PreisachInverse(m, u_limits=(0.0, 80.0))
 
 
+def _table_walk(yd, u_r, y_r):
+    # the thesis's table search (Fig 7.12) written out again: from m = k, step to the
+    # neighbour (m + 1 first) while it is strictly nearer to y_d(k)
+    out = np.empty(len(yd))
+    for k in range(len(yd)):
+        m = k
+        while True:
+            best = abs(yd[k] - y_r[m])
+            if m + 1 < len(yd) and abs(yd[k] - y_r[m + 1]) < best:
+                m += 1
+            elif m >= 1 and abs(yd[k] - y_r[m - 1]) < best:
+                m -= 1
+            else:
+                break
+        out[k] = u_r[m]
+    return out
+
+
+def test_table_search_is_the_thesis_walk():
+    m = random_model()
+    lo, hi = m.output_range
+    rng = np.random.default_rng(2)
+    yd = lo + (hi - lo) * np.clip(0.5 + 0.3 * np.sin(np.linspace(0, 9, 400))
+                                  + 0.05 * rng.standard_normal(400), 0, 1)
+    gain = (hi - lo) / 75.0
+    u_r = np.clip(yd / gain, 0.0, 75.0)
+    fwd = m.copy()
+    fwd.reset()
+    y_r = fwd.run(u_r)
+    np.testing.assert_array_equal(table_search_inverse(m, yd, nominal_gain=gain),
+                                  _table_walk(yd, u_r, y_r))
+
+
 def test_table_search_agrees_with_bisection_on_a_slow_sinusoid():
     """Two independent inverses of one PZT-like model (the smooth density of
     models/pzt_stage.toml): the thesis's table search is limited by its table (the
