@@ -23,7 +23,7 @@ PROBE = r"""
 import json
 import control as ct
 import numpy as np
-from stagectl.nonlinear.friction import StribeckFriction
+from stagectl.nonlinear.friction import StribeckFriction, stribeck_magnitude
 from stagectl.sim import SampledPlant, simulate
 
 class ConstantForce:
@@ -40,7 +40,8 @@ sys_ = ct.ss([[0, 1], [0, 0]], [[0, 0], [1.0, 1.0]], np.eye(2), np.zeros((2, 2))
 fr = StribeckFriction("vel", "F_fric", Fc=2.0, Fst=3.0, vs=0.01)
 res = simulate(SampledPlant(sys_, frictions=[fr]), ConstantForce(), 0.3, substeps=10)
 slope = float(np.polyfit(res.t[100:], res["vel"][100:], 1)[0])
-print(json.dumps({"slope": slope, "force": float(fr.force(1.0))}))
+# the law itself, called from Python (the scalar signature the kernel compiled)
+print(json.dumps({"slope": slope, "force": -float(stribeck_magnitude(1.0, 2.0, 3.0, 0.01))}))
 """
 
 
