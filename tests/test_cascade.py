@@ -41,9 +41,14 @@ def test_design_rules_27_to_30(axis, mass):
     assert kpc * f == pytest.approx(C * C / (4 * (P.Mr + P.M1)) if axis == "y" else 0.0)
 
 
-def test_paper_x_inertia_gain_is_rule_27():
-    # Wang et al. 2014: Ka = 0.5 (X, simulation); rule 27 with Mr + M3 and Ki = 0.1 A/V
-    assert CascadeGains.design_rule(P, "x").Ka == pytest.approx(0.5, rel=2e-3)
+def test_ki_calibration_round_trip():
+    # a calibration, not a prediction: the model file's Ki (0.1 A/V) is derived from the
+    # paper's X gain Ka = 0.5 (Wang et al. 2014, section 3) through rule 27, Ki KF = M / Ka.
+    # Round trip: the Ki that Ka = 0.5 gives, fed back through rule 27, returns Ka = 0.5
+    ki = moving_mass(P, "x") / (0.5 * P.KF)
+    assert ki == pytest.approx(D.Ki, rel=2e-3)            # the stored, rounded value
+    g = CascadeGains.design_rule(P, "x", dataclasses.replace(D, Ki=ki))
+    assert g.Ka == pytest.approx(0.5, rel=1e-6)
 
 
 # z from scipy.optimize.brentq on the same equations (independent solver)
@@ -72,7 +77,9 @@ def test_compiled_and_python_paths_agree(axis):
 
 
 # Issue 3 targets for the design-rule gains on the 2 mm step (Wang et al. 2014, section 3:
-# X 63 ms / 1.1 %, Y 65 ms / 0.5 %, +-1.5 um steady state)
+# X 63 ms / 1.1 %, Y 65 ms / 0.5 %, +-1.5 um steady state).  Design targets, predicted:
+# the gains are computed for a 60 ms settling time (the model's [control] group), nothing
+# is calibrated to the simulated step
 @pytest.mark.parametrize("axis", ["x", "y"])
 def test_step_meets_issue_targets(axis):
     g = CascadeGains.design_rule(P, axis)
@@ -82,6 +89,22 @@ def test_step_meets_issue_targets(axis):
     assert m.overshoot_pct <= 1.5
     assert m.steady_state_max_error_m <= 1.5e-6
     assert np.max(np.abs(r["u_cmd"])) * P.Ks <= P.U_max + 1e-9
+
+
+def test_current_limit_acts_the_same_both_ways():
+    # the X plant, its friction and the cascade are odd-symmetric, so a step down is the
+    # mirror of the step up, also while the current limit holds (0.3 A here; the unlimited
+    # 2 mm step peaks at 0.41 A) and the anti-windup freezes the position integral there
+    g = dataclasses.replace(CascadeGains.design_rule(P, "x"), I_max=0.3)
+    up, down = (simulate_axis(P, "x", g, step_reference(0.0, h, axis="x", duration=0.2))
+                for h in (2e-3, -2e-3))
+    assert np.max(up["i_ref"]) == pytest.approx(0.3, rel=1e-12)
+    assert np.min(down["i_ref"]) == pytest.approx(-0.3, rel=1e-12)
+    for name in ("pos_table", "i_ref", "u_cmd"):
+        np.testing.assert_allclose(down[name], -up[name], rtol=0,
+                                   atol=1e-12 * np.max(np.abs(up[name])), err_msg=name)
+    m = step_metrics(up.t, up["pos_table"], initial=0.0, target=2e-3, band=1.5e-6)
+    assert m.overshoot_pct <= 1.5                      # no wind-up overshoot (measured 0 %)
 
 
 @pytest.mark.parametrize("axis", ["x", "y"])
@@ -156,7 +179,8 @@ def test_coil_profile_friction_smoothing_is_zero_phase():
 
 
 def test_y_friction_lead_cuts_circle_error():
-    # half a 4 mm circle at 12.6 mm/s (Wang et al. 2014 Fig 16: +-3 um; issue 3: +-5 um);
+    # half a 4 mm circle at 12.6 mm/s (Wang et al. 2014 Fig 16: +-3 um; issue 3: +-5 um;
+    # predicted: nothing in the model is calibrated to a circle);
     # the previous Y lead (switched friction, coil friction on v_r) misses it by a
     # factor two, measured 11.2 um on the full circle
     g = CascadeGains.design_rule(P, "y")

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -46,17 +45,19 @@ def test_workspace_registered():
     assert "stagectl.stages.rrr.experiments" in [e.module for e in experiments()]
 
 
-# (Jacobian, field, paper value, tolerance) — seed 002 section 5: centre of the workspace
-# at Δl = (5, 5, 5) µm, γ = -900 µrad (theoretical) and -382 µrad (experimental)
-CENTRE_CASES = [("theoretical", -900.0, 4.5), ("experimental", -382.0, 1.9)]
+# seed 002 section 5: centre of the workspace at Δl = (5, 5, 5) µm, γ = -900 µrad
+# (theoretical) and -382 µrad (experimental).  Those are the paper's own Jacobians times
+# 5 µm (an echo of the input), so the CLI is checked exactly against that product of the
+# model file's Jacobian: 15·(-59.96) = -899.4 and 5·(-25.433 - 24.975 - 26.073) = -382.405
+CENTRE_CASES = [("theoretical", -899.4), ("experimental", -382.405)]
 
 
-@pytest.mark.parametrize("name, paper_gamma, tol", CENTRE_CASES)
-def test_json_centre_matches_paper(run_cli, name, paper_gamma, tol):
+@pytest.mark.parametrize("name, gamma_urad", CENTRE_CASES)
+def test_json_centre_is_the_jacobian_product(run_cli, name, gamma_urad):
     rc, out, err = run_cli("workspace", "--model", str(bundled_model_path("rrr_3dof.toml")), "--json")
     assert rc == 0, err
     j = json.loads(out)["jacobians"][name]
-    assert j["centre"]["gamma_urad"] == pytest.approx(paper_gamma, abs=tol)
+    assert j["centre"]["gamma_urad"] == pytest.approx(gamma_urad, rel=1e-6)
     for key in ("x_range_um", "y_range_um", "gamma_range_urad"):
         assert len(j[key]) == 2 and j[key][0] < j[key][1]
 
@@ -78,7 +79,8 @@ def test_json_matches_library_and_paper_ratios(run_cli):
     lib = compare_jacobians(stages["theoretical"], stages["experimental"])
     assert c["reference"] == "theoretical" and c["other"] == "experimental"
     assert c["area_ratio"] == pytest.approx(lib.area_ratio, rel=1e-12)
-    # seed 002 section 5: height 46 %, width 40 % (rounded; ±1 %-point)
+    # seed 002 section 5: height 46 %, width 40 % (rounded; ±1 %-point).  Reproduced, not
+    # predicted: the paper's ratios come from the same two Jacobians, by its own grid
     assert c["height_ratio"] == pytest.approx(0.46, abs=0.01)
     assert c["width_ratio"] == pytest.approx(0.40, abs=0.01)
     assert c["area_ratio"] == pytest.approx(c["width_ratio"] * c["height_ratio"], rel=0.1)
@@ -157,13 +159,19 @@ def test_experiment_quick_measures_the_paper_rows():
                                 for r in marked.rows if r.paper is not None)
     assert c["height_ratio"] == pytest.approx(0.46, abs=0.01)
     assert c["width_ratio"] == pytest.approx(0.40, abs=0.01)
+    # a round trip of the input preload loss 0.3: area gain 1 / (1 - 0.3)^2 - 1
     assert c["fixed_block_area_gain"] == pytest.approx(1 / 0.49 - 1, rel=1e-9)
     assert np.isfinite(c["rotation_deg"])
 
 
-def test_benchmark_script_json():
-    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / "rrr_paper.py"), "--json", "--quick"],
-                          capture_output=True, text=True, timeout=120, cwd=REPO)
-    assert proc.returncode == 0, proc.stderr
-    v = json.loads(proc.stdout)
+def test_benchmark_script_json(capsys, monkeypatch):
+    # the benchmark script, run in-process as ``python benchmarks/rrr_paper.py --json --quick``
+    import runpy
+
+    monkeypatch.setattr(sys, "argv", ["rrr_paper.py", "--json", "--quick"])
+    with pytest.raises(SystemExit, match="^0$"):
+        runpy.run_path(str(REPO / "benchmarks" / "rrr_paper.py"), run_name="__main__")
+    v = json.loads(capsys.readouterr().out)
+    # a round trip of the input, not a prediction: the model file's experimental Jacobian
+    # times (5, 5, 5) um, 5 (-25.433 - 24.975 - 26.073) = -382.405 urad (the paper's -382)
     assert v["jacobians"]["experimental"]["centre_um_urad"][2] == pytest.approx(-382.405, abs=1e-6)

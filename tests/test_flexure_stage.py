@@ -36,12 +36,15 @@ def _rel(a, b):
     return abs(a - b) / abs(b)
 
 
-# (quantity, thesis value, tolerance) - Huang 2011 sections 5.2, 6.1, 6.2 (compliance-model values)
+# (quantity, thesis value, tolerance) - Huang 2011 sections 5.2, 6.1, 6.2 (compliance-model
+# values).  Predicted, not calibrated: they follow from the geometry and the hinge formulas
+# (the platform mass, the one calibrated quantity, does not enter).  Measured differences:
+# -0.89 %, +0.99 %, +0.90 %, -0.04 %; the tolerances stay close to them
 THESIS_ROWS = [
-    ("input_stiffness_N_per_um", 4.85, 0.05),           # section 5.2 / 8.1
-    ("input_compliance_um_per_N", 0.206, 0.05),          # section 6.2
-    ("output_compliance_um_per_N", 0.205, 0.05),         # section 6.2
-    ("p_joint_compliance_um_per_N", 0.818, 0.02),        # section 6.1
+    ("input_stiffness_N_per_um", 4.85, 0.015),          # section 5.2 / 8.1
+    ("input_compliance_um_per_N", 0.206, 0.015),         # section 6.2
+    ("output_compliance_um_per_N", 0.205, 0.015),        # section 6.2
+    ("p_joint_compliance_um_per_N", 0.818, 0.002),       # section 6.1
 ]
 
 
@@ -60,14 +63,19 @@ def test_jacobian_within_one_percent_of_identity(stage):
     assert stage.jacobian[1, 1] == pytest.approx(stage.jacobian_thesis, rel=1e-9)   # eq 3-51
 
 
-def test_first_natural_frequency(params):
-    # thesis section 5.2: 719.49 Hz.  The platform mass is calibrated to it; this checks
-    # that the stored calibration is the one the model reproduces.
+def test_platform_mass_calibration_round_trip(params):
+    # a calibration, not a prediction: the platform mass is chosen so that the model gives
+    # the thesis's 719.49 Hz (section 5.2).  Round trip: the mass that calibrates to the
+    # model's own frequency is the stored mass
     f = lagrange_model(params).frequencies_hz
-    assert _rel(f[0], 719.49) <= 0.03
-    assert f[0] == pytest.approx(f[1], rel=1e-9)
+    assert f[0] == pytest.approx(f[1], rel=1e-9)             # symmetric stage: X = Y
+    assert calibrate_platform_mass(params, f[0]) == pytest.approx(
+        params.geometry.platform_mass, rel=1e-6)
+    # and the stored mass is the calibration to 719.49 Hz rounded to 4 digits (0.2152 kg;
+    # measured 0.215219), so the frequency is 719.49 Hz within that rounding (f ~ m^-1/2)
     assert calibrate_platform_mass(params, 719.49) == pytest.approx(
-        params.geometry.platform_mass, rel=2e-3)
+        params.geometry.platform_mass, abs=0.5e-4)
+    assert f[0] == pytest.approx(719.49, rel=0.5 * 0.5e-4 / params.geometry.platform_mass)
 
 
 def test_eq_4_12_mass_against_consistent_mass(params, stage):
@@ -80,7 +88,8 @@ def test_eq_4_12_mass_against_consistent_mass(params, stage):
     assert Mc[0, 0] < M[0, 0]
     assert _rel(Mc[0, 0], M[0, 0]) < 0.02
     m_p = params.geometry.platform_mass
-    assert M[0, 0] - Mc[0, 0] == pytest.approx(m_p * (1 - stage.jacobian[1, 1] ** 2), rel=0.25)
+    # measured 4.3 % apart (the links' share of the difference)
+    assert M[0, 0] - Mc[0, 0] == pytest.approx(m_p * (1 - stage.jacobian[1, 1] ** 2), rel=0.06)
 
 
 @pytest.mark.parametrize("formula", FORMULA_SETS)
@@ -247,8 +256,9 @@ def test_cli_errors(capsys, tmp_path):
     bad = _write_model(tmp_path, '[geometry.t]\nvalue = 0.67', '[geometry.t]\nvalue = 0.05')
     assert main(["flexure", "--model", str(bad)]) == 2
     assert "t/r" in capsys.readouterr().err
-    with pytest.raises(SystemExit):
+    with pytest.raises(SystemExit, match="^2$"):
         main(["flexure", "--hinge-formula", "nonsense"])
+    assert "invalid choice: 'nonsense'" in capsys.readouterr().err
 
 
 def test_cli_design_flexure(capsys):
@@ -258,7 +268,9 @@ def test_cli_design_flexure(capsys):
                 "active_constraints"):
         assert key in d
     assert "input_stiffness" in d["active_constraints"]
-    assert d["t_mm"] == pytest.approx(0.678, rel=0.02)            # thesis section 5.2
+    # thesis section 5.2: 0.678 mm; predicted (the PSO optimum of the model; measured
+    # 0.681 mm)
+    assert d["t_mm"] == pytest.approx(0.678, rel=0.01)
     assert abs(d["pso_vs_ipopt_frequency_difference_hz"]) < 0.05
 
 

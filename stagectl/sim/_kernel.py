@@ -45,7 +45,9 @@ def _pick(a, b):
     return a[b] if a.shape[0] > 1 else a[0]
 
 
-@njit(cache=True)
+# not cached: it compiles in stribeck_magnitude (nonlinear/friction.py), and numba keys
+# a cached kernel on its own source file only, so an edit there would leave a stale copy
+@njit
 def _slide_force(v0, Fc, Fst, vs):
     """Stribeck magnitude at the start-of-substep speed ``|v0|`` and the sliding force."""
     if abs(v0) > V_STICK:
