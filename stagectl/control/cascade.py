@@ -121,6 +121,12 @@ __all__ = ["CascadeDesign", "CascadeGains", "CascadeController", "CoilProfile", 
            "GAIN_SETS"]
 
 GAIN_SETS = ("paper-sim", "paper-exp", "design-rule")
+#: velocity of the damping loop: filtered backward difference or the in-loop Kalman filter
+VELOCITY_ESTIMATORS = ("diff", "kf")
+#: friction compensation: the fixed KF sign(v_r), or that plus the observer's disturbance force
+FRICTION_COMPENSATIONS = ("fixed", "observer")
+_TEXT_FIELDS = ("label", "velocity_feedback", "velocity_estimator", "friction_compensation",
+                "observer_form")
 _VSRC = {"encoder": 0.0, "table": 1.0, "coil": 2.0}
 
 
@@ -272,6 +278,28 @@ class CascadeGains:
         Limit of the current-loop output ``u_cmd`` [V].
     label : str
         Where the gains come from.
+    velocity_estimator : {"diff", "kf"}
+        Velocity of the damping loop: the filtered backward difference of
+        ``velocity_feedback`` (``"diff"``) or the in-loop stationary Kalman filter
+        (``"kf"``, :mod:`stagectl.control.cascade_observer`).
+    friction_compensation : {"fixed", "observer"}
+        ``"fixed"``: the compensator of eq 22 alone; ``"observer"``: plus the
+        observer's disturbance-force estimate (``-d_hat / (Ki KF)``).
+    observer_form : {"kinematic", "model"}
+        Observer model: rigid body, or (Y) coil/fin and table with the link.
+    force_psd : float
+        Observer: intensity of the white force noise with the motor force [N^2*s].
+    disturbance_psd : float
+        Observer: intensity of the disturbance force's rate [N^2/s].
+    coil_velocity_var : float
+        Observer (Y plant-model form): variance of the coil velocity measurement [(m/s)^2].
+    breakaway_rate : float
+        Observer friction compensation: break-away force ramp while the table is
+        stuck [N/s] (0: no stick/slip logic; see ``_breakaway`` in the kernel).
+    stick_velocity : float
+        Stick/slip logic: speed below which reference and table count as at rest [m/s].
+    stick_band : float
+        Stick/slip logic: position error beyond which a stuck table is pushed [m].
     """
 
     Ka: float
@@ -297,15 +325,32 @@ class CascadeGains:
     static_ratio: float = 1.0
     Kpc: float = 0.0
     label: str = ""
+    velocity_estimator: str = "diff"
+    friction_compensation: str = "fixed"
+    observer_form: str = "kinematic"
+    force_psd: float = 0.0
+    disturbance_psd: float = 0.0
+    coil_velocity_var: float = 1e-8
+    breakaway_rate: float = 0.0
+    stick_velocity: float = 2e-4
+    stick_band: float = 0.5e-6
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.name not in ("label", "velocity_feedback") and not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            if f.name not in _TEXT_FIELDS and not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise StagectlInputError(f"cascade gain {f.name}={v!r} must be finite and >= 0")
         for name in ("Ki", "position_rate", "current_rate", "I_max", "u_max"):
             if getattr(self, name) <= 0:
                 raise StagectlInputError(f"cascade gain {name} must be > 0")
+        for name, allowed in (("velocity_estimator", VELOCITY_ESTIMATORS),
+                              ("friction_compensation", FRICTION_COMPENSATIONS),
+                              ("observer_form", ("kinematic", "model"))):
+            if getattr(self, name) not in allowed:
+                raise StagectlInputError(f"{name} must be one of {', '.join(allowed)}, "
+                                         f"got {getattr(self, name)!r}")
+        if self.uses_observer and not (self.disturbance_psd > 0 or self.force_psd > 0):
+            raise StagectlInputError("the observer needs force_psd > 0 or disturbance_psd > 0")
         if self.velocity_feedback not in _VSRC:
             raise StagectlInputError(f"velocity_feedback must be one of {', '.join(_VSRC)}, "
                                      f"got {self.velocity_feedback!r}")
@@ -313,6 +358,11 @@ class CascadeGains:
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise StagectlInputError(f"current_rate {self.current_rate} Hz is not a whole multiple "
                                      f"of position_rate {self.position_rate} Hz")
+
+    @property
+    def uses_observer(self) -> bool:
+        """Whether the loop runs the in-loop observer (Kalman velocity or observer friction)."""
+        return self.velocity_estimator == "kf" or self.friction_compensation == "observer"
 
     # -- constructors -------------------------------------------------------------------
     @classmethod
@@ -499,14 +549,104 @@ def check_trajectory(traj: Trajectory, p: VcmStageParams, axis: str, *, margin: 
 _P_POS, _P_CUR = 0, N_PARAMS
 (_P_KA, _P_KF, _P_KV, _P_KV0, _P_KV1, _P_KIC, _P_IMAX, _P_NDIV, _P_TP,
  _P_TFV, _P_VSRC, _P_VLIN, _P_KBFF, _P_VS, _P_FSTR, _P_KPC) = range(2 * N_PARAMS, 2 * N_PARAMS + 16)
-_NP = 2 * N_PARAMS + 16
+# the in-loop observer (stagectl.control.cascade_observer): flags and scalars, then
+# its matrices F (NO x NO), G (NO), K (NO x 2), H (2 x NO), zero-padded to NO states
+NO = 8
+(_P_OON, _P_ON, _P_ONM, _P_OIX, _P_OIV, _P_OID, _P_OVEL, _P_OFRIC, _P_OKF, _P_OG,
+ _P_OBRK, _P_OVST, _P_OEDB) = range(2 * N_PARAMS + 16, 2 * N_PARAMS + 29)
+_P_OF = 2 * N_PARAMS + 29
+_P_OGV = _P_OF + NO * NO
+_P_OK = _P_OGV + NO
+_P_OH = _P_OK + 2 * NO
+_NP = _P_OH + 2 * NO
 # state layout: [0:6] position PI, [6:12] current PI, then
 _S_POS, _S_CUR = 0, N_STATE
 (_S_XPREV, _S_VF, _S_IREF, _S_FIRST, _S_UC, _S_XRPREV, _S_VRF,
- _S_VLEAD, _S_CERR) = range(2 * N_STATE, 2 * N_STATE + 9)
-_NS = 2 * N_STATE + 9
+ _S_VLEAD, _S_CERR, _S_IACC, _S_NACC, _S_UFPREV, _S_DHAT, _S_STUCK, _S_DFROZ,
+ _S_BRK) = range(2 * N_STATE, 2 * N_STATE + 16)
+_S_XHAT = 2 * N_STATE + 16
+_NS = _S_XHAT + NO
 
-SIGNALS = ["i_ref", "U_c", "x_ref", "v_est"]
+SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
+
+
+@njit(cache=True)
+def _observer_update(y, state, params):
+    """One step of the stationary observer at the outer rate; returns ``(d_hat, v_hat)``.
+
+    The known force over the last period is the force constant times the mean
+    measured coil current, minus the force of the fixed friction compensation
+    ``KF sign`` (the nominal friction it stands for): the observer's disturbance
+    state is the force the fixed compensation leaves over.
+    """
+    n = int(params[_P_ON])
+    nm = int(params[_P_ONM])
+    xh = state[_S_XHAT:_S_XHAT + n]
+    z0 = y[0]
+    z1 = y[3]
+    if state[_S_FIRST] != 0.0 or state[_S_NACC] == 0.0:
+        for i in range(n):
+            xh[i] = 0.0
+        xh[int(params[_P_OIX])] = z0
+    else:
+        i_mean = state[_S_IACC] / state[_S_NACC]
+        fk = params[_P_OKF] * i_mean - params[_P_OG] * state[_S_UFPREV]
+        xn = np.empty(n)
+        for i in range(n):
+            acc = params[_P_OGV + i] * fk
+            for j in range(n):
+                acc += params[_P_OF + i * NO + j] * xh[j]
+            xn[i] = acc
+        e0 = z0
+        e1 = z1
+        for j in range(n):
+            e0 -= params[_P_OH + j] * xn[j]
+            e1 -= params[_P_OH + NO + j] * xn[j]
+        for i in range(n):
+            xh[i] = xn[i] + params[_P_OK + 2 * i] * e0
+            if nm > 1:
+                xh[i] += params[_P_OK + 2 * i + 1] * e1
+    state[_S_IACC] = 0.0
+    state[_S_NACC] = 0.0
+    dhat = xh[int(params[_P_OID])]
+    state[_S_DHAT] = dhat
+    return dhat, xh[int(params[_P_OIV])]
+
+
+@njit(cache=True)
+def _breakaway(state, params, dcomp, vhat, vr, err, Tp):
+    """Stick/slip logic on top of the observer's compensation (Karnopp-type).
+
+    While the reference and the estimated velocity are both below ``v_stick`` the
+    table counts as stuck: friction is set-valued there, and the observer, seeing no
+    motion, would attribute every applied force to the disturbance and wind its
+    estimate up in the direction of the force.  So the compensation is frozen at
+    its value when the stick began, and while the position error is beyond
+    ``e_db`` a break-away force ramps at ``rate`` [N/s] in the direction of the
+    error.  When the table moves again the observer's disturbance state is set to
+    the force then applied (frozen compensation plus ramp) and takes over.
+    Returns the compensation voltage.
+    """
+    g = params[_P_OG]
+    vst = params[_P_OVST]
+    stuck = abs(vhat) < vst and abs(vr) < vst
+    xh_d = _S_XHAT + int(params[_P_OID])
+    if stuck:
+        if state[_S_STUCK] == 0.0:
+            state[_S_STUCK] = 1.0
+            state[_S_DFROZ] = dcomp
+            state[_S_BRK] = 0.0
+        if abs(err) > params[_P_OEDB]:
+            state[_S_BRK] += math.copysign(params[_P_OBRK] * Tp / g, err)
+        return state[_S_DFROZ] + state[_S_BRK]
+    if state[_S_STUCK] != 0.0:
+        state[_S_STUCK] = 0.0
+        held = state[_S_DFROZ] + state[_S_BRK]
+        state[xh_d] = -held * g / params[_P_OFRIC] if params[_P_OFRIC] > 0.0 else 0.0
+        state[_S_DHAT] = state[xh_d]
+        state[_S_BRK] = 0.0
+        return held
+    return dcomp
 
 
 @njit(cache=True)
@@ -514,8 +654,13 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
     """One tick: outer loops every NDIV ticks, current loop every tick.
 
     ``y = [pos_table, i_coil, vel_table, vel_coil]``,
-    ``ref = [x_r(t), v_r(t), a_r(t + lead), v_r(t + lead)]``; writes
-    ``u = [u_cmd, i_ref, U_c, x_ref, v_est]``.
+    ``ref = [x_r(t), v_r(t), a_r(t + lead), v_r(t + lead), a_f(t + lead)]`` (``a_f``:
+    the friction part of the acceleration column, for the observer); writes
+    ``u = [u_cmd, i_ref, U_c, x_ref, v_est, d_hat]``.
+
+    With the in-loop observer on (:mod:`stagectl.control.cascade_observer`), its
+    velocity estimate replaces the filtered difference in the damping loop and/or
+    its disturbance-force estimate is added to the force compensation.
 
     The reference velocity of the damping feedback goes through the same
     differencing and filter as the measured one, so that their difference holds the
@@ -549,6 +694,15 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         state[_S_XRPREV] = xr
         v2 = state[_S_VF]
         vrf = state[_S_VRF]
+        dcomp = 0.0
+        if params[_P_OON] != 0.0:
+            dhat, vhat = _observer_update(y, state, params)
+            if params[_P_OVEL] != 0.0:
+                v2 = vhat                                  # Kalman velocity instead of the difference
+                vrf = vr
+            dcomp = -params[_P_OFRIC] * dhat / params[_P_OG]   # estimated force, as a control voltage
+            if params[_P_OBRK] > 0.0:
+                dcomp = _breakaway(state, params, dcomp, vhat, vr, xr - x, Tp)
         cerr_before = state[_S_CERR]
         if params[_P_VSRC] == 2.0:
             state[_S_CERR] += Tp * (raw_r - raw)          # coil position error x_r + d - x_coil
@@ -576,6 +730,7 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         uc = (params[_P_KA] * ar + params[_P_KF] * sgn       # eqs 21, 22
               + kv * kv0 * (vrf - v2) + kv * (kv1 - kv0) * vlead   # eq 24, split
               + params[_P_KPC] * state[_S_CERR]
+              + dcomp
               + u_p)
         iref = params[_P_KIC] * uc                          # eq 23
         imax = params[_P_IMAX]
@@ -588,6 +743,10 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         state[_S_IREF] = iref
         state[_S_UC] = uc
         state[_S_VLEAD] = vlead
+        # the fixed friction compensation applied (eq 22 and the coil profile's friction terms)
+        state[_S_UFPREV] = params[_P_KF] * sgn + params[_P_KA] * ref[4]
+    state[_S_IACC] += y[1]                                 # mean coil current over the period
+    state[_S_NACC] += 1.0
     cur = params[_P_CUR:_P_CUR + N_PARAMS]
     scur = state[_S_CUR:_S_CUR + N_STATE]
     u[0] = (pid_step(cur, scur, state[_S_IREF], y[1])      # current loop, Fig 7
@@ -596,6 +755,7 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
     u[2] = state[_S_UC]
     u[3] = ref[0]
     u[4] = state[_S_VF]
+    u[5] = state[_S_DHAT]
 
 
 class CascadeController:
@@ -621,7 +781,10 @@ class CascadeController:
     outputs : list of str
         ``["u_cmd"]``.
     signals : list of str
-        Reported extras ``["i_ref", "U_c", "x_ref", "v_est"]``.
+        Reported extras ``["i_ref", "U_c", "x_ref", "v_est", "d_hat"]`` (``d_hat``:
+        the observer's disturbance force [N], 0 without observer).
+    observer : AxisObserver, optional
+        In-loop observer (:class:`stagectl.control.cascade_observer.AxisObserver`).
     """
 
     inputs = ["pos_table", "i_coil", "vel_table", "vel_coil"]
@@ -629,8 +792,10 @@ class CascadeController:
     signals = SIGNALS
 
     def __init__(self, gains: CascadeGains, trajectory: Trajectory, *, axis: str | None = None,
-                 t_offset: float = 0.0, coil_profile: "CoilProfile | None" = None):
+                 t_offset: float = 0.0, coil_profile: "CoilProfile | None" = None,
+                 observer=None):
         self.gains = gains
+        self.observer = observer
         self.coil_profile = coil_profile
         self.trajectory = trajectory
         if axis is not None and axis not in trajectory.axes:
@@ -653,7 +818,9 @@ class CascadeController:
                  float(round(g.current_rate / g.position_rate)), Tp, g.velocity_filter,
                  _VSRC[g.velocity_feedback], g.friction_linear_zone, g.Kb_ff,
                  g.stribeck_velocity, g.static_ratio, g.Kpc]
-        out = np.concatenate([pos, cur, np.array(extra, dtype=float)])
+        obs = (np.zeros(_NP - _P_OON) if self.observer is None
+               else np.asarray(self.observer.pack(), dtype=float))
+        out = np.concatenate([pos, cur, np.array(extra, dtype=float), obs])
         assert out.shape == (_NP,) and pos[P_KI] == g.KI and cur[P_UMAX] == -cur[P_UMIN]
         return out
 
@@ -667,7 +834,8 @@ class CascadeController:
         self._k = 0
 
     def reference(self, t) -> np.ndarray:
-        """``(N, 4)`` rows ``[x_r(t), v_r(t), a_r(t + lead), v_r(t + lead)]`` at times ``t`` [s].
+        """``(N, 5)`` rows ``[x_r(t), v_r(t), a_r(t + lead), v_r(t + lead), a_f(t + lead)]``
+        at times ``t`` [s] (``a_f``: the friction forces / M included in the third column).
 
         With a :class:`CoilProfile` the velocity reference of the damping loop is the
         coil's, ``v_r + d'``, and the acceleration column carries the coil's extra
@@ -682,6 +850,7 @@ class CascadeController:
         f = self.trajectory.evaluate(t + lead)
         j = self.axis_index
         v, a = s.vel[j].copy(), f.acc[j].copy()
+        af = np.zeros_like(a)          # the friction part of the acceleration column
         if self.coil_profile is not None:
             d1, d2, dfric = self._coil_terms()
             grid = self._grid
@@ -696,10 +865,10 @@ class CascadeController:
                                * (1 + (g.static_ratio - 1) * np.exp(-(w / g.stribeck_velocity) ** 2)
                                   if g.stribeck_velocity > 0 else 1.0))
             if cp.coil_friction:
-                a += cp.F_coil * (shape(vc) - shape(vt)) / (cp.m_coil + cp.m_table)
+                af += cp.F_coil * (shape(vc) - shape(vt)) / (cp.m_coil + cp.m_table)
             if cp.friction_smoothing > 0:
-                a += np.interp(t + lead, grid, dfric, left=0.0, right=0.0) / (cp.m_coil + cp.m_table)
-        return np.ascontiguousarray(np.column_stack([s.pos[j], v, a, f.vel[j]]))
+                af += np.interp(t + lead, grid, dfric, left=0.0, right=0.0) / (cp.m_coil + cp.m_table)
+        return np.ascontiguousarray(np.column_stack([s.pos[j], v, a + af, f.vel[j], af]))
 
     def _coil_terms(self):
         if getattr(self, "_coil_cache", None) is None:
@@ -730,7 +899,8 @@ def simulate_axis(p: VcmStageParams, axis: str, gains: CascadeGains, trajectory:
                   friction: bool = True, noise_std: float = 0.0,
                   rng: np.random.Generator | None = None, check: bool = True,
                   substeps: int = 4, coil_profile: bool = True, coil_friction: bool = True,
-                  friction_smoothing: float = FRICTION_SMOOTHING):
+                  friction_smoothing: float = FRICTION_SMOOTHING,
+                  plant_params: VcmStageParams | None = None):
     """Run the cascade on one VCM axis (:func:`stagectl.plants.vcm.vcm_sampled_plant`)
     following ``trajectory`` from rest at its start point.
 
@@ -759,6 +929,9 @@ def simulate_axis(p: VcmStageParams, axis: str, gains: CascadeGains, trajectory:
     friction_smoothing : float
         Window on the table friction of the Y lead [s] (:class:`CoilProfile`;
         0: switched friction, the behaviour before).
+    plant_params : VcmStageParams, optional
+        The plant to run on, when it is not the model ``p`` the controller (coil
+        profile, observer) is designed on (fields may be arrays: a batch of plants).
 
     Returns
     -------
@@ -780,8 +953,15 @@ def simulate_axis(p: VcmStageParams, axis: str, gains: CascadeGains, trajectory:
                                        coil_friction=coil_friction,
                                        friction_smoothing=friction_smoothing)
                if coil_profile else None)
-    ctrl = CascadeController(gains, trajectory, axis=traj_axis, coil_profile=profile)
-    plant = vcm_sampled_plant(p, axis, friction=friction, noise_std=noise_std)
+    observer = None
+    if gains.uses_observer:
+        from .cascade_observer import AxisObserver
+
+        observer = AxisObserver.design(scalar_p, axis, gains, noise_std=noise_std)
+    ctrl = CascadeController(gains, trajectory, axis=traj_axis, coil_profile=profile,
+                             observer=observer)
+    plant = vcm_sampled_plant(p if plant_params is None else plant_params, axis,
+                              friction=friction, noise_std=noise_std)
     x0 = {"pos_table": float(ctrl.reference([0.0])[0, 0])}
     T = trajectory.duration if t_final is None else t_final
     return simulate(plant, ctrl, T, substeps=substeps, x0=x0, rng=rng)
