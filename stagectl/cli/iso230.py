@@ -36,6 +36,9 @@ def register(sub) -> None:
     p.add_argument("--model", metavar="TOML", help="VCM model file (default: bundled vcm_xy.toml)")
     p.add_argument("--gains", default="design-rule",
                    help="controller gains for --axis: paper-sim, paper-exp, design-rule or a TOML file")
+    from ._vcm_args import add_estimator_args, add_plant_args
+    add_plant_args(p)
+    add_estimator_args(p)
     p.add_argument("--range", dest="span", type=quantity_type("m"), default=12e-3,
                    help="travel of the simulated test (default 12mm)")
     p.add_argument("--targets", type=positive_int, default=7, help="number of targets (default 7)")
@@ -55,19 +58,24 @@ def run(args: argparse.Namespace) -> int:
     else:
         if args.targets < 2 or args.cycles < 2:
             raise StagectlInputError("--targets and --cycles must be >= 2 for ISO 230-2")
-        from ..control.cascade import CascadeDesign, resolve_gains
+        from ..control.cascade import CascadeDesign
         from ..experiments.vcm_iso import simulate_iso230
         from ..params import load_vcm
+        from ._vcm_args import controller_gains, plant_params
 
         params, _ = load_vcm(args.model)
         design = CascadeDesign.from_model(args.model)  # the model's own [control] group
-        gains = resolve_gains(args.gains, params, args.axis, design)
+        gains = controller_gains(args, params, args.axis, design)
         sim = simulate_iso230(params, args.axis, gains=gains, span=args.span,
                               n_targets=args.targets, cycles=args.cycles,
-                              rng_seed=args.seed)
+                              rng_seed=args.seed, plant_params=plant_params(args, params))
         res = sim.result
-        source = f"simulated ISO test, axis {args.axis}, gains {args.gains}, seed {args.seed}"
-        extra = {"error_sources": sim.sources}
+        source = (f"simulated ISO test, axis {args.axis}, gains {args.gains}, velocity "
+                  f"{gains.velocity_estimator}, friction {gains.friction_compensation}, "
+                  f"seed {args.seed}")
+        stuck = int((abs(sim.servo_deviation) > 1.5e-6).sum())
+        extra = {"error_sources": sim.sources, "stuck_readings": stuck,
+                 "velocity": gains.velocity_estimator, "friction": gains.friction_compensation}
     if args.plot:
         fig = res.plot()
         fig.axes[0].set_title(fig.axes[0].get_title() + f"\n{source}", fontsize=8)

@@ -23,10 +23,14 @@ __all__ = ["register", "run"]
 
 
 def add_gain_args(p) -> None:
-    """``--model`` and ``--gains`` (shared with ``stagectl track``)."""
+    """``--model``, ``--gains``, the plant and the estimators (shared with ``stagectl track``)."""
+    from ._vcm_args import add_estimator_args, add_plant_args
+
     p.add_argument("--model", metavar="TOML", help="VCM model file (default: bundled vcm_xy.toml)")
     p.add_argument("--gains", default="design-rule", metavar="SET|FILE",
                    help="paper-sim, paper-exp, design-rule (default) or a gain TOML file")
+    add_plant_args(p)
+    add_estimator_args(p)
 
 
 def register(sub) -> None:
@@ -82,10 +86,11 @@ def run_data(args: argparse.Namespace) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..control.cascade import CascadeDesign, resolve_gains, simulate_axis, step_reference
+    from ..control.cascade import CascadeDesign, simulate_axis, step_reference
     from ..metrics.step import step_metrics
     from ..params import load_vcm
     from ..trajectories import Step
+    from ._vcm_args import controller_gains, plant_params
 
     if args.data is not None:
         if args.axis is not None:
@@ -97,7 +102,8 @@ def run(args: argparse.Namespace) -> int:
         raise StagectlInputError("--height must not be 0")
     params, _ = load_vcm(args.model)
     design = CascadeDesign.from_model(args.model)      # the model's own [control] group
-    gains = resolve_gains(args.gains, params, args.axis, design)
+    gains = controller_gains(args, params, args.axis, design)
+    plant = plant_params(args, params)
     x0, x1 = args.start, args.start + args.height
     if args.profile == "ideal":
         traj = Step(x0, x1, duration=args.duration, axis=args.axis)
@@ -106,10 +112,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         traj = step_reference(x0, x1, axis=args.axis, duration=args.duration, design=design)
     r = simulate_axis(params, args.axis, gains, traj, t_final=args.duration,
-                      check=args.profile != "ideal")
+                      check=args.profile != "ideal", plant_params=plant)
     m = step_metrics(r.t, r["pos_table"], initial=x0, target=x1, band=args.band)
     out = {"axis": args.axis, "gains": args.gains, "profile": args.profile,
-           "height_m": args.height, **m.to_dict(),
+           "velocity": gains.velocity_estimator, "friction": gains.friction_compensation,
+           "plant_model": args.plant_model, "plant_scale": args.plant_scale,
+           "height_m": args.height, **m.to_report(args.duration),
            "peak_voltage_V": float(abs(r["u_cmd"]).max() * params.Ks),
            "peak_current_A": float(abs(r["i_coil"]).max())}
     if args.plot:
@@ -127,15 +135,23 @@ def run(args: argparse.Namespace) -> int:
         a2.set_ylim(-10 * args.band * 1e6, 10 * args.band * 1e6)
         a2.set_xlabel("time [ms]")
         a2.set_ylabel("position - target [um]")
+        settle = (f"settling {m.settling_time_s * 1e3:.1f} ms" if m.settled
+                  else out["not_settled"].split(":")[0])
         a1.set_title(f"{args.axis.upper()} step {args.height * 1e3:g} mm, gains {args.gains}: "
-                     f"settling {m.settling_time_s * 1e3:.1f} ms, overshoot {m.overshoot_pct:.2f} %")
+                     f"{settle}, overshoot {m.overshoot_pct:.2f} %")
         save_figure(fig, args.plot)
     if args.json:
         print_json(out)
         return 0
     print(f"{args.axis.upper()} step {args.height * 1e3:g} mm from {x0 * 1e3:g} mm, gains {args.gains} "
           f"({gains.label}), profile {args.profile}")
-    print(f"  settling time (+-{args.band * 1e6:g} um)  {m.settling_time_s * 1e3:8.2f} ms")
+    if plant is not None:
+        print(f"  plant: {args.plant_model or 'the model'}"
+              + (f", scaled {' '.join(args.plant_scale)}" if args.plant_scale else ""))
+    if m.settled:
+        print(f"  settling time (+-{args.band * 1e6:g} um)  {m.settling_time_s * 1e3:8.2f} ms")
+    else:
+        print(f"  settling time (+-{args.band * 1e6:g} um)  {out['not_settled']}")
     print(f"  overshoot                  {m.overshoot_pct:8.3f} %  ({m.overshoot_m * 1e6:.3f} um)")
     print(f"  steady-state error         {m.steady_state_error_m * 1e6:8.3f} um "
           f"(max {m.steady_state_max_error_m * 1e6:.3f} um over the last {m.tail_s * 1e3:.0f} ms)")

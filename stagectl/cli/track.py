@@ -113,9 +113,10 @@ def run_data(args: argparse.Namespace) -> int:
 def run(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ..control.cascade import CascadeDesign, resolve_gains, simulate_axis
+    from ..control.cascade import CascadeDesign, simulate_axis
     from ..metrics.tracking import tracking_errors
     from ..params import load_vcm
+    from ._vcm_args import controller_gains, plant_params
 
     if args.data is not None:
         if args.trajectory is not None:
@@ -131,15 +132,19 @@ def run(args: argparse.Namespace) -> int:
     if not axes:
         raise StagectlInputError(f"the trajectory has axes {traj.axes}, none of --axis {args.axis}")
     sig = {}
+    plant = plant_params(args, params)
+    est = {}
     for ax in axes:
-        gains = resolve_gains(args.gains, params, ax, design)
-        r = simulate_axis(params, ax, gains, traj, traj_axis=ax)
+        gains = controller_gains(args, params, ax, design)
+        est[ax] = {"velocity": gains.velocity_estimator, "friction": gains.friction_compensation}
+        r = simulate_axis(params, ax, gains, traj, traj_axis=ax, plant_params=plant)
         sig[ax] = r
     t = sig[axes[0]].t
     ref = np.vstack([sig[a]["x_ref"] for a in axes])
     meas = np.vstack([sig[a]["pos_table"] for a in axes])
     m = tracking_errors(ref, meas, axes=axes)
     out = {"trajectory": args.trajectory, "gains": args.gains, "duration_s": traj.duration,
+           "estimators": est, "plant_model": args.plant_model, "plant_scale": args.plant_scale,
            **m.to_dict()}
     for ax in axes:
         out[f"peak_voltage_{ax}_V"] = float(np.abs(sig[ax]["u_cmd"]).max() * params.Ks)

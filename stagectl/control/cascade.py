@@ -150,6 +150,15 @@ class CascadeDesign:
         PI zero of the position integral as a fraction of the loop frequency [1].
     velocity_filter : float
         Time constant of the low-pass filter on the encoder velocity [s].
+    observer_settling_time : float
+        Design settling time of the rigid-body loop of :meth:`CascadeGains.observer_design`
+        on X [s]: with the friction carried by the disturbance observer the loop can
+        be stiffer than the integral-carried design (Y keeps ``settling_time``: its
+        fin-table link, a 67 Hz mode, limits its loop).
+    disturbance_psd : float
+        Observer: intensity of the disturbance force's rate [N^2/s].
+    force_psd : float
+        Observer: intensity of the white force noise with the motor force [N^2*s].
     """
 
     Ki: float = param("A/V", default=0.1)
@@ -159,6 +168,9 @@ class CascadeDesign:
     zeta: float = param("1", default=1.0)
     integral_ratio: float = param("1", check="nonnegative", default=0.1)
     velocity_filter: float = param("s", check="nonnegative", default=2e-4)
+    observer_settling_time: float = param("s", default=0.02)
+    disturbance_psd: float = param("N^2/s", check="nonnegative", default=1e5)
+    force_psd: float = param("N^2*s", check="nonnegative", default=1e-2)
 
     @classmethod
     def from_model(cls, path=None) -> "CascadeDesign":
@@ -404,6 +416,55 @@ class CascadeGains:
                    **cls._hardware(p, d.Ki, d.velocity_filter, axis))
 
     @classmethod
+    def observer_design(cls, p: VcmStageParams, axis: str, design: CascadeDesign | None = None, *,
+                        velocity: str = "diff", friction: str = "observer") -> "CascadeGains":
+        """The design rule for a loop with the disturbance observer: on X the rigid-body
+        loop is designed for ``design.observer_settling_time`` (stiffer: the observer,
+        not the integral, carries the friction the compensator does not know), on Y
+        for ``design.settling_time``; then :meth:`with_estimators`.
+
+        Parameters
+        ----------
+        p : VcmStageParams
+            The model.
+        axis : {"x", "y"}
+            Axis.
+        design : CascadeDesign, optional
+            ``[control]`` design choices (default: the bundled model's).
+        velocity, friction : str
+            See :meth:`with_estimators`.
+        """
+        d = CascadeDesign.from_model() if design is None else design
+        ts = d.observer_settling_time if axis == "x" else d.settling_time
+        base = cls.design_rule(p, axis, dataclasses.replace(d, settling_time=ts))
+        return base.with_estimators(velocity, friction, design=d)
+
+    def with_estimators(self, velocity: str = "diff", friction: str = "fixed", *,
+                        design: CascadeDesign | None = None) -> "CascadeGains":
+        """The same gains with the velocity estimator and friction compensation chosen.
+
+        Parameters
+        ----------
+        velocity : {"diff", "kf"}
+            Filtered backward difference or the in-loop Kalman filter.
+        friction : {"fixed", "observer"}
+            ``KF sign(v_r)`` alone, or plus the observer's disturbance force.
+        design : CascadeDesign, optional
+            Source of the observer's noise intensities when these gains have none.
+        """
+        for name, v, allowed in (("velocity", velocity, VELOCITY_ESTIMATORS),
+                                 ("friction", friction, FRICTION_COMPENSATIONS)):
+            if v not in allowed:
+                raise StagectlInputError(f"{name} must be one of {', '.join(allowed)}, got {v!r}")
+        kw = dict(velocity_estimator=velocity, friction_compensation=friction)
+        if velocity == "kf" or friction == "observer":
+            d = CascadeDesign.from_model() if design is None else design
+            if self.disturbance_psd == 0 and self.force_psd == 0:
+                kw.update(disturbance_psd=d.disturbance_psd, force_psd=d.force_psd)
+            kw["label"] = self.label + f", velocity {velocity}, friction {friction}"
+        return dataclasses.replace(self, **kw)
+
+    @classmethod
     def _paper(cls, p, axis, table, label, design):
         d = CascadeDesign.from_model() if design is None else design
         try:
@@ -553,10 +614,11 @@ _P_POS, _P_CUR = 0, N_PARAMS
 # its matrices F (NO x NO), G (NO), K (NO x 2), H (2 x NO), zero-padded to NO states
 NO = 8
 (_P_OON, _P_ON, _P_ONM, _P_OIX, _P_OIV, _P_OID, _P_OVEL, _P_OFRIC, _P_OKF, _P_OG,
- _P_OBRK, _P_OVST, _P_OEDB) = range(2 * N_PARAMS + 16, 2 * N_PARAMS + 29)
-_P_OF = 2 * N_PARAMS + 29
+ _P_OBRK, _P_OVST, _P_OEDB, _P_OSHR) = range(2 * N_PARAMS + 16, 2 * N_PARAMS + 30)
+_P_OF = 2 * N_PARAMS + 30
 _P_OGV = _P_OF + NO * NO
-_P_OK = _P_OGV + NO
+_P_OGT = _P_OGV + NO
+_P_OK = _P_OGT + NO
 _P_OH = _P_OK + 2 * NO
 _NP = _P_OH + 2 * NO
 # state layout: [0:6] position PI, [6:12] current PI, then
@@ -590,10 +652,14 @@ def _observer_update(y, state, params):
         xh[int(params[_P_OIX])] = z0
     else:
         i_mean = state[_S_IACC] / state[_S_NACC]
-        fk = params[_P_OKF] * i_mean - params[_P_OG] * state[_S_UFPREV]
+        # the motor force and the coil's share of the nominal friction act on the coil,
+        # the table's share on the table (the same body in the rigid model)
+        ff = params[_P_OG] * state[_S_UFPREV]
+        fk = params[_P_OKF] * i_mean - params[_P_OSHR] * ff
+        ft = -(1.0 - params[_P_OSHR]) * ff
         xn = np.empty(n)
         for i in range(n):
-            acc = params[_P_OGV + i] * fk
+            acc = params[_P_OGV + i] * fk + params[_P_OGT + i] * ft
             for j in range(n):
                 acc += params[_P_OF + i * NO + j] * xh[j]
             xn[i] = acc
@@ -608,7 +674,9 @@ def _observer_update(y, state, params):
                 xh[i] += params[_P_OK + 2 * i + 1] * e1
     state[_S_IACC] = 0.0
     state[_S_NACC] = 0.0
-    dhat = xh[int(params[_P_OID])]
+    dhat = 0.0
+    for i in range(int(params[_P_OID]), n):
+        dhat += xh[i]                                      # the disturbance forces, summed
     state[_S_DHAT] = dhat
     return dhat, xh[int(params[_P_OIV])]
 
@@ -630,7 +698,6 @@ def _breakaway(state, params, dcomp, vhat, vr, err, Tp):
     g = params[_P_OG]
     vst = params[_P_OVST]
     stuck = abs(vhat) < vst and abs(vr) < vst
-    xh_d = _S_XHAT + int(params[_P_OID])
     if stuck:
         if state[_S_STUCK] == 0.0:
             state[_S_STUCK] = 1.0
@@ -642,8 +709,13 @@ def _breakaway(state, params, dcomp, vhat, vr, err, Tp):
     if state[_S_STUCK] != 0.0:
         state[_S_STUCK] = 0.0
         held = state[_S_DFROZ] + state[_S_BRK]
-        state[xh_d] = -held * g / params[_P_OFRIC] if params[_P_OFRIC] > 0.0 else 0.0
-        state[_S_DHAT] = state[xh_d]
+        # the held force goes to the disturbance states, shared out as the observer had it
+        dsum = -held * g / params[_P_OFRIC] if params[_P_OFRIC] > 0.0 else 0.0
+        n = int(params[_P_ON])
+        nd = n - int(params[_P_OID])
+        for i in range(int(params[_P_OID]), n):
+            state[_S_XHAT + i] = dsum / nd
+        state[_S_DHAT] = dsum
         state[_S_BRK] = 0.0
         return held
     return dcomp

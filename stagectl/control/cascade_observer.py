@@ -6,18 +6,18 @@ the motor force ``KF i`` (force constant times the mean measured coil current ov
 the last period) minus the friction force the compensation already applied; its
 measurement is the table encoder (and, for the Y plant-model form, the coil
 velocity the Y damping loop feeds back).  The model is augmented with a random-walk
-disturbance force ``d``:
+disturbance forces:
 
 - ``kinematic``: the axis as one rigid body of the moving mass ``M`` with the
   viscous friction ``mu`` of eq 5, states ``[x, v, d]``;
 - ``model`` (Y): coil and guiding fin (``Mr + M1``) and table ``M2`` joined by the
   ``Keq``/``C2`` link (Wang et al. 2014, eqs 15-17 with the stiff coil connection
-  K1 taken as rigid), states ``[x_t, v_t, x_c - x_t, v_c, d]``, the disturbance on
-  the table (where the stiction waits behind the soft link), measured table
-  position and coil velocity.  X's plant-model form is the kinematic one (its coil
+  K1 taken as rigid), states ``[x_t, v_t, x_c - x_t, v_c, d_t, d_c]``, one
+  disturbance on the table (where its stiction waits behind the soft link) and one
+  on the coil, measured table position and coil velocity.  X's plant-model form is the kinematic one (its coil
   connection, 1.5 kHz, is far above the loop).
 
-The estimate ``d_hat`` is fed to the force compensation (``U_c -= d_hat / g``,
+The estimate ``d_hat`` (the sum of the disturbance states) is fed to the force compensation (``U_c -= d_hat / g``,
 ``g = Ki KF`` [N/V]) on top of the fixed ``KF sign(v_r)`` when the gains'
 ``friction_compensation`` is ``"observer"``; the velocity estimate replaces the
 filtered backward difference when ``velocity_estimator`` is ``"kf"``.
@@ -40,6 +40,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 
 from ..errors import StagectlInputError
 from ..estimation.disturbance import StationaryObserver, check_variance
@@ -52,7 +53,8 @@ OBSERVER_FORMS = ("kinematic", "model")
 
 
 def _model(p: VcmStageParams, axis: str, form: str):
-    """Continuous ``(A, B, H, Bd, labels, ix, iv)`` of the observer model."""
+    """Continuous ``(A, B, H, Bd, Bt, labels, ix, iv)`` of the observer model
+    (``Bt``: where a known force on the table acts)."""
     if form not in OBSERVER_FORMS:
         raise StagectlInputError(f"observer form must be one of {', '.join(OBSERVER_FORMS)}, "
                                  f"got {form!r}")
@@ -61,7 +63,7 @@ def _model(p: VcmStageParams, axis: str, form: str):
         A = np.array([[0.0, 1.0], [0.0, -p.mu / M]])
         B = np.array([[0.0], [1.0 / M]])
         H = np.array([[1.0, 0.0]])
-        return A, B, H, None, ["x", "v", "d"], 0, 1
+        return A, B, H, None, B, ["x", "v", "d"], 0, 1
     mc, mt = p.Mr + p.M1, p.M2
     # states x_t, v_t, q = x_c - x_t (link deflection), v_c
     A = np.array([[0.0, 1.0, 0.0, 0.0],
@@ -69,9 +71,16 @@ def _model(p: VcmStageParams, axis: str, form: str):
                   [0.0, -1.0, 0.0, 1.0],
                   [0.0, p.C2 / mc, -p.Keq / mc, -p.C2 / mc]])
     B = np.array([[0.0], [0.0], [0.0], [1.0 / mc]])
-    Bd = np.array([[0.0], [1.0 / mt], [0.0], [0.0]])
+    Bd = np.array([[0.0, 0.0], [1.0 / mt, 0.0], [0.0, 0.0], [0.0, 1.0 / mc]])
     H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
-    return A, B, H, Bd, ["x_t", "v_t", "q_link", "v_c", "d"], 0, 1
+    return A, B, H, Bd, Bd[:, :1], ["x_t", "v_t", "q_link", "v_c", "d_t", "d_c"], 0, 1
+
+
+def _zoh_column(A, b, dt):
+    n = A.shape[0]
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n:] = A, b
+    return scipy.linalg.expm(M * dt)[:n, n:]
 
 
 @dataclass(frozen=True)
@@ -94,6 +103,10 @@ class AxisObserver:
         Force constant of the model [N/A].
     g : float
         Force per control volt ``Ki KF`` [N/V].
+    Gt : ndarray
+        Discrete input column of a known force on the table (``(n, 1)``).
+    coil_share : float
+        Share of the nominal friction on the coil (the rest on the table) [1].
     breakaway_rate : float
         Stick/slip logic: ramp of the break-away force while stuck [N/s] (0: off).
     stick_velocity : float
@@ -110,6 +123,8 @@ class AxisObserver:
     friction_gain: float
     KF: float
     g: float
+    Gt: np.ndarray | None = None
+    coil_share: float = 1.0
     breakaway_rate: float = 0.0
     stick_velocity: float = 0.0
     stick_band: float = 0.0
@@ -135,7 +150,7 @@ class AxisObserver:
             Gaussian encoder noise assumed on top of the quantisation [m].
         """
         form = gains.observer_form if form is None else form
-        A, B, H, Bd, labels, ix, iv = _model(p, axis, form)
+        A, B, H, Bd, Bt, labels, ix, iv = _model(p, axis, form)
         q = float(p.encoder_resolution)
         check_variance("noise_std^2", noise_std ** 2)
         mv = [q * q / 12.0 + noise_std ** 2]
@@ -145,9 +160,16 @@ class AxisObserver:
                                         force_psd=gains.force_psd,
                                         disturbance_psd=gains.disturbance_psd,
                                         meas_var=mv, Bd=Bd)
+        # the table's known force, discretised like the motor force (ZOH)
+        Aa = np.zeros((obs.n, obs.n))
+        na = A.shape[0]
+        Aa[:na, :na] = A
+        Aa[:na, na:] = B if Bd is None else Bd
+        Gt = _zoh_column(Aa, np.vstack([Bt, np.zeros((obs.n - na, 1))]), obs.dt)
         if obs.n > NO:
             raise StagectlInputError(f"observer has {obs.n} states, the kernel holds {NO}")
-        return cls(obs=obs, labels=labels, ix=ix, iv=iv,
+        return cls(obs=obs, labels=labels, ix=ix, iv=iv, Gt=Gt,
+                   coil_share=float(p.friction_coil_share),
                    use_velocity=gains.velocity_estimator == "kf",
                    friction_gain=1.0 if gains.friction_compensation == "observer" else 0.0,
                    KF=float(p.KF), g=float(gains.Ki * p.KF),
@@ -162,11 +184,13 @@ class AxisObserver:
         F[:n, :n] = o.F
         G = np.zeros(NO)
         G[:n] = o.G[:, 0]
+        Gt = np.zeros(NO)
+        Gt[:n] = (o.G if self.Gt is None else self.Gt)[:, 0]
         K = np.zeros((NO, 2))
         K[:n, :nm] = o.K
         H = np.zeros((2, NO))
         H[:nm, :n] = o.H
-        head = [1.0, n, nm, self.ix, self.iv, n - 1, float(self.use_velocity),
+        head = [1.0, n, nm, self.ix, self.iv, n - o.n_disturbances, float(self.use_velocity),
                 self.friction_gain, self.KF, self.g, self.breakaway_rate, self.stick_velocity,
-                self.stick_band]
-        return np.concatenate([head, F.ravel(), G, K.ravel(), H.ravel()])
+                self.stick_band, self.coil_share]
+        return np.concatenate([head, F.ravel(), G, Gt, K.ravel(), H.ravel()])

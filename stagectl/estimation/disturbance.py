@@ -109,13 +109,15 @@ def augment(A, B, H, Bd=None):
         Input matrix of the known force [per N].
     H : array_like, (p, n)
         Measured outputs.
-    Bd : array_like, (n, 1), optional
-        Where the disturbance force acts (default: where the known force acts, ``B``).
+    Bd : array_like, (n, nd), optional
+        Where the disturbance forces act, one column each (default: one force where
+        the known force acts, ``B``).
 
     Returns
     -------
     Aa, Ba, Ha : ndarray
-        ``(n+1, n+1)``, ``(n+1, 1)``, ``(p, n+1)``; the last state is ``d`` [N].
+        ``(n+nd, n+nd)``, ``(n+nd, 1)``, ``(p, n+nd)``; the last ``nd`` states are
+        the disturbance forces [N].
     """
     A = np.atleast_2d(np.asarray(A, dtype=float))
     n = A.shape[0]
@@ -123,13 +125,17 @@ def augment(A, B, H, Bd=None):
     B = check_matrix("B", np.reshape(B, (-1, 1)) if np.ndim(B) == 1 else B, (n, 1))
     H = np.atleast_2d(np.asarray(H, dtype=float))
     H = check_matrix("H", H, (H.shape[0], n))
-    Bd = B if Bd is None else check_matrix("Bd", np.reshape(Bd, (-1, 1)) if np.ndim(Bd) == 1 else Bd,
-                                           (n, 1))
-    Aa = np.zeros((n + 1, n + 1))
+    if Bd is None:
+        Bd = B
+    Bd = np.reshape(np.asarray(Bd, dtype=float), (-1, 1)) if np.ndim(Bd) == 1 else np.asarray(Bd, float)
+    nd = Bd.shape[1] if Bd.ndim == 2 else 0
+    Bd = check_matrix("Bd", Bd, (n, max(nd, 1)))
+    nd = Bd.shape[1]
+    Aa = np.zeros((n + nd, n + nd))
     Aa[:n, :n] = A
-    Aa[:n, n] = Bd[:, 0]
-    Ba = np.vstack([B, [[0.0]]])
-    Ha = np.hstack([H, np.zeros((H.shape[0], 1))])
+    Aa[:n, n:] = Bd
+    Ba = np.vstack([B, np.zeros((nd, 1))])
+    Ha = np.hstack([H, np.zeros((H.shape[0], nd))])
     return Aa, Ba, Ha
 
 
@@ -185,6 +191,8 @@ class StationaryObserver:
         Stationary a-priori covariance ``(n, n)`` (the Riccati solution).
     dt : float
         Sample period [s].
+    n_disturbances : int
+        Number of disturbance states (the last ones).
     """
 
     F: np.ndarray
@@ -195,6 +203,7 @@ class StationaryObserver:
     K: np.ndarray
     P: np.ndarray
     dt: float
+    n_disturbances: int = 1
 
     @classmethod
     def design(cls, A, B, H, *, dt: float, force_psd: float, disturbance_psd: float,
@@ -211,7 +220,7 @@ class StationaryObserver:
         force_psd : float
             Intensity of the white force noise acting with the known force [N^2*s].
         disturbance_psd : float
-            Intensity of the white rate of the disturbance force [N^2/s] (its
+            Intensity of the white rate of each disturbance force [N^2/s] (its
             random-walk variance grows by this per second).
         meas_var : float or array_like
             Measurement noise variance per output (``q^2/12 + sigma^2`` for an encoder).
@@ -220,6 +229,7 @@ class StationaryObserver:
         """
         Aa, Ba, Ha = augment(A, B, H, Bd)
         n, p = Aa.shape[0], Ha.shape[0]
+        nd = n - np.asarray(A).shape[0]
         check_variance("force_psd", force_psd)
         check_variance("disturbance_psd", disturbance_psd)
         mv = np.atleast_1d(np.asarray(meas_var, dtype=float)).ravel()
@@ -231,14 +241,15 @@ class StationaryObserver:
             if check_variance(f"meas_var[{j}]", v) == 0:
                 raise StagectlInputError(f"meas_var[{j}] must be > 0")
         Qc = force_psd * (Ba @ Ba.T)
-        Qc[n - 1, n - 1] += disturbance_psd
+        for j in range(n - nd, n):
+            Qc[j, j] += disturbance_psd
         F, G, Q = discretize(Aa, Ba, Qc, dt)
         R = np.diag(mv)
         Qr = Q + 1e-30 * np.eye(n)       # numerically positive definite
         P = scipy.linalg.solve_discrete_are(F.T, Ha.T, Qr, R)
         S = Ha @ P @ Ha.T + R
         K = P @ Ha.T @ np.linalg.inv(S)
-        return cls(F=F, G=G, H=Ha, Q=Q, R=R, K=K, P=P, dt=float(dt))
+        return cls(F=F, G=G, H=Ha, Q=Q, R=R, K=K, P=P, dt=float(dt), n_disturbances=nd)
 
     @property
     def n(self) -> int:

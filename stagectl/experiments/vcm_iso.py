@@ -141,7 +141,8 @@ def simulate_iso230(p: VcmStageParams, axis: str, *, gains: CascadeGains | None 
                     span: float = 12e-3, n_targets: int = 7, cycles: int = 5,
                     model: IsoErrorModel | None = None, rng_seed: int = 20141,
                     overrun: float = 1e-3, move_time: float = 0.06, dwell: float = 1.0,
-                    read_window: float = 0.2) -> IsoSimulation:
+                    read_window: float = 0.2,
+                    plant_params: VcmStageParams | None = None) -> IsoSimulation:
     """Simulate the ISO 230-2 test of Wang et al. 2014 on one axis.
 
     Parameters
@@ -166,6 +167,9 @@ def simulate_iso230(p: VcmStageParams, axis: str, *, gains: CascadeGains | None 
         dead band; the laser reading is the mean of the last ``read_window``).
     read_window : float
         The interferometer averages the last ``read_window`` seconds of each dwell [s].
+    plant_params : VcmStageParams, optional
+        The plant, when it is not the model ``p`` the controller is designed on
+        (the friction spread between cycles applies to it).
     """
     if n_targets < 2 or cycles < 2:
         raise StagectlInputError("ISO 230-2 test needs at least 2 targets and 2 cycles")
@@ -179,8 +183,11 @@ def simulate_iso230(p: VcmStageParams, axis: str, *, gains: CascadeGains | None 
     traj, records = iso_cycle(targets, axis, overrun=overrun, move_time=move_time, dwell=dwell)
     # friction per cycle: one batched simulation, one plant variant per cycle
     scale = np.clip(1 + model.friction_spread * rng.standard_normal((2, cycles)), 0.0, None)
-    pb = dataclasses.replace(p, Fc=p.Fc * scale[0], Fst=p.Fst * scale[1])
-    res = simulate_axis(pb, axis, gains, traj, noise_std=model.encoder_noise, rng=rng)
+    plant = p if plant_params is None else plant_params
+    pb = dataclasses.replace(plant, Fc=plant.Fc * scale[0], Fst=plant.Fst * scale[1])
+    res = simulate_axis(p if plant_params is not None else pb, axis, gains, traj,
+                        noise_std=model.encoder_noise, rng=rng,
+                        plant_params=pb if plant_params is not None else None)
     x = np.atleast_2d(res["pos_table"])
     t = res.t
     # systematic errors at each target (fixed for the test)

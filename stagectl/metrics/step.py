@@ -83,6 +83,34 @@ class StepMetrics:
         """The fields as a plain dict (JSON-ready)."""
         return asdict(self)
 
+    def to_report(self, duration: float) -> dict:
+        """The fields for a report: a step that does not settle has
+        ``settling_time_s = None`` and ``not_settled`` says why, never ``nan``.
+
+        Parameters
+        ----------
+        duration : float
+            Length of the record after the step [s] (for the message).
+
+        Examples
+        --------
+        >>> m = step_metrics([0, 0.1, 0.2], [0.0, 1e-3, 1.9e-3], initial=0.0, target=2e-3,
+        ...                  band=1.5e-6)
+        >>> r = m.to_report(0.2)
+        >>> r["settling_time_s"], r["not_settled"]
+        (None, 'not settled within 200 ms: ends 100 um off the target')
+        """
+        d = asdict(self)
+        d["not_settled"] = None
+        for k in ("rise_time_s", "peak_time_s"):
+            if math.isnan(d[k]):
+                d[k] = None
+        if not self.settled:
+            d["settling_time_s"] = None
+            d["not_settled"] = (f"not settled within {duration * 1e3:.0f} ms: ends "
+                                f"{abs(self.steady_state_error_m) * 1e6:.3g} um off the target")
+        return d
+
 
 def _tolerance(band: float, *values: float) -> float:
     # a few ulps of the magnitudes involved: a quantised sample on the band edge is inside

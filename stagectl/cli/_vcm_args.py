@@ -1,0 +1,61 @@
+"""Arguments shared by the VCM simulation commands (``step``, ``track``, ``iso230``):
+the plant the controller runs on and the controller's estimators."""
+
+from __future__ import annotations
+
+__all__ = ["add_plant_args", "add_estimator_args", "plant_params", "controller_gains",
+           "DEFAULT_FRICTION", "DEFAULT_VELOCITY"]
+
+#: Defaults of ``--friction`` and ``--velocity`` per axis: what holds best over plant
+#: friction 0-3x and masses +-20 % (``benchmarks/robustness.py``).
+DEFAULT_FRICTION = {"x": "observer", "y": "fixed"}
+DEFAULT_VELOCITY = {"x": "diff", "y": "diff"}
+
+
+def add_plant_args(p) -> None:
+    """``--plant-model FILE`` and ``--plant-scale KEY=FACTOR`` (repeatable)."""
+    p.add_argument("--plant-model", metavar="TOML",
+                   help="run the controller (designed from --model) on the plant of this model file")
+    p.add_argument("--plant-scale", metavar="KEY=FACTOR", action="append", default=[],
+                   help="scale a plant parameter only (repeatable): a model key such as Fc, Fst, "
+                        "mu, M3, or a group: friction (Fc, Fst, mu), mass (Mr, M1, M2, M3)")
+
+
+def add_estimator_args(p) -> None:
+    """``--velocity diff|kf`` and ``--friction fixed|observer``."""
+    fr = ", ".join(f"{a.upper()} {v}" for a, v in DEFAULT_FRICTION.items())
+    ve = ", ".join(f"{a.upper()} {v}" for a, v in DEFAULT_VELOCITY.items())
+    p.add_argument("--velocity", choices=("diff", "kf"),
+                   help="velocity of the damping loop: filtered backward difference or the "
+                        f"in-loop Kalman filter (default: {ve})")
+    p.add_argument("--friction", choices=("fixed", "observer"),
+                   help="friction compensation: the fixed KF*sign(v_r) of the paper, or that plus "
+                        "the disturbance observer's force estimate with stick/slip handling; with "
+                        "--gains design-rule, observer also designs the X loop stiffer "
+                        f"(default: {fr})")
+
+
+def plant_params(args, model_params):
+    """The plant's parameters: ``--plant-model`` (or the model) scaled by ``--plant-scale``;
+    None when neither is given (the plant is the model)."""
+    from ..params import load_vcm
+    from ..params.vcm_scale import parse_scales, scale_vcm_params
+
+    scales = parse_scales(args.plant_scale)
+    if args.plant_model is None and not scales:
+        return None
+    base = load_vcm(args.plant_model)[0] if args.plant_model else model_params
+    return scale_vcm_params(base, scales)
+
+
+def controller_gains(args, params, axis: str, design):
+    """Gains of ``--gains`` with ``--velocity`` / ``--friction`` applied."""
+    from ..control.cascade import CascadeGains, resolve_gains
+
+    friction = args.friction or DEFAULT_FRICTION[axis]
+    velocity = args.velocity or DEFAULT_VELOCITY[axis]
+    if args.gains == "design-rule" and friction == "observer":
+        return CascadeGains.observer_design(params, axis, design, velocity=velocity,
+                                            friction=friction)
+    return resolve_gains(args.gains, params, axis, design).with_estimators(
+        velocity, friction, design=design)
