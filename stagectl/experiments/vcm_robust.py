@@ -1,0 +1,257 @@
+"""Robustness of the VCM cascade: the controller designed on the nominal model, run on
+plants whose friction and moving masses differ from it.
+
+Each case scales the plant (:func:`stagectl.params.vcm_scale.scale_vcm_params`):
+friction ``Fc``, ``Fst`` and ``mu`` together (0, 0.5, 1, 2, 3x), or the moving masses
+(+-20 %).  The 2 mm step of Wang et al. 2014 (section 3, +-1.5 um band) is judged by
+settling time, overshoot and final error; a step that does not settle is reported as
+such (``settling_time_s`` None and the reason).
+
+The controllers compared (:data:`CONTROLLERS`):
+
+- ``fixed``: the design rule with the fixed friction compensator ``KF sign(v_r)`` of
+  eq 22 and the filtered backward difference (the paper's structure);
+- ``observer``: :meth:`~stagectl.control.cascade.CascadeGains.observer_design`, the
+  disturbance observer's force estimate on top of the fixed compensator, with the
+  backward difference;
+- ``observer-kf``: the same with the observer's (Kalman) velocity in the damping loop;
+- ``observer-breakaway``: ``observer`` with the stick/slip logic (break-away force ramp
+  while stuck, the observer's estimate frozen).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from ..control.cascade import CascadeDesign, CascadeGains, simulate_axis, step_reference
+from ..metrics.step import step_metrics
+from ..params.vcm import VcmStageParams
+from ..params.vcm_scale import scale_vcm_params
+
+__all__ = ["CONTROLLERS", "FRICTION_SCALES", "MASS_SCALES", "controller", "step_case",
+           "robustness_rows", "meets_step_target", "STEP_TARGET"]
+
+#: Plant friction scales (Fc, Fst, mu together) and moving-mass scales of the study.
+FRICTION_SCALES = (0.0, 0.5, 1.0, 2.0, 3.0)
+MASS_SCALES = (0.8, 1.2)
+CONTROLLERS = ("fixed", "observer", "observer-kf", "observer-breakaway")
+#: The target of a robust step: settled into +-1.5 um within 75 ms, overshoot <= 1.5 %.
+STEP_TARGET = {"settling_time_s": 0.075, "overshoot_pct": 1.5}
+HEIGHT = 2e-3
+BAND = 1.5e-6
+#: break-away ramp of the ``observer-breakaway`` controller [N/s]
+BREAKAWAY_RATE = 2000.0
+
+
+def controller(p: VcmStageParams, axis: str, name: str,
+               design: CascadeDesign | None = None) -> CascadeGains:
+    """The gains of controller ``name`` (:data:`CONTROLLERS`) designed on ``p``.
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        The nominal model.
+    axis : {"x", "y"}
+        Axis.
+    name : str
+        One of :data:`CONTROLLERS`.
+    design : CascadeDesign, optional
+        ``[control]`` design choices.
+    """
+    if name == "fixed":
+        return CascadeGains.design_rule(p, axis, design)
+    if name == "observer":
+        return CascadeGains.observer_design(p, axis, design)
+    if name == "observer-kf":
+        return CascadeGains.observer_design(p, axis, design, velocity="kf")
+    if name == "observer-breakaway":
+        return dataclasses.replace(CascadeGains.observer_design(p, axis, design),
+                                   breakaway_rate=BREAKAWAY_RATE)
+    from ..errors import StagectlInputError
+    raise StagectlInputError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+
+
+def step_case(p: VcmStageParams, axis: str, gains: CascadeGains, scales: dict, *,
+              t_final: float = 0.25) -> dict:
+    """The 2 mm step with ``gains`` (designed on ``p``) on the plant ``p`` scaled by ``scales``.
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        The nominal model.
+    axis : {"x", "y"}
+        Axis.
+    gains : CascadeGains
+        Controller.
+    scales : dict
+        Plant scales (:func:`~stagectl.params.vcm_scale.scale_vcm_params`).
+    t_final : float
+        Simulated time [s].
+
+    Returns
+    -------
+    dict
+        :meth:`~stagectl.metrics.step.StepMetrics.to_report` fields plus ``meets_target``.
+    """
+    plant = scale_vcm_params(p, scales)
+    traj = step_reference(0.0, HEIGHT, axis=axis, duration=t_final)
+    r = simulate_axis(p, axis, gains, traj, t_final=t_final, plant_params=plant,
+                      friction=plant.Fc > 0 or plant.Fst > 0)
+    m = step_metrics(r.t, r["pos_table"], initial=0.0, target=HEIGHT, band=BAND)
+    out = m.to_report(t_final)
+    out["meets_target"] = meets_step_target(m)
+    return out
+
+
+def meets_step_target(m) -> bool:
+    """Settled within :data:`STEP_TARGET`'s time with at most its overshoot.
+
+    Parameters
+    ----------
+    m : StepMetrics
+        Metrics of a step.
+    """
+    return bool(m.settled and m.settling_time_s <= STEP_TARGET["settling_time_s"]
+                and m.overshoot_pct <= STEP_TARGET["overshoot_pct"])
+
+
+def cases(friction_scales=FRICTION_SCALES, mass_scales=MASS_SCALES) -> list[tuple[str, dict]]:
+    """``(label, scales)`` of the study.
+
+    Parameters
+    ----------
+    friction_scales, mass_scales : sequence of float
+        Factors of the friction (Fc, Fst, mu) and of the moving masses.
+    """
+    out = [(f"friction x{f:g}", {"friction": f}) for f in friction_scales]
+    out += [(f"mass x{m:g}", {"mass": m}) for m in mass_scales]
+    return out
+
+
+def robustness_rows(p: VcmStageParams, axes=("x", "y"), controllers=CONTROLLERS,
+                    friction_scales=FRICTION_SCALES, mass_scales=MASS_SCALES,
+                    design: CascadeDesign | None = None, progress=None) -> list[dict]:
+    """Every (axis, controller, case) step of the study.
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        The nominal model (the controllers are designed on it).
+    axes, controllers : sequence of str
+        What to run.
+    friction_scales, mass_scales : sequence of float
+        The plant cases.
+    design : CascadeDesign, optional
+        ``[control]`` design choices.
+    progress : callable, optional
+        Called with a short text before each run.
+
+    Returns
+    -------
+    list of dict
+        One row per run: ``axis``, ``controller``, ``case``, ``scales`` and the step fields.
+    """
+    rows = []
+    for ax in axes:
+        for name in controllers:
+            g = controller(p, ax, name, design)
+            for label, sc in cases(friction_scales, mass_scales):
+                if progress is not None:
+                    progress(f"{ax} {name} {label}")
+                rows.append({"axis": ax, "controller": name, "case": label, "scales": sc,
+                             **step_case(p, ax, g, sc)})
+    return rows
+
+
+def settling_ms(row: dict) -> float:
+    """Settling time of a row [ms], ``nan`` for a step that did not settle (for plots)."""
+    t = row["settling_time_s"]
+    return math.nan if t is None else 1e3 * t
+
+
+def plot_settling(rows: list[dict], path):
+    """Settling time against plant friction scale, per axis and controller; unsettled
+    steps drawn at the top of the axes as open markers.
+
+    Parameters
+    ----------
+    rows : list of dict
+        :func:`robustness_rows` output.
+    path : str or Path
+        Figure file.
+    """
+    import matplotlib.pyplot as plt
+
+    from ..io import save_figure
+
+    axes = sorted({r["axis"] for r in rows})
+    fig, axs = plt.subplots(1, len(axes), figsize=(5.5 * len(axes), 4), squeeze=False)
+    top = 260.0
+    for j, ax in enumerate(axes):
+        a = axs[0, j]
+        for name in dict.fromkeys(r["controller"] for r in rows):
+            sel = [r for r in rows if r["axis"] == ax and r["controller"] == name
+                   and "friction" in r["scales"]]
+            f = np.array([r["scales"]["friction"] for r in sel])
+            ts = np.array([settling_ms(r) for r in sel])
+            (line,) = a.plot(f, np.where(np.isnan(ts), np.nan, ts), "o-", label=name)
+            bad = np.isnan(ts)
+            if bad.any():
+                a.plot(f[bad], np.full(bad.sum(), top), "o", mfc="none", color=line.get_color())
+        a.axhline(STEP_TARGET["settling_time_s"] * 1e3, color="k", ls="--", lw=0.8,
+                  label="75 ms target")
+        a.set_ylim(0, top + 10)
+        a.set_xlabel("plant friction / nominal (Fc, Fst, mu)")
+        a.set_ylabel("2 mm step settling into +-1.5 um [ms]")
+        a.set_title(f"{ax.upper()} axis (open markers at the top: not settled in 250 ms)",
+                    fontsize=9)
+        a.legend(fontsize=7)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+#: ISO 230-2 targets of Wang et al. 2014 (section 4): A, R [m] per axis
+ISO_TARGET = {"x": (1.75e-6, 0.9e-6), "y": (1.5e-6, 0.8e-6)}
+#: the friction scales the robust step target covers (3x is reported, not required)
+REQUIRED_FRICTION = (0.0, 0.5, 1.0, 2.0)
+
+
+def iso_rows(p: VcmStageParams, axes=("x", "y"), controllers=("fixed", "observer"),
+             seeds=range(1, 9), design: CascadeDesign | None = None, progress=None) -> list[dict]:
+    """The simulated ISO 230-2 test (10 % friction spread between cycles, the error
+    sources of :class:`~stagectl.experiments.vcm_iso.IsoErrorModel`) per axis,
+    controller and seed.
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        The nominal model.
+    axes, controllers : sequence of str
+        What to run.
+    seeds : iterable of int
+        Seeds of the error model.
+    design : CascadeDesign, optional
+        ``[control]`` design choices.
+    progress : callable, optional
+        Called with a short text before each run.
+    """
+    from .vcm_iso import simulate_iso230
+
+    rows = []
+    for ax in axes:
+        for name in controllers:
+            g = controller(p, ax, name, design)
+            for s in seeds:
+                if progress is not None:
+                    progress(f"ISO 230-2 {ax} {name} seed {s}")
+                sim = simulate_iso230(p, ax, gains=g, rng_seed=int(s))
+                stuck = int(np.sum(np.abs(sim.servo_deviation) > BAND))
+                A, R = ISO_TARGET[ax]
+                rows.append({"axis": ax, "controller": name, "seed": int(s), "A_m": sim.result.A,
+                             "R_m": sim.result.R, "stuck_readings": stuck,
+                             "meets_target": bool(sim.result.A <= A and sim.result.R <= R
+                                                  and stuck == 0)})
+    return rows
