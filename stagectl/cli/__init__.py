@@ -29,6 +29,7 @@ COMMAND_MODULES = [
     "stagectl.cli.iso230",
     "stagectl.cli.step",
     "stagectl.cli.track",
+    "stagectl.cli.estimate",
     "stagectl.cli.hysteresis",
     "stagectl.cli.pzt",
 ]

@@ -53,7 +53,7 @@ import scipy.stats
 
 from ..errors import StagectlInputError
 
-__all__ = ["augment", "discretize", "StationaryObserver", "nees", "nis", "chi2_bounds",
+__all__ = ["augment", "discretize", "StationaryObserver", "nees", "nis", "chi2_bounds", "monte_carlo_nees",
            "check_matrix", "check_variance"]
 
 
@@ -172,6 +172,22 @@ def discretize(A, B, Qc, dt: float):
     return F, G, 0.5 * (Q + Q.T)
 
 
+def _riccati_iteration(F, H, Q, R, *, tol: float = 1e-12, max_iter: int = 200000):
+    """The stationary a-priori covariance by iterating the Riccati recursion (for
+    models where the symplectic-pencil solver reports eigenvalues near the unit circle)."""
+    P = Q.copy()
+    for _ in range(max_iter):
+        S = H @ P @ H.T + R
+        K = P @ H.T @ np.linalg.inv(S)
+        Pn = F @ (P - K @ H @ P) @ F.T + Q
+        Pn = 0.5 * (Pn + Pn.T)
+        if np.max(np.abs(Pn - P)) <= tol * max(np.max(np.abs(Pn)), 1e-300):
+            return Pn
+        P = Pn
+    raise StagectlInputError("the observer's Riccati recursion did not converge: check the "
+                             "noise intensities (force_psd, disturbance_psd, meas_var)")
+
+
 @dataclass(frozen=True)
 class StationaryObserver:
     """Stationary Kalman filter of a disturbance-augmented model, filter form:
@@ -246,7 +262,10 @@ class StationaryObserver:
         F, G, Q = discretize(Aa, Ba, Qc, dt)
         R = np.diag(mv)
         Qr = Q + 1e-30 * np.eye(n)       # numerically positive definite
-        P = scipy.linalg.solve_discrete_are(F.T, Ha.T, Qr, R)
+        try:
+            P = scipy.linalg.solve_discrete_are(F.T, Ha.T, Qr, R)
+        except (np.linalg.LinAlgError, ValueError):
+            P = _riccati_iteration(F, Ha, Qr, R)
         S = Ha @ P @ Ha.T + R
         K = P @ Ha.T @ np.linalg.inv(S)
         return cls(F=F, G=G, H=Ha, Q=Q, R=R, K=K, P=P, dt=float(dt), n_disturbances=nd)
@@ -374,3 +393,67 @@ def chi2_bounds(dof: int, n_samples: int, confidence: float = 0.95) -> tuple[flo
     k = dof * n_samples
     return (float(scipy.stats.chi2.ppf(a, k)) / n_samples,
             float(scipy.stats.chi2.ppf(1 - a, k)) / n_samples)
+
+
+def monte_carlo_nees(obs: StationaryObserver, *, runs: int, steps: int,
+                     rng: np.random.Generator, u=None) -> dict:
+    """NEES and NIS of the stationary filter on its own linear-Gaussian model.
+
+    ``runs`` independent records of ``steps`` samples are drawn from
+    ``x[k+1] = F x[k] + G u[k] + w``, ``z = H x + v`` (``w ~ N(0, Q)``, ``v ~ N(0, R)``,
+    ``x[0] ~ N(0, P)``) and filtered with the stationary gain; at each step the NEES
+    (with the stationary a-posteriori covariance) and the NIS are averaged over the
+    runs and compared with the two-sided 95 % chi-square interval of a ``runs``-run
+    average (Bar-Shalom et al. 2001, section 5.4).
+
+    Parameters
+    ----------
+    obs : StationaryObserver
+        The filter (and the model that generates the data).
+    runs, steps : int
+        Monte Carlo runs and samples per run.
+    rng : numpy.random.Generator
+        Source of the noise.
+    u : array_like, optional
+        Known input per step (default 0).
+
+    Returns
+    -------
+    dict
+        ``nees_mean``, ``nis_mean`` (averaged over runs and steps), their per-step
+        bounds ``nees_bounds``, ``nis_bounds``, and the fractions of steps whose
+        run-average lies inside (``nees_inside``, ``nis_inside``; about 0.95 for a
+        consistent filter).
+    """
+    if runs < 1 or steps < 2:
+        raise StagectlInputError("monte_carlo_nees needs runs >= 1 and steps >= 2")
+    n, p = obs.n, obs.H.shape[0]
+    u = np.zeros(steps) if u is None else np.asarray(u, dtype=float).ravel()
+    Lq = np.linalg.cholesky(obs.Q + 1e-30 * np.eye(n))
+    Lr = np.linalg.cholesky(obs.R)
+    Lp = np.linalg.cholesky(obs.posterior_covariance() + 1e-30 * np.eye(n))
+    Pp = obs.posterior_covariance()
+    S = obs.innovation_covariance()
+    ne = np.zeros((runs, steps))
+    ni = np.zeros((runs, steps))
+    for r in range(runs):
+        x = Lp @ rng.standard_normal(n)
+        z = np.empty((steps, p))
+        xs_true = np.empty((steps, n))
+        for k in range(steps):
+            if k > 0:
+                x = obs.F @ x + obs.G[:, 0] * u[k - 1] + Lq @ rng.standard_normal(n)
+            xs_true[k] = x
+            z[k] = obs.H @ x + Lr @ rng.standard_normal(p)
+        # start the filter at a draw consistent with the stationary a-posteriori covariance
+        xs, innov = obs.run(z, u, x0=None)
+        ne[r] = nees(xs - xs_true, Pp)
+        ni[r] = nis(innov, S)
+    skip = min(steps // 2, 50)               # the filter starts from 0: skip its transient
+    ne_m, ni_m = ne[:, skip:].mean(axis=0), ni[:, skip:].mean(axis=0)
+    nb, ib = chi2_bounds(n, runs), chi2_bounds(p, runs)
+    return {"nees_mean": float(ne_m.mean()), "nis_mean": float(ni_m.mean()),
+            "nees_bounds": nb, "nis_bounds": ib,
+            "nees_inside": float(np.mean((ne_m >= nb[0]) & (ne_m <= nb[1]))),
+            "nis_inside": float(np.mean((ni_m >= ib[0]) & (ni_m <= ib[1]))),
+            "runs": int(runs), "steps": int(steps), "dof_state": n, "dof_meas": p}
