@@ -19,6 +19,7 @@ __all__ = ["EXPERIMENTS", "run_experiment"]
 EXPERIMENTS = [
     "stagectl.experiments.vcm_plants",
     "stagectl.experiments.vcm_paper",
+    "stagectl.experiments.vcm_robust",
     "stagectl.experiments.rrr_workspace",
     "stagectl.experiments.flexure",
     "stagectl.experiments.pzt_hysteresis",

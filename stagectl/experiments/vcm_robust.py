@@ -255,3 +255,56 @@ def iso_rows(p: VcmStageParams, axes=("x", "y"), controllers=("fixed", "observer
                              "meets_target": bool(sim.result.A <= A and sim.result.R <= R
                                                   and stuck == 0)})
     return rows
+
+
+TITLE = "VCM XY stage: robustness to friction and mass the controller does not know"
+
+
+def run(ctx):
+    """The step study for the fixed compensator and the observer (both axes) and the
+    ISO test of each axis's default controller, as a report (``stagectl reproduce``).
+
+    Parameters
+    ----------
+    ctx : ExperimentContext
+        Output folder, seed, quick flag.
+    """
+    from ..params.vcm import load_vcm
+    from ..report import ExperimentResult, Row
+
+    p, _ = load_vcm()
+    res = ExperimentResult(name="vcm_robust", title=TITLE)
+    fr = (0.0, 1.0, 2.0) if ctx.quick else FRICTION_SCALES
+    steps = robustness_rows(p, controllers=("fixed", "observer"), friction_scales=fr,
+                            mass_scales=() if ctx.quick else MASS_SCALES, progress=ctx.progress)
+    for r in steps:
+        req = r["case"].startswith("mass") or r["scales"].get("friction") in REQUIRED_FRICTION
+        ts = "not settled" if r["settling_time_s"] is None else r["settling_time_s"] * 1e3
+        res.rows.append(Row(f"{r['axis'].upper()} 2 mm step, plant {r['case']}, {r['controller']}",
+                            None, ts, "ms", "<= 75, os <= 1.5 %" if req else "",
+                            r["meets_target"] if req else None,
+                            f"overshoot {r['overshoot_pct']:.2f} %, final error "
+                            f"{r['steady_state_error_m'] * 1e6:+.2f} um"))
+    res.values["steps"] = steps
+    if not ctx.quick:
+        default = {"x": "observer", "y": "fixed"}
+        for ax, name in default.items():
+            r = iso_rows(p, axes=(ax,), controllers=(name,), seeds=(ctx.seed,), progress=ctx.progress)[0]
+            A, R = ISO_TARGET[ax]
+            res.rows.append(Row(f"{ax.upper()} ISO 230-2 A / R, {name}, seed {ctx.seed}",
+                                f"{A * 1e6:g} / {R * 1e6:g}",
+                                f"{r['A_m'] * 1e6:.2f} / {r['R_m'] * 1e6:.2f}", "um",
+                                "<= paper, 0 stuck", r["meets_target"],
+                                f"{r['stuck_readings']} readings stuck outside +-1.5 um"))
+            res.values[f"iso_{ax}_{name}"] = r
+    path = ctx.plot_path("vcm_robust_settling.png")
+    if path is not None:
+        import matplotlib
+        matplotlib.use("Agg")
+        res.plots.append(plot_settling(steps, path))
+    res.notes = ("Controllers designed on the nominal model; the plant's friction (Fc, Fst, mu "
+                 "together) and moving masses scaled. observer: disturbance-force observer "
+                 "(stationary Kalman gain in the compiled loop) on top of KF*sign(v_r), X loop "
+                 "designed for 20 ms. The Y axis keeps the fixed compensator by default: "
+                 "the rigid-body observer fights the 67 Hz fin-table link (see the rows).")
+    return res
