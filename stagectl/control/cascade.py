@@ -125,8 +125,11 @@ GAIN_SETS = ("paper-sim", "paper-exp", "design-rule")
 VELOCITY_ESTIMATORS = ("diff", "kf")
 #: friction compensation: the fixed KF sign(v_r), or that plus the observer's disturbance force
 FRICTION_COMPENSATIONS = ("fixed", "observer")
+#: stick/slip logic of the observer compensation: none, freeze the estimate while stuck,
+#: or freeze and ramp a break-away force
+STICTION_MODES = ("none", "freeze", "breakaway")
 _TEXT_FIELDS = ("label", "velocity_feedback", "velocity_estimator", "friction_compensation",
-                "observer_form")
+                "observer_form", "disturbance_model", "stiction")
 _VSRC = {"encoder": 0.0, "table": 1.0, "coil": 2.0}
 
 
@@ -156,7 +159,9 @@ class CascadeDesign:
         be stiffer than the integral-carried design (Y keeps ``settling_time``: its
         fin-table link, a 67 Hz mode, limits its loop).
     disturbance_psd : float
-        Observer: intensity of the disturbance force's rate [N^2/s].
+        Observer: intensity of the disturbance force's rate on X [N^2/s].
+    disturbance_psd_y : float
+        The same on Y [N^2/s] (slower: a faster estimate excites the fin-table link).
     force_psd : float
         Observer: intensity of the white force noise with the motor force [N^2*s].
     """
@@ -170,6 +175,7 @@ class CascadeDesign:
     velocity_filter: float = param("s", check="nonnegative", default=2e-4)
     observer_settling_time: float = param("s", default=0.02)
     disturbance_psd: float = param("N^2/s", check="nonnegative", default=1e5)
+    disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e4)
     force_psd: float = param("N^2*s", check="nonnegative", default=1e-2)
 
     @classmethod
@@ -305,9 +311,18 @@ class CascadeGains:
         Observer: intensity of the disturbance force's rate [N^2/s].
     coil_velocity_var : float
         Observer (Y plant-model form): variance of the coil velocity measurement [(m/s)^2].
+    disturbance_model : {"force", "friction"}
+        Observer disturbance state: a random-walk force (``"force"``), or a random-walk
+        correction of the Coulomb friction level acting through the compensator's
+        friction shape (``"friction"``: learnt while moving, held at rest).
+    stiction : {"none", "freeze", "breakaway"}
+        Stick/slip logic of the observer compensation (``_breakaway`` in the
+        kernel): none; ``"freeze"`` holds the compensation while reference and table
+        are at rest (the observer would otherwise wind up against static friction
+        and hunt); ``"breakaway"`` also ramps a break-away force at ``breakaway_rate``
+        in the direction of the position error.
     breakaway_rate : float
-        Observer friction compensation: break-away force ramp while the table is
-        stuck [N/s] (0: no stick/slip logic; see ``_breakaway`` in the kernel).
+        Break-away force ramp of ``stiction = "breakaway"`` [N/s].
     stick_velocity : float
         Stick/slip logic: speed below which reference and table count as at rest [m/s].
     stick_band : float
@@ -343,6 +358,8 @@ class CascadeGains:
     force_psd: float = 0.0
     disturbance_psd: float = 0.0
     coil_velocity_var: float = 1e-8
+    disturbance_model: str = "force"
+    stiction: str = "none"
     breakaway_rate: float = 0.0
     stick_velocity: float = 2e-4
     stick_band: float = 0.5e-6
@@ -357,7 +374,9 @@ class CascadeGains:
                 raise StagectlInputError(f"cascade gain {name} must be > 0")
         for name, allowed in (("velocity_estimator", VELOCITY_ESTIMATORS),
                               ("friction_compensation", FRICTION_COMPENSATIONS),
-                              ("observer_form", ("kinematic", "model"))):
+                              ("observer_form", ("kinematic", "model")),
+                              ("disturbance_model", ("force", "friction")),
+                              ("stiction", STICTION_MODES)):
             if getattr(self, name) not in allowed:
                 raise StagectlInputError(f"{name} must be one of {', '.join(allowed)}, "
                                          f"got {getattr(self, name)!r}")
@@ -437,6 +456,8 @@ class CascadeGains:
         d = CascadeDesign.from_model() if design is None else design
         ts = d.observer_settling_time if axis == "x" else d.settling_time
         base = cls.design_rule(p, axis, dataclasses.replace(d, settling_time=ts))
+        if axis == "y":
+            d = dataclasses.replace(d, disturbance_psd=d.disturbance_psd_y)
         return base.with_estimators(velocity, friction, design=d)
 
     def with_estimators(self, velocity: str = "diff", friction: str = "fixed", *,
@@ -614,8 +635,8 @@ _P_POS, _P_CUR = 0, N_PARAMS
 # its matrices F (NO x NO), G (NO), K (NO x 2), H (2 x NO), zero-padded to NO states
 NO = 8
 (_P_OON, _P_ON, _P_ONM, _P_OIX, _P_OIV, _P_OID, _P_OVEL, _P_OFRIC, _P_OKF, _P_OG,
- _P_OBRK, _P_OVST, _P_OEDB, _P_OSHR) = range(2 * N_PARAMS + 16, 2 * N_PARAMS + 30)
-_P_OF = 2 * N_PARAMS + 30
+ _P_OBRK, _P_OVST, _P_OEDB, _P_OSHR, _P_OFS) = range(2 * N_PARAMS + 16, 2 * N_PARAMS + 31)
+_P_OF = 2 * N_PARAMS + 31
 _P_OGV = _P_OF + NO * NO
 _P_OGT = _P_OGV + NO
 _P_OK = _P_OGT + NO
@@ -625,8 +646,8 @@ _NP = _P_OH + 2 * NO
 _S_POS, _S_CUR = 0, N_STATE
 (_S_XPREV, _S_VF, _S_IREF, _S_FIRST, _S_UC, _S_XRPREV, _S_VRF,
  _S_VLEAD, _S_CERR, _S_IACC, _S_NACC, _S_UFPREV, _S_DHAT, _S_STUCK, _S_DFROZ,
- _S_BRK) = range(2 * N_STATE, 2 * N_STATE + 16)
-_S_XHAT = 2 * N_STATE + 16
+ _S_BRK, _S_SPREV) = range(2 * N_STATE, 2 * N_STATE + 17)
+_S_XHAT = 2 * N_STATE + 17
 _NS = _S_XHAT + NO
 
 SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
@@ -634,12 +655,17 @@ SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
 
 @njit(cache=True)
 def _observer_update(y, state, params):
-    """One step of the stationary observer at the outer rate; returns ``(d_hat, v_hat)``.
+    """One step of the stationary observer at the outer rate; returns
+    ``(d_hat, v_hat, f_hat)``.
 
     The known force over the last period is the force constant times the mean
     measured coil current, minus the force of the fixed friction compensation
     ``KF sign`` (the nominal friction it stands for): the observer's disturbance
-    state is the force the fixed compensation leaves over.
+    states are the force the fixed compensation leaves over.  A friction-scale state
+    (index ``_P_OFS``, if any) acts as ``f_hat * s`` with ``s`` the compensator's
+    friction shape of the last period: its column of ``F`` and its gain row are
+    scaled by ``s`` and ``|s|`` (the gain is designed for ``|s| = 1``), so it learns
+    only while the reference moves and holds its value at rest.
     """
     n = int(params[_P_ON])
     nm = int(params[_P_ONM])
@@ -657,11 +683,16 @@ def _observer_update(y, state, params):
         ff = params[_P_OG] * state[_S_UFPREV]
         fk = params[_P_OKF] * i_mean - params[_P_OSHR] * ff
         ft = -(1.0 - params[_P_OSHR]) * ff
+        js = int(params[_P_OFS])
+        sp = state[_S_SPREV]
         xn = np.empty(n)
         for i in range(n):
             acc = params[_P_OGV + i] * fk + params[_P_OGT + i] * ft
             for j in range(n):
-                acc += params[_P_OF + i * NO + j] * xh[j]
+                fij = params[_P_OF + i * NO + j]
+                if j == js and i != js:
+                    fij *= sp
+                acc += fij * xh[j]
             xn[i] = acc
         e0 = z0
         e1 = z1
@@ -669,16 +700,22 @@ def _observer_update(y, state, params):
             e0 -= params[_P_OH + j] * xn[j]
             e1 -= params[_P_OH + NO + j] * xn[j]
         for i in range(n):
-            xh[i] = xn[i] + params[_P_OK + 2 * i] * e0
+            w = min(abs(sp), 1.0) if i == js else 1.0
+            xh[i] = xn[i] + w * params[_P_OK + 2 * i] * e0
             if nm > 1:
-                xh[i] += params[_P_OK + 2 * i + 1] * e1
+                xh[i] += w * params[_P_OK + 2 * i + 1] * e1
     state[_S_IACC] = 0.0
     state[_S_NACC] = 0.0
     dhat = 0.0
+    fhat = 0.0
+    js = int(params[_P_OFS])
     for i in range(int(params[_P_OID]), n):
-        dhat += xh[i]                                      # the disturbance forces, summed
+        if i == js:
+            fhat = xh[i]
+        else:
+            dhat += xh[i]                                  # the disturbance forces, summed
     state[_S_DHAT] = dhat
-    return dhat, xh[int(params[_P_OIV])]
+    return dhat, xh[int(params[_P_OIV])], fhat
 
 
 @njit(cache=True)
@@ -689,9 +726,9 @@ def _breakaway(state, params, dcomp, vhat, vr, err, Tp):
     table counts as stuck: friction is set-valued there, and the observer, seeing no
     motion, would attribute every applied force to the disturbance and wind its
     estimate up in the direction of the force.  So the compensation is frozen at
-    its value when the stick began, and while the position error is beyond
-    ``e_db`` a break-away force ramps at ``rate`` [N/s] in the direction of the
-    error.  When the table moves again the observer's disturbance state is set to
+    its value when the stick began, and (with a ``rate`` > 0) while the position
+    error is beyond ``e_db`` a break-away force ramps at ``rate`` [N/s] in the
+    direction of the error.  When the table moves again the observer's disturbance state is set to
     the force then applied (frozen compensation plus ramp) and takes over.
     Returns the compensation voltage.
     """
@@ -703,7 +740,7 @@ def _breakaway(state, params, dcomp, vhat, vr, err, Tp):
             state[_S_STUCK] = 1.0
             state[_S_DFROZ] = dcomp
             state[_S_BRK] = 0.0
-        if abs(err) > params[_P_OEDB]:
+        if abs(err) > params[_P_OEDB] and params[_P_OBRK] > 0.0:
             state[_S_BRK] += math.copysign(params[_P_OBRK] * Tp / g, err)
         return state[_S_DFROZ] + state[_S_BRK]
     if state[_S_STUCK] != 0.0:
@@ -767,14 +804,12 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         v2 = state[_S_VF]
         vrf = state[_S_VRF]
         dcomp = 0.0
+        dhat, vhat, fhat = 0.0, 0.0, 0.0
         if params[_P_OON] != 0.0:
-            dhat, vhat = _observer_update(y, state, params)
+            dhat, vhat, fhat = _observer_update(y, state, params)
             if params[_P_OVEL] != 0.0:
                 v2 = vhat                                  # Kalman velocity instead of the difference
                 vrf = vr
-            dcomp = -params[_P_OFRIC] * dhat / params[_P_OG]   # estimated force, as a control voltage
-            if params[_P_OBRK] > 0.0:
-                dcomp = _breakaway(state, params, dcomp, vhat, vr, xr - x, Tp)
         cerr_before = state[_S_CERR]
         if params[_P_VSRC] == 2.0:
             state[_S_CERR] += Tp * (raw_r - raw)          # coil position error x_r + d - x_coil
@@ -794,6 +829,13 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         if vsb > 0.0:
             r = vlead / vsb
             sgn *= 1.0 + (params[_P_FSTR] - 1.0) * math.exp(-r * r)
+        if params[_P_OON] != 0.0:
+            # estimated force (load, and the friction scale times the shape), as a voltage
+            dcomp = -params[_P_OFRIC] * (dhat + fhat * sgn) / params[_P_OG]
+            if params[_P_OVST] > 0.0:
+                dcomp = _breakaway(state, params, dcomp, vhat, vr, xr - x, Tp)
+            state[_S_DHAT] = dhat + fhat * sgn
+        state[_S_SPREV] = sgn
         pos = params[_P_POS:_P_POS + N_PARAMS]
         spos = state[_S_POS:_S_POS + N_STATE]
         i_before = spos[S_I]
@@ -922,12 +964,14 @@ class CascadeController:
         f = self.trajectory.evaluate(t + lead)
         j = self.axis_index
         v, a = s.vel[j].copy(), f.acc[j].copy()
-        af = np.zeros_like(a)          # the friction part of the acceleration column
+        # the part of the acceleration column that is not the table's: the coil lead's
+        # inertia and the friction terms (the observer's rigid model knows them as inputs)
+        af = np.zeros_like(a)
         if self.coil_profile is not None:
             d1, d2, dfric = self._coil_terms()
             grid = self._grid
             v += np.interp(t, grid, d1, left=0.0, right=0.0)
-            a += self.coil_profile.mass_ratio * np.interp(t + lead, grid, d2, left=0.0, right=0.0)
+            af += self.coil_profile.mass_ratio * np.interp(t + lead, grid, d2, left=0.0, right=0.0)
             # option: the coil's share of the friction turns with the coil's velocity v_r + d'
             cp, g = self.coil_profile, self.gains
             vt = f.vel[j]

@@ -107,10 +107,14 @@ class AxisObserver:
         Discrete input column of a known force on the table (``(n, 1)``).
     coil_share : float
         Share of the nominal friction on the coil (the rest on the table) [1].
+    friction_scale : bool
+        The disturbance state is a friction-level correction acting through the
+        compensator's friction shape (learnt while moving, held at rest).
     breakaway_rate : float
-        Stick/slip logic: ramp of the break-away force while stuck [N/s] (0: off).
+        Stick/slip logic: ramp of the break-away force while stuck [N/s] (0: none).
     stick_velocity : float
-        Below this reference and estimated speed the table counts as stuck [m/s].
+        Below this reference and estimated speed the table counts as stuck [m/s]
+        (0: no stick/slip logic).
     stick_band : float
         While stuck, the break-away force ramps only with a position error beyond this [m].
     """
@@ -125,6 +129,7 @@ class AxisObserver:
     g: float
     Gt: np.ndarray | None = None
     coil_share: float = 1.0
+    friction_scale: bool = False
     breakaway_rate: float = 0.0
     stick_velocity: float = 0.0
     stick_band: float = 0.0
@@ -151,6 +156,9 @@ class AxisObserver:
         """
         form = gains.observer_form if form is None else form
         A, B, H, Bd, Bt, labels, ix, iv = _model(p, axis, form)
+        if gains.disturbance_model == "friction" and Bd is not None:
+            raise StagectlInputError("the friction-level disturbance model needs the kinematic "
+                                     "observer form")
         q = float(p.encoder_resolution)
         check_variance("noise_std^2", noise_std ** 2)
         mv = [q * q / 12.0 + noise_std ** 2]
@@ -170,11 +178,14 @@ class AxisObserver:
             raise StagectlInputError(f"observer has {obs.n} states, the kernel holds {NO}")
         return cls(obs=obs, labels=labels, ix=ix, iv=iv, Gt=Gt,
                    coil_share=float(p.friction_coil_share),
+                   friction_scale=gains.disturbance_model == "friction",
                    use_velocity=gains.velocity_estimator == "kf",
                    friction_gain=1.0 if gains.friction_compensation == "observer" else 0.0,
                    KF=float(p.KF), g=float(gains.Ki * p.KF),
-                   breakaway_rate=gains.breakaway_rate if gains.friction_compensation == "observer" else 0.0,
-                   stick_velocity=gains.stick_velocity, stick_band=gains.stick_band)
+                   breakaway_rate=gains.breakaway_rate if gains.stiction == "breakaway" else 0.0,
+                   stick_velocity=(gains.stick_velocity if gains.stiction != "none"
+                                   and gains.friction_compensation == "observer" else 0.0),
+                   stick_band=gains.stick_band)
 
     def pack(self) -> np.ndarray:
         """The kernel's observer parameters (layout of :mod:`stagectl.control.cascade`)."""
@@ -192,5 +203,6 @@ class AxisObserver:
         H[:nm, :n] = o.H
         head = [1.0, n, nm, self.ix, self.iv, n - o.n_disturbances, float(self.use_velocity),
                 self.friction_gain, self.KF, self.g, self.breakaway_rate, self.stick_velocity,
-                self.stick_band, self.coil_share]
+                self.stick_band, self.coil_share,
+                (n - 1) if self.friction_scale else -1.0]
         return np.concatenate([head, F.ravel(), G, Gt, K.ravel(), H.ravel()])

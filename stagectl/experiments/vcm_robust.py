@@ -69,7 +69,7 @@ def controller(p: VcmStageParams, axis: str, name: str,
         return CascadeGains.observer_design(p, axis, design, velocity="kf")
     if name == "observer-breakaway":
         return dataclasses.replace(CascadeGains.observer_design(p, axis, design),
-                                   breakaway_rate=BREAKAWAY_RATE)
+                                   stiction="breakaway", breakaway_rate=BREAKAWAY_RATE)
     from ..errors import StagectlInputError
     raise StagectlInputError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
 
