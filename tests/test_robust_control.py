@@ -9,7 +9,6 @@ intervals from Bar-Shalom, Li & Kirubarajan 2001, section 5.4.
 
 import dataclasses
 
-import control as ct
 import numpy as np
 import pytest
 

@@ -30,9 +30,11 @@ def add_estimator_args(p) -> None:
                         f"in-loop Kalman filter (default: {ve})")
     p.add_argument("--friction", choices=("fixed", "observer"),
                    help="friction compensation: the fixed KF*sign(v_r) of the paper, or that plus "
-                        "the disturbance observer's force estimate with stick/slip handling; with "
-                        "--gains design-rule, observer also designs the X loop stiffer "
-                        f"(default: {fr})")
+                        "the disturbance observer's force estimate (a stationary Kalman filter in "
+                        "the loop; at rest it integrates against static friction); with --gains "
+                        "design-rule, observer also designs the X loop stiffer (20 ms) "
+                        f"(default: {fr}: measured best over plant friction 0-3x, masses "
+                        "+-20 %% and the ISO test)")
 
 
 def plant_params(args, model_params):

@@ -69,6 +69,16 @@ with the coil velocity, with the coil's friction share switched with the coil's
 velocity ``v_r + d'``; optionally the integral of that velocity error, the coil's
 position error against ``x_r + d``, gets the stiffness ``Kpc`` (Y only, below).
 
+Observer in the loop
+--------------------
+Optionally (:class:`CascadeGains` fields ``velocity_estimator``,
+``friction_compensation``) a stationary Kalman filter of the axis augmented with a
+disturbance force (:mod:`stagectl.control.cascade_observer`) runs in the same kernel
+at the position rate: its velocity can replace the filtered difference, its
+disturbance estimate is added to the force compensation (``-d_hat / (Ki KF)``), so
+friction, load and inertia the fixed compensators do not know are compensated
+(:meth:`CascadeGains.observer_design`).
+
 The coil-position term (Y)
 --------------------------
 The lead ``d`` of eq 32 reaches the coil only as the velocity ``v_r + d'`` of the

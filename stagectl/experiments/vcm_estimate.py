@@ -82,9 +82,8 @@ def estimation_run(p: VcmStageParams, axis: str, trajectory: str = "step", *,
     """
     traj, T = _trajectory(trajectory, axis)
     g = CascadeGains.design_rule(p, axis) if gains is None else gains
-    if not g.uses_observer:
-        g = g.with_estimators("diff", "fixed") if g.disturbance_psd or g.force_psd else \
-            g.with_estimators("kf", "fixed")
+    if g.disturbance_psd == 0 and g.force_psd == 0:
+        g = g.with_estimators("kf", "fixed")           # the [control] noise intensities
     r = simulate_axis(p, axis, g, traj, t_final=T, traj_axis=axis if axis in traj.axes else None)
     ndiv = int(round(g.current_rate / g.position_rate))
     Tp = 1.0 / g.position_rate

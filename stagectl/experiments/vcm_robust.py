@@ -27,12 +27,14 @@ import math
 import numpy as np
 
 from ..control.cascade import CascadeDesign, CascadeGains, simulate_axis, step_reference
+from ..errors import StagectlInputError
 from ..metrics.step import step_metrics
 from ..params.vcm import VcmStageParams
 from ..params.vcm_scale import scale_vcm_params
 
 __all__ = ["CONTROLLERS", "FRICTION_SCALES", "MASS_SCALES", "controller", "step_case",
-           "robustness_rows", "meets_step_target", "STEP_TARGET"]
+           "robustness_rows", "meets_step_target", "STEP_TARGET", "iso_rows", "plot_settling",
+           "cases", "TITLE", "run"]
 
 #: Plant friction scales (Fc, Fst, mu together) and moving-mass scales of the study.
 FRICTION_SCALES = (0.0, 0.5, 1.0, 2.0, 3.0)
@@ -70,7 +72,6 @@ def controller(p: VcmStageParams, axis: str, name: str,
     if name == "observer-breakaway":
         return dataclasses.replace(CascadeGains.observer_design(p, axis, design),
                                    stiction="breakaway", breakaway_rate=BREAKAWAY_RATE)
-    from ..errors import StagectlInputError
     raise StagectlInputError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
 
 
