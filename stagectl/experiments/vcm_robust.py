@@ -168,7 +168,13 @@ def robustness_rows(p: VcmStageParams, axes=("x", "y"), controllers=CONTROLLERS,
 
 
 def settling_ms(row: dict) -> float:
-    """Settling time of a row [ms], ``nan`` for a step that did not settle (for plots)."""
+    """Settling time of a row [ms], ``nan`` for a step that did not settle (for plots).
+
+    Parameters
+    ----------
+    row : dict
+        A :func:`robustness_rows` row.
+    """
     t = row["settling_time_s"]
     return math.nan if t is None else 1e3 * t
 
