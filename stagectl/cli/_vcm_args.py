@@ -27,7 +27,9 @@ def add_estimator_args(p) -> None:
     ve = ", ".join(f"{a.upper()} {v}" for a, v in DEFAULT_VELOCITY.items())
     p.add_argument("--velocity", choices=("diff", "kf"),
                    help="velocity of the damping loop: filtered backward difference or the "
-                        f"in-loop Kalman filter (default: {ve})")
+                        "in-loop Kalman filter (on Y the filter's rigid-body table velocity "
+                        "replaces the collocated coil velocity and excites the 67 Hz fin-table "
+                        f"link) (default: {ve})")
     p.add_argument("--friction", choices=("fixed", "observer"),
                    help="friction compensation: the fixed KF*sign(v_r) of the paper, or that plus "
                         "the disturbance observer's force estimate (a stationary Kalman filter in "
