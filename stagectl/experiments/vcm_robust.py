@@ -16,7 +16,12 @@ The controllers compared (:data:`CONTROLLERS`):
   backward difference;
 - ``observer-kf``: the same with the observer's (Kalman) velocity in the damping loop;
 - ``observer-breakaway``: ``observer`` with the stick/slip logic (break-away force ramp
-  while stuck, the observer's estimate frozen).
+  while stuck, the observer's estimate frozen);
+- ``observer-freeze``: ``observer`` with the estimate frozen while stuck (no ramp);
+- ``observer-friction``: the disturbance state a correction of the Coulomb friction
+  level through the compensator's friction shape (learnt while moving, held at rest);
+- ``observer-model``: the plant-model observer form (Y: coil/fin and table with the
+  link, disturbances on both; X: the same as ``observer``).
 """
 
 from __future__ import annotations
@@ -39,13 +44,17 @@ __all__ = ["CONTROLLERS", "FRICTION_SCALES", "MASS_SCALES", "controller", "step_
 #: Plant friction scales (Fc, Fst, mu together) and moving-mass scales of the study.
 FRICTION_SCALES = (0.0, 0.5, 1.0, 2.0, 3.0)
 MASS_SCALES = (0.8, 1.2)
-CONTROLLERS = ("fixed", "observer", "observer-kf", "observer-breakaway")
+CONTROLLERS = ("fixed", "observer", "observer-kf", "observer-breakaway", "observer-freeze",
+               "observer-friction", "observer-model")
 #: The target of a robust step: settled into +-1.5 um within 75 ms, overshoot <= 1.5 %.
 STEP_TARGET = {"settling_time_s": 0.075, "overshoot_pct": 1.5}
 HEIGHT = 2e-3
 BAND = 1.5e-6
 #: break-away ramp of the ``observer-breakaway`` controller [N/s]
 BREAKAWAY_RATE = 2000.0
+#: coil-velocity variance of the ``observer-model`` controller [(m/s)^2] (1e-8 makes its coil
+#: disturbance estimate fast enough to oscillate with the current loop)
+MODEL_COIL_VELOCITY_VAR = 1e-4
 
 
 def controller(p: VcmStageParams, axis: str, name: str,
@@ -72,6 +81,14 @@ def controller(p: VcmStageParams, axis: str, name: str,
     if name == "observer-breakaway":
         return dataclasses.replace(CascadeGains.observer_design(p, axis, design),
                                    stiction="breakaway", breakaway_rate=BREAKAWAY_RATE)
+    if name == "observer-freeze":
+        return dataclasses.replace(CascadeGains.observer_design(p, axis, design), stiction="freeze")
+    if name == "observer-friction":
+        return dataclasses.replace(CascadeGains.observer_design(p, axis, design),
+                                   disturbance_model="friction")
+    if name == "observer-model":
+        return dataclasses.replace(CascadeGains.observer_design(p, axis, design),
+                                   observer_form="model", coil_velocity_var=MODEL_COIL_VELOCITY_VAR)
     raise StagectlInputError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
 
 
