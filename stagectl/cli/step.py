@@ -23,11 +23,15 @@ __all__ = ["register", "run"]
 
 
 def add_gain_args(p, default: str | None = "design-rule") -> None:
-    """``--model`` and ``--gains`` (shared with ``stagectl track``)."""
-    p.add_argument("--model", metavar="TOML", help="VCM model file (default: bundled vcm_xy.toml)")
+    """``--model``, ``--gains``, the plant and the estimators (shared with ``stagectl track``)."""
+    from ._vcm_args import add_estimator_args, add_plant_args
+
+    p.add_argument("--model", metavar="TOML", help="model file (default: the stage's bundled one)")
     p.add_argument("--gains", default=default, metavar="SET|FILE",
                    help="VCM: paper-sim, paper-exp, design-rule (default) or a gain TOML file "
                         "(e.g. written by stagectl tune --out)")
+    add_plant_args(p)
+    add_estimator_args(p)
 
 
 def register(sub) -> None:
@@ -117,16 +121,29 @@ def run(args: argparse.Namespace) -> int:
         raise StagectlInputError("--height must not be 0")
     params, _ = stage.load(args.model)
     kw = {"model": args.model, "height": height, "start": args.start, "duration": duration}
-    if args.gains is not None:
+    vcm = name.startswith("vcm-")
+    plant = None
+    if vcm:
+        from ._vcm_args import controller_gains, plant_params
+
+        kw["gains"] = controller_gains(args, params, name[-1], params.design)
+        plant = plant_params(args, params)
+        kw["plant_params"] = plant
+    elif args.plant_model or args.plant_scale:
+        raise StagectlInputError(f"--plant-model/--plant-scale apply to the VCM stages, not '{name}'")
+    elif args.gains is not None:
         kw["gains"] = args.gains
     if args.profile != "design":
         kw["profile"] = args.profile
     run_ = stage.step(params, **kw)
     r, x0, x1 = run_.result, run_.initial, run_.target
     m = step_metrics(r.t, r[run_.position], initial=x0, target=x1, band=band, t_step=run_.t_step)
-    out = {"stage": name, **({"axis": name[-1]} if name.startswith("vcm-") else {}),
-           "gains": run_.info.get("gains", args.gains), "profile": args.profile,
-           "height_m": height, **m.to_dict()}
+    out = {"stage": name, **({"axis": name[-1]} if vcm else {}),
+           "gains": args.gains or run_.info.get("gains"), "profile": args.profile,
+           **({"velocity": kw["gains"].velocity_estimator,
+               "friction": kw["gains"].friction_compensation,
+               "plant_model": args.plant_model, "plant_scale": args.plant_scale} if vcm else {}),
+           "height_m": height, **m.to_report(duration)}
     if run_.drive is not None:
         out[f"peak_voltage_{run_.drive_unit}"] = float(abs(r[run_.drive]).max() * run_.drive_scale)
     if "i_coil" in r.names:
@@ -159,7 +176,11 @@ def run(args: argparse.Namespace) -> int:
     label = run_.info.get("gains_label")
     print(f"{name} step {height * 1e3:g} mm from {x0 * 1e3:g} mm, gains {out['gains']}"
           + (f" ({label})" if label else "") + f", profile {args.profile}")
-    print(f"  settling time (±{band * 1e6:g} µm)  {m.settling_text(width=8)}")
+    if plant is not None:
+        print(f"  plant: {args.plant_model or 'the model'}"
+              + (f", scaled {' '.join(args.plant_scale)}" if args.plant_scale else ""))
+    print(f"  settling time (±{band * 1e6:g} µm)  "
+          + (m.settling_text(width=8) if m.settled else out["not_settled"]))
     print(f"  overshoot                  {m.overshoot_pct:8.3f} %  ({m.overshoot_m * 1e6:.3f} µm)")
     print(f"  steady-state error         {m.steady_state_error_m * 1e6:8.3f} µm "
           f"(max {m.steady_state_max_error_m * 1e6:.3f} µm over the last {m.tail_s * 1e3:.0f} ms)")

@@ -98,18 +98,11 @@ class StepMetrics:
         """The fields as a plain dict (JSON-ready).
 
         Quantities that do not exist are ``None`` with a reason: the settling time
-        of a record that ends outside the band (``settling_reason``), the rise time
-        of a move that never reaches 90 %, the peak time without overshoot.
+        of a record that ends outside the band (``not_settled`` says why; ``None``
+        when it settled), the rise time of a move that never reaches 90 %, the peak
+        time without overshoot.
         """
-        d = asdict(self)
-        if not self.settled:
-            d["settling_time_s"] = None
-            d["settling_reason"] = (f"not settled within {self.record_s:.6g} s: the record "
-                                    f"ends outside the ±{self.band_m:.6g} m band")
-        for key in ("rise_time_s", "peak_time_s"):
-            if not math.isfinite(d[key]):
-                d[key] = None
-        return d
+        return self.to_report(self.record_s)
 
     def _settling_phrase(self) -> str:
         from .._repr import format_quantity
@@ -142,6 +135,38 @@ class StepMetrics:
                  f"{q(self.steady_state_error_m, 'm')}, {q(self.steady_state_max_error_m, 'm')}"),
                 ("tail window", q(self.tail_s, "s"))]
         return html_table(rows, header=("quantity", "value"), caption="StepMetrics")
+
+    def to_report(self, duration: float) -> dict:
+        """The fields for a report: a step that does not settle has
+        ``settling_time_s = None`` and ``not_settled`` says why, never ``nan``.
+
+        Parameters
+        ----------
+        duration : float
+            Length of the record after the step [s] (for the message).
+
+        Returns
+        -------
+        dict
+
+        Examples
+        --------
+        >>> m = step_metrics([0, 0.1, 0.2], [0.0, 1e-3, 1.9e-3], initial=0.0, target=2e-3,
+        ...                  band=1.5e-6)
+        >>> r = m.to_report(0.2)
+        >>> r["settling_time_s"], r["not_settled"]
+        (None, 'not settled within 200 ms: ends 100 µm off the target')
+        """
+        d = asdict(self)
+        d["not_settled"] = None
+        for k in ("rise_time_s", "peak_time_s"):
+            if not math.isfinite(d[k]):
+                d[k] = None
+        if not self.settled:
+            d["settling_time_s"] = None
+            d["not_settled"] = (f"not settled within {duration * 1e3:.0f} ms: ends "
+                                f"{abs(self.steady_state_error_m) * 1e6:.3g} µm off the target")
+        return d
 
 
 def _tolerance(band: float, *values: float) -> float:

@@ -69,6 +69,16 @@ with the coil velocity, with the coil's friction share switched with the coil's
 velocity ``v_r + d'``; optionally the integral of that velocity error, the coil's
 position error against ``x_r + d``, gets the stiffness ``Kpc`` (Y only, below).
 
+Observer in the loop
+--------------------
+Optionally (:class:`CascadeGains` fields ``velocity_estimator``,
+``friction_compensation``) a stationary Kalman filter of the axis augmented with a
+disturbance force (:mod:`stagectl.stages.vcm_xy.cascade_observer`) runs in the same kernel
+at the position rate: its velocity can replace the filtered difference, its
+disturbance estimate is added to the force compensation (``-d_hat / (Ki KF)``), so
+friction, load and inertia the fixed compensators do not know are compensated
+(:meth:`CascadeGains.observer_design`).
+
 The coil-position term (Y)
 --------------------------
 The lead ``d`` of eq 32 reaches the coil only as the velocity ``v_r + d'`` of the
@@ -121,6 +131,15 @@ __all__ = ["CascadeDesign", "CascadeGains", "CascadeController", "CoilProfile", 
            "GAIN_SETS"]
 
 GAIN_SETS = ("paper-sim", "paper-exp", "design-rule")
+#: velocity of the damping loop: filtered backward difference or the in-loop Kalman filter
+VELOCITY_ESTIMATORS = ("diff", "kf")
+#: friction compensation: the fixed KF sign(v_r), or that plus the observer's disturbance force
+FRICTION_COMPENSATIONS = ("fixed", "observer")
+#: stick/slip logic of the observer compensation: none, freeze the estimate while stuck,
+#: or freeze and ramp a break-away force
+STICTION_MODES = ("none", "freeze", "breakaway")
+_TEXT_FIELDS = ("label", "velocity_feedback", "velocity_estimator", "friction_compensation",
+                "observer_form", "disturbance_model", "stiction")
 _VSRC = {"encoder": 0.0, "table": 1.0, "coil": 2.0}
 
 
@@ -242,6 +261,37 @@ class CascadeGains:
         Limit of the current-loop output ``u_cmd`` [V].
     label : str
         Where the gains come from.
+    velocity_estimator : {"diff", "kf"}
+        Velocity of the damping loop: the filtered backward difference of
+        ``velocity_feedback`` (``"diff"``) or the in-loop stationary Kalman filter
+        (``"kf"``, :mod:`stagectl.stages.vcm_xy.cascade_observer`).
+    friction_compensation : {"fixed", "observer"}
+        ``"fixed"``: the compensator of eq 22 alone; ``"observer"``: plus the
+        observer's disturbance-force estimate (``-d_hat / (Ki KF)``).
+    observer_form : {"kinematic", "model"}
+        Observer model: rigid body, or (Y) coil/fin and table with the link.
+    force_psd : float
+        Observer: intensity of the white force noise with the motor force [N^2*s].
+    disturbance_psd : float
+        Observer: intensity of the disturbance force's rate [N^2/s].
+    coil_velocity_var : float
+        Observer (Y plant-model form): variance of the coil velocity measurement [(m/s)^2].
+    disturbance_model : {"force", "friction"}
+        Observer disturbance state: a random-walk force (``"force"``), or a random-walk
+        correction of the Coulomb friction level acting through the compensator's
+        friction shape (``"friction"``: learnt while moving, held at rest).
+    stiction : {"none", "freeze", "breakaway"}
+        Stick/slip logic of the observer compensation (``_breakaway`` in the
+        kernel): none; ``"freeze"`` holds the compensation while reference and table
+        are at rest (the observer would otherwise wind up against static friction
+        and hunt); ``"breakaway"`` also ramps a break-away force at ``breakaway_rate``
+        in the direction of the position error.
+    breakaway_rate : float
+        Break-away force ramp of ``stiction = "breakaway"`` [N/s].
+    stick_velocity : float
+        Stick/slip logic: speed below which reference and table count as at rest [m/s].
+    stick_band : float
+        Stick/slip logic: position error beyond which a stuck table is pushed [m].
     """
 
     Ka: float
@@ -270,15 +320,36 @@ class CascadeGains:
     profile_voltage: float = 0.0
     U_supply: float = 0.0
     label: str = ""
+    velocity_estimator: str = "diff"
+    friction_compensation: str = "fixed"
+    observer_form: str = "kinematic"
+    force_psd: float = 0.0
+    disturbance_psd: float = 0.0
+    coil_velocity_var: float = 1e-8
+    disturbance_model: str = "force"
+    stiction: str = "none"
+    breakaway_rate: float = 0.0
+    stick_velocity: float = 2e-4
+    stick_band: float = 0.5e-6
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.name not in ("label", "velocity_feedback") and not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            if f.name not in _TEXT_FIELDS and not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise StagectlInputError(f"cascade gain {f.name}={v!r} must be finite and >= 0")
         for name in ("Ki", "position_rate", "current_rate", "I_max", "u_max"):
             if getattr(self, name) <= 0:
                 raise StagectlInputError(f"cascade gain {name} must be > 0")
+        for name, allowed in (("velocity_estimator", VELOCITY_ESTIMATORS),
+                              ("friction_compensation", FRICTION_COMPENSATIONS),
+                              ("observer_form", ("kinematic", "model")),
+                              ("disturbance_model", ("force", "friction")),
+                              ("stiction", STICTION_MODES)):
+            if getattr(self, name) not in allowed:
+                raise StagectlInputError(f"{name} must be one of {', '.join(allowed)}, "
+                                         f"got {getattr(self, name)!r}")
+        if self.uses_observer and not (self.disturbance_psd > 0 or self.force_psd > 0):
+            raise StagectlInputError("the observer needs force_psd > 0 or disturbance_psd > 0")
         if self.velocity_feedback not in _VSRC:
             raise StagectlInputError(f"velocity_feedback must be one of {', '.join(_VSRC)}, "
                                      f"got {self.velocity_feedback!r}")
@@ -286,6 +357,11 @@ class CascadeGains:
         if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
             raise StagectlInputError(f"current_rate {self.current_rate} Hz is not a whole multiple "
                                      f"of position_rate {self.position_rate} Hz")
+
+    @property
+    def uses_observer(self) -> bool:
+        """Whether the loop runs the in-loop observer (Kalman velocity or observer friction)."""
+        return self.velocity_estimator == "kf" or self.friction_compensation == "observer"
 
     # -- constructors -------------------------------------------------------------------
     @classmethod
@@ -336,6 +412,57 @@ class CascadeGains:
                    KI=K / g * d.integral_ratio * w,
                    label=f"design rule (27)-(30), omega = {w:.1f} rad/s, zeta = {d.zeta:g}",
                    **cls._hardware(p, d.Ki, d.velocity_filter, axis))
+
+    @classmethod
+    def observer_design(cls, p: VcmStageParams, axis: str, design: CascadeDesign | None = None, *,
+                        velocity: str = "diff", friction: str = "observer") -> "CascadeGains":
+        """The design rule for a loop with the disturbance observer: on X the rigid-body
+        loop is designed for ``design.observer_settling_time`` (stiffer: the observer,
+        not the integral, carries the friction the compensator does not know), on Y
+        for ``design.settling_time``; then :meth:`with_estimators`.
+
+        Parameters
+        ----------
+        p : VcmStageParams
+            The model.
+        axis : {"x", "y"}
+            Axis.
+        design : CascadeDesign, optional
+            ``[control]`` design choices (default: the bundled model's).
+        velocity, friction : str
+            See :meth:`with_estimators`.
+        """
+        d = CascadeDesign.from_model() if design is None else design
+        ts = d.observer_settling_time if axis == "x" else d.settling_time
+        base = cls.design_rule(p, axis, dataclasses.replace(d, settling_time=ts))
+        if axis == "y":
+            d = dataclasses.replace(d, disturbance_psd=d.disturbance_psd_y)
+        return base.with_estimators(velocity, friction, design=d)
+
+    def with_estimators(self, velocity: str = "diff", friction: str = "fixed", *,
+                        design: CascadeDesign | None = None) -> "CascadeGains":
+        """The same gains with the velocity estimator and friction compensation chosen.
+
+        Parameters
+        ----------
+        velocity : {"diff", "kf"}
+            Filtered backward difference or the in-loop Kalman filter.
+        friction : {"fixed", "observer"}
+            ``KF sign(v_r)`` alone, or plus the observer's disturbance force.
+        design : CascadeDesign, optional
+            Source of the observer's noise intensities when these gains have none.
+        """
+        for name, v, allowed in (("velocity", velocity, VELOCITY_ESTIMATORS),
+                                 ("friction", friction, FRICTION_COMPENSATIONS)):
+            if v not in allowed:
+                raise StagectlInputError(f"{name} must be one of {', '.join(allowed)}, got {v!r}")
+        kw = dict(velocity_estimator=velocity, friction_compensation=friction)
+        if velocity == "kf" or friction == "observer":
+            d = CascadeDesign.from_model() if design is None else design
+            if self.disturbance_psd == 0 and self.force_psd == 0:
+                kw.update(disturbance_psd=d.disturbance_psd, force_psd=d.force_psd)
+            kw["label"] = self.label + f", velocity {velocity}, friction {friction}"
+        return dataclasses.replace(self, **kw)
 
     @classmethod
     def _paper(cls, p, axis, table, label, design):
@@ -587,14 +714,131 @@ def check_trajectory(traj: Trajectory, p: VcmStageParams, axis: str, *, margin: 
 _P_POS, _P_CUR = 0, N_PARAMS
 (_P_KA, _P_KF, _P_KV, _P_KV0, _P_KV1, _P_KIC, _P_IMAX, _P_NDIV, _P_TP,
  _P_TFV, _P_VSRC, _P_VLIN, _P_KBFF, _P_VS, _P_FSTR, _P_KPC) = range(2 * N_PARAMS, 2 * N_PARAMS + 16)
-_NP = 2 * N_PARAMS + 16
+# the in-loop observer (stagectl.stages.vcm_xy.cascade_observer): flags and scalars, then
+# its matrices F (NO x NO), G (NO), K (NO x 2), H (2 x NO), zero-padded to NO states
+NO = 8
+(_P_OON, _P_ON, _P_ONM, _P_OIX, _P_OIV, _P_OID, _P_OVEL, _P_OFRIC, _P_OKF, _P_OG,
+ _P_OBRK, _P_OVST, _P_OEDB, _P_OSHR, _P_OFS) = range(2 * N_PARAMS + 16, 2 * N_PARAMS + 31)
+_P_OF = 2 * N_PARAMS + 31
+_P_OGV = _P_OF + NO * NO
+_P_OGT = _P_OGV + NO
+_P_OK = _P_OGT + NO
+_P_OH = _P_OK + 2 * NO
+_NP = _P_OH + 2 * NO
 # state layout: [0:6] position PI, [6:12] current PI, then
 _S_POS, _S_CUR = 0, N_STATE
 (_S_XPREV, _S_VF, _S_IREF, _S_FIRST, _S_UC, _S_XRPREV, _S_VRF,
- _S_VLEAD, _S_CERR) = range(2 * N_STATE, 2 * N_STATE + 9)
-_NS = 2 * N_STATE + 9
+ _S_VLEAD, _S_CERR, _S_IACC, _S_NACC, _S_UFPREV, _S_DHAT, _S_STUCK, _S_DFROZ,
+ _S_BRK, _S_SPREV) = range(2 * N_STATE, 2 * N_STATE + 17)
+_S_XHAT = 2 * N_STATE + 17
+_NS = _S_XHAT + NO
 
-SIGNALS = ["i_ref", "U_c", "x_ref", "v_est"]
+SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
+
+
+@njit(cache=True)
+def _observer_update(y, state, params):
+    """One step of the stationary observer at the outer rate; returns
+    ``(d_hat, v_hat, f_hat)``.
+
+    The known force over the last period is the force constant times the mean
+    measured coil current, minus the force of the fixed friction compensation
+    ``KF sign`` (the nominal friction it stands for): the observer's disturbance
+    states are the force the fixed compensation leaves over.  A friction-scale state
+    (index ``_P_OFS``, if any) acts as ``f_hat * s`` with ``s`` the compensator's
+    friction shape of the last period: its column of ``F`` and its gain row are
+    scaled by ``s`` and ``|s|`` (the gain is designed for ``|s| = 1``), so it learns
+    only while the reference moves and holds its value at rest.
+    """
+    n = int(params[_P_ON])
+    nm = int(params[_P_ONM])
+    xh = state[_S_XHAT:_S_XHAT + n]
+    z0 = y[0]
+    z1 = y[3]
+    if state[_S_FIRST] != 0.0 or state[_S_NACC] == 0.0:
+        for i in range(n):
+            xh[i] = 0.0
+        xh[int(params[_P_OIX])] = z0
+    else:
+        i_mean = state[_S_IACC] / state[_S_NACC]
+        # the motor force and the coil's share of the nominal friction act on the coil,
+        # the table's share on the table (the same body in the rigid model)
+        ff = params[_P_OG] * state[_S_UFPREV]
+        fk = params[_P_OKF] * i_mean - params[_P_OSHR] * ff
+        ft = -(1.0 - params[_P_OSHR]) * ff
+        js = int(params[_P_OFS])
+        sp = state[_S_SPREV]
+        xn = np.empty(n)
+        for i in range(n):
+            acc = params[_P_OGV + i] * fk + params[_P_OGT + i] * ft
+            for j in range(n):
+                fij = params[_P_OF + i * NO + j]
+                if j == js and i != js:
+                    fij *= sp
+                acc += fij * xh[j]
+            xn[i] = acc
+        e0 = z0
+        e1 = z1
+        for j in range(n):
+            e0 -= params[_P_OH + j] * xn[j]
+            e1 -= params[_P_OH + NO + j] * xn[j]
+        for i in range(n):
+            w = min(abs(sp), 1.0) if i == js else 1.0
+            xh[i] = xn[i] + w * params[_P_OK + 2 * i] * e0
+            if nm > 1:
+                xh[i] += w * params[_P_OK + 2 * i + 1] * e1
+    state[_S_IACC] = 0.0
+    state[_S_NACC] = 0.0
+    dhat = 0.0
+    fhat = 0.0
+    js = int(params[_P_OFS])
+    for i in range(int(params[_P_OID]), n):
+        if i == js:
+            fhat = xh[i]
+        else:
+            dhat += xh[i]                                  # the disturbance forces, summed
+    state[_S_DHAT] = dhat
+    return dhat, xh[int(params[_P_OIV])], fhat
+
+
+@njit(cache=True)
+def _breakaway(state, params, dcomp, vhat, vr, err, Tp):
+    """Stick/slip logic on top of the observer's compensation (Karnopp-type).
+
+    While the reference and the estimated velocity are both below ``v_stick`` the
+    table counts as stuck: friction is set-valued there, and the observer, seeing no
+    motion, would attribute every applied force to the disturbance and wind its
+    estimate up in the direction of the force.  So the compensation is frozen at
+    its value when the stick began, and (with a ``rate`` > 0) while the position
+    error is beyond ``e_db`` a break-away force ramps at ``rate`` [N/s] in the
+    direction of the error.  When the table moves again the observer's disturbance state is set to
+    the force then applied (frozen compensation plus ramp) and takes over.
+    Returns the compensation voltage.
+    """
+    g = params[_P_OG]
+    vst = params[_P_OVST]
+    stuck = abs(vhat) < vst and abs(vr) < vst
+    if stuck:
+        if state[_S_STUCK] == 0.0:
+            state[_S_STUCK] = 1.0
+            state[_S_DFROZ] = dcomp
+            state[_S_BRK] = 0.0
+        if abs(err) > params[_P_OEDB] and params[_P_OBRK] > 0.0:
+            state[_S_BRK] += math.copysign(params[_P_OBRK] * Tp / g, err)
+        return state[_S_DFROZ] + state[_S_BRK]
+    if state[_S_STUCK] != 0.0:
+        state[_S_STUCK] = 0.0
+        held = state[_S_DFROZ] + state[_S_BRK]
+        # the held force goes to the disturbance states, shared out as the observer had it
+        dsum = -held * g / params[_P_OFRIC] if params[_P_OFRIC] > 0.0 else 0.0
+        n = int(params[_P_ON])
+        nd = n - int(params[_P_OID])
+        for i in range(int(params[_P_OID]), n):
+            state[_S_XHAT + i] = dsum / nd
+        state[_S_DHAT] = dsum
+        state[_S_BRK] = 0.0
+        return held
+    return dcomp
 
 
 # not cached: it compiles in pid_step (control/pid.py), and numba keys a cached kernel on
@@ -604,11 +848,16 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
     """One tick: outer loops every NDIV ticks, current loop every tick.
 
     ``y = [pos_table, i_coil, vel_table, vel_coil]``,
-    ``ref = [x_r(t), v_r(t), a_r(t + lead), v_r(t + lead)]``, optionally followed
+    ``ref = [x_r(t), v_r(t), a_r(t + lead), v_r(t + lead), a_f(t + lead)]`` (``a_f``:
+    the friction part of the acceleration column, for the observer), optionally followed
     by test signals added to the position feedback of the position PI, the velocity
     feedback of the damping term and the current feedback of the current PI
-    (columns 4-6, for a frequency-response measurement); writes
-    ``u = [u_cmd, i_ref, U_c, x_ref, v_est]``.
+    (columns 5-7, for a frequency-response measurement); writes
+    ``u = [u_cmd, i_ref, U_c, x_ref, v_est, d_hat]``.
+
+    With the in-loop observer on (:mod:`stagectl.stages.vcm_xy.cascade_observer`), its
+    velocity estimate replaces the filtered difference in the damping loop and/or
+    its disturbance-force estimate is added to the force compensation.
 
     The reference velocity of the damping feedback goes through the same
     differencing and filter as the measured one, so that their difference holds the
@@ -642,6 +891,13 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         state[_S_XRPREV] = xr
         v2 = state[_S_VF]
         vrf = state[_S_VRF]
+        dcomp = 0.0
+        dhat, vhat, fhat = 0.0, 0.0, 0.0
+        if params[_P_OON] != 0.0:
+            dhat, vhat, fhat = _observer_update(y, state, params)
+            if params[_P_OVEL] != 0.0:
+                v2 = vhat                                  # Kalman velocity instead of the difference
+                vrf = vr
         cerr_before = state[_S_CERR]
         if params[_P_VSRC] == 2.0:
             state[_S_CERR] += Tp * (raw_r - raw)          # coil position error x_r + d - x_coil
@@ -661,19 +917,27 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         if vsb > 0.0:
             r = vlead / vsb
             sgn *= 1.0 + (params[_P_FSTR] - 1.0) * math.exp(-r * r)
+        if params[_P_OON] != 0.0:
+            # estimated force (load, and the friction scale times the shape), as a voltage
+            dcomp = -params[_P_OFRIC] * (dhat + fhat * sgn) / params[_P_OG]
+            if params[_P_OVST] > 0.0:
+                dcomp = _breakaway(state, params, dcomp, vhat, vr, xr - x, Tp)
+            state[_S_DHAT] = dhat + fhat * sgn
+        state[_S_SPREV] = sgn
         pos = params[_P_POS:_P_POS + N_PARAMS]
         spos = state[_S_POS:_S_POS + N_STATE]
         i_before = spos[S_I]
         # optional test signals (frequency-response measurement): reference columns
         # 4 and 5 are added to the position and velocity feedback of their own loop
         ninj = ref.shape[0]
-        x_pi = x + ref[4] if ninj > 4 else x
-        v2_fb = v2 + ref[5] if ninj > 5 else v2
+        x_pi = x + ref[5] if ninj > 5 else x
+        v2_fb = v2 + ref[6] if ninj > 6 else v2
         u_p = pid_step(pos, spos, xr, x_pi)                # spring + integral, eq 26
         kv, kv0, kv1 = params[_P_KV], params[_P_KV0], params[_P_KV1]
         uc = (params[_P_KA] * ar + params[_P_KF] * sgn       # eqs 21, 22
               + kv * kv0 * (vrf - v2_fb) + kv * (kv1 - kv0) * vlead   # eq 24, split
               + params[_P_KPC] * state[_S_CERR]
+              + dcomp
               + u_p)
         iref = params[_P_KIC] * uc                          # eq 23
         imax = params[_P_IMAX]
@@ -686,15 +950,20 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         state[_S_IREF] = iref
         state[_S_UC] = uc
         state[_S_VLEAD] = vlead
+        # the fixed friction compensation applied (eq 22 and the coil profile's friction terms)
+        state[_S_UFPREV] = params[_P_KF] * sgn + params[_P_KA] * ref[4]
+    state[_S_IACC] += y[1]                                 # mean coil current over the period
+    state[_S_NACC] += 1.0
     cur = params[_P_CUR:_P_CUR + N_PARAMS]
     scur = state[_S_CUR:_S_CUR + N_STATE]
-    i_fb = y[1] + ref[6] if ref.shape[0] > 6 else y[1]     # test signal (column 6)
+    i_fb = y[1] + ref[7] if ref.shape[0] > 7 else y[1]     # test signal (column 7)
     u[0] = (pid_step(cur, scur, state[_S_IREF], i_fb)      # current loop, Fig 7
             + params[_P_KBFF] * state[_S_VLEAD])            # back-EMF U_B of Fig 7
     u[1] = state[_S_IREF]
     u[2] = state[_S_UC]
     u[3] = ref[0]
     u[4] = state[_S_VF]
+    u[5] = state[_S_DHAT]
 
 
 class CascadeController:
@@ -713,6 +982,9 @@ class CascadeController:
     coil_profile : CoilProfile, optional
         The coil's motion profile for the Y axis (:class:`CoilProfile`); None: the
         damping loop follows the table's reference velocity.
+    observer : AxisObserver, optional
+        In-loop stationary Kalman observer (velocity and disturbance force); None: the
+        filtered backward difference and the fixed friction compensation only.
 
     Attributes
     ----------
@@ -723,7 +995,10 @@ class CascadeController:
     outputs : list of str
         ``["u_cmd"]``.
     signals : list of str
-        Reported extras ``["i_ref", "U_c", "x_ref", "v_est"]``.
+        Reported extras ``["i_ref", "U_c", "x_ref", "v_est", "d_hat"]`` (``d_hat``:
+        the observer's disturbance force [N], 0 without observer).
+    observer : AxisObserver, optional
+        In-loop observer (:class:`stagectl.stages.vcm_xy.cascade_observer.AxisObserver`).
     """
 
     inputs = ["pos_table", "i_coil", "vel_table", "vel_coil"]
@@ -731,8 +1006,10 @@ class CascadeController:
     signals = SIGNALS
 
     def __init__(self, gains: CascadeGains, trajectory: Trajectory, *, axis: str | None = None,
-                 t_offset: float = 0.0, coil_profile: "CoilProfile | None" = None):
+                 t_offset: float = 0.0, coil_profile: "CoilProfile | None" = None,
+                 observer=None):
         self.gains = gains
+        self.observer = observer
         self.coil_profile = coil_profile
         self.trajectory = trajectory
         if axis is not None and axis not in trajectory.axes:
@@ -755,7 +1032,9 @@ class CascadeController:
                  float(round(g.current_rate / g.position_rate)), Tp, g.velocity_filter,
                  _VSRC[g.velocity_feedback], g.friction_linear_zone, g.Kb_ff,
                  g.stribeck_velocity, g.static_ratio, g.Kpc]
-        out = np.concatenate([pos, cur, np.array(extra, dtype=float)])
+        obs = (np.zeros(_NP - _P_OON) if self.observer is None
+               else np.asarray(self.observer.pack(), dtype=float))
+        out = np.concatenate([pos, cur, np.array(extra, dtype=float), obs])
         assert out.shape == (_NP,) and pos[P_KI] == g.KI and cur[P_UMAX] == -cur[P_UMIN]
         return out
 
@@ -769,7 +1048,8 @@ class CascadeController:
         self._k = 0
 
     def reference(self, t) -> np.ndarray:
-        """``(N, 4)`` rows ``[x_r(t), v_r(t), a_r(t + lead), v_r(t + lead)]`` at times ``t`` [s].
+        """``(N, 5)`` rows ``[x_r(t), v_r(t), a_r(t + lead), v_r(t + lead), a_f(t + lead)]``
+        at times ``t`` [s] (``a_f``: the friction forces / M included in the third column).
 
         With a :class:`CoilProfile` the velocity reference of the damping loop is the
         coil's, ``v_r + d'``, and the acceleration column carries the coil's extra
@@ -789,11 +1069,14 @@ class CascadeController:
         f = self.trajectory.evaluate(t + lead)
         j = self.axis_index
         v, a = s.vel[j].copy(), f.acc[j].copy()
+        # the part of the acceleration column that is not the table's: the coil lead's
+        # inertia and the friction terms (the observer's rigid model knows them as inputs)
+        af = np.zeros_like(a)
         if self.coil_profile is not None:
             d1, d2, dfric = self._coil_terms()
             grid = self._grid
             v += np.interp(t, grid, d1, left=0.0, right=0.0)
-            a += self.coil_profile.mass_ratio * np.interp(t + lead, grid, d2, left=0.0, right=0.0)
+            af += self.coil_profile.mass_ratio * np.interp(t + lead, grid, d2, left=0.0, right=0.0)
             # option: the coil's share of the friction turns with the coil's velocity v_r + d'
             cp, g = self.coil_profile, self.gains
             vt = f.vel[j]
@@ -803,10 +1086,10 @@ class CascadeController:
                                * (1 + (g.static_ratio - 1) * np.exp(-(w / g.stribeck_velocity) ** 2)
                                   if g.stribeck_velocity > 0 else 1.0))
             if cp.coil_friction:
-                a += cp.F_coil * (shape(vc) - shape(vt)) / (cp.m_coil + cp.m_table)
+                af += cp.F_coil * (shape(vc) - shape(vt)) / (cp.m_coil + cp.m_table)
             if cp.friction_smoothing > 0:
-                a += np.interp(t + lead, grid, dfric, left=0.0, right=0.0) / (cp.m_coil + cp.m_table)
-        return np.ascontiguousarray(np.column_stack([s.pos[j], v, a, f.vel[j]]))
+                af += np.interp(t + lead, grid, dfric, left=0.0, right=0.0) / (cp.m_coil + cp.m_table)
+        return np.ascontiguousarray(np.column_stack([s.pos[j], v, a + af, f.vel[j], af]))
 
     def _coil_terms(self):
         if getattr(self, "_coil_cache", None) is None:
@@ -851,7 +1134,8 @@ def simulate_axis(p: VcmStageParams, axis: str, gains: CascadeGains, trajectory:
                   friction: bool = True, noise_std: float = 0.0,
                   rng: np.random.Generator | None = None, check: bool = True,
                   substeps: int = 4, coil_profile: bool = True, coil_friction: bool = True,
-                  friction_smoothing: float = FRICTION_SMOOTHING):
+                  friction_smoothing: float = FRICTION_SMOOTHING,
+                  plant_params: VcmStageParams | None = None):
     """Run the cascade on one VCM axis (:func:`stagectl.stages.vcm_xy.plants.vcm_sampled_plant`)
     following ``trajectory`` from rest at its start point.
 
@@ -887,6 +1171,9 @@ def simulate_axis(p: VcmStageParams, axis: str, gains: CascadeGains, trajectory:
         Source of the encoder noise (required with ``noise_std > 0``).
     substeps : int
         Plant substeps per current-loop tick.
+    plant_params : VcmStageParams, optional
+        The plant to run on, when it is not the model ``p`` the controller (coil
+        profile, observer) is designed on (fields may be arrays: a batch of plants).
 
     Returns
     -------
@@ -908,8 +1195,15 @@ def simulate_axis(p: VcmStageParams, axis: str, gains: CascadeGains, trajectory:
                                        coil_friction=coil_friction,
                                        friction_smoothing=friction_smoothing)
                if coil_profile else None)
-    ctrl = CascadeController(gains, trajectory, axis=traj_axis, coil_profile=profile)
-    plant = vcm_sampled_plant(p, axis, friction=friction, noise_std=noise_std)
+    observer = None
+    if gains.uses_observer:
+        from .cascade_observer import AxisObserver
+
+        observer = AxisObserver.design(scalar_p, axis, gains, noise_std=noise_std)
+    ctrl = CascadeController(gains, trajectory, axis=traj_axis, coil_profile=profile,
+                             observer=observer)
+    plant = vcm_sampled_plant(p if plant_params is None else plant_params, axis,
+                              friction=friction, noise_std=noise_std)
     x0 = {"pos_table": float(ctrl.reference([0.0])[0, 0])}
     T = trajectory.duration if t_final is None else t_final
     return simulate(plant, ctrl, T, substeps=substeps, x0=x0, rng=rng)

@@ -14,7 +14,7 @@ __all__ = ["simulated_vcm_frf", "INJECTION_COLUMNS"]
 
 
 #: Reference column of the cascade kernel that carries each loop's test signal.
-INJECTION_COLUMNS = {"position": 4, "velocity": 5, "current": 6}
+INJECTION_COLUMNS = {"position": 5, "velocity": 6, "current": 7}
 
 
 class _Injected:
@@ -156,7 +156,7 @@ def simulated_vcm_frf(p, axis: str, gains, *, loop: str = "position",
     active = (k_loop >= 0) & (k_loop < n_settle + n_per * ns)
     d = np.where(active, one[np.mod(k_loop, ns)], 0.0)
     cols = np.zeros((nt, 3))
-    cols[:, INJECTION_COLUMNS[loop] - 4] = d
+    cols[:, INJECTION_COLUMNS[loop] - 5] = d
     profile = CoilProfile.from_params(p, axis, g.friction_linear_zone)
     ctrl = CascadeController(g, move, axis=axis, coil_profile=profile)
     plant = vcm_sampled_plant(p, axis, friction=friction, quantize=quantize)

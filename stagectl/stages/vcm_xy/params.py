@@ -35,6 +35,17 @@ class CascadeDesign(Validated):
         PI zero of the position integral as a fraction of the loop frequency [1].
     velocity_filter : float
         Time constant of the low-pass filter on the encoder velocity [s].
+    observer_settling_time : float
+        Design settling time of the rigid-body loop of :meth:`CascadeGains.observer_design`
+        on X [s]: with the friction carried by the disturbance observer the loop can
+        be stiffer than the integral-carried design (Y keeps ``settling_time``: its
+        fin-table link, a 67 Hz mode, limits its loop).
+    disturbance_psd : float
+        Observer: intensity of the disturbance force's rate on X [N^2/s].
+    disturbance_psd_y : float
+        The same on Y [N^2/s] (slower: a faster estimate excites the fin-table link).
+    force_psd : float
+        Observer: intensity of the white force noise with the motor force [N^2*s].
     """
 
     Ki: float = param("A/V", default=0.1)
@@ -44,6 +55,10 @@ class CascadeDesign(Validated):
     zeta: float = param("1", default=1.0)
     integral_ratio: float = param("1", check="nonnegative", default=0.1)
     velocity_filter: float = param("s", check="nonnegative", default=2e-4)
+    observer_settling_time: float = param("s", default=0.02)
+    disturbance_psd: float = param("N^2/s", check="nonnegative", default=1e5)
+    disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e4)
+    force_psd: float = param("N^2*s", check="nonnegative", default=1e-2)
 
     @classmethod
     def from_model(cls, path=None) -> "CascadeDesign":

@@ -10,7 +10,8 @@ __all__ = ["STAGES", "EXPERIMENTS", "vcm_step"]
 
 
 def vcm_step(params, axis: str, *, model=None, height: float = 2e-3, start: float = 0.0,
-             duration: float = 0.25, gains: str = "design-rule", profile: str = "design") -> StepRun:
+             duration: float = 0.25, gains="design-rule", profile: str = "design",
+             plant_params=None) -> StepRun:
     """A step of one VCM axis under the cascaded force-compensation controller.
 
     Parameters
@@ -26,10 +27,12 @@ def vcm_step(params, axis: str, *, model=None, height: float = 2e-3, start: floa
         Step height and start position from the centre of travel [m].
     duration : float
         Simulated time [s].
-    gains : str
-        ``"paper-sim"``, ``"paper-exp"``, ``"design-rule"`` or a gains file.
+    gains : str or CascadeGains
+        ``"paper-sim"``, ``"paper-exp"``, ``"design-rule"``, a gains file, or the gains.
     profile : {"design", "ideal"}
         Step command as the design motion profile or as an ideal step.
+    plant_params : VcmStageParams, optional
+        The plant to run on when it is not the model the controller is designed on.
 
     Returns
     -------
@@ -42,7 +45,7 @@ def vcm_step(params, axis: str, *, model=None, height: float = 2e-3, start: floa
     check_run_size(duration, 1.0 / max(params.current_rate, params.position_rate))
 
     design = params.design
-    g = resolve_gains(gains, params, axis, design)
+    g = resolve_gains(gains, params, axis, design) if isinstance(gains, str) else gains
     x0, x1 = start, start + height
     if profile == "ideal":
         traj = Step(x0, x1, duration=duration, axis=axis)
@@ -52,9 +55,11 @@ def vcm_step(params, axis: str, *, model=None, height: float = 2e-3, start: floa
                               params=params)
     # a voltage-limited profile (tuned gains) is feasible by construction
     r = simulate_axis(params, axis, g, traj, t_final=duration,
-                      check=profile != "ideal" and g.profile_voltage == 0)
+                      check=profile != "ideal" and g.profile_voltage == 0,
+                      plant_params=plant_params)
     return StepRun(r, "pos_table", x0, x1, drive="u_cmd", drive_scale=float(params.Ks),
-                   info={"gains": str(gains), "gains_label": g.label, "profile": profile})
+                   info={"gains": gains if isinstance(gains, str) else g.label,
+                         "gains_label": g.label, "profile": profile})
 
 
 def _stage(axis: str) -> Stage:
@@ -72,5 +77,6 @@ STAGES = (_stage("x"), _stage("y"))
 EXPERIMENTS = (
     Experiment("vcm_plants", "stagectl.stages.vcm_xy.experiments.plants"),
     Experiment("vcm_paper", "stagectl.stages.vcm_xy.experiments.paper"),
+    Experiment("vcm_robust", "stagectl.stages.vcm_xy.experiments.robust"),
     Experiment("loop_analysis", "stagectl.stages.vcm_xy.experiments.loop_analysis"),
 )

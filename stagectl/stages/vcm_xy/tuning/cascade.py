@@ -391,7 +391,7 @@ class CascadeTuner:
         profile = CoilProfile.from_params(p, axis, gains.friction_linear_zone) if axis == "y" else None
         ctrl = CascadeController(gains, traj, coil_profile=profile)
         t = np.arange(N) / gains.position_rate
-        ref = ctrl.reference(t)
+        ref = ctrl.reference(t)[:, :4]      # the rollout has no observer: no a_f column
         return ref - np.array([ref[0, 0], 0, 0, 0]), t, traj
 
     # -- rollout -------------------------------------------------------------------------
