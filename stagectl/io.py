@@ -19,7 +19,8 @@ import numpy as np
 
 from .errors import DataFileError
 
-__all__ = ["write_atomic", "check_writable_dir", "save_figure", "read_csv_rows",
+__all__ = ["write_atomic", "check_writable_dir", "check_regular_file", "check_distinct_paths",
+           "save_figure", "read_csv_rows",
            "read_csv_columns", "parse_row_slice", "detect_delimiter", "DELIMITERS"]
 
 #: Delimiter names accepted by :func:`read_csv_rows` (besides a single character).
@@ -34,6 +35,9 @@ def write_atomic(path: str | Path, data: str | bytes) -> Path:
     """
     path = Path(path)
     mode = "wb" if isinstance(data, bytes) else "w"
+    if path.exists() and not path.is_file():
+        raise DataFileError(path, "exists and is not a regular file (a folder, device or "
+                                  "pipe): refusing to replace it")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
@@ -55,6 +59,65 @@ def write_atomic(path: str | Path, data: str | bytes) -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+#: Largest input file read whole [bytes] (a 50 000-row record is about 2 MB).
+MAX_INPUT_BYTES = 512 * 2**20
+
+
+def check_regular_file(path: str | Path) -> Path:
+    """Refuse, before reading, what is not a regular file of a readable size.
+
+    Parameters
+    ----------
+    path : str or Path
+        The input file.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    DataFileError
+        If it is missing, a folder, a device or pipe (which would be read forever), or
+        larger than :data:`MAX_INPUT_BYTES`.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise DataFileError(path, "file not found")
+    if not path.is_file():
+        raise DataFileError(path, "not a regular file (a folder, device or pipe)")
+    size = path.stat().st_size
+    if size > MAX_INPUT_BYTES:
+        raise DataFileError(path, f"{size / 2**20:.0f} MiB is larger than the "
+                                  f"{MAX_INPUT_BYTES / 2**20:.0f} MiB an input file may have")
+    return path
+
+
+def check_distinct_paths(inputs, outputs) -> None:
+    """Refuse an output path that is also an input (the run would destroy its input).
+
+    Parameters
+    ----------
+    inputs, outputs : mapping of str to path or None
+        ``{flag: path}`` of the files read and the files (or folders) written.
+
+    Raises
+    ------
+    StagectlInputError
+        Naming both flags.
+    """
+    from .errors import StagectlInputError
+
+    seen = {}
+    for flag, p in inputs.items():
+        if p:
+            seen[Path(p).resolve()] = flag
+    for flag, p in outputs.items():
+        if p and Path(p).resolve() in seen:
+            raise StagectlInputError(f"{flag} {p} is also the input of {seen[Path(p).resolve()]}: "
+                                     "refusing to overwrite an input")
 
 
 def check_writable_dir(path: str | Path) -> Path:
@@ -144,6 +207,7 @@ def read_csv_rows(path: str | Path, *, line_numbers: list[int] | None = None,
         lines (:func:`detect_delimiter`).
     """
     path = Path(path)
+    check_regular_file(path)
     try:
         with open(path, newline="", encoding="utf-8") as fh:
             text = fh.read()

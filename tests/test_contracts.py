@@ -1,4 +1,5 @@
 """Contracts checked where they are taken: parameter schemas and the controller protocol."""
+import pytest
 
 
 def test_parameters_validate_however_built():
@@ -70,3 +71,66 @@ def test_bare_length_refused_with_a_hint(capsys):
         main(["step", "--axis", "x", "--height", "2"])
     assert exc.value.code == 2
     assert "'2' has no unit: give one, e.g. 2mm" in capsys.readouterr().err
+
+
+def test_pipes_and_devices_are_not_read_or_replaced(tmp_path, capsys):
+    # a FIFO would be read forever; a device node must not be renamed over
+    import os
+
+    import pytest
+
+    from stagectl.cli import main
+    from stagectl.errors import DataFileError
+    from stagectl.io import write_atomic
+
+    fifo = tmp_path / "record.csv"
+    os.mkfifo(fifo)
+    assert main(["step", "--data", str(fifo), "--initial", "0mm", "--target", "2mm"]) == 2
+    assert "not a regular file" in capsys.readouterr().err
+    assert main(["plant", "vcm-x", "--model", str(fifo)]) == 2
+    assert "not a regular file" in capsys.readouterr().err
+    with pytest.raises(DataFileError, match="not a regular file"):
+        write_atomic(fifo, "x")
+    with pytest.raises(DataFileError, match="not a regular file"):
+        write_atomic("/dev/null", "x")
+
+
+def test_an_output_never_overwrites_an_input(tmp_path, capsys):
+    import shutil
+
+    from stagectl.cli import main
+    from stagectl.params import bundled_model_path
+
+    model = tmp_path / "m.toml"
+    shutil.copy(bundled_model_path("vcm_xy.toml"), model)
+    before = model.read_bytes()
+    assert main(["tune", "--axis", "x", "--model", str(model), "--out", str(model)]) == 2
+    assert "--out" in capsys.readouterr().err
+    assert model.read_bytes() == before
+
+
+@pytest.mark.parametrize("model, old, new, expected", [
+    # a key with a default: the misspelt one is unknown, with the closest known key
+    ("vcm_xy.toml", "[control.zeta]", "[control.zetta]",
+     "key 'control.zetta': unknown key (did you mean 'control.zeta'?)"),
+    # a required key: the error names the missing one
+    ("flexure_xy.toml", "[geometry.r]", "[geometry.radius]", "key 'geometry.r': missing"),
+    ("pzt_stage.toml", "[sensor.noise_std]", "[sensor.noise_sd]", "key 'sensor.noise_std': missing"),
+    # an extra key nobody reads
+    ("vcm_xy.toml", "[control.zeta]", "[control.bogus]\nvalue = 1.0\nunit = \"1\"\nsource = \"x\"\n\n[control.zeta]",
+     "key 'control.bogus': unknown key"),
+])
+def test_misspelt_model_key_is_an_error(tmp_path, model, old, new, expected):
+    # a misspelt key used to be ignored and the field's default used in its place
+    from stagectl.errors import ModelFileError
+    from stagectl.params import bundled_model_path
+    from stagectl.stages import get_stage
+
+    text = bundled_model_path(model).read_text(encoding="utf-8")
+    assert old in text
+    f = tmp_path / model
+    f.write_text(text.replace(old, new), encoding="utf-8")
+    stage = {"vcm_xy.toml": "vcm-x", "flexure_xy.toml": "flexure-xy", "pzt_stage.toml": "pzt-xy"}[model]
+    with pytest.raises(ModelFileError) as exc:
+        get_stage(stage).load(f)
+    assert expected in str(exc.value)

@@ -53,6 +53,24 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: Argument names that are read, and that are written, by the sub-commands.
+_INPUT_ARGS = ("data", "model", "gains", "plant_model", "check_model", "study")
+_OUTPUT_ARGS = ("out", "plot", "plots")
+
+
+def _check_outputs_are_not_inputs(args: argparse.Namespace) -> None:
+    """No command may write over one of its own input files (checked before any work)."""
+    from ..io import check_distinct_paths
+
+    def flag(name):
+        return "--" + name.replace("_", "-")
+
+    check_distinct_paths({flag(k): getattr(args, k) for k in _INPUT_ARGS
+                          if isinstance(getattr(args, k, None), str)},
+                         {flag(k): getattr(args, k) for k in _OUTPUT_ARGS
+                          if isinstance(getattr(args, k, None), str)})
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``stagectl`` console script."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -71,6 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     args = parser.parse_args(argv)
     try:
+        _check_outputs_are_not_inputs(args)
         return int(args.func(args) or 0)
     except StagectlInputError as exc:
         print(f"stagectl {args.command}: error: {exc}", file=sys.stderr)

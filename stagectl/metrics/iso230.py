@@ -116,7 +116,7 @@ class Iso230Result:
             "R": self.repeat.tolist(), "n_up": self.n_up.tolist(), "n_down": self.n_down.tolist()}
         return out
 
-    def plot(self, ax=None, *, scale: float = 1e6, unit: str = "um"):
+    def plot(self, ax=None, *, scale: float = 1e6, unit: str = "µm"):
         """Deviation curves as in Wang et al. 2014, Fig 16: mean and +-2s per direction.
 
         Returns the matplotlib figure.
@@ -140,7 +140,8 @@ class Iso230Result:
         for mean, std, style, label in ((self.mean_up, self.std_up, "-", "forward (+)"),
                                         (self.mean_down, self.std_down, "--", "backward (-)")):
             line, = ax.plot(P, mean * scale, style + "o", label=f"{label} mean")
-            ax.plot(P, (mean + 2 * std) * scale, style, color=line.get_color(), lw=0.8, alpha=0.6)
+            ax.plot(P, (mean + 2 * std) * scale, style, color=line.get_color(), lw=0.8, alpha=0.6,
+                    label=f"{label} mean ± 2s")
             ax.plot(P, (mean - 2 * std) * scale, style, color=line.get_color(), lw=0.8, alpha=0.6)
         ax.set_xlabel("target position [mm]")
         ax.set_ylabel(f"deviation [{unit}]")

@@ -87,12 +87,34 @@ class ModelFile:
         Parameters by dotted key.
     raw : mapping
         The top-level tables read as ``raw_tables``, untouched.
+    used : set of str
+        The keys a schema has read (:func:`build` records them), for
+        :meth:`check_no_unknown_keys`.
     """
 
     path: Path
     meta: Mapping[str, Any]
     entries: Mapping[str, Entry]
     raw: Mapping[str, Any] = dataclasses.field(default_factory=dict)
+    used: set = dataclasses.field(default_factory=set, repr=False, compare=False)
+
+    def check_no_unknown_keys(self) -> None:
+        """Refuse entries that no schema read (a misspelt key would else be silently
+        replaced by its default), naming the key and the closest known one.
+
+        Raises
+        ------
+        ModelFileError
+        """
+        import difflib
+
+        unknown = sorted(set(self.entries) - self.used)
+        if unknown:
+            key = unknown[0]
+            close = difflib.get_close_matches(key, sorted(self.used), n=1)
+            hint = f" (did you mean '{close[0]}'?)" if close else ""
+            more = f"; also {', '.join(unknown[1:4])}" if len(unknown) > 1 else ""
+            raise ModelFileError(self.path, key, f"unknown key{hint}{more}")
 
     def entry(self, key: str) -> Entry:
         """The entry ``key``; raises :class:`ModelFileError` if it is missing.
@@ -255,6 +277,10 @@ def read_model_file(path: str | Path, *, raw_tables: tuple[str, ...] = ()) -> Mo
         Top-level tables to hand back unparsed.
     """
     path = Path(path)
+    if path.exists() and not path.is_file():
+        raise ModelFileError(path, None, "not a regular file (a folder, device or pipe)")
+    if path.is_file() and path.stat().st_size > 16 * 2**20:
+        raise ModelFileError(path, None, "larger than 16 MiB: not a model file")
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -296,6 +322,7 @@ def build(cls, model: ModelFile, prefix: str = ""):
         if "unit" not in meta:
             continue
         key = prefix + (meta["key"] or f.name)
+        model.used.add(key)
         if key not in model.entries:
             if f.default is not dataclasses.MISSING:
                 continue

@@ -278,6 +278,7 @@ def load_flexure(path: str | Path | None = None) -> tuple[FlexureStageParams, Mo
         pso=build(PsoSettings, model, "pso."),
         damping_ratio=build(_Dynamics, model, "dynamics.").damping_ratio)
     _check(p, model)
+    model.check_no_unknown_keys()
     return p, model
 
 

@@ -254,4 +254,5 @@ def load_pzt(path: str | Path | None = None) -> tuple[PztStageParams, ModelFile]
         control=build(PztControlParams, model, "control."),
         identification=build(PztIdentificationParams, model, "identification."),
         stack=build(StackHysteresisParams, model, "stack."))
+    model.check_no_unknown_keys()
     return p, model

@@ -266,4 +266,5 @@ def load_rrr(path: str | Path | None = None) -> tuple[RrrStageParams, ModelFile]
                                  f"{len(names)} actuators ({', '.join(names)})")
     pzt = build(PztParams, model, prefix="pzt.")
     preload = build(PreloadParams, model, prefix="preload.")
+    model.check_no_unknown_keys()
     return RrrStageParams(jacobians, names, ranges, pzt, preload), model

@@ -207,4 +207,6 @@ def load_vcm(path: str | Path | None = None) -> tuple[VcmStageParams, ModelFile]
     """
     model = read_model_file(resolve_model_path(path, DEFAULT_VCM_MODEL))
     p = build(VcmStageParams, model)
-    return dataclasses.replace(p, design=build(CascadeDesign, model, prefix="control.")), model
+    p = dataclasses.replace(p, design=build(CascadeDesign, model, prefix="control."))
+    model.check_no_unknown_keys()
+    return p, model

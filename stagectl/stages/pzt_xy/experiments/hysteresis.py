@@ -218,7 +218,7 @@ def _part_simulated(ctx, rows, values, plots, p):
         ax1 = fig.add_subplot(1, 3, 1)
         ax1.plot(u_id, x_id * 1e6, lw=0.4)
         ax1.set(xlabel="voltage (V)", ylabel="displacement (µm)",
-                title="Fig 8.8: 10 loops (simulated, measured)")
+                title="Fig 8.8: 10 loops, simulated stage (sensor noise included)")
         ax2 = fig.add_subplot(1, 3, 2, projection="3d")
         lv = model.levels
         A, B = np.meshgrid(lv, lv, indexing="ij")
