@@ -134,3 +134,28 @@ def test_misspelt_model_key_is_an_error(tmp_path, model, old, new, expected):
     with pytest.raises(ModelFileError) as exc:
         get_stage(stage).load(f)
     assert expected in str(exc.value)
+
+
+def test_reproduce_folder_has_a_manifest_and_a_lock(tmp_path, capsys):
+    import json
+    import os
+
+    from stagectl.cli import main
+
+    out = tmp_path / "out"
+    (out).mkdir()
+    (out / "report.md").write_text("an old report")
+    assert main(["reproduce", "--only", "rrr_workspace", "--quick", "--out", str(out)]) == 0
+    man = json.loads((out / "manifest.json").read_text())
+    assert man["complete"] is True and man["experiments"] == ["rrr_workspace"]
+    assert "report.md" in man["files"] and "values.json" in man["files"]
+    assert "an old report" not in (out / "report.md").read_text()
+    assert not (out / ".stagectl-reproduce.lock").exists()
+    # a live run holding the folder: a second run is refused before any work
+    (out / ".stagectl-reproduce.lock").write_text(str(os.getpid()))
+    capsys.readouterr()
+    assert main(["reproduce", "--only", "rrr_workspace", "--quick", "--out", str(out)]) == 2
+    assert "another stagectl reproduce" in capsys.readouterr().err
+    # a lock left by a dead process is taken over
+    (out / ".stagectl-reproduce.lock").write_text("999999999")
+    assert main(["reproduce", "--only", "rrr_workspace", "--quick", "--out", str(out)]) == 0

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 
 from ..stages import experiments, run_experiment
@@ -28,6 +29,40 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+MANIFEST = "manifest.json"
+LOCK = ".stagectl-reproduce.lock"
+
+
+def _lock(out: Path) -> Path:
+    """Take the output folder for this run; a second run into it is refused."""
+    lock = out / LOCK
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+    except FileExistsError:
+        try:
+            pid = int(lock.read_text().strip() or 0)
+            os.kill(pid, 0)                   # still running
+        except (ValueError, ProcessLookupError, PermissionError):
+            lock.unlink(missing_ok=True)      # left by a run that died: take it over
+            return _lock(out)
+        raise StagectlInputError(f"--out {out}: another stagectl reproduce (pid {pid}) is "
+                                 "writing there; wait for it or choose another folder") from None
+    with os.fdopen(fd, "w") as fh:
+        fh.write(str(os.getpid()))
+    return lock
+
+
+def _manifest(out: Path, args, names, files, complete: bool) -> None:
+    from .. import __version__
+
+    write_atomic(out / MANIFEST, json.dumps({
+        "stagectl_version": __version__, "seed": args.seed, "quick": args.quick,
+        "experiments": names, "complete": complete,
+        "files": sorted(str(Path(f).relative_to(out)) if Path(f).is_relative_to(out) else str(f)
+                        for f in files)}, indent=2))
+
+
 def run(args: argparse.Namespace) -> int:
     out = check_writable_dir(Path(args.out))
     known = experiments()
@@ -35,14 +70,25 @@ def run(args: argparse.Namespace) -> int:
     if not modules:
         names = ", ".join(e.name for e in known)
         raise StagectlInputError(f"--only {' '.join(args.only)} matches no experiment (have: {names})")
-    ctx = ExperimentContext(out_dir=out, seed=args.seed, quick=args.quick)
-    results = [run_experiment(m, ctx) for m in modules]
-    report = markdown_report(results, out_dir=out,
-                             header=f"Seed {args.seed}; quick={args.quick}. Every stagectl "
-                                    "value was measured in this run.")
-    write_atomic(out / "report.md", report)
-    values = {r.name: r.values for r in results}
-    write_atomic(out / "values.json", json.dumps(to_jsonable(values), indent=2))
+    lock = _lock(out)
+    try:
+        names = [m.name for m in modules]
+        # the old report and values go first: a folder never shows a report of another run
+        for stale in ("report.md", "values.json"):
+            (out / stale).unlink(missing_ok=True)
+        _manifest(out, args, names, [], complete=False)
+        ctx = ExperimentContext(out_dir=out, seed=args.seed, quick=args.quick)
+        results = [run_experiment(m, ctx) for m in modules]
+        report = markdown_report(results, out_dir=out,
+                                 header=f"Seed {args.seed}; quick={args.quick}. Every stagectl "
+                                        "value was measured in this run.")
+        write_atomic(out / "report.md", report)
+        values = {r.name: r.values for r in results}
+        write_atomic(out / "values.json", json.dumps(to_jsonable(values), indent=2))
+        files = [out / "report.md", out / "values.json"] + [p for r in results for p in r.plots]
+        _manifest(out, args, names, files, complete=True)
+    finally:
+        lock.unlink(missing_ok=True)
     if args.json:
         print(json.dumps(to_jsonable(values)))
     else:
