@@ -18,7 +18,8 @@ from pathlib import Path
 from typing import Any, Callable
 
 __all__ = ["Row", "ExperimentResult", "ExperimentContext", "format_table",
-           "markdown_report", "benchmark_main", "to_jsonable", "mark_quick", "QUICK_NOTE"]
+           "markdown_report", "benchmark_main", "to_jsonable", "mark_quick", "QUICK_NOTE",
+           "progress_line"]
 
 #: What a row of a quick run says instead of a verdict.
 QUICK_NOTE = "quick mode (reduced problem size): not comparable with the paper"
@@ -92,9 +93,15 @@ class ExperimentContext:
     _t0: float = field(default_factory=time.perf_counter)
 
     def progress(self, message: str) -> None:
-        """Print a progress line with the elapsed time (stderr)."""
+        """Report a progress line with the elapsed time (:func:`progress_line`).
+
+        Parameters
+        ----------
+        message : str
+            What is being done.
+        """
         if self.verbose:
-            print(f"[{time.perf_counter() - self._t0:7.1f} s] {message}", file=sys.stderr, flush=True)
+            progress_line(f"[{time.perf_counter() - self._t0:7.1f} s] {message}")
 
     def plot_path(self, name: str) -> Path | None:
         """Path for a figure named ``name`` (PNG), or None if figures are off."""
@@ -102,6 +109,25 @@ class ExperimentContext:
             return None
         self.out_dir.mkdir(parents=True, exist_ok=True)
         return self.out_dir / name
+
+
+def progress_line(message: str) -> None:
+    """One progress line: through the ``stagectl`` logger (level INFO) when the
+    application configured it (the command line does: ``-q`` silences it, ``-v``
+    adds debug detail), else on stderr.
+
+    Parameters
+    ----------
+    message : str
+        The line.
+    """
+    import logging
+
+    log = logging.getLogger("stagectl.progress")
+    if log.hasHandlers():
+        log.info(message)
+    else:
+        print(message, file=sys.stderr, flush=True)
 
 
 def mark_quick(res: "ExperimentResult") -> "ExperimentResult":

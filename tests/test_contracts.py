@@ -159,3 +159,16 @@ def test_reproduce_folder_has_a_manifest_and_a_lock(tmp_path, capsys):
     # a lock left by a dead process is taken over
     (out / ".stagectl-reproduce.lock").write_text("999999999")
     assert main(["reproduce", "--only", "rrr_workspace", "--quick", "--out", str(out)]) == 0
+
+
+def test_progress_goes_through_the_stagectl_logger(tmp_path, capsys):
+    import logging
+
+    from stagectl.cli import main
+
+    args = ["reproduce", "--only", "rrr_workspace", "--quick", "--out", str(tmp_path / "o")]
+    assert main(args) == 0
+    assert "rrr" in capsys.readouterr().err.lower()            # progress lines on stderr
+    assert main(["-q", *args]) == 0
+    assert capsys.readouterr().err == ""                        # -q: no progress
+    assert not logging.getLogger("stagectl").handlers          # released after the command

@@ -46,6 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Model, simulate, tune and benchmark precision XY positioning stages.")
     from .. import __version__
     parser.add_argument("--version", action="version", version=f"stagectl {__version__}")
+    parser.add_argument("-q", "--quiet", action="store_true",
+                        help="no progress lines (warnings and errors only)")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug detail in the log")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMAND_MODULES:
@@ -71,6 +74,21 @@ def _check_outputs_are_not_inputs(args: argparse.Namespace) -> None:
                           if isinstance(getattr(args, k, None), str)})
 
 
+def _configure_logging(args: argparse.Namespace) -> None:
+    """Progress and warnings of the library go to stderr through the ``stagectl`` logger."""
+    import logging
+
+    _release_logging()
+    log = logging.getLogger("stagectl")
+    h = logging.StreamHandler(sys.stderr)
+    h._stagectl_cli = True
+    h.setFormatter(logging.Formatter("%(message)s" if not args.verbose
+                                     else "%(asctime)s %(name)s %(levelname)s: %(message)s"))
+    log.addHandler(h)
+    log.setLevel(logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO)
+    log.propagate = False
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``stagectl`` console script."""
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -88,6 +106,7 @@ def main(argv: list[str] | None = None) -> int:
         print("stagectl: interrupted", file=sys.stderr)
         return 130
     args = parser.parse_args(argv)
+    _configure_logging(args)
     try:
         _check_outputs_are_not_inputs(args)
         return int(args.func(args) or 0)
@@ -100,6 +119,20 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:                 # output piped into head & co.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+    finally:
+        _release_logging()
+
+
+def _release_logging() -> None:
+    """Drop the command line's log handler (main() may be called again in one process)."""
+    import logging
+
+    log = logging.getLogger("stagectl")
+    for h in list(log.handlers):
+        if getattr(h, "_stagectl_cli", False):
+            log.removeHandler(h)
+    log.setLevel(logging.NOTSET)
+    log.propagate = True
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -12,6 +12,7 @@ import numpy as np
 from ..io import save_figure
 from ..mechanics.hinges import FORMULA_SETS
 from ..stages.flexure_xy.params import load_flexure
+from ..report import progress_line
 from ._common import positive_int, print_json, seed_int
 
 __all__ = ["register", "run_flexure", "run_design_flexure", "analyse", "design"]
@@ -145,7 +146,7 @@ def run_flexure(args: argparse.Namespace) -> int:
 
 def run_design_flexure(args: argparse.Namespace) -> int:
     def progress(it, best):
-        print(f"  PSO iteration {it:5d}: best f = {best:.4f} Hz", file=sys.stderr, flush=True)
+        progress_line(f"  PSO iteration {it:5d}: best f = {best:.4f} Hz")
 
     d, pso, ipopt = design(args.model, formula=args.hinge_formula, seed=args.seed,
                            max_iterations=args.max_iterations, method=args.method,

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from ..errors import StagectlInputError
 from ..mechanics.hinges import FORMULA_SETS
 from ..stages.flexure_xy.params import load_flexure
+from ..report import progress_line
 from ._common import print_json, quantity_type
 
 __all__ = ["register_fea", "run_fea"]
@@ -73,7 +73,7 @@ def run_fea(args: argparse.Namespace) -> int:
         out_dir = check_writable_dir(out_dir)
 
     def progress(msg):
-        print(f"  fea: {msg}", file=sys.stderr, flush=True)
+        progress_line(f"  fea: {msg}")
 
     d = fea_comparison(p, mesh_size=args.mesh_size or DEFAULT_MESH_SIZE,
                        notch_size=args.notch_size,

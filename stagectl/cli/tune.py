@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 import copy
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +17,7 @@ from ..stages.vcm_xy.params import load_vcm
 from ..stages.vcm_xy.plants import vcm_axis_with_drive, vcm_sampled_plant
 from ..sim import simulate
 from ..tuning.pid import PidTuner
+from ..report import progress_line
 from ._common import print_json, positive_int, quantity_type, seed_int
 
 __all__ = ["register", "tune_vcm"]
@@ -129,7 +129,7 @@ def tune_vcm(params, axis: str, *, step: float, overshoot: float, band: float,
 
 def _emit(quiet: bool):
     def emit(line: str) -> None:
-        print(line, file=sys.stderr, flush=True)
+        progress_line(line)
     return emit
 
 
