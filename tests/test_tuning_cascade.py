@@ -193,3 +193,18 @@ def test_tune_cli_bad_input(monkeypatch, capsys):
     assert rc == 2 and "above the model's supply" in err
     rc, _, err = run(monkeypatch, capsys, "tune", "--perturb", "Keq")
     assert rc == 2 and "NAME=LO:HI" in err
+
+
+def test_tune_cli_cascade_end_to_end(tmp_path, monkeypatch, capsys):
+    # the whole command as a user runs it (a short problem): tune writes a gains file
+    # whose verified settling time `stagectl step --gains` reproduces
+    f = tmp_path / "g.toml"
+    rc, out, err = run(monkeypatch, capsys, "tune", "--stage", "vcm-x", "--scenarios", "2",
+                       "--mc", "2", "--max-iter", "3", "--out", str(f), "--json")
+    assert rc == 0, err
+    d = json.loads(out)
+    assert d["controller"] == "cascade" and f.is_file()
+    assert "IPOPT" in err and "verify nominal" in err             # progress lines
+    rc, out, _ = run(monkeypatch, capsys, "step", "--axis", "x", "--gains", str(f), "--json")
+    assert rc == 0
+    assert json.loads(out)["settling_time_s"] == d["settling_time_s"]

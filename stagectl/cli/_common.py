@@ -20,11 +20,13 @@ def quantity_type(si_unit: str, *, positive: bool = True):
     def convert(text: str) -> float:
         bare = text.strip().lstrip("+-").replace(".", "", 1).replace("e", "", 1).replace(
             "E", "", 1).replace("-", "", 1).replace("+", "", 1).isdigit()
-        if si_unit == "m" and bare and float(text) != 0:
+        if si_unit in ("m", "m/s", "m/s^2") and bare and float(text) != 0:
             # a bare 2 would be 2 m on a stage with a stroke of millimetres
             raise argparse.ArgumentTypeError(
-                f"'{text}' has no unit: give one, e.g. {text}mm or {text}um (lengths are not "
-                "read as bare metres)")
+                f"'{text}' has no unit: give one, e.g. "
+                + (f"{text}mm or {text}um (lengths are not read as bare metres)" if si_unit == "m"
+                   else f"{text}mm/s (speeds are not read as bare m/s)" if si_unit == "m/s"
+                   else f"{text}mm/s^2"))
         try:
             v = parse_quantity(text, si_unit)
         except StagectlInputError as exc:
@@ -55,6 +57,8 @@ def _whole_number(minimum: int, what: str):
 positive_int = _whole_number(1, "count")
 #: argparse ``type=`` for a random seed: a whole number >= 0
 seed_int = _whole_number(0, "seed")
+#: argparse ``type=`` for a count that may be zero
+nonnegative_int = _whole_number(0, "count")
 #: argparse ``type=`` for a count that may be zero (e.g. samples of delay)
 nonnegative_int = _whole_number(0, "count")
 

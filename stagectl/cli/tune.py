@@ -18,7 +18,7 @@ from ..stages.vcm_xy.plants import vcm_axis_with_drive, vcm_sampled_plant
 from ..sim import simulate
 from ..tuning.pid import PidTuner
 from ..report import progress_line
-from ._common import print_json, positive_int, quantity_type, seed_int
+from ._common import nonnegative_int, print_json, positive_int, quantity_type, seed_int
 
 __all__ = ["register", "tune_vcm"]
 
@@ -61,7 +61,7 @@ def register(sub) -> None:
                    help="friction factor range of the scenarios (default 0.5:2)")
     p.add_argument("--mass-spread", type=quantity_type("1", positive=False), default=0.2,
                    help="mass spread of the scenarios (default 20%%)")
-    p.add_argument("--mc", type=seed_int, default=200,
+    p.add_argument("--mc", type=nonnegative_int, default=200,
                    help="perturbed plants of the verification (default 200)")
     p.add_argument("--seed", type=seed_int, default=2014, help="seed of the Monte Carlo plants")
     p.add_argument("--max-iter", type=positive_int, default=12, help="IPOPT iterations per start")

@@ -79,7 +79,7 @@ def parse_perturbation(text: str) -> tuple[str, tuple[float, float]]:
 
 
 def _check_fields(p, spec: ScenarioSpec) -> None:
-    names = {f.name for f in dataclasses.fields(p)}
+    names = {f.name for f in dataclasses.fields(p) if "unit" in f.metadata}
     for k in spec.extra:
         if k not in names:
             raise StagectlInputError(f"--perturb: '{k}' is not a plant parameter "
@@ -172,6 +172,8 @@ def batch_params(plants):
     first = plants[0]
     kw = {}
     for f in dataclasses.fields(first):
+        if "unit" not in f.metadata:            # not a model-file number (e.g. the design)
+            continue
         vals = np.array([getattr(q, f.name) for q in plants], dtype=float)
         kw[f.name] = vals if np.ptp(vals) > 0 else float(vals[0])
     return dataclasses.replace(first, **kw)
