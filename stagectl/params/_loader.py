@@ -326,7 +326,11 @@ def build(cls, model: ModelFile, prefix: str = ""):
         if key not in model.entries:
             if f.default is not dataclasses.MISSING:
                 continue
-            raise ModelFileError(model.path, key, "missing")
+            import difflib
+
+            close = difflib.get_close_matches(key, list(model.entries), n=1, cutoff=0.75)
+            hint = f" (the file has '{close[0]}': misspelt?)" if close else ""
+            raise ModelFileError(model.path, key, f"missing{hint}")
         e = model.entries[key]
         si_unit = to_si(1.0, e.unit)[1]
         if si_unit != meta["unit"]:
