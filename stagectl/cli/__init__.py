@@ -39,9 +39,16 @@ COMMAND_MODULES = [
 ]
 
 
+class OneLineErrors(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (and a pointer to ``--help``)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser with every registered sub-command."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineErrors(
         prog="stagectl",
         description="Model, simulate, tune and benchmark precision XY positioning stages.")
     from .. import __version__
@@ -49,7 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-q", "--quiet", action="store_true",
                         help="no progress lines (warnings and errors only)")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug detail in the log")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=OneLineErrors)
     sub.required = True
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
