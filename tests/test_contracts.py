@@ -172,3 +172,14 @@ def test_progress_goes_through_the_stagectl_logger(tmp_path, capsys):
     assert main(["-q", *args]) == 0
     assert capsys.readouterr().err == ""                        # -q: no progress
     assert not logging.getLogger("stagectl").handlers          # released after the command
+
+
+def test_hysteresis_model_file_that_is_a_device_is_refused(capsys):
+    # /dev/zero used to be read until memory ran out (MemoryError traceback)
+    from stagectl.cli import main
+    from stagectl.datasets import HYSTERESIS_DATA, data_path
+
+    assert main(["hysteresis", "validate", "--model", "/dev/zero", "--data",
+                 str(data_path(HYSTERESIS_DATA)), "--voltage-col", "3",
+                 "--displacement-col", "2"]) == 2
+    assert "/dev/zero: not a regular model file" in capsys.readouterr().err

@@ -57,8 +57,6 @@ def _whole_number(minimum: int, what: str):
 positive_int = _whole_number(1, "count")
 #: argparse ``type=`` for a random seed: a whole number >= 0
 seed_int = _whole_number(0, "seed")
-#: argparse ``type=`` for a count that may be zero
-nonnegative_int = _whole_number(0, "count")
 #: argparse ``type=`` for a count that may be zero (e.g. samples of delay)
 nonnegative_int = _whole_number(0, "count")
 

@@ -46,8 +46,8 @@ def register_fea(sub) -> None:
 
 def _need_fea() -> None:
     try:
-        import gmsh  # noqa: F401
-        import skfem  # noqa: F401
+        import gmsh  # noqa: F401  (availability check)
+        import skfem  # noqa: F401  (availability check)
     except ImportError as exc:
         raise StagectlInputError(f"the finite-element check needs gmsh and scikit-fem "
                                  f"(pip install 'stagectl[fea]'): {exc}") from None

@@ -1,6 +1,6 @@
 """Two Jacobians of one stage compared: slice ratios, relative rotation, stroke loss.
 
-Seed 002, section 5 ("Comparison of results") overlays the central slices of the
+The 3RRR workspace paper, section 5 ("Comparison of results") overlays the central slices of the
 theoretical and experimental workspaces (Fig 8): the experimental one is 46 % as
 high and 40 % as wide, "a similar shape though rotated", and the difference is put
 down partly to the PZT preload block, which gave way by just over 3 µm for 10 µm
@@ -188,7 +188,7 @@ def with_stroke_loss(stage: ConstantJacobianStage, loss: float) -> ConstantJacob
 def without_stroke_loss(stage: ConstantJacobianStage, loss: float) -> ConstantJacobianStage:
     """The stage as it would be without a measured stroke loss: Jacobian ``J / (1 - loss)``.
 
-    Seed 002, section 5: were the preload block "fixed solidly the experimental
+    The 3RRR workspace paper, section 5: were the preload block "fixed solidly the experimental
     workspace would be over 30 % larger".
 
     Parameters

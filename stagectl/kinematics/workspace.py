@@ -1,7 +1,7 @@
 """Workspace of a constant-Jacobian stage: grid, exact polytope, slices, inscribed shapes.
 
 The workspace of a stage ``p = J l`` with ``lower <= l <= upper`` (the 3RRR workspace paper, eq 1) is
-the image of the actuator box under J, a convex polytope (a zonotope).  Seed 002,
+the image of the actuator box under J, a convex polytope (a zonotope).  the 3RRR workspace paper,
 section 5 samples it on a grid (every actuator 0-10 µm in 0.5 µm steps) and shows
 x-y, x-gamma and y-gamma views and slices at constant rotation.  Here the same
 figures are computed exactly:
@@ -335,7 +335,7 @@ def constant_slice(stage: ConstantJacobianStage, level=None) -> Slice:
 def centre_pose(stage: ConstantJacobianStage) -> np.ndarray:
     """Pose at mid-stroke of every actuator, ``J (lower + upper) / 2`` [SI].
 
-    Seed 002, section 5: Δl = (5, 5, 5) µm is "the centre of the workspace".
+    The 3RRR workspace paper, section 5: Δl = (5, 5, 5) µm is "the centre of the workspace".
 
     Parameters
     ----------
@@ -384,7 +384,7 @@ def grid_slice(stage: ConstantJacobianStage, level, step, band) -> np.ndarray:
 def max_area_level(stage: ConstantJacobianStage) -> tuple[float, float]:
     """Rotation of the largest slice and its area, for a three-output stage.
 
-    Seed 002, section 5 reads the largest constant-rotation area off three slices;
+    The 3RRR workspace paper, section 5 reads the largest constant-rotation area off three slices;
     here a bounded scalar search (Brent) over the rotation range finds it.  The
     square root of the section area of a convex body is concave along parallel
     sections (Brunn-Minkowski), so the search is unimodal.

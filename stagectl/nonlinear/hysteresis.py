@@ -107,12 +107,17 @@ def load_hysteresis_model(path):
         The JSON file.
     """
     path = Path(path)
+    if path.exists() and (not path.is_file() or path.stat().st_size > 64 * 2**20):
+        raise ModelFileError(path, None, "not a regular model file (a folder, device, pipe, "
+                                         "or larger than 64 MiB)")
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ModelFileError(path, None, "file not found") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise ModelFileError(path, None, f"cannot read: {exc}") from None
+    except RecursionError:
+        raise ModelFileError(path, None, "JSON nested too deeply: not a model file") from None
     except json.JSONDecodeError as exc:
         raise ModelFileError(path, None, f"not valid JSON: {exc}") from None
     fmt = data.get("format") if isinstance(data, dict) else None

@@ -11,7 +11,7 @@ Two solvers share one model, built once as a CasADi expression graph from the sa
 hinge formulas and compliance algebra that give the numbers elsewhere:
 
 * :func:`optimize_pso` - the thesis's particle swarm (24 particles, inertia
-  0.9 -> 0.4, c1 = c2 = 2, penalty method; :mod:`.pso`), seeded;
+  0.9 -> 0.4, c1 = c2 = 2, penalty method; :mod:`stagectl.mechanics.pso`), seeded;
 * :func:`optimize_ipopt` - gradient-based, ``casadi.nlpsol("s", "ipopt", ...)``, to
   confirm the optimum.
 

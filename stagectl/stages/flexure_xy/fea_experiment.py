@@ -206,8 +206,8 @@ def run_study(ctx: ExperimentContext) -> ExperimentResult:
 def _run(ctx: ExperimentContext, study: bool) -> ExperimentResult:
     res = ExperimentResult(name="flexure_fea", title=TITLE)
     try:
-        import gmsh  # noqa: F401
-        import skfem  # noqa: F401
+        import gmsh  # noqa: F401  (availability check)
+        import skfem  # noqa: F401  (availability check)
     except (ImportError, OSError) as exc:
         res.notes = f"skipped: the finite-element check needs pip install 'stagectl[fea]' ({exc})"
         return res

@@ -59,7 +59,7 @@ def chain(C_hinge, l, r, x, y_inner, side):
     Parameters
     ----------
     C_hinge : 3x3
-        Hinge compliance in its end frame (:func:`~.hinges.hinge_compliance`).
+        Hinge compliance in its end frame (:func:`~stagectl.mechanics.hinges.hinge_compliance`).
     l, r : float
         Rigid link length and notch radius [m].
     x : float
@@ -270,7 +270,7 @@ def stage_compliance(p: FlexureStageParams, *, formula: str = "thesis",
     p : FlexureStageParams
         Stage parameters (:func:`stagectl.stages.flexure_xy.params.load_flexure`).
     formula : {"thesis", "exact", "paros_weisbord"}
-        Hinge formula set (:mod:`.hinges`).
+        Hinge formula set (:mod:`stagectl.mechanics.hinges`).
     on_range : {"raise", "warn", "ignore"}
         Handling of t/r outside the formula set's validity range.
 

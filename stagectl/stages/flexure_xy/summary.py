@@ -29,7 +29,7 @@ def flexure_summary(p: FlexureStageParams, *, formula: str = "thesis",
     ----------
     p : FlexureStageParams
     formula : str
-        Hinge formula set (:mod:`.hinges`).
+        Hinge formula set (:mod:`stagectl.mechanics.hinges`).
     voltage : float, optional
         PZT drive voltage for the workspace and stresses [V] (rated maximum default).
     force : {"operating", "blocking"}

@@ -103,7 +103,7 @@ def minimum_time_move(*, M: float, KF: float, KB: float, Rm: float, Lm: float, m
 def vcm_minimum_time_move(p, axis: str = "x", *, distance: float = 2e-3,
                           U_max: float | None = None, friction: bool = False,
                           n_intervals: int = 100) -> MinimumTimeMove:
-    """:func:`minimum_time_move` for a VCM axis of :class:`~stagectl.params.VcmStageParams`
+    """:func:`minimum_time_move` for a VCM axis of :class:`~stagectl.stages.vcm_xy.params.VcmStageParams`
     (mass: coil plus X table, or coil plus Y fin and table)."""
     M = p.Mr + (p.M3 if axis == "x" else p.M1 + p.M2)
     return minimum_time_move(M=M, KF=p.KF, KB=p.KB, Rm=p.Rm, Lm=p.Lm, mu=p.mu,

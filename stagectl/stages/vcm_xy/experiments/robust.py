@@ -323,8 +323,6 @@ def run(ctx):
             res.values[f"iso_{ax}_{name}"] = r
     path = ctx.plot_path("vcm_robust_settling.png")
     if path is not None:
-        import matplotlib
-        matplotlib.use("Agg")
         res.plots.append(plot_settling(steps, path))
     res.notes = ("Controllers designed on the nominal model; the plant's friction (Fc, Fst, mu "
                  "together) and moving masses scaled. observer: disturbance-force observer "
