@@ -16,8 +16,8 @@ The packages: :mod:`~stagectl.stages.vcm_xy` (``vcm-x``, ``vcm-y``),
 
 from ._registry import (BUILTIN_STAGE_MODULES, Experiment, Stage, StepRun, experiments,
                         get_experiment, get_stage, register_experiment, register_stage,
-                        run_experiment, stage_names, stages)
+                        run_experiment, stage_names, stages, sweep_adapters)
 
 __all__ = ["Stage", "StepRun", "Experiment", "register_stage", "register_experiment",
            "get_stage", "stage_names", "stages", "experiments", "get_experiment",
-           "run_experiment", "BUILTIN_STAGE_MODULES"]
+           "run_experiment", "sweep_adapters", "BUILTIN_STAGE_MODULES"]

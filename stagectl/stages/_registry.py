@@ -23,7 +23,7 @@ from ..errors import StagectlInputError
 
 __all__ = ["Stage", "StepRun", "Experiment", "register_stage", "register_experiment",
            "get_stage", "stage_names", "stages", "experiments", "get_experiment",
-           "run_experiment", "BUILTIN_STAGE_MODULES"]
+           "run_experiment", "sweep_adapters", "BUILTIN_STAGE_MODULES"]
 
 #: Modules announcing the built-in stages, in help and report order.
 BUILTIN_STAGE_MODULES = (
@@ -140,6 +140,7 @@ class Experiment:
 
 _STAGES: dict[str, Stage] = {}
 _EXPERIMENTS: dict[str, Experiment] = {}
+_SWEEP: dict[str, str] = {}
 _loaded = False
 
 
@@ -182,6 +183,7 @@ def _load_module(name: str, where: str) -> None:
         register_stage(st, replace=True)
     for ex in getattr(mod, "EXPERIMENTS", ()):
         register_experiment(ex)
+    _SWEEP.update(getattr(mod, "SWEEP_ADAPTERS", {}))
 
 
 def _ensure_loaded() -> None:
@@ -228,6 +230,22 @@ def experiments() -> list[Experiment]:
     """The registered experiments, in report order."""
     _ensure_loaded()
     return list(_EXPERIMENTS.values())
+
+
+def sweep_adapters() -> dict:
+    """The sweep adapters by stage-package name (``stage.py``'s ``SWEEP_ADAPTERS``:
+    ``{name: "module:Class"}``), instantiated.
+
+    Returns
+    -------
+    dict
+    """
+    _ensure_loaded()
+    out = {}
+    for name, target in _SWEEP.items():
+        mod, cls = target.split(":")
+        out[name] = getattr(importlib.import_module(mod), cls)()
+    return out
 
 
 def get_experiment(name: str) -> Experiment:

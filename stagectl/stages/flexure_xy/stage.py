@@ -6,7 +6,10 @@ from .._registry import Experiment, Stage
 from .params import load_flexure
 from .plants import flexure_xy_stage
 
-__all__ = ["STAGES", "EXPERIMENTS"]
+__all__ = ["STAGES", "EXPERIMENTS", "SWEEP_ADAPTERS"]
+
+#: The adapter ``stagectl sweep`` runs for ``[stage] name = "flexure_xy"``.
+SWEEP_ADAPTERS = {"flexure_xy": "stagectl.stages.flexure_xy.sweep:FlexureStage"}
 
 STAGES = (Stage(name="flexure-xy", model="flexure_xy.toml", load=load_flexure,
                 plant=flexure_xy_stage,

@@ -6,7 +6,10 @@ from .._registry import Experiment, Stage, StepRun
 from .params import load_vcm
 from .plants import vcm_dc_gains, vcm_x_axis, vcm_y_axis
 
-__all__ = ["STAGES", "EXPERIMENTS", "vcm_step"]
+__all__ = ["STAGES", "EXPERIMENTS", "SWEEP_ADAPTERS", "vcm_step"]
+
+#: The adapter ``stagectl sweep`` runs for ``[stage] name = "vcm_xy"``.
+SWEEP_ADAPTERS = {"vcm_xy": "stagectl.stages.vcm_xy.sweep:VcmStage"}
 
 
 def vcm_step(params, axis: str, *, model=None, height: float = 2e-3, start: float = 0.0,
