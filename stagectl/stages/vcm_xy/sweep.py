@@ -11,7 +11,8 @@ from typing import Any
 import numpy as np
 
 from ...errors import StagectlInputError
-from ...sweep.stages import (STATUS_FAILED, STATUS_UNSTABLE, _check_values, _checks, _err, _model_path, _only, _Result)
+from ...sweep.stages import (STATUS_FAILED, STATUS_UNSTABLE, _check_values, _checks,
+                             _err, _model_path, _only, _Result)
 
 __all__ = ["VcmStage"]
 
