@@ -205,13 +205,25 @@ def test_cascade_loops_nesting_and_margins(vcm):
     assert 45 < m["position"].phase_margin_deg < 90 and m["position"].Ms < 1.5
 
 
-def test_y_axis_k1_mode_unstable_in_two_independent_models(vcm):
-    """The lifted discrete loop and a continuous model of the same law agree on the
-    closed-loop mode the Y cascade destabilises (the coil / guiding-fin K1 link)."""
-    g = CascadeGains.paper_sim(vcm, "y")
+@pytest.mark.parametrize("gain_set, velocity_filter, unstable", [
+    # the paper's simulation gains with a 0.2 ms velocity filter destabilise the coil /
+    # guiding-fin K1 mode; the model file's Y filter (1 ms) keeps the design rule stable
+    ("paper_sim", 2e-4, True),
+    ("design_rule", None, False),
+])
+def test_y_axis_k1_mode_in_two_independent_models(vcm, gain_set, velocity_filter, unstable):
+    """The lifted discrete loop and a continuous model of the same law agree on whether
+    the Y cascade's coil / guiding-fin K1 mode is unstable."""
+    import dataclasses
+
+    g = getattr(CascadeGains, gain_set)(vcm, "y")
+    if velocity_filter is not None:
+        g = dataclasses.replace(g, velocity_filter=velocity_filter)
     L = vcm_cascade_loops(vcm, "y", g)["position"].L
     m = loop_margins(L)
-    assert not m.stable
+    assert m.stable is not unstable
+    if not unstable:
+        assert m.phase_margin_deg > 45 and m.Ms < 2.0
     p = ct.poles(ct.feedback(L, 1))
     s = np.log(p[np.argmax(np.abs(p))]) / L.dt
     # continuous: plant + current PI + PD(coil velocity, filtered) + I on position
@@ -230,9 +242,12 @@ def test_y_axis_k1_mode_unstable_in_two_independent_models(vcm):
     M[n + 2, n + 2] = -1 / g.velocity_filter
     ev = np.linalg.eigvals(M)
     sc = ev[np.argmax(ev.real)]
-    assert sc.real > 0 and s.real > 0
-    assert abs(s.imag) == pytest.approx(abs(sc.imag), rel=0.03)
-    assert 1.5e3 < abs(s.imag) / (2 * math.pi) < 2e3
+    if unstable:
+        assert sc.real > 0 and s.real > 0
+        assert abs(s.imag) == pytest.approx(abs(sc.imag), rel=0.03)
+        assert 1.5e3 < abs(s.imag) / (2 * math.pi) < 2e3
+    else:
+        assert sc.real < 0 and s.real < 0
 
 
 def test_pzt_loop_resonance_and_notch():

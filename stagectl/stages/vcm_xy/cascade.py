@@ -411,7 +411,7 @@ class CascadeGains:
                    Kp=K / g,                             # eq 30
                    KI=K / g * d.integral_ratio * w,
                    label=f"design rule (27)-(30), omega = {w:.1f} rad/s, zeta = {d.zeta:g}",
-                   **cls._hardware(p, d.Ki, d.velocity_filter, axis))
+                   **cls._hardware(p, d.Ki, d.velocity_filter_for(axis), axis))
 
     @classmethod
     def observer_design(cls, p: VcmStageParams, axis: str, design: CascadeDesign | None = None, *,
@@ -479,7 +479,7 @@ class CascadeGains:
         w = math.sqrt(Kp_si / Ka) if Ka > 0 else 0.0
         return cls(Ka=Ka, KF=KF, Kv=Kv * 1e3, Kv0=0.1, Kv1=0.1, Kp=Kp_si,
                    KI=Kp_si * d.integral_ratio * w, label=label,
-                   **cls._hardware(p, d.Ki, d.velocity_filter, axis))
+                   **cls._hardware(p, d.Ki, d.velocity_filter_for(axis), axis))
 
     @classmethod
     def paper_sim(cls, p: VcmStageParams, axis: str, design: CascadeDesign | None = None):

@@ -34,7 +34,11 @@ class CascadeDesign(Validated):
     integral_ratio : float
         PI zero of the position integral as a fraction of the loop frequency [1].
     velocity_filter : float
-        Time constant of the low-pass filter on the encoder velocity [s].
+        Time constant of the low-pass filter on the encoder velocity [s] (X).
+    velocity_filter_y : float
+        The same on Y [s]: slower, because Y damps with the coil velocity behind the
+        stiff coil-fin link and a fast filter leaves its current and velocity loops
+        without phase margin (:mod:`stagectl.analysis`).
     observer_settling_time : float
         Design settling time of the rigid-body loop of :meth:`CascadeGains.observer_design`
         on X [s]: with the friction carried by the disturbance observer the loop can
@@ -55,10 +59,21 @@ class CascadeDesign(Validated):
     zeta: float = param("1", default=1.0)
     integral_ratio: float = param("1", check="nonnegative", default=0.1)
     velocity_filter: float = param("s", check="nonnegative", default=2e-4)
+    velocity_filter_y: float = param("s", check="nonnegative", default=1e-3)
     observer_settling_time: float = param("s", default=0.02)
     disturbance_psd: float = param("N^2/s", check="nonnegative", default=1e5)
     disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e4)
     force_psd: float = param("N^2*s", check="nonnegative", default=1e-2)
+
+    def velocity_filter_for(self, axis: str) -> float:
+        """The velocity-filter time constant of ``axis`` [s].
+
+        Parameters
+        ----------
+        axis : {"x", "y"}
+            Axis.
+        """
+        return self.velocity_filter_y if axis == "y" else self.velocity_filter
 
     @classmethod
     def from_model(cls, path=None) -> "CascadeDesign":
