@@ -9,17 +9,19 @@ from __future__ import annotations
 
 import csv
 import io as _io
+import json
 import math
 import os
 import tempfile
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 from .errors import DataFileError
 
 __all__ = ["write_atomic", "check_writable_dir", "check_regular_file", "check_distinct_paths",
+           "read_json_model",
            "save_figure", "read_csv_rows",
            "read_csv_columns", "parse_row_slice", "detect_delimiter", "DELIMITERS"]
 
@@ -93,6 +95,45 @@ def check_regular_file(path: str | Path) -> Path:
         raise DataFileError(path, f"{size / 2**20:.0f} MiB is larger than the "
                                   f"{MAX_INPUT_BYTES / 2**20:.0f} MiB an input file may have")
     return path
+
+
+def read_json_model(path: str | Path, *, max_bytes: int = 64 * 2**20) -> Any:
+    """The parsed content of a JSON model file, with every failure a clear error.
+
+    Parameters
+    ----------
+    path : str or Path
+        The JSON file.
+    max_bytes : int
+        Largest file accepted [bytes].
+
+    Returns
+    -------
+    object
+        The decoded JSON.
+
+    Raises
+    ------
+    ModelFileError
+        Missing, not a regular file (folder, device, pipe), too large, unreadable,
+        nested too deeply or not valid JSON.
+    """
+    from .errors import ModelFileError
+
+    path = Path(path)
+    if path.exists() and (not path.is_file() or path.stat().st_size > max_bytes):
+        raise ModelFileError(path, None, "not a regular model file (a folder, device, pipe, "
+                                         f"or larger than {max_bytes / 2**20:.0f} MiB)")
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ModelFileError(path, None, "file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ModelFileError(path, None, f"cannot read: {exc}") from None
+    except RecursionError:
+        raise ModelFileError(path, None, "JSON nested too deeply: not a model file") from None
+    except json.JSONDecodeError as exc:
+        raise ModelFileError(path, None, f"not valid JSON: {exc}") from None
 
 
 def check_distinct_paths(inputs, outputs) -> None:

@@ -9,7 +9,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +16,7 @@ import numpy as np
 from ..errors import ModelFileError, StagectlInputError
 from . import prandtl_ishlinskii as pi
 from . import preisach
+from ..io import read_json_model
 
 __all__ = ["MODEL_TYPES", "identify_hysteresis", "load_hysteresis_model",
            "save_hysteresis_model", "hysteresis_inverse", "model_type", "start_transient"]
@@ -107,19 +107,7 @@ def load_hysteresis_model(path):
         The JSON file.
     """
     path = Path(path)
-    if path.exists() and (not path.is_file() or path.stat().st_size > 64 * 2**20):
-        raise ModelFileError(path, None, "not a regular model file (a folder, device, pipe, "
-                                         "or larger than 64 MiB)")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ModelFileError(path, None, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ModelFileError(path, None, f"cannot read: {exc}") from None
-    except RecursionError:
-        raise ModelFileError(path, None, "JSON nested too deeply: not a model file") from None
-    except json.JSONDecodeError as exc:
-        raise ModelFileError(path, None, f"not valid JSON: {exc}") from None
+    data = read_json_model(path)
     fmt = data.get("format") if isinstance(data, dict) else None
     if fmt == pi.FORMAT:
         return pi.model_from_dict(data, str(path))

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ...errors import ModelFileError, StagectlInputError
-from ...io import write_atomic
+from ...io import read_json_model, write_atomic
 from ._model import PrandtlIshlinskiiModel
 
 __all__ = ["save_model", "load_model", "model_to_dict", "model_from_dict", "FORMAT"]
@@ -109,17 +109,5 @@ def load_model(path: str | Path) -> PrandtlIshlinskiiModel:
         The JSON file.
     """
     path = Path(path)
-    if path.exists() and (not path.is_file() or path.stat().st_size > 64 * 2**20):
-        raise ModelFileError(path, None, "not a regular model file (a folder, device, pipe, "
-                                         "or larger than 64 MiB)")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ModelFileError(path, None, "file not found") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ModelFileError(path, None, f"cannot read: {exc}") from None
-    except RecursionError:
-        raise ModelFileError(path, None, "JSON nested too deeply: not a model file") from None
-    except json.JSONDecodeError as exc:
-        raise ModelFileError(path, None, f"not valid JSON: {exc}") from None
+    data = read_json_model(path)
     return model_from_dict(data, str(path))
