@@ -19,123 +19,18 @@ References
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from ...errors import StagectlInputError
+from ._kernels import analytic_kernel, bisection_kernel
 from ._model import PrandtlIshlinskiiModel
 
 __all__ = ["PrandtlIshlinskiiInverse"]
 
 
-@njit(cache=True)
-def _analytic_kernel(yd, u_out, clipped, z, r, w, w0, offset, r_inv, w_inv, w0_inv,
-                     lo_lim, hi_lim, ytol):
-    n = r.shape[0]
-    zp = np.empty(n)
-    for t in range(yd.shape[0]):
-        yt = yd[t] - offset
-        # inverse play states from the forward ones: z'_j = W_j z_j + sum_{i>j} w_i z_i
-        tail = 0.0
-        for j in range(n - 1, -1, -1):
-            zp[j] = tail
-            tail += w[j] * z[j]
-        W = w0
-        x = w0_inv * yt
-        for j in range(n):
-            W += w[j]
-            zj = W * z[j] + zp[j]
-            lo = yt - r_inv[j]
-            if zj < lo:
-                zj = lo
-            else:
-                hi = yt + r_inv[j]
-                if zj > hi:
-                    zj = hi
-            x += w_inv[j] * zj
-        flag = 0
-        if x > hi_lim:
-            x = hi_lim
-            flag = 1
-        elif x < lo_lim:
-            x = lo_lim
-            flag = 1
-        s = w0 * x
-        for i in range(n):
-            zi = z[i]
-            lo = x - r[i]
-            if zi < lo:
-                zi = lo
-            else:
-                hi = x + r[i]
-                if zi > hi:
-                    zi = hi
-            z[i] = zi
-            s += w[i] * zi
-        if flag and abs(s - yt) <= ytol:
-            flag = 0
-        u_out[t] = x
-        clipped[t] = flag
 
 
-@njit(cache=True)
-def _trial(z, x, r, w, w0, offset, knots, up, down):
-    s = offset + w0 * x
-    for i in range(r.shape[0]):
-        zi = z[i]
-        lo = x - r[i]
-        if zi < lo:
-            zi = lo
-        else:
-            hi = x + r[i]
-            if zi > hi:
-                zi = hi
-        s += w[i] * zi
-    for k in range(knots.shape[0]):
-        if x > knots[k]:
-            s += up[k] * (x - knots[k])
-        else:
-            s -= down[k] * (knots[k] - x)
-    return s
 
 
-@njit(cache=True)
-def _bisection_kernel(yd, u_out, clipped, z, r, w, w0, offset, knots, up, down,
-                      lo_lim, hi_lim, xtol, ytol):
-    for t in range(yd.shape[0]):
-        target = yd[t]
-        flag = 0
-        ylo = _trial(z, lo_lim, r, w, w0, offset, knots, up, down)
-        yhi = _trial(z, hi_lim, r, w, w0, offset, knots, up, down)
-        if target >= yhi:
-            x = hi_lim
-            if target > yhi + ytol:
-                flag = 1
-        elif target <= ylo:
-            x = lo_lim
-            if target < ylo - ytol:
-                flag = 1
-        else:
-            lo = lo_lim
-            hi = hi_lim
-            while hi - lo > xtol:
-                mid = 0.5 * (lo + hi)
-                if _trial(z, mid, r, w, w0, offset, knots, up, down) < target:
-                    lo = mid
-                else:
-                    hi = mid
-            x = 0.5 * (lo + hi)
-        for i in range(r.shape[0]):
-            zi = z[i]
-            lo2 = x - r[i]
-            if zi < lo2:
-                zi = lo2
-            else:
-                hi2 = x + r[i]
-                if zi > hi2:
-                    zi = hi2
-            z[i] = zi
-        u_out[t] = x
-        clipped[t] = flag
 
 
 class PrandtlIshlinskiiInverse:
@@ -224,10 +119,10 @@ class PrandtlIshlinskiiInverse:
         if yd.size:
             if self.method_ == "analytic":
                 r_inv, w_inv, w0_inv = self._inv
-                _analytic_kernel(yd, u, clipped, m._z, m.thresholds, m.weights,
+                analytic_kernel(yd, u, clipped, m._z, m.thresholds, m.weights,
                                  m.linear_weight, m.offset, r_inv, w_inv, w0_inv, lo, hi, ytol)
             else:
-                _bisection_kernel(yd, u, clipped, m._z, m.thresholds, m.weights,
+                bisection_kernel(yd, u, clipped, m._z, m.thresholds, m.weights,
                                   m.linear_weight, m.offset, m.shape_knots, m.shape_up,
                                   m.shape_down, lo, hi, self.xtol, ytol)
             m._u = float(u[-1])

@@ -41,55 +41,16 @@ import math
 import warnings
 
 import numpy as np
-from numba import njit
 
 from ...errors import StagectlInputError
 from ..preisach import HysteresisClipWarning
+from ._kernels import run_kernel, states_kernel
 
 __all__ = ["PrandtlIshlinskiiModel", "play_states", "shape_basis"]
 
 
-@njit(cache=True)
-def _run_kernel(u, y, z, r, w, w0, offset, knots, up, down):
-    """Apply inputs ``u`` from play states ``z`` (updated in place); write outputs ``y``."""
-    for t in range(u.shape[0]):
-        x = u[t]
-        s = offset + w0 * x
-        for i in range(r.shape[0]):
-            zi = z[i]
-            lo = x - r[i]
-            if zi < lo:
-                zi = lo
-            else:
-                hi = x + r[i]
-                if zi > hi:
-                    zi = hi
-            z[i] = zi
-            s += w[i] * zi
-        for k in range(knots.shape[0]):
-            if x > knots[k]:
-                s += up[k] * (x - knots[k])
-            else:
-                s -= down[k] * (knots[k] - x)
-        y[t] = s
 
 
-@njit(cache=True)
-def _states_kernel(u, z, r, Z):
-    """Play outputs for every sample: ``Z[t, i]`` (state ``z`` updated in place)."""
-    for t in range(u.shape[0]):
-        x = u[t]
-        for i in range(r.shape[0]):
-            zi = z[i]
-            lo = x - r[i]
-            if zi < lo:
-                zi = lo
-            else:
-                hi = x + r[i]
-                if zi > hi:
-                    zi = hi
-            z[i] = zi
-            Z[t, i] = zi
 
 
 def play_states(u, thresholds, z0) -> np.ndarray:
@@ -108,7 +69,7 @@ def play_states(u, thresholds, z0) -> np.ndarray:
     r = np.ascontiguousarray(np.asarray(thresholds, dtype=float))
     z = np.array(z0, dtype=float)
     Z = np.empty((u.size, r.size))
-    _states_kernel(u, z, r, Z)
+    states_kernel(u, z, r, Z)
     return Z
 
 
@@ -330,7 +291,7 @@ class PrandtlIshlinskiiModel:
             u = np.ascontiguousarray(np.atleast_1d(np.asarray(u, dtype=float)))
         y = np.empty_like(u)
         if u.size:
-            _run_kernel(u, y, self._z, self.thresholds, self.weights, self.linear_weight,
+            run_kernel(u, y, self._z, self.thresholds, self.weights, self.linear_weight,
                         self.offset, self.shape_knots, self.shape_up, self.shape_down)
             self._u = float(u[-1])
         return y
