@@ -17,7 +17,7 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from ...errors import StagectlInputError
-from ..preisach._identify import _check_record
+from ..preisach._identify import _check_record, identification_range
 from ._model import PrandtlIshlinskiiModel, play_states, shape_basis
 
 __all__ = ["PrandtlIshlinskiiIdentifier"]
@@ -95,16 +95,7 @@ class PrandtlIshlinskiiIdentifier:
         if not 0 <= self.holdout_fraction < 0.9:
             raise StagectlInputError("holdout_fraction must be in [0, 0.9)")
         u, y = _check_record(u, y, t)
-        if self.u_range is None:
-            u_min, u_max = float(u.min()), float(u.max())
-        else:
-            u_min, u_max = (float(v) for v in self.u_range)
-            tol = 1e-9 * (u_max - u_min)
-            if u.min() < u_min - tol or u.max() > u_max + tol:
-                raise StagectlInputError(
-                    f"identification record input spans [{u.min():.6g}, {u.max():.6g}], "
-                    f"outside the requested range [{u_min:.6g}, {u_max:.6g}]")
-            u = np.clip(u, u_min, u_max)
+        u, u_min, u_max = identification_range(u, self.u_range)
         span = u_max - u_min
         r = np.linspace(0.0, self.max_threshold, n)[1:] * span
         m_knots = int(self.shape_knots)

@@ -38,12 +38,11 @@ References
 from __future__ import annotations
 
 import math
-import warnings
 
 import numpy as np
 
 from ...errors import StagectlInputError
-from ..preisach import HysteresisClipWarning
+from ..preisach._model import checked_input
 from ._kernels import run_kernel, states_kernel
 
 __all__ = ["PrandtlIshlinskiiModel", "play_states", "shape_basis"]
@@ -247,25 +246,7 @@ class PrandtlIshlinskiiModel:
         name : str
             What the inputs are, for the messages.
         """
-        u = np.ascontiguousarray(np.atleast_1d(np.asarray(u, dtype=float)))
-        if np.any(~np.isfinite(u)):
-            k = int(np.flatnonzero(~np.isfinite(u))[0])
-            raise StagectlInputError(f"{name} sample {k} is NaN or infinite")
-        tol = 1e-9 * (self.u_max - self.u_min)
-        bad = (u < self.u_min - tol) | (u > self.u_max + tol)
-        if np.any(bad):
-            nbad = int(bad.sum())
-            if not clip:
-                k = int(np.flatnonzero(bad)[0])
-                raise StagectlInputError(
-                    f"{name} sample {k} = {u[k]:.6g} is outside the model's range "
-                    f"[{self.u_min:.6g}, {self.u_max:.6g}] ({nbad} samples outside); "
-                    "pass clip=True to clip explicitly")
-            self.clipped_ += nbad
-            warnings.warn(f"{nbad} {name} samples outside [{self.u_min:.6g}, "
-                          f"{self.u_max:.6g}] were clipped", HysteresisClipWarning,
-                          stacklevel=3)
-        return np.clip(u, self.u_min, self.u_max)
+        return checked_input(self, u, clip=clip, name=name)
 
     def run(self, u, *, clip: bool = False, check: bool = True) -> np.ndarray:
         """Apply the input sequence ``u`` from the current state; return the outputs.

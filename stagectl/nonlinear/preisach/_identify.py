@@ -193,6 +193,32 @@ def _regressor_kernel(u, stride, u0, h, n, R):
                 R[row, ((i + 1) * (i + 2)) // 2 + i] += sgn * (xa - zb)
 
 
+def identification_range(u, u_range):
+    """The input range of an identification and the inputs clipped to it.
+
+    Parameters
+    ----------
+    u : ndarray
+        Inputs of the record [input unit].
+    u_range : (float, float) or None
+        The range asked for; None: the record's own minimum and maximum.
+
+    Returns
+    -------
+    (ndarray, float, float)
+        ``u`` (clipped within round-off), ``u_min``, ``u_max``.
+    """
+    if u_range is None:
+        return u, float(u.min()), float(u.max())
+    u_min, u_max = (float(v) for v in u_range)
+    tol = 1e-9 * (u_max - u_min)
+    if u.min() < u_min - tol or u.max() > u_max + tol:
+        raise StagectlInputError(
+            f"identification record input spans [{u.min():.6g}, {u.max():.6g}], "
+            f"outside the requested range [{u_min:.6g}, {u_max:.6g}]")
+    return np.clip(u, u_min, u_max), u_min, u_max
+
+
 def _check_record(u, y, t=None, *, min_samples: int = 20):
     u = np.asarray(u, dtype=float).ravel()
     y = np.asarray(y, dtype=float).ravel()
@@ -329,16 +355,7 @@ class PreisachIdentifier:
         if not 0 <= self.holdout_fraction < 0.9:
             raise StagectlInputError("holdout_fraction must be in [0, 0.9)")
         u, y = _check_record(u, y, t)
-        if self.u_range is None:
-            u_min, u_max = float(u.min()), float(u.max())
-        else:
-            u_min, u_max = (float(v) for v in self.u_range)
-            tol = 1e-9 * (u_max - u_min)
-            if u.min() < u_min - tol or u.max() > u_max + tol:
-                raise StagectlInputError(
-                    f"identification record input spans [{u.min():.6g}, {u.max():.6g}], "
-                    f"outside the requested range [{u_min:.6g}, {u_max:.6g}]")
-            u = np.clip(u, u_min, u_max)
+        u, u_min, u_max = identification_range(u, self.u_range)
         tol = (self.reversal_tolerance if self.reversal_tolerance is not None
                else 2e-3 * (u_max - u_min))
         turns = turning_points(u, tol)

@@ -30,7 +30,8 @@ from numba import njit
 
 from ...errors import StagectlInputError
 
-__all__ = ["PreisachModel", "HysteresisClipWarning", "everett_interp", "density_to_everett",
+__all__ = ["checked_input",
+           "PreisachModel", "HysteresisClipWarning", "everett_interp", "density_to_everett",
            "everett_to_density"]
 
 
@@ -245,6 +246,44 @@ def everett_to_density(E: np.ndarray) -> np.ndarray:
 
 # ----------------------------------------------------------------------------- model
 
+def checked_input(model, u, *, clip: bool = False, name: str = "input") -> np.ndarray:
+    """Inputs of a hysteresis model as a contiguous float array inside its range.
+
+    Shared by the Preisach and Prandtl–Ishlinskii models (their ``check_input``).
+
+    Parameters
+    ----------
+    model : object
+        Has ``u_min``, ``u_max`` (the input range [input unit]) and a ``clipped_`` count.
+    u : float or array_like
+        Inputs [input unit].
+    clip : bool
+        Clip out-of-range inputs (counted in ``model.clipped_`` and warned about) instead
+        of raising.
+    name : str
+        What the inputs are, for the messages.
+    """
+    u = np.ascontiguousarray(np.atleast_1d(np.asarray(u, dtype=float)))
+    if np.any(~np.isfinite(u)):
+        k = int(np.flatnonzero(~np.isfinite(u))[0])
+        raise StagectlInputError(f"{name} sample {k} is NaN or infinite")
+    tol = 1e-9 * (model.u_max - model.u_min)
+    bad = (u < model.u_min - tol) | (u > model.u_max + tol)
+    if np.any(bad):
+        nbad = int(bad.sum())
+        if not clip:
+            k = int(np.flatnonzero(bad)[0])
+            raise StagectlInputError(
+                f"{name} sample {k} = {u[k]:.6g} is outside the model's range "
+                f"[{model.u_min:.6g}, {model.u_max:.6g}] ({nbad} samples outside); "
+                "pass clip=True to clip explicitly")
+        model.clipped_ += nbad
+        warnings.warn(f"{nbad} {name} samples outside [{model.u_min:.6g}, "
+                      f"{model.u_max:.6g}] were clipped", HysteresisClipWarning,
+                      stacklevel=4)
+    return np.clip(u, model.u_min, model.u_max)
+
+
 class PreisachModel:
     """Classical Preisach operator with 0/1 relays on a uniform Everett mesh.
 
@@ -421,25 +460,7 @@ class PreisachModel:
         name : str
             What the inputs are, for the error message.
         """
-        u = np.ascontiguousarray(np.atleast_1d(np.asarray(u, dtype=float)))
-        if np.any(~np.isfinite(u)):
-            k = int(np.flatnonzero(~np.isfinite(u))[0])
-            raise StagectlInputError(f"{name} sample {k} is NaN or infinite")
-        tol = 1e-9 * (self.u_max - self.u_min)
-        bad = (u < self.u_min - tol) | (u > self.u_max + tol)
-        if np.any(bad):
-            nbad = int(bad.sum())
-            if not clip:
-                k = int(np.flatnonzero(bad)[0])
-                raise StagectlInputError(
-                    f"{name} sample {k} = {u[k]:.6g} is outside the model's range "
-                    f"[{self.u_min:.6g}, {self.u_max:.6g}] ({nbad} samples outside); "
-                    "pass clip=True to clip explicitly")
-            self.clipped_ += nbad
-            warnings.warn(f"{nbad} {name} samples outside [{self.u_min:.6g}, "
-                          f"{self.u_max:.6g}] were clipped", HysteresisClipWarning,
-                          stacklevel=3)
-        return np.clip(u, self.u_min, self.u_max)
+        return checked_input(self, u, clip=clip, name=name)
 
     def run(self, u, *, clip: bool = False) -> np.ndarray:
         """Apply the input sequence ``u`` from the current memory; return the outputs.
