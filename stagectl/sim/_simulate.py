@@ -10,6 +10,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from ..control.protocol import check_controller
 from ..errors import StagectlInputError
 from ._kernel import advance, kernels, measure
 from ._plant import SampledPlant
@@ -150,6 +151,7 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
         raise StagectlInputError("plant must be a stagectl.sim.SampledPlant")
     if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
         raise StagectlInputError(f"substeps={substeps} must be a whole number >= 1")
+    check_controller(controller)            # the documented contract, with clear errors
     Tc = float(controller.dt)
     if not (math.isfinite(t_final) and t_final > 0):
         raise StagectlInputError(f"t_final={t_final} must be > 0")
