@@ -120,7 +120,7 @@ def test_hinge_at_its_centre_is_decoupled():
 # (formula, tolerance): four-hinge parallelogram working stiffness vs 4 K_th / L^2, with
 # L = l + 2r the hinge-centre distance (DESIGN.md unit check); the difference is the
 # hinges' own bending (C_y,Fy - r^2 C_th), a few per cent
-@pytest.mark.parametrize("formula,tol", [("thesis", 0.01), ("exact", 0.03), ("paros_weisbord", 0.03)])
+@pytest.mark.parametrize("formula,tol", [("yong2008", 0.01), ("exact", 0.03), ("paros_weisbord", 0.03)])
 def test_parallelogram_is_four_k_theta_over_l_squared(formula, tol):
     C = hinge_compliance(E, W, R, T, formula=formula)
     k = 1.0 / parallelogram(C, L, R, D)[0, 0]

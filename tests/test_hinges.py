@@ -27,7 +27,7 @@ def quad():
 EXACT_ROWS = [("exact", q, c, 1e-7) for q in RATIOS for c in COMP]
 # thesis set: eq 3-18 and eq 3-20 are exact for the beam; eq 3-21 (Yong et al. 2008) is
 # an FEA fit, checked separately below
-THESIS_ROWS = [("thesis", q, c, 1e-7) for q in RATIOS for c in ("C_x_Fx", "C_y_Fy")]
+THESIS_ROWS = [("yong2008", q, c, 1e-7) for q in RATIOS for c in ("C_x_Fx", "C_y_Fy")]
 # Paros & Weisbord thin-hinge forms: accurate for small t/r, degrading as t/r grows
 # (tolerances = the approximation error of the leading-order expansion, checked here)
 PW_ROWS = [("paros_weisbord", 0.01, "C_x_Fx", 0.005), ("paros_weisbord", 0.01, "C_y_Fy", 0.002),
@@ -83,7 +83,7 @@ def test_positive_definite_and_symmetric(formula, ratio):
 
 def test_thesis_set_is_indefinite_at_the_prototype():
     # documented property: Lobontiu's C_y,Fy (exact) < r^2 C_th (empirical, 12 % larger)
-    f = hinge_factors(E, W, R, 0.67e-3, formula="thesis")
+    f = hinge_factors(E, W, R, 0.67e-3, formula="yong2008")
     assert f.C_y_Fy < R ** 2 * f.C_th_Mz
     assert np.linalg.eigvalsh(f.matrix()).min() < 0
 
@@ -123,3 +123,11 @@ def test_casadi_symbols_give_the_same_numbers(formula):
     for r, t in ((2e-3, 0.67e-3), (4e-3, 0.5e-3)):
         assert np.allclose(np.asarray(f([r, t])), hinge_compliance(E, W, r, t, formula=formula),
                            rtol=1e-12, atol=0)
+
+
+def test_earlier_formula_name_still_gives_the_same_matrix():
+    # "thesis" was the earlier name of the Huang (2011) set, eqs 3-18..3-21
+    with pytest.warns(DeprecationWarning, match="now called 'yong2008'"):
+        old = hinge_compliance(E, W, R, 0.67e-3, formula="thesis")
+    assert np.array_equal(old, hinge_compliance(E, W, R, 0.67e-3, formula="yong2008"))
+    assert not np.array_equal(old, hinge_compliance(E, W, R, 0.67e-3, formula="exact"))

@@ -25,8 +25,8 @@ def register(sub) -> None:
                                    "compliance, Jacobian, natural frequencies, stress and workspace.")
     p.add_argument("--model", metavar="FILE", help="model file instead of the bundled "
                                                    "models/flexure_xy.toml")
-    p.add_argument("--hinge-formula", choices=FORMULA_SETS, default="thesis",
-                   help="hinge compliance formula set (default: thesis)")
+    p.add_argument("--hinge-formula", choices=FORMULA_SETS, default="yong2008",
+                   help="hinge compliance formula set (default: yong2008, the set Huang 2011 uses)")
     p.add_argument("--voltage", type=float, default=None, metavar="V",
                    help="PZT drive voltage for workspace and stress (default: rated 75 V)")
     p.add_argument("--force", choices=("operating", "blocking"), default="operating",
@@ -47,8 +47,8 @@ def register(sub) -> None:
                                      "r, t, l1, l2 under the thesis's constraints with PSO "
                                      "(seeded), and confirm the optimum with IPOPT.")
     df.add_argument("--model", metavar="FILE", help="model file instead of the bundled one")
-    df.add_argument("--hinge-formula", choices=FORMULA_SETS, default="thesis",
-                    help="hinge compliance formula set (default: thesis)")
+    df.add_argument("--hinge-formula", choices=FORMULA_SETS, default="yong2008",
+                    help="hinge compliance formula set (default: yong2008, the set Huang 2011 uses)")
     df.add_argument("--seed", type=seed_int, default=20141, help="random seed (default 20141)")
     df.add_argument("--max-iterations", type=positive_int, default=None,
                     help="PSO iteration limit (default: the model file's, 2000)")
@@ -62,7 +62,7 @@ def register(sub) -> None:
     df.set_defaults(func=run_design_flexure)
 
 
-def analyse(model: str | None = None, formula: str = "thesis", voltage: float | None = None,
+def analyse(model: str | None = None, formula: str = "yong2008", voltage: float | None = None,
             force: str = "operating") -> dict:
     """What ``stagectl flexure`` prints, as a dict (CLI units)."""
     from ..stages.flexure_xy.summary import flexure_summary
@@ -74,7 +74,7 @@ def analyse(model: str | None = None, formula: str = "thesis", voltage: float | 
     return out
 
 
-def design(model: str | None = None, *, formula: str = "thesis", seed: int = 20141,
+def design(model: str | None = None, *, formula: str = "yong2008", seed: int = 20141,
            max_iterations: int | None = None, method: str = "both", force: str = "operating",
            progress=None):
     """Run the optimisation(s); returns ``(summary dict, pso result, ipopt result)``."""

@@ -36,8 +36,8 @@ def register_fea(sub) -> None:
                    help="element size on the notch arcs (default mesh size / 8)")
     p.add_argument("--platform-wall", type=quantity_type("m"), default=None, metavar="SIZE",
                    help="assumed platform wall beside each joint pocket (default 10 mm)")
-    p.add_argument("--hinge-formula", choices=FORMULA_SETS, default="thesis",
-                   help="hinge formula set of the analytic model (default: thesis)")
+    p.add_argument("--hinge-formula", choices=FORMULA_SETS, default="yong2008",
+                   help="hinge formula set of the analytic model (default: yong2008, the set Huang 2011 uses)")
     p.add_argument("--plot", metavar="DIR", help="write deformed shapes, stress map and mode shapes")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -14,6 +14,7 @@ _LAZY = {
     "HingeFactors": ".hinges",
     "hinge_compliance_quad": ".hinges",
     "check_hinge_dimensions": ".hinges",
+    "formula_set": ".hinges",
     "FORMULA_SETS": ".hinges",
     "transformation": ".compliance",
     "transform": ".compliance",

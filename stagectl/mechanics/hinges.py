@@ -12,8 +12,9 @@ the fixed to the loaded end (thesis eq 3-17, Fig 3.4)::
 
 Three formula sets are offered (``formula=``):
 
-``"thesis"``
-    The thesis's choice (section 3.2, eqs 3-18..3-21): transverse ``C_y,Fy`` from
+``"yong2008"``
+    The set Huang (2011) uses (section 3.2, eqs 3-18..3-21), named for its empirical
+    rotational term: transverse ``C_y,Fy`` from
     Lobontiu (2003) (eq 3-18), axial ``C_x,Fx`` from Wu & Zhou (2002) (eq 3-20),
     rotational ``C_th,Mz`` from the empirical equation of Yong, Lu & Handley (2008)
     (eq 3-21, valid for 0.05 <= t/r <= 0.65), coupling ``C_y,Mz = r C_th,Mz``
@@ -22,7 +23,8 @@ Three formula sets are offered (``formula=``):
     the 2x2 bending block of this matrix is *indefinite* (a negative eigenvalue of
     order 1e-8 m/N at the prototype).  It is kept as the thesis used it (it
     reproduces the thesis's 0.818 um/N double four-bar compliance, section 6.1);
-    the mechanism compliances built from it are positive definite.
+    the mechanism compliances built from it are positive definite.  The earlier
+    name ``"thesis"`` is still accepted, with a :class:`DeprecationWarning`.
 ``"exact"``
     Closed-form Euler-Bernoulli integrals of the circular profile: ``C_th,Mz`` and
     ``C_x,Fx`` of Wu & Zhou (2002), ``C_y,Fy`` of Lobontiu (2003) (which is exact
@@ -59,7 +61,7 @@ import numpy as np
 from ..errors import StagectlInputError
 from ._backend import is_symbolic, namespace
 
-__all__ = ["FORMULA_SETS", "VALIDITY", "HingeFactors", "check_hinge_dimensions",
+__all__ = ["FORMULA_SETS", "VALIDITY", "HingeFactors", "formula_set", "check_hinge_dimensions",
            "rotational_compliance_yong", "rotational_compliance_exact",
            "rotational_compliance_paros_weisbord", "axial_compliance_exact",
            "axial_compliance_paros_weisbord", "transverse_compliance_lobontiu",
@@ -67,12 +69,42 @@ __all__ = ["FORMULA_SETS", "VALIDITY", "HingeFactors", "check_hinge_dimensions",
            "hinge_compliance_quad"]
 
 #: Formula sets accepted by :func:`hinge_factors` (``formula=``).
-FORMULA_SETS = ("thesis", "exact", "paros_weisbord")
+FORMULA_SETS = ("yong2008", "exact", "paros_weisbord")
 
 #: Validity range of t/r for each formula set (Yong et al. 2008 for the empirical
 #: eq 3-21; the exact integrals hold for any notch, 0 < t/r; the thin-hinge
 #: approximations are only meant for small t/r and are limited like eq 3-21).
-VALIDITY = {"thesis": (0.05, 0.65), "exact": (0.0, math.inf), "paros_weisbord": (0.0, 0.65)}
+VALIDITY = {"yong2008": (0.05, 0.65), "exact": (0.0, math.inf), "paros_weisbord": (0.0, 0.65)}
+
+
+#: Earlier names of formula sets, still accepted with a DeprecationWarning.
+_RENAMED = {"thesis": "yong2008"}
+
+
+def formula_set(formula: str) -> str:
+    """The canonical name of a hinge formula set; raise naming the accepted ones.
+
+    Parameters
+    ----------
+    formula : str
+        One of :data:`FORMULA_SETS` (or the earlier name ``"thesis"`` of ``"yong2008"``).
+
+    Examples
+    --------
+    >>> formula_set("exact")
+    'exact'
+    >>> formula_set("ansys")
+    Traceback (most recent call last):
+    ...
+    stagectl.errors.StagectlInputError: hinge formula 'ansys' is not one of yong2008, exact, paros_weisbord
+    """
+    if formula in _RENAMED:
+        warnings.warn(f"hinge formula '{formula}' is now called '{_RENAMED[formula]}'",
+                      DeprecationWarning, stacklevel=3)
+        return _RENAMED[formula]
+    if formula not in FORMULA_SETS:
+        raise StagectlInputError(f"hinge formula '{formula}' is not one of {', '.join(FORMULA_SETS)}")
+    return formula
 
 
 @dataclass(frozen=True)
@@ -104,7 +136,7 @@ class HingeFactors:
                           [0.0, self.C_y_Mz, self.C_th_Mz]])
 
 
-def check_hinge_dimensions(r, t, w, *, formula: str = "thesis", on_range: str = "raise") -> None:
+def check_hinge_dimensions(r, t, w, *, formula: str = "yong2008", on_range: str = "raise") -> None:
     """Validate hinge dimensions; raise :class:`StagectlInputError` naming the quantity.
 
     Parameters
@@ -124,8 +156,7 @@ def check_hinge_dimensions(r, t, w, *, formula: str = "thesis", on_range: str = 
     ...
     stagectl.errors.StagectlInputError: hinge thickness t = 5 mm exceeds 2r = 4 mm (the notches would not meet)
     """
-    if formula not in FORMULA_SETS:
-        raise StagectlInputError(f"hinge formula '{formula}' is not one of {', '.join(FORMULA_SETS)}")
+    formula = formula_set(formula)
     if on_range not in ("raise", "warn", "ignore"):
         raise ValueError(f"on_range must be raise, warn or ignore, not {on_range!r}")
     if is_symbolic(r, t, w):
@@ -275,7 +306,7 @@ def transverse_compliance_paros_weisbord(E, w, r, t):
             + 3.0 * math.pi * r * ns.sqrt(r) / (2.0 * E * w * t * ns.sqrt(t)))
 
 
-def hinge_factors(E, w, r, t, *, formula: str = "thesis", on_range: str = "raise") -> HingeFactors:
+def hinge_factors(E, w, r, t, *, formula: str = "yong2008", on_range: str = "raise") -> HingeFactors:
     """Compliance factors of a right-circular hinge with the chosen formula set.
 
     Parameters
@@ -284,7 +315,7 @@ def hinge_factors(E, w, r, t, *, formula: str = "thesis", on_range: str = "raise
         Young's modulus [Pa].
     w, r, t : float or CasADi SX
         Width, notch radius, minimum thickness [m].
-    formula : {"thesis", "exact", "paros_weisbord"}
+    formula : {"yong2008", "exact", "paros_weisbord"}
         Formula set (see the module docstring).
     on_range : {"raise", "warn", "ignore"}
         Handling of t/r outside the set's validity range (numbers only).
@@ -297,10 +328,11 @@ def hinge_factors(E, w, r, t, *, formula: str = "thesis", on_range: str = "raise
     >>> hinge_factors(71.7e9, 10e-3, 2e-3, 0.05e-3)
     Traceback (most recent call last):
     ...
-    stagectl.errors.StagectlInputError: hinge ratio t/r = 0.025 is outside the validity range 0.05 <= t/r <= 0.65 of the 'thesis' formula set
+    stagectl.errors.StagectlInputError: hinge ratio t/r = 0.025 is outside the validity range 0.05 <= t/r <= 0.65 of the 'yong2008' formula set
     """
+    formula = formula_set(formula)
     check_hinge_dimensions(r, t, w, formula=formula, on_range=on_range)
-    if formula == "thesis":
+    if formula == "yong2008":
         c_th = rotational_compliance_yong(E, w, r, t)                    # eq 3-21
         c_y = transverse_compliance_lobontiu(E, w, r, t)                 # eq 3-18
         c_x = axial_compliance_exact(E, w, r, t)                         # eq 3-20
@@ -315,7 +347,7 @@ def hinge_factors(E, w, r, t, *, formula: str = "thesis", on_range: str = "raise
     return HingeFactors(C_x_Fx=c_x, C_y_Fy=c_y, C_y_Mz=r * c_th, C_th_Mz=c_th)  # eq 3-19
 
 
-def hinge_compliance(E, w, r, t, *, formula: str = "thesis", on_range: str = "raise"):
+def hinge_compliance(E, w, r, t, *, formula: str = "yong2008", on_range: str = "raise"):
     """The 3x3 end-frame compliance matrix (thesis eq 3-17) [m/N, 1/N, rad/(N m)].
 
     Parameters
@@ -324,7 +356,7 @@ def hinge_compliance(E, w, r, t, *, formula: str = "thesis", on_range: str = "ra
         Young's modulus [Pa].
     w, r, t : float
         Width (plate thickness), notch radius, minimum thickness [m].
-    formula : {"thesis", "exact", "paros_weisbord"}
+    formula : {"yong2008", "exact", "paros_weisbord"}
         Formula set (see the module docstring).
     on_range : {"raise", "warn", "ignore"}
         Handling of t/r outside the set's validity range.

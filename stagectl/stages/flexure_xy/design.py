@@ -29,7 +29,7 @@ import numpy as np
 from ...errors import StagectlInputError
 from .params import FlexureStageParams
 from .dynamics import mass_breakdown, natural_frequency_from
-from ...mechanics.hinges import FORMULA_SETS, hinge_compliance
+from ...mechanics.hinges import formula_set, hinge_compliance
 from .limits import CONSTRAINT_NAMES, constraint_values
 from .mechanisms import stage_core
 from ...mechanics.pso import ParticleSwarm
@@ -41,7 +41,7 @@ __all__ = ["VARIABLES", "design_model", "design_function", "DesignResult", "eval
 VARIABLES = ("r", "t", "l1", "l2")
 
 
-def design_model(p: FlexureStageParams, r, t, l1, l2, *, formula: str = "thesis",
+def design_model(p: FlexureStageParams, r, t, l1, l2, *, formula: str = "yong2008",
                  force: str = "operating") -> dict:
     """Frequency, input stiffness and constraints for dimensions ``(r, t, l1, l2)``.
 
@@ -63,12 +63,11 @@ def design_model(p: FlexureStageParams, r, t, l1, l2, *, formula: str = "thesis"
                 constraints=cons)
 
 
-def design_function(p: FlexureStageParams, *, formula: str = "thesis", force: str = "operating"):
+def design_function(p: FlexureStageParams, *, formula: str = "yong2008", force: str = "operating"):
     """CasADi function ``x [m] (4) -> (frequency [Hz], g (7), input stiffness [N/m])``."""
     import casadi as ca
 
-    if formula not in FORMULA_SETS:
-        raise StagectlInputError(f"hinge formula '{formula}' is not one of {', '.join(FORMULA_SETS)}")
+    formula = formula_set(formula)
     x = ca.SX.sym("x", 4)
     d = design_model(p, x[0], x[1], x[2], x[3], formula=formula, force=force)
     gvec = ca.vertcat(*[d["constraints"][k] for k in CONSTRAINT_NAMES])
@@ -145,7 +144,7 @@ def _bounds_hit(p: FlexureStageParams, x) -> list[str]:
     return out
 
 
-def evaluate_design(p: FlexureStageParams, x, *, formula: str = "thesis",
+def evaluate_design(p: FlexureStageParams, x, *, formula: str = "yong2008",
                     force: str = "operating") -> tuple[float, float, dict]:
     """``(frequency [Hz], input stiffness [N/m], constraints)`` at ``x`` with numpy."""
     d = design_model(p, *[float(v) for v in x], formula=formula, force=force)
@@ -165,7 +164,7 @@ def _result(p, method, x, formula, force, message, **kw) -> DesignResult:
                         message=message, **kw)
 
 
-def optimize_pso(p: FlexureStageParams, *, rng: np.random.Generator, formula: str = "thesis",
+def optimize_pso(p: FlexureStageParams, *, rng: np.random.Generator, formula: str = "yong2008",
                  force: str = "operating", max_iterations: int | None = None,
                  progress: Callable[[int, float], None] | None = None) -> DesignResult:
     """The thesis's PSO (section 5.2) on the design problem.
@@ -210,7 +209,7 @@ def optimize_pso(p: FlexureStageParams, *, rng: np.random.Generator, formula: st
                    history=-pso.history_ * f_scale)
 
 
-def optimize_ipopt(p: FlexureStageParams, x0=None, *, formula: str = "thesis",
+def optimize_ipopt(p: FlexureStageParams, x0=None, *, formula: str = "yong2008",
                    force: str = "operating") -> DesignResult:
     """Gradient-based solution of the same problem with CasADi/IPOPT.
 
@@ -237,7 +236,7 @@ def optimize_ipopt(p: FlexureStageParams, x0=None, *, formula: str = "thesis",
                    iterations=int(stats.get("iter_count", 0)))
 
 
-def frequency_map(p: FlexureStageParams, pair: str, n: int = 25, *, formula: str = "thesis",
+def frequency_map(p: FlexureStageParams, pair: str, n: int = 25, *, formula: str = "yong2008",
                   fixed: dict | None = None):
     """Natural frequency over two dimensions, the others fixed (Fig 5.2).
 

@@ -128,7 +128,7 @@ def natural_frequency_from(K, M):
     return ns.sqrt(K / M) / (2 * math.pi)
 
 
-def lagrange_model(p: FlexureStageParams, *, formula: str = "thesis",
+def lagrange_model(p: FlexureStageParams, *, formula: str = "yong2008",
                    on_range: str = "raise") -> LagrangeModel:
     """Mass and stiffness matrices and natural frequencies of the stage (chapter 4).
 
@@ -151,7 +151,7 @@ def lagrange_model(p: FlexureStageParams, *, formula: str = "thesis",
     return LagrangeModel(M=M, K=K, masses=masses, frequencies_hz=np.sqrt(lam) / (2 * math.pi))
 
 
-def natural_frequencies(p: FlexureStageParams, *, formula: str = "thesis",
+def natural_frequencies(p: FlexureStageParams, *, formula: str = "yong2008",
                         on_range: str = "raise") -> np.ndarray:
     """The two natural frequencies of eq 4-17 [Hz], ascending.
 
@@ -159,7 +159,7 @@ def natural_frequencies(p: FlexureStageParams, *, formula: str = "thesis",
     ----------
     p : FlexureStageParams
         Stage parameters.
-    formula : {"thesis", "exact", "paros_weisbord"}
+    formula : {"yong2008", "exact", "paros_weisbord"}
         Hinge formula set.
     on_range : {"raise", "warn", "ignore"}
         Handling of t/r outside the formula set's validity range.
@@ -168,7 +168,7 @@ def natural_frequencies(p: FlexureStageParams, *, formula: str = "thesis",
 
 
 def calibrate_platform_mass(p: FlexureStageParams, target_hz: float, *,
-                            formula: str = "thesis") -> float:
+                            formula: str = "yong2008") -> float:
     """The platform mass that puts the first natural frequency at ``target_hz`` [kg].
 
     ``m_p = K_in / (2 pi f)^2 - (8/3 m_T + 2 m_E + 2/3 m_V)``; this is how the model
@@ -192,7 +192,7 @@ def calibrate_platform_mass(p: FlexureStageParams, target_hz: float, *,
     return m_p
 
 
-def consistent_mass_matrix(p: FlexureStageParams, *, formula: str = "thesis") -> np.ndarray:
+def consistent_mass_matrix(p: FlexureStageParams, *, formula: str = "yong2008") -> np.ndarray:
     """Equivalent mass from the compliance model's deformation field (check of eq 4-12).
 
     Independent of the velocity factors assumed in eqs 4-1..4-8: the static mode

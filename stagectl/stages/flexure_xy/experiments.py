@@ -39,7 +39,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     j_dev = float(np.max(np.abs(J - np.eye(2))))
     f1 = s["natural_frequencies_hz"][0]
     g = p.geometry
-    Ct = hinge_compliance(p.material.E, g.w, g.r, g.t, formula="thesis")
+    Ct = hinge_compliance(p.material.E, g.w, g.r, g.t, formula="yong2008")
     Ce = hinge_compliance(p.material.E, g.w, g.r, g.t, formula="exact")
 
     lm = lagrange_model(p)

@@ -200,7 +200,7 @@ def constraint_values(p: FlexureStageParams, r, t, l1, l2, k_s, c_tran, c_bcd, c
     }
 
 
-def design_check(p: FlexureStageParams, stage=None, *, formula: str = "thesis",
+def design_check(p: FlexureStageParams, stage=None, *, formula: str = "yong2008",
                  voltage: float | None = None, force: str = "operating") -> DesignCheck:
     """Evaluate the section 3.4 limits at ``p``'s dimensions.
 

@@ -261,7 +261,7 @@ def assemble_stage(limb_parts: dict, vertical_joint_offset: float):
     return K, G
 
 
-def stage_compliance(p: FlexureStageParams, *, formula: str = "thesis",
+def stage_compliance(p: FlexureStageParams, *, formula: str = "yong2008",
                      on_range: str = "raise") -> StageCompliance:
     """The 4-PP stage's static model at the parameters' dimensions (numpy).
 
@@ -269,7 +269,7 @@ def stage_compliance(p: FlexureStageParams, *, formula: str = "thesis",
     ----------
     p : FlexureStageParams
         Stage parameters (:func:`stagectl.stages.flexure_xy.params.load_flexure`).
-    formula : {"thesis", "exact", "paros_weisbord"}
+    formula : {"yong2008", "exact", "paros_weisbord"}
         Hinge formula set (:mod:`stagectl.mechanics.hinges`).
     on_range : {"raise", "warn", "ignore"}
         Handling of t/r outside the formula set's validity range.

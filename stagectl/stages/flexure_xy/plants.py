@@ -34,7 +34,7 @@ from .params import FlexureStageParams, load_flexure
 __all__ = ["flexure_xy_stage", "flexure_stage_matrices"]
 
 
-def flexure_stage_matrices(p: FlexureStageParams | None = None, *, formula: str = "thesis"):
+def flexure_stage_matrices(p: FlexureStageParams | None = None, *, formula: str = "yong2008"):
     """``(M, K, J)`` of the stage: mass [kg], input stiffness [N/m], Jacobian [1] (2x2)."""
     p = p if p is not None else load_flexure()[0]
     lm = lagrange_model(p, formula=formula)
@@ -43,7 +43,7 @@ def flexure_stage_matrices(p: FlexureStageParams | None = None, *, formula: str 
 
 
 def flexure_xy_stage(p: FlexureStageParams | None = None, *, damping_ratio: float | None = None,
-                     drive: str = "pzt", formula: str = "thesis") -> ct.StateSpace:
+                     drive: str = "pzt", formula: str = "yong2008") -> ct.StateSpace:
     """Continuous-time model of the XY flexure stage with named signals.
 
     Parameters

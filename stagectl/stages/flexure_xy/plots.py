@@ -21,7 +21,7 @@ def _pyplot():
     return plt
 
 
-def plot_frequency_maps(p: FlexureStageParams, *, n: int = 25, formula: str = "thesis"):
+def plot_frequency_maps(p: FlexureStageParams, *, n: int = 25, formula: str = "yong2008"):
     """Natural frequency over (r, t) and (l1, l2), the others at the thesis's
     r = 2 mm, t = 0.5 mm, l1 = l2 = 5 mm (Fig 5.2)."""
     plt = _pyplot()
@@ -69,7 +69,7 @@ def plot_hinge_formulas(E: float, w: float, r: float, *, n: int = 30):
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), sharex=True)
     names = ((0, 0, r"$C_{x,F_x}$"), (1, 1, r"$C_{y,F_y}$"), (2, 2, r"$C_{\theta_z,M_z}$"))
     # distinct line styles: sets that coincide with the exact integrals stay visible
-    styles = {"exact": dict(lw=3.0, alpha=0.45), "thesis": dict(lw=1.4, ls="--"),
+    styles = {"exact": dict(lw=3.0, alpha=0.45), "yong2008": dict(lw=1.4, ls="--"),
               "paros_weisbord": dict(lw=1.2, ls=":")}
     for formula in FORMULA_SETS:
         C = np.array([hinge_compliance(E, w, r, q * r, formula=formula) for q in ratios])

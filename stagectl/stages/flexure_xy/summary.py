@@ -20,7 +20,7 @@ from .mechanisms import double_parallelogram, stage_compliance
 __all__ = ["flexure_summary", "geometry_sensitivity", "ASSUMED_GROUPS"]
 
 
-def flexure_summary(p: FlexureStageParams, *, formula: str = "thesis",
+def flexure_summary(p: FlexureStageParams, *, formula: str = "yong2008",
                     voltage: float | None = None, force: str = "operating",
                     on_range: str = "raise") -> dict:
     """Every headline number of the stage model (numbers in CLI units).
@@ -120,7 +120,7 @@ ASSUMED_GROUPS = {
 
 
 def geometry_sensitivity(p: FlexureStageParams, *, factors=(0.5, 1.5),
-                         formula: str = "thesis") -> dict:
+                         formula: str = "yong2008") -> dict:
     """How the headline numbers move when each assumed dimension is scaled.
 
     Each group of :data:`ASSUMED_GROUPS` is multiplied by each factor (the others

@@ -72,7 +72,7 @@ class FlexureStage:
         _only(tab, {"type", "formula", "force"}, "experiment", where)
         from ...mechanics.hinges import FORMULA_SETS
 
-        formula = tab.get("formula", "thesis")
+        formula = tab.get("formula", "yong2008")
         if formula not in FORMULA_SETS:
             raise _err(where, "experiment.formula", f"{formula!r} is not one of {', '.join(FORMULA_SETS)}")
         force = tab.get("force", "operating")

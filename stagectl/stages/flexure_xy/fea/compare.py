@@ -238,7 +238,7 @@ def stage_fea(p: FlexureStageParams, *, mesh_size: float = DEFAULT_MESH_SIZE,
 
 
 def analytic_with_stem(p: FlexureStageParams, stem_width: float, *,
-                       formula: str = "thesis") -> dict:
+                       formula: str = "yong2008") -> dict:
     """The compliance-matrix output compliance with a flexible stem in every limb.
 
     The finite-element layout joins the driving block to the transverse joint's moving
@@ -316,7 +316,7 @@ def _analytic(p: FlexureStageParams, formula: str, fea_masses_g: dict | None,
 
 def fea_comparison(p: FlexureStageParams, *, mesh_size: float = DEFAULT_MESH_SIZE,
                    notch_size: float | None = None,
-                   platform_wall: float = DEFAULT_PLATFORM_WALL, formula: str = "thesis",
+                   platform_wall: float = DEFAULT_PLATFORM_WALL, formula: str = "yong2008",
                    keep: bool = False, progress=None) -> dict:
     """Finite-element and analytic figures of the stage side by side (CLI units).
 
