@@ -7,9 +7,10 @@ r"""Exponential Stribeck friction (Wang et al. 2014, eq 5).
 The viscous term :math:`\mu v` is linear and belongs in the plant's state matrix
 (the VCM table's ``-(C1+mu)/M3`` entry); :class:`StribeckFriction` is the
 nonlinear remainder, a force fed back from a velocity output of the plant into a
-force input.  At standstill the friction is set-valued: it holds the body while
-the other forces stay within the break-away force ``Fst``; the simulator resolves
-this per substep (see :mod:`stagectl.sim`).
+force input: a ``"force"`` plant element (:mod:`stagectl.plants.elements`) whose
+compiled law is :func:`stribeck_update`.  At standstill the friction is set-valued:
+it holds the body while the other forces stay within the break-away force ``Fst``;
+the simulator resolves this per substep (see :mod:`stagectl.sim`).
 
 Examples
 --------
@@ -22,14 +23,16 @@ Examples
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from ..errors import StagectlInputError
+from ..plants.elements import V_STICK
 
-__all__ = ["StribeckFriction", "stribeck_magnitude"]
+__all__ = ["StribeckFriction", "stribeck_magnitude", "stribeck_update"]
 
 
 @njit(cache=True)
@@ -49,6 +52,31 @@ def stribeck_magnitude(v, Fc, Fst, vs):
     """
     r = v / vs
     return Fc + (Fst - Fc) * np.exp(-r * r)
+
+
+# not cached: it compiles in V_STICK of plants/elements.py, and numba keys a cached
+# function on its own source file only, so an edit there would leave a stale copy
+@njit
+def stribeck_update(v0, p):
+    """The ``"force"`` element law of Stribeck friction, ``p = (Fc, Fst, vs)``.
+
+    Parameters
+    ----------
+    v0 : float
+        Start-of-substep velocity [m/s].
+    p : tuple of float
+        Coulomb friction, break-away friction [N] and Stribeck velocity [m/s].
+
+    Returns
+    -------
+    (float, float)
+        The sliding force (opposing ``v0``; 0 at rest) and the largest force the
+        contact holds: ``max(Fst, |F(v0)|)`` when sliding, ``Fst`` at rest [N].
+    """
+    if abs(v0) > V_STICK:
+        fmag = stribeck_magnitude(abs(v0), p[0], p[1], p[2])
+        return -math.copysign(fmag, v0), max(p[1], fmag)
+    return 0.0, p[1]
 
 
 @dataclass(frozen=True)
@@ -74,6 +102,35 @@ class StribeckFriction:
     Fc: float
     Fst: float
     vs: float
+
+    #: plant-element contract (:mod:`stagectl.plants.elements`)
+    placement = "force"
+    nstates = 0
+    signals = ()
+    dt = None
+    update = staticmethod(stribeck_update)
+
+    @property
+    def name(self) -> str:
+        """Label in errors: ``friction <force_input>``."""
+        return f"friction {self.force_input}"
+
+    @property
+    def inputs(self) -> list[str]:
+        """The velocity output read [m/s]."""
+        return [self.velocity_output]
+
+    @property
+    def outputs(self) -> list[str]:
+        """The force input written [N]."""
+        return [self.force_input]
+
+    @property
+    def params(self) -> np.ndarray:
+        """``(nb or 1, 3)``: (Fc, Fst, vs) per run of a batch [N, N, m/s]."""
+        vals = [np.asarray(getattr(self, k), dtype=float).ravel() for k in ("Fc", "Fst", "vs")]
+        nb = max(v.size for v in vals)
+        return np.stack([np.broadcast_to(v, (nb,)) for v in vals], axis=1)
 
     def __post_init__(self):
         for name in ("Fc", "Fst", "vs"):

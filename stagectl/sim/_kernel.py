@@ -1,16 +1,22 @@
 """Compiled (numba) inner loops of the sampled-data simulator.
 
-One plant substep of length ``h``: ``x <- Ad x + Bd u + Bf f`` with ``u`` held
-(zero-order hold) and the friction forces ``f`` held over the substep, chosen by a
-time-stepping rule for set-valued friction: a body that would reverse or that is at
-rest is stopped exactly at the end of the substep if the force needed for that
-is within the friction limit (stick), otherwise it slides with the Stribeck force
-(Gauss-Seidel over the friction elements, which the plant couples through ``Bf``).
+One controller tick: the LTI outputs ``y = C x``, the ``"sensor"`` elements, the
+measurement, the controller, the input limits, then the ``"input"`` elements (once per
+tick, their outputs held over it), then ``nsub`` plant substeps of length ``h``:
+``x <- Ad x + Bd u + Bf f`` with ``u`` held (zero-order hold) and the ``"force"``
+elements' forces ``f`` held over the substep, chosen by a time-stepping rule for
+set-valued friction: a body that would reverse or that is at rest is stopped exactly at
+the end of the substep if the force needed for that is within the force the element
+can hold (stick), otherwise it slides with the element's sliding force (Gauss-Seidel
+over the force elements, which the plant couples through ``Bf``).  The element
+contract is :mod:`stagectl.plants.elements`.
 
-The loops are compiled once per plant shape (number of states, friction elements and
-outputs; :func:`kernels`) from generated source that holds the small matrices and the
-state in scalar locals, as a C loop written for that plant would.  The arithmetic, and
-its order, is the same for every shape, so results do not depend on how a batch is split.
+The loops are compiled once per plant shape (number of states, force elements,
+outputs, element wiring; :func:`kernels`) from generated source that holds the small
+matrices and the state in scalar locals, as a C loop written for that plant would, and
+the elements' update functions as globals (inlined by the compiler).  The arithmetic,
+and its order, is the same for every shape, so results do not depend on how a batch
+is split.
 """
 
 from __future__ import annotations
@@ -21,12 +27,10 @@ import math
 import numpy as np
 from numba import njit
 
-from ..nonlinear.friction import stribeck_magnitude
+from ..nonlinear.friction import stribeck_update
+from ..plants.elements import V_STICK
 
-__all__ = ["advance", "measure", "kernels", "V_STICK"]
-
-#: speed below which a body counts as at rest [m/s]
-V_STICK = 1e-9
+__all__ = ["advance", "measure", "kernels", "V_STICK", "ElementLayout"]
 
 
 @njit(cache=True)
@@ -45,31 +49,17 @@ def _pick(a, b):
     return a[b] if a.shape[0] > 1 else a[0]
 
 
-# not cached: it compiles in stribeck_magnitude (nonlinear/friction.py), and numba keys
-# a cached kernel on its own source file only, so an edit there would leave a stale copy
-@njit
-def _slide_force(v0, Fc, Fst, vs):
-    """Stribeck magnitude at the start-of-substep speed ``|v0|`` and the sliding force."""
-    if abs(v0) > V_STICK:
-        fmag = stribeck_magnitude(abs(v0), Fc, Fst, vs)
-        return fmag, -math.copysign(fmag, v0)
-    return 0.0, 0.0
-
-
 @njit(cache=True)
-def _stick_slip(vw, wjj, v0, fmag, Fst, fs):
-    """One Gauss-Seidel update of a friction force.
+def _stick_slip(vw, wjj, v0, fs, fmax):
+    """One Gauss-Seidel update of a force element's force.
 
     ``vw``: end-of-substep velocity of the element without its own force; ``wjj``: its
-    velocity per unit own force; ``v0``, ``fmag``, ``fs``: start speed, Stribeck magnitude
-    and sliding force (:func:`_slide_force`); ``Fst``: break-away force.
+    velocity per unit own force; ``v0``: start speed; ``fs``, ``fmax``: the element's
+    sliding force and the largest force it holds (its update function).
     """
     if abs(v0) > V_STICK:
         if (vw + wjj * fs) * v0 > 0.0 or wjj <= 0.0:
             return fs                               # keeps sliding the same way
-        fmax = max(Fst, fmag)
-    else:
-        fmax = Fst                                  # break-away force at rest
     f0 = -vw / wjj                                  # force that ends the substep at rest
     if abs(f0) <= fmax:
         return f0
@@ -94,18 +84,50 @@ class _Src:
         return "\n".join(self.lines) + "\n"
 
 
-def _load_plant(put: _Src, n: int, nf: int, d: int, Ad="Ad", Bf="Bf", Cv="Cv", W="W",
+class ElementLayout(tuple):
+    """The wiring of a plant's elements as the generated loop needs it (hashable).
+
+    ``ElementLayout((forces, inputs, sensors, ue_src, nrec, ny_lti, u_direct, dfree))``:
+
+    - ``forces``: per force element ``(update, np)``;
+    - ``inputs``: per input element ``(update, sources, nz, p_off, np, x_off, ns,
+      bus)``; ``sources`` per element input ``("u", j)`` (controller output ``j``),
+      ``("d", j)`` (free input ``j``) or ``("e", k)`` (bus entry ``k``); ``bus`` the bus
+      entries its ``z`` entries go to;
+    - ``sensors``: per sensor element ``(update, sources, nz, p_off, np, x_off, ns,
+      dest)``; sources ``("y", i)`` (output ``i``, LTI or sensor); ``dest`` per ``z``
+      entry ``("y", i)`` (a plant output) or ``("r", k)`` (recorded signal ``k``);
+    - ``ue_src``: bus entries of the element-driven LTI inputs, in the order of their
+      ``Bu`` columns after the controller-driven ones;
+    - ``nrec``: recorded element signals (the input bus first, then sensor signals);
+    - ``ny_lti``: outputs of the LTI part (``C`` rows);
+    - ``u_direct``: the controller outputs that drive LTI inputs directly (the first
+      ``Bu`` columns, in this order);
+    - ``dfree``: free inputs in all (those beyond ``nd`` feed input elements only).
+    """
+
+    __slots__ = ()
+
+    @classmethod
+    def friction_only(cls, nf: int, ny: int, nu: int, nd: int) -> "ElementLayout":
+        """``nf`` Stribeck frictions, ``nu`` controller outputs driving LTI inputs, ``nd``
+        free inputs and no other elements."""
+        return cls((tuple((stribeck_update, 3) for _ in range(nf)), (), (), (), 0, ny,
+                    tuple(range(nu)), nd))
+
+
+def _load_plant(put: _Src, n: int, forces, d: int, Ad="Ad", Bf="Bf", Cv="Cv", W="W",
                 fr="fr") -> None:
-    """Scalar locals of the substep matrices and friction parameters."""
+    """Scalar locals of the substep matrices and force-element parameters."""
+    nf = len(forces)
     for i in range(n):
         for j in range(n):
             put(f"a{i}_{j} = {Ad}[{i}, {j}]", d)
         for j in range(nf):
             put(f"bf{i}_{j} = {Bf}[{i}, {j}]", d)
-    for j in range(nf):
-        put(f"fc{j} = {fr}[{j}, 0]", d)
-        put(f"fst{j} = {fr}[{j}, 1]", d)
-        put(f"vs{j} = {fr}[{j}, 2]", d)
+    for j, (_, npar) in enumerate(forces):
+        items = "".join(f"{fr}[{j}, {c}], " for c in range(npar))
+        put(f"fp{j} = ({items})", d)
         for i in range(n):
             put(f"cv{j}_{i} = {Cv}[{j}, {i}]", d)
         for l in range(nf):
@@ -126,23 +148,24 @@ def _substeps(put: _Src, n: int, nf: int, d: int) -> None:
             put(f"v0_{j} = {_dot(row, xs)}", d + 1)
             put(f"vf{j} = {_dot(row, xns)}", d + 1)
         for j in range(nf):
-            put(f"fm{j}, fs{j} = _slide_force(v0_{j}, fc{j}, fst{j}, vs{j})", d + 1)
+            put(f"fs{j}, fh{j} = force{j}(v0_{j}, fp{j})", d + 1)
             put(f"f{j} = fs{j}", d + 1)
         put("for sweep in range(3):", d + 1)
         for j in range(nf):
             vw = f"vf{j}" + "".join(f" + w{j}_{l} * f{l}" for l in range(nf) if l != j)
-            put(f"f{j} = _stick_slip({vw}, w{j}_{j}, v0_{j}, fm{j}, fst{j}, fs{j})", d + 2)
+            put(f"f{j} = _stick_slip({vw}, w{j}_{j}, v0_{j}, fs{j}, fh{j})", d + 2)
         for i in range(n):
             put(f"xw{i} = xw{i}" + "".join(f" + bf{i}_{j} * f{j}" for j in range(nf)), d + 1)
     for i in range(n):
         put(f"xv{i} = xw{i}", d + 1)
 
 
-def _advance_source(n: int, nf: int) -> str:
-    """Source of :func:`advance` for ``n`` states and ``nf`` friction elements."""
+def _advance_source(n: int, forces) -> str:
+    """Source of :func:`advance` for ``n`` states and the force elements ``forces``."""
+    nf = len(forces)
     put = _Src()
     put("def advance(x, ud, Ad, Bf, Cv, W, fr, nsub, f, work):", 0)
-    _load_plant(put, n, nf, 1)
+    _load_plant(put, n, forces, 1)
     for i in range(n):
         put(f"xv{i} = x[{i}]", 1)
         put(f"ud{i} = ud[{i}]", 1)
@@ -156,12 +179,28 @@ def _advance_source(n: int, nf: int) -> str:
     return put.text()
 
 
-def _run_batch_source(n: int, nf: int, ny: int, nu: int, nd: int) -> str:
+def _src_expr(src) -> str:
+    kind, j = src
+    return {"u": f"u[{j}]", "d": f"drow[{j}]", "e": f"eb{j}", "y": f"y[{j}]"}[kind]
+
+
+def _element_views(put: _Src, elements, prefix: str, d: int) -> None:
+    """Per element: its parameter and state views of the run and its w, z buffers."""
+    for j, (_, srcs, nz, p_off, npar, x_off, ns, _) in enumerate(elements):
+        put(f"{prefix}p{j} = epb[{p_off}:{p_off + npar}]", d)
+        put(f"{prefix}x{j} = estate_b[{x_off}:{x_off + ns}]", d)
+        put(f"{prefix}w{j} = np.zeros({len(srcs)})", d)
+        put(f"{prefix}z{j} = np.zeros({nz})", d)
+
+
+def _run_batch_source(n: int, ny: int, nu: int, nd: int, lay: ElementLayout) -> str:
     """Source of the closed-loop batch runner (see :func:`kernels`)."""
+    forces, inputs, sensors, ue_src, nrec, ny_lti, u_direct, dfree = lay
+    nf, nue, nud = len(forces), len(ue_src), len(u_direct)
     put = _Src()
     put("def run_batch(kernel, Ad, Bu, Bf, Bdist, C, meas_idx, quant, noise, ulo, uhi, fvel, "
         "fr, dist, x0, cparams, cstate, ref, nsub, Tc, nu, out_y, out_ym, out_u, out_x, "
-        "b0, b1):", 0)
+        "eparams, estate, out_e, b0, b1):", 0)
     put("nt = out_y.shape[1]", 1)
     put("record_x = out_x.shape[1] == nt", 1)
     put("for b in range(b0, b1):", 1)
@@ -175,22 +214,37 @@ def _run_batch_source(n: int, nf: int, ny: int, nu: int, nd: int) -> str:
     put("u = np.zeros(out_u.shape[2])", 2)
     put("ym = np.zeros(meas_idx.shape[0])", 2)
     put(f"y = np.zeros({ny})", 2)
-    _load_plant(put, n, nf, 2, Ad="Adb", Bf="Bfb", fr="frb")
+    if inputs or sensors:
+        put("epb = _pick(eparams, b)", 2)
+        put("estate_b = _pick(estate, b).copy()", 2)
+        _element_views(put, inputs, "ie", 2)
+        _element_views(put, sensors, "se", 2)
+    _load_plant(put, n, forces, 2, Ad="Adb", Bf="Bfb", fr="frb")
     for i in range(n):
         put(f"xv{i} = xb[{i}]", 2)
-        for j in range(nu):
+        for j in range(nud + nue):
             put(f"bu{i}_{j} = Bub[{i}, {j}]", 2)
         for j in range(nd):
             put(f"bd{i}_{j} = Bdb[{i}, {j}]", 2)
-    for i in range(ny):
+    for i in range(ny_lti):
         for j in range(n):
             put(f"c{i}_{j} = Cb[{i}, {j}]", 2)
     for j in range(nf):
         put(f"f{j} = 0.0", 2)
     put("for k in range(nt):", 2)
     xs = [f"xv{i}" for i in range(n)]
-    for i in range(ny):
+    for i in range(ny_lti):
         put(f"y[{i}] = {_dot([f'c{i}_{j}' for j in range(n)], xs)}", 3)
+    if sensors or inputs:
+        put("tk = k * Tc", 3)
+    for j, (_, srcs, nz, *_rest, dest) in enumerate(sensors):
+        for i, src in enumerate(srcs):
+            put(f"sew{j}[{i}] = {_src_expr(src)}", 3)
+        put(f"senel{j}(tk, Tc, sew{j}, sex{j}, sep{j}, sez{j})", 3)
+        for i, (kind, idx) in enumerate(dest):
+            put(f"y[{idx}] = sez{j}[{i}]" if kind == "y" else f"out_e[b, k, {idx}] = sez{j}[{i}]",
+                3)
+    for i in range(ny):
         put(f"out_y[b, k, {i}] = y[{i}]", 3)
     put("measure(y, meas_idx, quant, noiseb, k, ym)", 3)
     put("kernel(k, k * Tc, ym, refb[k], state, params, u)", 3)
@@ -203,62 +257,84 @@ def _run_batch_source(n: int, nf: int, ny: int, nu: int, nd: int) -> str:
     put("if record_x:", 3)
     for i in range(n):
         put(f"out_x[b, k, {i}] = xv{i}", 4)
-    if nd:
+    if dfree:
         put("drow = distb[k if distb.shape[0] > 1 else 0]", 3)
+    for j, (_, srcs, nz, *_rest, bus) in enumerate(inputs):
+        for i, src in enumerate(srcs):
+            put(f"iew{j}[{i}] = {_src_expr(src)}", 3)
+        put(f"inel{j}(tk, Tc, iew{j}, iex{j}, iep{j}, iez{j})", 3)
+        for i, kb in enumerate(bus):
+            put(f"eb{kb} = iez{j}[{i}]", 3)
+            put(f"out_e[b, k, {kb}] = eb{kb}", 3)
     for i in range(n):
-        terms = ([(f"bu{i}_{j}", f"u[{j}]") for j in range(nu)]
+        terms = ([(f"bu{i}_{c}", f"u[{j}]") for c, j in enumerate(u_direct)]
+                 + [(f"bu{i}_{nud + c}", f"eb{kb}") for c, kb in enumerate(ue_src)]
                  + [(f"bd{i}_{j}", f"drow[{j}]") for j in range(nd)])
         put(f"ud{i} = {_dot(*zip(*terms)) if terms else '0.0'}", 3)
     _substeps(put, n, nf, 3)
     return put.text()
 
 
-def _compile(source: str, name: str, label: str):
-    ns = {"_slide_force": _slide_force, "_stick_slip": _stick_slip, "_pick": _pick,
-          "measure": measure, "np": np}
+def _compile(source: str, name: str, label: str, lay: ElementLayout):
+    forces, inputs, sensors = lay[0], lay[1], lay[2]
+    ns = {"_stick_slip": _stick_slip, "_pick": _pick, "measure": measure, "np": np}
+    ns.update({f"force{j}": e[0] for j, e in enumerate(forces)})
+    ns.update({f"inel{j}": e[0] for j, e in enumerate(inputs)})
+    ns.update({f"senel{j}": e[0] for j, e in enumerate(sensors)})
     exec(compile(source, f"<stagectl.sim {label}>", "exec"), ns)
     return njit(nogil=True)(ns[name])
 
 
 @functools.lru_cache(maxsize=None)
-def _advance_kernel(n: int, nf: int):
-    """The compiled substep loop for ``n`` states and ``nf`` friction elements.
+def _advance_kernel(n: int, forces: tuple):
+    """The compiled substep loop for ``n`` states and the force elements ``forces``
+    (``(update, np)`` each).
 
     Generated source (:func:`_advance_source`): the matrices and the state live in
     scalar locals, so the compiler keeps them in registers as it would for a C loop
     over fixed-size arrays; the sums run in the same order as a loop over the entries.
     """
-    return _compile(_advance_source(int(n), int(nf)), "advance", f"advance n={n} nf={nf}")
+    lay = ElementLayout((forces, (), (), (), 0, 0, (), 0))
+    return _compile(_advance_source(int(n), forces), "advance",
+                    f"advance n={n} nf={len(forces)}", lay)
 
 
 @functools.lru_cache(maxsize=None)
-def kernels(n: int, nf: int, ny: int, nu: int, nd: int):
+def kernels(n: int, nf: int, ny: int, nu: int, nd: int, layout: ElementLayout | None = None):
     """Compiled closed-loop batch runner for one plant shape.
 
     Parameters
     ----------
     n, nf, ny : int
-        Plant states, friction elements and outputs.
+        Plant states, force elements and outputs (of the LTI part and of sensor
+        elements).
     nu, nd : int
-        Controller-driven plant inputs and free (disturbance) inputs.
+        Controller outputs (limited) and free (disturbance) inputs of the LTI part.
+    layout : ElementLayout, optional
+        The plant's elements; default ``nf`` Stribeck frictions and nothing else.
 
     Returns
     -------
     numba dispatcher
         ``run_batch(kernel, Ad, Bu, Bf, Bdist, C, meas_idx, quant, noise, ulo, uhi, fvel,
         fr, dist, x0, cparams, cstate, ref, nsub, Tc, nu, out_y, out_ym, out_u, out_x,
-        b0, b1)``: the closed-loop runs ``b0 <= b < b1`` of a batch, run ``b`` using index
-        ``b`` of every batched array (index 0 of arrays with a leading dimension of 1).
-        Generated source as :func:`_advance_kernel`, the state kept in scalars across
-        ticks.  Releases the GIL, so disjoint ranges of one batch run in parallel
-        threads.  Compiled on first use, once per process (numba caches neither
-        generated functions nor functions taking a dispatcher argument).
+        eparams, estate, out_e, b0, b1)``: the closed-loop runs ``b0 <= b < b1`` of a
+        batch, run ``b`` using index ``b`` of every batched array (index 0 of arrays
+        with a leading dimension of 1).  ``Bu`` holds the columns of the LTI inputs the
+        controller drives, then those the input elements drive.  Generated source as :func:`_advance_kernel`,
+        the state kept in scalars across ticks.  Releases the GIL, so disjoint ranges
+        of one batch run in parallel threads.  Compiled on first use, once per process
+        (numba caches neither generated functions nor functions taking a dispatcher
+        argument).
     """
-    return _compile(_run_batch_source(int(n), int(nf), int(ny), int(nu), int(nd)),
-                    "run_batch", f"run_batch n={n} nf={nf} ny={ny} nu={nu} nd={nd}")
+    lay = ElementLayout.friction_only(nf, ny, nu, nd) if layout is None else layout
+    if len(lay[0]) != nf:
+        raise ValueError("layout and nf disagree on the force elements")
+    return _compile(_run_batch_source(int(n), int(ny), int(nu), int(nd), lay),
+                    "run_batch", f"run_batch n={n} nf={nf} ny={ny} nu={nu} nd={nd}", lay)
 
 
-def advance(x, ud, Ad, Bf, Cv, W, fr, nsub, f, work):
+def advance(x, ud, Ad, Bf, Cv, W, fr, nsub, f, work, forces=None):
     """``nsub`` substeps from ``x`` (in place) with the held input term ``ud = Bd u``.
 
     Parameters
@@ -268,19 +344,21 @@ def advance(x, ud, Ad, Bf, Cv, W, fr, nsub, f, work):
     ud : ndarray
         ``(n,)`` held input term ``Bd u`` of the substep.
     Ad, Bf : ndarray
-        Substep transition matrix ``(n, n)`` and friction input matrix ``(n, nf)``.
+        Substep transition matrix ``(n, n)`` and force input matrix ``(n, nf)``.
     Cv, W : ndarray
-        Friction velocity rows ``(nf, n)`` of ``C`` and ``W = Cv Bf``.
+        Velocity rows ``(nf, n)`` of ``C`` read by the force elements, ``W = Cv Bf``.
     fr : ndarray
-        ``(nf, 3)`` friction parameters (Fc, Fst, vs).
+        ``(nf, np)`` force-element parameters (for friction: Fc, Fst, vs).
     nsub : int
         Number of substeps.
     f : ndarray
-        ``(nf,)`` friction forces of the last substep (output).
+        ``(nf,)`` forces of the last substep (output).
     work : ndarray
-        Scratch space of ``n + 3 nf`` floats (the generated loop keeps its temporaries
-        in registers and leaves it untouched).
+        Scratch space (the generated loop keeps its temporaries in registers and
+        leaves it untouched).
+    forces : tuple, optional
+        ``(update, np)`` per force element; default Stribeck friction for each row of
+        ``fr``.
     """
-    _advance_kernel(x.shape[0], fr.shape[0])(x, ud, Ad, Bf, Cv, W, fr, int(nsub), f, work)
-
-
+    forces = tuple((stribeck_update, 3) for _ in range(fr.shape[0])) if forces is None else forces
+    _advance_kernel(x.shape[0], tuple(forces))(x, ud, Ad, Bf, Cv, W, fr, int(nsub), f, work)

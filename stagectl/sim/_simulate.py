@@ -12,7 +12,8 @@ import numpy as np
 
 from ..control.protocol import check_controller
 from ..errors import StagectlInputError
-from ._kernel import advance, kernels, measure
+from ._kernel import ElementLayout, advance, kernels, measure
+from ..plants.elements import element_arrays
 from ._plant import SampledPlant
 from ._result import SimulationResult
 
@@ -95,6 +96,96 @@ def _threads(threads: int | None) -> int:
     return int(threads)
 
 
+@dataclass
+class _Wiring:
+    """How a controller's outputs, the free inputs and the plant's elements connect."""
+
+    u_lti: np.ndarray          # LTI input of each directly driving controller output
+    ue_lti: np.ndarray         # LTI inputs driven by input elements
+    free: list                 # free plant inputs: LTI ones first, then element inputs
+    free_lti: np.ndarray       # LTI input index of the LTI free inputs
+    recorded: list             # element signals recorded (input bus, then sensor signals)
+    elements: list             # input elements then sensor elements (layout order)
+    eparams: np.ndarray        # (1 or nb, total np) packed element parameters
+    estate: np.ndarray         # (1 or nb, total ns) packed initial element states
+    layout: ElementLayout
+
+
+def _wiring(plant: SampledPlant, controller, Tc: float) -> _Wiring:
+    u_names = list(controller.outputs)
+    for s in u_names:
+        plant.input_index(s)                        # unknown name: clear error
+    forced = {f.outputs[0] for f in plant.frictions}
+    if forced & set(u_names):
+        raise StagectlInputError("a plant input is driven twice (controller and friction)")
+    lti = plant.lti_input_names
+    u_direct = tuple(j for j, s in enumerate(u_names) if s in lti)
+    free = [s for s in plant.input_names if s not in u_names and s not in forced]
+    free = [s for s in free if s in lti] + [s for s in free if s not in lti]
+    free_lti = np.array([plant.lti_input_index(s) for s in free if s in lti], dtype=np.int64)
+    elems = plant.input_elements + plant.sensor_elements
+    for e in elems:
+        edt = getattr(e, "dt", None)
+        if edt is not None and abs(edt - Tc) > 1e-12 * Tc:
+            raise StagectlInputError(f"plant element {getattr(e, 'name', type(e).__name__)} "
+                                     f"was made for dt = {edt:g} s, the controller ticks at "
+                                     f"dt = {Tc:g} s")
+    arrays = [element_arrays(e) for e in elems]
+    nbe = max([1] + [a.shape[0] for pa in arrays for a in pa])
+    eparams = np.zeros((nbe, sum(pa[0].shape[1] for pa in arrays)))
+    estate = np.zeros((nbe, sum(pa[1].shape[1] for pa in arrays)))
+    offs_p, offs_x = [], []
+    op = ox = 0
+    for pa, xa in arrays:
+        eparams[:, op:op + pa.shape[1]] = pa
+        estate[:, ox:ox + xa.shape[1]] = xa
+        offs_p.append(op)
+        offs_x.append(ox)
+        op += pa.shape[1]
+        ox += xa.shape[1]
+    bus: dict[str, int] = {}
+    recorded: list[str] = []
+    inputs = []
+    for j, e in enumerate(plant.input_elements):
+        srcs = []
+        for s in e.inputs:
+            if s in bus:
+                srcs.append(("e", bus[s]))
+            elif s in u_names:
+                srcs.append(("u", u_names.index(s)))
+            else:
+                srcs.append(("d", free.index(s)))
+        dest = []
+        for s in list(e.outputs) + list(getattr(e, "signals", ())):
+            bus[s] = len(recorded)
+            dest.append(bus[s])
+            recorded.append(s)
+        nz = len(dest)
+        inputs.append((e.update, tuple(srcs), nz, offs_p[j], arrays[j][0].shape[1], offs_x[j],
+                       arrays[j][1].shape[1], tuple(dest)))
+    ue = list(plant.element_driven)
+    sensors = []
+    ny_lti = len(plant.lti_output_names)
+    for jj, e in enumerate(plant.sensor_elements):
+        j = len(plant.input_elements) + jj
+        srcs = tuple(("y", plant.output_index(s)) for s in e.inputs)
+        dest = [("y", plant.output_index(s)) for s in e.outputs]
+        for s in getattr(e, "signals", ()):
+            dest.append(("r", len(recorded)))
+            recorded.append(s)
+        sensors.append((e.update, srcs, len(dest), offs_p[j], arrays[j][0].shape[1], offs_x[j],
+                        arrays[j][1].shape[1], tuple(dest)))
+    fr, _, _ = plant.friction_arrays()
+    forces = tuple((f.update, element_arrays(f)[0].shape[1]) for f in plant.frictions)
+    layout = ElementLayout((forces, tuple(inputs), tuple(sensors),
+                            tuple(bus[s] for s in ue), len(recorded), ny_lti, u_direct,
+                            len(free)))
+    return _Wiring(np.array([plant.lti_input_index(u_names[j]) for j in u_direct],
+                            dtype=np.int64),
+                   np.array([plant.lti_input_index(s) for s in ue], dtype=np.int64),
+                   free, free_lti, recorded, elems, eparams, estate, layout)
+
+
 def _batch3(a):
     a = np.ascontiguousarray(a, dtype=float)
     return a[None] if a.ndim == 2 else a
@@ -161,29 +252,26 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
     nt = int(round(t_final / Tc)) + 1
     t = np.arange(nt) * Tc
 
-    u_idx = np.array([plant.input_index(s) for s in controller.outputs], dtype=np.int64)
+    w = _wiring(plant, controller, Tc)
+    u_idx = w.u_lti
     meas_idx = np.array([plant.output_index(s) for s in controller.inputs], dtype=np.int64)
     fr, f_in, f_vel = plant.friction_arrays()
-    taken = set(u_idx.tolist()) | set(f_in.tolist())
-    if len(taken) != len(u_idx) + len(f_in):
-        raise StagectlInputError("a plant input is driven twice (controller and friction)")
-    d_names = [s for i, s in enumerate(plant.input_names) if i not in taken]
-    d_idx = np.array([plant.input_index(s) for s in d_names], dtype=np.int64)
+    d_names = w.free
 
     Ad, Bd = plant.discretize(Tc / substeps)
-    Bu = np.ascontiguousarray(Bd[:, :, u_idx])
+    Bu = np.ascontiguousarray(Bd[:, :, np.concatenate([u_idx, w.ue_lti])])
     Bf = np.ascontiguousarray(Bd[:, :, f_in])
-    Bdist = np.ascontiguousarray(Bd[:, :, d_idx])
+    Bdist = np.ascontiguousarray(Bd[:, :, w.free_lti])
     C = np.ascontiguousarray(plant.C)
 
-    dist = np.zeros((1, 1, len(d_idx)))
+    dist = np.zeros((1, 1, len(d_names)))
     disturbances = dict(disturbances or {})
     unknown = set(disturbances) - set(d_names)
     if unknown:
         raise StagectlInputError(f"disturbance on {sorted(unknown)}: not a free plant input "
                                  f"(free: {', '.join(d_names) or 'none'})")
     if disturbances:
-        dist = np.zeros((1, nt, len(d_idx)))
+        dist = np.zeros((1, nt, len(d_names)))
         for j, name in enumerate(d_names):
             v = disturbances.get(name, 0.0)
             v = v(t) if callable(v) else v
@@ -220,6 +308,11 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
     out_ym = np.empty((nb, nt, len(meas_idx)))
     out_u = np.empty((nb, nt, nu + len(extra)))
     out_x = np.empty((nb, nt if record_states else 0, n))
+    out_e = np.empty((nb, nt, len(w.recorded)))
+    clash = set(w.recorded) & (set(extra) | set(controller.outputs))
+    if clash:
+        raise StagectlInputError(f"signal(s) {sorted(clash)} reported by both the controller "
+                                 "and a plant element")
 
     use_compiled = hasattr(controller, "compile") if compiled is None else compiled
     if use_compiled:
@@ -230,11 +323,12 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
         ref = _batch3(cc.ref)
         if ref.shape[1] != nt:
             raise StagectlInputError(f"controller reference has {ref.shape[1]} ticks, need {nt}")
-        run_batch = kernels(n, len(f_in), len(plant.output_names), nu, len(d_idx))
+        run_batch = kernels(n, len(f_in), len(plant.output_names), nu, len(w.free_lti),
+                            w.layout)
         def args(ref_rows):
             return (cc.kernel, Ad, Bu, Bf, Bdist, plant.C, meas_idx, quant, noise, lo, hi,
                     f_vel, fr, dist, x0a, cparams, cstate, ref_rows, int(substeps), Tc, nu,
-                    out_y, out_ym, out_u, out_x)
+                    out_y, out_ym, out_u, out_x, w.eparams, w.estate, out_e)
         nthreads = min(nb, _threads(threads))
         if nthreads <= 1:
             run_batch(*args(ref), 0, nb)
@@ -251,6 +345,8 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
         pick = lambda a, b: a[b] if a.shape[0] > 1 else a[0]  # noqa: E731
         f = np.zeros(len(f_in))
         work = np.empty(n + 3 * len(f_in))
+        ny_lti = len(plant.lti_output_names)
+        nlti = len(w.free_lti)
         for b in range(nb):
             controller.reset()
             Adb, Bub, Bfb, Bdb, Cb, frb = (pick(a, b) for a in (Ad, Bu, Bf, Bdist, C, fr))
@@ -259,8 +355,21 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
             x = pick(x0a, b).copy()
             noiseb, distb = pick(noise, b), pick(dist, b)
             ym = np.zeros(len(meas_idx))
+            epb, esb = pick(w.eparams, b), pick(w.estate, b).copy()
+            views = [(epb[e[3]:e[3] + e[4]], esb[e[5]:e[5] + e[6]]) for e in w.elements]
+            bus = np.zeros(len(w.recorded))
+            y = np.zeros(len(plant.output_names))
             for k in range(nt):
-                y = Cb @ x
+                y[:ny_lti] = Cb @ x
+                drow = distb[k if distb.shape[0] > 1 else 0]
+                for (upd, srcs, nz, *_r, dest), (pe, xe) in zip(w.layout[2], views[len(w.layout[1]):]):
+                    z = np.zeros(nz)
+                    upd(t[k], Tc, np.array([y[i] for _, i in srcs], dtype=float), xe, pe, z)
+                    for i, (kind, idx) in enumerate(dest):
+                        if kind == "y":
+                            y[idx] = z[i]
+                        else:
+                            bus[idx] = z[i]
                 measure(y, meas_idx, quant, noiseb, k, ym)
                 u = np.asarray(controller.step(t[k], ym.copy()), dtype=float).ravel()
                 if u.shape[0] != nu + len(extra):
@@ -270,14 +379,24 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
                 out_y[b, k], out_ym[b, k], out_u[b, k] = y, ym, u
                 if record_states:
                     out_x[b, k] = x
-                ud = Bub @ u[:nu] + Bdb @ distb[k if distb.shape[0] > 1 else 0]
-                advance(x, ud, Adb, Bfb, Cv, W, frb, int(substeps), f, work)
+                val = {"u": u, "d": drow, "e": bus}
+                for (upd, srcs, nz, *_r, dest), (pe, xe) in zip(w.layout[1], views):
+                    z = np.zeros(nz)
+                    upd(t[k], Tc, np.array([val[kind][i] for kind, i in srcs], dtype=float),
+                        xe, pe, z)
+                    bus[list(dest)] = z
+                out_e[b, k] = bus
+                ulti = u[:nu] if not w.elements else np.concatenate(
+                    [u[list(w.layout[6])], bus[list(w.layout[3])]])
+                ud = Bub @ ulti + Bdb @ drow[:nlti]
+                advance(x, ud, Adb, Bfb, Cv, W, frb, int(substeps), f, work, w.layout[0])
 
     sq = (lambda a: a) if nb > 1 else (lambda a: a[0])
     outputs = {s: sq(out_y[:, :, i]) for i, s in enumerate(plant.output_names)}
     measured = {s: sq(out_ym[:, :, i]) for i, s in enumerate(controller.inputs)}
     inputs = {s: sq(out_u[:, :, i]) for i, s in enumerate(controller.outputs)}
     signals = {s: sq(out_u[:, :, nu + i]) for i, s in enumerate(extra)}
+    signals.update({s: sq(out_e[:, :, i]) for i, s in enumerate(w.recorded)})
     states = ({s: sq(out_x[:, :, i]) for i, s in enumerate(plant.state_names)}
               if record_states else {})
     return SimulationResult(t, outputs, measured, inputs, signals, states, batch=nb > 1)
