@@ -109,9 +109,21 @@ class _Wiring:
     eparams: np.ndarray        # (1 or nb, total np) packed element parameters
     estate: np.ndarray         # (1 or nb, total ns) packed initial element states
     layout: ElementLayout
+    kernel_shape: tuple        # the arguments of kernels()
 
 
 def _wiring(plant: SampledPlant, controller, Tc: float) -> _Wiring:
+    """The wiring for ``controller`` on ``plant``; remembered per plant (like
+    :meth:`SampledPlant.discretize`, the plant is not meant to change)."""
+    cache = plant.__dict__.setdefault("_wirings", {})
+    key = (tuple(controller.outputs), Tc)
+    w = cache.get(key)
+    if w is None:
+        w = cache[key] = _make_wiring(plant, controller, Tc)
+    return w
+
+
+def _make_wiring(plant: SampledPlant, controller, Tc: float) -> _Wiring:
     u_names = list(controller.outputs)
     for s in u_names:
         plant.input_index(s)                        # unknown name: clear error
@@ -180,10 +192,14 @@ def _wiring(plant: SampledPlant, controller, Tc: float) -> _Wiring:
     layout = ElementLayout((forces, tuple(inputs), tuple(sensors),
                             tuple(bus[s] for s in ue), len(recorded), ny_lti, u_direct,
                             len(free)))
+    # left writable: numba types a read-only array argument on its slow path (about
+    # 10 us per call); the loops copy the state and never write the parameters
+    n, nf, ny = plant.nstates, len(forces), len(plant.output_names)
     return _Wiring(np.array([plant.lti_input_index(u_names[j]) for j in u_direct],
                             dtype=np.int64),
                    np.array([plant.lti_input_index(s) for s in ue], dtype=np.int64),
-                   free, free_lti, recorded, elems, eparams, estate, layout)
+                   free, free_lti, recorded, elems, eparams, estate, layout,
+                   (n, nf, ny, len(u_names), len(free_lti), layout))
 
 
 def _batch3(a):
@@ -323,8 +339,7 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
         ref = _batch3(cc.ref)
         if ref.shape[1] != nt:
             raise StagectlInputError(f"controller reference has {ref.shape[1]} ticks, need {nt}")
-        run_batch = kernels(n, len(f_in), len(plant.output_names), nu, len(w.free_lti),
-                            w.layout)
+        run_batch = kernels(*w.kernel_shape)
         def args(ref_rows):
             return (cc.kernel, Ad, Bu, Bf, Bdist, plant.C, meas_idx, quant, noise, lo, hi,
                     f_vel, fr, dist, x0a, cparams, cstate, ref_rows, int(substeps), Tc, nu,
