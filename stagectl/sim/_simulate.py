@@ -318,7 +318,7 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
         x0a = np.asarray(x0, dtype=float).reshape(-1, n)
 
     extra = list(getattr(controller, "signals", []))
-    nu = len(u_idx)
+    nu = len(controller.outputs)
     # every entry is written by the loop (compiled or not)
     out_y = np.empty((nb, nt, len(plant.output_names)))
     out_ym = np.empty((nb, nt, len(meas_idx)))
@@ -371,7 +371,8 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
             noiseb, distb = pick(noise, b), pick(dist, b)
             ym = np.zeros(len(meas_idx))
             epb, esb = pick(w.eparams, b), pick(w.estate, b).copy()
-            views = [(epb[e[3]:e[3] + e[4]], esb[e[5]:e[5] + e[6]]) for e in w.elements]
+            views = [(epb[e[3]:e[3] + e[4]], esb[e[5]:e[5] + e[6]])
+                     for e in w.layout[1] + w.layout[2]]
             bus = np.zeros(len(w.recorded))
             y = np.zeros(len(plant.output_names))
             for k in range(nt):

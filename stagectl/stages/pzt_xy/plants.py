@@ -6,12 +6,15 @@ The signal chain of one axis (Huang 2011, Fig 7.11 and section 8.1) is
     (rate-dependent asymmetric PI stack model) -> [log creep] -> free displacement d -> stage
 
 With a zero-order-hold voltage the rate-independent hysteresis output is piecewise
-constant too, so amplifier + hysteresis + creep are a discrete block
-(:class:`PztActuator`) applied to the controller's output before the simulator's hold;
-:class:`PztDrivenController` wraps "controller followed by actuators" into the
-controller protocol of :func:`stagectl.sim.simulate`, driving the flexure stage's
-inputs ``d_x``/``d_y``.  :func:`pzt_flexure_plant` gives the stage as a
-:class:`~stagectl.sim.SampledPlant` with the laser sensors' noise.
+constant too, so amplifier + hysteresis + creep are a discrete block applied to the
+controller's output before the simulator's hold.  :func:`pzt_xy_plant` puts them in
+the plant as ``"input"`` elements (:mod:`stagectl.plants.elements`; amplifier ->
+rate-dependent PI hysteresis -> creep per axis, :func:`pzt_actuator_elements`) that the
+simulator's compiled loop runs: the controller drives the voltages ``u_x``/``u_y`` and
+measures only the laser sensors.  :func:`pzt_flexure_plant` is the bare stage (inputs
+``d_x``/``d_y``) with the sensors' noise.  :class:`PztActuator` is the same block in
+Python (one sample per ``step``), and :class:`PztDrivenController`, deprecated, wraps
+"controller followed by actuators" into the controller protocol for the bare stage.
 
 The "true" hysteresis (:class:`StackHysteresis`, the default of :func:`pzt_actuator`) is
 of another model class than the Preisach model the controllers identify: a
@@ -46,9 +49,9 @@ References
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
-import scipy.linalg
 from numba import njit
 from scipy.optimize import least_squares
 
@@ -59,7 +62,8 @@ from .params import (AmplifierParams, CreepParams, PztStageParams, StackHysteres
 
 __all__ = ["smooth_density_weights", "smooth_preisach_model", "fit_smooth_density",
            "StackHysteresis", "stack_hysteresis", "fit_stack_hysteresis",
-           "PztActuator", "pzt_actuator", "PztDrivenController", "pzt_flexure_plant"]
+           "PztActuator", "pzt_actuator", "PztDrivenController", "pzt_flexure_plant",
+           "pzt_actuator_elements", "pzt_xy_plant"]
 
 
 def smooth_density_weights(n: int, coercive_tilt: float, interaction_tilt: float,
@@ -392,17 +396,9 @@ class PztActuator:
         self.hysteresis = hysteresis.copy()
         self.v_max = min(amplifier.voltage_max, hysteresis.u_max)
         self.v_min = max(0.0, hysteresis.u_min)
-        wn = 2.0 * math.pi * amplifier.natural_frequency
-        z = amplifier.damping_ratio
-        A = np.array([[0.0, 1.0], [-wn * wn, -2.0 * z * wn]])
-        B = np.array([[0.0], [wn * wn]])
-        M = scipy.linalg.expm(np.block([[A, B], [np.zeros((1, 3))]]) * dt)
-        self._Ad, self._Bd = M[:2, :2], M[:2, 2]
+        self.amplifier = amplifier
         self.dt = float(dt)
         self.creep = creep if (creep is not None and creep.per_decade > 0) else None
-        if self.creep is not None:
-            taus = self.creep.tau_min * 10.0 ** np.arange(self.creep.decades)
-            self._creep_a = np.exp(-dt / taus)
         self.reset()
 
     def reset(self, v0: float = 0.0) -> None:
@@ -413,14 +409,27 @@ class PztActuator:
         v0 : float
             Voltage to rest at [V].
         """
+        from ...nonlinear.elements import amplifier_element, log_creep_element
+
         v0 = float(np.clip(v0, self.v_min, self.v_max))
-        self._x = np.array([v0, 0.0])
+        amp = self.amplifier
+        # the laws of the in-loop elements (one implementation), run here from Python
+        self._amp = amplifier_element("v_command", "v_amp", v_min=self.v_min, v_max=self.v_max,
+                                      natural_frequency=amp.natural_frequency,
+                                      damping_ratio=amp.damping_ratio, dt=self.dt, v0=v0)
         self.hysteresis.reset(v0 if v0 > self.hysteresis.u_min else None)
         d0 = self.hysteresis.output
-        self._creep = None if self.creep is None else np.full(self.creep.decades, d0)
-        self._creep0 = d0
-        self.rail_clips_ = 0
+        self._creep = None if self.creep is None else log_creep_element(
+            "d_hyst", "d", per_decade=self.creep.per_decade, tau_min=self.creep.tau_min,
+            decades=self.creep.decades, dt=self.dt, d0=d0)
+        self._w = np.zeros(1)
+        self._z = np.zeros(1)
         self.voltage = v0
+
+    @property
+    def rail_clips_(self) -> int:
+        """Samples whose amplifier output was clipped to the rails."""
+        return int(self._amp.state[2])
 
     def step(self, v_command: float) -> float:
         """Advance one sample with the held command [V]; return the free displacement [m].
@@ -430,20 +439,67 @@ class PztActuator:
         v_command : float
             Commanded voltage, held over the sample [V].
         """
-        v = float(self._x[0])
-        if v > self.v_max or v < self.v_min:
-            self.rail_clips_ += 1
-            v = min(max(v, self.v_min), self.v_max)
+        w, z = self._w, self._z
+        w[0] = float(v_command)
+        a = self._amp
+        a.update(0.0, self.dt, w, a.state, a.params, z)   # output before the command acts
+        v = float(z[0])
         self.voltage = v
         d = self.hysteresis.step(v)
-        self._x = self._Ad @ self._x + self._Bd * float(v_command)   # x+ = Ad x + Bd u
         if self._creep is not None:
             # each lag c_i follows d with time constant tau_i; the sum of their growth is
             # about gamma * d * (decades elapsed) after a step: log creep
-            extra = self.creep.per_decade * float(np.sum(self._creep - self._creep0))
-            self._creep = self._creep_a * self._creep + (1.0 - self._creep_a) * d
-            return d + extra
+            c = self._creep
+            w[0] = d
+            c.update(0.0, self.dt, w, c.state, c.params, z)
+            return float(z[0])
         return d
+
+    def elements(self, command: str, output: str) -> list:
+        """This actuator, from rest at 0 V, as ``"input"`` plant elements.
+
+        Amplifier -> stack hysteresis -> creep (if enabled), the same arithmetic as
+        :meth:`step`, run by the simulator's compiled loop (:func:`pzt_xy_plant`).
+        Intermediate signals: ``v_amp_<output>`` [V] and, with creep,
+        ``d_hyst_<output>`` [m].
+
+        Parameters
+        ----------
+        command, output : str
+            The voltage command (a plant input) and the free displacement it gives
+            (an input of the flexure stage).
+
+        Returns
+        -------
+        list of PlantElement
+        """
+        from ...nonlinear.elements import (amplifier_element, log_creep_element,
+                                           rate_dependent_pi_element)
+
+        h = self.hysteresis
+        if not isinstance(h, StackHysteresis):
+            raise StagectlInputError("the in-loop actuator needs the stack hysteresis "
+                                     f"(true_model='stack'), not {type(h).__name__}")
+        if abs(h.dt - self.dt) > 1e-12 * self.dt:
+            raise StagectlInputError("stack hysteresis dt differs from the actuator's dt")
+        v_amp = f"v_amp_{output}"
+        d_h = f"d_hyst_{output}" if self.creep is not None else output
+        amp = self.amplifier
+        els = [amplifier_element(command, v_amp, natural_frequency=amp.natural_frequency,
+                                 damping_ratio=amp.damping_ratio, v_min=self.v_min,
+                                 v_max=self.v_max, dt=self.dt, name=f"amplifier {command}")]
+        sp = h.sp
+        els.append(rate_dependent_pi_element(
+            v_amp, d_h, u_min=h.u_min, u_max=h.u_max, stroke=h.stroke,
+            static_fraction=sp.static_fraction, asymmetry=sp.asymmetry,
+            rate_time=sp.rate_time, thresholds=h._r, weights=h._w, dt=h.dt,
+            name=f"stack hysteresis {output}"))
+        if self.creep is not None:
+            els.append(log_creep_element(d_h, output, per_decade=self.creep.per_decade,
+                                         tau_min=self.creep.tau_min,
+                                         decades=self.creep.decades, dt=self.dt,
+                                         name=f"creep {output}"))
+        return els
 
 
 def pzt_actuator(p: PztStageParams, dt: float | None = None, *, creep: bool = True,
@@ -473,7 +529,11 @@ def pzt_actuator(p: PztStageParams, dt: float | None = None, *, creep: bool = Tr
 
 
 class PztDrivenController:
-    """Controller protocol for "voltage controller followed by PZT actuators".
+    """Controller protocol for "voltage controller followed by PZT actuators" (deprecated).
+
+    Deprecated: the actuators belong to the plant.  ``simulate(pzt_xy_plant(...),
+    controller)`` runs the same actuators as plant elements inside the compiled loop
+    (:func:`pzt_xy_plant`), with the same results.
 
     Parameters
     ----------
@@ -490,6 +550,9 @@ class PztDrivenController:
     """
 
     def __init__(self, controller, actuators, outputs):
+        warnings.warn("PztDrivenController is deprecated: simulate(pzt_xy_plant(...), "
+                      "controller) runs the actuators in the plant", DeprecationWarning,
+                      stacklevel=2)
         self.controller = controller
         self.actuators = list(actuators)
         self.outputs = list(outputs)
@@ -560,3 +623,79 @@ def pzt_flexure_plant(flexure_params=None, pzt_params: PztStageParams | None = N
     sys = flexure_xy_stage(fp, damping_ratio=damping_ratio)
     std = pp.sensor.noise_std if noise else 0.0
     return SampledPlant(sys, noise_std={"x": std, "y": std} if std > 0 else None)
+
+
+def pzt_actuator_elements(p: PztStageParams, axis: str, dt: float | None = None, *,
+                          creep: bool = True) -> list:
+    """The PZT actuator of one axis as plant elements: ``u_<axis>`` -> ``d_<axis>``.
+
+    Amplifier (``v_amp_d_<axis>``), stack hysteresis and, if ``creep``, log creep
+    (:meth:`PztActuator.elements`).
+
+    Parameters
+    ----------
+    p : PztStageParams
+        The PZT stage parameters.
+    axis : {"x", "y"}
+        The axis.
+    dt : float or None
+        Controller tick [s]; None: the model file's sample rate.
+    creep : bool
+        Include the model file's log creep.
+    """
+    if axis not in ("x", "y"):
+        raise StagectlInputError(f"axis must be 'x' or 'y', got {axis!r}")
+    act = pzt_actuator(p, dt, creep=creep)
+    return act.elements(f"u_{axis}", f"d_{axis}")
+
+
+def pzt_xy_plant(flexure_params=None, pzt_params: PztStageParams | None = None, *,
+                 axes=("x", "y"), noise: bool = True, creep: bool = True,
+                 damping_ratio: float | None = None, dt: float | None = None):
+    """The PZT flexure XY stage with its actuators in the plant, voltages in.
+
+    The flexure stage of :func:`pzt_flexure_plant` behind one PZT actuator per axis in
+    ``axes`` (amplifier, rate-dependent PI stack hysteresis, log creep) as ``"input"``
+    elements the simulator's compiled loop runs once per tick.  Inputs ``u_<axis>``
+    [V] for the axes in ``axes`` (``d_<axis>`` [m] of the other axes stays a free
+    input); outputs ``x, y, v_x, v_y`` [m, m/s] with the laser-sensor noise on ``x``
+    and ``y``.  The result records ``v_amp_d_<axis>`` and ``d_<axis>`` as signals.
+
+    Parameters
+    ----------
+    flexure_params : FlexureStageParams, optional
+        The flexure stage; None: the bundled model file.
+    pzt_params : PztStageParams, optional
+        The PZT stage; None: the bundled model file.
+    axes : sequence of {"x", "y"}
+        Axes with an actuator.
+    noise : bool
+        Add the sensor noise ``sensor.noise_std`` [m] on ``x`` and ``y``.
+    creep : bool
+        Include the model file's log creep.
+    damping_ratio : float, optional
+        Modal damping ratio [1]; None: the flexure model file's.
+    dt : float, optional
+        Controller tick the actuators are discretised at [s]; None: the model file's
+        sample rate (a controller of another ``dt`` is refused by ``simulate``).
+
+    Returns
+    -------
+    stagectl.sim.SampledPlant
+
+    Examples
+    --------
+    >>> plant = pzt_xy_plant(axes=("x",))
+    >>> plant.input_names
+    ['d_y', 'u_x']
+    """
+    from ...sim import SampledPlant
+    from .params import load_pzt
+
+    pp = pzt_params if pzt_params is not None else load_pzt()[0]
+    axes = tuple(axes)
+    if not axes or len(set(axes)) != len(axes) or any(a not in ("x", "y") for a in axes):
+        raise StagectlInputError(f"axes must be 'x' and/or 'y', got {axes}")
+    bare = pzt_flexure_plant(flexure_params, pp, noise=noise, damping_ratio=damping_ratio)
+    els = [e for a in axes for e in pzt_actuator_elements(pp, a, dt, creep=creep)]
+    return SampledPlant(bare.sys, elements=els, noise_std=bare.noise_std or None)
