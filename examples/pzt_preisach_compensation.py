@@ -1,10 +1,11 @@
 """PZT flexure stage: identify the Preisach hysteresis on the stage, then track with
 inverse feed-forward and PID.
 
-The simulated stage (``sc.pzt_flexure_plant``) is the flexure XY stage driven by a
-PZT stack per axis; behind each stack sit a drive amplifier, the stack's "true"
-hysteresis (a smooth Preisach density) and log creep (``sc.pzt_actuator``); the
-laser sensor adds noise.  As on the bench:
+The simulated stage (``sc.pzt_xy_plant``) is the flexure XY stage driven by a
+PZT stack per axis; in the plant, behind each voltage input, sit a drive amplifier,
+the stack's "true" hysteresis (a rate-dependent Prandtl-Ishlinskii stack model) and
+log creep, run by the simulator's compiled loop; the controller sees only the laser
+sensor, which adds noise.  As on the bench:
 
 1. **Identify**: play a decaying sinusoid (``sc.decaying_sine_voltage``: every
    loop rises from the lower voltage, its falling half is a first-order reversal
@@ -40,15 +41,16 @@ import stagectl as sc
 KINDS = ("open-loop", "feedforward", "pid", "pid+ff")
 
 
-def identify(p, plant, rng, *, loop_period: float):
+def identify(p, flexure, rng, *, loop_period: float):
     """Fit the Preisach model of the X axis from an open-loop decaying sinusoid."""
     hp, ip = p.hysteresis, p.identification
     dt = 1.0 / ip.sample_rate
     _, u = sc.decaying_sine_voltage(hp.voltage_min, hp.voltage_max, n_loops=ip.loops,
                                     loop_period=loop_period, dt=dt)
     playback = sc.VoltagePlayback(u, dt=dt, drive=["u_x"], measure=["x"])
-    driven = sc.PztDrivenController(playback, [sc.pzt_actuator(p, dt)], ["d_x"])
-    rec = sc.simulate(plant, driven, dt * (len(u) - 1), rng=rng, record_states=False)
+    # the actuator (amplifier, hysteresis, creep) runs in the plant at the playback's tick
+    plant = sc.pzt_xy_plant(flexure, p, axes=("x",), dt=dt)
+    rec = sc.simulate(plant, playback, dt * (len(u) - 1), rng=rng, record_states=False)
     ident = sc.PreisachIdentifier(ip.mesh_cells, method="mesh",
                                   u_range=(hp.voltage_min, hp.voltage_max))
     return ident.fit(rec["u_x"], rec["x_meas"], rec.t), rec
@@ -68,10 +70,9 @@ def main(argv=None) -> dict:
 
     p, _ = sc.load_pzt()
     flexure, _ = sc.load_flexure()
-    plant = sc.pzt_flexure_plant(flexure, p)
     rng = np.random.default_rng(args.seed)
 
-    ident, rec = identify(p, plant, rng, loop_period=args.loop_period)
+    ident, rec = identify(p, flexure, rng, loop_period=args.loop_period)
     model = ident.model_
     span = float(np.ptp(rec["x"]))
     print(f"identified {ident.method_} Preisach model ({ident.n_forcs_} reversal curves) from "
@@ -80,6 +81,7 @@ def main(argv=None) -> dict:
 
     c = p.control
     dt = 1.0 / c.sample_rate
+    plant = sc.pzt_xy_plant(flexure, p, axes=("x",), dt=dt)
     lo, hi, f = 0.0, args.range, args.frequency
 
     def reference(t):
@@ -90,8 +92,7 @@ def main(argv=None) -> dict:
         ctrl = sc.make_pzt_controller(kind, reference, dt=dt, model=model, measure=["x"],
                                       drive=["u_x"], kp=c.kp, ki=c.ki, kd=c.kd, tf=c.tf,
                                       u_limits=(0.0, c.voltage_limit))
-        driven = sc.PztDrivenController(ctrl, [sc.pzt_actuator(p, dt)], ["d_x"])
-        res = sc.simulate(plant, driven, 1.0 / f, rng=np.random.default_rng(args.seed + 1),
+        res = sc.simulate(plant, ctrl, 1.0 / f, rng=np.random.default_rng(args.seed + 1),
                           record_states=False)
         err = res["x"] - res["ref_x"]
         out[kind] = {"max_error_pct_of_range": float(100 * np.max(np.abs(err)) / (hi - lo)),

@@ -17,7 +17,7 @@ from ..errors import StagectlInputError
 from ..io import save_figure
 from ..nonlinear.preisach import load_model
 from ..stages.pzt_xy.params import load_pzt
-from ..stages.pzt_xy.plants import PztDrivenController, pzt_actuator, pzt_flexure_plant
+from ..stages.pzt_xy.plants import pzt_xy_plant
 from ..sim import simulate
 from ._common import print_json, quantity_type, seed_int
 
@@ -74,8 +74,7 @@ def track(args: argparse.Namespace) -> int:
     ctrl = make_pzt_controller(args.controller, ref, dt=dt, model=model, measure=["x"],
                                drive=["u_x"], kp=c.kp, ki=c.ki, kd=c.kd, tf=c.tf,
                                u_limits=u_lim, gain=nominal_gain(model, u_lim[1]))
-    loop = PztDrivenController(ctrl, [pzt_actuator(p, dt)], ["d_x"])
-    res = simulate(pzt_flexure_plant(pzt_params=p), loop, duration,
+    res = simulate(pzt_xy_plant(pzt_params=p, axes=("x",), dt=dt), ctrl, duration,
                    rng=np.random.default_rng(args.seed + 1), record_states=False)
     err = res["x"] - res["ref_x"]
     ff = ctrl.feedforward[0] if ctrl.feedforward else None

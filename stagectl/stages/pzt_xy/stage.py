@@ -53,7 +53,7 @@ def pzt_step(params, *, model=None, height: float = 9.6e-6, start: float = 0.0,
     from ...errors import StagectlInputError
     from ...sim import simulate
     from .feedforward import make_pzt_controller
-    from .plants import PztDrivenController, pzt_actuator, pzt_flexure_plant
+    from .plants import pzt_xy_plant
 
     if gains != "model":
         raise StagectlInputError(f"--gains {gains}: the pzt-xy step runs the model file's PID "
@@ -71,9 +71,8 @@ def pzt_step(params, *, model=None, height: float = 9.6e-6, start: float = 0.0,
     ctrl = make_pzt_controller("pid", ref, dt=dt, model=None, measure=["x"], drive=["u_x"],
                                kp=c.kp, ki=c.ki, kd=c.kd, tf=c.tf,
                                u_limits=(0.0, c.voltage_limit))
-    plant = pzt_flexure_plant(pzt_params=params)
-    res = simulate(plant, PztDrivenController(ctrl, [pzt_actuator(params, dt)], ["d_x"]),
-                   duration, rng=np.random.default_rng(seed), record_states=False)
+    plant = pzt_xy_plant(pzt_params=params, axes=("x",), dt=dt)
+    res = simulate(plant, ctrl, duration, rng=np.random.default_rng(seed), record_states=False)
     return StepRun(res, "x", x0, x1, drive="u_x", info={"gains": "model", "controller": "pid"})
 
 

@@ -23,7 +23,7 @@ from ....io import save_figure
 from ....metrics.step import step_metrics
 from ....metrics.tracking import circle_contour_error
 from ..params import PztStageParams, load_pzt
-from ..plants import PztDrivenController, pzt_actuator, pzt_flexure_plant
+from ..plants import PztDrivenController, pzt_actuator, pzt_flexure_plant, pzt_xy_plant
 from ....report import ExperimentContext, ExperimentResult, Row
 from ....sim import simulate
 from .hysteresis import identify_on_simulated_stage
@@ -56,14 +56,72 @@ class PztSetup:
         self.u_limits = (0.0, p.control.voltage_limit)
         self.gain = nominal_gain(self.model, self.u_limits[1])
         self.plant = pzt_flexure_plant(pzt_params=p)
+        self._actuated = {}
 
-    def controller(self, kind: str, reference, axes=("x",)):
-        """``kind`` controller on ``axes`` behind the simulated PZTs."""
+    def actuated_plant(self, axes=("x",)):
+        """The stage with the PZT actuators of ``axes`` in the plant (voltages in).
+
+        Parameters
+        ----------
+        axes : sequence of str
+            Axes with an actuator.
+        """
+        axes = tuple(axes)
+        if axes not in self._actuated:
+            self._actuated[axes] = pzt_xy_plant(pzt_params=self.p, axes=axes, dt=self.dt)
+        return self._actuated[axes]
+
+    def voltage_controller(self, kind: str, reference, axes=("x",)):
+        """``kind`` controller on ``axes``: measured positions in, voltages ``u_<axis>`` out.
+
+        Parameters
+        ----------
+        kind : str
+            One of the four structures (``CONTROLLER_KINDS``).
+        reference : callable
+            ``reference(t) -> array (n_axes,)`` [m].
+        axes : sequence of str
+            Controlled axes.
+        """
         c = self.p.control
-        ctrl = make_pzt_controller(kind, reference, dt=self.dt, model=self.model,
+        return make_pzt_controller(kind, reference, dt=self.dt, model=self.model,
                                    measure=list(axes), drive=[f"u_{a}" for a in axes],
                                    kp=c.kp, ki=c.ki, kd=c.kd, tf=c.tf, u_limits=self.u_limits,
                                    gain=self.gain)
+
+    def run(self, kind: str, reference, t_final: float, rng, axes=("x",)):
+        """Simulate the ``kind`` controller on ``axes`` with the actuators in the plant.
+
+        Parameters
+        ----------
+        kind : str
+            Controller structure.
+        reference : callable
+            ``reference(t) -> array (n_axes,)`` [m].
+        t_final : float
+            Simulated time [s].
+        rng : numpy.random.Generator
+            Source of the sensor noise.
+        axes : sequence of str
+            Controlled axes.
+        """
+        return simulate(self.actuated_plant(axes), self.voltage_controller(kind, reference, axes),
+                        t_final, rng=rng, record_states=False)
+
+    def controller(self, kind: str, reference, axes=("x",)):
+        """``kind`` controller on ``axes`` behind the simulated PZTs, for :attr:`plant`
+        (deprecated: :meth:`run` puts the actuators in the plant).
+
+        Parameters
+        ----------
+        kind : str
+            Controller structure.
+        reference : callable
+            ``reference(t) -> array (n_axes,)`` [m].
+        axes : sequence of str
+            Controlled axes.
+        """
+        ctrl = self.voltage_controller(kind, reference, axes)
         acts = [pzt_actuator(self.p, self.dt) for _ in axes]
         return PztDrivenController(ctrl, acts, [f"d_{a}" for a in axes])
 
@@ -76,8 +134,7 @@ def sinusoid_reference(t, lo=SINE_RANGE[0], hi=SINE_RANGE[1], f=SINE_FREQUENCY):
 def tracking_run(setup: PztSetup, kind: str, t_final: float, seed: int):
     """The 0.04 Hz sinusoid on X with controller ``kind``; returns (result, metrics)."""
     ref = lambda t: np.array([sinusoid_reference(t)])  # noqa: E731
-    res = simulate(setup.plant, setup.controller(kind, ref), t_final,
-                   rng=np.random.default_rng(seed), record_states=False)
+    res = setup.run(kind, ref, t_final, np.random.default_rng(seed))
     err = res["x"] - res["ref_x"]
     span = SINE_RANGE[1] - SINE_RANGE[0]
     return res, {"max_error_pct_of_range": float(100 * np.max(np.abs(err)) / span),
@@ -90,8 +147,7 @@ def _steps(ctx, s: PztSetup, rows, values, figs):
     ref = lambda t: np.array([STEP if t >= T_STEP else 0.0])  # noqa: E731
     out = {}
     for kind in ("open-loop", "pid+ff"):
-        res = simulate(s.plant, s.controller(kind, ref), t_final,
-                       rng=np.random.default_rng(ctx.seed + 10), record_states=False)
+        res = s.run(kind, ref, t_final, np.random.default_rng(ctx.seed + 10))
         out[kind] = res
     t = out["open-loop"].t
     x_ol = out["open-loop"]["x"]
@@ -137,8 +193,8 @@ def _sinusoid(ctx, s: PztSetup, rows, values, figs):
     ctrl = FeedforwardPIDController(lambda t: np.array([sinusoid_reference(t)]), dt=s.dt,
                                     measure=["x"], drive=["u_x"], feedforward=[ff],
                                     u_limits=s.u_limits)
-    res_tab = simulate(s.plant, PztDrivenController(ctrl, [pzt_actuator(s.p, s.dt)], ["d_x"]),
-                       t_final, rng=np.random.default_rng(ctx.seed + 20), record_states=False)
+    res_tab = simulate(s.actuated_plant(("x",)), ctrl, t_final,
+                       rng=np.random.default_rng(ctx.seed + 20), record_states=False)
     e_tab = res_tab["x"] - res_tab["ref_x"]
     span = SINE_RANGE[1] - SINE_RANGE[0]
     tab = {"max_error_pct_of_range": float(100 * np.max(np.abs(e_tab)) / span),
@@ -208,8 +264,8 @@ def _circles(ctx, s: PztSetup, rows, values, figs):
             th = w * (t - lead)
             return np.array([c - R * math.cos(th), c - R * math.sin(th)])
 
-        res = simulate(s.plant, s.controller("pid+ff", ref, axes=("x", "y")), lead + period,
-                       rng=np.random.default_rng(ctx.seed + 30), record_states=False)
+        res = s.run("pid+ff", ref, lead + period, np.random.default_rng(ctx.seed + 30),
+                    axes=("x", "y"))
         on = res.t >= lead
         pts = np.vstack([res["x"][on], res["y"][on]])
         ce = circle_contour_error((c, c), R, pts)
@@ -249,8 +305,8 @@ def _repeat(ctx, s: PztSetup, rows, values, figs):
         return np.array([POINT[0] * g, POINT[1] * g])
 
     ctx.progress(f"pzt control: {n} moves to (9.4, 9.4) um")
-    res = simulate(s.plant, s.controller("pid+ff", ref, axes=("x", "y")), n * cycle,
-                   rng=np.random.default_rng(ctx.seed + 40), record_states=False)
+    res = s.run("pid+ff", ref, n * cycle, np.random.default_rng(ctx.seed + 40),
+                axes=("x", "y"))
     k_end = np.array([int(round((j * cycle + ramp + hold) / s.dt)) - 1 for j in range(n)])
     mx, my = res["x_meas"][k_end], res["y_meas"][k_end]
     tx, ty = res["x"][k_end], res["y"][k_end]

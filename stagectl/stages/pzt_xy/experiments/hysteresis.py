@@ -34,7 +34,8 @@ from ....nonlinear.prandtl_ishlinskii import PrandtlIshlinskiiIdentifier
 from ....nonlinear.preisach import (PreisachIdentifier, decaying_sine_voltage, prediction_errors,
                                   straight_line_errors)
 from ..params import PztStageParams, load_pzt
-from ..plants import PztDrivenController, fit_smooth_density, pzt_actuator, pzt_flexure_plant
+from ..plants import (PztDrivenController, fit_smooth_density, pzt_actuator,  # noqa: F401
+                      pzt_flexure_plant, pzt_xy_plant)
 from ....report import ExperimentContext, ExperimentResult, Row
 from ....sim import simulate
 
@@ -70,9 +71,8 @@ def load_measured_loops(path: Path):
 
 def simulate_voltage_record(p: PztStageParams, voltages, dt: float, rng, *, noise: bool = True):
     """Play a voltage sequence into the simulated X axis; return the result."""
-    plant = pzt_flexure_plant(pzt_params=p, noise=noise)
-    ctrl = PztDrivenController(VoltagePlayback(voltages, dt=dt, drive=["u_x"], measure=["x"]),
-                               [pzt_actuator(p, dt)], ["d_x"])
+    plant = pzt_xy_plant(pzt_params=p, axes=("x",), noise=noise, dt=dt)
+    ctrl = VoltagePlayback(voltages, dt=dt, drive=["u_x"], measure=["x"])
     return simulate(plant, ctrl, dt * (len(voltages) - 1), rng=rng, record_states=False)
 
 
