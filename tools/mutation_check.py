@@ -89,6 +89,7 @@ class Mutation:
 MODULE_TESTS = {
     "stagectl/sim/_kernel.py": ["tests/test_sim.py"],
     "stagectl/nonlinear/friction.py": ["tests/test_sim.py"],
+    "stagectl/nonlinear/elements.py": ["tests/test_plant_elements.py", "tests/test_pzt_plant.py"],
     "stagectl/control/pid.py": ["tests/test_pid.py", "tests/test_pid_antiwindup.py"],
     "stagectl/stages/vcm_xy/cascade.py": ["tests/test_cascade.py"],
     "stagectl/trajectories.py": ["tests/test_trajectories.py"],
@@ -113,6 +114,7 @@ MODULE_TESTS = {
 
 _K = "stagectl/sim/_kernel.py"
 _F = "stagectl/nonlinear/friction.py"
+_E = "stagectl/nonlinear/elements.py"
 _P = "stagectl/control/pid.py"
 _C = "stagectl/stages/vcm_xy/cascade.py"
 _T = "stagectl/trajectories.py"
@@ -133,7 +135,7 @@ MUTATIONS = [
     # --- simulator kernel: friction time-stepping, quantisation, saturation
     Mutation("K1", _K, "if (vw + wjj * fs) * v0 > 0.0 or wjj <= 0.0:",
              "if (vw + wjj * fs) * v0 < 0.0 or wjj <= 0.0:", "stick/slip test sign"),
-    Mutation("K2", _K, 'put(f"fst{j} = {fr}[{j}, 1]", d)', 'put(f"fst{j} = {fr}[{j}, 0]", d)',
+    Mutation("K2", _F, "return 0.0, p[1]", "return 0.0, p[0]",
              "static (break-away) friction read as the Coulomb level"),
     Mutation("K3", _K, "return -math.copysign(fmax, vw)", "return math.copysign(fmax, vw)",
              "break-away friction pushes instead of opposing"),
@@ -144,6 +146,13 @@ MUTATIONS = [
              "lower actuator limit dropped"),
     Mutation("K6", _K, 'f" + bf{i}_{j} * f{j}"', 'f" - bf{i}_{j} * f{j}"',
              "friction force enters with the wrong sign"),
+    # --- actuator-chain element laws
+    Mutation("E1", _E, "sc = 1.0 + p[6] * abs(a - x[0]) / p[7]",
+             "sc = 1.0 + p[6] * (a - x[0]) / p[7]", "play thresholds shrink on falling inputs"),
+    Mutation("E2", _E, "x[0] = (p[0] * x0 + p[1] * x1) + p[4] * u",
+             "x[0] = (p[0] * x0 + p[1] * x1) - p[4] * u", "amplifier input enters negated"),
+    Mutation("E3", _E, "x[1 + i] = a * x[1 + i] + (1.0 - a) * d",
+             "x[1 + i] = a * x[1 + i] + a * d", "creep lag gain wrong"),
     # --- friction law
     Mutation("F1", _F, "return Fc + (Fst - Fc) * np.exp(-r * r)",
              "return Fc + (Fst - Fc) * np.exp(-r)", "Stribeck exponent 1 instead of 2"),

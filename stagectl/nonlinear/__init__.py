@@ -1,5 +1,7 @@
-"""Nonlinear elements: Stribeck friction, Preisach and Prandtl–Ishlinskii hysteresis
-(encoder quantisation and noise are part of :class:`stagectl.sim.SampledPlant`).
+"""Nonlinear elements: Stribeck friction, Preisach and Prandtl–Ishlinskii hysteresis,
+the compiled laws of actuator-chain plant elements (amplifier, rate-dependent PI
+hysteresis, log creep; :mod:`stagectl.nonlinear.elements`); encoder quantisation and
+noise are part of :class:`stagectl.sim.SampledPlant`.
 
 The names below are imported on first use (``stagectl.nonlinear.PreisachModel``).
 """
@@ -10,6 +12,10 @@ from .._lazy import attach
 _LAZY = {
     "StribeckFriction": ".friction",
     "stribeck_magnitude": ".friction",
+    "stribeck_update": ".friction",
+    "amplifier_element": ".elements",
+    "rate_dependent_pi_element": ".elements",
+    "log_creep_element": ".elements",
     "PreisachModel": ".preisach",
     "PreisachIdentifier": ".preisach",
     "PreisachInverse": ".preisach",

@@ -129,7 +129,8 @@ class PlantElement:
     params : array_like
         ``(np,)`` or batched ``(nb, np)`` parameters [the update's layout].
     state : array_like, optional
-        ``(nstates,)`` or ``(nb, nstates)`` initial state (default zeros).
+        ``(nstates,)`` or ``(nb, nstates)`` initial state (default zeros) [the update's
+        layout].
     dt : float, optional
         Controller tick the parameters were made for [s] (None: any).
     name : str, optional
