@@ -33,7 +33,8 @@ from numba import njit
 from ..errors import StagectlInputError
 from ..plants.elements import PlantElement
 
-__all__ = ["amplifier_update", "rate_dependent_pi_update", "log_creep_update",
+__all__ = ["amplifier_update", "rate_dependent_pi_update", "rate_dependent_pi_run",
+           "log_creep_update",
            "amplifier_element", "rate_dependent_pi_element", "log_creep_element",
            "numpy_sum"]
 
@@ -202,6 +203,29 @@ def rate_dependent_pi_update(t, dt, w, x, p, z):
         s += p[9 + n + i] * zi
     st = p[3]
     z[0] = p[2] * ((1.0 - st) * (s - p[5]) + st * (a + p[4] * a * (1.0 - a)))
+
+
+@njit(cache=True)
+def rate_dependent_pi_run(v, x, p, out):
+    """:func:`rate_dependent_pi_update` over a record: one voltage per sample.
+
+    Parameters
+    ----------
+    v : ndarray
+        Voltages [V], one per sample period ``p[7]``.
+    x : ndarray
+        State, advanced in place (see :func:`rate_dependent_pi_update`).
+    p : ndarray
+        Parameters (see :func:`rate_dependent_pi_update`).
+    out : ndarray
+        Outputs [m], written.
+    """
+    w = np.zeros(1)
+    z = np.zeros(1)
+    for k in range(v.shape[0]):
+        w[0] = v[k]
+        rate_dependent_pi_update(0.0, p[7], w, x, p, z)
+        out[k] = z[0]
 
 
 def rate_dependent_pi_element(voltage: str, output: str, *, u_min: float, u_max: float,

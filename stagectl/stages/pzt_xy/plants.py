@@ -52,7 +52,6 @@ import math
 import warnings
 
 import numpy as np
-from numba import njit
 from scipy.optimize import least_squares
 
 from ...errors import StagectlInputError
@@ -162,28 +161,6 @@ def fit_smooth_density(u, y, *, u_range=None, n_cells: int = 60, stride: int = 1
 
 # ----------------------------------------------------------------------------- stack model
 
-@njit(cache=True)
-def _stack_kernel(a, dt, z, a_prev, r, w, rate_time, out):
-    """Rate-dependent plays on normalised inputs ``a``; ``out`` = sum w_i z_i; returns the
-    last input (the rate of sample t is |a[t] - a[t-1]| / dt)."""
-    for t in range(a.shape[0]):
-        x = a[t]
-        sc = 1.0 + rate_time * abs(x - a_prev) / dt
-        a_prev = x
-        s = 0.0
-        for i in range(r.shape[0]):
-            ri = r[i] * sc
-            zi = z[i]
-            if zi < x - ri:
-                zi = x - ri
-            elif zi > x + ri:
-                zi = x + ri
-            z[i] = zi
-            s += w[i] * zi
-        out[t] = s
-    return a_prev
-
-
 def _stack_thresholds(n: int, max_threshold: float, decay: float):
     r = (np.arange(n) + 0.5) / n * max_threshold
     w = np.exp(-r / decay)
@@ -239,31 +216,55 @@ class StackHysteresis:
         self.dt = float(dt)
         self._r, self._w = _stack_thresholds(sp.operators, sp.max_threshold,
                                              sp.threshold_decay)
-        self._p0 = float(np.sum(self._w * self._r))
+        # the law of the in-loop element (one implementation), run here over records
+        self._element = self.element("v", "d")
         self._buf = np.empty(1)
         self.reset()
+
+    def element(self, voltage: str, output: str, *, name: str | None = None):
+        """This model, at negative saturation, as an ``"input"`` plant element.
+
+        Parameters
+        ----------
+        voltage, output : str
+            Signal names of the voltage in [V] and the free displacement out [m].
+        name : str, optional
+            Label in errors.
+
+        Returns
+        -------
+        PlantElement
+            :func:`~stagectl.nonlinear.elements.rate_dependent_pi_element` with this
+            model's parameters and ``dt``.
+        """
+        from ...nonlinear.elements import rate_dependent_pi_element
+
+        sp = self.sp
+        return rate_dependent_pi_element(
+            voltage, output, u_min=self.u_min, u_max=self.u_max, stroke=self.stroke,
+            static_fraction=sp.static_fraction, asymmetry=sp.asymmetry,
+            rate_time=sp.rate_time, thresholds=self._r, weights=self._w, dt=self.dt,
+            name=name)
 
     def copy(self) -> "StackHysteresis":
         """An independent copy in the same state."""
         c = StackHysteresis(self.sp, self.u_min, self.u_max, self.stroke, self.dt)
-        c._z, c._a, c._y = self._z.copy(), self._a, self._y
+        c._x, c._y = self._x.copy(), self._y
         return c
 
     def reset(self, u0: float | None = None) -> None:
         """Negative saturation; then, if given, a quasi-static rise to ``u0`` [V]."""
-        self._z = self._r.copy()
-        self._a = 0.0
+        from ...nonlinear.elements import PI_DT, PI_RATE, rate_dependent_pi_run
+
+        self._x = self._element.state.copy()
         self._y = 0.0
         if u0 is not None:
-            a0 = (min(max(float(u0), self.u_min), self.u_max) - self.u_min) / (
-                self.u_max - self.u_min)
-            self._a = _stack_kernel(np.array([a0]), 1.0, self._z, a0, self._r, self._w, 0.0,
-                                    self._buf)
-            self._y = self._out(a0, self._buf[0])
-
-    def _out(self, a, P):
-        s, ka = self.sp.static_fraction, self.sp.asymmetry
-        return self.stroke * ((1.0 - s) * (P - self._p0) + s * (a + ka * a * (1.0 - a)))
+            v0 = min(max(float(u0), self.u_min), self.u_max)
+            self._x[0] = (v0 - self.u_min) / (self.u_max - self.u_min)
+            quasi_static = self._element.params.copy()
+            quasi_static[PI_RATE], quasi_static[PI_DT] = 0.0, 1.0
+            rate_dependent_pi_run(np.array([v0]), self._x, quasi_static, self._buf)
+            self._y = float(self._buf[0])
 
     @property
     def output(self) -> float:
@@ -278,13 +279,11 @@ class StackHysteresis:
         v : array_like
             Voltages [V].
         """
-        v = np.atleast_1d(np.asarray(v, dtype=float))
-        a = np.ascontiguousarray((np.clip(v, self.u_min, self.u_max) - self.u_min)
-                                 / (self.u_max - self.u_min))
-        P = np.empty_like(a)
-        self._a = _stack_kernel(a, self.dt, self._z, self._a, self._r, self._w,
-                                self.sp.rate_time, P)
-        y = self._out(a, P)
+        from ...nonlinear.elements import rate_dependent_pi_run
+
+        v = np.ascontiguousarray(np.atleast_1d(np.asarray(v, dtype=float)))
+        y = np.empty_like(v)
+        rate_dependent_pi_run(v, self._x, self._element.params, y)
         if y.size:
             self._y = float(y[-1])
         return y
@@ -473,8 +472,7 @@ class PztActuator:
         -------
         list of PlantElement
         """
-        from ...nonlinear.elements import (amplifier_element, log_creep_element,
-                                           rate_dependent_pi_element)
+        from ...nonlinear.elements import amplifier_element, log_creep_element
 
         h = self.hysteresis
         if not isinstance(h, StackHysteresis):
@@ -488,12 +486,7 @@ class PztActuator:
         els = [amplifier_element(command, v_amp, natural_frequency=amp.natural_frequency,
                                  damping_ratio=amp.damping_ratio, v_min=self.v_min,
                                  v_max=self.v_max, dt=self.dt, name=f"amplifier {command}")]
-        sp = h.sp
-        els.append(rate_dependent_pi_element(
-            v_amp, d_h, u_min=h.u_min, u_max=h.u_max, stroke=h.stroke,
-            static_fraction=sp.static_fraction, asymmetry=sp.asymmetry,
-            rate_time=sp.rate_time, thresholds=h._r, weights=h._w, dt=h.dt,
-            name=f"stack hysteresis {output}"))
+        els.append(h.element(v_amp, d_h, name=f"stack hysteresis {output}"))
         if self.creep is not None:
             els.append(log_creep_element(d_h, output, per_decade=self.creep.per_decade,
                                          tau_min=self.creep.tau_min,
