@@ -343,3 +343,9 @@ def test_pzt_plant_with_a_compiled_pid(pzt):
     with warnings.catch_warnings():
         warnings.simplefilter("error")                            # no deprecation on this path
         simulate(plant, loop(), 0.01)
+
+
+def test_plant_repr_names_its_elements():
+    plant, _ = toy_plant()
+    assert repr(plant) == ("SampledPlant(2 states; inputs u; outputs pos, vel, pos_lag; "
+                           "elements: backlash, sensor_lag)")

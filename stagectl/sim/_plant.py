@@ -140,6 +140,13 @@ class SampledPlant:
         self.input_names = [s for s in self.lti_input_names
                             if s not in self.element_driven] + external
 
+    def __repr__(self) -> str:
+        els = ", ".join(str(getattr(e, "name", type(e).__name__)) for e in self.elements)
+        batch = f", batch of {self.batch_size}" if self.batch_size > 1 else ""
+        return (f"SampledPlant({self.nstates} states{batch}; inputs "
+                f"{', '.join(self.input_names) or '-'}; outputs {', '.join(self.output_names)}"
+                f"; elements: {els or 'none'})")
+
     @property
     def nstates(self) -> int:
         return len(self.state_names)

@@ -216,9 +216,13 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
 
     The plant's linear part is discretised exactly (matrix exponential) over a
     substep ``h = controller.dt / substeps``; controller outputs are held (zero-order
-    hold) over each controller period; friction is held over each substep with the
-    stick/slip rule of :mod:`stagectl.sim._kernel`.  Multi-rate controllers tick at
-    their fastest rate and run their slow loops every N ticks.
+    hold) over each controller period; the plant's elements
+    (:mod:`stagectl.plants.elements`) run inside the loop: ``"sensor"`` elements before
+    the measurement and ``"input"`` elements after the controller, once per tick, and
+    ``"force"`` elements (friction) held over each substep with the stick/slip rule of
+    :mod:`stagectl.sim._kernel`.  Multi-rate controllers tick at their fastest rate and
+    run their slow loops every N ticks.  Element outputs and signals are recorded in
+    the result's ``signals``.
 
     Parameters
     ----------
@@ -238,8 +242,9 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
     rng : numpy.random.Generator, optional
         Source of the measurement noise (required when the plant has noise).
     disturbances : mapping, optional
-        ``{plant_input: value | f(t) | array over ticks}`` for inputs that neither
-        the controller nor friction drives (held per tick).
+        ``{plant_input: value | f(t) | array over ticks}`` for plant inputs that
+        neither the controller nor a force element drives (held per tick; an input
+        element's input left free reads it).
     record_states : bool
         Keep the state trajectory (memory: ``nb * nt * n`` floats).
     compiled : bool, optional
