@@ -169,6 +169,13 @@ def test_contract_errors_name_the_member():
         check_element(PlantElement(bad_types, "input", **good))
 
     @njit
+    def writes_x1(t, dt, w, x, p, z):
+        x[1] = w[0]
+        z[0] = x[0]
+    with pytest.raises(StagectlInputError, match=r"beyond its arrays .* 1 states"):
+        check_element(PlantElement(writes_x1, "input", nstates=1, **good))
+
+    @njit
     def one_value(v0, p):
         return 1.0
     with pytest.raises(StagectlInputError, match=r"must return \(f_slide, f_hold\)"):

@@ -148,6 +148,7 @@ def test_log_creep_grows_per_decade(params):
     assert (d10 - d1) / d1 == pytest.approx(0.02, abs=0.006)
 
 
+@pytest.mark.filterwarnings("ignore:PztDrivenController is deprecated")  # the shim itself
 def test_driven_controller_protocol_and_errors(params):
     from stagectl.stages.pzt_xy.feedforward import VoltagePlayback
     ctl = VoltagePlayback(np.full(10, 20.0), dt=1e-3, drive=["u_x"], measure=["x"])

@@ -215,8 +215,9 @@ def check_element(el) -> None:
     """Check ``el`` against the plant-element contract, with clear errors.
 
     Checks the placement, the signal names, the state size and shape of ``state``
-    and ``params``, ``dt``, and the update function: that it is compiled (or
-    compilable) with the placement's signature, by calling it once on zeros.
+    and ``params``, ``dt``, and the update function: its signature, that it stays
+    within its arrays (one call in Python on zero inputs, where indexing is checked)
+    and that it compiles and runs (one compiled call).
 
     Parameters
     ----------
@@ -291,6 +292,18 @@ def _check_update(el, placement: str, p: np.ndarray, x: np.ndarray, nin: int, nz
     if len(got) != len(want):
         raise StagectlInputError(f"{label}: update{tuple(got)} has the wrong signature; a "
                                  f"{placement} element's is update({', '.join(want)})")
+    sizes = (f"{len(p)} params, {len(x)} states, {nin} inputs, {nz} outputs+signals")
+    try:                               # in Python first: indexing is checked there
+        if placement == "force":
+            fn.py_func(0.0, tuple(float(v) for v in p))
+        else:
+            fn.py_func(0.0, 1.0, np.zeros(nin), x.copy(), p.copy(), np.zeros(nz))
+    except IndexError as exc:
+        raise StagectlInputError(f"{label}: update reads or writes beyond its arrays "
+                                 f"({exc}) with {sizes}: check nstates, params, inputs, "
+                                 "outputs and signals") from None
+    except Exception:                  # left to the compiled call below to report
+        pass
     try:
         if placement == "force":
             r = fn(0.0, tuple(float(v) for v in p))
@@ -307,8 +320,7 @@ def _check_update(el, placement: str, p: np.ndarray, x: np.ndarray, nin: int, nz
     except Exception as exc:                       # numba typing errors, index errors
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise StagectlInputError(f"{label}: update({', '.join(want)}) failed on zeros with "
-                                 f"{len(p)} params, {len(x)} states, {nin} inputs, {nz} "
-                                 f"outputs+signals: {first}") from None
+                                 f"{sizes}: {first}") from None
 
 
 def check_elements(elements, lti_inputs: Sequence[str], lti_outputs: Sequence[str]) -> None:
