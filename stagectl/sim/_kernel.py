@@ -49,7 +49,9 @@ def _pick(a, b):
     return a[b] if a.shape[0] > 1 else a[0]
 
 
-@njit(cache=True)
+# not cached: it compiles in V_STICK of plants/elements.py, and numba keys a cached
+# function on its own source file only, so an edit there would leave a stale copy
+@njit
 def _stick_slip(vw, wjj, v0, fs, fmax):
     """One Gauss-Seidel update of a force element's force.
 
