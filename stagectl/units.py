@@ -41,7 +41,9 @@ UNITS: dict[str, tuple[float, str]] = {
     "V/V": (1.0, "V/V"), "V/(A*s)": (1.0, "V/(A*s)"), "m/V": (1.0, "m/V"), "um/V": (1e-6, "m/V"),
     # mechanics
     "N": (1.0, "N"), "N/m": (1.0, "N/m"), "N/um": (1e6, "N/m"), "N*s/m": (1.0, "N*s/m"),
-    "mm/s": (1e-3, "m/s"), "um/s": (1e-6, "m/s"),
+    "mm/s": (1e-3, "m/s"), "um/s": (1e-6, "m/s"), "N/s": (1.0, "N/s"),
+    # observer noise intensities (stagectl.stages.vcm_xy.cascade_observer)
+    "N^2*s": (1.0, "N^2*s"), "N^2/s": (1.0, "N^2/s"), "(m/s)^2": (1.0, "(m/s)^2"),
     "m/s": (1.0, "m/s"), "m/s^2": (1.0, "m/s^2"), "m/N": (1.0, "m/N"), "um/N": (1e-6, "m/N"),
     "Pa": (1.0, "Pa"), "MPa": (1e6, "Pa"), "GPa": (1e9, "Pa"),
     "rad": (1.0, "rad"), "mrad": (1e-3, "rad"), "urad": (1e-6, "rad"), "µrad": (1e-6, "rad"),

@@ -61,6 +61,13 @@ def register(sub) -> None:
                    help="friction factor range of the scenarios (default 0.5:2)")
     p.add_argument("--mass-spread", type=quantity_type("1", positive=False), default=0.2,
                    help="mass spread of the scenarios (default 20%%)")
+    p.add_argument("--select", type=positive_int, default=32, metavar="N",
+                   help="plants every candidate is judged on with the full simulator: the "
+                        "tuning scenarios plus independent random draws up to N (default 32)")
+    p.add_argument("--ipopt-starts", type=positive_int, default=2, metavar="N",
+                   help="IPOPT runs from the N best starts by their simulator cost (default 2)")
+    p.add_argument("--baseline-evaluations", type=positive_int, default=200, metavar="N",
+                   help="--compare: simulator evaluations of the Nelder-Mead search (default 200)")
     p.add_argument("--mc", type=nonnegative_int, default=200,
                    help="perturbed plants of the verification (default 200)")
     p.add_argument("--seed", type=seed_int, default=2014, help="seed of the Monte Carlo plants")
@@ -74,6 +81,8 @@ def register(sub) -> None:
                    help="PID only: position-loop rate (default: the model's position_rate)")
     p.add_argument("--no-friction-load", action="store_true",
                    help="PID only: tune without the Coulomb-friction load on the table")
+    from ._vcm_args import add_estimator_args
+    add_estimator_args(p)
     p.add_argument("--compare", action="store_true",
                    help="also solve the problem derivative-free (Nelder-Mead on the simulator)")
     p.add_argument("--out", metavar="FILE", help="write the gains file (TOML)")
@@ -150,7 +159,7 @@ def _spec(args):
                         extra=dict(parse_perturbation(t) for t in args.perturb))
 
 
-def cascade_problem(args, axis: str, Ks: float):
+def cascade_problem(args, axis: str, Ks: float, observer: bool = False):
     """The :class:`~stagectl.stages.vcm_xy.tuning.cascade.CascadeProblem` the arguments describe.
 
     Parameters
@@ -161,6 +170,8 @@ def cascade_problem(args, axis: str, Ks: float):
         VCM axis (Y starts from S-curve step profiles).
     Ks : float
         PWM driver gain (the supply over ``Ks`` is the drive command limit) [V/V].
+    observer : bool
+        The starting gains run the in-loop observer.
     """
     from ..stages.vcm_xy.tuning.cascade import CascadeProblem
 
@@ -169,12 +180,47 @@ def cascade_problem(args, axis: str, Ks: float):
         from ..trajectories import Circle, TimeWarp
 
         traj = TimeWarp(Circle(16e-3, 0.05, turns=1.0), 0.1)
-    kw = {"move_times": (0.036, 0.042)} if axis == "y" else {}
+    kw = ({"move_times": (0.036, 0.042)} if axis == "y"
+          else {"profile_fractions": (0.65, 0.7, 0.75, 0.8)})
+    if observer:
+        # the observer's design rule is the robust start; the start points compete on the
+        # simulator (its cost penalises overshoot and the nominal Ms)
+        kw.update(gain_starts=((),), start_points_compete=True)
     return CascadeProblem(objective=args.objective, height=args.step, band=args.band,
                           max_overshoot=args.overshoot, u_max=args.umax / Ks, ms_max=args.ms,
                           horizon=args.horizon or (0.15 if traj is not None else 0.04),
                           trajectory=traj, max_iter=args.max_iter,
+                          ipopt_starts=getattr(args, "ipopt_starts", None),
                           voltage_headroom=getattr(args, "voltage_headroom", 1.25), **kw)
+
+
+def start_gains(params, model_path, axis: str, args):
+    """The starting gains: the controller ``stagectl step`` runs on ``axis`` by default
+    (X: the design rule with the disturbance observer; Y: the design rule with the fixed
+    friction compensation), or the ``--velocity`` / ``--friction`` given.
+
+    Parameters
+    ----------
+    params : VcmStageParams
+        Nominal plant.
+    model_path : str or None
+        Model file whose ``[control]`` group gives the design rule.
+    axis : {"x", "y"}
+        VCM axis.
+    args : argparse.Namespace
+        ``stagectl tune`` arguments (``velocity``, ``friction``: None for the default).
+    """
+    from ..stages.vcm_xy.cascade import CascadeDesign, CascadeGains
+    from ._vcm_args import DEFAULT_FRICTION, DEFAULT_VELOCITY
+
+    design = CascadeDesign.from_model(model_path)
+    friction = getattr(args, "friction", None) or DEFAULT_FRICTION[axis]
+    velocity = getattr(args, "velocity", None) or DEFAULT_VELOCITY[axis]
+    if friction == "observer":
+        return CascadeGains.observer_design(params, axis, design, velocity=velocity,
+                                            friction=friction)
+    return CascadeGains.design_rule(params, axis, design).with_estimators(velocity, friction,
+                                                                          design=design)
 
 
 def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, object]:
@@ -196,42 +242,54 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
     import dataclasses
     import time
 
-    from ..stages.vcm_xy.cascade import CascadeDesign, CascadeGains
+    from ..stages.vcm_xy.tuning.baseline import simulator_cost
     from ..stages.vcm_xy.tuning.cascade import CascadeTuner
-    from ..tuning.scenarios import tuning_scenarios
     from ..stages.vcm_xy.tuning.verify import verify_step
+    from ..tuning.scenarios import selection_scenarios, tuning_scenarios
 
     if args.umax > params.U_max:
         raise StagectlInputError(f"--umax {args.umax:g} V is above the model's supply U_max "
                                  f"{params.U_max:g} V")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     spec = _spec(args)
     scen = tuning_scenarios(params, args.scenarios, spec, seed=args.seed)
     plants = [q for q, _ in scen]
-    problem = cascade_problem(args, axis, params.Ks)
-    start = CascadeGains.design_rule(params, axis, CascadeDesign.from_model(model_path))
-    emit(f"tuning the VCM {axis.upper()} cascade ({args.objective}) over {len(plants)} plant "
-         f"scenarios with CasADi/IPOPT")
-    from ..stages.vcm_xy.tuning.baseline import simulator_cost
-
+    n_sel = max(getattr(args, "select", len(plants)), len(plants))
+    sel = [q for q, _ in selection_scenarios(params, len(plants), n_sel, spec, seed=args.seed)]
+    start = start_gains(params, model_path, axis, args)
+    problem = cascade_problem(args, axis, params.Ks, observer=start.uses_observer)
+    emit(f"tuning the VCM {axis.upper()} cascade ({args.objective}; velocity "
+         f"{start.velocity_estimator}, friction {start.friction_compensation}) over "
+         f"{len(plants)} plant scenarios with CasADi/IPOPT, candidates judged on {len(sel)} "
+         "plants with the full simulator")
+    # the simulator's kernel compiles on first use: once, before either optimiser is timed
+    simulator_cost(sel[:1], axis, dataclasses.replace(start, U_supply=args.umax), problem,
+                   duration=0.002)
+    warm_s = time.perf_counter() - t0
+    t1, c1 = time.perf_counter(), time.process_time()
     res = CascadeTuner(problem, progress=emit,
-                       select=lambda g: simulator_cost(plants, axis, g, problem)).tune(plants, axis, start)
-    tuning_s = time.perf_counter() - t0
-    emit(f"tuned in {tuning_s:.1f} s ({res.iterations} IPOPT iterations, {res.solver_status}); "
-         f"verifying on the nonlinear simulator")
+                       select=lambda g: simulator_cost(sel, axis, g, problem)).tune(plants, axis, start)
+    casadi_s, casadi_cpu = time.perf_counter() - t1, time.process_time() - c1
+    tuning_s, tuning_cpu = time.perf_counter() - t0, time.process_time() - c0
+    emit(f"tuned in {tuning_s:.1f} s ({tuning_cpu:.1f} CPU s; {res.iterations} IPOPT iterations, "
+         f"{res.solver_status}); verifying on the nonlinear simulator")
     ver = verify_step(params, axis, res.gains, height=args.step, band=args.band, n_mc=args.mc,
                       spec=spec, seed=args.seed, progress=emit)
     g = res.gains
     out = {"stage": f"vcm-{axis}", "controller": "cascade", "objective": args.objective,
            "gains": {k: getattr(g, k) for k in ("Ka", "KF", "Kv", "Kv0", "Kv1", "Kp", "KI",
-                                                 "velocity_filter", "profile_voltage", "move_time",
-                                                 "U_supply")},
+                                                 "velocity_filter", "force_psd", "disturbance_psd",
+                                                 "profile_voltage", "move_time", "U_supply")},
+           "velocity_estimator": g.velocity_estimator,
+           "friction_compensation": g.friction_compensation,
            "settling_time_s": ver["settling_time_s"],
            "settling_time_p95_s": ver.get("settling_time_p95_s"),
            "overshoot_pct": ver["overshoot_pct"], "peak_voltage_V": ver["peak_voltage_V"],
-           "ms": res.ms, "tuning_time_s": tuning_s, "solver_status": res.solver_status,
+           "ms": res.ms, "tuning_time_s": tuning_s, "tuning_cpu_s": tuning_cpu,
+           "simulator_warmup_s": warm_s, "solver_status": res.solver_status,
            "iterations": res.iterations, "surrogate_cost": res.cost, "starts": res.starts,
-           "scenarios": len(plants), "verified": ver, "constraints": problem.to_dict()}
+           "scenarios": len(plants), "selection_plants": len(sel), "verified": ver,
+           "constraints": problem.to_dict()}
     if args.objective == "track":
         from ..stages.vcm_xy.cascade import simulate_axis
 
@@ -242,19 +300,30 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
     if args.compare:
         from ..stages.vcm_xy.tuning.baseline import derivative_free_cascade
 
-        emit("derivative-free peer: Nelder-Mead on the full simulator")
-        first = dict(problem.move_times and {"move_time": problem.move_times[0]}
-                     or {"profile_voltage": problem.profile_fractions[0] * problem.u_max * params.Ks})
-        base = dataclasses.replace(start, U_supply=problem.u_max * params.Ks, **first)
-        bl = derivative_free_cascade(plants, axis, base, problem, progress=emit)
-        casadi_cost = simulator_cost(plants, axis, g, problem)
-        out.update({"casadi_s": tuning_s, "baseline_s": bl["seconds"], "casadi_cost": casadi_cost,
+        emit("derivative-free peer: Nelder-Mead on the full simulator, the same starts and plants")
+        profiles = ([{"move_time": T, "profile_voltage": 0.0} for T in problem.move_times]
+                    or [{"profile_voltage": f * problem.u_max * params.Ks, "move_time": 0.0}
+                        for f in problem.profile_fractions])
+        base = dataclasses.replace(start, U_supply=problem.u_max * params.Ks)
+        c2 = time.process_time()
+        bl = derivative_free_cascade(sel, axis, base, problem, profiles=profiles,
+                                     max_evaluations=getattr(args, "baseline_evaluations", 200),
+                                     progress=emit)
+        bl_cpu = time.process_time() - c2
+        casadi_cost = simulator_cost(sel, axis, g, problem)
+        reach = next((t for t, c in bl["trace"] if c <= casadi_cost), None)
+        out.update({"casadi_s": casadi_s, "casadi_cpu_s": casadi_cpu, "baseline_s": bl["seconds"],
+                    "baseline_cpu_s": bl_cpu, "casadi_cost": casadi_cost,
                     "baseline_cost": bl["cost"], "baseline_evaluations": bl["evaluations"],
-                    "time_ratio_baseline_over_casadi": bl["seconds"] / tuning_s,
+                    "baseline_s_to_casadi_cost": reach,
+                    "time_ratio_baseline_over_casadi": bl["seconds"] / casadi_s,
+                    "cpu_ratio_baseline_over_casadi": bl_cpu / max(casadi_cpu, 1e-9),
                     "cost_ratio_baseline_over_casadi": bl["cost"] / casadi_cost})
-        bv = verify_step(params, axis, bl["gains"], height=args.step, band=args.band, n_mc=0)
-        out["baseline_verified"] = {k: bv[k] for k in ("settling_time_s", "overshoot_pct",
-                                                       "peak_voltage_V")}
+        bv = verify_step(params, axis, bl["gains"], height=args.step, band=args.band,
+                         n_mc=args.mc, spec=spec, seed=args.seed)
+        out["baseline_verified"] = {k: bv.get(k) for k in ("settling_time_s", "overshoot_pct",
+                                                           "peak_voltage_V", "settling_time_p95_s",
+                                                           "settled_fraction")}
     return out, g
 
 
@@ -282,6 +351,7 @@ def run(args: argparse.Namespace) -> int:
                   "scenario_friction": list(_spec(args).friction),
                   "scenario_mass": args.mass_spread,
                   "scenario_extra": ", ".join(args.perturb), "scenario_seed": args.seed,
+                  "selection_plants": out["selection_plants"],
                   "tuning_time_s": out["tuning_time_s"], "ms": out["ms"]}
         write_gains_file(args.out, cascade_file(g, stage, meta=meta, tuning=tuning,
                                                 verified=out["verified"]),
@@ -293,10 +363,13 @@ def run(args: argparse.Namespace) -> int:
         print_json(out)
         return 0
     v = out["verified"]
-    print(f"VCM {axis.upper()} cascade tuned ({args.objective}, {out['scenarios']} scenarios) in "
-          f"{out['tuning_time_s']:.1f} s: {out['solver_status']}, Ms {out['ms']:.2f}")
+    print(f"VCM {axis.upper()} cascade tuned ({args.objective}, {out['scenarios']} scenarios, "
+          f"velocity {out['velocity_estimator']}, friction {out['friction_compensation']}) in "
+          f"{out['tuning_time_s']:.1f} s ({out['tuning_cpu_s']:.1f} CPU s): "
+          f"{out['solver_status']}, Ms {out['ms']:.2f}")
     print("  " + "  ".join(f"{k}={out['gains'][k]:.5g}" for k in ("Ka", "KF", "Kv", "Kv1", "Kp", "KI",
-                                                               "velocity_filter")))
+                                                               "velocity_filter", "force_psd",
+                                                               "disturbance_psd")))
     print(f"  verified nominal 2 mm step: settling {_ms(v['settling_time_s'])}, overshoot "
           f"{v['overshoot_pct']:.3f} %, peak {v['peak_voltage_V']:.1f} V")
     if "settling_time_p95_s" in v:

@@ -32,7 +32,8 @@ from ..units import to_si
 
 __all__ = ["GainsFile", "write_gains_file", "read_gains_file", "is_gains_file", "file_sha256",
            "cascade_file",
-           "CASCADE_UNITS", "PID_UNITS", "FORMAT", "STAGES", "CONTROLLERS"]
+           "CASCADE_UNITS", "CASCADE_OPTIONAL", "CASCADE_TEXT", "PID_UNITS", "FORMAT", "STAGES",
+           "CONTROLLERS"]
 
 FORMAT = "stagectl-gains"
 STAGES = ("vcm-x", "vcm-y", "pzt-xy")
@@ -46,7 +47,16 @@ CASCADE_UNITS = {
     "friction_linear_zone": "m/s", "feedforward_lead": "s", "Kb_ff": "V*s/m",
     "stribeck_velocity": "m/s", "static_ratio": "1", "Kpc": "V/m", "move_time": "s",
     "profile_voltage": "V", "U_supply": "V",
+    "force_psd": "N^2*s", "disturbance_psd": "N^2/s", "coil_velocity_var": "(m/s)^2",
+    "breakaway_rate": "N/s", "stick_velocity": "m/s", "stick_band": "m",
 }
+#: the in-loop observer's entries: optional when reading (files written before the
+#: observer was tunable run without it)
+CASCADE_OPTIONAL = ("force_psd", "disturbance_psd", "coil_velocity_var", "breakaway_rate",
+                    "stick_velocity", "stick_band")
+#: text fields of the cascade, written to ``[meta]`` (estimators, observer form, stiction)
+CASCADE_TEXT = ("velocity_feedback", "velocity_estimator", "friction_compensation",
+                "observer_form", "disturbance_model", "stiction")
 #: unit of every PID gains field (:class:`stagectl.params.pid.PidGains`)
 PID_UNITS = {"kp": "V/m", "ki": "V/(m*s)", "kd": "V*s/m", "tf": "s", "dt": "s"}
 
@@ -62,7 +72,7 @@ class GainsFile:
     stage : str
         ``"vcm-x"``, ``"vcm-y"`` or ``"pzt-xy"``.
     gains : dict
-        ``{field: SI value}`` (plus ``velocity_feedback`` for the cascade).
+        ``{field: SI value}`` (plus the text fields :data:`CASCADE_TEXT` for the cascade).
     meta, tuning, verified : dict
         The non-parameter tables.
     path : Path or None
@@ -147,6 +157,7 @@ def write_gains_file(path: str | Path, gf: GainsFile, *, source: str = "stagectl
             "written": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"), **gf.meta}
     if gf.controller == "cascade":
         meta["velocity_feedback"] = gf.gains.get("velocity_feedback", "encoder")
+        meta.update({k: gf.gains[k] for k in CASCADE_TEXT[1:] if k in gf.gains})
     lines = [f"# stagectl gains file: {gf.controller} controller of stage {gf.stage}", ""]
     lines += _table("meta", meta) + _table("tuning", gf.tuning) + _table("verified", gf.verified)
     for k, unit in units.items():
@@ -210,6 +221,8 @@ def read_gains_file(path: str | Path, *, stage: str | None = None,
     gains = {}
     for k, unit in units.items():
         e = model.entries.get(k)
+        if e is None and ctrl == "cascade" and k in CASCADE_OPTIONAL:
+            continue
         if e is None:
             raise ModelFileError(path, k, "missing")
         if to_si(1.0, e.unit)[1] != to_si(1.0, unit)[1]:
@@ -219,6 +232,11 @@ def read_gains_file(path: str | Path, *, stage: str | None = None,
         gains[k] = e.si_value
     if ctrl == "cascade":
         gains["velocity_feedback"] = meta.get("velocity_feedback", "encoder")
+        for k in CASCADE_TEXT[1:]:
+            if k in meta:
+                if not isinstance(meta[k], str):
+                    raise ModelFileError(path, f"meta.{k}", f"{meta[k]!r} is not a text value")
+                gains[k] = meta[k]
     return GainsFile(ctrl, stg, gains, meta, dict(model.raw.get("tuning", {})),
                      dict(model.raw.get("verified", {})), Path(path))
 
@@ -236,7 +254,7 @@ def cascade_file(gains, stage: str, *, meta=None, tuning=None, verified=None) ->
         The non-parameter tables.
     """
     d = {k: getattr(gains, k) for k in CASCADE_UNITS}
-    d["velocity_feedback"] = gains.velocity_feedback
+    d.update({k: getattr(gains, k) for k in CASCADE_TEXT})
     return GainsFile("cascade", stage, d, dict(meta or {}), dict(tuning or {}), dict(verified or {}))
 
 

@@ -20,7 +20,8 @@ import numpy as np
 
 from ..errors import StagectlInputError
 
-__all__ = ["ScenarioSpec", "tuning_scenarios", "monte_carlo_scenarios", "batch_params",
+__all__ = ["ScenarioSpec", "tuning_scenarios", "monte_carlo_scenarios", "selection_scenarios",
+           "batch_params",
            "parse_perturbation", "MASS_FIELDS", "FRICTION_FIELDS"]
 
 #: mass fields of :class:`stagectl.stages.vcm_xy.params.VcmStageParams` varied by ``mass``
@@ -159,6 +160,38 @@ def monte_carlo_scenarios(p, n: int, spec: ScenarioSpec | None = None, *, seed: 
     spec = ScenarioSpec() if spec is None else spec
     _check_fields(p, spec)
     return [_draw(p, spec, np.random.default_rng([seed, i])) for i in range(n)]
+
+
+def selection_scenarios(p, n_design: int, n: int, spec: ScenarioSpec | None = None, *,
+                        seed: int = 0):
+    """The plants candidates are judged on: the design set of :func:`tuning_scenarios`
+    (``n_design`` plants, nominal first), then random draws up to ``n`` from a stream of
+    their own (independent of the design set's and of :func:`monte_carlo_scenarios`).
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        Nominal parameters.
+    n_design : int
+        Plants of the design set at the front.
+    n : int
+        Total plants (at least ``n_design``).
+    spec : ScenarioSpec, optional
+        Perturbation ranges.
+    seed : int
+        Seed of the design set and of the extra draws.
+
+    Returns
+    -------
+    list of (params, dict of factors)
+    """
+    spec = ScenarioSpec() if spec is None else spec
+    out = tuning_scenarios(p, n_design, spec, seed=seed)
+    if n < n_design:
+        raise StagectlInputError(f"selection set of {n} plants is smaller than the "
+                                 f"{n_design} tuning scenarios")
+    return out + [_draw(p, spec, np.random.default_rng([seed, 2, i]))
+                  for i in range(n - n_design)]
 
 
 def batch_params(plants):

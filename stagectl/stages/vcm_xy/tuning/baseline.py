@@ -19,7 +19,7 @@ from typing import Callable
 import numpy as np
 import scipy.optimize
 
-from .cascade import TUNED_FIELDS, CascadeProblem, peak_sensitivity
+from .cascade import OBSERVER_FIELDS, TUNED_FIELDS, CascadeProblem, peak_sensitivity
 from ....tuning.scenarios import batch_params
 from .verify import settling_cost, step_run
 
@@ -57,6 +57,7 @@ def simulator_cost(plants, axis: str, gains, problem: CascadeProblem, *, duratio
 
 def derivative_free_cascade(plants, axis: str, start, problem: CascadeProblem, *,
                             max_evaluations: int = 200, duration: float = 0.1,
+                            profiles: list | None = None,
                             progress: Callable[[str], None] | None = None) -> dict:
     """Nelder-Mead on :func:`simulator_cost` from ``start`` (its step profile kept).
 
@@ -69,39 +70,64 @@ def derivative_free_cascade(plants, axis: str, start, problem: CascadeProblem, *
     start : CascadeGains
         Starting gains, with the step profile to use.
     problem : CascadeProblem
-        The problem (its ``tuned`` fields move; ``gain_bounds`` bound them).
+        The problem (its ``tuned`` fields move; ``gain_bounds`` and ``psd_bounds``
+        bound them).
     max_evaluations : int
-        Simulator evaluations.
+        Simulator evaluations of the search (the start scoring comes on top).
     duration : float
         Simulated time per evaluation [s].
+    profiles : list of dict, optional
+        Step profiles to start from (``CascadeGains`` fields, e.g. ``profile_voltage``):
+        each is scored on the simulator with ``start``'s gains and the search starts
+        from the best, as the CasADi tuner ranks its starts.
     progress : callable, optional
         One line every 25 evaluations.
 
     Returns
     -------
     dict
-        ``gains``, ``cost`` (simulator cost), ``evaluations``, ``seconds``, ``message``.
+        ``gains``, ``cost`` (simulator cost), ``evaluations``, ``seconds``, ``message``,
+        ``trace`` (``(seconds, best cost)`` after each evaluation).
     """
     emit = progress or (lambda s: None)
     t0 = time.perf_counter()
-    names = [k for k in TUNED_FIELDS if k in problem.tuned]
+    names = [k for k in TUNED_FIELDS if k in problem.tuned
+             and (start.uses_observer or k not in OBSERVER_FIELDS)]
     scale = np.array([getattr(start, k) or 1.0 for k in names])
-    lo, hi = (math.log(b) for b in problem.gain_bounds)
+    bounds = np.array([problem.psd_bounds if k in OBSERVER_FIELDS else problem.gain_bounds
+                       for k in names], dtype=float)
+    lo, hi = np.log(bounds[:, 0]), np.log(bounds[:, 1])
     count = [0]
     best = [math.inf, None]
+    trace = []
+
+    def cost_of(g):
+        try:
+            return simulator_cost(plants, axis, g, problem, duration=duration)
+        except Exception:          # an unstable trial can break the simulation: a bad point
+            return 1e3
+
+    if profiles:
+        scored = []
+        for prof in profiles:
+            c = cost_of(dataclasses.replace(start, **prof))
+            scored.append((c, prof))
+            emit(f"  Nelder-Mead start {prof}: simulator cost {c * 1e3:.2f} ms")
+        c, prof = min(scored, key=lambda t: t[0])
+        start = dataclasses.replace(start, **prof)
+        best[:] = [c, np.zeros(len(names))]
+        trace.append((time.perf_counter() - t0, c))
 
     def gains_of(x):
         return dataclasses.replace(start, **dict(zip(names, np.exp(np.clip(x, lo, hi)) * scale)))
 
     def f(x):
         count[0] += 1
-        try:
-            c = simulator_cost(plants, axis, gains_of(x), problem, duration=duration)
-        except Exception:          # an unstable trial can break the simulation: a bad point
-            c = 1e3
+        c = cost_of(gains_of(x))
         c += float(np.sum(np.maximum(x - hi, 0) + np.maximum(lo - x, 0)))
         if c < best[0]:
             best[:] = [c, x.copy()]
+        trace.append((time.perf_counter() - t0, best[0]))
         if count[0] % 25 == 0:
             emit(f"  Nelder-Mead: evaluation {count[0]}, best simulator cost {best[0] * 1e3:.2f} ms")
         return c
@@ -114,4 +140,4 @@ def derivative_free_cascade(plants, axis: str, start, problem: CascadeProblem, *
     g = gains_of(best[1])
     return {"gains": dataclasses.replace(g, label="tuned (Nelder-Mead on the simulator)"),
             "cost": float(best[0]), "evaluations": count[0], "seconds": time.perf_counter() - t0,
-            "message": str(r.message)}
+            "message": str(r.message), "trace": trace}

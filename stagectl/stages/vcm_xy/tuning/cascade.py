@@ -70,10 +70,15 @@ from ....errors import StagectlInputError
 from ..plants import vcm_axis_matrices
 
 __all__ = ["CascadeProblem", "CascadeTuner", "CascadeTuningResult", "TUNED_FIELDS",
-           "lifted_loop", "peak_sensitivity", "InfeasibleTuningError"]
+           "OBSERVER_FIELDS", "lifted_loop", "peak_sensitivity", "InfeasibleTuningError",
+           "ObserverModel", "observer_gain_function"]
 
-#: the gain fields the tuner moves (scaled by the starting set)
-TUNED_FIELDS = ("Ka", "KF", "Kv", "Kv1", "Kp", "KI", "velocity_filter")
+#: the gain fields the tuner moves (scaled by the starting set); the last two are the
+#: in-loop observer's noise intensities (its Kalman gain follows from them)
+TUNED_FIELDS = ("Ka", "KF", "Kv", "Kv1", "Kp", "KI", "velocity_filter", "force_psd",
+                "disturbance_psd")
+#: the observer's noise intensities among :data:`TUNED_FIELDS`
+OBSERVER_FIELDS = ("force_psd", "disturbance_psd")
 
 
 class InfeasibleTuningError(StagectlInputError):
@@ -115,6 +120,9 @@ class CascadeProblem:
         starting gains; every profile is tried with every one.
     gain_bounds : tuple of float
         Each tuned gain within ``[lo, hi]`` times its starting value [1].
+    psd_bounds : tuple of float
+        Each of the observer's noise intensities within ``[lo, hi]`` times its starting
+        value [1].
     voltage_headroom : float
         The drive clips at ``u_max`` (smoothly in the rollout); the command before the
         clip at the last current-loop tick of each outer period (after the current
@@ -133,6 +141,17 @@ class CascadeProblem:
         The voltage constraint starts this late [s]: the first samples carry the start
         transient of the reference (Y: the coil profile's lead), which the tuned gains
         do not change.
+    voltage_nominal_only : bool
+        The command limit before the clip holds on the nominal plant only (a plant with
+        twice the friction needs more than the profile's voltage: there the drive
+        clips, in the rollout as in the simulator).
+    ms_nominal_only : bool
+        The Ms limit holds on the nominal plant only (as the simulator cost of
+        :func:`stagectl.stages.vcm_xy.tuning.baseline.simulator_cost` penalises it); the
+        result reports the largest Ms over the scenarios.
+    ms_points : int
+        Frequency grid of the Ms constraint (log-spaced from 1 rad/s to Nyquist, the
+        grid of :func:`peak_sensitivity`).
     friction_implicit : bool
         Friction of the rollout linearly implicit over each tick (allows a steep tanh,
         ``friction_eps`` far below the Stribeck velocity: the surrogate then holds at
@@ -147,6 +166,19 @@ class CascadeProblem:
         Reference of the ``track`` objective.
     max_iter : int
         IPOPT iterations per start.
+    start_points_compete : bool
+        With a ``select`` score, every start point (not only those meeting the NLP's
+        constraints on every scenario) competes with the IPOPT solutions.
+    mu_strategy, mu_init : str, float
+        IPOPT's barrier strategy and first barrier parameter (a small, monotone barrier:
+        the start is feasible and the cost is of order 1-10).
+    lbfgs_init : float
+        Initial curvature of the limited-memory Hessian: the first steps in the log of
+        the gains are about ``|gradient| / lbfgs_init`` (the surrogate is rough on
+        scales of a few per cent).
+    ipopt_starts : int, optional
+        IPOPT runs from this many starts only: the best by the tuner's ``select``
+        score (feasible starts), then by surrogate cost; None: from every start.
     """
 
     objective: str = "settle"
@@ -160,12 +192,17 @@ class CascadeProblem:
     move_times: tuple = ()
     gain_starts: tuple = ((), (("Kp", 2.0), ("KI", 10.0)))
     gain_bounds: tuple = (0.1, 30.0)
+    psd_bounds: tuple = (1e-3, 1e3)
     voltage_headroom: float = 1.25
     band_softness: float = 0.5
     log_weight: float = 0.05
-    tuned: tuple = ("Kv", "Kp", "KI", "velocity_filter")
+    tuned: tuple = ("Ka", "KF", "Kv", "Kp", "KI", "velocity_filter", "force_psd",
+                    "disturbance_psd")
     hessian: str = "limited-memory"
     voltage_skip: float = 1e-3
+    voltage_nominal_only: bool = True
+    ms_nominal_only: bool = True
+    ms_points: int = 400
     friction_implicit: bool = True
     expand: bool = False
     band_margin: float = 0.6
@@ -173,6 +210,11 @@ class CascadeProblem:
     friction_eps: float = 2e-5
     trajectory: object = None
     max_iter: int = 12
+    ipopt_starts: int | None = None
+    mu_strategy: str = "monotone"
+    mu_init: float = 1e-4
+    lbfgs_init: float = 200.0
+    start_points_compete: bool = False
 
     def __post_init__(self):
         if self.objective not in ("settle", "itae", "track"):
@@ -284,37 +326,211 @@ def lifted_loop(p, axis: str, gains: CascadeGains):
     return A4, B4, C2
 
 
+def _mean_current(p, axis: str, gains: CascadeGains):
+    """Rows ``(Cm, Dm)`` of the mean measured coil current over one outer period (the
+    observer's known input) in the lifted state of :func:`lifted_loop`: ``i_mean =
+    Cm x_k + Dm i_ref,k`` (the currents at the start of each current-loop tick)."""
+    dt = 1.0 / gains.current_rate
+    ndiv = int(round(gains.current_rate / gains.position_rate))
+    Ad, Bd, C = _plant(p, axis, dt)
+    n = Ad.shape[0]
+    ci = np.concatenate([C[2], [0.0]])
+    Acl = np.zeros((n + 1, n + 1))
+    Acl[:n, :n] = Ad - gains.Kcp * np.outer(Bd[:, 0], C[2])
+    Acl[:n, n] = Bd[:, 0]
+    Acl[n, :n] = -dt * gains.Kci * C[2]
+    Acl[n, n] = 1.0
+    Bcl = np.concatenate([gains.Kcp * Bd[:, 0], [dt * gains.Kci]])
+    Aj, Bj = np.eye(n + 1), np.zeros(n + 1)
+    Cm, Dm = np.zeros(n + 1), 0.0
+    for _ in range(ndiv):
+        Cm, Dm = Cm + ci @ Aj / ndiv, Dm + ci @ Bj / ndiv
+        Aj, Bj = Acl @ Aj, Acl @ Bj + Bcl
+    return Cm, Dm
+
+
 def _plant_response(p, axis, gains, w):
+    """Lifted responses to the held current reference on ``z = exp(j w Tp)``:
+    ``(nw, 3)`` columns ``[pos_table, vel_coil, mean coil current]``."""
     A4, B4, C2 = lifted_loop(p, axis, gains)
+    Cm, Dm = _mean_current(p, axis, gains)
     Tp = 1.0 / gains.position_rate
     z = np.exp(1j * w * Tp)
     I = np.eye(A4.shape[0])
-    return np.array([C2 @ np.linalg.solve(zi * I - A4, B4) for zi in z]), z   # (nw, 2)
+    rows = np.vstack([C2, Cm])
+    D = np.array([0.0, 0.0, Dm])
+    return np.array([rows @ np.linalg.solve(zi * I - A4, B4) + D for zi in z]), z   # (nw, 3)
 
 
-def _one_plus_L(th, P, z, Tp, coil, Ki, Kv0, lib=np):
-    """Real and imaginary parts of ``1 + L`` on the grid ``z`` (plant responses ``P``,
-    ``(nw, 2)`` for ``[pos, vel_coil]``), in real arithmetic so that ``th`` may be
-    CasADi symbols."""
-    _, _, Kv, _, Kp, KI, tf = th
-    cst = (lambda a: ca.DM(a)) if lib is ca else (lambda a: np.asarray(a))
-    q = 1.0 / z
-    c1 = 1.0 / (z - 1.0)
-    A1, A2 = Ki * P[:, 0], Ki * Tp * c1 * P[:, 0]
-    G = Ki * Kv0 * (P[:, 1] if coil else (1 - q) / Tp * P[:, 0])
+@dataclass(frozen=True)
+class ObserverModel:
+    """The in-loop observer of a VCM axis as the rollout uses it (kinematic form: states
+    ``[x, v, d]``, measured position, force-noise and disturbance-rate covariances
+    linear in the two intensities, :class:`stagectl.stages.vcm_xy.cascade_observer.AxisObserver`).
+
+    Attributes
+    ----------
+    F, G, Gt : ndarray
+        Discrete model ``(3, 3)`` and the input columns of the motor and table forces.
+    H : ndarray
+        Measurement row ``(3,)``.
+    R : float
+        Measurement variance [m^2].
+    Q1, Q2 : ndarray
+        Process covariance per unit ``force_psd`` and per unit ``disturbance_psd``.
+    KF, g, coil_share : float
+        Model force constant [N/A], force per control volt [N/V], coil's friction share.
+    use_velocity : bool
+        The damping loop feeds back the observer's velocity.
+    friction_gain : float
+        Fraction of the disturbance estimate fed to the force compensation [1].
+    """
+
+    F: np.ndarray
+    G: np.ndarray
+    Gt: np.ndarray
+    H: np.ndarray
+    R: float
+    Q1: np.ndarray
+    Q2: np.ndarray
+    KF: float
+    g: float
+    coil_share: float
+    use_velocity: bool
+    friction_gain: float
+
+    @classmethod
+    def from_gains(cls, p, axis: str, gains: CascadeGains) -> "ObserverModel":
+        """The observer ``gains`` run on the model ``p``.
+
+        Parameters
+        ----------
+        p : VcmStageParams
+            The model the controller is designed on.
+        axis : {"x", "y"}
+            Axis.
+        gains : CascadeGains
+            Gains with the observer in use (kinematic form, force disturbance model, no
+            stick/slip logic: what the rollout mirrors).
+        """
+        from ..cascade_observer import AxisObserver
+
+        bad = [f"{k} = {getattr(gains, k)!r}" for k, ok in (
+            ("observer_form", gains.observer_form == "kinematic" or axis == "x"),
+            ("disturbance_model", gains.disturbance_model == "force"),
+            ("stiction", gains.stiction == "none")) if not ok]
+        if bad:
+            raise StagectlInputError("the tuner's rollout mirrors the kinematic observer with a "
+                                     "force disturbance and no stick/slip logic; the start has "
+                                     + ", ".join(bad))
+        ob = AxisObserver.design(p, axis, gains)
+        q1 = AxisObserver.design(p, axis, dataclasses.replace(gains, force_psd=1.0,
+                                                              disturbance_psd=0.0)).obs.Q
+        q2 = AxisObserver.design(p, axis, dataclasses.replace(gains, force_psd=0.0,
+                                                              disturbance_psd=1.0)).obs.Q
+        o = ob.obs
+        return cls(F=o.F, G=o.G[:, 0], Gt=(o.G if ob.Gt is None else ob.Gt)[:, 0], H=o.H[0],
+                   R=float(o.R[0, 0]), Q1=q1, Q2=q2, KF=ob.KF, g=ob.g,
+                   coil_share=ob.coil_share, use_velocity=ob.use_velocity,
+                   friction_gain=ob.friction_gain)
+
+
+def observer_gain_function(om: ObserverModel, iterations: int = 16) -> ca.Function:
+    r"""CasADi function ``(force_psd, disturbance_psd) -> K`` (the stationary filter gain,
+    ``(3,)``) with exact derivatives: the a-priori Riccati solution by the structure-
+    preserving doubling algorithm, a fixed number of iterations (quadratic convergence).
+
+    Parameters
+    ----------
+    om : ObserverModel
+        The observer.
+    iterations : int
+        Doubling steps (``2**iterations`` Riccati steps).
+
+    References
+    ----------
+    .. [1] E. K.-W. Chu, H.-Y. Fan, W.-W. Lin, "A structure-preserving doubling algorithm
+       for continuous-time algebraic Riccati equations", Linear Algebra Appl. 396, 2005
+       (the discrete-time form, section 2).
+    """
+    qf, qd = ca.SX.sym("qf"), ca.SX.sym("qd")
+    H = ca.DM(om.H).T                                       # (1, 3)
+    A = ca.SX(ca.DM(om.F.T))
+    Gm = ca.SX(ca.mtimes(H.T, H) / om.R)
+    X = qf * ca.DM(om.Q1) + qd * ca.DM(om.Q2) + 1e-30 * ca.DM.eye(3)
+    for _ in range(iterations):
+        W = ca.inv(ca.SX.eye(3) + ca.mtimes(Gm, X))
+        AW = ca.mtimes(A, W)
+        A, Gm, X = (ca.mtimes(AW, A), Gm + ca.mtimes(ca.mtimes(AW, Gm), A.T),
+                    X + ca.mtimes(ca.mtimes(A.T, X), ca.mtimes(W, A)))
+    X = 0.5 * (X + X.T)
+    PH = ca.mtimes(X, H.T)
+    K = PH / (ca.mtimes(H, PH) + om.R)
+    return ca.Function("observer_gain", [qf, qd], [K])
+
+
+def _loop_function(coil: bool, Ki: float, Kv0: float, Tp: float, om: ObserverModel | None):
+    """CasADi function ``(th, K, P, z) -> (Re, Im)`` of ``1 + L`` at one frequency, the
+    loop broken at the current reference: ``th`` the :data:`TUNED_FIELDS` values, ``K``
+    the observer gain, ``P`` the lifted plant responses ``[pos, vel_coil, i_mean]``
+    (real, imaginary parts), ``z`` on the unit circle.  The observer (when ``om``) adds
+    ``-d_hat / g`` (and its velocity) to the control volts; real arithmetic throughout."""
+    th = ca.SX.sym("th", len(TUNED_FIELDS))
+    K = ca.SX.sym("K", 3)
+    P = ca.SX.sym("P", 6)
+    zz = ca.SX.sym("z", 2)
+    Kv, Kp, KI, tf = th[2], th[4], th[5], th[6]
+
+    def mul(a, b):
+        return (a[0] * b[0] - a[1] * b[1], a[0] * b[1] + a[1] * b[0])
+
+    def div(a, b):
+        d = b[0] * b[0] + b[1] * b[1]
+        return ((a[0] * b[0] + a[1] * b[1]) / d, (a[1] * b[0] - a[0] * b[1]) / d)
+
+    z = (zz[0], zz[1])
+    q = div((1.0, 0.0), z)
+    ppos, pvel, pim = (P[0], P[1]), (P[2], P[3]), (P[4], P[5])
+    one_m_q = (1 - q[0], -q[1])
+    # position PI: Kp + KI Tp / (z - 1)
+    pi = div((Tp * KI, 0.0), (z[0] - 1, z[1]))
+    cpos = (Kp + pi[0], pi[1])
     a = Tp / (tf + Tp)
-    Dr = 1 - (1 - a) * cst(q.real)
-    Di = -(1 - a) * cst(q.imag)
-    D2 = Dr * Dr + Di * Di
-    Fr, Fi = a * Dr / D2, -a * Di / D2
-    re = 1 + Kp * cst(A1.real) + KI * cst(A2.real) + Kv * (Fr * cst(G.real) - Fi * cst(G.imag))
-    im = Kp * cst(A1.imag) + KI * cst(A2.imag) + Kv * (Fr * cst(G.imag) + Fi * cst(G.real))
-    return re, im
+    filt = div((a, 0.0), (1 - (1 - a) * q[0], -(1 - a) * q[1]))
+    if coil:
+        vel = mul(filt, pvel)
+    else:
+        dpos = mul(one_m_q, ppos)
+        vel = mul(filt, (dpos[0] / Tp, dpos[1] / Tp))
+    re_u, im_u = mul(cpos, ppos)                       # volts per ampere of reference, feedback
+    if om is not None:
+        # x_hat = (zI - A_o)^-1 (B_o KF i_mean + z K pos), A_o = (I - K H) F, B_o = (I - K H) G
+        IKH = ca.SX.eye(3) - ca.mtimes(K, ca.DM(om.H).T)
+        Ao = ca.mtimes(IKH, ca.DM(om.F))
+        Bo = ca.mtimes(IKH, ca.DM(om.G))
+        rr = Bo * om.KF * pim[0] + K * (z[0] * ppos[0] - z[1] * ppos[1])
+        ri = Bo * om.KF * pim[1] + K * (z[0] * ppos[1] + z[1] * ppos[0])
+        Mr = z[0] * ca.SX.eye(3) - Ao
+        Mi = z[1] * ca.SX.eye(3)
+        M = ca.vertcat(ca.horzcat(Mr, -Mi), ca.horzcat(Mi, Mr))
+        xs = ca.solve(M, ca.vertcat(rr, ri))
+        dh = (xs[2], xs[5])
+        fg = om.friction_gain / om.g
+        re_u, im_u = re_u + fg * dh[0], im_u + fg * dh[1]
+        if om.use_velocity:
+            vel = (xs[1], xs[4])
+    re_u, im_u = re_u + Kv * Kv0 * vel[0], im_u + Kv * Kv0 * vel[1]
+    return ca.Function("one_plus_L", [th, K, P, zz], [1 + Ki * re_u, Ki * im_u])
+
+
+def _gain_vector(gains: CascadeGains) -> np.ndarray:
+    return np.array([float(getattr(gains, k)) for k in TUNED_FIELDS])
 
 
 def peak_sensitivity(p, axis: str, gains: CascadeGains, *, n: int = 400) -> float:
     """Peak sensitivity ``Ms`` of the linearised cascade loop (broken at the current
-    reference, current loop lifted to the outer rate, friction left out).
+    reference, current loop lifted to the outer rate, friction left out; with the
+    gains' in-loop observer when they use one).
 
     Parameters
     ----------
@@ -330,9 +546,17 @@ def peak_sensitivity(p, axis: str, gains: CascadeGains, *, n: int = 400) -> floa
     Tp = 1.0 / gains.position_rate
     w = np.logspace(0, math.log10(0.999 * math.pi / Tp), n)
     P, z = _plant_response(p, axis, gains, w)
-    th = [gains.Ka, gains.KF, gains.Kv, gains.Kv1, gains.Kp, gains.KI, gains.velocity_filter]
-    re, im = _one_plus_L(th, P, z, Tp, gains.velocity_feedback == "coil", gains.Ki, gains.Kv0)
-    return float(np.max(1.0 / np.hypot(re, im)))
+    om, K = None, np.zeros(3)
+    if gains.uses_observer:
+        from ..cascade_observer import AxisObserver
+
+        om = ObserverModel.from_gains(p, axis, gains)
+        K = AxisObserver.design(p, axis, gains).obs.K[:, 0]
+    f = _loop_function(gains.velocity_feedback == "coil", gains.Ki, gains.Kv0, Tp, om)
+    PR = np.vstack([P.real[:, 0], P.imag[:, 0], P.real[:, 1], P.imag[:, 1], P.real[:, 2],
+                    P.imag[:, 2]])
+    re, im = f.map(len(z))(_gain_vector(gains), K, PR, np.vstack([z.real, z.imag]))
+    return float(np.max(1.0 / np.hypot(np.asarray(re), np.asarray(im))))
 
 
 def _smooth_max(x, k: float = 300.0):
@@ -379,7 +603,8 @@ class CascadeTuner:
 
     # -- reference -----------------------------------------------------------------------
     def _reference(self, p, axis, gains, N):
-        """Rows [x_r, v_r, a_r(t+lead), v_r(t+lead)] at the outer ticks (the controller's own)."""
+        """Rows [x_r, v_r, a_r(t+lead), v_r(t+lead), a_f(t+lead)] at the outer ticks (the
+        controller's own)."""
         from ..cascade import CoilProfile, step_reference
 
         pr = self.problem
@@ -391,19 +616,25 @@ class CascadeTuner:
         profile = CoilProfile.from_params(p, axis, gains.friction_linear_zone) if axis == "y" else None
         ctrl = CascadeController(gains, traj, coil_profile=profile)
         t = np.arange(N) / gains.position_rate
-        ref = ctrl.reference(t)[:, :4]      # the rollout has no observer: no a_f column
-        return ref - np.array([ref[0, 0], 0, 0, 0]), t, traj
+        ref = ctrl.reference(t)[:, :5]      # with a_f, the observer's known friction column
+        return ref - np.array([ref[0, 0], 0, 0, 0, 0]), t, traj
 
     # -- rollout -------------------------------------------------------------------------
-    def _step_function(self, axis, base: CascadeGains, n):
-        """One outer period; symbolic plant matrices (per scenario) as parameters."""
+    def _step_function(self, axis, base: CascadeGains, n, om: ObserverModel | None = None):
+        """One outer period; symbolic plant matrices (per scenario) as parameters.
+
+        Inputs ``(z, ref, th, pp, K)``: state, reference row, the :data:`TUNED_FIELDS`
+        values, the scenario vector and the observer gain (unused without ``om``)."""
         pr = self.problem
         ndiv = int(round(base.current_rate / base.position_rate))
         Tp, dt = 1.0 / base.position_rate, 1.0 / base.current_rate
         coil = base.velocity_feedback == "coil"
-        z = ca.SX.sym("z", n + 6)            # plant, vf, vrf, xprev, xrprev, Ipos, Icur
-        th = ca.SX.sym("th", 7)
-        ref = ca.SX.sym("ref", 4)
+        no = 5 if om is not None else 0
+        # plant, vf, vrf, xprev, xrprev, Ipos, Icur [, observer x_hat (3), fixed comp., sum i]
+        z = ca.SX.sym("z", n + 6 + no)
+        th = ca.SX.sym("th", len(TUNED_FIELDS))
+        Ko = ca.SX.sym("K", 3)
+        ref = ca.SX.sym("ref", 5)
         pp = ca.SX.sym("pp", n * n + 3 * n + 5 * n + 4)  # Ad, Bd, C, [Fc, Fst, share, vs]
         Ad = ca.reshape(pp[:n * n], n, n)
         Bd = ca.reshape(pp[n * n:n * n + 3 * n], n, 3)
@@ -412,7 +643,7 @@ class CascadeTuner:
         Ka, KF, Kv, Kv1, Kp, KI, tf = (th[i] for i in range(7))
         x, vf, vrf, xprev, xrprev, Ipos, Icur = (z[:n], z[n], z[n + 1], z[n + 2], z[n + 3], z[n + 4],
                                                  z[n + 5])
-        xr, vr, ar, vlead = ref[0], ref[1], ref[2], ref[3]
+        xr, vr, ar, vlead, af = ref[0], ref[1], ref[2], ref[3], ref[4]
         y = ca.mtimes(C, x)
         pos = y[0]
         if coil:
@@ -426,7 +657,21 @@ class CascadeTuner:
         if base.stribeck_velocity > 0:
             sgn = sgn * (1 + (base.static_ratio - 1) * ca.exp(-(vlead / base.stribeck_velocity) ** 2))
         e = xr - pos
-        uc = Ka * ar + KF * sgn + Kv * base.Kv0 * (vrf - vf) + Kv * (Kv1 - base.Kv0) * vlead + Kp * e + Ipos
+        vfb, vrfb, dcomp = vf, vrf, 0.0
+        if om is not None:
+            # the kernel's observer update: predict with the mean measured current of the
+            # last period minus the fixed compensation's force, correct with the position
+            xh, ufp, isum = z[n + 6:n + 9], z[n + 9], z[n + 10]
+            ff = om.g * ufp
+            fk = om.KF * isum / ndiv - om.coil_share * ff
+            ft = -(1 - om.coil_share) * ff
+            xn = ca.mtimes(ca.DM(om.F), xh) + ca.DM(om.G) * fk + ca.DM(om.Gt) * ft
+            xh = xn + Ko * (pos - ca.dot(ca.DM(om.H), xn))
+            dcomp = -om.friction_gain * xh[2] / om.g
+            if om.use_velocity:
+                vfb, vrfb = xh[1], vr
+        uc = (Ka * ar + KF * sgn + Kv * base.Kv0 * (vrfb - vfb) + Kv * (Kv1 - base.Kv0) * vlead
+              + Kp * e + Ipos + dcomp)
         iref = base.Ki * uc
         Ipos_n = Ipos + Tp * KI * e
         eps = pr.friction_eps
@@ -447,8 +692,10 @@ class CascadeTuner:
                 [ca.mtimes(ct_, Bd[:, 1]), ca.mtimes(ct_, Bd[:, 2])]]
         shares = (share, 1 - share)
         upre = []
+        isum_n = 0.0
         for _ in range(ndiv):
             yi = ca.mtimes(C, x)
+            isum_n = isum_n + yi[2]
             ei = iref - yi[2]
             upi = base.Kcp * ei + Icur
             u = upi + base.Kb_ff * vlead
@@ -473,8 +720,10 @@ class CascadeTuner:
             x = xf + Bd[:, 1] * F_coil + Bd[:, 2] * F_table
             Icur = Icur + dt * base.Kci * ei
         zn = ca.vertcat(x, vf, vrf, pos, xr, Ipos_n, Icur)
+        if om is not None:
+            zn = ca.vertcat(zn, xh, KF * sgn + Ka * af, isum_n)
         out = ca.vertcat(pos, iref, *upre)
-        return ca.Function("outer", [z, ref, th, pp], [zn, out]), ndiv
+        return ca.Function("outer", [z, ref, th, pp, Ko], [zn, out]), ndiv
 
     def _scenario_vector(self, p, axis, dt):
         Ad, Bd, C = _plant(p, axis, dt)
@@ -483,7 +732,10 @@ class CascadeTuner:
 
     # -- the solve -----------------------------------------------------------------------
     def tune(self, scenarios, axis: str, start: CascadeGains) -> CascadeTuningResult:
-        """Solve from ``start`` (one start per move time) over ``scenarios``.
+        """Solve from ``start`` (one start per step profile and gain start) over ``scenarios``.
+
+        The NLP is built once, the step profile of a start its parameter; every start
+        is one IPOPT solve of it.
 
         Parameters
         ----------
@@ -493,7 +745,8 @@ class CascadeTuner:
             Axis.
         start : CascadeGains
             Starting gains (also the scale of the decision vector and the source of
-            the fixed hardware entries: rates, current PI, feed-forward lead).
+            the fixed hardware entries: rates, current PI, feed-forward lead, and the
+            estimators: with the in-loop observer its noise intensities are tuned too).
         """
         pr = self.problem
         t0 = time.perf_counter()
@@ -505,120 +758,165 @@ class CascadeTuner:
         horizon = min(pr.trajectory.duration, pr.horizon) if pr.objective == "track" else pr.horizon
         N = int(round(horizon / Tp))
         n = vcm_axis_matrices(plants[0], axis, drive=True)[0].shape[0]
-        f, ndiv = self._step_function(axis, base, n)
+        om = ObserverModel.from_gains(plants[0], axis, base) if base.uses_observer else None
+        f, ndiv = self._step_function(axis, base, n, om)
         roll = f.mapaccum("roll", N)
         PP = np.column_stack([self._scenario_vector(q, axis, dt) for q in plants])
-        scale = np.array([getattr(base, k) if k != "Kv" else base.Kv for k in TUNED_FIELDS])
+        scale = _gain_vector(base)
         scale = np.where(scale > 0, scale, 1.0)
-        free = [i for i, k in enumerate(TUNED_FIELDS) if k in pr.tuned]
+        free = [i for i, k in enumerate(TUNED_FIELDS)
+                if k in pr.tuned and (om is not None or k not in OBSERVER_FIELDS)]
         nf = len(free)
         s = ca.MX.sym("s", nf)
         ths = [float(v) for v in scale]
         for j, i in enumerate(free):
             ths[i] = ca.exp(s[j]) * scale[i]    # log-scaled gains
         th = ca.vertcat(*ths)
-        # Ms grid: numeric plant responses, symbolic controller
-        w = np.logspace(1, math.log10(0.95 * math.pi / Tp), 60)
-        coil = base.velocity_feedback == "coil"
+        Kobs = (observer_gain_function(om)(th[7], th[8]) if om is not None else ca.DM.zeros(3))
         t_k = np.arange(N) * Tp
-        lo, hi = pr.gain_bounds
-
-        responses = ([_plant_response(q, axis, base, w) for q in plants]
-                     if math.isfinite(pr.ms_max) else None)
-        cands, starts, iters = [], [], 0
-        if pr.objective == "track":
-            start_list = [{}]
-        elif pr.move_times:
-            start_list = [{"move_time": T, "profile_voltage": 0.0} for T in pr.move_times]
-        else:
-            start_list = [{"profile_voltage": f * pr.u_max * plants[0].Ks, "move_time": 0.0}
-                          for f in pr.profile_fractions]
-        combos = [(prof, dict(gs)) for prof in start_list for gs in pr.gain_starts]
-        for prof, gmul in combos:
-            tag = (f"profile {prof['profile_voltage']:.1f} V" if prof.get("profile_voltage")
-                   else f"S-curve {prof['move_time'] * 1e3:.1f} ms" if prof.get("move_time") else "track")
-            if gmul:
-                tag += ", " + ", ".join(f"{k} x{v:g}" for k, v in gmul.items())
-            ref, _, _ = self._reference(plants[0], axis, dataclasses.replace(base, **prof), N)
-            REF = ca.DM(ref.T)
-            g, lbg, ubg, names = [], [], [], []
-            ts = ca.MX.sym("ts", 0)
-            costs = []
-            target = pr.height if pr.objective != "track" else None
-            for j in range(S):
-                _, out = roll(ca.DM.zeros(n + 6), REF, ca.repmat(th, 1, N), ca.repmat(ca.DM(PP[:, j]), 1, N))
-                pos, iref, U = out[0, :], out[1, :], out[2:, :]
-                e = (pos - (target if target is not None else REF[0, :]))
-                if pr.objective == "settle":
-                    b = pr.band * pr.band_margin
-                    lr = (ca.log(e * e + (0.05 * b) ** 2) - math.log(b * b)) / pr.band_softness
-                    sp = ca.log1p(ca.exp(-ca.fabs(lr))) + ca.fmax(lr, 0)      # softplus
-                    costs.append(ca.sum2(1 / (1 + ca.exp(-lr)) + pr.log_weight * sp) * Tp)
-                elif pr.objective == "itae":
-                    costs.append(ca.sum2(ca.DM(t_k).T * _smooth_abs(e, 0.1 * pr.band)) * Tp / pr.height)
-                else:
-                    costs.append(ca.sqrt(ca.sum2(e * e) / N + 1e-18) / pr.band)
-                if j == 0 and pr.objective != "track":
-                    g.append(_smooth_max((pos - pr.height) / pr.height / max(pr.max_overshoot, 1e-4)))
-                    lbg.append([-np.inf])
-                    ubg.append([1.0])
-                    names += ["overshoot"]
+        REF = ca.MX.sym("ref", 5, N)            # the start's step profile: a parameter
+        g, lbg, ubg, names = [], [], [], []
+        costs = []
+        target = pr.height if pr.objective != "track" else None
+        z0 = ca.DM.zeros(n + 6 + (5 if om is not None else 0))
+        if math.isfinite(pr.ms_max):
+            w = np.logspace(0, math.log10(0.999 * math.pi / Tp), pr.ms_points)
+            loop = _loop_function(base.velocity_feedback == "coil", base.Ki, base.Kv0, Tp,
+                                  om).map(len(w))
+        for j in range(S):
+            _, out = roll(z0, REF, ca.repmat(th, 1, N), ca.repmat(ca.DM(PP[:, j]), 1, N),
+                          ca.repmat(Kobs, 1, N))
+            pos, iref, U = out[0, :], out[1, :], out[2:, :]
+            e = (pos - (target if target is not None else REF[0, :]))
+            if pr.objective == "settle":
+                b = pr.band * pr.band_margin
+                lr = (ca.log(e * e + (0.05 * b) ** 2) - math.log(b * b)) / pr.band_softness
+                sp = ca.log1p(ca.exp(-ca.fabs(lr))) + ca.fmax(lr, 0)      # softplus
+                costs.append(ca.sum2(1 / (1 + ca.exp(-lr)) + pr.log_weight * sp) * Tp)
+            elif pr.objective == "itae":
+                costs.append(ca.sum2(ca.DM(t_k).T * _smooth_abs(e, 0.1 * pr.band)) * Tp / pr.height)
+            else:
+                costs.append(ca.sqrt(ca.sum2(e * e) / N + 1e-18) / pr.band)
+            if j == 0 and pr.objective != "track":
+                g.append(_smooth_max((pos - pr.height) / pr.height / max(pr.max_overshoot, 1e-4)))
+                lbg.append([-np.inf])
+                ubg.append([1.0])
+                names += ["overshoot"]
+            if j == 0 or not pr.voltage_nominal_only:
                 k0 = int(round(pr.voltage_skip / Tp))
                 Uv = U[-1, k0:] / (pr.u_max * pr.voltage_headroom)
                 g.append(_smooth_max(ca.horzcat(Uv, -Uv)))
                 lbg.append([-np.inf])
                 ubg.append([1.0])
                 names += ["peak voltage"]
-                g.append(_smooth_max(ca.horzcat(iref, -iref) / base.I_max))
-                lbg.append([-np.inf])
-                ubg.append([1.0])
-                names += ["peak current"]
-                if math.isfinite(pr.ms_max):
-                    P, z = responses[j]
-                    re, im = _one_plus_L(ths, P, z, Tp, coil, base.Ki,
-                                         base.Kv0, lib=ca)
-                    g.append(re * re + im * im)
-                    lbg.append(np.full(len(z), 1.0 / pr.ms_max ** 2))
-                    ubg.append(np.full(len(z), np.inf))
-                    names += ["Ms"] * len(z)
-            if pr.objective == "settle":
-                wn = pr.nominal_weight if S > 1 else 1.0
-                J = (wn * costs[0] + (1 - wn) * sum(costs) / S) / 0.01
-            else:
-                J = sum(costs) / S
-            xdec = ca.vertcat(s, ts)
-            nlp = {"x": xdec, "f": J, "g": ca.vertcat(*g)}
-            lbx = np.concatenate([np.full(nf, math.log(lo)), np.zeros(ts.shape[0])])
-            ubx = np.concatenate([np.full(nf, math.log(hi)), np.full(ts.shape[0], 2 * horizon)])
-            cb = _Progress(self.progress, self.progress_every, xdec.shape[0], nlp["g"].shape[0],
-                           tag)
-            solver = ca.nlpsol("cascade_tune", "ipopt", nlp, {
-                "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                "ipopt.max_iter": pr.max_iter, "ipopt.hessian_approximation": pr.hessian,
-                "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
-                "iteration_callback": cb, "expand": pr.expand, "ipopt.mu_strategy": "adaptive",
-                "ipopt.mu_init": 1e-3})
-            x0 = np.concatenate([[math.log(gmul.get(TUNED_FIELDS[i], 1.0)) for i in free],
-                                 np.full(ts.shape[0], 1.2 * horizon)])
-            fg = ca.Function("fg", [xdec], [J, nlp["g"]])
-            J0, g0 = (np.asarray(v).ravel() for v in fg(x0))
-            v0 = np.maximum(np.concatenate(lbg) - g0, 0) + np.maximum(g0 - np.concatenate(ubg), 0)
-            worst0 = {}
-            for nm, v in zip(names, v0):
-                worst0[nm] = max(worst0.get(nm, 0.0), float(v))
-            self.progress(f"  start: cost {float(J0[0]):.4g}, violations "
-                          + ", ".join(f"{k} {v:.3g}" for k, v in worst0.items() if v > 0) or "none")
-            sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=np.concatenate(lbg), ubg=np.concatenate(ubg))
+            g.append(_smooth_max(ca.horzcat(iref, -iref) / base.I_max))
+            lbg.append([-np.inf])
+            ubg.append([1.0])
+            names += ["peak current"]
+            if math.isfinite(pr.ms_max) and (j == 0 or not pr.ms_nominal_only):
+                P, z = _plant_response(plants[j], axis, base, w)
+                PR = np.vstack([P.real[:, 0], P.imag[:, 0], P.real[:, 1], P.imag[:, 1],
+                                P.real[:, 2], P.imag[:, 2]])
+                re, im = loop(th, Kobs, PR, np.vstack([z.real, z.imag]))
+                g.append((re * re + im * im).T)
+                lbg.append(np.full(len(z), 1.0 / pr.ms_max ** 2))
+                ubg.append(np.full(len(z), np.inf))
+                names += ["Ms"] * len(z)
+        if pr.objective == "settle":
+            # as the simulator's settling cost: nominal, mean and a smooth maximum (the tail)
+            wn = pr.nominal_weight if S > 1 else 1.0
+            cv = ca.vertcat(*costs).T
+            J = (wn * costs[0] + (1 - wn) * 0.5 * (ca.sum2(cv) / S + _smooth_max(cv, 500.0))) / 0.01
+        else:
+            J = sum(costs) / S
+        lbg, ubg = np.concatenate(lbg), np.concatenate(ubg)
+        nlp = {"x": s, "p": ca.vec(REF), "f": J, "g": ca.vertcat(*g)}
+        bounds = [pr.psd_bounds if TUNED_FIELDS[i] in OBSERVER_FIELDS else pr.gain_bounds
+                  for i in free]
+        lbx = np.array([math.log(b[0]) for b in bounds])
+        ubx = np.array([math.log(b[1]) for b in bounds])
+        cb = _Progress(self.progress, self.progress_every, nf, nlp["g"].shape[0])
+        solver = ca.nlpsol("cascade_tune", "ipopt", nlp, {
+            "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.max_iter": pr.max_iter, "ipopt.hessian_approximation": pr.hessian,
+            "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
+            "iteration_callback": cb, "expand": pr.expand, "ipopt.mu_strategy": pr.mu_strategy,
+            "ipopt.mu_init": pr.mu_init,
+            **({"ipopt.limited_memory_initialization": "constant",
+                "ipopt.limited_memory_init_val": pr.lbfgs_init}
+               if pr.hessian == "limited-memory" else {})})
+        fg = ca.Function("fg", [s, nlp["p"]], [J, nlp["g"]])
+        self.progress(f"  NLP: {nf} variables, {nlp['g'].shape[0]} constraints, {S} scenarios, "
+                      f"{N} outer samples (built in {time.perf_counter() - t0:.1f} s)")
+
+        if pr.objective == "track":
+            start_list = [{}]
+        elif pr.move_times:
+            start_list = [{"move_time": T, "profile_voltage": 0.0} for T in pr.move_times]
+        else:
+            start_list = [{"profile_voltage": fr * pr.u_max * plants[0].Ks, "move_time": 0.0}
+                          for fr in pr.profile_fractions]
+        def gains_of(xs, prof):
+            vals = {TUNED_FIELDS[i]: float(np.exp(xs[j]) * scale[i]) for j, i in enumerate(free)}
+            return dataclasses.replace(base, **vals, **prof)
+
+        # every start: its surrogate cost and violations, and (with `select`) the
+        # simulator's score of the feasible ones; IPOPT runs from the best
+        # `ipopt_starts` of them (feasible by score first, then the others by cost)
+        combos = []
+        for prof in start_list:
+            ref, _, _ = self._reference(plants[0], axis, dataclasses.replace(base, **prof), N)
+            pval = np.asarray(ref.T).ravel(order="F")
+            for gs in pr.gain_starts:
+                gmul = dict(gs)
+                tag = (f"profile {prof['profile_voltage']:.1f} V" if prof.get("profile_voltage")
+                       else f"S-curve {prof['move_time'] * 1e3:.1f} ms" if prof.get("move_time")
+                       else "track")
+                if gmul:
+                    tag += ", " + ", ".join(f"{k} x{v:g}" for k, v in gmul.items())
+                x0 = np.array([math.log(gmul.get(TUNED_FIELDS[i], 1.0)) for i in free])
+                J0, g0 = (np.asarray(v).ravel() for v in fg(x0, pval))
+                v0 = np.maximum(lbg - g0, 0) + np.maximum(g0 - ubg, 0)
+                worst0 = {}
+                for nm, v in zip(names, v0):
+                    worst0[nm] = max(worst0.get(nm, 0.0), float(v))
+                feasible = float(np.max(v0)) <= 1e-6
+                # every start is scored (the simulator cost carries its own constraint
+                # penalties); one that violates the NLP's constraints competes only when
+                # ``start_points_compete`` says so
+                score = (self.select(gains_of(x0, prof))
+                         if self.select and (feasible or pr.start_points_compete) else None)
+                self.progress(f"  start ({tag}): surrogate cost {float(J0[0]):.4g}, violations "
+                              + (", ".join(f"{k} {v:.3g}" for k, v in worst0.items() if v > 0)
+                                 or "none")
+                              + (f", simulator cost {score * 1e3:.2f} ms" if score is not None else ""))
+                combos.append({"tag": tag, "prof": prof, "pval": pval, "x0": x0, "J0": float(J0[0]),
+                               "score": score})
+        order = sorted(combos, key=lambda c: (c["score"] is None,
+                                              c["score"] if c["score"] is not None else c["J0"]))
+        k_ipopt = len(order) if pr.ipopt_starts is None else pr.ipopt_starts
+        cands, starts, iters = [], [], 0
+        for c in order:
+            if c["score"] is not None:
+                cands.append((c["score"], c["x0"], "start point (IPOPT not kept)", c["prof"],
+                              {"profile": c["tag"] + " (start point)", "simulator_cost": c["score"]},
+                              True))
+                starts.append(cands[-1][4])
+        for c in order[:k_ipopt]:
+            tag, prof, pval, x0 = c["tag"], c["prof"], c["pval"], c["x0"]
+            cb.tag = tag
+            sol = solver(x0=x0, p=pval, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
             st = solver.stats()
             iters += int(st.get("iter_count", 0))
             gval = np.asarray(sol["g"]).ravel()
-            viol = np.maximum(np.concatenate(lbg) - gval, 0) + np.maximum(gval - np.concatenate(ubg), 0)
+            viol = np.maximum(lbg - gval, 0) + np.maximum(gval - ubg, 0)
             status = st["return_status"]
             ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level") or (
                 status == "Maximum_Iterations_Exceeded" and float(np.max(viol)) < 1e-4)
             xs = np.asarray(sol["x"]).ravel()
             entry = {"profile": tag, "status": status, "cost": float(sol["f"]),
-                     "max_violation": float(np.max(viol)), "iterations": int(st.get("iter_count", 0))}
+                     "max_violation": float(np.max(viol)),
+                     "iterations": int(st.get("iter_count", 0))}
             if not ok:
                 bind = {}
                 for nm, v in zip(names, viol):
@@ -626,23 +924,18 @@ class CascadeTuner:
                 entry["binding"] = sorted((k for k, v in bind.items() if v > 1e-6),
                                           key=lambda k: -bind[k])
             starts.append(entry)
-            self.progress(f"  start ({tag}): {status}, cost {entry['cost']:.4g}, "
+            self.progress(f"  start ({tag}): {status}, surrogate cost {entry['cost']:.4g}, "
                           f"{entry['iterations']} iterations")
             if ok:
-                cands.append((entry["cost"], xs, status, prof, entry))
-            if self.select is not None and float(np.max(v0)) <= 1e-6:
-                # the start itself, when it meets the constraints, competes on the simulator
-                cands.append((float(J0[0]), x0, "start point (IPOPT not kept)", prof,
-                              {"profile": tag + " (start point)"}))
-                starts.append(cands[-1][4])
+                cands.append((entry["cost"], xs, status, prof, entry, False))
+
         best = None
         for c in cands:
             score = c[0]
-            if self.select is not None:
-                vals = {TUNED_FIELDS[i]: float(np.exp(c[1][j]) * scale[i]) for j, i in enumerate(free)}
-                score = self.select(dataclasses.replace(base, **vals, **c[3]))
+            if self.select is not None and not c[5]:
+                score = self.select(gains_of(c[1], c[3]))
                 c[4]["simulator_cost"] = score
-                self.progress(f"  start ({c[4]['profile']}): simulator cost {score * 1e3:.2f} ms")
+                self.progress(f"  IPOPT ({c[4]['profile']}): simulator cost {score * 1e3:.2f} ms")
             if best is None or score < best[0]:
                 best = (score, c[1], c[2], c[3], c[0])
         if best is None:
@@ -653,19 +946,17 @@ class CascadeTuner:
                 f"(relax --max-overshoot/--umax/--ms, widen the move time or the horizon)",
                 {"starts": starts})
         _, xs, status, prof, sur_cost = best
-        vals = {TUNED_FIELDS[i]: float(np.exp(xs[j]) * scale[i]) for j, i in enumerate(free)}
-        gains = dataclasses.replace(base, **vals, **prof,
+        gains = dataclasses.replace(gains_of(xs, prof),
                                     label=f"tuned (CasADi/IPOPT, {pr.objective}, {S} scenarios)")
         ms = max(peak_sensitivity(q, axis, gains) for q in plants)
-        sur = {}
-        return CascadeTuningResult(gains, sur_cost, status, iters, time.perf_counter() - t0, ms, sur,
+        return CascadeTuningResult(gains, sur_cost, status, iters, time.perf_counter() - t0, ms, {},
                                    starts)
 
 
 class _Progress(ca.Callback):
     """IPOPT iteration callback: one line every ``every`` iterations."""
 
-    def __init__(self, emit, every, nx, ng, tag):
+    def __init__(self, emit, every, nx, ng, tag=""):
         ca.Callback.__init__(self)
         self.emit, self.every, self.nx, self.ng, self.tag = emit, every, nx, ng, tag
         self.k = 0

@@ -64,8 +64,12 @@ def _ts(m, horizon):
     return m.settling_time_s if math.isfinite(m.settling_time_s) else math.inf
 
 
-def settling_cost(times, horizon: float, nominal_weight: float = 0.5) -> float:
-    """``w ts_0 + (1 - w) mean(ts)`` with an unsettled run counted as ``2 horizon`` [s].
+def settling_cost(times, horizon: float, nominal_weight: float = 0.5,
+                  tail_fraction: float = 0.2) -> float:
+    """``w ts_0 + (1 - w) (mean(ts) + tail(ts)) / 2`` with an unsettled run counted as
+    ``2 horizon`` [s]; ``tail`` is the mean of the slowest ``tail_fraction`` of the plants
+    (at least one; the conditional value at risk), so that the slow plants of a
+    perturbed set, not only the average, weigh.
 
     Parameters
     ----------
@@ -75,10 +79,16 @@ def settling_cost(times, horizon: float, nominal_weight: float = 0.5) -> float:
         The simulated time [s].
     nominal_weight : float
         ``w`` [1].
+    tail_fraction : float
+        Share of the plants in the tail term [1].
     """
     ts = np.array([t if np.isfinite(t) else 2 * horizon for t in times], dtype=float)
-    w = nominal_weight if len(ts) > 1 else 1.0
-    return float(w * ts[0] + (1 - w) * ts.mean())
+    if len(ts) == 1:
+        return float(ts[0])
+    w = nominal_weight
+    k = max(1, int(round(tail_fraction * len(ts))))
+    tail = float(np.mean(np.sort(ts)[-k:]))
+    return float(w * ts[0] + (1 - w) * 0.5 * (ts.mean() + tail))
 
 
 def verify_step(p, axis: str, gains, *, height: float = 2e-3, band: float = 1.5e-6,
