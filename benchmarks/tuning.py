@@ -1,14 +1,19 @@
 """Robust cascade tuning: CasADi/IPOPT against a derivative-free peer, and the verified
 metrics of paper, design-rule and tuned gains (VCM, 2 mm step and 16 mm circle).
 
-The problem is ``stagectl tune --stage vcm-x`` (and ``vcm-y``): the cascade over 16
-plant scenarios (friction 0.5-2x, masses +-20 %), settle objective, overshoot <= 1 %,
-|U| <= 24 V, Ms <= 2.  The peer is scipy's Nelder-Mead with every evaluation a batched
-run of the full nonlinear simulator over the same 16 plants, from the same start;
-both gain sets are scored with the same simulator cost (w ts_nominal + (1 - w)
-mean ts, unsettled = 2 x the record).  Every figure below is simulated in this run
-on the full nonlinear sampled-data simulator; the Monte Carlo sets are 200 seeded
-perturbed plants.  ``--quick``: X only, 4 scenarios, 50 Monte Carlo plants.
+The problem is ``stagectl tune --stage vcm-x`` (and ``vcm-y``) with the axis's default
+controller (X: the design rule with the in-loop disturbance observer, whose noise
+intensities are tuned with the compensation and loop gains; Y: the design rule with
+the fixed friction compensation): the cascade over 16 plant scenarios (friction 0.5-2x,
+masses +-20 %), settle objective, overshoot <= 1 %, |U| <= 24 V, Ms <= 2 (nominal loop);
+every candidate judged on 48 plants (the 16 and 32 independent draws) with the full
+simulator.  The peer is scipy's Nelder-Mead minimising that same simulator cost
+(w ts_nominal + (1 - w) (mean ts + mean of the slowest 20 %) / 2, unsettled = 2 x the
+record, plus the overshoot and Ms penalties) over the same 48 plants, from the best of
+the same starts; both measured in this run after the simulator's compilation.  Every
+figure below is simulated in this run on the full nonlinear sampled-data simulator;
+the Monte Carlo sets are 200 seeded perturbed plants (independent of the scenarios).
+``--quick``: X only, 4 scenarios, 8 selection plants, 50 Monte Carlo plants.
 """
 
 from __future__ import annotations
@@ -28,10 +33,12 @@ PAPER_MS = {"x": 63.0, "y": 65.0}      # Wang et al. 2014, section 3 (simulated 
 
 def _args(quick: bool, compare: bool, seed: int) -> argparse.Namespace:
     return argparse.Namespace(step=2e-3, band=1.5e-6, overshoot=0.01, umax=24.0, ms=2.0,
-                              voltage_headroom=1.25,
+                              voltage_headroom=1.25, select=8 if quick else 48,
+                              ipopt_starts=1, baseline_evaluations=50 if quick else 200,
                               scenarios=4 if quick else 16, perturb=[], friction_range="0.5:2",
                               mass_spread=0.2, mc=50 if quick else 200, seed=seed, max_iter=12,
-                              horizon=None, objective="settle", compare=compare)
+                              horizon=None, objective="settle", compare=compare,
+                              velocity=None, friction=None)
 
 
 def _circle_errors(p, axis, gains):
@@ -49,7 +56,7 @@ def _ms(v):
 
 
 def run(ctx: ExperimentContext) -> ExperimentResult:
-    from stagectl.cli.tune import tune_cascade
+    from stagectl.cli.tune import start_gains, tune_cascade
     from stagectl.stages.vcm_xy.cascade import resolve_gains
     from stagectl.stages.vcm_xy.params import load_vcm
     from stagectl.stages.vcm_xy.tuning.cascade import InfeasibleTuningError
@@ -75,6 +82,9 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
         v = out["verified"]
         sets = {"paper-sim": resolve_gains("paper-sim", p, axis),
                 "design-rule": resolve_gains("design-rule", p, axis), "tuned": tuned}
+        if axis == "x":
+            # the X default controller (design rule with the observer): the tuner's start
+            sets["observer design-rule"] = start_gains(p, None, axis, args)
         ver = {}
         for name, g in sets.items():
             ctx.progress(f"{axis}: verifying {name} gains (step, Monte Carlo, circle)")
@@ -86,15 +96,21 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
                          "step_settling_p95_s": m.get("settling_time_p95_s"),
                          "step_settled_fraction": m.get("settled_fraction"),
                          "circle16_max_error_m": cmax, "circle16_rms_error_m": crms}
-        values[axis] = {"verified": ver, "tuning_time_s": out["tuning_time_s"], "relaxed": relaxed,
+        values[axis] = {"verified": ver, "tuning_time_s": out["tuning_time_s"],
+                        "tuning_cpu_s": out["tuning_cpu_s"], "relaxed": relaxed,
                         "solver_status": out["solver_status"], "ms": out["ms"],
-                        "gains": out["gains"]}
+                        "gains": out["gains"], "velocity": out["velocity_estimator"],
+                        "friction": out["friction_compensation"],
+                        "settling_time_s": v["settling_time_s"],
+                        "settling_time_p95_s": v.get("settling_time_p95_s"),
+                        "overshoot_pct": v["overshoot_pct"], "peak_voltage_V": v["peak_voltage_V"]}
         A = axis.upper() + (" (relaxed: Ms <= 8, command <= 3 x 24 V)" if relaxed else "")
         t = ver["tuned"]
         rows += [
             Row(f"{A} tuned: 2 mm step settling (±1.5 µm, nominal)", PAPER_MS[axis],
                 _ms(t["step_settling_s"]), "ms", "<= 35",
                 t["step_settling_s"] is not None and t["step_settling_s"] <= 0.035,
+                f"velocity {out['velocity_estimator']}, friction {out['friction_compensation']}; "
                 "verified on the nonlinear simulator; paper value for reference"),
             Row(f"{A} tuned: overshoot (nominal)", None, t["step_overshoot_pct"], "%", "<= 1",
                 t["step_overshoot_pct"] <= 1.0),
@@ -105,10 +121,11 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
                 t["step_settling_p95_s"] is not None and t["step_settling_p95_s"] <= 0.05,
                 f"settled within 250 ms: {100 * t['step_settled_fraction']:.0f} % (— = p95 plant "
                 "never settles)"),
-            Row(f"{A} tuning time ({args.scenarios} scenarios)", None, out["tuning_time_s"], "s",
-                "<= 60", out["tuning_time_s"] <= 60, out["solver_status"]),
+            Row(f"{A} tuning time ({args.scenarios} scenarios, {args.select} selection plants)",
+                None, out["tuning_time_s"], "s", "<= 60", out["tuning_time_s"] <= 60,
+                f"{out['tuning_cpu_s']:.1f} CPU s (shared 2-core machine); {out['solver_status']}"),
         ]
-        for name in ("paper-sim", "design-rule"):
+        for name in [k for k in sets if k != "tuned"]:
             g = ver[name]
             rows.append(Row(f"{A} {name}: step settling / p95 / circle max error", None,
                             f"{_fmt_ms(g['step_settling_s'])} / {_fmt_ms(g['step_settling_p95_s'])} / "
@@ -120,17 +137,26 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
         if "casadi_cost" in out:
             cr = out["cost_ratio_baseline_over_casadi"]
             tr = out["time_ratio_baseline_over_casadi"]
-            values.update({k: out[k] for k in ("casadi_s", "baseline_s", "casadi_cost", "baseline_cost")})
-            values["cost_ratio_baseline_over_casadi"] = cr
-            values["time_ratio_baseline_over_casadi"] = tr
-            values["baseline_verified"] = out["baseline_verified"]
+            keys = ("casadi_s", "baseline_s", "casadi_cost", "baseline_cost", "casadi_cpu_s",
+                    "baseline_cpu_s", "baseline_evaluations", "baseline_s_to_casadi_cost",
+                    "cost_ratio_baseline_over_casadi", "time_ratio_baseline_over_casadi",
+                    "cpu_ratio_baseline_over_casadi", "baseline_verified")
+            values.update({k: out[k] for k in keys})
+            reach = out["baseline_s_to_casadi_cost"]
+            bv = out["baseline_verified"]
             rows += [
                 Row("X simulator cost: CasADi / Nelder-Mead", None,
-                    f"{out['casadi_cost'] * 1e3:.2f} / {out['baseline_cost'] * 1e3:.2f}", "ms"),
+                    f"{out['casadi_cost'] * 1e3:.2f} / {out['baseline_cost'] * 1e3:.2f}", "ms",
+                    note=f"Nelder-Mead gains verified: nominal {_fmt_ms(bv['settling_time_s'])}, "
+                         f"p95 {_fmt_ms(bv['settling_time_p95_s'])}"),
                 Row("X cost ratio Nelder-Mead / CasADi", None, cr, "x", ">= 1", cr >= 1.0),
-                Row("X time ratio Nelder-Mead / CasADi", None, tr, "x", ">= 5", tr >= 5.0,
-                    f"CasADi {out['casadi_s']:.1f} s, Nelder-Mead {out['baseline_s']:.1f} s "
-                    f"({out['baseline_evaluations']} simulator runs)"),
+                Row("X time ratio Nelder-Mead / CasADi", None, tr, "x", ">= 5",
+                    tr >= 5.0 and cr >= 1.0,
+                    f"CasADi {out['casadi_s']:.1f} s ({out['casadi_cpu_s']:.1f} CPU s), "
+                    f"Nelder-Mead {out['baseline_s']:.1f} s ({out['baseline_cpu_s']:.1f} CPU s, "
+                    f"{out['baseline_evaluations']} simulator runs); Nelder-Mead reached "
+                    "CasADi's cost after "
+                    + (f"{reach:.1f} s" if reach is not None else "— (never)")),
             ]
     return ExperimentResult("tuning", "Robust VCM cascade tuning (CasADi/IPOPT vs Nelder-Mead), verified",
                             rows, values)

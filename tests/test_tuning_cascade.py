@@ -13,8 +13,10 @@ from stagectl import cli
 from stagectl.stages.vcm_xy.cascade import CascadeGains, resolve_gains
 from stagectl.errors import StagectlInputError
 from stagectl.stages.vcm_xy.params import load_vcm
-from stagectl.stages.vcm_xy.tuning.cascade import (TUNED_FIELDS, CascadeProblem, CascadeTuner,
-                                     InfeasibleTuningError, peak_sensitivity)
+from stagectl.stages.vcm_xy.tuning.cascade import (OBSERVER_FIELDS, TUNED_FIELDS, CascadeProblem,
+                                     CascadeTuner,
+                                     InfeasibleTuningError, ObserverModel,
+                                     observer_gain_function, peak_sensitivity)
 from stagectl.tuning.gains_file import GainsFile, cascade_file, read_gains_file, write_gains_file
 from stagectl.tuning.pid import PidTuner
 from stagectl.tuning.scenarios import ScenarioSpec, monte_carlo_scenarios, tuning_scenarios
@@ -59,21 +61,106 @@ def test_pid_tuner_finds_the_deadbeat_optimum_of_an_integrator():
 
 
 # -- the rollout is the simulator's loop --------------------------------------------
+def _rollout(axis, g, N=400):
+    from stagectl.stages.vcm_xy.plants import vcm_axis_matrices
+
+    tu = CascadeTuner(CascadeProblem(horizon=0.04))
+    n = vcm_axis_matrices(P, axis, drive=True)[0].shape[0]
+    om = ObserverModel.from_gains(P, axis, g) if g.uses_observer else None
+    f, _ = tu._step_function(axis, g, n, om)
+    ref, _, _ = tu._reference(P, axis, g, N)
+    th = np.array([getattr(g, k) for k in TUNED_FIELDS])
+    K = (np.asarray(observer_gain_function(om)(g.force_psd, g.disturbance_psd)).ravel()
+         if om is not None else np.zeros(3))
+    pp = tu._scenario_vector(P, axis, 1 / g.current_rate)
+    z0 = np.zeros(n + 6 + (5 if om is not None else 0))
+    _, out = f.mapaccum("r", N)(z0, ref.T, np.tile(th[:, None], (1, N)),
+                               np.tile(pp[:, None], (1, N)), np.tile(K[:, None], (1, N)))
+    return out
+
+
+@pytest.mark.parametrize("qf, qd", [(1e-2, 1e5), (1e-1, 1e3), (1e-3, 1e7), (1.0, 1e4)])
+def test_observer_gain_by_doubling_matches_scipy_riccati(qf, qd):
+    # the CasADi doubling iteration against scipy's solve_discrete_are (through the
+    # observer design the simulator runs), over four decades of both intensities
+    from stagectl.stages.vcm_xy.cascade_observer import AxisObserver
+
+    g = dataclasses.replace(CascadeGains.observer_design(P, "x"), force_psd=qf, disturbance_psd=qd)
+    K = AxisObserver.design(P, "x", g).obs.K[:, 0]
+    Kc = np.asarray(observer_gain_function(ObserverModel.from_gains(P, "x", g))(qf, qd)).ravel()
+    assert Kc == pytest.approx(K, rel=1e-6)
+
+
+def test_rollout_with_observer_matches_nonlinear_simulator():
+    # the X default loop (disturbance observer in the force compensation), 0.7 x 24 V
+    # profile: the surrogate follows the simulator to 3 um during the move and both
+    # settle (quantisation and the stick/slip rule only in the simulator)
+    g = dataclasses.replace(CascadeGains.observer_design(P, "x"), U_supply=24.0,
+                            profile_voltage=0.7 * 24.0)
+    out = _rollout("x", g)
+    (m,), r, _ = step_run(P, "x", g, duration=0.0399)
+    pos_sim = r["pos_table"][::4][:400]
+    pos_sur = np.asarray(out[0, :]).ravel()
+    assert np.max(np.abs(pos_sur - pos_sim)) < 3e-6
+    assert abs(pos_sur[-1] - 2e-3) < 1.5e-6 and abs(pos_sim[-1] - 2e-3) < 1.5e-6
+    # without the observer's compensation the same rollout differs (the test can fail)
+    out_fixed = _rollout("x", g.with_estimators("diff", "fixed"))
+    assert np.max(np.abs(np.asarray(out_fixed[0, :]).ravel() - pos_sur)) > 3e-7
+
+
+def test_peak_sensitivity_with_observer_cross_checked_with_python_control():
+    # L = Ki (C_fb P_pos + (1/g) T_obs [P_pos; P_imean]): the observer as its own
+    # python-control state-space (prediction state xi_k = A_o x_hat_{k-1} + B_o KF i_{k-1})
+    from stagectl.stages.vcm_xy.cascade_observer import AxisObserver
+    from stagectl.stages.vcm_xy.tuning.cascade import lifted_loop
+
+    g = CascadeGains.observer_design(P, "x")
+    A4, B4, C2 = lifted_loop(P, "x", g)
+    Tp = 1 / g.position_rate
+    ndiv = int(round(g.current_rate / g.position_rate))
+    # mean coil current over a period: the lifted state propagated tick by tick
+    from stagectl.stages.vcm_xy.plants import vcm_axis_matrices
+    import scipy.linalg
+    A, B, C = vcm_axis_matrices(P, "x", drive=True)
+    n, dt = A.shape[0], 1 / g.current_rate
+    E = scipy.linalg.expm(np.block([[A, B[:, :1]], [np.zeros((1, n + 1))]]) * dt)
+    Ad, bd = E[:n, :n], E[:n, n]
+    Cm, Dm = np.zeros(n + 1), 0.0
+    X, u = np.eye(n + 1), np.zeros(n + 1)          # state at tick j: X s_0 + u i_ref
+    for _ in range(ndiv):
+        Cm, Dm = Cm + X[:n].T @ C[2] / ndiv, Dm + u[:n] @ C[2] / ndiv
+        i_now = C[2] @ X[:n], C[2] @ u[:n]
+        # current PI: v = Kcp (i_ref - i) + I; I += dt Kci (i_ref - i)
+        vX = -g.Kcp * i_now[0] + X[n]
+        vu = g.Kcp * (1 - i_now[1]) + u[n]
+        X = np.vstack([Ad @ X[:n] + np.outer(bd, vX), X[n] - dt * g.Kci * i_now[0]])
+        u = np.concatenate([Ad @ u[:n] + bd * vu, [u[n] + dt * g.Kci * (1 - i_now[1])]])
+    plant = ct.ss(A4, B4[:, None], np.vstack([C2[:1], Cm]), [[0.0], [Dm]], Tp)
+    ob = AxisObserver.design(P, "x", g)
+    K, F, G = ob.obs.K, ob.obs.F, ob.obs.G
+    IKH = np.eye(3) - K @ ob.obs.H
+    Ao, Bo = IKH @ F, IKH @ G
+    obs = ct.ss(Ao, np.hstack([Ao @ K, Bo * ob.KF]), [[0, 0, 1.0]], [[K[2, 0], 0.0]], Tp)
+    z = ct.tf([1, 0], [1], Tp)
+    a = Tp / (g.velocity_filter + Tp)
+    Fv = a / (1 - (1 - a) / z)
+    Cfb = g.Ki * (g.Kp + Tp * g.KI / (z - 1) + g.Kv * g.Kv0 * Fv * (1 - 1 / z) / Tp)
+    w = np.logspace(0, np.log10(0.999 * np.pi / Tp), 400)
+    L = ((Cfb * plant[0, 0]).frequency_response(w).complex.ravel()
+         + g.Ki / ob.g * (obs * plant).frequency_response(w).complex.ravel())
+    Ms = np.max(1 / np.abs(1 + L))
+    assert peak_sensitivity(P, "x", g) == pytest.approx(Ms, rel=1e-6)
+    # the observer changes the loop: without it the figure differs
+    assert abs(peak_sensitivity(P, "x", g.with_estimators("diff", "fixed")) - Ms) > 1e-3
+
 @pytest.mark.parametrize("axis, tol", [("x", 5e-6), ("y", 2e-5)])
 def test_rollout_matches_nonlinear_simulator(axis, tol):
     from stagectl.stages.vcm_xy.plants import vcm_axis_matrices
 
     g = tuned_like(axis) if axis == "x" else dataclasses.replace(
         CascadeGains.design_rule(P, axis), U_supply=24.0, move_time=0.045)
-    tu = CascadeTuner(CascadeProblem(horizon=0.04))
-    n = vcm_axis_matrices(P, axis, drive=True)[0].shape[0]
-    f, _ = tu._step_function(axis, g, n)
+    out = _rollout(axis, g)
     N = 400
-    ref, _, _ = tu._reference(P, axis, g, N)
-    th = np.array([getattr(g, k) for k in TUNED_FIELDS])
-    pp = tu._scenario_vector(P, axis, 1 / g.current_rate)
-    _, out = f.mapaccum("r", N)(np.zeros(n + 6), ref.T, np.tile(th[:, None], (1, N)),
-                               np.tile(pp[:, None], (1, N)))
     (m,), r, _ = step_run(P, axis, g, duration=0.0399)
     pos_sim = r["pos_table"][::4][:N]
     pos_sur = np.asarray(out[0, :]).ravel()
@@ -119,7 +206,10 @@ def test_other_objectives_run_and_keep_constraints(objective):
     res = CascadeTuner(pr).tune([P], "x", CascadeGains.design_rule(P, "x"))
     assert math.isfinite(res.cost) and res.cost > 0 and res.ms <= 2.0 + 1e-6
     assert all(lo * 0.999 <= getattr(res.gains, k) / getattr(CascadeGains.design_rule(P, "x"), k)
-               <= hi * 1.001 for k in pr.tuned for lo, hi in [pr.gain_bounds])
+               <= hi * 1.001 for k in pr.tuned if k not in OBSERVER_FIELDS
+               for lo, hi in [pr.gain_bounds])
+    # without the observer its noise intensities are not decision variables
+    assert res.gains.force_psd == 0.0 and res.gains.disturbance_psd == 0.0
 
 
 @pytest.mark.parametrize("kw, match", [
@@ -161,6 +251,44 @@ def test_gains_file_round_trip(tmp_path):
     assert resolve_gains(str(f), P, "x").Kp == 3.1e4
 
 
+def test_gains_file_records_the_observer(tmp_path):
+    # the estimators and the observer's noise intensities are written and read back; a
+    # file without the observer entries (written before they were tunable) still reads
+    g = dataclasses.replace(CascadeGains.observer_design(P, "x"), U_supply=24.0,
+                            profile_voltage=16.8, force_psd=0.37, disturbance_psd=2.1e5)
+    f = write_gains_file(tmp_path / "g.toml", cascade_file(g, "vcm-x"))
+    gf = read_gains_file(f, stage="vcm-x", controller="cascade")
+    back = gf.cascade_gains()
+    assert dataclasses.replace(back, label="") == dataclasses.replace(g, label="")
+    assert back.friction_compensation == "observer" and back.uses_observer
+    assert gf.meta["friction_compensation"] == "observer"
+    text = f.read_text()
+    old = text.replace('friction_compensation = "observer"', "")
+    cut = old.index("[force_psd]")
+    old = old[:cut]
+    (tmp_path / "old.toml").write_text(old)
+    g_old = read_gains_file(tmp_path / "old.toml").cascade_gains()
+    assert g_old.friction_compensation == "fixed" and g_old.force_psd == 0.0
+    (tmp_path / "bad.toml").write_text(text.replace('friction_compensation = "observer"',
+                                                    "friction_compensation = 3"))
+    with pytest.raises(StagectlInputError, match="friction_compensation"):
+        read_gains_file(tmp_path / "bad.toml")
+
+
+def test_selection_scenarios_extend_the_design_set_with_independent_draws():
+    from stagectl.tuning.scenarios import selection_scenarios
+
+    sel = selection_scenarios(P, 4, 12, seed=3)
+    design = tuning_scenarios(P, 4, seed=3)
+    assert len(sel) == 12 and [d for _, d in sel[:4]] == [d for _, d in design]
+    extra = [d["friction"] for _, d in sel[4:]]
+    assert extra != [d["friction"] for _, d in tuning_scenarios(P, 12, seed=3)[4:]]
+    assert extra != [d["friction"] for _, d in monte_carlo_scenarios(P, 8, seed=3)]
+    assert all(0.5 <= f <= 2.0 for f in extra)
+    with pytest.raises(StagectlInputError, match="smaller than the 4 tuning scenarios"):
+        selection_scenarios(P, 4, 3)
+
+
 def test_wrong_stage_or_controller_gains_file(tmp_path, monkeypatch, capsys):
     fx = write_gains_file(tmp_path / "x.toml", cascade_file(tuned_like("x"), "vcm-x"))
     fp = write_gains_file(tmp_path / "p.toml", GainsFile("pid", "vcm-x", {
@@ -200,11 +328,15 @@ def test_tune_cli_cascade_end_to_end(tmp_path, monkeypatch, capsys):
     # whose verified settling time `stagectl step --gains` reproduces
     f = tmp_path / "g.toml"
     rc, out, err = run(monkeypatch, capsys, "tune", "--stage", "vcm-x", "--scenarios", "2",
-                       "--mc", "2", "--max-iter", "3", "--out", str(f), "--json")
+                       "--select", "3", "--mc", "2", "--max-iter", "3", "--out", str(f), "--json")
     assert rc == 0, err
     d = json.loads(out)
     assert d["controller"] == "cascade" and f.is_file()
     assert "IPOPT" in err and "verify nominal" in err             # progress lines
+    # X tunes its default controller, the one with the disturbance observer
+    assert d["friction_compensation"] == "observer" and d["selection_plants"] == 3
+    assert read_gains_file(f).cascade_gains().friction_compensation == "observer"
     rc, out, _ = run(monkeypatch, capsys, "step", "--axis", "x", "--gains", str(f), "--json")
     assert rc == 0
-    assert json.loads(out)["settling_time_s"] == d["settling_time_s"]
+    s = json.loads(out)
+    assert s["settling_time_s"] == d["settling_time_s"] and s["friction"] == "observer"

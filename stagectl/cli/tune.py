@@ -61,11 +61,11 @@ def register(sub) -> None:
                    help="friction factor range of the scenarios (default 0.5:2)")
     p.add_argument("--mass-spread", type=quantity_type("1", positive=False), default=0.2,
                    help="mass spread of the scenarios (default 20%%)")
-    p.add_argument("--select", type=positive_int, default=32, metavar="N",
+    p.add_argument("--select", type=positive_int, default=48, metavar="N",
                    help="plants every candidate is judged on with the full simulator: the "
-                        "tuning scenarios plus independent random draws up to N (default 32)")
-    p.add_argument("--ipopt-starts", type=positive_int, default=2, metavar="N",
-                   help="IPOPT runs from the N best starts by their simulator cost (default 2)")
+                        "tuning scenarios plus independent random draws up to N (default 48)")
+    p.add_argument("--ipopt-starts", type=positive_int, default=1, metavar="N",
+                   help="IPOPT runs from the N best starts by their simulator cost (default 1)")
     p.add_argument("--baseline-evaluations", type=positive_int, default=200, metavar="N",
                    help="--compare: simulator evaluations of the Nelder-Mead search (default 200)")
     p.add_argument("--mc", type=nonnegative_int, default=200,
@@ -223,6 +223,15 @@ def start_gains(params, model_path, axis: str, args):
                                                                           design=design)
 
 
+def _profiles(problem, params) -> list:
+    """The step profiles the tuner starts from (``CascadeGains`` fields)."""
+    if problem.objective == "track":
+        return [{}]
+    return ([{"move_time": T, "profile_voltage": 0.0} for T in problem.move_times]
+            or [{"profile_voltage": f * problem.u_max * params.Ks, "move_time": 0.0}
+                for f in problem.profile_fractions])
+
+
 def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, object]:
     """Tune, verify (and compare); returns (summary dict, tuned CascadeGains).
 
@@ -262,9 +271,11 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
          f"{start.velocity_estimator}, friction {start.friction_compensation}) over "
          f"{len(plants)} plant scenarios with CasADi/IPOPT, candidates judged on {len(sel)} "
          "plants with the full simulator")
-    # the simulator's kernel compiles on first use: once, before either optimiser is timed
-    simulator_cost(sel[:1], axis, dataclasses.replace(start, U_supply=args.umax), problem,
-                   duration=0.002)
+    # the simulator's kernel compiles on first use and the step profiles are solved once
+    # (cached): both before either optimiser is timed
+    for prof in _profiles(problem, params):
+        simulator_cost(sel[:1], axis, dataclasses.replace(start, U_supply=args.umax, **prof),
+                       problem, duration=0.002)
     warm_s = time.perf_counter() - t0
     t1, c1 = time.perf_counter(), time.process_time()
     res = CascadeTuner(problem, progress=emit,
@@ -301,9 +312,7 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
         from ..stages.vcm_xy.tuning.baseline import derivative_free_cascade
 
         emit("derivative-free peer: Nelder-Mead on the full simulator, the same starts and plants")
-        profiles = ([{"move_time": T, "profile_voltage": 0.0} for T in problem.move_times]
-                    or [{"profile_voltage": f * problem.u_max * params.Ks, "move_time": 0.0}
-                        for f in problem.profile_fractions])
+        profiles = _profiles(problem, params)
         base = dataclasses.replace(start, U_supply=problem.u_max * params.Ks)
         c2 = time.process_time()
         bl = derivative_free_cascade(sel, axis, base, problem, profiles=profiles,

@@ -170,12 +170,10 @@ class CascadeProblem:
         With a ``select`` score, every start point (not only those meeting the NLP's
         constraints on every scenario) competes with the IPOPT solutions.
     mu_strategy, mu_init : str, float
-        IPOPT's barrier strategy and first barrier parameter (a small, monotone barrier:
-        the start is feasible and the cost is of order 1-10).
-    lbfgs_init : float
-        Initial curvature of the limited-memory Hessian: the first steps in the log of
-        the gains are about ``|gradient| / lbfgs_init`` (the surrogate is rough on
-        scales of a few per cent).
+        IPOPT's barrier strategy and first barrier parameter.
+    lbfgs_init : float, optional
+        Initial curvature of the limited-memory Hessian (the first steps in the log of
+        the gains are about ``|gradient| / lbfgs_init``); None: IPOPT's default scaling.
     ipopt_starts : int, optional
         IPOPT runs from this many starts only: the best by the tuner's ``select``
         score (feasible starts), then by surrogate cost; None: from every start.
@@ -211,9 +209,9 @@ class CascadeProblem:
     trajectory: object = None
     max_iter: int = 12
     ipopt_starts: int | None = None
-    mu_strategy: str = "monotone"
-    mu_init: float = 1e-4
-    lbfgs_init: float = 200.0
+    mu_strategy: str = "adaptive"
+    mu_init: float = 1e-3
+    lbfgs_init: float | None = None
     start_points_compete: bool = False
 
     def __post_init__(self):
@@ -399,6 +397,18 @@ class ObserverModel:
     use_velocity: bool
     friction_gain: float
 
+    def state_scale(self, Tp: float) -> np.ndarray:
+        """Typical sizes of the states for one unit of position: ``[1, 1/Tp, M/Tp^2]``
+        (``M`` from the model's input column).
+
+        Parameters
+        ----------
+        Tp : float
+            Sample period [s].
+        """
+        M = 0.5 * Tp * Tp / self.G[0]                 # G[0] = Tp^2 / (2 M)
+        return np.array([1.0, 1.0 / Tp, M / (Tp * Tp)])
+
     @classmethod
     def from_gains(cls, p, axis: str, gains: CascadeGains) -> "ObserverModel":
         """The observer ``gains`` run on the model ``p``.
@@ -505,15 +515,23 @@ def _loop_function(coil: bool, Ki: float, Kv0: float, Tp: float, om: ObserverMod
     re_u, im_u = mul(cpos, ppos)                       # volts per ampere of reference, feedback
     if om is not None:
         # x_hat = (zI - A_o)^-1 (B_o KF i_mean + z K pos), A_o = (I - K H) F, B_o = (I - K H) G
-        IKH = ca.SX.eye(3) - ca.mtimes(K, ca.DM(om.H).T)
-        Ao = ca.mtimes(IKH, ca.DM(om.F))
-        Bo = ca.mtimes(IKH, ca.DM(om.G))
-        rr = Bo * om.KF * pim[0] + K * (z[0] * ppos[0] - z[1] * ppos[1])
-        ri = Bo * om.KF * pim[1] + K * (z[0] * ppos[1] + z[1] * ppos[0])
+        # in scaled states (position, position per period, force moving it per period^2):
+        # the matrices span 16 decades otherwise
+        t = om.state_scale(Tp)
+        Ti = ca.DM(np.diag(1.0 / t))
+        Ts = ca.DM(np.diag(t))
+        Ks = ca.mtimes(Ti, K)
+        Hs = ca.mtimes(ca.DM(om.H).T, Ts)
+        IKH = ca.SX.eye(3) - ca.mtimes(Ks, Hs)
+        Ao = ca.mtimes(IKH, ca.DM(np.diag(1.0 / t) @ om.F @ np.diag(t)))
+        Bo = ca.mtimes(IKH, ca.DM(om.G / t))
+        rr = Bo * om.KF * pim[0] + Ks * (z[0] * ppos[0] - z[1] * ppos[1])
+        ri = Bo * om.KF * pim[1] + Ks * (z[0] * ppos[1] + z[1] * ppos[0])
         Mr = z[0] * ca.SX.eye(3) - Ao
         Mi = z[1] * ca.SX.eye(3)
         M = ca.vertcat(ca.horzcat(Mr, -Mi), ca.horzcat(Mi, Mr))
         xs = ca.solve(M, ca.vertcat(rr, ri))
+        xs = ca.vertcat(xs[:3] * t, xs[3:] * t)
         dh = (xs[2], xs[5])
         fg = om.friction_gain / om.g
         re_u, im_u = re_u + fg * dh[0], im_u + fg * dh[1]
@@ -844,7 +862,7 @@ class CascadeTuner:
             "ipopt.mu_init": pr.mu_init,
             **({"ipopt.limited_memory_initialization": "constant",
                 "ipopt.limited_memory_init_val": pr.lbfgs_init}
-               if pr.hessian == "limited-memory" else {})})
+               if pr.hessian == "limited-memory" and pr.lbfgs_init else {})})
         fg = ca.Function("fg", [s, nlp["p"]], [J, nlp["g"]])
         self.progress(f"  NLP: {nf} variables, {nlp['g'].shape[0]} constraints, {S} scenarios, "
                       f"{N} outer samples (built in {time.perf_counter() - t0:.1f} s)")
