@@ -19,7 +19,10 @@ from stagectl.stages.vcm_xy.tuning.cascade import (OBSERVER_FIELDS, TUNED_FIELDS
                                      observer_gain_function, peak_sensitivity)
 from stagectl.tuning.gains_file import GainsFile, cascade_file, read_gains_file, write_gains_file
 from stagectl.tuning.pid import PidTuner
+from stagectl.stages.vcm_xy.tuning.scenarios import MASS_FIELDS, scenario_spec
 from stagectl.tuning.scenarios import ScenarioSpec, monte_carlo_scenarios, tuning_scenarios
+
+SPEC = scenario_spec()
 from stagectl.stages.vcm_xy.tuning.verify import step_run, verify_step
 
 P, MODEL = load_vcm()
@@ -223,19 +226,24 @@ def test_bad_problem(kw, match):
 
 # -- scenarios ---------------------------------------------------------------------
 def test_scenarios_ranges_and_determinism():
-    sc = tuning_scenarios(P, 16)
+    sc = tuning_scenarios(P, 16, SPEC)
     assert sc[0][0] == P and len(sc) == 16
     f = np.array([d["friction"] for _, d in sc])
     assert f.min() == 0.5 and f.max() == 2.0
-    mc1 = monte_carlo_scenarios(P, 50, seed=7)
-    mc2 = monte_carlo_scenarios(P, 50, seed=7)
+    mc1 = monte_carlo_scenarios(P, 50, SPEC, seed=7)
+    mc2 = monte_carlo_scenarios(P, 50, SPEC, seed=7)
     assert [d for _, d in mc1] == [d for _, d in mc2]
     m = np.array([d["M3"] for _, d in mc1])
     assert 0.8 <= m.min() and m.max() <= 1.2
     q, d = mc1[3]
     assert q.Fc == pytest.approx(P.Fc * d["friction"]) and q.M3 == pytest.approx(P.M3 * d["M3"])
+    assert set(MASS_FIELDS) <= set(d)
     with pytest.raises(StagectlInputError, match="'Kq' is not a plant parameter"):
-        tuning_scenarios(P, 4, ScenarioSpec(extra={"Kq": (0.9, 1.1)}))
+        tuning_scenarios(P, 4, scenario_spec(extra={"Kq": (0.9, 1.1)}))
+    with pytest.raises(StagectlInputError, match="scenario field 'Mq' is not a plant parameter"):
+        tuning_scenarios(P, 4, ScenarioSpec(mass_fields=("Mq",)))
+    # the generic core names no fields: without the stage's spec the nominal plant repeats
+    assert all(q == P for q, _ in tuning_scenarios(P, 3))
 
 
 # -- gains file ----------------------------------------------------------------------
@@ -278,12 +286,12 @@ def test_gains_file_records_the_observer(tmp_path):
 def test_selection_scenarios_extend_the_design_set_with_independent_draws():
     from stagectl.tuning.scenarios import selection_scenarios
 
-    sel = selection_scenarios(P, 4, 12, seed=3)
-    design = tuning_scenarios(P, 4, seed=3)
+    sel = selection_scenarios(P, 4, 12, SPEC, seed=3)
+    design = tuning_scenarios(P, 4, SPEC, seed=3)
     assert len(sel) == 12 and [d for _, d in sel[:4]] == [d for _, d in design]
     extra = [d["friction"] for _, d in sel[4:]]
-    assert extra != [d["friction"] for _, d in tuning_scenarios(P, 12, seed=3)[4:]]
-    assert extra != [d["friction"] for _, d in monte_carlo_scenarios(P, 8, seed=3)]
+    assert extra != [d["friction"] for _, d in tuning_scenarios(P, 12, SPEC, seed=3)[4:]]
+    assert extra != [d["friction"] for _, d in monte_carlo_scenarios(P, 8, SPEC, seed=3)]
     assert all(0.5 <= f <= 2.0 for f in extra)
     with pytest.raises(StagectlInputError, match="smaller than the 4 tuning scenarios"):
         selection_scenarios(P, 4, 3)

@@ -149,14 +149,15 @@ def _stage(args) -> str:
 
 
 def _spec(args):
-    from ..tuning.scenarios import ScenarioSpec, parse_perturbation
+    from ..stages.vcm_xy.tuning.scenarios import scenario_spec
+    from ..tuning.scenarios import parse_perturbation
 
     try:
         lo, hi = (float(v) for v in args.friction_range.split(":", 1))
     except ValueError:
         raise StagectlInputError(f"--friction-range '{args.friction_range}': expected LO:HI, e.g. 0.5:2") from None
-    return ScenarioSpec(friction=(lo, hi), mass=args.mass_spread,
-                        extra=dict(parse_perturbation(t) for t in args.perturb))
+    return scenario_spec(friction=(lo, hi), mass=args.mass_spread,
+                         extra=dict(parse_perturbation(t) for t in args.perturb))
 
 
 def cascade_problem(args, axis: str, Ks: float, observer: bool = False):

@@ -1,8 +1,9 @@
 """Gain tuning with CasADi.
 
 - :mod:`stagectl.tuning.pid`: a discrete position PID on a linear plant;
+- :mod:`stagectl.tuning.scenarios`: plant scenarios (the stage names the fields);
 - :mod:`stagectl.stages.vcm_xy.tuning.cascade`: the VCM cascade over plant scenarios
-  (:mod:`~stagectl.tuning.scenarios`), verified on the nonlinear simulator
+  (:mod:`~stagectl.stages.vcm_xy.tuning.scenarios`), verified on the nonlinear simulator
   (:mod:`~stagectl.stages.vcm_xy.tuning.verify`), with a derivative-free peer
   (:mod:`~stagectl.stages.vcm_xy.tuning.baseline`) and step profiles (:mod:`~stagectl.stages.vcm_xy.tuning.profiles`);
 - :mod:`stagectl.tuning.gains_file`: the gains file ``stagectl tune --out`` writes;

@@ -1,12 +1,16 @@
 """Plant scenarios for robust tuning and Monte Carlo verification.
 
-A scenario is a copy of the stage parameters with some fields scaled: the friction
-(Coulomb and static together, log-uniform in ``friction``), the masses (each
-independently uniform in ``1 +- mass``) and any field the user names
-(``{"Keq": (0.8, 1.2)}``: a uniform factor).  :func:`tuning_scenarios` gives a
-deterministic design set (the nominal plant, the corners of friction x mass, then
-seeded random draws); :func:`monte_carlo_scenarios` the random set used to verify.
-Every draw comes from an explicit seeded :class:`numpy.random.Generator`.
+A scenario is a copy of a stage's parameters with some fields scaled: the friction
+fields together by one factor (log-uniform in ``friction``), each mass field
+independently (uniform in ``1 +- mass``) and any field the user names
+(``{"Keq": (0.8, 1.2)}``: a uniform factor).  Which fields are the friction and the
+masses is the stage's choice (:class:`ScenarioSpec`, e.g.
+:func:`stagectl.stages.vcm_xy.tuning.scenarios.scenario_spec`).
+:func:`tuning_scenarios` gives a deterministic design set (the nominal plant, the
+corners of friction x mass, then seeded random draws); :func:`monte_carlo_scenarios`
+the random set used to verify; :func:`selection_scenarios` the design set extended by
+independent draws.  Every draw comes from an explicit seeded
+:class:`numpy.random.Generator`.
 """
 
 from __future__ import annotations
@@ -21,13 +25,7 @@ import numpy as np
 from ..errors import StagectlInputError
 
 __all__ = ["ScenarioSpec", "tuning_scenarios", "monte_carlo_scenarios", "selection_scenarios",
-           "batch_params",
-           "parse_perturbation", "MASS_FIELDS", "FRICTION_FIELDS"]
-
-#: mass fields of :class:`stagectl.stages.vcm_xy.params.VcmStageParams` varied by ``mass``
-MASS_FIELDS = ("Mr", "M1", "M2", "M3")
-#: friction fields scaled together by ``friction``
-FRICTION_FIELDS = ("Fc", "Fst")
+           "batch_params", "parse_perturbation"]
 
 
 @dataclass(frozen=True)
@@ -42,11 +40,17 @@ class ScenarioSpec:
         Relative half-range of each mass (uniform ``1 +- mass``) [1].
     extra : dict
         ``{field: (lo, hi)}`` uniform factors on further parameter fields [1].
+    friction_fields : tuple of str
+        Parameter fields the friction factor scales (together).
+    mass_fields : tuple of str
+        Parameter fields that are masses (each drawn on its own).
     """
 
     friction: tuple[float, float] = (0.5, 2.0)
     mass: float = 0.2
     extra: dict = field(default_factory=dict)
+    friction_fields: tuple = ()
+    mass_fields: tuple = ()
 
     def __post_init__(self):
         lo, hi = self.friction
@@ -60,7 +64,9 @@ class ScenarioSpec:
 
     def to_dict(self) -> dict:
         return {"friction": list(self.friction), "mass": self.mass,
-                "extra": {k: list(v) for k, v in self.extra.items()}}
+                "extra": {k: list(v) for k, v in self.extra.items()},
+                "friction_fields": list(self.friction_fields),
+                "mass_fields": list(self.mass_fields)}
 
 
 def parse_perturbation(text: str) -> tuple[str, tuple[float, float]]:
@@ -81,15 +87,19 @@ def parse_perturbation(text: str) -> tuple[str, tuple[float, float]]:
 
 def _check_fields(p, spec: ScenarioSpec) -> None:
     names = {f.name for f in dataclasses.fields(p) if "unit" in f.metadata}
+    for k in spec.friction_fields + spec.mass_fields:
+        if k not in names:
+            raise StagectlInputError(f"scenario field '{k}' is not a plant parameter")
     for k in spec.extra:
         if k not in names:
             raise StagectlInputError(f"--perturb: '{k}' is not a plant parameter "
                                      f"(one of {', '.join(sorted(names))})")
 
 
-def _scaled(p, fric: float, masses: dict[str, float], extra: dict[str, float]):
-    kw = {k: getattr(p, k) * fric for k in FRICTION_FIELDS}
-    kw.update({k: getattr(p, k) * masses[k] for k in MASS_FIELDS})
+def _scaled(p, spec: ScenarioSpec, fric: float, masses: dict[str, float],
+            extra: dict[str, float]):
+    kw = {k: getattr(p, k) * fric for k in spec.friction_fields}
+    kw.update({k: getattr(p, k) * masses[k] for k in spec.mass_fields})
     kw.update({k: getattr(p, k) * v for k, v in extra.items()})
     return dataclasses.replace(p, **kw)
 
@@ -97,9 +107,9 @@ def _scaled(p, fric: float, masses: dict[str, float], extra: dict[str, float]):
 def _draw(p, spec: ScenarioSpec, rng: np.random.Generator):
     lo, hi = spec.friction
     fric = float(np.exp(rng.uniform(math.log(lo), math.log(hi))))
-    masses = {k: float(rng.uniform(1 - spec.mass, 1 + spec.mass)) for k in MASS_FIELDS}
+    masses = {k: float(rng.uniform(1 - spec.mass, 1 + spec.mass)) for k in spec.mass_fields}
     extra = {k: float(rng.uniform(a, b)) for k, (a, b) in spec.extra.items()}
-    return _scaled(p, fric, masses, extra), {"friction": fric, **masses, **extra}
+    return _scaled(p, spec, fric, masses, extra), {"friction": fric, **masses, **extra}
 
 
 def tuning_scenarios(p, n: int, spec: ScenarioSpec | None = None, *, seed: int = 0):
@@ -113,7 +123,8 @@ def tuning_scenarios(p, n: int, spec: ScenarioSpec | None = None, *, seed: int =
     n : int
         Number of scenarios (>= 1).
     spec : ScenarioSpec, optional
-        Perturbation ranges (default: friction 0.5-2x, masses +-20 %).
+        Perturbation ranges and fields (default: no fields named, the nominal plant
+        repeated).
     seed : int
         Seed of the random draws.
 
@@ -125,14 +136,14 @@ def tuning_scenarios(p, n: int, spec: ScenarioSpec | None = None, *, seed: int =
     if n < 1:
         raise StagectlInputError(f"--scenarios {n} must be >= 1")
     _check_fields(p, spec)
-    out = [(p, {"friction": 1.0, **{k: 1.0 for k in MASS_FIELDS}})]
+    out = [(p, {"friction": 1.0, **{k: 1.0 for k in spec.mass_fields}})]
     lo, hi = spec.friction
     for f, m in itertools.product((lo, hi), (1 - spec.mass, 1 + spec.mass)):
         if len(out) >= n:
             break
-        masses = {k: m for k in MASS_FIELDS}
+        masses = {k: m for k in spec.mass_fields}
         extra = {k: b if f == hi else a for k, (a, b) in spec.extra.items()}
-        out.append((_scaled(p, f, masses, extra), {"friction": f, **masses, **extra}))
+        out.append((_scaled(p, spec, f, masses, extra), {"friction": f, **masses, **extra}))
     rng = np.random.default_rng([seed, 1])
     while len(out) < n:
         out.append(_draw(p, spec, rng))

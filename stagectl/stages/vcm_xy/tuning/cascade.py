@@ -17,11 +17,23 @@ feed-forward), with two smooth surrogates where the simulator switches:
 - the drive limit: a smooth clip :math:`u - s(u - U) + s(-u - U)` with
   :math:`s(x) = \tfrac{1}{k}\log(1 + e^{kx})`.
 
-The decision vector is the compensation and loop gains ``Ka, KF, Kv, Kv1, Kp, KI``
-and the velocity-filter time constant (scaled by a starting set, bounded), with
-the step's reference profile fixed per solve: the minimum-time move under a fraction
-of the supply (:mod:`stagectl.stages.vcm_xy.tuning.profiles`), the fractions ``profile_fractions``
-each a starting point.  Objectives (``objective``):
+The decision vector is the compensation and loop gains ``Ka, KF, Kv, Kv1, Kp, KI``,
+the velocity-filter time constant and, when the gains run the in-loop disturbance
+observer (:mod:`stagectl.stages.vcm_xy.cascade_observer`), its two noise
+intensities ``force_psd`` and ``disturbance_psd`` (all log-scaled by the starting set,
+bounded).  The observer is rolled out as the kernel runs it (prediction with the mean
+measured current of the last period minus the fixed compensation's force, correction
+with the position, ``-d_hat / (Ki KF)`` added to the control volts); its stationary
+Kalman gain follows from the two intensities through the a-priori Riccati equation,
+solved in CasADi by a fixed number of structure-preserving doubling steps, so the
+gain has exact derivatives (:func:`observer_gain_function`).  The step's reference
+profile is fixed per start and is a parameter of the NLP (built once, solved from
+each start): the minimum-time move under a fraction of the supply
+(:mod:`stagectl.stages.vcm_xy.tuning.profiles`), the fractions ``profile_fractions``
+each a start.  With a ``select`` score (the full simulator over a set of plants larger
+than the scenarios) the starts are ranked first and IPOPT runs from the best
+``ipopt_starts``; start points and IPOPT solutions compete on that score.
+Objectives (``objective``):
 
 ``settle``
     the time spent outside the band (tightened by ``band_margin``), smoothed in the
@@ -36,10 +48,11 @@ each a starting point.  Objectives (``objective``):
     :math:`\mathrm{mean}_j \sqrt{\mathrm{mean}_k e_k^2}` over the given trajectory.
 
 Constraints: overshoot of the nominal step, peak drive voltage (before the smooth
-clip, every tick, every scenario), peak current reference, and the peak
+clip, every tick; the nominal plant by default), peak current reference, and the peak
 sensitivity :math:`M_s = \max_\omega |1/(1 + L(e^{j\omega T_p}))|` of the
 linearised loop, broken at the current reference, with the current loop lifted to
-the outer rate (``|1 + L|^2 >= 1/Ms_max^2`` on a frequency grid, every scenario).
+the outer rate and the observer in it (``|1 + L|^2 >= 1/Ms_max^2`` on a frequency
+grid; the nominal plant by default, as the simulator cost poses it).
 IPOPT gets exact first derivatives from CasADi's algorithmic differentiation and a
 limited-memory Hessian.
 

@@ -109,7 +109,8 @@ def verify_step(p, axis: str, gains, *, height: float = 2e-3, band: float = 1.5e
     n_mc : int
         Monte Carlo plants (0: nominal only).
     spec : ScenarioSpec, optional
-        Perturbation ranges.
+        Perturbation ranges (default: friction 0.5-2x, masses +-20 %,
+        :func:`stagectl.stages.vcm_xy.tuning.scenarios.scenario_spec`).
     seed : int
         Monte Carlo study seed.
     progress : callable, optional
@@ -124,6 +125,10 @@ def verify_step(p, axis: str, gains, *, height: float = 2e-3, band: float = 1.5e
         a percentile that falls on an unsettled plant is ``None``).
     """
     emit = progress or (lambda s: None)
+    if spec is None:
+        from .scenarios import scenario_spec
+
+        spec = scenario_spec()
     (m,), _, peak = step_run(p, axis, gains, height=height, band=band, duration=duration)
     out = {"settling_time_s": m.settling_time_s if math.isfinite(m.settling_time_s) else None,
            "overshoot_pct": m.overshoot_pct, "peak_voltage_V": float(peak[0]),
