@@ -187,6 +187,10 @@ class CascadeProblem:
     lbfgs_init : float, optional
         Initial curvature of the limited-memory Hessian (the first steps in the log of
         the gains are about ``|gradient| / lbfgs_init``); None: IPOPT's default scaling.
+    curvature_scaling : bool
+        Scale each log-gain by ``1/sqrt(|h|)`` (``h``: the nominal cost's second
+        derivative at the start, exact, at most 1) before IPOPT runs: the cost is a
+        narrow valley in the inertia gain and flat in others.
     ipopt_starts : int, optional
         IPOPT runs from this many starts only: the best by the tuner's ``select``
         score (feasible starts), then by surrogate cost; None: from every start.
@@ -225,6 +229,7 @@ class CascadeProblem:
     mu_strategy: str = "adaptive"
     mu_init: float = 1e-3
     lbfgs_init: float | None = None
+    curvature_scaling: bool = True
     start_points_compete: bool = False
 
     def __post_init__(self):
@@ -798,7 +803,11 @@ class CascadeTuner:
         free = [i for i, k in enumerate(TUNED_FIELDS)
                 if k in pr.tuned and (om is not None or k not in OBSERVER_FIELDS)]
         nf = len(free)
-        s = ca.MX.sym("s", nf)
+        # decision variables y, the log-gains s = D y with the per-start diagonal scaling D a
+        # parameter (from the curvature of the nominal cost at the start, see below)
+        yv = ca.MX.sym("y", nf)
+        Dp = ca.MX.sym("D", nf)
+        s = yv * Dp
         ths = [float(v) for v in scale]
         for j, i in enumerate(free):
             ths[i] = ca.exp(s[j]) * scale[i]    # log-scaled gains
@@ -861,7 +870,7 @@ class CascadeTuner:
         else:
             J = sum(costs) / S
         lbg, ubg = np.concatenate(lbg), np.concatenate(ubg)
-        nlp = {"x": s, "p": ca.vec(REF), "f": J, "g": ca.vertcat(*g)}
+        nlp = {"x": yv, "p": ca.vertcat(ca.vec(REF), Dp), "f": J, "g": ca.vertcat(*g)}
         bounds = [pr.psd_bounds if TUNED_FIELDS[i] in OBSERVER_FIELDS else pr.gain_bounds
                   for i in free]
         lbx = np.array([math.log(b[0]) for b in bounds])
@@ -876,7 +885,10 @@ class CascadeTuner:
             **({"ipopt.limited_memory_initialization": "constant",
                 "ipopt.limited_memory_init_val": pr.lbfgs_init}
                if pr.hessian == "limited-memory" and pr.lbfgs_init else {})})
-        fg = ca.Function("fg", [s, nlp["p"]], [J, nlp["g"]])
+        fg = ca.Function("fg", [yv, nlp["p"]], [J, nlp["g"]])
+        hdiag = (ca.Function("hdiag", [yv, nlp["p"]],
+                             [ca.diag(ca.hessian(costs[0] / 0.01, yv)[0])])
+                 if pr.curvature_scaling else None)
         self.progress(f"  NLP: {nf} variables, {nlp['g'].shape[0]} constraints, {S} scenarios, "
                       f"{N} outer samples (built in {time.perf_counter() - t0:.1f} s)")
 
@@ -906,7 +918,7 @@ class CascadeTuner:
                 if gmul:
                     tag += ", " + ", ".join(f"{k} x{v:g}" for k, v in gmul.items())
                 x0 = np.array([math.log(gmul.get(TUNED_FIELDS[i], 1.0)) for i in free])
-                J0, g0 = (np.asarray(v).ravel() for v in fg(x0, pval))
+                J0, g0 = (np.asarray(v).ravel() for v in fg(x0, np.concatenate([pval, np.ones(nf)])))
                 v0 = np.maximum(lbg - g0, 0) + np.maximum(g0 - ubg, 0)
                 worst0 = {}
                 for nm, v in zip(names, v0):
@@ -936,7 +948,17 @@ class CascadeTuner:
         for c in order[:k_ipopt]:
             tag, prof, pval, x0 = c["tag"], c["prof"], c["pval"], c["x0"]
             cb.tag = tag
-            sol = solver(x0=x0, p=pval, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+            D = np.ones(nf)
+            if hdiag is not None:
+                # the nominal cost's curvature per log-gain at the start: a variable whose
+                # cost changes by its curvature h over a step has its unit at 1/sqrt(|h|)
+                # (Ka: about 1 %), none larger than 1
+                h = np.abs(np.asarray(hdiag(x0, np.concatenate([pval, D]))).ravel())
+                D = 1.0 / np.sqrt(np.maximum(np.nan_to_num(h, nan=1.0), 1.0))
+                self.progress(f"  start ({tag}): variable scales "
+                              + ", ".join(f"{TUNED_FIELDS[i]} {d:.3g}" for i, d in zip(free, D)))
+            sol = solver(x0=x0 / D, p=np.concatenate([pval, D]), lbx=lbx / D, ubx=ubx / D,
+                         lbg=lbg, ubg=ubg)
             st = solver.stats()
             iters += int(st.get("iter_count", 0))
             gval = np.asarray(sol["g"]).ravel()
@@ -944,7 +966,7 @@ class CascadeTuner:
             status = st["return_status"]
             ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level") or (
                 status == "Maximum_Iterations_Exceeded" and float(np.max(viol)) < 1e-4)
-            xs = np.asarray(sol["x"]).ravel()
+            xs = np.asarray(sol["x"]).ravel() * D
             entry = {"profile": tag, "status": status, "cost": float(sol["f"]),
                      "max_violation": float(np.max(viol)),
                      "iterations": int(st.get("iter_count", 0))}
