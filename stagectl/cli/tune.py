@@ -387,9 +387,12 @@ def run(args: argparse.Namespace) -> int:
               f"{_ms(v['settling_time_p95_s'])}, median {_ms(v['settling_time_median_s'])}, "
               f"{100 * v['settled_fraction']:.0f} % settled within {v['duration_s'] * 1e3:.0f} ms")
     if "casadi_cost" in out:
+        reach = out["baseline_s_to_casadi_cost"]
         print(f"  derivative-free peer: cost {out['baseline_cost'] * 1e3:.2f} ms in "
-              f"{out['baseline_s']:.1f} s; CasADi cost {out['casadi_cost'] * 1e3:.2f} ms in "
-              f"{out['casadi_s']:.1f} s")
+              f"{out['baseline_s']:.1f} s ({out['baseline_cpu_s']:.1f} CPU s); CasADi cost "
+              f"{out['casadi_cost'] * 1e3:.2f} ms in {out['casadi_s']:.1f} s "
+              f"({out['casadi_cpu_s']:.1f} CPU s); Nelder-Mead reached CasADi's cost after "
+              + (f"{reach:.1f} s" if reach is not None else "— (never)"))
     if args.out:
         print(f"  gains written to {args.out}")
     return 0
