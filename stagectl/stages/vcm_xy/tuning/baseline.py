@@ -1,12 +1,14 @@
 """The derivative-free peer of :class:`stagectl.stages.vcm_xy.tuning.cascade.CascadeTuner`.
 
-The same decision vector (the log-scaled tuned gains, the other gains and the step
-profile of the start kept), scipy's Nelder-Mead, every evaluation one batched run of
-the full nonlinear simulator over the tuning scenarios; the cost is
-:func:`stagectl.stages.vcm_xy.tuning.verify.settling_cost` of the simulated settling times plus a
-penalty on the nominal overshoot beyond the limit and on ``Ms`` beyond its limit.
-Both optimisers' results are scored with the same simulator cost
-(:func:`simulator_cost`), so the comparison is like for like.
+The same decision vector (the log-scaled tuned gains, with the observer's noise
+intensities when the gains run it; the other gains and the step profile of the start
+kept), scipy's Nelder-Mead, every evaluation one batched run of the full nonlinear
+simulator over the same plants the CasADi tuner judges its candidates on; it starts
+from the best of the same start profiles, scored the same way.  The cost is
+:func:`simulator_cost`: :func:`stagectl.stages.vcm_xy.tuning.verify.settling_cost` of the
+simulated settling times (nominal, mean and the slowest plants) plus a penalty on the
+nominal overshoot beyond the limit and on the nominal ``Ms`` beyond its limit.  Both
+optimisers' results are scored with it, so the comparison is like for like.
 """
 
 from __future__ import annotations
