@@ -33,7 +33,8 @@ from ..errors import ModelFileError, StagectlInputError
 from ..units import to_si
 
 __all__ = ["Entry", "ModelFile", "param", "build", "read_model_file",
-           "bundled_model_path", "resolve_model_path", "Validated", "validate_fields"]
+           "bundled_model_path", "resolve_model_path", "Validated", "validate_fields",
+           "Plausible", "plausible_ranges", "check_plausible"]
 
 _CHECKS = {
     "positive": (lambda v: v > 0, "must be > 0"),
@@ -231,6 +232,97 @@ class Validated:
         validate_fields(self)
 
 
+@dataclass(frozen=True)
+class Plausible:
+    """The range a model-file value of one schema field is plausible in.
+
+    Parameters
+    ----------
+    low, high : float
+        The range [SI unit of the field].
+    why : str
+        What the range rests on (the physics of such a stage), for the message.
+    refuse : bool
+        True: a value outside is an error; False: a loud warning (a user may mean it).
+    """
+
+    low: float
+    high: float
+    why: str
+    refuse: bool = True
+
+
+#: Plausibility ranges by schema class and field name (see :func:`plausible_ranges`).
+_PLAUSIBLE: dict[type, dict[str, Plausible]] = {}
+
+
+def plausible_ranges(cls, ranges: Mapping[str, tuple]) -> None:
+    """Declare the plausible range of model-file fields of the schema ``cls``.
+
+    :func:`build` checks every value it reads against its field's range: a value
+    outside is refused (or, for a range declared with ``"warn"``, logged as a
+    warning) naming the file, key, value, the range and why.
+
+    Parameters
+    ----------
+    cls : type
+        A schema dataclass (fields declared with :func:`param`).
+    ranges : mapping of str to tuple
+        ``{field: (low, high, why)}`` or ``(low, high, why, "warn")`` [SI units of
+        the field].
+    """
+    names = {f.name for f in dataclasses.fields(cls)}
+    table = _PLAUSIBLE.setdefault(cls, {})
+    for name, spec in ranges.items():
+        if name not in names:
+            raise ValueError(f"{cls.__name__} has no field {name!r}")
+        low, high, why, *mode = spec
+        if not low < high or mode not in ([], ["warn"]):
+            raise ValueError(f"bad plausibility range for {cls.__name__}.{name}: {spec!r}")
+        table[name] = Plausible(float(low), float(high), why, refuse=not mode)
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.4g}"
+
+
+def check_plausible(cls, field: str, value: float, *, path, key: str, shown: str) -> None:
+    """Check one model-file value against the plausibility range of ``cls.field``.
+
+    Parameters
+    ----------
+    cls : type
+        The schema.
+    field : str
+        The field name.
+    value : float
+        The value [SI unit of the field].
+    path : str or Path
+        The model file (for the message).
+    key : str
+        The file's key (for the message).
+    shown : str
+        The value as the file writes it (value and unit).
+
+    Raises
+    ------
+    ModelFileError
+        If the value is outside a refusing range.
+    """
+    r = _PLAUSIBLE.get(cls, {}).get(field)
+    if r is None or r.low <= value <= r.high:
+        return
+    unit = next(f.metadata["unit"] for f in dataclasses.fields(cls) if f.name == field)
+    u = "" if unit == "1" else f" {unit}"
+    problem = (f"value {shown} is outside the plausible range {_fmt(r.low)} to "
+               f"{_fmt(r.high)}{u} ({r.why})")
+    if r.refuse:
+        raise ModelFileError(path, key, problem + "; check the value and its unit")
+    import logging
+
+    logging.getLogger("stagectl").warning("warning: %s: key '%s': %s", path, key, problem)
+
+
 def _flatten(path: Path, table: Mapping[str, Any], prefix: str, out: dict[str, Entry]):
     for name, item in table.items():
         key = f"{prefix}{name}"
@@ -244,7 +336,11 @@ def _flatten(path: Path, table: Mapping[str, Any], prefix: str, out: dict[str, E
         value = item["value"]
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ModelFileError(path, key, f"value {value!r} is not a number")
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ModelFileError(path, key, f"value {str(value)[:12]}... has {len(str(value))} "
+                                            "digits: beyond the range of a float") from None
         if not math.isfinite(value):
             raise ModelFileError(path, key, f"value {value} is not finite")
         unit = item.get("unit")
@@ -260,6 +356,9 @@ def _flatten(path: Path, table: Mapping[str, Any], prefix: str, out: dict[str, E
             si_value, _ = to_si(value, unit)
         except StagectlInputError as exc:
             raise ModelFileError(path, key, str(exc)) from None
+        if not math.isfinite(si_value):
+            raise ModelFileError(path, key, f"value {value:g} {unit} is beyond the range of a "
+                                            "float in SI units")
         out[key] = Entry(value, unit, source, si_value)
 
 
@@ -339,6 +438,8 @@ def build(cls, model: ModelFile, prefix: str = ""):
         ok, why = _CHECKS[meta["check"]]
         if not ok(e.si_value):
             raise ModelFileError(model.path, key, f"value {e.value} {e.unit} {why}")
+        check_plausible(cls, f.name, e.si_value, path=model.path, key=key,
+                        shown=f"{e.value:g} {e.unit}")
         kwargs[f.name] = int(e.si_value) if meta["check"] == "count" else e.si_value
     return cls(**kwargs)
 

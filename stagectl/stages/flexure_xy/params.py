@@ -293,3 +293,39 @@ def _check(p: FlexureStageParams, model: ModelFile) -> None:
             raise ModelFileError(model.path, f"design.{lo}", f"must be below design.{hi}")
     if p.pso.inertia_end > p.pso.inertia_start:
         raise ModelFileError(model.path, "pso.inertia_end", "must not exceed pso.inertia_start")
+
+
+# Plausible ranges of the model-file values (SI): a value outside is refused with the
+# file, key and range, so a slip of unit or exponent cannot pass as a stage.
+from ...params._loader import plausible_ranges  # noqa: E402
+
+_SIZE = "dimensions of a desk-size flexure stage"
+plausible_ranges(Material, {
+    "E": (1e8, 1.2e12, "Young's moduli of solids: polymers 0.1 GPa to diamond 1200 GPa"),
+    "yield_strength": (1e6, 1e10, "yield strengths of structural solids"),
+    "density": (500.0, 25000.0, "densities of structural solids"),
+})
+plausible_ranges(FlexureGeometry, {
+    **{k: (1e-5, 0.1, "notch-hinge dimensions of a flexure stage") for k in ("r", "t")},
+    **{k: (1e-4, 1.0, _SIZE) for k in ("w", "l1", "l2", "h1", "h2", "h3", "h4", "h5", "h6",
+                                        "h7", "chain_spacing", "transverse_joint_offset",
+                                        "vertical_joint_offset", "driving_block_length",
+                                        "driving_block_width")},
+    "chain_offset": (0.0, 1.0, _SIZE),
+    "platform_mass": (0.0, 100.0, "the platform of a desk-size flexure stage"),
+})
+plausible_ranges(PztParams, {
+    "stiffness": (1e5, 1e10, "stiffness of piezo stack actuators"),
+    "nominal_travel": (1e-7, 1e-3, "strokes of piezo stack actuators: 0.1 um to 1 mm"),
+    "max_voltage": (1.0, 2000.0, "drive voltages of piezo stacks"),
+    "reachable_voltage": (1.0, 2000.0, "drive voltages of piezo stacks"),
+    "blocking_force": (1.0, 1e5, "blocking forces of piezo stacks"),
+    "blocking_force_full": (1.0, 1e5, "blocking forces of piezo stacks"),
+    "length": (1e-3, 0.5, "lengths of piezo stacks"),
+})
+plausible_ranges(PsoSettings, {
+    "particles": (2, 1000, "each particle is one design evaluation per iteration"),
+    "max_iterations": (1, 1e5, "iterations of the swarm (2000 take seconds)"),
+    "inertia_epochs": (1, 1e5, "iterations of the swarm"),
+    "stall_epochs": (1, 1e5, "iterations of the swarm"),
+})

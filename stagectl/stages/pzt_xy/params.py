@@ -256,3 +256,35 @@ def load_pzt(path: str | Path | None = None) -> tuple[PztStageParams, ModelFile]
         stack=build(StackHysteresisParams, model, "stack."))
     model.check_no_unknown_keys()
     return p, model
+
+
+# Plausible ranges of the model-file values (SI): a value outside is refused with the
+# file, key and range, so a slip of unit or exponent cannot pass as a stage.
+from ...params._loader import plausible_ranges  # noqa: E402
+
+plausible_ranges(TrueHysteresisParams, {
+    "voltage_max": (1.0, 2000.0, "drive voltages of piezo stacks"),
+    "free_stroke": (1e-7, 1e-3, "strokes of piezo stack actuators: 0.1 um to 1 mm"),
+    "mesh_cells": (1, 400, "the Preisach plane of N cells has N(N+1)/2 weights"),
+})
+plausible_ranges(StackHysteresisParams, {
+    "operators": (1, 1000, "play operators of a Prandtl-Ishlinskii model"),
+})
+plausible_ranges(AmplifierParams, {
+    "natural_frequency": (0.1, 1e5, "bandwidths of piezo amplifiers"),
+    "voltage_max": (1.0, 2000.0, "drive voltages of piezo stacks"),
+})
+plausible_ranges(SensorParams, {
+    "resolution": (1e-12, 1e-5, "resolutions of displacement sensors"),
+    "noise_std": (0.0, 1e-5, "noise of displacement sensors"),
+})
+plausible_ranges(PztControlParams, {
+    "sample_rate": (10.0, 1e6, "sample rates of a digital servo"),
+    "voltage_limit": (1.0, 2000.0, "drive voltages of piezo stacks"),
+})
+plausible_ranges(PztIdentificationParams, {
+    "loops": (1, 1000, "loops of an identification record"),
+    "loop_period": (1e-3, 1e4, "periods of an identification record"),
+    "mesh_cells": (1, 400, "the Preisach plane of N cells has N(N+1)/2 weights"),
+    "sample_rate": (1.0, 1e6, "sample rates of a data acquisition"),
+})

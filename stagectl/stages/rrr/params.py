@@ -268,3 +268,20 @@ def load_rrr(path: str | Path | None = None) -> tuple[RrrStageParams, ModelFile]
     preload = build(PreloadParams, model, prefix="preload.")
     model.check_no_unknown_keys()
     return RrrStageParams(jacobians, names, ranges, pzt, preload), model
+
+
+# Plausible ranges of the model-file values (SI): a value outside is refused with the
+# file, key and range, so a slip of unit or exponent cannot pass as a stage.
+from ...params._loader import plausible_ranges  # noqa: E402
+
+plausible_ranges(ActuatorRange, {
+    "min": (-1e-3, 1e-3, "strokes of piezo stack actuators: up to 1 mm"),
+    "max": (-1e-3, 1e-3, "strokes of piezo stack actuators: up to 1 mm"),
+    "step": (1e-10, 1e-4, "a workspace grid step below the stroke"),
+})
+plausible_ranges(PztParams, {
+    "unloaded_stroke": (1e-7, 1e-3, "strokes of piezo stack actuators: 0.1 um to 1 mm"),
+})
+plausible_ranges(PreloadParams, {
+    "reference_stroke": (1e-7, 1e-3, "strokes of piezo stack actuators: 0.1 um to 1 mm"),
+})

@@ -225,3 +225,50 @@ def load_vcm(path: str | Path | None = None) -> tuple[VcmStageParams, ModelFile]
     p = dataclasses.replace(p, design=build(CascadeDesign, model, prefix="control."))
     model.check_no_unknown_keys()
     return p, model
+
+
+# Plausible ranges of the model-file values (SI): a value outside is refused (or, marked
+# "warn", reported) with the file, key and range, so a slip of unit or exponent cannot
+# pass as a stage.  They bound what a desk-size VCM positioning stage can be.
+from ...params._loader import plausible_ranges  # noqa: E402
+
+_COIL = "voice-coil motors of positioning stages"
+_MASS = "moving masses of a desk-size XY stage"
+plausible_ranges(VcmStageParams, {
+    "Rm": (0.1, 1e3, f"coil resistances of {_COIL}"),
+    "Lm": (1e-5, 1.0, f"coil inductances of {_COIL}"),
+    "KF": (0.1, 1e3, f"force constants of {_COIL}"),
+    "KB": (0.1, 1e3, f"back-EMF constants of {_COIL}"),
+    "Mr": (1e-3, 50.0, _MASS), "M1": (1e-3, 100.0, _MASS), "M2": (1e-3, 100.0, _MASS),
+    "M3": (1e-3, 100.0, _MASS),
+    "C1": (0.0, 1e5, "damping of a guided table"), "C2": (0.0, 1e5, "damping of a guided table"),
+    "K1": (1e3, 1e10, "stiffness of a coil-to-table link"),
+    "Keq": (1e2, 1e10, "stiffness of a flexure hinge, spring and bearing"),
+    "Fc": (0.0, 1e3, "friction of a table on linear guides"),
+    "Fst": (0.0, 1e3, "friction of a table on linear guides"),
+    "vs": (1e-6, 1.0, "Stribeck velocities of linear guides"),
+    "mu": (0.0, 1e5, "viscous friction of linear guides"),
+    "Ks": (0.01, 100.0, "voltage gain of a PWM driver"),
+    "Ts": (1e-7, 1e-2, "time constant of a PWM driver"),
+    "Kcp": (0.0, 1e5, "current-loop gains of such a drive"),
+    "Kci": (0.0, 1e9, "current-loop gains of such a drive"),
+    "U_max": (1.0, 1e3, "supply voltages of such a drive"),
+    "I_max": (0.01, 100.0, "coil currents of such a drive"),
+    "encoder_resolution": (0.0, 1e-4, "a linear encoder of a precision stage"),
+    "position_rate": (500.0, 2e5, "servo rates of precision stages: below 500 Hz the "
+                                  "position loop cannot settle a step in tens of ms"),
+    "current_rate": (1e3, 1e6, "current-loop rates of such a drive"),
+    "stroke": (1e-4, 1.0, "travel of a precision XY stage"),
+    "v_max_x": (1e-3, 10.0, "speeds of a precision XY stage"),
+    "v_max_y": (1e-3, 10.0, "speeds of a precision XY stage"),
+})
+plausible_ranges(CascadeDesign, {
+    "Ki": (1e-3, 100.0, "current per control volt of such a drive"),
+    "settling_time": (1e-3, 10.0, "a design settling time of a positioning step"),
+    "band": (1e-9, 1e-3, "a settling band of a precision stage"),
+    "step_height": (1e-6, 1.0, "a step within a precision stage's travel"),
+    "zeta": (0.1, 10.0, "a damping ratio a loop is designed for"),
+    "velocity_filter": (0.0, 0.1, "a velocity filter inside a ms-scale loop"),
+    "velocity_filter_y": (0.0, 0.1, "a velocity filter inside a ms-scale loop"),
+    "observer_settling_time": (1e-3, 10.0, "a design settling time of a positioning step"),
+})
