@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import positive_int, print_json, seed_int
+from ._common import count_type, print_json, seed_int
 
 __all__ = ["register", "run"]
 
@@ -45,7 +45,8 @@ def register(sub) -> None:
                    help=f"intensity of the disturbance force's rate (default {DISTURBANCE_PSD:g})")
     p.add_argument("--force-psd", type=_psd, default=FORCE_PSD, metavar="N^2*s",
                    help=f"intensity of the white force noise (default {FORCE_PSD:g})")
-    p.add_argument("--runs", type=positive_int, default=40,
+    p.add_argument("--runs", type=count_type(5000, "each run is a Monte Carlo record"),
+                   default=40,
                    help="Monte Carlo runs of the linear-Gaussian check (default 40)")
     p.add_argument("--seed", type=seed_int, default=1, help="seed of the Monte Carlo check")
     p.add_argument("--json", action="store_true", help="print one JSON object (SI units)")

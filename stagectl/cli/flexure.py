@@ -13,7 +13,7 @@ from ..io import save_figure
 from ..mechanics.hinges import FORMULA_SETS
 from ..stages.flexure_xy.params import load_flexure
 from ..report import progress_line
-from ._common import positive_int, print_json, seed_int
+from ._common import count_type, print_json, quantity_type, seed_int
 
 __all__ = ["register", "run_flexure", "run_design_flexure", "analyse", "design"]
 
@@ -27,7 +27,10 @@ def register(sub) -> None:
                                                    "models/flexure_xy.toml")
     p.add_argument("--hinge-formula", choices=FORMULA_SETS, default="thesis",
                    help="hinge compliance formula set (default: thesis)")
-    p.add_argument("--voltage", type=float, default=None, metavar="V",
+    p.add_argument("--voltage", type=quantity_type("V", positive=False, minimum=0.0,
+                                                   maximum=2000.0,
+                                                   why="drive voltages of piezo stacks"),
+                   default=None, metavar="V",
                    help="PZT drive voltage for workspace and stress (default: rated 75 V)")
     p.add_argument("--force", choices=("operating", "blocking"), default="operating",
                    help="maximum PZT force of the axial/buckling limits (default: operating)")
@@ -50,7 +53,8 @@ def register(sub) -> None:
     df.add_argument("--hinge-formula", choices=FORMULA_SETS, default="thesis",
                     help="hinge compliance formula set (default: thesis)")
     df.add_argument("--seed", type=seed_int, default=20141, help="random seed (default 20141)")
-    df.add_argument("--max-iterations", type=positive_int, default=None,
+    df.add_argument("--max-iterations", type=count_type(100000, "2000 iterations take "
+                                                                 "seconds"), default=None,
                     help="PSO iteration limit (default: the model file's, 2000)")
     df.add_argument("--method", choices=("pso", "ipopt", "both"), default="both",
                     help="solver(s) to run (default both: PSO, confirmed by IPOPT)")

@@ -14,6 +14,13 @@ from ._common import print_json, quantity_type
 __all__ = ["register_fea", "run_fea"]
 
 
+#: Element sizes: a finer mesh than these does not fit in memory (and time), a coarser
+#: one does not resolve the stage.
+_MESH = quantity_type("m", minimum=2e-4, maximum=0.05, why="finer meshes outgrow memory, "
+                                                             "coarser ones miss the stage")
+_NOTCH = quantity_type("m", minimum=2.5e-5, maximum=0.01, why="finer notch meshes outgrow "
+                                                                "memory")
+
 def register_fea(sub) -> None:
     """Add ``fea`` to the ``stagectl flexure`` sub-commands.
 
@@ -29,12 +36,14 @@ def register_fea(sub) -> None:
                                    "print them beside the compliance-matrix model.")
     p.add_argument("--model", metavar="FILE", help="model file instead of the bundled "
                                                    "models/flexure_xy.toml")
-    p.add_argument("--mesh-size", type=quantity_type("m"), default=None, metavar="SIZE",
+    p.add_argument("--mesh-size", type=_MESH, default=None, metavar="SIZE",
                    help="element size away from the notches, e.g. 2mm (default 2 mm; the "
                         "notches get 1/8 of it)")
-    p.add_argument("--notch-size", type=quantity_type("m"), default=None, metavar="SIZE",
+    p.add_argument("--notch-size", type=_NOTCH, default=None, metavar="SIZE",
                    help="element size on the notch arcs (default mesh size / 8)")
-    p.add_argument("--platform-wall", type=quantity_type("m"), default=None, metavar="SIZE",
+    p.add_argument("--platform-wall", type=quantity_type("m", minimum=1e-4, maximum=0.2,
+                                                         why="a wall of a desk-size stage"),
+                   default=None, metavar="SIZE",
                    help="assumed platform wall beside each joint pocket (default 10 mm)")
     p.add_argument("--hinge-formula", choices=FORMULA_SETS, default="thesis",
                    help="hinge formula set of the analytic model (default: thesis)")

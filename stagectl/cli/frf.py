@@ -13,7 +13,7 @@ import argparse
 import numpy as np
 
 from ..io import save_figure
-from ._common import positive_int, print_json, quantity_type, seed_int
+from ._common import count_type, print_json, quantity_type, seed_int
 
 __all__ = ["register", "run", "TARGETS"]
 
@@ -33,12 +33,17 @@ def register(sub) -> None:
     p.add_argument("--model", metavar="TOML", help="VCM model file (default: bundled)")
     p.add_argument("--loop", choices=("position", "velocity", "current"), default="position",
                    help="loop to measure (default position)")
-    p.add_argument("--speed", type=quantity_type("m/s"), default=0.012,
+    p.add_argument("--speed", type=quantity_type("m/s", maximum=10.0,
+                                                 why="speeds of a precision stage"), default=0.012,
                    help="cruise speed during the measurement (default 12mm/s)")
-    p.add_argument("--period", type=quantity_type("s"), default=0.8,
+    p.add_argument("--period", type=quantity_type("s", minimum=0.01, maximum=60.0,
+                                                  why="a multisine period of 10 ms to 60 s"),
+                   default=0.8,
                    help="multisine period = 1 / frequency resolution (default 800ms)")
-    p.add_argument("--periods", type=positive_int, default=4, help="periods averaged (default 4)")
-    p.add_argument("--lines", type=positive_int, default=24, help="excited lines (default 24)")
+    p.add_argument("--periods", type=count_type(100, "each period is simulated"), default=4,
+                   help="periods averaged (default 4)")
+    p.add_argument("--lines", type=count_type(2000, "a line per frequency point"), default=24,
+                   help="excited lines (default 24)")
     p.add_argument("--no-friction", action="store_true", help="leave the friction out")
     p.add_argument("--seed", type=seed_int, default=0, help="seed of the multisine phases")
     p.add_argument("--plot", metavar="FILE.png", help="save measured vs model Bode plot")

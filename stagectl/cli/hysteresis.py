@@ -31,10 +31,13 @@ from ..nonlinear.preisach import (HysteresisClipWarning, prediction_errors,
                                   straight_line_errors)
 from ..nonlinear.preisach._identify import _score
 from ..units import to_si
-from ._common import nonnegative_int, positive_int, print_json
+from ._common import count_type, print_json
 
 __all__ = ["register", "identify", "validate", "invert"]
 
+
+#: ``--lag``: samples the displacement lags the voltage (a whole number, at most 10 000).
+_LAG = count_type(10000, "a lag longer than a record", minimum=0, what="lag")
 
 def _io_args(p, *, voltage=True):
     p.add_argument("--data", required=True, metavar="FILE",
@@ -67,18 +70,20 @@ def register(sub) -> None:
     pi.add_argument("--model-type", choices=MODEL_TYPES, default="preisach",
                     help="preisach (default), pi (classical Prandtl-Ishlinskii) or gpi "
                          "(generalised PI with a monotone static term)")
-    pi.add_argument("--cells", type=positive_int, default=20,
+    pi.add_argument("--cells", type=count_type(400, "the Preisach plane of N cells has "
+                                                    "N(N+1)/2 weights"), default=20,
                     help="Preisach: Everett mesh cells per axis (default 20)")
     pi.add_argument("--method", choices=["auto", "mesh", "nnls"], default="auto",
                     help="Preisach: mesh (FORCs, thesis eq 7-7), nnls (density fit) or auto")
     pi.add_argument("--prior", choices=["pi", "smooth"], default="pi",
                     help="Preisach nnls: PI-equivalent prior with hold-out chosen weight "
                          "(default) or plain smoothing")
-    pi.add_argument("--operators", type=positive_int, default=10,
+    pi.add_argument("--operators", type=count_type(1000, "one play operator per weight"),
+                    default=10,
                     help="PI: thresholds including the linear term (default 10)")
     pi.add_argument("--input-range", metavar="VMIN:VMAX",
                     help="model voltage range (in --voltage-unit); default: the rows' range")
-    pi.add_argument("--lag", type=nonnegative_int, default=0, metavar="N",
+    pi.add_argument("--lag", type=_LAG, default=0, metavar="N",
                     help="displacement lags the voltage by N rows (sensor delay)")
     pi.add_argument("--time-col", metavar="C", help="time column, checked to increase")
     pi.set_defaults(func=identify)
@@ -87,7 +92,7 @@ def register(sub) -> None:
     pv.add_argument("--model", required=True, metavar="MODEL", help="model file (JSON)")
     pv.add_argument("--warmup-rows", metavar="START:STOP",
                     help="rows whose voltages drive the memory before --rows (not scored)")
-    pv.add_argument("--lag", type=nonnegative_int, default=0, metavar="N",
+    pv.add_argument("--lag", type=_LAG, default=0, metavar="N",
                     help="displacement lags the voltage by N rows (sensor delay)")
     pv.add_argument("--clip", action="store_true",
                     help="clip voltages outside the model's range (reported) instead of failing")

@@ -19,9 +19,12 @@ import argparse
 from ..errors import StagectlInputError
 from ..io import save_figure
 from ..metrics.iso230 import SCALAR_KEYS, read_iso230_csv
-from ._common import positive_int, print_json, quantity_type, seed_int
+from ._common import count_type, print_json, quantity_type, seed_int
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "MAX_TARGETS", "MAX_CYCLES", "MAX_APPROACHES"]
+
+#: Limits of the simulated test: targets, cycles and target approaches (targets x cycles).
+MAX_TARGETS, MAX_CYCLES, MAX_APPROACHES = 50, 20, 250
 
 
 def register(sub) -> None:
@@ -41,8 +44,11 @@ def register(sub) -> None:
     add_estimator_args(p)
     p.add_argument("--range", dest="span", type=quantity_type("m"), default=12e-3,
                    help="travel of the simulated test (default 12mm)")
-    p.add_argument("--targets", type=positive_int, default=7, help="number of targets (default 7)")
-    p.add_argument("--cycles", type=positive_int, default=5,
+    p.add_argument("--targets", type=count_type(MAX_TARGETS, "each target adds about 1.5 s of "
+                                                   "run time per cycle"),
+                   default=7, help=f"number of targets (default 7, at most {MAX_TARGETS})")
+    p.add_argument("--cycles", type=count_type(MAX_CYCLES, "each cycle is a bidirectional run "
+                                                 "over every target"), default=5,
                    help="bidirectional cycles (default 5)")
     p.add_argument("--seed", type=seed_int, default=20141, help="random seed of the error sources")
     p.add_argument("--plot", metavar="FILE.png", help="save the deviation curves")
@@ -58,11 +64,19 @@ def run(args: argparse.Namespace) -> int:
     else:
         if args.targets < 2 or args.cycles < 2:
             raise StagectlInputError("--targets and --cycles must be >= 2 for ISO 230-2")
+        if args.targets * args.cycles > MAX_APPROACHES:
+            raise StagectlInputError(
+                f"--targets {args.targets} x --cycles {args.cycles} = "
+                f"{args.targets * args.cycles} target approaches per direction, above the limit "
+                f"{MAX_APPROACHES} (about 1.5 s of run time each)")
         from ..stages.vcm_xy.experiments.iso import simulate_iso230
         from ..stages.vcm_xy.params import load_vcm
         from ._vcm_args import controller_gains, plant_params
 
         params, _ = load_vcm(args.model)
+        if args.span > params.stroke:
+            raise StagectlInputError(f"--range {args.span * 1e3:g} mm is longer than the "
+                                     f"stage's stroke {params.stroke * 1e3:g} mm")
         design = params.design  # the model's own [control] group
         gains = controller_gains(args, params, args.axis, design)
         sim = simulate_iso230(params, args.axis, gains=gains, span=args.span,

@@ -31,6 +31,9 @@ def _nonnegative_int(text: str) -> int:
         raise argparse.ArgumentTypeError(f"'{text}' is not a whole number") from None
     if v < 0:
         raise argparse.ArgumentTypeError(f"delay {v} must be >= 0")
+    if v > 100:
+        raise argparse.ArgumentTypeError(f"delay {v} is above the limit 100 samples (each "
+                                         "sample of delay is a state of every loop)")
     return v
 
 

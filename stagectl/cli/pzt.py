@@ -32,11 +32,17 @@ def register(sub) -> None:
                        description="Sinusoid tracking on the simulated PZT stage (X axis).")
     pt.add_argument("--controller", required=True, choices=CONTROLLER_KINDS,
                     help="open-loop, feedforward, pid or pid+ff")
-    pt.add_argument("--frequency", type=quantity_type("Hz"), default=0.04,
+    pt.add_argument("--frequency", type=quantity_type("Hz", minimum=0.005, maximum=50.0,
+                                                      why="one period is simulated; 50 Hz is "
+                                                          "20 samples a period at 1 kHz"),
+                    default=0.04,
                     help="sinusoid frequency (default 0.04Hz)")
-    pt.add_argument("--peak", type=quantity_type("m"), default=16e-6,
+    pt.add_argument("--peak", type=quantity_type("m", maximum=1e-3,
+                                                 why="strokes of piezo stacks"), default=16e-6,
                     help="upper end of the sinusoid (default 16um; it starts at 0)")
-    pt.add_argument("--duration", type=quantity_type("s"), default=None,
+    pt.add_argument("--duration", type=quantity_type("s", minimum=0.01, maximum=200.0,
+                                                     why="25 s take about 5 s to simulate"),
+                    default=None,
                     help="simulated time (default one period)")
     pt.add_argument("--model", metavar="FILE", help="PZT stage model file (default bundled)")
     pt.add_argument("--hysteresis-model", metavar="MODEL",

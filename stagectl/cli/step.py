@@ -57,9 +57,14 @@ def register(sub) -> None:
                         "2mm for the VCM axes)")
     p.add_argument("--start", type=quantity_type("m", positive=False), default=0.0,
                    help="start position from the centre of travel (default 0)")
-    p.add_argument("--band", type=quantity_type("m"), default=None,
+    p.add_argument("--band", type=quantity_type("m", minimum=1e-9, maximum=1e-3,
+                                                why="a settling band of a precision stage"),
+                   default=None,
                    help="settling band half-width (default: the stage's, 1.5um for the VCM axes)")
-    p.add_argument("--duration", type=quantity_type("s"), default=None,
+    p.add_argument("--duration", type=quantity_type("s", minimum=1e-3, maximum=10.0,
+                                                    why="a step settles in ms; 10 s is 400 000 "
+                                                        "controller ticks"),
+                   default=None,
                    help="simulated time (default: the stage's, 250ms for the VCM axes)")
     p.add_argument("--profile", choices=("design", "ideal"), default="design",
                    help="step command as the design motion profile (default) or an ideal step")

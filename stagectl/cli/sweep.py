@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import positive_int, print_json
+from ._common import count_type, print_json
 
 __all__ = ["register"]
 
@@ -30,10 +30,12 @@ def register(sub) -> None:
     r.add_argument("--out", required=True, metavar="DIR", help="result folder (resumed if present)")
     r.add_argument("--backend", choices=("local", "dask"), default="local",
                    help="threads on this machine (default) or Dask distributed")
-    r.add_argument("--workers", type=positive_int, metavar="N",
+    r.add_argument("--workers", type=count_type(1024, "threads or processes of one run"),
+                   metavar="N",
                    help="threads or LocalCluster workers (default: every core)")
     r.add_argument("--scheduler", metavar="ADDR", help="Dask scheduler, e.g. tcp://host:8786 (implies --backend dask)")
-    r.add_argument("--chunk", type=positive_int, metavar="N",
+    r.add_argument("--chunk", type=count_type(100000, "samples held in memory per task"),
+                   metavar="N",
                    help="samples per task and result file (default: the study's)")
     r.add_argument("--json", action="store_true", help="print one JSON object")
     r.set_defaults(func=run)
@@ -41,7 +43,7 @@ def register(sub) -> None:
     m.add_argument("dir", metavar="DIR", help="result folder of 'sweep run'")
     m.add_argument("--json", action="store_true", help="print one JSON object")
     m.add_argument("--plot", metavar="DIR", help="write histograms, sensitivities, grid maps")
-    m.add_argument("--worst", type=positive_int, default=5, help="worst samples per metric")
+    m.add_argument("--worst", type=count_type(1000, "rows printed per metric"), default=5, help="worst samples per metric")
     m.set_defaults(func=summary)
     ls = s.add_parser("list", help="the bundled example studies")
     ls.set_defaults(func=list_studies)

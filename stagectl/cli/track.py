@@ -22,7 +22,11 @@ from ..io import save_figure
 from ._common import print_json, quantity_type
 from .step import add_gain_args
 
-__all__ = ["register", "run", "build_trajectory"]
+__all__ = ["register", "run", "build_trajectory", "MAX_DURATION"]
+
+#: Longest simulated trajectory [s] (40 000 controller ticks per second and axis).
+MAX_DURATION = 60.0
+_WHY_DURATION = "each second is 40 000 controller ticks per axis"
 
 
 def register(sub) -> None:
@@ -35,17 +39,27 @@ def register(sub) -> None:
     p.add_argument("--data", metavar="CSV", help="measured record: reference and measured columns")
     p.add_argument("--ref-cols", default="x_ref,y_ref", help="reference columns of --data")
     p.add_argument("--meas-cols", default="x,y", help="measured columns of --data")
-    p.add_argument("--diameter", type=quantity_type("m"), default=16e-3, help="circle diameter (16mm)")
-    p.add_argument("--speed", type=quantity_type("m/s"), default=0.05,
-                   help="circle speed, e.g. 50mm/s (default)")
-    p.add_argument("--turns", type=float, default=1.0, help="circle revolutions (default 1)")
-    p.add_argument("--length", type=quantity_type("m"), default=10e-3,
-                   help="line / parabolic move length (default 10mm)")
-    p.add_argument("--move-time", type=quantity_type("s"), default=0.25,
-                   help="line / parabolic move time (default 250ms)")
-    p.add_argument("--duration", type=quantity_type("s"), default=2.0,
-                   help="complex trajectory duration (default 2s)")
-    p.add_argument("--ramp", type=quantity_type("s", positive=False), default=0.1,
+    p.add_argument("--diameter", type=quantity_type("m", minimum=1e-6, maximum=1.0,
+                                                    why="a circle on a precision stage"),
+                   default=16e-3, help="circle diameter (16mm)")
+    p.add_argument("--speed", type=quantity_type("m/s", minimum=1e-4, maximum=10.0,
+                                                 why="speeds of a precision stage"),
+                   default=0.05, help="circle speed, e.g. 50mm/s (default)")
+    p.add_argument("--turns", type=quantity_type("1", minimum=1e-3, maximum=100,
+                                                 why="each turn is simulated"),
+                   default=1.0, help="circle revolutions (default 1, at most 100)")
+    p.add_argument("--length", type=quantity_type("m", minimum=1e-6, maximum=1.0,
+                                                  why="a move on a precision stage"),
+                   default=10e-3, help="line / parabolic move length (default 10mm)")
+    p.add_argument("--move-time", type=quantity_type("s", minimum=1e-3, maximum=MAX_DURATION,
+                                                     why=_WHY_DURATION),
+                   default=0.25, help="line / parabolic move time (default 250ms)")
+    p.add_argument("--duration", type=quantity_type("s", minimum=1e-3, maximum=MAX_DURATION,
+                                                    why=_WHY_DURATION),
+                   default=2.0, help="complex trajectory duration (default 2s)")
+    p.add_argument("--ramp", type=quantity_type("s", positive=False, minimum=0.0, maximum=10.0,
+                                                why="a smooth entry of a few 100 ms"),
+                   default=0.1,
                    help="smooth entry/exit of circle and complex paths (default 100ms, 0: none)")
     p.add_argument("--file", metavar="CSV", help="sampled trajectory for --trajectory csv")
     add_gain_args(p)
@@ -128,6 +142,11 @@ def run(args: argparse.Namespace) -> int:
     params, _ = load_vcm(args.model)
     design = params.design      # the model's own [control] group
     traj = build_trajectory(args)
+    if traj.duration > MAX_DURATION:
+        flags = {"circle": "--turns x --diameter / --speed", "csv": "--file"}.get(
+            args.trajectory, "--duration / --move-time")
+        raise StagectlInputError(f"the {args.trajectory} trajectory lasts {traj.duration:.4g} s "
+                                 f"({flags}), above the limit {MAX_DURATION:g} s ({_WHY_DURATION})")
     axes = [a for a in (("x", "y") if args.axis == "xy" else (args.axis,)) if a in traj.axes]
     if not axes:
         raise StagectlInputError(f"the trajectory has axes {traj.axes}, none of --axis {args.axis}")

@@ -18,7 +18,7 @@ from ..stages.vcm_xy.plants import vcm_axis_with_drive, vcm_sampled_plant
 from ..sim import simulate
 from ..tuning.pid import PidTuner
 from ..report import progress_line
-from ._common import nonnegative_int, print_json, positive_int, quantity_type, seed_int
+from ._common import count_type, print_json, quantity_type, seed_int
 
 __all__ = ["register", "tune_vcm"]
 
@@ -48,12 +48,16 @@ def register(sub) -> None:
     p.add_argument("--band", type=quantity_type("m"), default=1.5e-6, help="settling band (default 1.5um)")
     p.add_argument("--umax", type=quantity_type("V"), default=24.0,
                    help="supply voltage to tune for, <= the model's U_max (default 24V)")
-    p.add_argument("--ms", type=float, default=2.0,
+    p.add_argument("--ms", type=quantity_type("1", minimum=1.05, maximum=10.0,
+                                              why="a peak sensitivity Ms"), default=2.0,
                    help="limit on the peak sensitivity Ms of the linearised loop (default 2)")
-    p.add_argument("--voltage-headroom", type=float, default=1.25,
+    p.add_argument("--voltage-headroom", type=quantity_type("1", minimum=1.0, maximum=10.0,
+                                                            why="a factor on --umax"),
+                   default=1.25,
                    help="the drive command before the clip may reach this times --umax "
                         "(default 1.25)")
-    p.add_argument("--scenarios", type=positive_int, default=16,
+    p.add_argument("--scenarios", type=count_type(256, "each scenario is a rolled-out plant "
+                                                       "of the optimisation"), default=16,
                    help="plant scenarios of the tuning problem (default 16)")
     p.add_argument("--perturb", action="append", default=[], metavar="NAME=LO:HI",
                    help="also vary plant parameter NAME by a factor in [LO, HI] (repeatable)")
@@ -61,16 +65,24 @@ def register(sub) -> None:
                    help="friction factor range of the scenarios (default 0.5:2)")
     p.add_argument("--mass-spread", type=quantity_type("1", positive=False), default=0.2,
                    help="mass spread of the scenarios (default 20%%)")
-    p.add_argument("--mc", type=nonnegative_int, default=200,
+    p.add_argument("--mc", type=count_type(10000, "each is a simulated step", minimum=0),
+                   default=200,
                    help="perturbed plants of the verification (default 200)")
     p.add_argument("--seed", type=seed_int, default=2014, help="seed of the Monte Carlo plants")
-    p.add_argument("--max-iter", type=positive_int, default=12, help="IPOPT iterations per start")
-    p.add_argument("--settle", type=quantity_type("s"), default=None,
+    p.add_argument("--max-iter", type=count_type(10000, "IPOPT iterations per start"),
+                   default=12, help="IPOPT iterations per start")
+    p.add_argument("--settle", type=quantity_type("s", minimum=1e-3, maximum=2.0,
+                                                  why="the rolled-out horizon"), default=None,
                    help="PID only: require settling into the band by this time (default: half "
                         "the horizon, 60ms)")
-    p.add_argument("--horizon", type=quantity_type("s"), default=None,
+    p.add_argument("--horizon", type=quantity_type("s", minimum=1e-3, maximum=2.0,
+                                                   why="every tick of the horizon is part of "
+                                                       "the optimisation problem"),
+                   default=None,
                    help="rolled-out time (default 40ms cascade, 120ms PID)")
-    p.add_argument("--rate", type=quantity_type("Hz"), default=None,
+    p.add_argument("--rate", type=quantity_type("Hz", minimum=500.0, maximum=2e5,
+                                                why="servo rates of precision stages"),
+                   default=None,
                    help="PID only: position-loop rate (default: the model's position_rate)")
     p.add_argument("--no-friction-load", action="store_true",
                    help="PID only: tune without the Coulomb-friction load on the table")

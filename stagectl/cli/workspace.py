@@ -38,6 +38,9 @@ def _rotation_list(text: str) -> list[float]:
             raise argparse.ArgumentTypeError(str(exc)) from None
     if not out:
         raise argparse.ArgumentTypeError("--slices: no rotation given")
+    if len(out) > 50:
+        raise argparse.ArgumentTypeError(f"{len(out)} slices are above the limit 50 (each "
+                                         "slice is a workspace computation)")
     return out
 
 
