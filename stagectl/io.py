@@ -23,7 +23,8 @@ from .errors import DataFileError
 __all__ = ["write_atomic", "check_writable_dir", "check_regular_file", "check_distinct_paths",
            "read_json_model",
            "save_figure", "read_csv_rows",
-           "read_csv_columns", "parse_row_slice", "detect_delimiter", "DELIMITERS"]
+           "read_csv_columns", "parse_row_slice", "detect_delimiter", "DELIMITERS",
+           "require_samples", "check_length_scale", "MAX_TRAVEL"]
 
 #: Delimiter names accepted by :func:`read_csv_rows` (besides a single character).
 DELIMITERS = {"comma": ",", "tab": "\t", "semicolon": ";", "whitespace": None}
@@ -362,3 +363,80 @@ def read_csv_columns(path: str | Path, columns: Sequence[str | int], *,
                                     row=lines[i + first], column=columns[idx.index(j)])
             a[k] = v
     return out
+
+
+#: Largest position a precision positioning stage reaches [m]: position data beyond it
+#: are in another unit than the one they are read in.
+MAX_TRAVEL = 1.0
+
+
+def require_samples(path: str | Path, n: int, minimum: int, *, what: str = "rows") -> None:
+    """Refuse a record with fewer than ``minimum`` samples (its figures would mean nothing).
+
+    Parameters
+    ----------
+    path : str or Path
+        The data file (for the message).
+    n : int
+        Samples the record has (after any row selection).
+    minimum : int
+        Fewest accepted.
+    what : str
+        What is counted, in words (``"rows"``, ``"rows after --lag"``).
+
+    Raises
+    ------
+    DataFileError
+    """
+    if n < minimum:
+        raise DataFileError(path, f"record too short: {n} {what}, need at least {minimum} for "
+                                  "meaningful figures (check --rows and the file)")
+
+
+def check_length_scale(path: str | Path, column: str, values, *, unit: str = "m",
+                       limit: float = MAX_TRAVEL, span: float | None = None,
+                       span_what: str = "the commanded move") -> None:
+    """Refuse positions that are evidently in another unit than the one they are read in.
+
+    Two tests: a value beyond ``limit`` (a precision stage travels less than a metre,
+    so a 2 mm position written as ``2`` reads as 2 m), and a record whose range is a
+    hundred times or more ``span`` (what the run is known to span: the commanded
+    step, the reference path), which data in mm or µm read as metres give.
+
+    Parameters
+    ----------
+    path : str or Path
+        The data file.
+    column : str
+        The column (for the message).
+    values : array_like
+        The positions, converted to SI [m].
+    unit : str
+        The unit the column was read in (for the message).
+    limit : float
+        Largest plausible magnitude [m].
+    span : float, optional
+        What the record should span [m].
+    span_what : str
+        What ``span`` is, in words.
+
+    Raises
+    ------
+    DataFileError
+        Naming the file, the column, the value and the likely unit.
+    """
+    a = np.asarray(values, dtype=float)
+    if a.size == 0:
+        return
+    peak = float(np.max(np.abs(a)))
+    if peak > limit:
+        raise DataFileError(path, f"positions up to {peak:g} {unit} are beyond the {limit:g} m a "
+                                  f"precision stage travels: the column seems to be in mm or "
+                                  f"µm, not {unit}; convert it", column=column)
+    if span:
+        ratio = float(np.ptp(a)) / abs(span)
+        if ratio >= 100:
+            likely = "mm" if 300 <= ratio <= 3000 else "another unit"
+            raise DataFileError(path, f"the record spans {np.ptp(a):g} {unit}, {ratio:.0f} times "
+                                      f"{span_what} ({abs(span):g} m): the column seems to be "
+                                      f"in {likely}, not {unit}; convert it", column=column)

@@ -54,12 +54,20 @@ def test_controller_contract_checked_with_clear_errors():
 
 
 def test_oversized_runs_refused_before_any_work(capsys):
-    # 1e5 s at the 40 kHz current loop: 4e9 ticks, hundreds of GiB -- refused with the figure
-    from stagectl.cli import main
+    # 1e5 s at the 40 kHz current loop: 4e9 ticks, hundreds of GiB -- the flag's limit
+    # refuses it at the command line, the simulator's size check in the library
+    import pytest
 
-    assert main(["step", "--axis", "x", "--duration", "1e5s"]) == 2
-    err = capsys.readouterr().err
-    assert "t_final = 100000 s" in err and "GiB of records" in err and "shorten the run" in err
+    from stagectl.cli import main
+    from stagectl.errors import StagectlInputError
+    from stagectl.sim import check_run_size
+
+    with pytest.raises(SystemExit) as exc:
+        main(["step", "--axis", "x", "--duration", "1e5s"])
+    assert exc.value.code == 2
+    assert "--duration: '1e5s' = 100000 s is above the limit 10 s" in capsys.readouterr().err
+    with pytest.raises(StagectlInputError, match=r"t_final = 100000 s .*GiB of records.*shorten"):
+        check_run_size(1e5, 2.5e-5)
 
 
 def test_bare_length_refused_with_a_hint(capsys):

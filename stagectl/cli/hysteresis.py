@@ -23,7 +23,8 @@ import warnings
 import numpy as np
 
 from ..errors import StagectlInputError
-from ..io import DELIMITERS, parse_row_slice, read_csv_columns, write_atomic
+from ..io import (DELIMITERS, check_length_scale, parse_row_slice, read_csv_columns,
+                  require_samples, write_atomic)
 from ..nonlinear.hysteresis import (MODEL_TYPES, hysteresis_inverse, identify_hysteresis,
                                     load_hysteresis_model, model_type, save_hysteresis_model,
                                     start_transient)
@@ -35,6 +36,11 @@ from ._common import count_type, print_json
 
 __all__ = ["register", "identify", "validate", "invert"]
 
+
+#: Fewest rows of a record (a hysteresis loop needs its reversals).
+MIN_SAMPLES = 10
+#: Largest displacement of a piezo actuator [m]: beyond it the unit is wrong.
+MAX_STROKE = 1e-2
 
 #: ``--lag``: samples the displacement lags the voltage (a whole number, at most 10 000).
 _LAG = count_type(10000, "a lag longer than a record", minimum=0, what="lag")
@@ -153,6 +159,9 @@ def _record(args):
             raise StagectlInputError(f"--lag {lag} leaves no samples of the {u.size} rows")
         u, y, lines = u[:-lag], y[lag:], lines[:-lag]
         rest = [r[:-lag] for r in rest]
+    require_samples(args.data, u.size, MIN_SAMPLES, what="rows" + (" after --lag" if lag else ""))
+    check_length_scale(args.data, str(args.displacement_col), y, limit=MAX_STROKE,
+                       unit=f"m (read as {args.displacement_unit})")
     return u, y, rest, lines
 
 

@@ -56,9 +56,27 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _check_units(path, res) -> None:
+    """Refuse runs whose target and measured columns are evidently in another unit."""
+    import numpy as np
+
+    from ..errors import DataFileError
+    from ..io import check_length_scale
+
+    check_length_scale(path, "target", res.targets)
+    dev = float(np.max(np.abs(np.concatenate([res.mean_up, res.mean_down]))))
+    span = float(np.ptp(res.targets))
+    if dev > 1e-5 and dev > 0.1 * span:
+        raise DataFileError(path, f"mean deviations measured - target reach {dev:g} m, "
+                                  f"{100 * dev / span:.0f} % of the {span:g} m target span: "
+                                  "the measured and target columns seem to be in different "
+                                  "units (both must be metres)", column="measured")
+
+
 def run(args: argparse.Namespace) -> int:
     if args.data is not None:
         res = read_iso230_csv(args.data)
+        _check_units(args.data, res)
         source = f"measured runs from {args.data}"
         extra = {}
     else:

@@ -17,9 +17,14 @@ import argparse
 
 from ..errors import StagectlInputError
 from ..io import save_figure
-from ._common import print_json, quantity_type
+from ..io import MAX_TRAVEL
+from ._common import check_limit, print_json, quantity_type
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "MIN_SAMPLES"]
+
+#: Fewest samples of a measured record: a start, a transition and an end (one sample
+#: would report a perfect record).
+MIN_SAMPLES = 3
 
 
 def add_gain_args(p, default: str | None = "design-rule") -> None:
@@ -76,14 +81,24 @@ def register(sub) -> None:
 
 def run_data(args: argparse.Namespace) -> int:
     """Metrics of a measured record (``--data``)."""
-    from ..io import parse_row_slice, read_csv_columns
+    from ..io import check_length_scale, parse_row_slice, read_csv_columns, require_samples
     from ..metrics.step import step_metrics
 
     if args.initial is None or args.target is None:
         raise StagectlInputError("--data needs --initial and --target")
+    if args.target == args.initial:
+        raise StagectlInputError("--target equals --initial: no step to measure")
+    for flag, v in (("--initial", args.initial), ("--target", args.target)):
+        check_limit(flag, abs(v), "m", maximum=MAX_TRAVEL, why="a precision stage's travel")
     if args.band is None:
         args.band = 1.5e-6          # the paper's band (Wang et al. 2014, section 3)
     t, y = read_csv_columns(args.data, [args.time_col, args.pos_col], rows=parse_row_slice(args.rows))
+    require_samples(args.data, t.size, MIN_SAMPLES)
+    check_length_scale(args.data, args.pos_col, y, span=args.target - args.initial,
+                       span_what="the step --initial to --target")
+    if not t[0] <= args.t_step < t[-1]:
+        raise StagectlInputError(f"--t-step {args.t_step:g} s is outside the record of "
+                                 f"{args.data} ({t[0]:g} to {t[-1]:g} s)")
     m = step_metrics(t, y, initial=args.initial, target=args.target, band=args.band,
                      t_step=args.t_step)
     out = {"source": str(args.data), **m.to_dict()}

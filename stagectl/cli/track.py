@@ -101,8 +101,9 @@ def run_data(args: argparse.Namespace) -> int:
     """Errors of a measured record (``--data``)."""
     import numpy as np
 
-    from ..io import read_csv_columns
+    from ..io import check_length_scale, read_csv_columns, require_samples
     from ..metrics.tracking import tracking_errors
+    from .step import MIN_SAMPLES
 
     refc = [c.strip() for c in args.ref_cols.split(",") if c.strip()]
     measc = [c.strip() for c in args.meas_cols.split(",") if c.strip()]
@@ -110,6 +111,12 @@ def run_data(args: argparse.Namespace) -> int:
         raise StagectlInputError("--ref-cols and --meas-cols must name the same 1 or 2 columns")
     cols = read_csv_columns(args.data, refc + measc, header=True)
     n = len(refc)
+    require_samples(args.data, cols[0].size, MIN_SAMPLES)
+    for k in range(n):
+        check_length_scale(args.data, refc[k], cols[k])
+        span = float(np.ptp(cols[k]))
+        check_length_scale(args.data, measc[k], cols[n + k], span=span or None,
+                           span_what=f"the reference column '{refc[k]}'")
     axes = ("x", "y")[:n]
     m = tracking_errors(np.vstack(cols[:n]), np.vstack(cols[n:]), axes=axes)
     out = {"source": str(args.data), **m.to_dict()}
