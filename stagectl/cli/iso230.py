@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import argparse
 
+import numpy as np
+
 from ..errors import StagectlInputError
 from ..io import save_figure
 from ..metrics.iso230 import SCALAR_KEYS, read_iso230_csv
@@ -58,7 +60,6 @@ def register(sub) -> None:
 
 def _check_units(path, res) -> None:
     """Refuse runs whose target and measured columns are evidently in another unit."""
-    import numpy as np
 
     from ..errors import DataFileError
     from ..io import check_length_scale
@@ -97,13 +98,25 @@ def run(args: argparse.Namespace) -> int:
                                      f"stage's stroke {params.stroke * 1e3:g} mm")
         design = params.design  # the model's own [control] group
         gains = controller_gains(args, params, args.axis, design)
+        from ._stability import check_linear_loops
+
+        plant = plant_params(args, params)
+        check_linear_loops(plant or params, args.axis, gains,
+                           what=f"--gains {args.gains} on "
+                                f"{args.plant_model or args.model or 'the bundled model'}")
         sim = simulate_iso230(params, args.axis, gains=gains, span=args.span,
                               n_targets=args.targets, cycles=args.cycles,
-                              rng_seed=args.seed, plant_params=plant_params(args, params))
+                              rng_seed=args.seed, plant_params=plant)
         res = sim.result
         source = (f"simulated ISO test, axis {args.axis}, gains {args.gains}, velocity "
                   f"{gains.velocity_estimator}, friction {gains.friction_compensation}, "
                   f"seed {args.seed}")
+        worst = float(np.max(np.abs(sim.servo_deviation)))
+        if not np.isfinite(worst) or worst > 1e-3:
+            raise StagectlInputError(
+                f"the closed loop is unstable or does not reach its targets: the servo "
+                f"deviation reaches {worst * 1e3:.4g} mm (the ISO figures would be "
+                "meaningless; check the gains and the model's rates)")
         stuck = int((abs(sim.servo_deviation) > 1.5e-6).sum())
         extra = {"error_sources": sim.sources, "stuck_readings": stuck,
                  "velocity": gains.velocity_estimator, "friction": gains.friction_compensation}

@@ -146,9 +146,14 @@ def run(args: argparse.Namespace) -> int:
     if vcm:
         from ._vcm_args import controller_gains, plant_params
 
+        from ._stability import check_linear_loops
+
         kw["gains"] = controller_gains(args, params, name[-1], params.design)
         plant = plant_params(args, params)
         kw["plant_params"] = plant
+        check_linear_loops(plant or params, name[-1], kw["gains"],
+                           what=f"--gains {args.gains or 'design-rule'} on "
+                                f"{args.plant_model or args.model or 'the bundled model'}")
     elif args.plant_model or args.plant_scale:
         raise StagectlInputError(f"--plant-model/--plant-scale apply to the VCM stages, not '{name}'")
     elif args.gains is not None:
@@ -157,6 +162,10 @@ def run(args: argparse.Namespace) -> int:
         kw["profile"] = args.profile
     run_ = stage.step(params, **kw)
     r, x0, x1 = run_.result, run_.initial, run_.target
+    from ._stability import check_bounded
+
+    check_bounded(r.t, r[run_.position], travel=params.stroke / 2 if vcm else MAX_TRAVEL,
+                  what=f"the {name} step's {run_.position}")
     m = step_metrics(r.t, r[run_.position], initial=x0, target=x1, band=band, t_step=run_.t_step)
     out = {"stage": name, **({"axis": name[-1]} if vcm else {}),
            "gains": args.gains or run_.info.get("gains"), "profile": args.profile,

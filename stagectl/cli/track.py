@@ -160,10 +160,16 @@ def run(args: argparse.Namespace) -> int:
     sig = {}
     plant = plant_params(args, params)
     est = {}
+    from ._stability import check_bounded, check_linear_loops
+
     for ax in axes:
         gains = controller_gains(args, params, ax, design)
+        check_linear_loops(plant or params, ax, gains,
+                           what=f"--gains {args.gains} on "
+                                f"{args.plant_model or args.model or 'the bundled model'}")
         est[ax] = {"velocity": gains.velocity_estimator, "friction": gains.friction_compensation}
         r = simulate_axis(params, ax, gains, traj, traj_axis=ax, plant_params=plant)
+        check_bounded(r.t, r["pos_table"], travel=params.stroke / 2, what=f"the {ax} table")
         sig[ax] = r
     t = sig[axes[0]].t
     ref = np.vstack([sig[a]["x_ref"] for a in axes])
