@@ -18,7 +18,7 @@ import sys
 
 from ..errors import StagectlInputError
 
-__all__ = ["main", "build_parser", "COMMAND_MODULES"]
+__all__ = ["main", "build_parser", "COMMAND_MODULES", "numerical_failures"]
 
 #: Modules providing sub-commands, in help order.
 COMMAND_MODULES = [
@@ -61,6 +61,14 @@ def build_parser() -> argparse.ArgumentParser:
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
     return parser
+
+
+def numerical_failures() -> tuple[type[BaseException], ...]:
+    """The arithmetic failures that inputs at the edge of the models' range cause
+    (``main`` turns them into exit status 2 naming the flags given, never a traceback)."""
+    import numpy as np
+
+    return (OverflowError, ZeroDivisionError, FloatingPointError, np.linalg.LinAlgError)
 
 
 #: Argument names that are read, and that are written, by the sub-commands.
@@ -119,6 +127,17 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.func(args) or 0)
     except StagectlInputError as exc:
         print(f"stagectl {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except numerical_failures() as exc:   # evaluated only when something was raised
+        # inputs at the edge of what the models hold (a value so large or small that the
+        # arithmetic fails): a clear exit 2 that names them; -v logs the traceback
+        import logging
+
+        logging.getLogger("stagectl").debug("numerical failure", exc_info=True)
+        given = " ".join(a for a in argv if a.startswith("-") and a not in ("-q", "-v"))
+        print(f"stagectl {args.command}: error: numerical failure ({type(exc).__name__}: "
+              f"{str(exc).splitlines()[0] if str(exc) else 'no detail'}): an input is outside the "
+              f"range the models hold" + (f"; check {given}" if given else ""), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("stagectl: interrupted", file=sys.stderr)

@@ -48,8 +48,13 @@ def plant_params(args, model_params):
     scales = parse_scales(args.plant_scale)
     if args.plant_model is None and not scales:
         return None
+    from ..params._loader import check_plausible_fields
+
     base = load_vcm(args.plant_model)[0] if args.plant_model else model_params
-    return scale_vcm_params(base, scales)
+    scaled = scale_vcm_params(base, scales)
+    if scales:
+        check_plausible_fields(scaled, "--plant-scale " + " ".join(args.plant_scale))
+    return scaled
 
 
 def controller_gains(args, params, axis: str, design):

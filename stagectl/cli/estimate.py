@@ -30,6 +30,10 @@ def _psd(text: str) -> float:
         raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
     if not v >= 0 or v == float("inf"):
         raise argparse.ArgumentTypeError(f"'{text}' must be a finite variance >= 0")
+    if v > 1e12 or 0 < v < 1e-12:
+        raise argparse.ArgumentTypeError(f"'{text}' is outside the limits 1e-12 to 1e12 (or 0): "
+                                         "the observer's Riccati equation is not solvable "
+                                         "in floating point beyond them")
     return v
 
 

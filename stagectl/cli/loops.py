@@ -48,7 +48,9 @@ def register(sub) -> None:
     p.add_argument("--model", metavar="TOML", help="model file (default: the bundled one)")
     p.add_argument("--controller", choices=("pid", "pid+ff"), default="pid",
                    help="PZT controller (the feed-forward changes the reference response only)")
-    p.add_argument("--notch", type=quantity_type("Hz"), metavar="FREQ",
+    p.add_argument("--notch", type=quantity_type("Hz", minimum=1.0, maximum=1e6,
+                                                 why="a notch on a structural mode"),
+                   metavar="FREQ",
                    help="PZT: add a notch at FREQ (e.g. 430Hz) after each PID")
     p.add_argument("--delay", type=_nonnegative_int, default=0, metavar="N",
                    help="computation delay in samples at each controller output (default 0, "

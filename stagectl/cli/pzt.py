@@ -37,8 +37,9 @@ def register(sub) -> None:
                                                           "20 samples a period at 1 kHz"),
                     default=0.04,
                     help="sinusoid frequency (default 0.04Hz)")
-    pt.add_argument("--peak", type=quantity_type("m", maximum=1e-3,
-                                                 why="strokes of piezo stacks"), default=16e-6,
+    pt.add_argument("--peak", type=quantity_type("m", minimum=1e-8, maximum=1e-3,
+                                                 why="a range the sensor resolves, within "
+                                                     "strokes of piezo stacks"), default=16e-6,
                     help="upper end of the sinusoid (default 16um; it starts at 0)")
     pt.add_argument("--duration", type=quantity_type("s", minimum=0.01, maximum=200.0,
                                                      why="25 s take about 5 s to simulate"),

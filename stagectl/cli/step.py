@@ -139,6 +139,8 @@ def run(args: argparse.Namespace) -> int:
     band = stage.default_band if args.band is None else args.band
     if height == 0:
         raise StagectlInputError("--height must not be 0")
+    check_limit("--height", abs(height), "m", minimum=1e-8, maximum=MAX_TRAVEL,
+                why="a step a position sensor resolves, within a precision stage's travel")
     params, _ = stage.load(args.model)
     kw = {"model": args.model, "height": height, "start": args.start, "duration": duration}
     vcm = name.startswith("vcm-")

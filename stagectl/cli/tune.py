@@ -40,13 +40,19 @@ def register(sub) -> None:
     p.add_argument("--objective", choices=["settle", "itae", "track"], default="settle",
                    help="settle: time outside the band; itae; track: RMS error on a 16 mm circle")
     p.add_argument("--model", metavar="FILE", help="VCM model file (default: bundled)")
-    p.add_argument("--height", "--step", dest="step", type=quantity_type("m"), default=2e-3,
+    p.add_argument("--height", "--step", dest="step",
+                   type=quantity_type("m", minimum=1e-6, maximum=1.0,
+                                      why="a step within a precision stage's travel"),
+                   default=2e-3,
                    help="step height (default 2mm)")
     p.add_argument("--max-overshoot", "--overshoot", dest="overshoot",
                    type=quantity_type("1", positive=False), default=0.01,
                    help="allowed overshoot of the nominal step (default 1%%)")
-    p.add_argument("--band", type=quantity_type("m"), default=1.5e-6, help="settling band (default 1.5um)")
-    p.add_argument("--umax", type=quantity_type("V"), default=24.0,
+    p.add_argument("--band", type=quantity_type("m", minimum=1e-9, maximum=1e-3,
+                                                why="a settling band of a precision stage"),
+                   default=1.5e-6, help="settling band (default 1.5um)")
+    p.add_argument("--umax", type=quantity_type("V", minimum=1.0, maximum=1e3,
+                                                why="supply voltages of a drive"), default=24.0,
                    help="supply voltage to tune for, <= the model's U_max (default 24V)")
     p.add_argument("--ms", type=quantity_type("1", minimum=1.05, maximum=10.0,
                                               why="a peak sensitivity Ms"), default=2.0,

@@ -38,6 +38,10 @@ def _rotation_list(text: str) -> list[float]:
             raise argparse.ArgumentTypeError(str(exc)) from None
     if not out:
         raise argparse.ArgumentTypeError("--slices: no rotation given")
+    big = [g for g in out if abs(g) > 0.1]
+    if big:
+        raise argparse.ArgumentTypeError(f"rotation {big[0]:g} rad is above the limit 0.1 rad "
+                                         "(a compliant stage rotates by mrad)")
     if len(out) > 50:
         raise argparse.ArgumentTypeError(f"{len(out)} slices are above the limit 50 (each "
                                          "slice is a workspace computation)")

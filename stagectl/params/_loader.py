@@ -34,7 +34,7 @@ from ..units import to_si
 
 __all__ = ["Entry", "ModelFile", "param", "build", "read_model_file",
            "bundled_model_path", "resolve_model_path", "Validated", "validate_fields",
-           "Plausible", "plausible_ranges", "check_plausible"]
+           "Plausible", "plausible_ranges", "check_plausible", "check_plausible_fields"]
 
 _CHECKS = {
     "positive": (lambda v: v > 0, "must be > 0"),
@@ -321,6 +321,37 @@ def check_plausible(cls, field: str, value: float, *, path, key: str, shown: str
     import logging
 
     logging.getLogger("stagectl").warning("warning: %s: key '%s': %s", path, key, problem)
+
+
+def check_plausible_fields(obj, where: str) -> None:
+    """Check every field of the schema object ``obj`` against its plausibility range.
+
+    For parameters derived from a model file (scaled, perturbed): the same ranges as
+    :func:`build` applies to the file.
+
+    Parameters
+    ----------
+    obj : dataclass instance
+        A schema object (scalar or batched fields).
+    where : str
+        Where the values come from, for the message (``"--plant-scale M3=1e6"``).
+
+    Raises
+    ------
+    StagectlInputError
+        Naming the field, the value, the range and why.
+    """
+    import numpy as np
+
+    for name, r in _PLAUSIBLE.get(type(obj), {}).items():
+        a = np.asarray(getattr(obj, name), dtype=float).ravel()
+        bad = a[~((a >= r.low) & (a <= r.high))]
+        if bad.size and r.refuse:
+            unit = next(f.metadata["unit"] for f in dataclasses.fields(obj) if f.name == name)
+            u = "" if unit == "1" else f" {unit}"
+            raise StagectlInputError(
+                f"{where}: {name} = {float(bad[0]):.4g}{u} is outside the plausible range "
+                f"{_fmt(r.low)} to {_fmt(r.high)}{u} ({r.why})")
 
 
 def _flatten(path: Path, table: Mapping[str, Any], prefix: str, out: dict[str, Entry]):
