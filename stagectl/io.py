@@ -13,6 +13,7 @@ import json
 import math
 import os
 import tempfile
+import threading
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -24,7 +25,12 @@ __all__ = ["write_atomic", "check_writable_dir", "check_regular_file", "check_di
            "read_json_model",
            "save_figure", "read_csv_rows",
            "read_csv_columns", "parse_row_slice", "detect_delimiter", "DELIMITERS",
-           "require_samples", "check_length_scale", "MAX_TRAVEL"]
+           "require_samples", "check_length_scale", "MAX_TRAVEL", "INTERRUPT"]
+
+#: Set when the user interrupted the run (Ctrl-C; the command line sets it from its
+#: SIGINT handler).  Compiled code such as a solver's callbacks may swallow the
+#: ``KeyboardInterrupt``: :func:`write_atomic` then still refuses to commit a result.
+INTERRUPT = threading.Event()
 
 #: Delimiter names accepted by :func:`read_csv_rows` (besides a single character).
 DELIMITERS = {"comma": ",", "tab": "\t", "semicolon": ";", "whitespace": None}
@@ -34,7 +40,15 @@ def write_atomic(path: str | Path, data: str | bytes) -> Path:
     """Write ``data`` to ``path`` through a temporary file and an atomic rename.
 
     The file gets the usual permissions (``0o666`` less the umask); a path that
-    cannot be written raises :class:`~stagectl.errors.DataFileError`.
+    cannot be written raises :class:`~stagectl.errors.DataFileError`.  After an
+    interrupt (:data:`INTERRUPT`) nothing is written: ``KeyboardInterrupt`` is raised.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    data : str or bytes
+        Its whole content (text is written as UTF-8).
     """
     path = Path(path)
     mode = "wb" if isinstance(data, bytes) else "w"
@@ -52,6 +66,8 @@ def write_atomic(path: str | Path, data: str | bytes) -> Path:
         os.fchmod(fd, 0o666 & ~umask)
         with os.fdopen(fd, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as fh:
             fh.write(data)
+        if INTERRUPT.is_set():              # an interrupt swallowed on the way: no result
+            raise KeyboardInterrupt
         os.replace(tmp, path)
     except OSError as exc:
         if os.path.exists(tmp):

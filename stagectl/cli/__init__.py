@@ -100,6 +100,7 @@ def _configure_logging(args: argparse.Namespace) -> None:
     h.setFormatter(logging.Formatter("%(message)s" if not args.verbose
                                      else "%(asctime)s %(name)s %(levelname)s: %(message)s"))
     log.addHandler(h)
+    h.addFilter(_raise_if_interrupted)
     log.setLevel(logging.WARNING if args.quiet else logging.DEBUG if args.verbose else logging.INFO)
     log.propagate = False
 
@@ -122,9 +123,12 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     args = parser.parse_args(argv)
     _configure_logging(args)
+    restore = _catch_interrupts()
     try:
         _check_outputs_are_not_inputs(args)
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        _raise_if_interrupted()             # a Ctrl-C that compiled code swallowed
+        return status
     except StagectlInputError as exc:
         print(f"stagectl {args.command}: error: {exc}", file=sys.stderr)
         return 2
@@ -145,8 +149,61 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:                 # output piped into head & co.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+    except Exception:
+        from ..io import INTERRUPT
+
+        if INTERRUPT.is_set():              # the failure of code whose interrupt was swallowed
+            print("stagectl: interrupted", file=sys.stderr)
+            return 130
+        raise
     finally:
+        restore()
         _release_logging()
+
+
+def _raise_if_interrupted(record=None) -> bool:
+    """Raise ``KeyboardInterrupt`` if the run was interrupted (also a logging filter:
+    the next progress line ends a run whose interrupt compiled code swallowed)."""
+    from ..io import INTERRUPT
+
+    if INTERRUPT.is_set():
+        raise KeyboardInterrupt
+    return True
+
+
+def _catch_interrupts():
+    """Record Ctrl-C in :data:`stagectl.io.INTERRUPT` as well as raising
+    ``KeyboardInterrupt``; return the function restoring the previous handler."""
+    import signal
+    import threading
+
+    from ..io import INTERRUPT
+
+    INTERRUPT.clear()
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+
+    def on_sigint(signum, frame):
+        INTERRUPT.set()
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
+    hook = sys.unraisablehook
+
+    def quiet_hook(unraisable):
+        # a Ctrl-C raised inside a C callback (numba's compiler) cannot propagate: the
+        # interrupt is recorded, no traceback for it
+        if not (INTERRUPT.is_set() and isinstance(unraisable.exc_value, KeyboardInterrupt)):
+            hook(unraisable)
+
+    sys.unraisablehook = quiet_hook
+
+    def restore():
+        signal.signal(signal.SIGINT, previous)
+        sys.unraisablehook = hook
+        INTERRUPT.clear()
+
+    return restore
 
 
 def _release_logging() -> None:
