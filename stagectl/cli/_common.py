@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import time
 import sys
 from typing import Any
 
@@ -12,7 +14,7 @@ from ..report import to_jsonable
 from ..units import parse_quantity
 
 __all__ = ["quantity_type", "print_json", "positive_int", "seed_int", "nonnegative_int",
-           "count_type", "check_limit", "format_si"]
+           "count_type", "check_limit", "format_si", "timed"]
 
 
 def format_si(value: float, si_unit: str) -> str:
@@ -157,6 +159,26 @@ positive_int = _whole_number(1, "count")
 seed_int = _whole_number(0, "seed", 2**63 - 1, "numpy seeds are 64-bit")
 #: argparse ``type=`` for a count that may be zero (e.g. samples of delay)
 nonnegative_int = _whole_number(0, "count")
+
+
+@contextlib.contextmanager
+def timed(what: str):
+    """Progress lines around a long step of a command: what starts, and when it is done.
+
+    They go through :func:`stagectl.report.progress_line` (the ``stagectl`` logger:
+    ``stagectl -q`` silences them).
+
+    Parameters
+    ----------
+    what : str
+        The work, e.g. ``"simulating the ISO test (7 targets, 5 cycles)"``.
+    """
+    from ..report import progress_line
+
+    t0 = time.perf_counter()
+    progress_line(f"{what} ...")
+    yield
+    progress_line(f"{what}: done in {time.perf_counter() - t0:.1f} s")
 
 
 def print_json(obj: Any) -> None:

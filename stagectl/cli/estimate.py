@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import count_type, print_json, seed_int
+from ._common import count_type, print_json, seed_int, timed
 
 __all__ = ["register", "run"]
 
@@ -72,8 +72,9 @@ def run(args: argparse.Namespace) -> int:
     g = dataclasses.replace(CascadeGains.design_rule(params, args.axis, design),
                             velocity_estimator="kf", disturbance_psd=args.disturbance_psd,
                             force_psd=args.force_psd)
-    out = estimation_run(params, args.axis, args.trajectory, gains=g, seed=args.seed,
-                         mc_runs=args.runs)
+    with timed(f"simulating the {args.trajectory} and {args.runs} Monte Carlo runs"):
+        out = estimation_run(params, args.axis, args.trajectory, gains=g, seed=args.seed,
+                             mc_runs=args.runs)
     if args.json:
         print_json(out)
         return 0

@@ -13,7 +13,7 @@ import argparse
 import numpy as np
 
 from ..io import save_figure
-from ._common import count_type, print_json, quantity_type, seed_int
+from ._common import count_type, print_json, quantity_type, seed_int, timed
 
 __all__ = ["register", "run", "TARGETS"]
 
@@ -59,9 +59,10 @@ def run(args: argparse.Namespace) -> int:
     axis = args.stage[-1]
     params, _ = load_vcm(args.model)
     g = resolve_gains(args.gains, params, axis, CascadeDesign.from_model(args.model))
-    r = simulated_vcm_frf(params, axis, g, loop=args.loop, speed=args.speed, period=args.period,
-                          periods=args.periods, n_lines=args.lines,
-                          friction=not args.no_friction, rng=np.random.default_rng(args.seed))
+    with timed(f"simulating the FRF measurement ({args.periods} periods of {args.period:g} s)"):
+        r = simulated_vcm_frf(params, axis, g, loop=args.loop, speed=args.speed,
+                              period=args.period, periods=args.periods, n_lines=args.lines,
+                              friction=not args.no_friction, rng=np.random.default_rng(args.seed))
     s = r.summary()
     met = {k: (s[k] >= v if k == "min_coherence" else s[k] <= v) for k, v in TARGETS.items()}
     out = {"stage": args.stage, "gains": args.gains, "loop": args.loop,

@@ -32,7 +32,7 @@ from ..nonlinear.preisach import (HysteresisClipWarning, prediction_errors,
                                   straight_line_errors)
 from ..nonlinear.preisach._identify import _score
 from ..units import to_si
-from ._common import count_type, print_json
+from ._common import count_type, print_json, timed
 
 __all__ = ["register", "identify", "validate", "invert"]
 
@@ -216,9 +216,10 @@ def identify(args: argparse.Namespace) -> int:
             raise StagectlInputError(f"{args.data}, row {lines[k]}: voltage {u[k]:.6g} V is "
                                      f"outside --input-range {args.input_range}")
     try:
-        ident = identify_hysteresis(args.model_type, u, y, t, u_range=u_range,
-                                    n_cells=args.cells, method=args.method, prior=args.prior,
-                                    n_operators=args.operators)
+        with timed(f"identifying a {args.model_type} model from {u.size} rows"):
+            ident = identify_hysteresis(args.model_type, u, y, t, u_range=u_range,
+                                        n_cells=args.cells, method=args.method, prior=args.prior,
+                                        n_operators=args.operators)
     except StagectlInputError as exc:
         raise _cli_words(exc) from None
     model = ident.model_

@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import StagectlInputError
 from ..io import save_figure
 from ..metrics.iso230 import SCALAR_KEYS, read_iso230_csv
-from ._common import count_type, print_json, quantity_type, seed_int
+from ._common import count_type, print_json, quantity_type, seed_int, timed
 
 __all__ = ["register", "run", "MAX_TARGETS", "MAX_CYCLES", "MAX_APPROACHES"]
 
@@ -104,9 +104,11 @@ def run(args: argparse.Namespace) -> int:
         check_linear_loops(plant or params, args.axis, gains,
                            what=f"--gains {args.gains} on "
                                 f"{args.plant_model or args.model or 'the bundled model'}")
-        sim = simulate_iso230(params, args.axis, gains=gains, span=args.span,
-                              n_targets=args.targets, cycles=args.cycles,
-                              rng_seed=args.seed, plant_params=plant)
+        with timed(f"simulating the ISO test on {args.axis} ({args.targets} targets, "
+                   f"{args.cycles} cycles, about {1.5 * args.targets * args.cycles / 5:.0f} s)"):
+            sim = simulate_iso230(params, args.axis, gains=gains, span=args.span,
+                                  n_targets=args.targets, cycles=args.cycles,
+                                  rng_seed=args.seed, plant_params=plant)
         res = sim.result
         source = (f"simulated ISO test, axis {args.axis}, gains {args.gains}, velocity "
                   f"{gains.velocity_estimator}, friction {gains.friction_compensation}, "

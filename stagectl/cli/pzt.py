@@ -19,7 +19,7 @@ from ..nonlinear.preisach import load_model
 from ..stages.pzt_xy.params import load_pzt
 from ..stages.pzt_xy.plants import PztDrivenController, pzt_actuator, pzt_flexure_plant
 from ..sim import simulate
-from ._common import print_json, quantity_type, seed_int
+from ._common import print_json, quantity_type, seed_int, timed
 
 __all__ = ["register", "track"]
 
@@ -64,7 +64,8 @@ def track(args: argparse.Namespace) -> int:
         model = load_model(args.hysteresis_model)
         source = str(args.hysteresis_model)
     else:
-        model = identify_on_simulated_stage(p, np.random.default_rng(args.seed))[0].model_
+        with timed("identifying the hysteresis on the simulated stage"):
+            model = identify_on_simulated_stage(p, np.random.default_rng(args.seed))[0].model_
         source = "identified in this run (thesis Fig 8.7 experiment)"
     u_lim = (0.0, p.control.voltage_limit)
     if model.u_min > u_lim[0] or model.u_max < u_lim[1]:
@@ -82,8 +83,9 @@ def track(args: argparse.Namespace) -> int:
                                drive=["u_x"], kp=c.kp, ki=c.ki, kd=c.kd, tf=c.tf,
                                u_limits=u_lim, gain=nominal_gain(model, u_lim[1]))
     loop = PztDrivenController(ctrl, [pzt_actuator(p, dt)], ["d_x"])
-    res = simulate(pzt_flexure_plant(pzt_params=p), loop, duration,
-                   rng=np.random.default_rng(args.seed + 1), record_states=False)
+    with timed(f"simulating {duration:.3g} s of tracking ({args.controller})"):
+        res = simulate(pzt_flexure_plant(pzt_params=p), loop, duration,
+                       rng=np.random.default_rng(args.seed + 1), record_states=False)
     err = res["x"] - res["ref_x"]
     ff = ctrl.feedforward[0] if ctrl.feedforward else None
     out = {"controller": args.controller, "frequency_hz": f, "range_um": peak * 1e6,

@@ -18,7 +18,7 @@ import argparse
 from ..errors import StagectlInputError
 from ..io import save_figure
 from ..io import MAX_TRAVEL
-from ._common import check_limit, print_json, quantity_type
+from ._common import check_limit, print_json, quantity_type, timed
 
 __all__ = ["register", "run", "MIN_SAMPLES"]
 
@@ -162,7 +162,8 @@ def run(args: argparse.Namespace) -> int:
         kw["gains"] = args.gains
     if args.profile != "design":
         kw["profile"] = args.profile
-    run_ = stage.step(params, **kw)
+    with timed(f"simulating the {name} step ({duration * 1e3:g} ms)"):
+        run_ = stage.step(params, **kw)
     r, x0, x1 = run_.result, run_.initial, run_.target
     from ._stability import check_bounded
 

@@ -19,7 +19,7 @@ import math
 
 from ..errors import StagectlInputError
 from ..io import save_figure
-from ._common import print_json, quantity_type
+from ._common import print_json, quantity_type, timed
 from .step import add_gain_args
 
 __all__ = ["register", "run", "build_trajectory", "MAX_DURATION"]
@@ -168,7 +168,8 @@ def run(args: argparse.Namespace) -> int:
                            what=f"--gains {args.gains} on "
                                 f"{args.plant_model or args.model or 'the bundled model'}")
         est[ax] = {"velocity": gains.velocity_estimator, "friction": gains.friction_compensation}
-        r = simulate_axis(params, ax, gains, traj, traj_axis=ax, plant_params=plant)
+        with timed(f"simulating {ax} on the {args.trajectory} trajectory ({traj.duration:.3g} s)"):
+            r = simulate_axis(params, ax, gains, traj, traj_axis=ax, plant_params=plant)
         check_bounded(r.t, r["pos_table"], travel=params.stroke / 2, what=f"the {ax} table")
         sig[ax] = r
     t = sig[axes[0]].t
