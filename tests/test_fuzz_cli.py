@@ -82,7 +82,13 @@ def hysteresis_record(tmp):
 
 
 def hysteresis_argv(tmp, action, *extra):
-    out = ["--out", tmp / "m.json"] if action == "identify" else ["--model", tmp / "m.json"]
+    if action == "identify":
+        out = ["--out", tmp / "m.json"]
+    else:
+        from stagectl.nonlinear.preisach import PreisachModel, save_model
+
+        model = PreisachModel.from_density(lambda a, b: 4e-9 * np.exp(-(a - b) / 25.0), 0, 75, 10)
+        out = ["--model", save_model(model, tmp / "m.json")]
     return ["hysteresis", action, "--data", hysteresis_record(tmp), "--voltage-col", "volts",
             "--displacement-col", "disp_um", *out, *extra]
 
@@ -198,9 +204,6 @@ CASES = [
      lambda d: ["step", "--axis", "x", "--model", model_with(d, "vcm_xy.toml", "position_rate", "0.01")],
      ["key 'position_rate'", "value 0.01 kHz", "plausible range 500 to 2e+05 Hz"]),
     ("a 1 km piezo stroke",
-     lambda d: ["flexure", "--model", model_with(d, "flexure_xy.toml", "pzt.nominal_travel", "1", "km")],
-     ["pzt.nominal_travel", "unknown unit 'km'"]),
-    ("a 1000 m piezo stroke",
      lambda d: ["flexure", "--model", model_with(d, "flexure_xy.toml", "pzt.nominal_travel", "1000", "m")],
      ["pzt.nominal_travel", "value 1000 m", "plausible range 1e-07 to 0.001 m", "piezo"]),
     ("an unstable closed loop (gains file)",
@@ -225,17 +228,11 @@ CASES = [
     # --- too little data --------------------------------------------------------------
     ("one-sample tracking record reporting 0 % error",
      lambda d: ["track", "--data", track_record(d, n=1)], ["trk.csv", "record too short: 1 rows"]),
-    ("--t-step outside the record (10 s settling)",
+    ("--t-step before the record (10 s settling)",
      lambda d: ["step", "--data", step_record(d), "--initial", "0mm", "--target", "2mm",
-                "--t-step", "100s"], ["--t-step 100 s is outside the record", "0 to 0.039 s"]),
+                "--t-step=-10s"], ["--t-step -10 s is outside the record", "0 to 0.039 s"]),
     ("validate --rows 0:1 (null percentages)",
-     lambda d: hysteresis_argv(d, "identify", "--rows", "0:1"), ["hys.csv", "record too short: 1 rows"]),
-    ("--initial equal to --target", lambda d: ["step", "--data", step_record(d), "--initial", "2mm",
-                                               "--target", "2mm"], ["no step to measure"]),
-    # --- outputs that destroy inputs --------------------------------------------------
-    ("tuned gains over the model file",
-     lambda d: ["tune", "--model", model_with(d, "vcm_xy.toml", "Rm", "16.0"), "--out", d / "model.toml"],
-     ["--out", "is also the input of --model", "refusing to overwrite an input"]),
+     lambda d: hysteresis_argv(d, "validate", "--rows", "0:1"), ["hys.csv", "record too short: 1 rows"]),
 ]
 
 

@@ -59,6 +59,10 @@ def run(args: argparse.Namespace) -> int:
     axis = args.stage[-1]
     params, _ = load_vcm(args.model)
     g = resolve_gains(args.gains, params, axis, CascadeDesign.from_model(args.model))
+    from ._stability import check_linear_loops
+
+    check_linear_loops(params, axis, g, what=f"--gains {args.gains} on "
+                                              f"{args.model or 'the bundled model'}")
     with timed(f"simulating the FRF measurement ({args.periods} periods of {args.period:g} s)"):
         r = simulated_vcm_frf(params, axis, g, loop=args.loop, speed=args.speed,
                               period=args.period, periods=args.periods, n_lines=args.lines,

@@ -86,6 +86,10 @@ def track(args: argparse.Namespace) -> int:
     with timed(f"simulating {duration:.3g} s of tracking ({args.controller})"):
         res = simulate(pzt_flexure_plant(pzt_params=p), loop, duration,
                        rng=np.random.default_rng(args.seed + 1), record_states=False)
+    from ._stability import check_bounded
+
+    check_bounded(res.t, res["x"], travel=10 * p.hysteresis.free_stroke,
+                  what=f"the platform under {args.controller}", unit_scale=1e6, unit="µm")
     err = res["x"] - res["ref_x"]
     ff = ctrl.feedforward[0] if ctrl.feedforward else None
     out = {"controller": args.controller, "frequency_hz": f, "range_um": peak * 1e6,
