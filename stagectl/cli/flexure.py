@@ -13,7 +13,7 @@ from ..io import save_figure
 from ..mechanics.hinges import FORMULA_SETS
 from ..stages.flexure_xy.params import load_flexure
 from ..report import progress_line
-from ._common import count_type, print_json, quantity_type, seed_int
+from ._common import count_type, print_json, seed_int
 
 __all__ = ["register", "run_flexure", "run_design_flexure", "analyse", "design"]
 
@@ -27,10 +27,7 @@ def register(sub) -> None:
                                                    "models/flexure_xy.toml")
     p.add_argument("--hinge-formula", choices=FORMULA_SETS, default="thesis",
                    help="hinge compliance formula set (default: thesis)")
-    p.add_argument("--voltage", type=quantity_type("V", positive=False, minimum=0.0,
-                                                   maximum=2000.0,
-                                                   why="drive voltages of piezo stacks"),
-                   default=None, metavar="V",
+    p.add_argument("--voltage", type=float, default=None, metavar="V",
                    help="PZT drive voltage for workspace and stress (default: rated 75 V)")
     p.add_argument("--force", choices=("operating", "blocking"), default="operating",
                    help="maximum PZT force of the axial/buckling limits (default: operating)")
