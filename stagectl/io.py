@@ -114,6 +114,17 @@ def check_regular_file(path: str | Path) -> Path:
     return path
 
 
+class _BeyondFloat(Exception):
+    pass
+
+
+def _float_range_int(text: str) -> int:
+    # JSON integers become floats in the models: refuse one no float can hold
+    if len(text.lstrip("-")) > 308 and abs(int(text)) > 1.7976931348623157e308:
+        raise _BeyondFloat(text)
+    return int(text)
+
+
 def read_json_model(path: str | Path, *, max_bytes: int = 64 * 2**20) -> Any:
     """The parsed content of a JSON model file, with every failure a clear error.
 
@@ -142,7 +153,10 @@ def read_json_model(path: str | Path, *, max_bytes: int = 64 * 2**20) -> Any:
         raise ModelFileError(path, None, "not a regular model file (a folder, device, pipe, "
                                          f"or larger than {max_bytes / 2**20:.0f} MiB)")
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return json.loads(path.read_text(encoding="utf-8"), parse_int=_float_range_int)
+    except _BeyondFloat as exc:
+        raise ModelFileError(path, None, f"integer {str(exc)[:12]}... of {len(str(exc))} digits "
+                                         "is beyond the range of a float") from None
     except FileNotFoundError:
         raise ModelFileError(path, None, "file not found") from None
     except (OSError, UnicodeDecodeError) as exc:

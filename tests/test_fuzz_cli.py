@@ -81,9 +81,12 @@ def hysteresis_record(tmp):
     return csv(tmp, "hys.csv", ("time", "volts", "disp_um"), zip(t, u, y_um))
 
 
-def hysteresis_argv(tmp, action, *extra):
+def hysteresis_argv(tmp, action, *extra, model_text=None):
     if action == "identify":
         out = ["--out", tmp / "m.json"]
+    elif model_text is not None:
+        (tmp / "m.json").write_text(model_text)
+        out = ["--model", tmp / "m.json"]
     else:
         from stagectl.nonlinear.preisach import PreisachModel, save_model
 
@@ -174,6 +177,13 @@ CASES = [
     ("extreme modulus (singular stiffness, LinAlgError)",
      lambda d: ["flexure", "--model", model_with(d, "flexure_xy.toml", "material.E", "1e-300")],
      ["key 'material.E'", "plausible range 1e+08 to 1.2e+12 Pa", "Young's moduli"]),
+    ("deeply nested JSON model (RecursionError)",
+     lambda d: hysteresis_argv(d, "validate", model_text="[" * 100000 + "]" * 100000),
+     ["m.json", "nested too deeply"]),
+    ("integer beyond float range in a JSON model (OverflowError)",
+     lambda d: hysteresis_argv(d, "validate", model_text='{"format": "stagectl-preisach", '
+                               '"version": 1, "u_min": 1' + "0" * 400 + "}"),
+     ["m.json", "of 401 digits is beyond the range of a float"]),
     ("frf period 1e-9 s (ZeroDivisionError)",
      lambda d: ["frf", "--stage", "vcm-x", "--period", "1e-9s"], ["--period", "below the limit 10 ms"]),
     ("step height 1e-300 m (ZeroDivisionError)",
