@@ -318,9 +318,14 @@ def check_plausible(cls, field: str, value: float, *, path, key: str, shown: str
                f"{_fmt(r.high)}{u} ({r.why})")
     if r.refuse:
         raise ModelFileError(path, key, problem + "; check the value and its unit")
-    import logging
+    if (str(path), key, shown) not in _WARNED:       # once per file, key and value
+        import logging
 
-    logging.getLogger("stagectl").warning("warning: %s: key '%s': %s", path, key, problem)
+        _WARNED.add((str(path), key, shown))
+        logging.getLogger("stagectl").warning("warning: %s: key '%s': %s", path, key, problem)
+
+
+_WARNED: set = set()
 
 
 def check_plausible_fields(obj, where: str) -> None:
@@ -470,7 +475,7 @@ def build(cls, model: ModelFile, prefix: str = ""):
         if not ok(e.si_value):
             raise ModelFileError(model.path, key, f"value {e.value} {e.unit} {why}")
         check_plausible(cls, f.name, e.si_value, path=model.path, key=key,
-                        shown=f"{e.value:g} {e.unit}")
+                        shown=f"{e.value:g}" + ("" if e.unit in ("1", "-") else f" {e.unit}"))
         kwargs[f.name] = int(e.si_value) if meta["check"] == "count" else e.si_value
     return cls(**kwargs)
 
