@@ -235,6 +235,11 @@ CASES = [
     ("displacements in µm read as metres",
      lambda d: hysteresis_argv(d, "identify", "--displacement-unit", "m"),
      ["hys.csv", "column 'disp_um'", "beyond the 0.01 m"]),
+    ("desired displacements in µm read as metres (invert)",
+     lambda d: ["hysteresis", "invert", "--data", hysteresis_record(d), "--displacement-col",
+                "disp_um", "--displacement-unit", "m", "--out", d / "v.csv",
+                "--model", hysteresis_argv(d, "validate")[-1]],
+     ["hys.csv", "column 'disp_um'", "beyond the 0.01 m"]),
     # --- too little data --------------------------------------------------------------
     ("one-sample tracking record reporting 0 % error",
      lambda d: ["track", "--data", track_record(d, n=1)], ["trk.csv", "record too short: 1 rows"]),

@@ -337,6 +337,8 @@ def invert(args: argparse.Namespace) -> int:
     data, lines = _read(args, cols, args.rows)
     fx = _unit(args.displacement_unit, "m", "--displacement-unit")
     yd = data[0] * fx
+    check_length_scale(args.data, str(args.displacement_col), yd, limit=MAX_STROKE,
+                       unit=f"m (read as {args.displacement_unit})")
     limits = None
     if args.voltage_limits:
         limits = _range(args.voltage_limits, "--voltage-limits")
