@@ -138,7 +138,7 @@ CASES = [
      ["--speed", "below the limit 0.1 mm/s"]),
     ("slow circle lasting 4524 s",
      lambda d: ["track", "--trajectory", "circle", "--turns", "90", "--speed", "1mm/s"],
-     ["lasts 4524 s", "--turns", "above the limit 60 s"]),
+     ["lasts 4524 s", "--turns", "above the limit 30 s"]),
     ("estimate 1e8 Monte Carlo runs (298 GiB)",
      lambda d: ["estimate", "--axis", "x", "--runs", "100000000"], ["--runs", "above the limit 5000"]),
     ("loops delay 1e8 samples (71 PiB)",

@@ -24,8 +24,9 @@ from .step import add_gain_args
 
 __all__ = ["register", "run", "build_trajectory", "MAX_DURATION"]
 
-#: Longest simulated trajectory [s] (40 000 controller ticks per second and axis).
-MAX_DURATION = 60.0
+#: Longest simulated trajectory [s]: 40 000 controller ticks per second and axis, about
+#: 1.5 s of run time and 8 MB of records per simulated second and axis.
+MAX_DURATION = 30.0
 _WHY_DURATION = "each second is 40 000 controller ticks per axis"
 
 
