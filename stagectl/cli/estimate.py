@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import argparse
 
-from ._common import positive_int, print_json, seed_int
+from ._common import count_type, print_json, seed_int, timed
 
 __all__ = ["register", "run"]
 
@@ -30,6 +30,10 @@ def _psd(text: str) -> float:
         raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
     if not v >= 0 or v == float("inf"):
         raise argparse.ArgumentTypeError(f"'{text}' must be a finite variance >= 0")
+    if v > 1e12 or 0 < v < 1e-12:
+        raise argparse.ArgumentTypeError(f"'{text}' is outside the limits 1e-12 to 1e12 (or 0): "
+                                         "the observer's Riccati equation is not solvable "
+                                         "in floating point beyond them")
     return v
 
 
@@ -45,7 +49,8 @@ def register(sub) -> None:
                    help=f"intensity of the disturbance force's rate (default {DISTURBANCE_PSD:g})")
     p.add_argument("--force-psd", type=_psd, default=FORCE_PSD, metavar="N^2*s",
                    help=f"intensity of the white force noise (default {FORCE_PSD:g})")
-    p.add_argument("--runs", type=positive_int, default=40,
+    p.add_argument("--runs", type=count_type(5000, "each run is a Monte Carlo record"),
+                   default=40,
                    help="Monte Carlo runs of the linear-Gaussian check (default 40)")
     p.add_argument("--seed", type=seed_int, default=1, help="seed of the Monte Carlo check")
     p.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
@@ -67,8 +72,9 @@ def run(args: argparse.Namespace) -> int:
     g = dataclasses.replace(CascadeGains.design_rule(params, args.axis, design),
                             velocity_estimator="kf", disturbance_psd=args.disturbance_psd,
                             force_psd=args.force_psd)
-    out = estimation_run(params, args.axis, args.trajectory, gains=g, seed=args.seed,
-                         mc_runs=args.runs)
+    with timed(f"simulating the {args.trajectory} and {args.runs} Monte Carlo runs"):
+        out = estimation_run(params, args.axis, args.trajectory, gains=g, seed=args.seed,
+                             mc_runs=args.runs)
     if args.json:
         print_json(out)
         return 0

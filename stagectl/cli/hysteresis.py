@@ -23,7 +23,8 @@ import warnings
 import numpy as np
 
 from ..errors import StagectlInputError
-from ..io import DELIMITERS, parse_row_slice, read_csv_columns, write_atomic
+from ..io import (DELIMITERS, check_length_scale, parse_row_slice, read_csv_columns,
+                  require_samples, write_atomic)
 from ..nonlinear.hysteresis import (MODEL_TYPES, hysteresis_inverse, identify_hysteresis,
                                     load_hysteresis_model, model_type, save_hysteresis_model,
                                     start_transient)
@@ -31,10 +32,18 @@ from ..nonlinear.preisach import (HysteresisClipWarning, prediction_errors,
                                   straight_line_errors)
 from ..nonlinear.preisach._identify import _score
 from ..units import to_si
-from ._common import nonnegative_int, positive_int, print_json
+from ._common import count_type, print_json, timed
 
 __all__ = ["register", "identify", "validate", "invert"]
 
+
+#: Fewest rows of a record (a hysteresis loop needs its reversals).
+MIN_SAMPLES = 10
+#: Largest displacement of a piezo actuator [m]: beyond it the unit is wrong.
+MAX_STROKE = 1e-2
+
+#: ``--lag``: samples the displacement lags the voltage (a whole number, at most 10 000).
+_LAG = count_type(10000, "a lag longer than a record", minimum=0, what="lag")
 
 def _io_args(p, *, voltage=True):
     p.add_argument("--data", required=True, metavar="FILE",
@@ -67,18 +76,20 @@ def register(sub) -> None:
     pi.add_argument("--model-type", choices=MODEL_TYPES, default="preisach",
                     help="preisach (default), pi (classical Prandtl-Ishlinskii) or gpi "
                          "(generalised PI with a monotone static term)")
-    pi.add_argument("--cells", type=positive_int, default=20,
+    pi.add_argument("--cells", type=count_type(400, "the Preisach plane of N cells has "
+                                                    "N(N+1)/2 weights"), default=20,
                     help="Preisach: Everett mesh cells per axis (default 20)")
     pi.add_argument("--method", choices=["auto", "mesh", "nnls"], default="auto",
                     help="Preisach: mesh (FORCs, thesis eq 7-7), nnls (density fit) or auto")
     pi.add_argument("--prior", choices=["pi", "smooth"], default="pi",
                     help="Preisach nnls: PI-equivalent prior with hold-out chosen weight "
                          "(default) or plain smoothing")
-    pi.add_argument("--operators", type=positive_int, default=10,
+    pi.add_argument("--operators", type=count_type(1000, "one play operator per weight"),
+                    default=10,
                     help="PI: thresholds including the linear term (default 10)")
     pi.add_argument("--input-range", metavar="VMIN:VMAX",
                     help="model voltage range (in --voltage-unit); default: the rows' range")
-    pi.add_argument("--lag", type=nonnegative_int, default=0, metavar="N",
+    pi.add_argument("--lag", type=_LAG, default=0, metavar="N",
                     help="displacement lags the voltage by N rows (sensor delay)")
     pi.add_argument("--time-col", metavar="C", help="time column, checked to increase")
     pi.set_defaults(func=identify)
@@ -87,7 +98,7 @@ def register(sub) -> None:
     pv.add_argument("--model", required=True, metavar="MODEL", help="model file (JSON)")
     pv.add_argument("--warmup-rows", metavar="START:STOP",
                     help="rows whose voltages drive the memory before --rows (not scored)")
-    pv.add_argument("--lag", type=nonnegative_int, default=0, metavar="N",
+    pv.add_argument("--lag", type=_LAG, default=0, metavar="N",
                     help="displacement lags the voltage by N rows (sensor delay)")
     pv.add_argument("--clip", action="store_true",
                     help="clip voltages outside the model's range (reported) instead of failing")
@@ -148,6 +159,9 @@ def _record(args):
             raise StagectlInputError(f"--lag {lag} leaves no samples of the {u.size} rows")
         u, y, lines = u[:-lag], y[lag:], lines[:-lag]
         rest = [r[:-lag] for r in rest]
+    require_samples(args.data, u.size, MIN_SAMPLES, what="rows" + (" after --lag" if lag else ""))
+    check_length_scale(args.data, str(args.displacement_col), y, limit=MAX_STROKE,
+                       unit=f"m (read as {args.displacement_unit})")
     return u, y, rest, lines
 
 
@@ -202,9 +216,10 @@ def identify(args: argparse.Namespace) -> int:
             raise StagectlInputError(f"{args.data}, row {lines[k]}: voltage {u[k]:.6g} V is "
                                      f"outside --input-range {args.input_range}")
     try:
-        ident = identify_hysteresis(args.model_type, u, y, t, u_range=u_range,
-                                    n_cells=args.cells, method=args.method, prior=args.prior,
-                                    n_operators=args.operators)
+        with timed(f"identifying a {args.model_type} model from {u.size} rows"):
+            ident = identify_hysteresis(args.model_type, u, y, t, u_range=u_range,
+                                        n_cells=args.cells, method=args.method, prior=args.prior,
+                                        n_operators=args.operators)
     except StagectlInputError as exc:
         raise _cli_words(exc) from None
     model = ident.model_
@@ -322,6 +337,8 @@ def invert(args: argparse.Namespace) -> int:
     data, lines = _read(args, cols, args.rows)
     fx = _unit(args.displacement_unit, "m", "--displacement-unit")
     yd = data[0] * fx
+    check_length_scale(args.data, str(args.displacement_col), yd, limit=MAX_STROKE,
+                       unit=f"m (read as {args.displacement_unit})")
     limits = None
     if args.voltage_limits:
         limits = _range(args.voltage_limits, "--voltage-limits")

@@ -19,7 +19,7 @@ from ..nonlinear.preisach import load_model
 from ..stages.pzt_xy.params import load_pzt
 from ..stages.pzt_xy.plants import pzt_xy_plant
 from ..sim import simulate
-from ._common import print_json, quantity_type, seed_int
+from ._common import print_json, quantity_type, seed_int, timed
 
 __all__ = ["register", "track"]
 
@@ -32,11 +32,18 @@ def register(sub) -> None:
                        description="Sinusoid tracking on the simulated PZT stage (X axis).")
     pt.add_argument("--controller", required=True, choices=CONTROLLER_KINDS,
                     help="open-loop, feedforward, pid or pid+ff")
-    pt.add_argument("--frequency", type=quantity_type("Hz"), default=0.04,
+    pt.add_argument("--frequency", type=quantity_type("Hz", minimum=0.005, maximum=50.0,
+                                                      why="one period is simulated; 50 Hz is "
+                                                          "20 samples a period at 1 kHz"),
+                    default=0.04,
                     help="sinusoid frequency (default 0.04Hz)")
-    pt.add_argument("--peak", type=quantity_type("m"), default=16e-6,
+    pt.add_argument("--peak", type=quantity_type("m", minimum=1e-8, maximum=1e-3,
+                                                 why="a range the sensor resolves, within "
+                                                     "strokes of piezo stacks"), default=16e-6,
                     help="upper end of the sinusoid (default 16um; it starts at 0)")
-    pt.add_argument("--duration", type=quantity_type("s"), default=None,
+    pt.add_argument("--duration", type=quantity_type("s", minimum=0.01, maximum=200.0,
+                                                     why="25 s take about 5 s to simulate"),
+                    default=None,
                     help="simulated time (default one period)")
     pt.add_argument("--model", metavar="FILE", help="PZT stage model file (default bundled)")
     pt.add_argument("--hysteresis-model", metavar="MODEL",
@@ -57,7 +64,8 @@ def track(args: argparse.Namespace) -> int:
         model = load_model(args.hysteresis_model)
         source = str(args.hysteresis_model)
     else:
-        model = identify_on_simulated_stage(p, np.random.default_rng(args.seed))[0].model_
+        with timed("identifying the hysteresis on the simulated stage"):
+            model = identify_on_simulated_stage(p, np.random.default_rng(args.seed))[0].model_
         source = "identified in this run (thesis Fig 8.7 experiment)"
     u_lim = (0.0, p.control.voltage_limit)
     if model.u_min > u_lim[0] or model.u_max < u_lim[1]:
@@ -74,8 +82,13 @@ def track(args: argparse.Namespace) -> int:
     ctrl = make_pzt_controller(args.controller, ref, dt=dt, model=model, measure=["x"],
                                drive=["u_x"], kp=c.kp, ki=c.ki, kd=c.kd, tf=c.tf,
                                u_limits=u_lim, gain=nominal_gain(model, u_lim[1]))
-    res = simulate(pzt_xy_plant(pzt_params=p, axes=("x",), dt=dt), ctrl, duration,
-                   rng=np.random.default_rng(args.seed + 1), record_states=False)
+    with timed(f"simulating {duration:.3g} s of tracking ({args.controller})"):
+        res = simulate(pzt_xy_plant(pzt_params=p, axes=("x",), dt=dt), ctrl, duration,
+                       rng=np.random.default_rng(args.seed + 1), record_states=False)
+    from ._stability import check_bounded
+
+    check_bounded(res.t, res["x"], travel=10 * p.hysteresis.free_stroke,
+                  what=f"the platform under {args.controller}", unit_scale=1e6, unit="µm")
     err = res["x"] - res["ref_x"]
     ff = ctrl.feedforward[0] if ctrl.feedforward else None
     out = {"controller": args.controller, "frequency_hz": f, "range_um": peak * 1e6,

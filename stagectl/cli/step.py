@@ -17,9 +17,14 @@ import argparse
 
 from ..errors import StagectlInputError
 from ..io import save_figure
-from ._common import print_json, quantity_type
+from ..io import MAX_TRAVEL
+from ._common import check_limit, print_json, quantity_type, timed
 
-__all__ = ["register", "run"]
+__all__ = ["register", "run", "MIN_SAMPLES"]
+
+#: Fewest samples of a measured record: a start, a transition and an end (one sample
+#: would report a perfect record).
+MIN_SAMPLES = 3
 
 
 def add_gain_args(p, default: str | None = "design-rule") -> None:
@@ -57,9 +62,14 @@ def register(sub) -> None:
                         "2mm for the VCM axes)")
     p.add_argument("--start", type=quantity_type("m", positive=False), default=0.0,
                    help="start position from the centre of travel (default 0)")
-    p.add_argument("--band", type=quantity_type("m"), default=None,
+    p.add_argument("--band", type=quantity_type("m", minimum=1e-9, maximum=1e-3,
+                                                why="a settling band of a precision stage"),
+                   default=None,
                    help="settling band half-width (default: the stage's, 1.5um for the VCM axes)")
-    p.add_argument("--duration", type=quantity_type("s"), default=None,
+    p.add_argument("--duration", type=quantity_type("s", minimum=1e-3, maximum=10.0,
+                                                    why="a step settles in ms; 10 s is 400 000 "
+                                                        "controller ticks"),
+                   default=None,
                    help="simulated time (default: the stage's, 250ms for the VCM axes)")
     p.add_argument("--profile", choices=("design", "ideal"), default="design",
                    help="step command as the design motion profile (default) or an ideal step")
@@ -71,14 +81,24 @@ def register(sub) -> None:
 
 def run_data(args: argparse.Namespace) -> int:
     """Metrics of a measured record (``--data``)."""
-    from ..io import parse_row_slice, read_csv_columns
+    from ..io import check_length_scale, parse_row_slice, read_csv_columns, require_samples
     from ..metrics.step import step_metrics
 
     if args.initial is None or args.target is None:
         raise StagectlInputError("--data needs --initial and --target")
+    if args.target == args.initial:
+        raise StagectlInputError("--target equals --initial: no step to measure")
+    for flag, v in (("--initial", args.initial), ("--target", args.target)):
+        check_limit(flag, abs(v), "m", maximum=MAX_TRAVEL, why="a precision stage's travel")
     if args.band is None:
         args.band = 1.5e-6          # the paper's band (Wang et al. 2014, section 3)
     t, y = read_csv_columns(args.data, [args.time_col, args.pos_col], rows=parse_row_slice(args.rows))
+    require_samples(args.data, t.size, MIN_SAMPLES)
+    check_length_scale(args.data, args.pos_col, y, span=args.target - args.initial,
+                       span_what="the step --initial to --target")
+    if not t[0] <= args.t_step < t[-1]:
+        raise StagectlInputError(f"--t-step {args.t_step:g} s is outside the record of "
+                                 f"{args.data} ({t[0]:g} to {t[-1]:g} s)")
     m = step_metrics(t, y, initial=args.initial, target=args.target, band=args.band,
                      t_step=args.t_step)
     out = {"source": str(args.data), **m.to_dict()}
@@ -119,6 +139,8 @@ def run(args: argparse.Namespace) -> int:
     band = stage.default_band if args.band is None else args.band
     if height == 0:
         raise StagectlInputError("--height must not be 0")
+    check_limit("--height", abs(height), "m", minimum=1e-8, maximum=MAX_TRAVEL,
+                why="a step a position sensor resolves, within a precision stage's travel")
     params, _ = stage.load(args.model)
     kw = {"model": args.model, "height": height, "start": args.start, "duration": duration}
     vcm = name.startswith("vcm-")
@@ -126,17 +148,27 @@ def run(args: argparse.Namespace) -> int:
     if vcm:
         from ._vcm_args import controller_gains, plant_params
 
+        from ._stability import check_linear_loops
+
         kw["gains"] = controller_gains(args, params, name[-1], params.design)
         plant = plant_params(args, params)
         kw["plant_params"] = plant
+        check_linear_loops(plant or params, name[-1], kw["gains"],
+                           what=f"--gains {args.gains or 'design-rule'} on "
+                                f"{args.plant_model or args.model or 'the bundled model'}")
     elif args.plant_model or args.plant_scale:
         raise StagectlInputError(f"--plant-model/--plant-scale apply to the VCM stages, not '{name}'")
     elif args.gains is not None:
         kw["gains"] = args.gains
     if args.profile != "design":
         kw["profile"] = args.profile
-    run_ = stage.step(params, **kw)
+    with timed(f"simulating the {name} step ({duration * 1e3:g} ms)"):
+        run_ = stage.step(params, **kw)
     r, x0, x1 = run_.result, run_.initial, run_.target
+    from ._stability import check_bounded
+
+    check_bounded(r.t, r[run_.position], travel=params.stroke / 2 if vcm else MAX_TRAVEL,
+                  what=f"the {name} step's {run_.position}")
     m = step_metrics(r.t, r[run_.position], initial=x0, target=x1, band=band, t_step=run_.t_step)
     out = {"stage": name, **({"axis": name[-1]} if vcm else {}),
            "gains": args.gains or run_.info.get("gains"), "profile": args.profile,

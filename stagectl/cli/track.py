@@ -19,10 +19,15 @@ import math
 
 from ..errors import StagectlInputError
 from ..io import save_figure
-from ._common import print_json, quantity_type
+from ._common import print_json, quantity_type, timed
 from .step import add_gain_args
 
-__all__ = ["register", "run", "build_trajectory"]
+__all__ = ["register", "run", "build_trajectory", "MAX_DURATION"]
+
+#: Longest simulated trajectory [s]: 40 000 controller ticks per second and axis, about
+#: 1.5 s of run time and 8 MB of records per simulated second and axis.
+MAX_DURATION = 30.0
+_WHY_DURATION = "each second is 40 000 controller ticks per axis"
 
 
 def register(sub) -> None:
@@ -35,17 +40,27 @@ def register(sub) -> None:
     p.add_argument("--data", metavar="CSV", help="measured record: reference and measured columns")
     p.add_argument("--ref-cols", default="x_ref,y_ref", help="reference columns of --data")
     p.add_argument("--meas-cols", default="x,y", help="measured columns of --data")
-    p.add_argument("--diameter", type=quantity_type("m"), default=16e-3, help="circle diameter (16mm)")
-    p.add_argument("--speed", type=quantity_type("m/s"), default=0.05,
-                   help="circle speed, e.g. 50mm/s (default)")
-    p.add_argument("--turns", type=float, default=1.0, help="circle revolutions (default 1)")
-    p.add_argument("--length", type=quantity_type("m"), default=10e-3,
-                   help="line / parabolic move length (default 10mm)")
-    p.add_argument("--move-time", type=quantity_type("s"), default=0.25,
-                   help="line / parabolic move time (default 250ms)")
-    p.add_argument("--duration", type=quantity_type("s"), default=2.0,
-                   help="complex trajectory duration (default 2s)")
-    p.add_argument("--ramp", type=quantity_type("s", positive=False), default=0.1,
+    p.add_argument("--diameter", type=quantity_type("m", minimum=1e-6, maximum=1.0,
+                                                    why="a circle on a precision stage"),
+                   default=16e-3, help="circle diameter (16mm)")
+    p.add_argument("--speed", type=quantity_type("m/s", minimum=1e-4, maximum=10.0,
+                                                 why="speeds of a precision stage"),
+                   default=0.05, help="circle speed, e.g. 50mm/s (default)")
+    p.add_argument("--turns", type=quantity_type("1", minimum=1e-3, maximum=100,
+                                                 why="each turn is simulated"),
+                   default=1.0, help="circle revolutions (default 1, at most 100)")
+    p.add_argument("--length", type=quantity_type("m", minimum=1e-6, maximum=1.0,
+                                                  why="a move on a precision stage"),
+                   default=10e-3, help="line / parabolic move length (default 10mm)")
+    p.add_argument("--move-time", type=quantity_type("s", minimum=1e-3, maximum=MAX_DURATION,
+                                                     why=_WHY_DURATION),
+                   default=0.25, help="line / parabolic move time (default 250ms)")
+    p.add_argument("--duration", type=quantity_type("s", minimum=1e-3, maximum=MAX_DURATION,
+                                                    why=_WHY_DURATION),
+                   default=2.0, help="complex trajectory duration (default 2s)")
+    p.add_argument("--ramp", type=quantity_type("s", positive=False, minimum=0.0, maximum=10.0,
+                                                why="a smooth entry of a few 100 ms"),
+                   default=0.1,
                    help="smooth entry/exit of circle and complex paths (default 100ms, 0: none)")
     p.add_argument("--file", metavar="CSV", help="sampled trajectory for --trajectory csv")
     add_gain_args(p)
@@ -87,8 +102,9 @@ def run_data(args: argparse.Namespace) -> int:
     """Errors of a measured record (``--data``)."""
     import numpy as np
 
-    from ..io import read_csv_columns
+    from ..io import check_length_scale, read_csv_columns, require_samples
     from ..metrics.tracking import tracking_errors
+    from .step import MIN_SAMPLES
 
     refc = [c.strip() for c in args.ref_cols.split(",") if c.strip()]
     measc = [c.strip() for c in args.meas_cols.split(",") if c.strip()]
@@ -96,6 +112,12 @@ def run_data(args: argparse.Namespace) -> int:
         raise StagectlInputError("--ref-cols and --meas-cols must name the same 1 or 2 columns")
     cols = read_csv_columns(args.data, refc + measc, header=True)
     n = len(refc)
+    require_samples(args.data, cols[0].size, MIN_SAMPLES)
+    for k in range(n):
+        check_length_scale(args.data, refc[k], cols[k])
+        span = float(np.ptp(cols[k]))
+        check_length_scale(args.data, measc[k], cols[n + k], span=span or None,
+                           span_what=f"the reference column '{refc[k]}'")
     axes = ("x", "y")[:n]
     m = tracking_errors(np.vstack(cols[:n]), np.vstack(cols[n:]), axes=axes)
     out = {"source": str(args.data), **m.to_dict()}
@@ -128,16 +150,28 @@ def run(args: argparse.Namespace) -> int:
     params, _ = load_vcm(args.model)
     design = params.design      # the model's own [control] group
     traj = build_trajectory(args)
+    if traj.duration > MAX_DURATION:
+        flags = {"circle": "--turns x --diameter / --speed", "csv": "--file"}.get(
+            args.trajectory, "--duration / --move-time")
+        raise StagectlInputError(f"the {args.trajectory} trajectory lasts {traj.duration:.4g} s "
+                                 f"({flags}), above the limit {MAX_DURATION:g} s ({_WHY_DURATION})")
     axes = [a for a in (("x", "y") if args.axis == "xy" else (args.axis,)) if a in traj.axes]
     if not axes:
         raise StagectlInputError(f"the trajectory has axes {traj.axes}, none of --axis {args.axis}")
     sig = {}
     plant = plant_params(args, params)
     est = {}
+    from ._stability import check_bounded, check_linear_loops
+
     for ax in axes:
         gains = controller_gains(args, params, ax, design)
+        check_linear_loops(plant or params, ax, gains,
+                           what=f"--gains {args.gains} on "
+                                f"{args.plant_model or args.model or 'the bundled model'}")
         est[ax] = {"velocity": gains.velocity_estimator, "friction": gains.friction_compensation}
-        r = simulate_axis(params, ax, gains, traj, traj_axis=ax, plant_params=plant)
+        with timed(f"simulating {ax} on the {args.trajectory} trajectory ({traj.duration:.3g} s)"):
+            r = simulate_axis(params, ax, gains, traj, traj_axis=ax, plant_params=plant)
+        check_bounded(r.t, r["pos_table"], travel=params.stroke / 2, what=f"the {ax} table")
         sig[ax] = r
     t = sig[axes[0]].t
     ref = np.vstack([sig[a]["x_ref"] for a in axes])
