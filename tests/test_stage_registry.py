@@ -131,18 +131,32 @@ def test_rrr_plant_is_the_jacobian(capsys):
     np.testing.assert_array_equal(sys_.D, np.asarray(p.jacobian(p.names[0]).value))
 
 
-def test_toy_fourth_stage_plant_and_step(toy_env):
+def test_toy_fourth_stage_plant_and_step(toy_env, tmp_path, monkeypatch, capsys):
+    # the real command (a new process) finds the toy stage through STAGECTL_STAGES
     r = _cli(toy_env, "plant", "toy", "--json")
     assert r.returncode == 0, r.stderr
     d = json.loads(r.stdout)
     assert d["states"] == ["pos", "vel"] and d["inputs"] == ["f"]
     # poles of m s^2 + c s: 0 and -c/m = -20 1/s
     assert sorted(p[0] for p in d["poles"]) == pytest.approx([-20.0, 0.0], abs=1e-9)
-    r = _cli(toy_env, "step", "--stage", "toy", "--json")
-    assert r.returncode == 0, r.stderr
-    s = json.loads(r.stdout)
-    assert s["stage"] == "toy" and s["target_m"] == pytest.approx(1e-3)
+    # the steps through main() in this process, the registry loaded afresh from the same
+    # environment (one new process per command would only repeat the start-up above)
+    from stagectl.stages import _registry
+
+    monkeypatch.setenv("STAGECTL_STAGES", "toy_stage")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    for name in ("_STAGES", "_EXPERIMENTS", "_SWEEP"):
+        monkeypatch.setattr(_registry, name, dict(getattr(_registry, name)))
+    monkeypatch.setattr(_registry, "_loaded", False)
+    monkeypatch.delitem(sys.modules, "toy_stage", raising=False)
+    try:
+        assert main(["step", "--stage", "toy", "--json"]) == 0
+    finally:
+        sys.modules.pop("toy_stage", None)
+    s = json.loads(capsys.readouterr().out)
+    assert "toy" in _registry._STAGES
+    assert s["stage"] == "toy" and s["target_m"] == pytest.approx(1e-3, rel=1e-12)
     assert s["settled"] and s["settling_time_s"] < 0.3
     assert abs(s["steady_state_error_m"]) < 1e-6
-    r = _cli(toy_env, "step", "--stage", "flexure-xy")
-    assert r.returncode == 2 and "no position loop" in r.stderr
+    assert main(["step", "--stage", "flexure-xy"]) == 2
+    assert "no position loop" in capsys.readouterr().err
