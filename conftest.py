@@ -34,3 +34,24 @@ if "numba" in sys.modules:                  # imported by a plugin: repoint its 
 
 def pytest_report_header(config):
     return f"numba cache (fresh for this run): {_CACHE_DIR}"
+
+
+# ``-n 2 --dist loadgroup`` sends each group of tests to one worker.  Each test module is
+# a group of its own (its module-scoped fixtures, e.g. a Dask cluster or a quick
+# experiment, are built once per run, not once per worker), except the modules that run
+# the VCM loops through the simulator: they need the same generated kernels (one per
+# plant size and controller, compiled on first use in a process and never cached on
+# disk), so they form one group and each of those kernels compiles once per run.
+_VCM_LOOP_MODULES = {"test_cascade.py", "test_cli_vcm.py", "test_sim.py", "test_examples.py",
+                     "test_loops.py", "test_tuning_cascade.py", "test_robust_control.py"}
+
+
+def pytest_collection_modifyitems(config, items):
+    if not config.pluginmanager.hasplugin("xdist"):
+        return
+    import pytest
+
+    for item in items:
+        name = item.path.name
+        group = "vcm-loop-kernels" if name in _VCM_LOOP_MODULES else str(item.path)
+        item.add_marker(pytest.mark.xdist_group(group))

@@ -38,7 +38,8 @@ def test_design_rules_27_to_30(axis, mass):
     C = 2 * D.zeta * mass * w
     assert g.Kpc == 0.0
     kpc = g.with_coil_position_term(P, axis).Kpc
-    assert kpc * f == pytest.approx(C * C / (4 * (P.Mr + P.M1)) if axis == "y" else 0.0)
+    assert kpc * f == pytest.approx(C * C / (4 * (P.Mr + P.M1)) if axis == "y" else 0.0,
+                                 rel=1e-6, abs=0)
 
 
 def test_ki_calibration_round_trip():
@@ -57,7 +58,7 @@ def test_loop_frequency(order, z):
     w = loop_frequency(0.06, 1.5e-6, 2e-3, order=order)
     zz = w * 0.06
     poly = 1 + zz + (zz * zz / 2 if order == 3 else 0)
-    assert poly * math.exp(-zz) == pytest.approx(1.5e-6 / 2e-3, rel=1e-9)
+    assert poly * math.exp(-zz) == pytest.approx(1.5e-6 / 2e-3, rel=1e-9, abs=0)
     assert zz == pytest.approx(z, abs=1e-4)
 
 
@@ -98,8 +99,8 @@ def test_current_limit_acts_the_same_both_ways():
     g = dataclasses.replace(CascadeGains.design_rule(P, "x"), I_max=0.3)
     up, down = (simulate_axis(P, "x", g, step_reference(0.0, h, axis="x", duration=0.2))
                 for h in (2e-3, -2e-3))
-    assert np.max(up["i_ref"]) == pytest.approx(0.3, rel=1e-12)
-    assert np.min(down["i_ref"]) == pytest.approx(-0.3, rel=1e-12)
+    assert np.max(up["i_ref"]) == pytest.approx(0.3, rel=1e-12, abs=0)
+    assert np.min(down["i_ref"]) == pytest.approx(-0.3, rel=1e-12, abs=0)
     for name in ("pos_table", "i_ref", "u_cmd"):
         np.testing.assert_allclose(down[name], -up[name], rtol=0,
                                    atol=1e-12 * np.max(np.abs(up[name])), err_msg=name)

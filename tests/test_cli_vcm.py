@@ -28,8 +28,8 @@ def test_step_json(capsys, tmp_path):
 
 def test_step_down_from_offset(capsys):
     out = run_json(capsys, ["step", "--axis", "y", "--height=-1mm", "--start", "3mm", "--json"])
-    assert out["initial_m"] == pytest.approx(3e-3, rel=1e-12)
-    assert out["target_m"] == pytest.approx(2e-3, rel=1e-12)
+    assert out["initial_m"] == pytest.approx(3e-3, rel=1e-12, abs=0)
+    assert out["target_m"] == pytest.approx(2e-3, rel=1e-12, abs=0)
     # the design-rule gains meet the design targets going down as well (measured: 56 ms,
     # 0 % overshoot, 0.56 um steady-state error, 43.6 V peak)
     assert out["settled"] is True
@@ -93,7 +93,7 @@ def test_iso230_data(capsys, tmp_path):
     ref = iso230_2([float(r[0]) for r in rows], [r[1] for r in rows], [int(r[2]) for r in rows],
                    [float(r[3]) for r in rows])
     for k in SCALAR_KEYS:
-        assert out[k] == pytest.approx(getattr(ref, k), rel=1e-12)
+        assert out[k] == pytest.approx(getattr(ref, k), rel=1e-12, abs=0)
     assert png.stat().st_size > 1000
     assert main(["iso230", "--data", str(f)]) == 0
     assert "A " in capsys.readouterr().out

@@ -78,7 +78,7 @@ def test_json_matches_library_and_paper_ratios(run_cli):
     c = data["comparison"]
     lib = compare_jacobians(stages["theoretical"], stages["experimental"])
     assert c["reference"] == "theoretical" and c["other"] == "experimental"
-    assert c["area_ratio"] == pytest.approx(lib.area_ratio, rel=1e-12)
+    assert c["area_ratio"] == pytest.approx(lib.area_ratio, rel=1e-12, abs=0)
     # seed 002 section 5: height 46 %, width 40 % (rounded; ±1 %-point).  Reproduced, not
     # predicted: the paper's ratios come from the same two Jacobians, by its own grid
     assert c["height_ratio"] == pytest.approx(0.46, abs=0.01)

@@ -72,9 +72,9 @@ def test_rotation_by_any_angle(angle):
     # largest along (cos, sin) and the cross term is (a - b) c s
     a, b = 2e-6, 1e-8
     D = rotate(np.diag([a, b, 0.05]), angle)
-    assert D[0, 0] == pytest.approx(a * c * c + b * s * s, rel=1e-12)
-    assert D[1, 1] == pytest.approx(a * s * s + b * c * c, rel=1e-12)
-    assert D[0, 1] == pytest.approx((a - b) * c * s, rel=1e-12)
+    assert D[0, 0] == pytest.approx(a * c * c + b * s * s, rel=1e-12, abs=0)
+    assert D[1, 1] == pytest.approx(a * s * s + b * c * c, rel=1e-12, abs=0)
+    assert D[0, 1] == pytest.approx((a - b) * c * s, rel=1e-12, abs=0)
     assert D[0, 2] == 0.0 and D[1, 2] == 0.0
     assert not np.allclose(D, np.diag([a, b, 0.05]))
     # rotating by angle then by -angle is the identity
@@ -114,7 +114,7 @@ def test_hinge_at_its_centre_is_decoupled():
     C = hinge_compliance(E, W, R, T, formula="exact")
     Cc = transform(C, (R, 0.0), 0.0)        # the end frame sits at +r from the centre
     assert abs(Cc[1, 2]) < 1e-12 * C[1, 2]
-    assert Cc[1, 1] == pytest.approx(C[1, 1] - R ** 2 * C[2, 2], rel=1e-9)
+    assert Cc[1, 1] == pytest.approx(C[1, 1] - R ** 2 * C[2, 2], rel=1e-9, abs=0)
 
 
 # (formula, tolerance): four-hinge parallelogram working stiffness vs 4 K_th / L^2, with

@@ -103,7 +103,7 @@ def test_vcm_cascade_circle(tmp_path, capsys):
     assert mh.max_contour_error > 1.5 * mn.max_contour_error
     assert mh.axes["x"].max_abs > mn.axes["x"].max_abs
     # M3 is the X table only: Y is untouched
-    assert mh.axes["y"].max_abs == pytest.approx(mn.axes["y"].max_abs, rel=1e-12)
+    assert mh.axes["y"].max_abs == pytest.approx(mn.axes["y"].max_abs, rel=1e-12, abs=0)
     # polyline contour error and the closed-form circle distance agree
     for o in (nom, heavy):
         assert o["metrics"].max_contour_error == pytest.approx(o["closed_form_max_contour_m"],
@@ -130,7 +130,7 @@ def test_flexure_design_study(tmp_path, capsys):
     pz = p.pzt
     for x in rows:
         expect = (pz.nominal_travel * pz.stiffness - pz.preload) / (pz.stiffness + x["input_stiffness_Npm"])
-        assert x["stroke_m"] == pytest.approx(expect, rel=1e-9)
+        assert x["stroke_m"] == pytest.approx(expect, rel=1e-9, abs=0)
     # the design point: the model file calibrates the platform mass to 719.49 Hz
     # (Huang 2011, section 5.2)
     (design,) = g["study"](p, [r["design_t_m"]])
@@ -165,7 +165,7 @@ def test_rrr_workspace(capsys):
     assert 0 < mine["square_side_m"] <= 2 * mine["circle_radius_m"] + 1e-12
     assert mine["circle_radius_m"] < min(mine["central_width_m"], mine["central_height_m"]) / 2
     # centrally symmetric workspace: the largest slice is the central one
-    assert mine["best_area_m2"] == pytest.approx(mine["central_area_m2"], rel=1e-6)
+    assert mine["best_area_m2"] == pytest.approx(mine["central_area_m2"], rel=1e-6, abs=0)
     # the circle is reachable, 2 % beyond it part of it is not
     assert mine["circle_points_reachable"] == 72
     assert mine["beyond_points_reachable"] < 72

@@ -149,7 +149,7 @@ def test_stress_formula_consistent_with_exact_compliance(r, t):
     E, w, theta = 71.7e9, 0.01, 2e-3
     beta = t / (2 * r)
     c = rotational_compliance_exact(E, w, r, t)
-    assert 3 * paros_weisbord_f(beta) / (2 * E * w * r ** 2) == pytest.approx(c, rel=1e-12)
+    assert 3 * paros_weisbord_f(beta) / (2 * E * w * r ** 2) == pytest.approx(c, rel=1e-12, abs=0)
     M = theta / c
     assert hinge_bending_stress(E, r, t, theta) == pytest.approx(
         (1 + beta) ** 0.45 * 6 * M / (w * t ** 2), rel=1e-12)
@@ -158,7 +158,7 @@ def test_stress_formula_consistent_with_exact_compliance(r, t):
 def test_prototype_limits(params, stage):
     c = design_check(params, stage)
     assert c.feasible
-    assert c.stroke == pytest.approx(20e-6 * 50e6 / (50e6 + stage.input_stiffness), rel=1e-12)
+    assert c.stroke == pytest.approx(20e-6 * 50e6 / (50e6 + stage.input_stiffness), rel=1e-12, abs=0)
     assert c.stress_transverse < c.allowable_stress
     cb = design_check(params, stage, force="blocking")
     assert cb.max_force == 1500.0 and cb.axial_load > c.axial_load
@@ -187,7 +187,7 @@ def test_plant_force_drive_and_damping(params, stage):
     sys = flexure_xy_stage(params, drive="force", damping_ratio=0.05)
     assert sys.input_labels == ["f_x", "f_y"]
     g = ct.dcgain(sys)
-    assert g[1, 1] == pytest.approx(stage.jacobian[1, 1] * stage.input_compliance[1, 1], rel=1e-9)
+    assert g[1, 1] == pytest.approx(stage.jacobian[1, 1] * stage.input_compliance[1, 1], rel=1e-9, abs=0)
     assert np.allclose(np.abs(sys.poles()) / (2 * math.pi), lagrange_model(params).frequencies_hz[0])
     assert np.allclose(-sys.poles().real / np.abs(sys.poles()), 0.05)
     for bad in (-0.1, 1.0, float("nan")):

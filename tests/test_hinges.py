@@ -44,7 +44,7 @@ PW_ROWS = [("paros_weisbord", 0.01, "C_x_Fx", 0.005), ("paros_weisbord", 0.01, "
 def test_formula_vs_quadrature(quad, formula, ratio, comp, tol):
     C = hinge_compliance(E, W, R, ratio * R, formula=formula, on_range="ignore")
     ref = quad[ratio][COMP[comp]]
-    assert C[COMP[comp]] == pytest.approx(ref, rel=tol)
+    assert C[COMP[comp]] == pytest.approx(ref, rel=tol, abs=0)
 
 
 def test_paros_weisbord_converges_as_hinge_thins(quad):

@@ -74,9 +74,9 @@ def test_warmup_rows_score_equals_whole_record_scored_on_later_rows(tmp_path, ca
     u, y = read_csv_columns(path, ["volts", "disp_um"])       # the values as written
     ref = prediction_errors(m, u[a:], y[a:] * 1e-6, mask=np.arange(u.size - a) >= b - a)
     assert warm["rms_error_pct_of_range"] == pytest.approx(ref["rms_error_pct_of_range"],
-                                                           rel=1e-12)
+                                                           rel=1e-12, abs=0)
     assert warm["max_error_pct_of_range"] == pytest.approx(ref["max_error_pct_of_range"],
-                                                           rel=1e-12)
+                                                           rel=1e-12, abs=0)
     # without the warm-up the memory starts wrongly (rising from 0 V at row 1500's voltage)
     _, cold, _ = run(capsys, base + ["--rows", f"{b}:"])
     assert cold["n_samples"] == warm["n_samples"] == u.size - b

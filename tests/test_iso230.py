@@ -80,7 +80,7 @@ S_2 = math.sqrt(2.0 / 3.0)                 # s of [3, 3, 4, 2]: sqrt(2 / 3)
 def test_reversal_sets_repeatability():
     res = iso230_2(*_table(BACKLASH))
     assert res.reversal / UM == pytest.approx([11.0, 4.0], rel=1e-12)
-    assert res.std_up / UM == pytest.approx([S4, S_2], rel=1e-12)
+    assert res.std_up / UM == pytest.approx([S4, S_2], rel=1e-12, abs=0)
     assert res.std_down / UM == pytest.approx([S4, 0.0], rel=1e-12, abs=1e-12)
     # R_i = 2 s_up + 2 s_down + |B_i| (the 4 s terms are smaller): 4 S4 + 11 and 2 S_2 + 4
     want_R = [4 * S4 + 11.0, 2 * S_2 + 4.0]
@@ -105,7 +105,7 @@ def test_csv_matches_arrays(tmp_path):
     f.write_text("\n".join(rows) + "\n")
     a, b = read_iso230_csv(f), iso230_2(target, direction, run, measured)
     for k in SCALAR_KEYS:
-        assert getattr(a, k) == pytest.approx(getattr(b, k), rel=1e-12)
+        assert getattr(a, k) == pytest.approx(getattr(b, k), rel=1e-12, abs=0)
 
 
 @pytest.mark.parametrize("seed", range(20))

@@ -74,8 +74,8 @@ def test_quantised_signal_band_edge_on_count_level():
     assert within_band(y, target, 1.5e-6).tolist() == [False, False, False, True, False, True, True, True]
     m = step_metrics(t, y, initial=0.0, target=target, band=1.5e-6)
     assert m.settling_time_s == pytest.approx(5e-3)      # last entry: sample 5 (sample 4 is 2 um off)
-    assert m.overshoot_m == pytest.approx(3e-6, rel=1e-9)
-    assert m.steady_state_max_error_m == pytest.approx(1.5e-6, rel=1e-9)
+    assert m.overshoot_m == pytest.approx(3e-6, rel=1e-9, abs=0)
+    assert m.steady_state_max_error_m == pytest.approx(1.5e-6, rel=1e-9, abs=0)
 
 
 def test_not_settled_and_never_left():
@@ -117,12 +117,12 @@ def test_steady_state_window_is_the_tail():
     y = y + np.where(t >= 0.8, 1e-6, 0.0) + np.where(t >= 0.9, 2e-6, 0.0)
     for tail in (None, 0.1):
         m = step_metrics(t, y, initial=0.0, target=2e-3, band=5e-6, tail=tail)
-        assert m.tail_s == pytest.approx(0.1, rel=1e-12)
-        assert m.steady_state_error_m == pytest.approx(3e-6, rel=1e-9)
-        assert m.steady_state_max_error_m == pytest.approx(3e-6, rel=1e-9)
+        assert m.tail_s == pytest.approx(0.1, rel=1e-12, abs=0)
+        assert m.steady_state_error_m == pytest.approx(3e-6, rel=1e-9, abs=0)
+        assert m.steady_state_max_error_m == pytest.approx(3e-6, rel=1e-9, abs=0)
     m = step_metrics(t, y, initial=0.0, target=2e-3, band=5e-6, tail=0.2)
     # 0.8 .. 1.0 s: 100 samples at +1 um, 101 at +3 um
-    assert m.steady_state_error_m == pytest.approx((100 * 1e-6 + 101 * 3e-6) / 201, rel=1e-9)
+    assert m.steady_state_error_m == pytest.approx((100 * 1e-6 + 101 * 3e-6) / 201, rel=1e-9, abs=0)
 
 
 @pytest.mark.parametrize("initial, target", [(0.0, 2e-3), (3e-3, 1e-3)])
@@ -134,6 +134,6 @@ def test_undershoot_against_the_move(initial, target):
     rise = initial + (target - initial) * (1 - np.exp(-np.clip(t - 0.01, 0, None) / TAU))
     dip = np.where(t < 0.01, -sgn * 2e-6 * np.sin(np.pi * t / 0.01), 0.0)
     m = step_metrics(t, rise + dip, initial=initial, target=target, band=10e-6)
-    assert m.undershoot_m == pytest.approx(2e-6, rel=1e-9)
+    assert m.undershoot_m == pytest.approx(2e-6, rel=1e-9, abs=0)
     m0 = step_metrics(t, rise, initial=initial, target=target, band=10e-6)
     assert m0.undershoot_m == 0.0

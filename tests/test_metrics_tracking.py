@@ -14,7 +14,7 @@ def test_following_error_statistics():
     meas = ref + np.vstack([1e-6 * np.sin(2 * np.pi * 5 * t), np.full_like(t, -2e-6)])
     m = tracking_errors(ref, meas)
     assert m.axes["x"].max_abs == pytest.approx(1e-6, rel=1e-6)
-    assert m.axes["x"].rms == pytest.approx(1e-6 / np.sqrt(2), rel=1e-6)
+    assert m.axes["x"].rms == pytest.approx(1e-6 / np.sqrt(2), rel=1e-6, abs=0)
     assert m.axes["y"].max_neg == pytest.approx(-2e-6) and m.axes["y"].max_pos == pytest.approx(-2e-6)
     d = m.to_dict()
     assert set(d) >= {"max_error_x_m", "max_error_y_m", "rms_error_x_m", "rms_error_y_m",
@@ -49,7 +49,7 @@ def test_timing_error_is_not_contour_error():
 def test_contour_error_line_offset():
     ref = np.vstack([np.linspace(0, 1e-2, 101), np.zeros(101)])
     pts = np.array([[5e-3, 2e-3], [3e-6, -1e-6]])          # (5 mm, 3 um), (2 mm, -1 um)
-    assert contour_error(ref, pts) == pytest.approx([3e-6, 1e-6], rel=1e-9)
+    assert contour_error(ref, pts) == pytest.approx([3e-6, 1e-6], rel=1e-9, abs=0)
 
 
 @pytest.mark.parametrize("ref, meas, match", [

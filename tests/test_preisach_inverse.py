@@ -43,7 +43,7 @@ def test_unreachable_targets_are_clipped_and_counted():
     assert top < hi
     u, clipped = inv.run(np.array([0.5 * hi, 1.2 * hi, 0.5 * hi, -0.1 * hi]), return_clipped=True)
     assert clipped.tolist() == [False, True, False, True]
-    assert u[1] == pytest.approx(71.7) and u[3] == pytest.approx(0.0)
+    assert u[1] == pytest.approx(71.7) and u[3] == pytest.approx(0.0, abs=0)   # the limits exactly
     assert inv.clipped_ == 2
 
 

@@ -32,7 +32,7 @@ def test_inverse_feedforward_drives_the_model_to_the_reference():
 def test_nominal_gain_is_the_secant_of_the_first_ascending_branch():
     m = pzt_like_model()
     g = nominal_gain(m, 60.0)
-    assert g == pytest.approx((m.copy().step(60.0) - m.offset) / 60.0)
+    assert g == pytest.approx((m.copy().step(60.0) - m.offset) / 60.0, abs=0)
     assert LinearFeedforward(g).step(g * 30.0) == pytest.approx(30.0)
 
 

@@ -121,7 +121,7 @@ def test_amplifier_step_overshoot_is_the_second_order_formula(params):
     m = stack_hysteresis(params, 1e-3)
     d = act.step(30.0)
     assert act.voltage == pytest.approx(30.0, abs=1e-6)
-    assert d == pytest.approx(m.copy().run(np.array(v + [30.0]))[-1], rel=1e-9)
+    assert d == pytest.approx(m.copy().run(np.array(v + [30.0]))[-1], rel=1e-9, abs=0)
 
 
 def test_amplifier_rails_clip_and_count(params):

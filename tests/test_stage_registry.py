@@ -155,7 +155,7 @@ def test_toy_fourth_stage_plant_and_step(toy_env, tmp_path, monkeypatch, capsys)
         sys.modules.pop("toy_stage", None)
     s = json.loads(capsys.readouterr().out)
     assert "toy" in _registry._STAGES
-    assert s["stage"] == "toy" and s["target_m"] == pytest.approx(1e-3, rel=1e-12)
+    assert s["stage"] == "toy" and s["target_m"] == pytest.approx(1e-3, rel=1e-12, abs=0)
     assert s["settled"] and s["settling_time_s"] < 0.3
     assert abs(s["steady_state_error_m"]) < 1e-6
     assert main(["step", "--stage", "flexure-xy"]) == 2

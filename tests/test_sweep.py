@@ -147,9 +147,9 @@ def test_sweep_matches_a_direct_simulation(vcm, vcm_reference):
     # a single plant's matrices come from another code path than a batch's (last-ulp
     # differences), so this cross-check is close, not bit-identical
     assert row["status"] == "ok"
-    assert row["overshoot_pct"] == pytest.approx(m.overshoot_pct, rel=1e-9)
+    assert row["overshoot_pct"] == pytest.approx(m.overshoot_pct, rel=1e-9, abs=1e-12)  # 0 % here
     assert row["rise_time_s"] == pytest.approx(m.rise_time_s, rel=1e-9)
-    assert row["steady_state_error_m"] == pytest.approx(m.steady_state_error_m, rel=1e-9)
+    assert row["steady_state_error_m"] == pytest.approx(m.steady_state_error_m, rel=1e-9, abs=0)
     assert row["peak_voltage_V"] == pytest.approx(float(np.max(np.abs(r["u_cmd"])) * P.Ks),
                                                   rel=1e-9)
 
@@ -186,8 +186,8 @@ def test_tracking_study_matches_a_direct_simulation(tmp_path):
     r = simulate(vcm_sampled_plant(p, "x"), loop, 0.06)
     e = tracking_errors(move.evaluate(r.t).pos, r["pos_table"][None], axes=("x",))
     assert t.column("tracking_max_abs_m")[2].as_py() == pytest.approx(e.axes["x"].max_abs,
-                                                                       rel=1e-9)
-    assert t.column("tracking_rms_m")[2].as_py() == pytest.approx(e.axes["x"].rms, rel=1e-9)
+                                                                       rel=1e-9, abs=0)
+    assert t.column("tracking_rms_m")[2].as_py() == pytest.approx(e.axes["x"].rms, rel=1e-9, abs=0)
 
 
 def test_cascade_study_matches_simulate_axis(tmp_path):
@@ -279,8 +279,8 @@ def test_grid_matches_the_analytic_model(grid, tmp_path):
     t = read_results(tmp_path)[0]
     assert t.num_rows == 20
     # row-major: index 6 is r[1] = 1.5 mm, t[2] = 0.7 mm
-    assert t.column("r")[6].as_py() == pytest.approx(1.5e-3, rel=1e-12)
-    assert t.column("t")[6].as_py() == pytest.approx(0.7e-3, rel=1e-12)
+    assert t.column("r")[6].as_py() == pytest.approx(1.5e-3, rel=1e-12, abs=0)
+    assert t.column("t")[6].as_py() == pytest.approx(0.7e-3, rel=1e-12, abs=0)
     p, _ = load_flexure()
     g = p.geometry
     f, k, cons = evaluate_design(dataclasses.replace(

@@ -57,7 +57,7 @@ def test_parabolic_profile_values():
 def test_scurve_respects_limits_and_lands(dist, v, a, j):
     m = SCurveMove(0.0, dist, v_max=v, a_max=a, j_max=j)
     s = m.sample(1e-6)
-    assert s.pos[0, -1] == pytest.approx(dist, rel=1e-9)
+    assert s.pos[0, -1] == pytest.approx(dist, rel=1e-9, abs=0)
     assert np.abs(s.vel).max() <= v * (1 + 1e-9)
     assert np.abs(s.acc).max() <= a * (1 + 1e-9)
     end = m.evaluate([m.duration])

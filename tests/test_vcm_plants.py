@@ -22,9 +22,9 @@ def test_dc_gain_velocity_matches_hand_derivation():
     expected_i = P.mu * expected_v / P.KF
     for sys in (vcm_x_axis(P), vcm_y_axis(P)):
         g = vcm_dc_gains(sys)
-        assert g["vel_table/U"] == pytest.approx(expected_v, rel=1e-12)
-        assert g["vel_coil/U"] == pytest.approx(expected_v, rel=1e-12)
-        assert g["i_coil/U"] == pytest.approx(expected_i, rel=1e-12)
+        assert g["vel_table/U"] == pytest.approx(expected_v, rel=1e-12, abs=0)
+        assert g["vel_coil/U"] == pytest.approx(expected_v, rel=1e-12, abs=0)
+        assert g["i_coil/U"] == pytest.approx(expected_i, rel=1e-12, abs=0)
         assert g["pos_table/U"] == float("inf")
 
 

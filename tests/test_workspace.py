@@ -136,9 +136,9 @@ def test_two_output_stage_slice_is_the_whole_workspace():
     st = ConstantJacobianStage(np.eye(2), [0, 0], [19.2 * UM, 18.8 * UM], outputs=["x", "y"])
     sl = constant_slice(st)
     assert sl.width == pytest.approx(19.2 * UM) and sl.height == pytest.approx(18.8 * UM)
-    assert sl.area == pytest.approx(19.2 * 18.8 * UM ** 2)
-    assert largest_square(sl)[1] == pytest.approx(18.8 * UM, rel=1e-9)
-    assert largest_circle(sl)[1] == pytest.approx(9.4 * UM, rel=1e-9)
+    assert sl.area == pytest.approx(19.2 * 18.8 * UM ** 2, abs=0)
+    assert largest_square(sl)[1] == pytest.approx(18.8 * UM, rel=1e-9, abs=0)
+    assert largest_circle(sl)[1] == pytest.approx(9.4 * UM, rel=1e-9, abs=0)
     with pytest.raises(StagectlInputError, match="fixes 0 output"):
         constant_slice(st, 0.0)
 
