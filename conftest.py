@@ -44,6 +44,23 @@ def pytest_report_header(config):
 # disk), so they form one group and each of those kernels compiles once per run.
 _VCM_LOOP_MODULES = {"test_cascade.py", "test_cli_vcm.py", "test_sim.py", "test_examples.py",
                      "test_loops.py", "test_tuning_cascade.py", "test_robust_control.py"}
+_VCM_GROUP = "vcm-loop-kernels"
+# Groups handed out first, costliest first (CPU seconds of a run, measured), so that
+# the many short modules fill the workers up at the end; the others follow in their
+# collection order.
+_COSTLY_FIRST = [_VCM_GROUP, "test_sweep.py", "test_pzt_control.py", "test_tuning.py",
+                 "test_contracts.py", "test_compiled_cache.py", "test_hysteresis_cli.py",
+                 "test_stage_registry.py"]
+
+
+def _group(item):
+    name = item.path.name
+    return _VCM_GROUP if name in _VCM_LOOP_MODULES else str(item.path)
+
+
+def pytest_configure(config):
+    if getattr(config.option, "dist", "no") == "loadgroup":
+        config.option.loadscopereorder = False      # keep the order set below
 
 
 def pytest_collection_modifyitems(config, items):
@@ -52,6 +69,9 @@ def pytest_collection_modifyitems(config, items):
     import pytest
 
     for item in items:
-        name = item.path.name
-        group = "vcm-loop-kernels" if name in _VCM_LOOP_MODULES else str(item.path)
-        item.add_marker(pytest.mark.xdist_group(group))
+        item.add_marker(pytest.mark.xdist_group(_group(item)))
+    if hasattr(config, "workerinput"):          # an xdist worker: its order is the queue's
+        rank = {name: i for i, name in enumerate(_COSTLY_FIRST)}
+        last = len(rank)
+        items.sort(key=lambda it: rank.get(_group(it) if _group(it) == _VCM_GROUP
+                                           else it.path.name, last))
