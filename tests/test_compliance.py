@@ -46,7 +46,7 @@ def test_translation_matches_rigid_body_kinematics():
     D_i = np.array([0.0, 0.0, theta])
     D_j = transformation(p) @ D_i
     # the origin is at -p from frame i's origin: (-theta * (-p_y), theta * (-p_x))
-    assert np.allclose(D_j, [theta * p[1], -theta * p[0], theta])
+    assert np.allclose(D_j, [theta * p[1], -theta * p[0], theta], atol=0)
 
 
 def test_rotation_quarter_turns():
@@ -96,9 +96,9 @@ def test_translation_of_a_pure_rotational_compliance(pos):
 @pytest.mark.parametrize("n", [1, 2, 4, 7])
 def test_serial_and_parallel_of_identical_elements(n):
     C = _spd(np.random.default_rng(n))
-    assert np.allclose(serial(*[C] * n), n * C)
-    assert np.allclose(parallel(*[C] * n), C / n, rtol=1e-9)
-    assert np.allclose(stiffness(parallel(C, 2 * C)), stiffness(C) + stiffness(2 * C), rtol=1e-9)
+    assert np.allclose(serial(*[C] * n), n * C, atol=0)
+    assert np.allclose(parallel(*[C] * n), C / n, rtol=1e-9, atol=0)
+    assert np.allclose(stiffness(parallel(C, 2 * C)), stiffness(C) + stiffness(2 * C), rtol=1e-9, atol=0)
 
 
 def test_empty_combinations_raise():
@@ -163,4 +163,4 @@ def test_casadi_transform_and_parallel_match_numpy():
     out = parallel(transform(ca.DM(C), (x[0], x[1]), x[2]), ca.DM(2 * C))
     f = ca.Function("f", [x], [out])
     ref = parallel(transform(C, (0.01, -0.02), 0.7), 2 * C)
-    assert np.allclose(np.asarray(f([0.01, -0.02, 0.7])), ref, rtol=1e-9)
+    assert np.allclose(np.asarray(f([0.01, -0.02, 0.7])), ref, rtol=1e-9, atol=0)

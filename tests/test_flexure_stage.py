@@ -106,7 +106,8 @@ def test_spring_model_equals_global_assembly(params, formula):
                        transverse_joint_offset=g.transverse_joint_offset,
                        vertical_joint_offset=g.vertical_joint_offset)
     K, _ = assemble_stage(parts, g.vertical_joint_offset)
-    assert np.allclose(np.linalg.inv(K)[:3, :3], s.output, rtol=1e-7)
+    # off-diagonal terms are round-off (1e-22): a floor 1e-9 of the diagonal, not numpy's 1e-8
+    assert np.allclose(np.linalg.inv(K)[:3, :3], s.output, rtol=1e-7, atol=1e-9 * s.output[0, 0])
 
 
 @pytest.mark.parametrize("formula", FORMULA_SETS)

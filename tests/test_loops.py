@@ -171,7 +171,7 @@ def test_lift_and_upsample():
     w = np.array([3.0, 30.0, 300.0])
     zf = np.exp(1j * w * 1e-3)
     avg = sum(zf ** -k for k in range(4)) / 4
-    assert np.allclose(evaluate(fast, w), evaluate(slow, w) * avg, rtol=1e-9)
+    assert np.allclose(evaluate(fast, w), evaluate(slow, w) * avg, rtol=1e-9, atol=0)
 
 
 def test_h1_estimate_on_a_linear_plant_against_the_exact_response():
@@ -184,7 +184,7 @@ def test_h1_estimate_on_a_linear_plant_against_the_exact_response():
     y = ct.forced_response(G, U=d).outputs[ns:]          # steady state: drop a period
     H, coh = h1_estimate(d[ns:], y, ns, lines)
     exact = evaluate(G, 2 * math.pi * lines / (ns * 1e-3))
-    assert np.allclose(H, exact, rtol=1e-9)
+    assert np.allclose(H, exact, rtol=1e-9, atol=0)
     assert np.all(coh > 1 - 1e-9)
     noisy = y + 0.05 * rng.standard_normal(y.size)
     Hn, cn = h1_estimate(d[ns:], noisy, ns, lines)
