@@ -139,7 +139,9 @@ FRICTION_COMPENSATIONS = ("fixed", "observer")
 #: or freeze and ramp a break-away force
 STICTION_MODES = ("none", "freeze", "breakaway")
 _TEXT_FIELDS = ("label", "velocity_feedback", "velocity_estimator", "friction_compensation",
-                "observer_form", "disturbance_model", "stiction")
+                "observer_form", "disturbance_model", "stiction", "position_loop")
+#: position loop: the cascade of the paper, or state feedback on the plant-model observer (Y)
+POSITION_LOOPS = ("cascade", "state")
 _VSRC = {"encoder": 0.0, "table": 1.0, "coil": 2.0}
 
 
@@ -268,8 +270,9 @@ class CascadeGains:
     friction_compensation : {"fixed", "observer"}
         ``"fixed"``: the compensator of eq 22 alone; ``"observer"``: plus the
         observer's disturbance-force estimate (``-d_hat / (Ki KF)``).
-    observer_form : {"kinematic", "model"}
-        Observer model: rigid body, or (Y) coil/fin and table with the link.
+    observer_form : {"kinematic", "model", "full"}
+        Observer model: rigid body, or (Y) coil/fin and table with the link, or (Y)
+        coil, fin and table apart (:mod:`stagectl.stages.vcm_xy.cascade_observer`).
     force_psd : float
         Observer: intensity of the white force noise with the motor force [N^2*s].
     disturbance_psd : float
@@ -292,6 +295,19 @@ class CascadeGains:
         Stick/slip logic: speed below which reference and table count as at rest [m/s].
     stick_band : float
         Stick/slip logic: position error beyond which a stuck table is pushed [m].
+    position_loop : {"cascade", "state"}
+        ``"cascade"``: the spring, integral and damping compensators of eqs 24-26;
+        ``"state"`` (Y): state feedback on the plant-model observer's coil, link and
+        table states with the disturbance forces rejected through the link
+        (:func:`stagectl.stages.vcm_xy.cascade_observer.state_feedback_gain`).
+    state_bandwidth : float
+        ``position_loop = "state"``: the table's closed-loop poles (three at this
+        frequency, with the integral) [rad/s].
+    state_link_damping : float
+        ``position_loop = "state"``: damping ratio of the closed-loop link mode [1].
+    state_integral_ratio : float
+        ``position_loop = "state"``: the integrator's pole as a fraction of
+        ``state_bandwidth`` [1].
     """
 
     Ka: float
@@ -331,6 +347,11 @@ class CascadeGains:
     breakaway_rate: float = 0.0
     stick_velocity: float = 2e-4
     stick_band: float = 0.5e-6
+    position_loop: str = "cascade"
+    state_bandwidth: float = 0.0
+    state_link_damping: float = 0.7
+    state_integral_ratio: float = 0.3
+    state_hold_stiffness: float = 0.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -342,12 +363,18 @@ class CascadeGains:
                 raise StagectlInputError(f"cascade gain {name} must be > 0")
         for name, allowed in (("velocity_estimator", VELOCITY_ESTIMATORS),
                               ("friction_compensation", FRICTION_COMPENSATIONS),
-                              ("observer_form", ("kinematic", "model")),
+                              ("observer_form", ("kinematic", "model", "full")),
                               ("disturbance_model", ("force", "friction")),
-                              ("stiction", STICTION_MODES)):
+                              ("stiction", STICTION_MODES),
+                              ("position_loop", POSITION_LOOPS)):
             if getattr(self, name) not in allowed:
                 raise StagectlInputError(f"{name} must be one of {', '.join(allowed)}, "
                                          f"got {getattr(self, name)!r}")
+        if self.position_loop == "state" and not (self.friction_compensation == "observer"
+                                                  and self.observer_form in ("model", "full")
+                                                  and self.state_bandwidth > 0):
+            raise StagectlInputError("position_loop 'state' needs friction_compensation "
+                                     "'observer', observer_form 'model' or 'full' and state_bandwidth > 0")
         if self.uses_observer and not (self.disturbance_psd > 0 or self.force_psd > 0):
             raise StagectlInputError("the observer needs force_psd > 0 or disturbance_psd > 0")
         if self.velocity_feedback not in _VSRC:
@@ -724,14 +751,23 @@ _P_OGV = _P_OF + NO * NO
 _P_OGT = _P_OGV + NO
 _P_OK = _P_OGT + NO
 _P_OH = _P_OK + 2 * NO
-_NP = _P_OH + 2 * NO
+# state feedback on the plant-model observer (Y, ``position_loop = "state"``): flag, number
+# of reference columns before the test signals, integral gain, link stiffness, stick
+# speed, then the gain row over the observer states (zero-padded to NO)
+(_P_SFON, _P_NREF, _P_SFKI, _P_SFKEQ, _P_SFST, _P_SFRATE, _P_SFKH, _P_SFFC, _P_SFFT,
+ _P_SFMU) = range(_P_OH + 2 * NO, _P_OH + 2 * NO + 10)
+_P_SFK = _P_OH + 2 * NO + 10
+_P_SFR = _P_SFK + NO
+_NP = _P_SFR + NO
 # state layout: [0:6] position PI, [6:12] current PI, then
 _S_POS, _S_CUR = 0, N_STATE
 (_S_XPREV, _S_VF, _S_IREF, _S_FIRST, _S_UC, _S_XRPREV, _S_VRF,
  _S_VLEAD, _S_CERR, _S_IACC, _S_NACC, _S_UFPREV, _S_DHAT, _S_STUCK, _S_DFROZ,
  _S_BRK, _S_SPREV) = range(2 * N_STATE, 2 * N_STATE + 17)
 _S_XHAT = 2 * N_STATE + 17
-_NS = _S_XHAT + NO
+# state feedback: integral of the table position error, stuck flag, held disturbances
+(_S_SFI, _S_SFSTK, _S_SFDT, _S_SFDC, _S_FCPREV, _S_FTPREV) = range(_S_XHAT + NO, _S_XHAT + NO + 6)
+_NS = _S_XHAT + NO + 6
 
 SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
 
@@ -766,6 +802,10 @@ def _observer_update(y, state, params):
         ff = params[_P_OG] * state[_S_UFPREV]
         fk = params[_P_OKF] * i_mean - params[_P_OSHR] * ff
         ft = -(1.0 - params[_P_OSHR]) * ff
+        if params[_P_SFON] != 0.0:
+            # the state feedback's observer: the nominal coil and table friction as applied
+            fk = params[_P_OKF] * i_mean - state[_S_FCPREV]
+            ft = -state[_S_FTPREV]
         js = int(params[_P_OFS])
         sp = state[_S_SPREV]
         xn = np.empty(n)
@@ -839,6 +879,85 @@ def _breakaway(state, params, dcomp, vhat, vr, err, Tp):
         state[_S_BRK] = 0.0
         return held
     return dcomp
+
+
+@njit(cache=True)
+def _state_feedback(state, params, ref, x, Tp):
+    """Force of the state feedback on the plant-model observer (Y), as a voltage, and
+    the disturbance compensation voltage it goes with; returns ``(u_sf, dcomp)``.
+
+    The observer states ``[x_t, v_t, q, v_c, d_t, d_c]`` are compared with their
+    references ``[x_r, v_r, d - d_t/Keq, v_r + d']`` (reference columns 0, 6, 5 and 1:
+    the table's profile, the coil's lead ``d`` of :class:`CoilProfile` and its
+    velocity): the link deflection the table's estimated extra force ``d_t`` needs is
+    added to the lead, and ``-(d_t + d_c)`` to the motor force (the disturbance
+    rejection of a state-feedback servo, the unmatched table force through the link).
+    An integral of the measured table position error removes what is left.
+
+    Stick/slip logic (Karnopp-type): while the reference and the estimated table
+    velocity are below the stick speed, the table is held by static friction, which
+    takes whatever force the link applies; the observer would put that force into
+    ``d_t`` and the compensation would follow it (an integrator against stiction: the
+    table hunts).  So the disturbance estimates are held at their values at stick,
+    and written back into the observer when the table moves again.
+    """
+    n = int(params[_P_ON])
+    xh = state[_S_XHAT:_S_XHAT + n]
+    keq = params[_P_SFKEQ]
+    vst = params[_P_SFST]
+    it, ic, iv = -1, -1, -1
+    for i in range(n):
+        r = params[_P_SFR + i]
+        if r == 5.0:
+            it = i
+        elif r == 6.0:
+            ic = i
+        elif r == 2.0:
+            iv = i
+    dt_h = xh[it] if it >= 0 else 0.0
+    dc_h = xh[ic] if ic >= 0 else 0.0
+    if vst > 0.0:
+        resting = abs(ref[6]) < vst
+        if resting and (state[_S_SFSTK] != 0.0 or abs(xh[iv]) < vst):
+            if state[_S_SFSTK] == 0.0:
+                state[_S_SFSTK] = 1.0
+                state[_S_SFDT] = dt_h
+                state[_S_SFDC] = dc_h
+            err = ref[0] - x
+            if abs(err) > params[_P_OEDB] and abs(xh[iv]) < vst:
+                # break-away: while the table sticks off target, the held table force
+                # ramps so that the link is loaded towards the target; held while it slides
+                state[_S_SFDT] -= math.copysign(params[_P_SFRATE] * Tp, err)
+            dt_h, dc_h = state[_S_SFDT] - params[_P_SFKH] * err, state[_S_SFDC]
+            if it >= 0:
+                xh[it] = dt_h
+            if ic >= 0:
+                xh[ic] = dc_h
+        elif state[_S_SFSTK] != 0.0:
+            state[_S_SFSTK] = 0.0
+    for i in range(n):
+        if params[_P_SFR + i] == 7.0:
+            # friction level: the nominal friction of table and coil, times its regressor
+            fn = params[_P_SFFT] + params[_P_SFFC]
+            dt_h -= xh[i] * state[_S_SPREV] * params[_P_SFFT] / fn
+            dc_h -= xh[i] * state[_S_SPREV] * params[_P_SFFC] / fn
+    force = -params[_P_SFKI] * state[_S_SFI]
+    for i in range(n):
+        r = params[_P_SFR + i]
+        if r == 1.0:
+            e = xh[i] - ref[0]
+        elif r == 2.0:
+            e = xh[i] - ref[6]
+        elif r == 3.0:
+            e = xh[i] - (ref[5] - dt_h / keq)
+        elif r == 4.0:
+            e = xh[i] - ref[1]
+        else:
+            e = 0.0
+        force -= params[_P_SFK + i] * e
+    state[_S_SFI] += Tp * (x - ref[0])
+    g = params[_P_OG]
+    return force / g, -params[_P_OFRIC] * (dt_h + dc_h) / g
 
 
 # not cached: it compiles in pid_step (control/pid.py), and numba keys a cached kernel on
@@ -930,9 +1049,19 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         # optional test signals (frequency-response measurement): reference columns
         # 4 and 5 are added to the position and velocity feedback of their own loop
         ninj = ref.shape[0]
-        x_pi = x + ref[5] if ninj > 5 else x
-        v2_fb = v2 + ref[6] if ninj > 6 else v2
+        nref = int(params[_P_NREF]) if params[_P_NREF] > 0.0 else 5
+        x_pi = x + ref[nref] if ninj > nref else x
+        v2_fb = v2 + ref[nref + 1] if ninj > nref + 1 else v2
         u_p = pid_step(pos, spos, xr, x_pi)                # spring + integral, eq 26
+        sfi_before = state[_S_SFI]
+        if params[_P_SFON] != 0.0:
+            # state feedback on the plant-model observer replaces spring, integral and damping
+            fn = params[_P_SFFC] + params[_P_SFFT]
+            if fn > 0.0:
+                # the friction-level state's regressor: the nominal friction, viscous included
+                state[_S_SPREV] = (ref[7] + ref[8] + params[_P_SFMU] * ref[6]) / fn
+            u_p, dcomp = _state_feedback(state, params, ref, x_pi, Tp)
+            v2_fb = vrf
         kv, kv0, kv1 = params[_P_KV], params[_P_KV0], params[_P_KV1]
         uc = (params[_P_KA] * ar + params[_P_KF] * sgn       # eqs 21, 22
               + kv * kv0 * (vrf - v2_fb) + kv * (kv1 - kv0) * vlead   # eq 24, split
@@ -946,17 +1075,23 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
             if (iref > imax and xr - x > 0.0) or (iref < -imax and xr - x < 0.0):
                 spos[S_I] = i_before
                 state[_S_CERR] = cerr_before
+                state[_S_SFI] = sfi_before
             iref = min(max(iref, -imax), imax)
         state[_S_IREF] = iref
         state[_S_UC] = uc
         state[_S_VLEAD] = vlead
         # the fixed friction compensation applied (eq 22 and the coil profile's friction terms)
         state[_S_UFPREV] = params[_P_KF] * sgn + params[_P_KA] * ref[4]
+        if params[_P_SFON] != 0.0:
+            state[_S_FCPREV] = ref[7]
+            state[_S_FTPREV] = ref[8]
+
     state[_S_IACC] += y[1]                                 # mean coil current over the period
     state[_S_NACC] += 1.0
     cur = params[_P_CUR:_P_CUR + N_PARAMS]
     scur = state[_S_CUR:_S_CUR + N_STATE]
-    i_fb = y[1] + ref[7] if ref.shape[0] > 7 else y[1]     # test signal (column 7)
+    nref = int(params[_P_NREF]) if params[_P_NREF] > 0.0 else 5
+    i_fb = y[1] + ref[nref + 2] if ref.shape[0] > nref + 2 else y[1]   # test signal
     u[0] = (pid_step(cur, scur, state[_S_IREF], i_fb)      # current loop, Fig 7
             + params[_P_KBFF] * state[_S_VLEAD])            # back-EMF U_B of Fig 7
     u[1] = state[_S_IREF]
@@ -964,6 +1099,24 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
     u[3] = ref[0]
     u[4] = state[_S_VF]
     u[5] = state[_S_DHAT]
+
+
+def p_kf_shape(g: CascadeGains, v):
+    """The friction compensator's shape of eq 22 with the Stribeck factor of eq 5 at the
+    velocities ``v`` (``sgn`` of the kernel, 1 at speed) [1].
+
+    Parameters
+    ----------
+    g : CascadeGains
+        Supplies ``friction_linear_zone``, ``stribeck_velocity`` and ``static_ratio``.
+    v : array_like
+        Velocities [m/s].
+    """
+    v = np.asarray(v, dtype=float)
+    s = np.clip(v / g.friction_linear_zone, -1, 1) if g.friction_linear_zone > 0 else np.sign(v)
+    if g.stribeck_velocity > 0:
+        s = s * (1 + (g.static_ratio - 1) * np.exp(-(v / g.stribeck_velocity) ** 2))
+    return s
 
 
 class CascadeController:
@@ -1072,8 +1225,9 @@ class CascadeController:
         # the part of the acceleration column that is not the table's: the coil lead's
         # inertia and the friction terms (the observer's rigid model knows them as inputs)
         af = np.zeros_like(a)
+        cols = []
         if self.coil_profile is not None:
-            d1, d2, dfric = self._coil_terms()
+            d0, d1, d2, dfric = self._coil_terms()
             grid = self._grid
             v += np.interp(t, grid, d1, left=0.0, right=0.0)
             af += self.coil_profile.mass_ratio * np.interp(t + lead, grid, d2, left=0.0, right=0.0)
@@ -1089,14 +1243,28 @@ class CascadeController:
                 af += cp.F_coil * (shape(vc) - shape(vt)) / (cp.m_coil + cp.m_table)
             if cp.friction_smoothing > 0:
                 af += np.interp(t + lead, grid, dfric, left=0.0, right=0.0) / (cp.m_coil + cp.m_table)
-        return np.ascontiguousarray(np.column_stack([s.pos[j], v, a + af, f.vel[j], af]))
+            if self.gains.position_loop == "state":
+                # the state feedback's references of the link deflection and table velocity,
+                # and the nominal friction forces the compensation applies on coil and table
+                f_table = cp.F_table * shape(vt)
+                if cp.friction_smoothing > 0:
+                    f_table = f_table + np.interp(t + lead, grid, dfric, left=0.0, right=0.0)
+                f_coil = cp.F_coil * (shape(vc) if cp.coil_friction else shape(vt))
+                cols = [np.interp(t, grid, d0, left=0.0, right=float(d0[-1])), s.vel[j],
+                        f_coil, f_table]
+        elif self.gains.position_loop == "state":
+            g = self.gains
+            kf = self.observer.KF if self.observer is not None else 0.0
+            cols = [np.zeros_like(v), s.vel[j], np.zeros_like(v),
+                    kf * g.KF * g.Ki * p_kf_shape(g, f.vel[j])]
+        return np.ascontiguousarray(np.column_stack([s.pos[j], v, a + af, f.vel[j], af] + cols))
 
     def _coil_terms(self):
         if getattr(self, "_coil_cache", None) is None:
             self._grid = np.arange(0.0, self.trajectory.duration + 0.5, self.dt)
             s = self.trajectory.evaluate(self._grid)
             j = self.axis_index
-            self._coil_cache = self.coil_profile.lead_derivatives(self._grid, s.vel[j], s.acc[j])
+            self._coil_cache = self.coil_profile.lead(self._grid, s.vel[j], s.acc[j])
         return self._coil_cache
 
     def step(self, t: float, y: np.ndarray) -> np.ndarray:

@@ -10,6 +10,9 @@ disturbance forces:
 
 - ``kinematic``: the axis as one rigid body of the moving mass ``M`` with the
   viscous friction ``mu`` of eq 5, states ``[x, v, d]``;
+- ``full`` (Y): as ``model`` with the coil and the fin apart, joined by their stiff
+  connection ``K1``/``C1`` (the 1.7 kHz mode the coil velocity sees), states
+  ``[x_t, v_t, x_f - x_t, v_f, x_c - x_f, v_c, d_t, d_c]``;
 - ``model`` (Y): coil and guiding fin (``Mr + M1``) and table ``M2`` joined by the
   ``Keq``/``C2`` link (Wang et al. 2014, eqs 15-17 with the stiff coil connection
   K1 taken as rigid), states ``[x_t, v_t, x_c - x_t, v_c, d_t, d_c]``, one
@@ -47,14 +50,16 @@ from ...estimation.disturbance import StationaryObserver, check_variance
 from .params import VcmStageParams
 from .cascade import NO, CascadeGains, moving_mass
 
-__all__ = ["AxisObserver", "OBSERVER_FORMS"]
+__all__ = ["AxisObserver", "OBSERVER_FORMS", "state_feedback_gain", "link_frequency"]
 
-OBSERVER_FORMS = ("kinematic", "model")
+OBSERVER_FORMS = ("kinematic", "model", "full")
 
 
-def _model(p: VcmStageParams, axis: str, form: str):
+def _model(p: VcmStageParams, axis: str, form: str, friction_scale: bool = False):
     """Continuous ``(A, B, H, Bd, Bt, labels, ix, iv)`` of the observer model
-    (``Bt``: where a known force on the table acts)."""
+    (``Bt``: where a known force on the table acts); with ``friction_scale`` (``full``
+    form) the coil disturbance is replaced by a friction-level state ``f_scale``, the
+    nominal friction of coil and table scaled by it."""
     if form not in OBSERVER_FORMS:
         raise StagectlInputError(f"observer form must be one of {', '.join(OBSERVER_FORMS)}, "
                                  f"got {form!r}")
@@ -64,6 +69,31 @@ def _model(p: VcmStageParams, axis: str, form: str):
         B = np.array([[0.0], [1.0 / M]])
         H = np.array([[1.0, 0.0]])
         return A, B, H, None, B, ["x", "v", "d"], 0, 1
+    if form == "full":
+        mr, mf, mt = p.Mr, p.M1, p.M2
+        # states x_t, v_t, q = x_f - x_t (link), v_f (fin), q1 = x_c - x_f (coil connection), v_c
+        A = np.array([[0.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+                      [0.0, -(p.C2 + p.mu) / mt, p.Keq / mt, p.C2 / mt, 0.0, 0.0],
+                      [0.0, -1.0, 0.0, 1.0, 0.0, 0.0],
+                      [0.0, p.C2 / mf, -p.Keq / mf, -(p.C1 + p.C2) / mf, p.K1 / mf, p.C1 / mf],
+                      [0.0, 0.0, 0.0, -1.0, 0.0, 1.0],
+                      [0.0, 0.0, 0.0, p.C1 / mr, -p.K1 / mr, -p.C1 / mr]])
+        B = np.array([[0.0], [0.0], [0.0], [0.0], [0.0], [1.0 / mr]])
+        Bd = np.zeros((6, 2))
+        Bd[1, 0], Bd[5, 1] = 1.0 / mt, 1.0 / mr
+        H = np.zeros((2, 6))
+        H[0, 0], H[1, 5] = 1.0, 1.0
+        labels = ["x_t", "v_t", "q_link", "v_f", "q_K1", "v_c", "d_t", "d_c"]
+        Bt = Bd[:, :1].copy()                       # a known force on the table
+        if friction_scale:
+            fc, ft = _nominal_friction(p)
+            # one state: the level in newtons of the total Coulomb friction, shared as the
+            # friction is (a second, additive force would leave the link deflection and the
+            # table force indistinguishable at rest)
+            Bd = np.zeros((6, 1))
+            Bd[1, 0], Bd[5, 0] = -ft / (fc + ft) / mt, -fc / (fc + ft) / mr
+            labels = labels[:6] + ["f_scale"]
+        return A, B, H, Bd, Bt, labels, 0, 1
     mc, mt = p.Mr + p.M1, p.M2
     # states x_t, v_t, q = x_c - x_t (link deflection), v_c
     A = np.array([[0.0, 1.0, 0.0, 0.0],
@@ -74,6 +104,108 @@ def _model(p: VcmStageParams, axis: str, form: str):
     Bd = np.array([[0.0, 0.0], [1.0 / mt, 0.0], [0.0, 0.0], [0.0, 1.0 / mc]])
     H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
     return A, B, H, Bd, Bd[:, :1], ["x_t", "v_t", "q_link", "v_c", "d_t", "d_c"], 0, 1
+
+
+def _nominal_friction(p: VcmStageParams):
+    """Coulomb friction of the coil and of the table [N] (eq 5, split by the coil share)."""
+    return float(p.Fc * p.friction_coil_share), float(p.Fc * (1 - p.friction_coil_share))
+
+
+def link_frequency(p: VcmStageParams) -> float:
+    """Natural frequency of the Y fin-table link with the coil and fin as one body
+    [rad/s]: ``sqrt(Keq (1/(Mr + M1) + 1/M2))`` (67 Hz nominal).
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        The model.
+
+    Examples
+    --------
+    >>> from stagectl.stages.vcm_xy.params import load_vcm
+    >>> round(link_frequency(load_vcm()[0]) / (2 * np.pi), 1)
+    67.4
+    """
+    return float(np.sqrt(p.Keq * (1.0 / (p.Mr + p.M1) + 1.0 / p.M2)))
+
+
+def state_feedback_gain(p: VcmStageParams, gains: CascadeGains) -> np.ndarray:
+    r"""Gain row ``[k_x, k_v, k_q, k_c, k_I]`` of the Y state feedback [N/m, N*s/m,
+    N/m, N*s/m, N/(m*s)] on the plant-model states ``[x_t, v_t, q, v_c]`` and the
+    integral of the table position error, by pole placement (Ackermann) on the
+    zero-order-hold model at the position rate.
+
+    The continuous poles placed: the table's rigid-body pair at ``-w`` (critically
+    damped, ``w = gains.state_bandwidth``), the integrator's at
+    ``-gains.state_integral_ratio * w``, and the link mode at its open-loop frequency
+    (:func:`link_frequency`) with the damping ``gains.state_link_damping`` (0.19 open
+    loop): the link is damped, not stiffened, so the motor force stays within what the
+    48 V drive gives through ``Lm``.
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        The model the controller is designed on.
+    gains : CascadeGains
+        Supplies ``state_bandwidth``, ``state_link_damping``, ``state_integral_ratio``
+        and ``position_rate``.
+
+    References
+    ----------
+    .. [1] G. F. Franklin, J. D. Powell, M. Workman, *Digital Control of Dynamic
+       Systems*, 3rd ed., Addison-Wesley, 1998, ch. 8 (pole placement, integral
+       control and disturbance estimation with the estimator in the loop).
+    """
+    import control as ct
+
+    A, B, *_ = _model(p, "y", "model")
+    dt = 1.0 / gains.position_rate
+    n = A.shape[0]
+    Aa = np.zeros((n + 1, n + 1))
+    Aa[:n, :n] = A
+    Aa[n, 0] = 1.0                                   # integral of the table position
+    Ba = np.vstack([B, [[0.0]]])
+    M = np.zeros((n + 2, n + 2))
+    M[:n + 1, :n + 1], M[:n + 1, n + 1:] = Aa, Ba
+    E = scipy.linalg.expm(M * dt)
+    F, G = E[:n + 1, :n + 1], E[:n + 1, n + 1:]
+    w = gains.state_bandwidth
+    wl, zl = link_frequency(p), gains.state_link_damping
+    s_link = wl * (-zl + 1j * np.sqrt(max(1.0 - zl * zl, 0.0)))
+    poles = [-w, -w, s_link, np.conj(s_link)]
+    if gains.state_integral_ratio == 0:             # no integrator: the observer's d_t carries it
+        K = np.real(np.asarray(ct.acker(F[:n, :n], G[:n], np.exp(np.array(poles) * dt)))).ravel()
+        return np.r_[K, 0.0]
+    poles.append(-gains.state_integral_ratio * w)
+    return np.real(np.asarray(ct.acker(F, G, np.exp(np.array(poles) * dt)))).ravel()
+
+
+#: what each observer state is compared with in the kernel's state feedback (the roles
+#: of :mod:`stagectl.stages.vcm_xy.cascade`): table position, table velocity, link
+#: deflection, coil/fin velocity, table and coil disturbance forces
+_ROLES = {"x_t": 1, "v_t": 2, "q_link": 3, "v_f": 4, "v_c": 4, "q_K1": 0, "d_t": 5, "d_c": 6,
+          "f_scale": 7}
+
+
+def _state_roles(labels, k, mass_split):
+    """Gains and roles per observer state: the reduced model's coil-and-fin velocity
+    gain is split over the fin and the coil velocities by their masses (the centre of
+    mass of the two, which the 1.7 kHz coil connection mode leaves alone)."""
+    gain = np.zeros(len(labels))
+    role = np.zeros(len(labels))
+    for i, name in enumerate(labels):
+        role[i] = _ROLES[name]
+        if name == "x_t":
+            gain[i] = k[0]
+        elif name == "v_t":
+            gain[i] = k[1]
+        elif name == "q_link":
+            gain[i] = k[2]
+        elif name == "v_c":
+            gain[i] = k[3] * (1.0 - mass_split)
+        elif name == "v_f":
+            gain[i] = k[3] * mass_split
+    return gain, role
 
 
 def _zoh_column(A, b, dt):
@@ -117,6 +249,19 @@ class AxisObserver:
         (0: no stick/slip logic).
     stick_band : float
         While stuck, the break-away force ramps only with a position error beyond this [m].
+    state_gain : ndarray, optional
+        Gain row of the Y state feedback (:func:`state_feedback_gain`); None: the cascade.
+    Keq : float
+        Link stiffness of the model [N/m] (the state feedback's deflection shift).
+    state_stick_velocity : float
+        State feedback: below this reference and estimated table speed the disturbance
+        estimates are held (0: never) [m/s].
+    mass_split : float
+        ``full`` form: the fin's share ``M1 / (Mr + M1)`` of the coil-and-fin velocity
+        gain (the coil's the rest); 0 with the ``model`` form [1].
+    state_breakaway_rate : float
+        State feedback: while the table is stuck off target, the held table force
+        ramps at this rate towards the target [N/s] (0: held only).
     """
 
     obs: StationaryObserver
@@ -133,6 +278,13 @@ class AxisObserver:
     breakaway_rate: float = 0.0
     stick_velocity: float = 0.0
     stick_band: float = 0.0
+    state_gain: np.ndarray | None = None
+    Keq: float = 0.0
+    state_stick_velocity: float = 0.0
+    mass_split: float = 0.0
+    state_breakaway_rate: float = 0.0
+    state_hold_stiffness: float = 0.0
+    friction_regressor: tuple = (0.0, 0.0, 0.0)
 
     @classmethod
     def design(cls, p: VcmStageParams, axis: str, gains: CascadeGains, *, form: str | None = None,
@@ -155,10 +307,11 @@ class AxisObserver:
             Gaussian encoder noise assumed on top of the quantisation [m].
         """
         form = gains.observer_form if form is None else form
-        A, B, H, Bd, Bt, labels, ix, iv = _model(p, axis, form)
-        if gains.disturbance_model == "friction" and Bd is not None:
+        fscale = gains.disturbance_model == "friction" and form == "full"
+        A, B, H, Bd, Bt, labels, ix, iv = _model(p, axis, form, fscale)
+        if gains.disturbance_model == "friction" and Bd is not None and not fscale:
             raise StagectlInputError("the friction-level disturbance model needs the kinematic "
-                                     "observer form")
+                                     "or the full observer form")
         q = float(p.encoder_resolution)
         check_variance("noise_std^2", noise_std ** 2)
         mv = [q * q / 12.0 + noise_std ** 2]
@@ -176,7 +329,20 @@ class AxisObserver:
         Gt = _zoh_column(Aa, np.vstack([Bt, np.zeros((obs.n - na, 1))]), obs.dt)
         if obs.n > NO:
             raise StagectlInputError(f"observer has {obs.n} states, the kernel holds {NO}")
-        return cls(obs=obs, labels=labels, ix=ix, iv=iv, Gt=Gt,
+        state_gain = None
+        if gains.position_loop == "state":
+            if axis != "y" or form not in ("model", "full"):
+                raise StagectlInputError("position_loop 'state' is the Y axis's, with the "
+                                         "plant-model observer form")
+            state_gain = state_feedback_gain(p, gains)
+        return cls(obs=obs, labels=labels, ix=ix, iv=iv, Gt=Gt, state_gain=state_gain,
+                   Keq=float(p.Keq), mass_split=float(p.M1 / (p.Mr + p.M1)) if form == "full" else 0.0,
+                   state_stick_velocity=gains.stick_velocity if gains.stiction != "none" else 0.0,
+                   state_breakaway_rate=(gains.breakaway_rate if gains.stiction == "breakaway"
+                                         else 0.0),
+                   state_hold_stiffness=gains.state_hold_stiffness,
+                   friction_regressor=((*_nominal_friction(p), float(p.mu)) if fscale
+                                       else (0.0, 0.0, 0.0)),
                    coil_share=float(p.friction_coil_share),
                    friction_scale=gains.disturbance_model == "friction",
                    use_velocity=gains.velocity_estimator == "kf",
@@ -184,7 +350,8 @@ class AxisObserver:
                    KF=float(p.KF), g=float(gains.Ki * p.KF),
                    breakaway_rate=gains.breakaway_rate if gains.stiction == "breakaway" else 0.0,
                    stick_velocity=(gains.stick_velocity if gains.stiction != "none"
-                                   and gains.friction_compensation == "observer" else 0.0),
+                                   and gains.friction_compensation == "observer"
+                                   and gains.position_loop != "state" else 0.0),
                    stick_band=gains.stick_band)
 
     def pack(self) -> np.ndarray:
@@ -204,5 +371,17 @@ class AxisObserver:
         head = [1.0, n, nm, self.ix, self.iv, n - o.n_disturbances, float(self.use_velocity),
                 self.friction_gain, self.KF, self.g, self.breakaway_rate, self.stick_velocity,
                 self.stick_band, self.coil_share,
-                (n - 1) if self.friction_scale else -1.0]
-        return np.concatenate([head, F.ravel(), G, Gt, K.ravel(), H.ravel()])
+                float(self.labels.index("f_scale")) if "f_scale" in self.labels
+                else (n - 1) if self.friction_scale else -1.0]
+        sf = np.zeros(10 + 2 * NO)
+        sf[1] = 5.0                                   # reference columns before the test signals
+        if self.state_gain is not None:
+            k = self.state_gain
+            sf[:10] = (1.0, 9.0, k[4], self.Keq, self.state_stick_velocity,
+                       self.state_breakaway_rate, self.state_hold_stiffness,
+                       self.friction_regressor[0], self.friction_regressor[1],
+                       self.friction_regressor[2])
+            gain, role = _state_roles(self.labels, k, self.mass_split)
+            sf[10:10 + len(gain)] = gain
+            sf[10 + NO:10 + NO + len(role)] = role
+        return np.concatenate([head, F.ravel(), G, Gt, K.ravel(), H.ravel(), sf])

@@ -143,7 +143,28 @@ class CoilProfile:
         """``d'`` [m/s] and ``d''`` [m/s^2] on the uniform grid ``t`` (exact
         discretisation of the first-order link, then a central difference), and the
         change the smoothing made to the table friction [N] (smoothed minus switched:
-        the compensator adds it to its friction feed-forward)."""
+        the compensator adds it to its friction feed-forward).
+
+        Parameters
+        ----------
+        t : ndarray
+            Uniform time grid [s].
+        v_r, a_r : ndarray
+            The table's reference velocity [m/s] and acceleration [m/s^2] on ``t``.
+        """
+        return self.lead(t, v_r, a_r)[1:]
+
+    def lead(self, t, v_r, a_r):
+        """``(d, d', d'', dfric)``: the lead itself [m] (the link deflection the
+        coil keeps ahead of the table), then the outputs of :meth:`lead_derivatives`.
+
+        Parameters
+        ----------
+        t : ndarray
+            Uniform time grid [s].
+        v_r, a_r : ndarray
+            The table's reference velocity [m/s] and acceleration [m/s^2] on ``t``.
+        """
         sgn = np.clip(v_r / self.v_lin, -1, 1) if self.v_lin > 0 else np.sign(v_r)
         fric = sgn * (self.F_table + (self.F_table_static - self.F_table) * np.exp(-(v_r / self.vs) ** 2))
         h = t[1] - t[0]
@@ -157,4 +178,4 @@ class CoilProfile:
             d[k] = e * d[k - 1] + (1 - e) * f[k - 1] / self.Keq
         d1 = (f - self.Keq * d) / self.C2
         d2 = np.gradient(d1, h)
-        return d1, d2, dfric
+        return d, d1, d2, dfric
