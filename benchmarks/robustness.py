@@ -9,6 +9,10 @@ overshoot for friction 0-2x and masses +-20 %; ISO A <= 1.75 / R <= 0.9 um (X),
 A <= 1.5 / R <= 0.8 um (Y), no reading stuck outside +-1.5 um, on seeds 1-4; Y
 parabolic 10 mm / 0.25 s and 45-degree line within +-5 um.
 
+Controllers (:data:`stagectl.stages.vcm_xy.experiments.robust.CONTROLLERS`): the fixed
+compensator, the disturbance observer and its variants, and on Y the state feedback on
+the full coil/fin/table observer (``state`` and its variants, Y only).
+
 ``--iso-seeds 1-8`` (default) sets the ISO seeds (each ISO test simulates 5 cycles of
 12 mm: about 20-30 s per seed, axis and controller on one core); ``--quick``: seeds
 1-2, fewer step cases; ``--json``: one JSON object; ``--plots DIR``: settling time
@@ -75,12 +79,12 @@ def main(argv=None) -> int:
                             verbose=not args.json)
     t0 = time.perf_counter()
     p, _ = load_vcm()
-    controllers = ("fixed", "observer") if args.quick else vr.CONTROLLERS
+    controllers = ("fixed", "observer", "state") if args.quick else vr.CONTROLLERS
     fr = (0.0, 1.0, 2.0) if args.quick else vr.FRICTION_SCALES
     steps = vr.robustness_rows(p, controllers=controllers, friction_scales=fr, progress=ctx.progress)
     seeds = [] if args.no_iso else (args.iso_seeds or ([1, 2] if args.quick else list(range(1, 9))))
     iso = vr.iso_rows(p, seeds=seeds, progress=ctx.progress) if seeds else []
-    track = tracking_rows(p, ctx, ("fixed", "observer"))
+    track = tracking_rows(p, ctx, ("fixed", "observer", "state"))
 
     rows = []
     for r in steps:
@@ -97,13 +101,15 @@ def main(argv=None) -> int:
         for c in controllers:
             sel = [r for r in steps if r["axis"] == ax and r["controller"] == c
                    and (r["case"].startswith("mass") or r["scales"].get("friction") in vr.REQUIRED_FRICTION)]
+            if not sel:
+                continue                       # a Y-only controller on X
             n_ok = sum(r["meets_target"] for r in sel)
             summary[f"{ax}_{c}"] = {"cases_meeting_target": n_ok, "cases": len(sel)}
             rows.append(Row(f"{ax.upper()} {c}: required step cases meeting the target", None,
                             f"{n_ok}/{len(sel)}", "", "all", n_ok == len(sel)))
     for ax in ("x", "y"):
         A_t, R_t = vr.ISO_TARGET[ax]
-        for c in ("fixed", "observer"):
+        for c in ("fixed", "observer", "state"):
             sel = [r for r in iso if r["axis"] == ax and r["controller"] == c]
             if not sel:
                 continue

@@ -351,7 +351,6 @@ class CascadeGains:
     state_bandwidth: float = 0.0
     state_link_damping: float = 0.7
     state_integral_ratio: float = 0.3
-    state_hold_stiffness: float = 0.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -465,6 +464,61 @@ class CascadeGains:
         if axis == "y":
             d = dataclasses.replace(d, disturbance_psd=d.disturbance_psd_y)
         return base.with_estimators(velocity, friction, design=d)
+
+    @classmethod
+    def state_design(cls, p: VcmStageParams, axis: str = "y", design: CascadeDesign | None = None,
+                     *, stiction: str = "freeze") -> "CascadeGains":
+        """The Y axis with state feedback on the full-model observer
+        (``position_loop = "state"``): the design rule's feed-forward (inertia, friction,
+        viscous, back-EMF and the coil's lead of :class:`CoilProfile`), the spring,
+        integral and damping compensators replaced by pole placement on the coil, fin,
+        link and table states (:func:`~stagectl.stages.vcm_xy.cascade_observer.state_feedback_gain`),
+        and the observer's table and coil disturbance forces rejected (the table's
+        through the link deflection).
+
+        Why (measured with ``benchmarks/robustness.py``): the cascade's table loop
+        stiffness through the soft link is ``K = M w^2`` (about 7e4 N/m), so a friction
+        the compensator does not know (``F_f2/K``: tens of um) stays in the following
+        error, and an observer force added at the coil (the ``observer`` controller)
+        integrates against the table's stiction behind the link and hunts.  The
+        full-model observer separates the table force from the coil force (table
+        encoder, coil velocity), the state feedback puts it where it acts, and the
+        stick logic holds the estimates while the table is held by static friction.
+
+        Parameters
+        ----------
+        p : VcmStageParams
+            The model.
+        axis : {"y"}
+            Only Y has the compliant link.
+        design : CascadeDesign, optional
+            ``[control]`` design choices (default: ``p.design``).
+        stiction : {"freeze", "breakaway", "none"}
+            Stick logic of the state feedback (:data:`STICTION_MODES`).
+
+        References
+        ----------
+        .. [1] G. F. Franklin, J. D. Powell, M. Workman, *Digital Control of Dynamic
+           Systems*, 3rd ed., Addison-Wesley, 1998, ch. 8.
+        .. [2] C. D. Johnson, "Accommodation of external disturbances in linear regulator
+           and servomechanism problems", IEEE Trans. Automatic Control 16(6), 1971.
+        .. [3] D. Karnopp, "Computer simulation of stick-slip friction in mechanical
+           dynamic systems", J. Dyn. Syst. Meas. Control 107(1), 1985.
+        """
+        if axis != "y":
+            raise StagectlInputError(f"the state-feedback loop is the Y axis's (compliant link), "
+                                     f"got axis '{axis}'")
+        d = p.design if design is None else design
+        base = cls.design_rule(p, axis, d)
+        return dataclasses.replace(
+            base, friction_compensation="observer", velocity_estimator="diff",
+            observer_form="full", position_loop="state", stiction=stiction,
+            force_psd=d.force_psd, disturbance_psd=d.state_disturbance_psd_y,
+            coil_velocity_var=d.coil_velocity_var_y, state_bandwidth=d.state_bandwidth_y,
+            state_integral_ratio=d.state_integral_ratio_y,
+            state_link_damping=d.state_link_damping_y,
+            breakaway_rate=1000.0 if stiction == "breakaway" else 0.0,
+            label=base.label + f", state feedback {d.state_bandwidth_y:g} rad/s on the full observer")
 
     def with_estimators(self, velocity: str = "diff", friction: str = "fixed", *,
                         design: CascadeDesign | None = None) -> "CascadeGains":
@@ -754,9 +808,9 @@ _P_OH = _P_OK + 2 * NO
 # state feedback on the plant-model observer (Y, ``position_loop = "state"``): flag, number
 # of reference columns before the test signals, integral gain, link stiffness, stick
 # speed, then the gain row over the observer states (zero-padded to NO)
-(_P_SFON, _P_NREF, _P_SFKI, _P_SFKEQ, _P_SFST, _P_SFRATE, _P_SFKH, _P_SFFC, _P_SFFT,
- _P_SFMU) = range(_P_OH + 2 * NO, _P_OH + 2 * NO + 10)
-_P_SFK = _P_OH + 2 * NO + 10
+(_P_SFON, _P_NREF, _P_SFKI, _P_SFKEQ, _P_SFST, _P_SFRATE, _P_SFFC, _P_SFFT,
+ _P_SFMU) = range(_P_OH + 2 * NO, _P_OH + 2 * NO + 9)
+_P_SFK = _P_OH + 2 * NO + 9
 _P_SFR = _P_SFK + NO
 _NP = _P_SFR + NO
 # state layout: [0:6] position PI, [6:12] current PI, then
@@ -766,8 +820,9 @@ _S_POS, _S_CUR = 0, N_STATE
  _S_BRK, _S_SPREV) = range(2 * N_STATE, 2 * N_STATE + 17)
 _S_XHAT = 2 * N_STATE + 17
 # state feedback: integral of the table position error, stuck flag, held disturbances
-(_S_SFI, _S_SFSTK, _S_SFDT, _S_SFDC, _S_FCPREV, _S_FTPREV) = range(_S_XHAT + NO, _S_XHAT + NO + 6)
-_NS = _S_XHAT + NO + 6
+(_S_SFI, _S_SFSTK, _S_SFDT, _S_SFDC, _S_FCPREV, _S_FTPREV, _S_SFQ,
+ _S_SFX) = range(_S_XHAT + NO, _S_XHAT + NO + 8)
+_NS = _S_XHAT + NO + 8
 
 SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
 
@@ -882,7 +937,7 @@ def _breakaway(state, params, dcomp, vhat, vr, err, Tp):
 
 
 @njit(cache=True)
-def _state_feedback(state, params, ref, x, Tp):
+def _state_feedback(state, params, ref, x, vc, Tp):
     """Force of the state feedback on the plant-model observer (Y), as a voltage, and
     the disturbance compensation voltage it goes with; returns ``(u_sf, dcomp)``.
 
@@ -905,7 +960,7 @@ def _state_feedback(state, params, ref, x, Tp):
     xh = state[_S_XHAT:_S_XHAT + n]
     keq = params[_P_SFKEQ]
     vst = params[_P_SFST]
-    it, ic, iv = -1, -1, -1
+    it, ic, iv, iq = -1, -1, -1, -1
     for i in range(n):
         r = params[_P_SFR + i]
         if r == 5.0:
@@ -914,6 +969,8 @@ def _state_feedback(state, params, ref, x, Tp):
             ic = i
         elif r == 2.0:
             iv = i
+        elif r == 3.0:
+            iq = i
     dt_h = xh[it] if it >= 0 else 0.0
     dc_h = xh[ic] if ic >= 0 else 0.0
     if vst > 0.0:
@@ -923,12 +980,19 @@ def _state_feedback(state, params, ref, x, Tp):
                 state[_S_SFSTK] = 1.0
                 state[_S_SFDT] = dt_h
                 state[_S_SFDC] = dc_h
+                state[_S_SFQ] = xh[iq]
+                state[_S_SFX] = x
+            # the link deflection from the motion of its two ends (the coil's measured
+            # velocity, the table's encoder): the observer's model has no static friction
+            state[_S_SFQ] += Tp * vc
+            xh[iq] = state[_S_SFQ] - (x - state[_S_SFX])
+            xh[iv] = 0.0
             err = ref[0] - x
-            if abs(err) > params[_P_OEDB] and abs(xh[iv]) < vst:
+            if abs(err) > params[_P_OEDB]:
                 # break-away: while the table sticks off target, the held table force
                 # ramps so that the link is loaded towards the target; held while it slides
                 state[_S_SFDT] -= math.copysign(params[_P_SFRATE] * Tp, err)
-            dt_h, dc_h = state[_S_SFDT] - params[_P_SFKH] * err, state[_S_SFDC]
+            dt_h, dc_h = state[_S_SFDT], state[_S_SFDC]
             if it >= 0:
                 xh[it] = dt_h
             if ic >= 0:
@@ -1060,7 +1124,7 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
             if fn > 0.0:
                 # the friction-level state's regressor: the nominal friction, viscous included
                 state[_S_SPREV] = (ref[7] + ref[8] + params[_P_SFMU] * ref[6]) / fn
-            u_p, dcomp = _state_feedback(state, params, ref, x_pi, Tp)
+            u_p, dcomp = _state_feedback(state, params, ref, x_pi, y[3], Tp)
             v2_fb = vrf
         kv, kv0, kv1 = params[_P_KV], params[_P_KV0], params[_P_KV1]
         uc = (params[_P_KA] * ar + params[_P_KF] * sgn       # eqs 21, 22

@@ -262,6 +262,10 @@ class AxisObserver:
     state_breakaway_rate : float
         State feedback: while the table is stuck off target, the held table force
         ramps at this rate towards the target [N/s] (0: held only).
+    friction_regressor : tuple of float
+        Friction-level state of the ``full`` form: the nominal Coulomb friction of the
+        coil and of the table [N] and the viscous coefficient [N*s/m] it scales (zeros
+        without that state).
     """
 
     obs: StationaryObserver
@@ -283,7 +287,6 @@ class AxisObserver:
     state_stick_velocity: float = 0.0
     mass_split: float = 0.0
     state_breakaway_rate: float = 0.0
-    state_hold_stiffness: float = 0.0
     friction_regressor: tuple = (0.0, 0.0, 0.0)
 
     @classmethod
@@ -340,7 +343,6 @@ class AxisObserver:
                    state_stick_velocity=gains.stick_velocity if gains.stiction != "none" else 0.0,
                    state_breakaway_rate=(gains.breakaway_rate if gains.stiction == "breakaway"
                                          else 0.0),
-                   state_hold_stiffness=gains.state_hold_stiffness,
                    friction_regressor=((*_nominal_friction(p), float(p.mu)) if fscale
                                        else (0.0, 0.0, 0.0)),
                    coil_share=float(p.friction_coil_share),
@@ -373,15 +375,13 @@ class AxisObserver:
                 self.stick_band, self.coil_share,
                 float(self.labels.index("f_scale")) if "f_scale" in self.labels
                 else (n - 1) if self.friction_scale else -1.0]
-        sf = np.zeros(10 + 2 * NO)
+        sf = np.zeros(9 + 2 * NO)
         sf[1] = 5.0                                   # reference columns before the test signals
         if self.state_gain is not None:
             k = self.state_gain
-            sf[:10] = (1.0, 9.0, k[4], self.Keq, self.state_stick_velocity,
-                       self.state_breakaway_rate, self.state_hold_stiffness,
-                       self.friction_regressor[0], self.friction_regressor[1],
-                       self.friction_regressor[2])
+            sf[:9] = (1.0, 9.0, k[4], self.Keq, self.state_stick_velocity,
+                      self.state_breakaway_rate, *self.friction_regressor)
             gain, role = _state_roles(self.labels, k, self.mass_split)
-            sf[10:10 + len(gain)] = gain
-            sf[10 + NO:10 + NO + len(role)] = role
+            sf[9:9 + len(gain)] = gain
+            sf[9 + NO:9 + NO + len(role)] = role
         return np.concatenate([head, F.ravel(), G, Gt, K.ravel(), H.ravel(), sf])

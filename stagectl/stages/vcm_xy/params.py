@@ -50,6 +50,19 @@ class CascadeDesign(Validated):
         The same on Y [N^2/s] (slower: a faster estimate excites the fin-table link).
     force_psd : float
         Observer: intensity of the white force noise with the motor force [N^2*s].
+    state_bandwidth_y : float
+        Y state feedback (:meth:`CascadeGains.state_design`): the table's closed-loop
+        rigid-body poles [rad/s].
+    state_integral_ratio_y : float
+        Y state feedback: the integrator's pole as a fraction of ``state_bandwidth_y`` [1].
+    state_link_damping_y : float
+        Y state feedback: damping ratio of the closed-loop fin-table link mode [1].
+    state_disturbance_psd_y : float
+        Y state feedback: intensity of the rate of the observer's table and coil
+        disturbance forces [N^2/s].
+    coil_velocity_var_y : float
+        Y state feedback: variance of the coil velocity measurement in the full-model
+        observer [(m/s)^2].
     """
 
     Ki: float = param("A/V", default=0.1)
@@ -64,6 +77,11 @@ class CascadeDesign(Validated):
     disturbance_psd: float = param("N^2/s", check="nonnegative", default=1e5)
     disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e4)
     force_psd: float = param("N^2*s", check="nonnegative", default=1e-2)
+    state_bandwidth_y: float = param("rad/s", default=300.0)
+    state_integral_ratio_y: float = param("1", check="nonnegative", default=0.35)
+    state_link_damping_y: float = param("1", default=0.7)
+    state_disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e5)
+    coil_velocity_var_y: float = param("(m/s)^2", default=1e-6)
 
     def velocity_filter_for(self, axis: str) -> float:
         """The velocity-filter time constant of ``axis`` [s].

@@ -21,7 +21,13 @@ The controllers compared (:data:`CONTROLLERS`):
 - ``observer-friction``: the disturbance state a correction of the Coulomb friction
   level through the compensator's friction shape (learnt while moving, held at rest);
 - ``observer-model``: the plant-model observer form (Y: coil/fin and table with the
-  link, disturbances on both; X: the same as ``observer``).
+  link, disturbances on both; X: the same as ``observer``);
+- ``state`` (Y): :meth:`~stagectl.stages.vcm_xy.cascade.CascadeGains.state_design`, state
+  feedback on the full coil/fin/table observer with the table and coil disturbance
+  forces, the estimates held while the table sticks; ``state-none``: never held;
+  ``state-breakaway``: held, and the table force ramped towards the target while the
+  table sticks off it; ``state-friction``: one friction-level state scaling the nominal
+  friction instead of the two disturbance forces.
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ from ....metrics.step import step_metrics
 from ..params import VcmStageParams
 from ..scale import scale_vcm_params
 
-__all__ = ["CONTROLLERS", "FRICTION_SCALES", "MASS_SCALES", "controller", "step_case",
+__all__ = ["CONTROLLERS", "DEFAULT_CONTROLLERS", "Y_ONLY", "FRICTION_SCALES", "MASS_SCALES", "controller", "step_case",
            "robustness_rows", "meets_step_target", "STEP_TARGET", "iso_rows", "plot_settling",
            "cases", "TITLE", "run"]
 
@@ -45,7 +51,14 @@ __all__ = ["CONTROLLERS", "FRICTION_SCALES", "MASS_SCALES", "controller", "step_
 FRICTION_SCALES = (0.0, 0.5, 1.0, 2.0, 3.0)
 MASS_SCALES = (0.8, 1.2)
 CONTROLLERS = ("fixed", "observer", "observer-kf", "observer-breakaway", "observer-freeze",
-               "observer-friction", "observer-model")
+               "observer-friction", "observer-model", "state", "state-none", "state-breakaway",
+               "state-friction")
+#: The default controller per axis (what measures best in ``benchmarks/robustness.py``;
+#: the CLI's ``--friction`` default says the same): X the disturbance observer, Y the
+#: state feedback on the full-model observer.
+DEFAULT_CONTROLLERS = {"x": "observer", "y": "state"}
+#: controllers that exist on Y only (the state feedback through the compliant link)
+Y_ONLY = ("state", "state-none", "state-breakaway", "state-friction")
 #: The target of a robust step: settled into +-1.5 um within 75 ms, overshoot <= 1.5 %.
 STEP_TARGET = {"settling_time_s": 0.075, "overshoot_pct": 1.5}
 HEIGHT = 2e-3
@@ -89,6 +102,17 @@ def controller(p: VcmStageParams, axis: str, name: str,
     if name == "observer-model":
         return dataclasses.replace(CascadeGains.observer_design(p, axis, design),
                                    observer_form="model", coil_velocity_var=MODEL_COIL_VELOCITY_VAR)
+    if name in Y_ONLY and axis != "y":
+        raise StagectlInputError(f"controller {name!r} is the Y axis's, got axis '{axis}'")
+    if name == "state":
+        return CascadeGains.state_design(p, axis, design)
+    if name == "state-none":
+        return CascadeGains.state_design(p, axis, design, stiction="none")
+    if name == "state-breakaway":
+        return CascadeGains.state_design(p, axis, design, stiction="breakaway")
+    if name == "state-friction":
+        return dataclasses.replace(CascadeGains.state_design(p, axis, design),
+                                   disturbance_model="friction")
     raise StagectlInputError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
 
 
@@ -175,6 +199,8 @@ def robustness_rows(p: VcmStageParams, axes=("x", "y"), controllers=CONTROLLERS,
     rows = []
     for ax in axes:
         for name in controllers:
+            if name in Y_ONLY and ax != "y":
+                continue
             g = controller(p, ax, name, design)
             for label, sc in cases(friction_scales, mass_scales):
                 if progress is not None:
@@ -243,7 +269,7 @@ ISO_TARGET = {"x": (1.75e-6, 0.9e-6), "y": (1.5e-6, 0.8e-6)}
 REQUIRED_FRICTION = (0.0, 0.5, 1.0, 2.0)
 
 
-def iso_rows(p: VcmStageParams, axes=("x", "y"), controllers=("fixed", "observer"),
+def iso_rows(p: VcmStageParams, axes=("x", "y"), controllers=("fixed", "observer", "state"),
              seeds=range(1, 9), design: CascadeDesign | None = None, progress=None) -> list[dict]:
     """The simulated ISO 230-2 test (10 % friction spread between cycles, the error
     sources of :class:`~stagectl.stages.vcm_xy.experiments.iso.IsoErrorModel`) per axis,
@@ -267,6 +293,8 @@ def iso_rows(p: VcmStageParams, axes=("x", "y"), controllers=("fixed", "observer
     rows = []
     for ax in axes:
         for name in controllers:
+            if name in Y_ONLY and ax != "y":
+                continue
             g = controller(p, ax, name, design)
             for s in seeds:
                 if progress is not None:
@@ -299,7 +327,7 @@ def run(ctx):
     p, _ = load_vcm()
     res = ExperimentResult(name="vcm_robust", title=TITLE)
     fr = (0.0, 1.0, 2.0) if ctx.quick else FRICTION_SCALES
-    steps = robustness_rows(p, controllers=("fixed", "observer"), friction_scales=fr,
+    steps = robustness_rows(p, controllers=("fixed", "observer", "state"), friction_scales=fr,
                             mass_scales=() if ctx.quick else MASS_SCALES, progress=ctx.progress)
     for r in steps:
         req = r["case"].startswith("mass") or r["scales"].get("friction") in REQUIRED_FRICTION
@@ -311,8 +339,7 @@ def run(ctx):
                             f"{r['steady_state_error_m'] * 1e6:+.2f} um"))
     res.values["steps"] = steps
     if not ctx.quick:
-        default = {"x": "observer", "y": "fixed"}
-        for ax, name in default.items():
+        for ax, name in DEFAULT_CONTROLLERS.items():
             r = iso_rows(p, axes=(ax,), controllers=(name,), seeds=(ctx.seed,), progress=ctx.progress)[0]
             A, R = ISO_TARGET[ax]
             res.rows.append(Row(f"{ax.upper()} ISO 230-2 A / R, {name}, seed {ctx.seed}",
@@ -327,6 +354,7 @@ def run(ctx):
     res.notes = ("Controllers designed on the nominal model; the plant's friction (Fc, Fst, mu "
                  "together) and moving masses scaled. observer: disturbance-force observer "
                  "(stationary Kalman gain in the compiled loop) on top of KF*sign(v_r), X loop "
-                 "designed for 20 ms. The Y axis keeps the fixed compensator by default: "
-                 "the rigid-body observer fights the 67 Hz fin-table link (see the rows).")
+                 "designed for 20 ms (the X default). The rigid-body observer fights Y's 67 Hz "
+                 "fin-table link (see the rows); state: Y state feedback on the full "
+                 "coil/fin/table observer with table and coil disturbance forces (the Y default).")
     return res
