@@ -50,13 +50,19 @@ def register(sub) -> None:
     p.add_argument("--delay", type=_nonnegative_int, default=0, metavar="N",
                    help="computation delay in samples at each controller output (default 0, "
                         "the simulator's timing)")
+    p.add_argument("--friction", choices=("fixed", "observer"),
+                   help="VCM: friction compensation of the cascade, as in stagectl step (default: "
+                        "X observer with --gains design-rule -- the in-loop disturbance observer, "
+                        "X's default controller -- else fixed; the Y state-feedback loop is not "
+                        "linearised)")
     p.add_argument("--plot", metavar="DIR", help="write Bode, Nyquist and sensitivity PNGs here")
     p.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
     p.set_defaults(func=run)
 
 
 def build_loops(stage: str, gains: str | None = None, *, model: str | None = None,
-                controller: str = "pid", notch: float | None = None, delay: int = 0):
+                controller: str = "pid", notch: float | None = None, delay: int = 0,
+                friction: str | None = None):
     """``(loops, label, order)`` for a stage name of :data:`STAGES`.
 
     Parameters
@@ -73,13 +79,16 @@ def build_loops(stage: str, gains: str | None = None, *, model: str | None = Non
         PZT notch frequency [Hz].
     delay : int
         Computation delay [samples].
+    friction : {"fixed", "observer"}, optional
+        VCM friction compensation (default: X ``observer`` with the design rule, else
+        ``fixed``).
     """
     from ..analysis.loops import VCM_LOOP_ORDER
     from ..stages.pzt_xy.loops import pzt_pid_loops
     from ..stages.vcm_xy.loops import vcm_cascade_loops
 
     if stage.startswith("vcm-"):
-        from ..stages.vcm_xy.cascade import CascadeDesign, resolve_gains
+        from ..stages.vcm_xy.cascade import CascadeDesign, CascadeGains, resolve_gains
         from ..stages.vcm_xy.params import load_vcm
 
         if notch is not None:
@@ -87,10 +96,19 @@ def build_loops(stage: str, gains: str | None = None, *, model: str | None = Non
         axis = stage[-1]
         spec = gains or "design-rule"
         params, _ = load_vcm(model)
-        g = resolve_gains(spec, params, axis, CascadeDesign.from_model(model))
+        design = CascadeDesign.from_model(model)
+        g = resolve_gains(spec, params, axis, design)
+        if friction is None:
+            friction = "observer" if axis == "x" and spec == "design-rule" else "fixed"
+        if friction == "observer":
+            g = (CascadeGains.observer_design(params, axis, design) if spec == "design-rule"
+                 else g.with_estimators("diff", "observer", design=design))
         return vcm_cascade_loops(params, axis, g, delay_samples=delay), g.label, VCM_LOOP_ORDER
     if stage == "pzt-xy":
         from ..stages.pzt_xy.params import load_pzt
+
+        if friction is not None:
+            raise StagectlInputError("--friction applies to the VCM stages only")
 
         if gains not in (None, "model"):
             raise StagectlInputError(f"--gains {gains}: the PZT stage takes its PID from the "
@@ -166,7 +184,7 @@ def run(args: argparse.Namespace) -> int:
     out_dir = check_writable_dir(Path(args.plot)) if args.plot else None
     loops, label, order = build_loops(args.stage, args.gains, model=args.model,
                                       controller=args.controller, notch=args.notch,
-                                      delay=args.delay)
+                                      delay=args.delay, friction=args.friction)
     margins = analyse(loops)
     result = {"stage": args.stage, "gains": args.gains or ("model" if args.stage == "pzt-xy"
                                                             else "design-rule"),

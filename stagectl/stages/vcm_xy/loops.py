@@ -5,7 +5,9 @@ from __future__ import annotations
 
 
 import control as ct
+import numpy as np
 
+from ...errors import StagectlInputError
 from ...analysis.loops import Loop, connect, gain_block, negated, VCM_LOOP_ORDER
 from ...analysis.systems import delay, lift, rename, sampled, subsystem, upsample
 from ...control.pid import DiscretePID
@@ -31,6 +33,34 @@ def _velocity_estimator(source: str, Tp: float, tf: float) -> ct.StateSpace:
                  name="velocity_estimate")
 
 
+def _observer_block(p, axis: str, gains, Tp: float) -> ct.StateSpace:
+    """The in-loop disturbance observer of the kernel (``_observer_update``), linearised:
+    at tick ``k`` the prediction from ``x_hat[k-1]`` and the last period's motor force
+    ``KF i`` (here the coil current sampled at the previous tick), the update with the
+    encoder; output ``U_d = -friction_gain d_hat / g``, the compensation voltage.  The
+    fixed friction compensation is a known input, constant in a linearisation."""
+    from .cascade_observer import AxisObserver
+
+    if gains.position_loop != "cascade" or gains.velocity_estimator != "diff":
+        raise StagectlInputError("the loop analysis linearises the cascade with the observer's "
+                                 "force estimate only (--friction observer, --velocity diff)")
+    ob = AxisObserver.design(p, axis, gains)
+    o = ob.obs
+    if o.H.shape[0] != 1:
+        raise StagectlInputError("the loop analysis linearises the encoder-only observer forms")
+    n = o.n
+    IKH = np.eye(n) - o.K @ o.H
+    Fo, Go = IKH @ o.F, IKH @ o.G * ob.KF
+    cd = np.zeros((1, n))
+    cd[0, n - o.n_disturbances:] = -ob.friction_gain / ob.g
+    A = np.block([[Fo, Go], [np.zeros((1, n)), np.zeros((1, 1))]])
+    B = np.block([[o.K, np.zeros((n, 1))], [np.zeros((1, 1)), np.ones((1, 1))]])
+    C = np.hstack([cd @ Fo, cd @ Go])
+    D = np.hstack([cd @ o.K, np.zeros((1, 1))])
+    return ct.ss(A, B, C, D, Tp, inputs=["pos_table", "i_coil"], outputs=["U_d"],
+                 states=[f"xhat_{lab}" for lab in ob.labels] + ["i_prev"], name="observer")
+
+
 def vcm_cascade_loops(p, axis: str, gains, *, delay_samples: int = 0) -> dict[str, Loop]:
     """The current, velocity and position loops of the VCM cascade on one axis.
 
@@ -51,6 +81,14 @@ def vcm_cascade_loops(p, axis: str, gains, *, delay_samples: int = 0) -> dict[st
     dict of str to Loop
         ``"current"`` (at ``1/current_rate``), ``"velocity"`` and ``"position"``
         (at ``1/position_rate``).
+
+    Notes
+    -----
+    With ``gains.friction_compensation == "observer"`` the in-loop disturbance observer
+    is part of the outer controller (:func:`_observer_block`): it measures the encoder
+    and the coil current, so the position loop is broken at the position PI only (the
+    observer keeps its encoder) and the current loop sees the observer's current input
+    closed.  The Y state-feedback loop and the Kalman velocity are not linearised here.
     """
     from .plants import vcm_axis_with_drive
 
@@ -75,10 +113,14 @@ def vcm_cascade_loops(p, axis: str, gains, *, delay_samples: int = 0) -> dict[st
         outer.append(ct.ss([[1.0]], [[-Tp]], [[g.Kpc]], [[-g.Kpc * Tp]], Tp, inputs=["vel_coil"],
                            outputs=["U_pc"], states=["coil_error"], name="coil_position"))
         terms.append("U_pc")
+    if gains.friction_compensation == "observer":
+        outer.append(_observer_block(p, axis, g, Tp))
+        terms.append("U_d")
     outer += [ct.summing_junction(inputs=terms, output="U_c", dt=Tp, name="sum_Uc"),
               gain_block(g.Ki, "U_c", "i_ref0", Tp, "current_reference"),
               delay("i_ref0", "i_ref", delay_samples, Tp, name="outer_delay")]
-    measured = sorted({"pos_table", vsrc}, key=outs.index)
+    measured = sorted({"pos_table", vsrc} | ({"i_coil"} if "U_d" in terms else set()),
+                      key=outs.index)
 
     inner = connect([P, cur_pi, cur_delay], ["i_ref"], outs + ["u_cmd"], "current_loop")
     inner_slow = lift(inner, N, name="current_loop_lifted")

@@ -1,5 +1,6 @@
 """Loop analysis in the frequency domain: margins, Ms / Mt and bandwidths of every loop
-(VCM cascade on both axes with the design-rule and the paper's gains, the PZT stage's
+(VCM cascade on both axes with the design-rule and the paper's gains, and on X with the
+disturbance observer in the loop (its default), the PZT stage's
 PID), the nesting of the cascade, the flexure resonance, and a simulated FRF
 measurement on the nonlinear VCM model against the linearised loops."""
 
@@ -13,7 +14,7 @@ from ..frf import simulated_vcm_frf
 from ....analysis.loops import analyse, check_nesting
 from ...pzt_xy.loops import pzt_pid_loops
 from ..loops import vcm_cascade_loops
-from ..cascade import resolve_gains
+from ..cascade import CascadeGains, resolve_gains
 from ....errors import StagectlInputError
 from ..params import load_vcm
 from ....report import ExperimentContext, ExperimentResult, Row
@@ -45,8 +46,11 @@ def loop_table(p) -> tuple[list[Row], dict]:
     """
     rows, values = [], {}
     for axis in ("x", "y"):
-        for spec in ("design-rule", "paper-sim", "paper-exp"):
-            g = resolve_gains(spec, p, axis)
+        specs = ["design-rule", "paper-sim", "paper-exp"] + (["observer"] if axis == "x" else [])
+        for spec in specs:
+            # "observer": X's default, the disturbance observer in the loop (stiffer design)
+            g = (CascadeGains.observer_design(p, axis) if spec == "observer"
+                 else resolve_gains(spec, p, axis))
             m = analyse(vcm_cascade_loops(p, axis, g))
             key = f"vcm-{axis} {spec}"
             values[key] = {k: {q: getattr(v, q) for q in _KEYS} for k, v in m.items()}
