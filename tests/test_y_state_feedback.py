@@ -109,3 +109,27 @@ def test_cli_state_flag_errors_name_the_flag(capsys):
 
 def test_defaults_agree_between_cli_and_benchmark():
     assert DEFAULT_FRICTION == vr.DEFAULT_CONTROLLERS
+
+
+def test_linearised_observer_attributes_a_force_on_a_still_table_to_the_disturbance():
+    # the observer block of the loop analysis: a coil current with the table held still
+    # is taken as a load of -KF i, compensated by U_d = KF i / g = i / Ki (steady state)
+    import control as ct
+
+    from stagectl.stages.vcm_xy.loops import _observer_block
+
+    g = CascadeGains.observer_design(P, "x")
+    blk = _observer_block(P, "x", g, 1.0 / g.position_rate)
+    dc = ct.dcgain(blk[0, 1])
+    assert dc == pytest.approx(1.0 / g.Ki, rel=1e-6)
+
+
+def test_loops_cli_describes_the_x_default_with_its_observer(capsys):
+    import json
+
+    assert main(["loops", "--stage", "vcm-x", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert "friction observer" in out["label"]
+    assert all(v["stable"] for v in out["loops"].values())
+    assert main(["loops", "--stage", "pzt-xy", "--friction", "observer"]) == 2
+    assert "VCM stages only" in capsys.readouterr().err

@@ -79,6 +79,23 @@ disturbance estimate is added to the force compensation (``-d_hat / (Ki KF)``), 
 friction, load and inertia the fixed compensators do not know are compensated
 (:meth:`CascadeGains.observer_design`).
 
+State feedback on the full-model observer (Y)
+---------------------------------------------
+With ``position_loop = "state"`` (:meth:`CascadeGains.state_design`) the Y axis keeps the
+feed-forward above (inertia, friction, viscous, back-EMF, the coil's lead) but replaces
+the spring, integral and damping compensators by state feedback on the observer of the
+coil, fin, link and table (``observer_form = "full"``: table encoder and coil velocity
+measured, a table and a coil disturbance force): the gains place the table's poles at
+``state_bandwidth`` and damp the 67 Hz link
+(:func:`~stagectl.stages.vcm_xy.cascade_observer.state_feedback_gain`), the coil's
+reference is the lead ``d`` plus the deflection ``-d_t/Keq`` the estimated table force
+needs, and ``-(d_t + d_c)`` is added to the motor force.  While reference and table
+rest, the table is held by static friction the observer's model does not have: the
+estimates are held (``stiction = "freeze"``), the link deflection is taken from the
+motion of its two ends, and the state feedback's integral acts alone.  The reference
+then carries four more columns (lead ``d``, table velocity, nominal coil and table
+friction), and the test signals of a frequency-response measurement follow them.
+
 The coil-position term (Y)
 --------------------------
 The lead ``d`` of eq 32 reaches the coil only as the velocity ``v_r + d'`` of the
@@ -1165,7 +1182,7 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
     u[5] = state[_S_DHAT]
 
 
-def p_kf_shape(g: CascadeGains, v):
+def _friction_shape(g: CascadeGains, v):
     """The friction compensator's shape of eq 22 with the Stribeck factor of eq 5 at the
     velocities ``v`` (``sgn`` of the kernel, 1 at speed) [1].
 
@@ -1266,7 +1283,9 @@ class CascadeController:
 
     def reference(self, t) -> np.ndarray:
         """``(N, 5)`` rows ``[x_r(t), v_r(t), a_r(t + lead), v_r(t + lead), a_f(t + lead)]``
-        at times ``t`` [s] (``a_f``: the friction forces / M included in the third column).
+        at times ``t`` [s] (``a_f``: the friction forces / M included in the third column);
+        with ``position_loop = "state"`` ``(N, 9)``: then the coil's lead ``d(t)`` [m], the
+        table's ``v_r(t)`` and the nominal coil and table friction forces at ``t + lead`` [N].
 
         With a :class:`CoilProfile` the velocity reference of the damping loop is the
         coil's, ``v_r + d'``, and the acceleration column carries the coil's extra
@@ -1320,7 +1339,7 @@ class CascadeController:
             g = self.gains
             kf = self.observer.KF if self.observer is not None else 0.0
             cols = [np.zeros_like(v), s.vel[j], np.zeros_like(v),
-                    kf * g.KF * g.Ki * p_kf_shape(g, f.vel[j])]
+                    kf * g.KF * g.Ki * _friction_shape(g, f.vel[j])]
         return np.ascontiguousarray(np.column_stack([s.pos[j], v, a + af, f.vel[j], af] + cols))
 
     def _coil_terms(self):

@@ -78,7 +78,7 @@ class CascadeDesign(Validated):
     disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e4)
     force_psd: float = param("N^2*s", check="nonnegative", default=1e-2)
     state_bandwidth_y: float = param("rad/s", default=300.0)
-    state_integral_ratio_y: float = param("1", check="nonnegative", default=0.35)
+    state_integral_ratio_y: float = param("1", check="nonnegative", default=1.0)
     state_link_damping_y: float = param("1", default=0.7)
     state_disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e5)
     coil_velocity_var_y: float = param("(m/s)^2", default=1e-6)
