@@ -39,9 +39,7 @@ def test_full_observer_model_has_the_plants_mechanical_modes():
     assert 67.0 < link_frequency(P) / (2 * np.pi) < 68.0
 
 
-def test_pole_placement_puts_the_closed_loop_poles_where_asked():
-    g = CascadeGains.state_design(P)
-    k = state_feedback_gain(P, g)
+def _closed_loop_poles(g):
     A, B, *_ = _model(P, "y", "model")
     dt = 1.0 / g.position_rate
     n = A.shape[0]
@@ -51,10 +49,22 @@ def test_pole_placement_puts_the_closed_loop_poles_where_asked():
     M[:n + 1, :n + 1], M[:n + 1, n + 1:] = Aa, np.vstack([B, [[0.0]]])
     E = scipy.linalg.expm(M * dt)
     F, G = E[:n + 1, :n + 1], E[:n + 1, n + 1:]
-    s = np.log(np.linalg.eigvals(F - G @ k[None, :]).astype(complex)) / dt
+    k = state_feedback_gain(P, g)
     w, zl, wl = g.state_bandwidth, g.state_link_damping, link_frequency(P)
     want = np.array([-w, -w, -g.state_integral_ratio * w,
                      wl * (-zl + 1j * np.sqrt(1 - zl * zl)), wl * (-zl - 1j * np.sqrt(1 - zl * zl))])
+    return F - G @ k[None, :], want, dt
+
+
+def test_pole_placement_puts_the_closed_loop_poles_where_asked():
+    g = CascadeGains.state_design(P)
+    # the design's triple pole (integrator at the table's pair): compare characteristic
+    # polynomials, whose coefficients are well conditioned where repeated roots are not
+    Acl, want, dt = _closed_loop_poles(g)
+    np.testing.assert_allclose(np.poly(Acl), np.real(np.poly(np.exp(want * dt))), atol=1e-9)
+    # distinct integrator pole: the eigenvalues themselves
+    Acl, want, dt = _closed_loop_poles(dataclasses.replace(g, state_integral_ratio=0.35))
+    s = np.log(np.linalg.eigvals(Acl).astype(complex)) / dt
     np.testing.assert_allclose(np.sort_complex(s), np.sort_complex(want), rtol=2e-3)
     # without the integrator the last gain is zero and the four poles still land
     g0 = dataclasses.replace(g, state_integral_ratio=0.0)
