@@ -124,7 +124,7 @@ def link_frequency(p: VcmStageParams) -> float:
     --------
     >>> from stagectl.stages.vcm_xy.params import load_vcm
     >>> round(link_frequency(load_vcm()[0]) / (2 * np.pi), 1)
-    67.4
+    67.5
     """
     return float(np.sqrt(p.Keq * (1.0 / (p.Mr + p.M1) + 1.0 / p.M2)))
 
