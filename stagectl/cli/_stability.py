@@ -23,8 +23,9 @@ def check_linear_loops(params, axis: str, gains, *, what: str) -> None:
     """Refuse gains whose linearised VCM cascade has an unstable closed loop.
 
     The linearisation is the cascade of :func:`stagectl.stages.vcm_xy.loops.vcm_cascade_loops`
-    (backward-difference velocity, no observer).  When the gains run other estimators
-    (the Kalman filter, the disturbance observer) the closed loop differs, so an
+    (backward-difference velocity, with the disturbance observer when the gains run it).
+    Forms it does not linearise (the Kalman velocity, the Y state-feedback loop) are
+    checked on the plain cascade of the same gains; their closed loop differs, so an
     unstable linearisation is only logged as a warning there.
 
     Parameters
@@ -48,7 +49,12 @@ def check_linear_loops(params, axis: str, gains, *, what: str) -> None:
     from ..analysis.margins import STABILITY_TOL
     from ..stages.vcm_xy.loops import vcm_cascade_loops
 
-    loops = vcm_cascade_loops(params.first(), axis, gains)
+    import dataclasses
+
+    held = (gains.velocity_estimator == "diff" and gains.position_loop == "cascade")
+    plain = gains if held else dataclasses.replace(
+        gains, velocity_estimator="diff", friction_compensation="fixed", position_loop="cascade")
+    loops = vcm_cascade_loops(params.first(), axis, plain)
     # every loop's closed loop is the whole cascade: the outer loop first (its rate)
     for name, lp in reversed(list(loops.items())):
         with np.errstate(all="ignore"):
@@ -61,12 +67,10 @@ def check_linear_loops(params, axis: str, gains, *, what: str) -> None:
                        f"(axis {axis}, {1 / lp.dt:g} Hz) with a closed-loop pole at |z| = {radius:.4g} "
                        f"> 1 (growing {np.log(radius) / lp.dt:.3g} /s); "
                        "see stagectl loops for its margins")
-            plain = (getattr(gains, "velocity_estimator", "diff") == "diff"
-                     and getattr(gains, "friction_compensation", "fixed") == "fixed")
-            if plain:
+            if held:
                 raise StagectlInputError(message)
-            log.warning("warning: %s (the run's estimators are not in the linearisation)",
-                        message)
+            log.warning("warning: %s (the run's estimator or state loop is not in the "
+                        "linearisation)", message)
             return
 
 

@@ -216,8 +216,9 @@ def cascade_problem(args, axis: str, Ks: float, observer: bool = False):
 
 def start_gains(params, model_path, axis: str, args):
     """The starting gains: the controller ``stagectl step`` runs on ``axis`` by default
-    (X: the design rule with the disturbance observer; Y: the design rule with the fixed
-    friction compensation), or the ``--velocity`` / ``--friction`` given.
+    (X: the design rule with the disturbance observer), the design rule with the fixed
+    friction compensation on Y (whose default state-feedback loop is designed by pole
+    placement, not tuned), or the ``--velocity`` / ``--friction`` given.
 
     Parameters
     ----------
@@ -236,6 +237,12 @@ def start_gains(params, model_path, axis: str, args):
     design = CascadeDesign.from_model(model_path)
     friction = getattr(args, "friction", None) or DEFAULT_FRICTION[axis]
     velocity = getattr(args, "velocity", None) or DEFAULT_VELOCITY[axis]
+    if friction == "state":
+        if getattr(args, "friction", None) == "state":
+            raise StagectlInputError("--friction state: the tuner poses the cascade (fixed or "
+                                     "observer friction compensation); the Y state-feedback "
+                                     "loop is designed by pole placement, not tuned")
+        friction = "fixed"       # Y's default state loop is not a tuning structure
     if friction == "observer":
         return CascadeGains.observer_design(params, axis, design, velocity=velocity,
                                             friction=friction)
