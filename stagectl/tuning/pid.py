@@ -40,7 +40,7 @@ from ..control.pid import DiscretePID, PIDController
 from ..errors import StagectlInputError
 from ..sim import SampledPlant, simulate
 
-__all__ = ["PidTuner", "TuningResult"]
+__all__ = ["PidTuner", "TuningResult", "casadi_pid_step"]
 
 
 @dataclass(frozen=True)
@@ -322,3 +322,54 @@ class PidTuner:
                 best = r
         return self._result(plant, best.x * scale, f"scipy nelder-mead: {best.message}", count[0],
                             time.perf_counter() - t0)
+
+
+def casadi_pid_step(state, gains, r, y, *, dt: float, u_min, u_max, b: float = 1.0,
+                    c: float = 0.0, anti_windup: str = "clamp"):
+    """One sample of :func:`stagectl.control.pid.pid_step` (automatic mode) in CasADi.
+
+    The same arithmetic as the numba controller, written on CasADi symbols so that a
+    rolled-out loop has exact derivatives with respect to the gains: parallel form,
+    backward-Euler filtered derivative, forward-Euler integral, output limits and the
+    ``"clamp"`` (conditional integration) or ``"none"`` anti-windup.
+
+    Parameters
+    ----------
+    state : casadi.SX or casadi.MX, shape (4,)
+        Integrator [u], filtered derivative [u], previous derivative error [y] and the
+        first-sample flag (1: no previous sample), as :func:`pid_step` keeps them
+        (its ``S_I, S_D, S_ED, S_FIRST`` entries).
+    gains : casadi.SX or casadi.MX, shape (4,)
+        ``kp`` [u/y], ``ki`` [u/(y*s)], ``kd`` [u*s/y] and the derivative filter
+        time constant ``tf`` [s].
+    r, y : casadi.SX or casadi.MX
+        Reference and measurement this sample [y].
+    dt : float
+        Sample period [s].
+    u_min, u_max : float or casadi.SX or casadi.MX
+        Output limits this sample [u].
+    b, c : float
+        Set-point weights of the proportional and derivative terms [1].
+    anti_windup : {"clamp", "none"}
+        Anti-windup strategy (back-calculation is not provided).
+
+    Returns
+    -------
+    (u, u_unlimited, new_state)
+        The limited output, the output before the limits [u], and the next state.
+    """
+    if anti_windup not in ("clamp", "none"):
+        raise StagectlInputError(f"anti_windup={anti_windup!r}: the CasADi PID has 'clamp' "
+                                 "and 'none'")
+    integ, dfilt, ed_prev, first = state[0], state[1], state[2], state[3]
+    kp, ki, kd, tf = gains[0], gains[1], gains[2], gains[3]
+    ed = c * r - y
+    ed_prev = ca.if_else(first != 0, ed, ed_prev)
+    d = (tf * dfilt + kd * (ed - ed_prev)) / (tf + dt)
+    u = kp * (b * r - y) + integ + d
+    u_sat = ca.fmin(ca.fmax(u, u_min), u_max)
+    di = dt * ki * (r - y)
+    if anti_windup == "clamp":
+        hold = ca.logic_or(ca.logic_and(u > u_max, di > 0), ca.logic_and(u < u_min, di < 0))
+        di = ca.if_else(hold, 0.0, di)
+    return u_sat, u, ca.vertcat(integ + di, d, ed, 0.0)

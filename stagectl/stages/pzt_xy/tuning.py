@@ -1,0 +1,971 @@
+r"""Tuning of the PZT stage's discrete PID + inverse-hysteresis feed-forward (CasADi/IPOPT).
+
+The loop tuned is the one the experiments run (thesis eq 7-9/7-10): per axis
+``u = P^-1(y_d) + u_PID``, the feed-forward from the Preisach model identified on the
+stage, the PID of :class:`stagectl.control.pid.DiscretePID` (clamp anti-windup, its
+limits following the feed-forward), the drive amplifier, the true stack hysteresis
+(rate-dependent Prandtl-Ishlinskii plays), log creep and the flexure stage.  The
+feed-forward voltage depends only on the reference, so it is computed once; the rest
+of the chain is rolled out tick by tick in CasADi (the PID by
+:func:`stagectl.tuning.pid.casadi_pid_step`, the same arithmetic as the simulator's),
+so IPOPT gets exact derivatives of
+
+.. math::
+
+    \min_{K_p, K_i, K_d, T_f,\, \epsilon} \; \epsilon + w\,\overline{e_{rms}}
+    \quad \text{s.t.} \quad |e^s_k| \le \epsilon \;\; \forall s, k, \qquad
+    y^{step}_k \le (1 + \mathrm{os})\,H, \qquad
+    |y^{step}_k - H| \le b\,H \;\; (t_k \ge t_{step} + t_s),
+    \qquad u^s_k \le u_{max},
+
+with :math:`e^s_k` the tracking error of the sinusoid (percent of its range) on
+plant scenario :math:`s` (actuator stroke, amplifier bandwidth and damping,
+hysteresis rate dependence and memoryless share, creep, PZT stiffness, stage mass;
+:func:`pzt_scenarios`), and the step constraints on the nominal plant.  The max is
+posed as an epigraph (``epsilon``), so the objective is the worst case over the
+scenarios.  The compensator stays the one identified on the nominal stage: on the
+other scenarios it faces a true actuator it was not identified on.
+
+The result is verified on the full simulator (:func:`verify_pzt_gains`: the
+experiments' sinusoid and step with sensor noise, nominal and perturbed plants);
+those figures are what is reported and written to the gains file.
+:func:`derivative_free_pzt` solves the same problem with Nelder-Mead on the full
+simulator, for comparison.
+
+References
+----------
+.. [1] J. Huang, "Design, Modeling and Control of a Compliant Parallel XY Micro-motion
+   Stage with Complete Decoupling Property", MSc thesis, University of Macau, 2011,
+   sections 7.2 and 8.4.
+.. [2] A. Waechter, L. T. Biegler, "On the implementation of an interior-point filter
+   line-search algorithm for large-scale nonlinear programming", Math. Programming
+   106(1), 25-57, 2006.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ...errors import StagectlInputError
+
+__all__ = ["SCENARIO_FIELDS", "DEFAULT_SCENARIO_RANGES", "PztScenario", "pzt_scenarios",
+           "PztTuningProblem", "PztTuningResult", "PztPidTuner", "PztGains",
+           "feedforward_voltages", "sinusoid_run", "step_run", "verify_pzt_gains",
+           "derivative_free_pzt", "simulator_cost"]
+
+#: scenario factor name -> (which parameter set, table, field)
+SCENARIO_FIELDS = {
+    "stroke": ("pzt", "hysteresis", "free_stroke"),
+    "amplifier_frequency": ("pzt", "amplifier", "natural_frequency"),
+    "amplifier_damping": ("pzt", "amplifier", "damping_ratio"),
+    "rate_time": ("pzt", "stack", "rate_time"),
+    "static_fraction": ("pzt", "stack", "static_fraction"),
+    "creep": ("pzt", "creep", "per_decade"),
+    "pzt_stiffness": ("flexure", "pzt", "stiffness"),
+    "density": ("flexure", "material", "density"),
+}
+#: default factor ranges of the scenarios (log-uniform draws)
+DEFAULT_SCENARIO_RANGES = {
+    "stroke": (0.9, 1.1), "amplifier_frequency": (0.85, 1.15),
+    "amplifier_damping": (0.85, 1.15), "rate_time": (0.5, 2.0),
+    "static_fraction": (0.9, 1.1), "creep": (0.5, 2.0),
+    "pzt_stiffness": (0.8, 1.2), "density": (0.8, 1.2),
+}
+
+
+@dataclass(frozen=True)
+class PztGains:
+    """Gains of the PZT PID (SI).
+
+    Attributes
+    ----------
+    kp, ki, kd : float
+        Proportional [V/m], integral [V/(m*s)] and derivative [V*s/m] gains.
+    tf : float
+        Derivative filter time constant [s].
+    """
+
+    kp: float
+    ki: float
+    kd: float
+    tf: float
+
+    @classmethod
+    def from_params(cls, p) -> "PztGains":
+        """The model file's ``[control]`` gains.
+
+        Parameters
+        ----------
+        p : PztStageParams
+            Stage parameters.
+        """
+        c = p.control
+        return cls(c.kp, c.ki, c.kd, c.tf)
+
+    def as_array(self) -> np.ndarray:
+        """``[kp, ki, kd, tf]``."""
+        return np.array([self.kp, self.ki, self.kd, self.tf])
+
+    def to_dict(self) -> dict:
+        """``{"kp": ..., "ki": ..., "kd": ..., "tf": ...}`` (SI)."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class PztScenario:
+    """A plant scenario: factors on named parameters (:data:`SCENARIO_FIELDS`).
+
+    Attributes
+    ----------
+    factors : dict
+        ``{name: factor}`` [1]; names missing keep the nominal value.
+    """
+
+    factors: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        for k, v in self.factors.items():
+            if k not in SCENARIO_FIELDS:
+                raise StagectlInputError(f"scenario factor '{k}': not one of "
+                                         f"{', '.join(SCENARIO_FIELDS)}")
+            if not (math.isfinite(v) and v > 0):
+                raise StagectlInputError(f"scenario factor {k}={v} must be > 0")
+
+    def apply(self, p, fp):
+        """The scaled parameters.
+
+        Parameters
+        ----------
+        p : PztStageParams
+            Nominal PZT stage parameters.
+        fp : FlexureStageParams
+            Nominal flexure parameters.
+
+        Returns
+        -------
+        (PztStageParams, FlexureStageParams)
+        """
+        sets = {"pzt": p, "flexure": fp}
+        for name, f in self.factors.items():
+            which, table, attr = SCENARIO_FIELDS[name]
+            obj = sets[which]
+            sub = getattr(obj, table)
+            sets[which] = dataclasses.replace(obj, **{table: dataclasses.replace(
+                sub, **{attr: getattr(sub, attr) * f})})
+        return sets["pzt"], sets["flexure"]
+
+
+def pzt_scenarios(n: int, ranges: dict | None = None, *, seed: int = 0) -> list[PztScenario]:
+    """The nominal plant, then ``n - 1`` seeded log-uniform draws of every factor.
+
+    Parameters
+    ----------
+    n : int
+        Number of scenarios (>= 1; the first is nominal).
+    ranges : dict, optional
+        ``{name: (lo, hi)}`` factor ranges; default :data:`DEFAULT_SCENARIO_RANGES`.
+    seed : int
+        Seed of the :class:`numpy.random.Generator` of the draws.
+    """
+    if not (isinstance(n, (int, np.integer)) and n >= 1):
+        raise StagectlInputError(f"scenarios={n} must be a whole number >= 1")
+    ranges = dict(DEFAULT_SCENARIO_RANGES if ranges is None else ranges)
+    for k, (lo, hi) in ranges.items():
+        if k not in SCENARIO_FIELDS:
+            raise StagectlInputError(f"scenario range '{k}': not one of {', '.join(SCENARIO_FIELDS)}")
+        if not (0 < lo <= hi and math.isfinite(hi)):
+            raise StagectlInputError(f"scenario range {k}=({lo}, {hi}) must satisfy 0 < lo <= hi")
+    rng = np.random.default_rng(seed)
+    out = [PztScenario({})]
+    for _ in range(int(n) - 1):
+        out.append(PztScenario({k: float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+                                for k, (lo, hi) in ranges.items()}))
+    return out
+
+
+@dataclass(frozen=True)
+class PztTuningProblem:
+    """What the PZT PID + feed-forward is tuned for.
+
+    Attributes
+    ----------
+    frequency : float
+        Sinusoid frequency [Hz] (the thesis's 0.04 Hz).
+    lo, hi : float
+        Range of the sinusoid ``lo + (hi - lo)(1 - cos 2 pi f t)/2`` [m].
+    duration : float or None
+        Rolled-out time of the sinusoid [s]; None: one period.
+    step_height : float
+        Height of the step whose overshoot and settling are constrained [m].
+    step_time : float
+        Time of the step [s].
+    step_duration : float
+        Rolled-out time of the step run [s].
+    max_overshoot : float
+        Largest overshoot of the step [1].
+    settle_time : float
+        The step must be inside ``settle_band`` this long after the step [s].
+    settle_band : float
+        Half-width of the settling band, fraction of the step [1].
+    rms_weight : float
+        Weight ``w`` of the mean RMS error beside the worst max error [1].
+    decimate : int
+        Every ``decimate``-th tick enters the max-error constraints.
+    max_iter : int
+        IPOPT iterations per trust-region round.
+    starts : tuple of tuple
+        Grid of candidate starts, factors on the start gains ``(kp, ki, kd, tf)`` [1].
+    n_starts : int
+        Starts refined by IPOPT, the best-scored grid points.
+    trust_region : float
+        First box of each IPOPT round, a factor around the current gains [1] (grown
+        after an accepted round, shrunk after a rejected one).
+    rounds : int
+        Trust-region rounds per start.
+    bounds : tuple of tuple
+        ``((lo, hi), ...)`` of ``kp`` [V/m], ``ki`` [V/(m*s)], ``kd`` [V*s/m], ``tf`` [s].
+    noise_seed : int
+        Seed of the sensor-noise realisations in the rolled-out loop, one per scenario
+        (the verification draws its own).
+    jit : bool
+        Compile the rolled-out functions with the system C compiler (CasADi ``jit``).
+    """
+
+    frequency: float = 0.04
+    lo: float = 0.0
+    hi: float = 16e-6
+    duration: float | None = None
+    step_height: float = 9.6e-6
+    step_time: float = 0.1
+    step_duration: float = 1.0
+    max_overshoot: float = 0.01
+    settle_time: float = 0.125
+    settle_band: float = 0.02
+    rms_weight: float = 1.0
+    decimate: int = 5
+    max_iter: int = 6
+    starts: tuple = tuple((a, b, c, d) for a in (0.75, 1.0, 1.5) for b in (0.3, 0.6, 1.0)
+                          for c in (1.0, 1.4) for d in (1.0, 2.0))
+    n_starts: int = 1
+    trust_region: float = 1.15
+    rounds: int = 4
+    bounds: tuple = ((0.0, 60e6), (0.0, 600e6), (0.0, 3e6), (1e-3, 0.05))
+    noise_seed: int = 7
+    jit: bool = False
+    hessian: str = "limited-memory"
+
+    def __post_init__(self):
+        for name in ("frequency", "step_height", "step_time", "step_duration",
+                     "settle_time", "settle_band"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise StagectlInputError(f"{name}={v} must be a finite number > 0")
+        if not self.hi > self.lo >= 0:
+            raise StagectlInputError(f"sinusoid range {self.lo}..{self.hi} m: need 0 <= lo < hi")
+        if not 0 <= self.max_overshoot < 1:
+            raise StagectlInputError(f"max_overshoot={self.max_overshoot} must be in [0, 1)")
+        if self.step_time + self.settle_time >= self.step_duration:
+            raise StagectlInputError("step_time + settle_time must lie inside step_duration")
+        if len(self.bounds) != 4 or any(not lo <= hi for lo, hi in self.bounds):
+            raise StagectlInputError("bounds: four (lo, hi) pairs for kp, ki, kd, tf")
+
+    @property
+    def sine_duration(self) -> float:
+        """Rolled-out time of the sinusoid [s]."""
+        return 1.0 / self.frequency if self.duration is None else float(self.duration)
+
+    def reference(self, t):
+        """The sinusoid at times ``t`` [s] -> [m].
+
+        Parameters
+        ----------
+        t : float or ndarray
+            Times [s].
+        """
+        return self.lo + (self.hi - self.lo) * 0.5 * (1.0 - np.cos(2 * np.pi * self.frequency * t))
+
+    def step_reference(self, t):
+        """The step at times ``t`` [s] -> [m].
+
+        Parameters
+        ----------
+        t : float or ndarray
+            Times [s].
+        """
+        return np.where(np.asarray(t) >= self.step_time, self.step_height, 0.0)
+
+    def to_dict(self) -> dict:
+        """The problem as plain numbers (for the gains file and JSON)."""
+        d = dataclasses.asdict(self)
+        d["starts"] = [list(s) for s in self.starts]
+        d["bounds"] = [list(b) for b in self.bounds]
+        return d
+
+
+@dataclass
+class PztTuningResult:
+    """Outcome of :meth:`PztPidTuner.tune`.
+
+    Attributes
+    ----------
+    gains : PztGains
+        The gains kept.
+    cost : float
+        Surrogate objective at the gains (worst max error + weighted RMS, % of range).
+    surrogate : dict
+        Per-scenario max and RMS errors (% of range), the step's overshoot (%) and
+        largest error after the settling time (% of the step), peak voltage (V) of the
+        rolled-out loop.
+    solver_status : str
+        IPOPT's return status of the kept start.
+    iterations : int
+        IPOPT iterations over all starts.
+    starts : list of dict
+        Every start's gains, status and cost.
+    seconds : float
+        Wall time [s].
+    binding : list of str
+        Constraints active at the solution (or violated, when infeasible).
+    """
+
+    gains: PztGains
+    cost: float
+    surrogate: dict
+    solver_status: str
+    iterations: int
+    starts: list
+    seconds: float
+    binding: list
+
+
+def feedforward_voltages(model, reference, *, u_limits) -> np.ndarray:
+    """Voltages the inverse-Preisach feed-forward gives for a reference sequence.
+
+    The same object the controllers run
+    (:class:`~stagectl.stages.pzt_xy.feedforward.InverseFeedforward`), from its reset,
+    one tick per sample.
+
+    Parameters
+    ----------
+    model : PreisachModel
+        The identified model [V -> m].
+    reference : array_like
+        Desired displacement per tick [m].
+    u_limits : (float, float)
+        Voltage limits [V].
+    """
+    from .feedforward import InverseFeedforward
+
+    ff = InverseFeedforward(model, u_limits=u_limits)
+    ff.reset()
+    return np.array([ff.step(float(r)) for r in np.asarray(reference, dtype=float)])
+
+
+# ----------------------------------------------------------------------------- rollout
+
+def _scenario_matrices(p, fp, dt: float) -> dict:
+    """Numbers of one scenario's actuator and stage, as the simulator runs them."""
+    import control as ct
+
+    from .plants import _stack_thresholds, pzt_actuator, pzt_flexure_plant
+
+    act = pzt_actuator(p, dt)
+    plant = pzt_flexure_plant(fp, p, noise=False)
+    sysx = ct.ss(plant.sys.A, plant.sys.B[:, :1], plant.sys.C[:1, :], 0)
+    d = ct.c2d(sysx, dt, "zoh")
+    sp = p.stack
+    r, w = _stack_thresholds(sp.operators, sp.max_threshold, sp.threshold_decay)
+    taus = p.creep.tau_min * 10.0 ** np.arange(p.creep.decades)
+    hp = p.hysteresis
+    return {"As": np.asarray(d.A), "Bs": np.asarray(d.B).ravel(), "Cs": np.asarray(d.C).ravel(),
+            "Aa": act._Ad, "Ba": act._Bd, "r": r, "w": w, "P0": float(np.sum(w * r)),
+            "stroke": hp.free_stroke, "s": sp.static_fraction, "ka": sp.asymmetry,
+            "tau": sp.rate_time, "gamma": p.creep.per_decade, "ca": np.exp(-dt / taus),
+            "v_min": act.v_min, "v_max": act.v_max, "h_min": hp.voltage_min,
+            "h_max": hp.voltage_max}
+
+
+def _tick_function(m: dict, dt: float, u_limits):
+    """CasADi function ``(x, gains, [r, u_ff, noise]) -> (x+, [y, u_cmd, u])`` of one tick."""
+    import casadi as ca
+
+    from ...tuning.pid import casadi_pid_step
+
+    ns, npl, nc = m["As"].shape[0], m["r"].size, m["ca"].size
+    nx = ns + 2 + npl + 1 + nc + 4
+    x = ca.SX.sym("x", nx)
+    g = ca.SX.sym("g", 4)
+    inp = ca.SX.sym("inp", 3)
+    r, uff, noise = inp[0], inp[1], inp[2]
+    i = 0
+    xs = x[i:i + ns]; i += ns                       # noqa: E702
+    xa = x[i:i + 2]; i += 2                         # noqa: E702
+    z = x[i:i + npl]; i += npl                      # noqa: E702
+    a_prev = x[i]; i += 1                           # noqa: E702
+    cr = x[i:i + nc]; i += nc                       # noqa: E702
+    pid = x[i:i + 4]
+    lo, hi = float(u_limits[0]), float(u_limits[1])
+    y = ca.dot(ca.DM(m["Cs"]), xs)
+    u_pid, _, pid_n = casadi_pid_step(pid, g, r, y + noise, dt=dt, u_min=lo - uff,
+                                      u_max=hi - uff)
+    u_cmd = uff + u_pid
+    u = ca.fmin(ca.fmax(u_cmd, lo), hi)
+    # actuator (PztActuator.step): rails, stack hysteresis, creep, amplifier update
+    v = ca.fmin(ca.fmax(xa[0], m["v_min"]), m["v_max"])
+    span = m["h_max"] - m["h_min"]
+    a = (ca.fmin(ca.fmax(v, m["h_min"]), m["h_max"]) - m["h_min"]) / span
+    sc = 1.0 + m["tau"] * ca.fabs(a - a_prev) / dt
+    zn = []
+    for k in range(npl):
+        rk = float(m["r"][k]) * sc
+        zn.append(ca.fmin(ca.fmax(z[k], a - rk), a + rk))
+    zn = ca.vertcat(*zn)
+    P = ca.dot(ca.DM(m["w"]), zn)
+    dh = m["stroke"] * ((1.0 - m["s"]) * (P - m["P0"]) + m["s"] * (a + m["ka"] * a * (1.0 - a)))
+    d = dh + m["gamma"] * ca.sum1(cr) if m["gamma"] > 0 else dh
+    crn = ca.DM(m["ca"]) * cr + (1.0 - ca.DM(m["ca"])) * dh
+    xan = ca.mtimes(ca.DM(m["Aa"]), xa) + ca.DM(m["Ba"]) * u
+    xsn = ca.mtimes(ca.DM(m["As"]), xs) + ca.DM(m["Bs"]) * d
+    xn = ca.vertcat(xsn, xan, zn, a, crn, pid_n)
+    f = ca.Function("pzt_tick", [x, g, inp], [xn, ca.vertcat(y, u_cmd, u)])
+    x0 = np.zeros(nx)
+    x0[ns + 2:ns + 2 + npl] = m["r"]               # plays at reset (StackHysteresis.reset)
+    x0[-1] = 1.0                                   # PID first-sample flag
+    return f, x0
+
+
+class PztPidTuner:
+    """Tune the PZT PID (with the inverse feed-forward) over plant scenarios.
+
+    Parameters
+    ----------
+    params : PztStageParams
+        Nominal PZT stage parameters.
+    model : PreisachModel
+        The compensator's identified hysteresis model (fixed during tuning).
+    problem : PztTuningProblem
+        Objective and constraints.
+    scenarios : sequence of PztScenario
+        Plant scenarios (the first should be nominal; the step constraints use it).
+    flexure : FlexureStageParams, optional
+        Nominal flexure stage; the bundled model by default.
+    progress : callable, optional
+        ``progress(line)`` for progress lines.
+    """
+
+    def __init__(self, params, model, problem: PztTuningProblem, scenarios, *, flexure=None,
+                 progress=None):
+        from ..flexure_xy.params import load_flexure
+
+        self.p = params
+        self.fp = flexure if flexure is not None else load_flexure()[0]
+        self.model = model
+        self.problem = problem
+        self.scenarios = list(scenarios) or [PztScenario({})]
+        self.progress = progress or (lambda line: None)
+        self.dt = 1.0 / params.control.sample_rate
+        self.u_limits = (0.0, params.control.voltage_limit)
+
+    def _sequences(self):
+        pr, dt = self.problem, self.dt
+        ts = np.arange(int(round(pr.sine_duration / dt)) + 1) * dt
+        rs = pr.reference(ts)
+        tt = np.arange(int(round(pr.step_duration / dt)) + 1) * dt
+        rt = pr.step_reference(tt)
+        rng = np.random.default_rng(pr.noise_seed)
+        std = self.p.sensor.noise_std
+        noise = [rng.standard_normal(ts.size) * std for _ in self.scenarios]
+        return (ts, rs, feedforward_voltages(self.model, rs, u_limits=self.u_limits),
+                noise, tt, rt, feedforward_voltages(self.model, rt, u_limits=self.u_limits),
+                rng.standard_normal(tt.size) * std)
+
+    def build(self):
+        """Build the NLP.
+
+        Returns
+        -------
+        (solver, diag, gfun)
+            The IPOPT solver over ``[gains / scale, epsilon, rho_1..rho_S]``, a function
+            of the scaled gains giving the per-scenario max and RMS errors, the peak
+            voltage and the step's overshoot and late error, and the constraint function.
+        """
+        import casadi as ca
+
+        pr = self.problem
+        ts, rs, us, ns_, tt, rt, ut, nt_ = self._sequences()
+        span = pr.hi - pr.lo
+        g0 = PztGains.from_params(self.p).as_array()
+        self._scale = scale = np.where(g0 > 0, g0, 1.0)
+        S = len(self.scenarios)
+        gs = ca.MX.sym("gs", 4)
+        eps = ca.MX.sym("eps")
+        rho = ca.MX.sym("rho", S)
+        g = gs * ca.DM(scale)
+        N = ts.size
+        jit = _jit_options() if pr.jit else {}
+        errs, rms, ucmds = [], [], []
+        for sc, ns_j in zip(self.scenarios, ns_):
+            m = _scenario_matrices(*sc.apply(self.p, self.fp), self.dt)
+            f, x0 = _tick_function(m, self.dt, self.u_limits)
+            roll = f.mapaccum("sine", N)
+            _, out = roll(ca.DM(x0), ca.repmat(g, 1, N), ca.DM(np.vstack([rs, us, ns_j])))
+            e = 100.0 * (out[0, :] - ca.DM(rs).T) / span
+            errs.append(e)
+            rms.append(ca.sqrt(ca.sum2(e ** 2) / N))
+            ucmds.append(out[1, :])
+        m0 = _scenario_matrices(*self.scenarios[0].apply(self.p, self.fp), self.dt)
+        f0, x00 = _tick_function(m0, self.dt, self.u_limits)
+        Nt = tt.size
+        _, out_t = f0.mapaccum("step", Nt)(ca.DM(x00), ca.repmat(g, 1, Nt),
+                                           ca.DM(np.vstack([rt, ut, nt_])))
+        H = pr.step_height
+        ystep = out_t[0, :]
+        late = np.flatnonzero(tt >= pr.step_time + pr.settle_time - 1e-12)
+        dec = np.arange(0, N, pr.decimate)
+        # epigraphs: the objective is linear, every derivative comes from the
+        # constraints' Jacobian (forward mode over the four gains)
+        J = eps + pr.rms_weight * ca.sum1(rho) / S
+        cons, lbg, ubg, names = [], [], [], []
+
+        def add(expr, hi, name):
+            cons.append(expr)
+            n = expr.numel()
+            lbg.append(np.full(n, -np.inf))
+            ubg.append(np.full(n, hi))
+            names.extend([name] * n)
+
+        for j, e in enumerate(errs):
+            add((e[dec] ** 2).T - eps ** 2, 0.0, "max tracking error")
+            add(rms[j] - rho[j], 0.0, "rms tracking error")
+        add((100.0 * (ystep / H - 1.0)).T, 100.0 * pr.max_overshoot, "step overshoot")
+        add(((ystep[late] - H) / (pr.settle_band * H)).T ** 2, 1.0, "step settling")
+        xv = ca.vertcat(gs, eps, rho)
+        nlp = {"x": xv, "f": J, "g": ca.vertcat(*cons)}
+        opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+                "ipopt.max_iter": int(pr.max_iter), "ipopt.tol": 1e-6,
+                "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 3,
+                "ipopt.hessian_approximation": pr.hessian, **jit}
+        solver = ca.nlpsol("pzt_pid_tune", "ipopt", nlp, opts)
+        diag = ca.Function("diag", [gs], [ca.vertcat(*[ca.mmax(ca.fabs(e)) for e in errs]),
+                                          ca.vertcat(*rms),
+                                          ca.mmax(ca.vertcat(*[ca.mmax(u) for u in ucmds])),
+                                          100.0 * (ca.mmax(ystep) / H - 1.0),
+                                          100.0 * ca.mmax(ca.fabs(ystep[late] - H)) / H])
+        # the grid of starts is scored on the nominal plant only
+        diag0 = ca.Function("diag0", [gs], [ca.mmax(ca.fabs(errs[0])), rms[0], ca.mmax(ucmds[0]),
+                                            100.0 * (ca.mmax(ystep) / H - 1.0),
+                                            100.0 * ca.mmax(ca.fabs(ystep[late] - H)) / H])
+        gfun = ca.Function("g", [xv], [ca.vertcat(*cons)])
+        self._lbg, self._ubg, self._names = np.concatenate(lbg), np.concatenate(ubg), names
+        self._diag0 = diag0
+        return solver, diag, gfun
+
+    def _surrogate(self, diag, gains: np.ndarray) -> dict:
+        mx, rms, up, os_, late = (np.asarray(v).ravel() for v in diag(gains / self._scale))
+        return {"max_error_pct": [float(v) for v in mx], "rms_error_pct": [float(v) for v in rms],
+                "worst_max_error_pct": float(mx.max()), "mean_rms_error_pct": float(rms.mean()),
+                "peak_voltage_V": float(up[0]), "step_overshoot_pct": float(os_[0]),
+                "step_late_error_pct": float(late[0])}
+
+    def _penalised(self, s: dict) -> float:
+        """Surrogate cost plus the relative excess of each constraint (start ranking)."""
+        pr = self.problem
+        ex = (max(s["step_overshoot_pct"] - 100 * pr.max_overshoot, 0.0)
+              + max(s["step_late_error_pct"] - 100 * pr.settle_band, 0.0)
+              + max(s["peak_voltage_V"] / self.u_limits[1] - 1.0, 0.0) * 100)
+        return s["worst_max_error_pct"] + pr.rms_weight * s["mean_rms_error_pct"] + 10.0 * ex
+
+    def tune(self, start: PztGains | None = None) -> PztTuningResult:
+        """Solve from the best starts of a coarse grid; keep the feasible one of least cost.
+
+        The grid (the problem's ``starts``, factors on ``start``) is scored on the
+        rolled-out loop with the constraint excess penalised; IPOPT starts from the
+        ``n_starts`` best.
+
+        Parameters
+        ----------
+        start : PztGains, optional
+            Gains the start factors multiply; default the model file's.
+
+        Raises
+        ------
+        StagectlInputError
+            No start reaches a point meeting the constraints (the message names the
+            binding ones).
+        """
+        t0 = time.perf_counter()
+        pr = self.problem
+        self.progress(f"pzt-xy PID+FF: building the rolled-out loop ({len(self.scenarios)} "
+                      f"scenarios, {pr.sine_duration:g} s sinusoid + {pr.step_duration:g} s "
+                      "step)")
+        solver, diag, gfun = self.build()
+        S = len(self.scenarios)
+        g_start = (start or PztGains.from_params(self.p)).as_array()
+        lb = np.array([b[0] for b in pr.bounds]) / self._scale
+        ub = np.array([b[1] for b in pr.bounds]) / self._scale
+        grid = []
+        for fac in pr.starts:
+            x0 = np.clip(g_start * np.asarray(fac, dtype=float) / self._scale, lb, ub)
+            s0 = self._surrogate(self._diag0, x0 * self._scale)
+            grid.append((self._penalised(s0), x0, s0))
+        grid.sort(key=lambda q: q[0])
+        self.progress(f"  {len(grid)} grid starts scored on the nominal plant in {time.perf_counter() - t0:.1f} s; "
+                      f"best penalised cost {grid[0][0]:.3f}")
+        runs, iters = [], 0
+        chosen = grid[:max(1, int(pr.n_starts))]
+        for j, (_, x0, _) in enumerate(chosen):
+            cur = self._assess(diag, gfun, x0)
+            cur.update(start=[float(v) for v in x0 * self._scale], source="grid", rounds=[])
+            rho = pr.trust_region
+            for k in range(int(pr.rounds)):
+                # IPOPT inside a box around the current point (the step response is
+                # sensitive to the gains: the linearisation holds only nearby)
+                lbx = np.maximum(lb, cur["x"] / rho)
+                ubx = np.minimum(ub, cur["x"] * rho)
+                xi = np.concatenate([cur["x"], [1.02 * cur["surrogate"]["worst_max_error_pct"]],
+                                     1.02 * np.asarray(cur["surrogate"]["rms_error_pct"])])
+                sol = solver(x0=xi, lbx=np.concatenate([lbx, np.zeros(1 + S)]),
+                             ubx=np.concatenate([ubx, np.full(1 + S, np.inf)]),
+                             lbg=self._lbg, ubg=self._ubg)
+                st = solver.stats()
+                iters += int(st.get("iter_count", 0))
+                cand = self._assess(diag, gfun, np.asarray(sol["x"]).ravel()[:4])
+                better = ((cand["feasible"] and (not cur["feasible"]
+                                                 or cand["cost"] < cur["cost"] - 1e-4))
+                          or (not cur["feasible"] and cand["violation"] < cur["violation"]))
+                cur["rounds"].append({"status": st["return_status"], "box": rho,
+                                      "iterations": int(st.get("iter_count", 0)),
+                                      "cost": cand["cost"], "feasible": cand["feasible"],
+                                      "accepted": bool(better)})
+                self.progress(
+                    f"  start {j + 1}/{len(chosen)}, round {k + 1}: IPOPT {st['return_status']} "
+                    f"after {st.get('iter_count', 0)} iterations in a x{rho:.2f} box "
+                    f"({time.perf_counter() - t0:.1f} s): cost {cand['cost']:.4f} "
+                    f"({'feasible' if cand['feasible'] else 'infeasible'}), "
+                    + ("accepted" if better else f"kept {cur['cost']:.4f}"))
+                if better:
+                    rounds, start = cur["rounds"], cur["start"]
+                    cur = dict(cand, start=start, source="ipopt", rounds=rounds,
+                               status=st["return_status"])
+                    rho = min(rho ** 1.5, pr.trust_region ** 2)
+                else:
+                    rho = math.sqrt(rho)
+                    if rho < 1.01:
+                        break
+            runs.append(cur)
+        ok = [r for r in runs if r["feasible"]]
+        if not ok:
+            bind = sorted({b for r in runs for b in r["binding"]})
+            raise StagectlInputError(
+                "no PID gains meet the constraints on the rolled-out loop; binding: "
+                + ", ".join(bind) + " (relax --max-overshoot, the settling band or time, or "
+                "the gain bounds)")
+        best = min(ok, key=lambda r: r["cost"])
+        status = best.get("status", "grid start kept (no IPOPT round improved it)")
+        starts = [{k: v for k, v in r.items() if k != "x"} for r in runs]
+        return PztTuningResult(PztGains(*(best["x"] * self._scale)), best["cost"],
+                               best["surrogate"], status, iters, starts,
+                               time.perf_counter() - t0, best["binding"])
+
+    def _assess(self, diag, gfun, x) -> dict:
+        """Surrogate figures, cost, feasibility and binding constraints at scaled gains."""
+        pr = self.problem
+        s = self._surrogate(diag, x * self._scale)
+        gv = np.asarray(gfun(np.concatenate([x, [s["worst_max_error_pct"]],
+                                             s["rms_error_pct"]]))).ravel()
+        excess = np.maximum(gv - self._ubg, 0.0) / np.maximum(np.abs(self._ubg), 1.0)
+        feasible = bool(np.max(excess) <= 1e-4)
+        active = sorted({n for n, v, u in zip(self._names, gv, self._ubg)
+                         if "tracking error" not in n and v >= u - 1e-3 * max(abs(u), 1.0)})
+        return {"x": np.asarray(x, dtype=float).copy(),
+                "gains": [float(v) for v in x * self._scale],
+                "cost": s["worst_max_error_pct"] + pr.rms_weight * s["mean_rms_error_pct"],
+                "feasible": feasible, "violation": float(np.sum(excess)),
+                "binding": active if feasible else sorted(
+                    {n for n, v in zip(self._names, excess) if v > 1e-4}),
+                "surrogate": s}
+
+
+def _jit_options() -> dict:
+    """CasADi options compiling the rolled-out functions with the system C compiler."""
+    o = {"jit": True, "compiler": "shell", "jit_cleanup": True,
+         "jit_options": {"flags": ["-O1"], "verbose": False}}
+    return o
+
+
+# ----------------------------------------------------------------------------- simulator
+
+def _controller(kind, reference, model, p, gains: PztGains, dt):
+    from .feedforward import make_pzt_controller, nominal_gain
+    from .plants import PztDrivenController, pzt_actuator
+
+    u_lim = (0.0, p.control.voltage_limit)
+    ctrl = make_pzt_controller(kind, reference, dt=dt, model=model, measure=["x"],
+                               drive=["u_x"], kp=gains.kp, ki=gains.ki, kd=gains.kd,
+                               tf=gains.tf, u_limits=u_lim,
+                               gain=nominal_gain(model, u_lim[1]) if model is not None else None)
+    return PztDrivenController(ctrl, [pzt_actuator(p, dt)], ["d_x"])
+
+
+def sinusoid_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: int,
+                 flexure=None, kind: str = "pid+ff") -> dict:
+    """The sinusoid on the full simulator (sensor noise, rails, true hysteresis).
+
+    Parameters
+    ----------
+    p : PztStageParams
+        The (possibly perturbed) stage the run simulates.
+    model : PreisachModel
+        The compensator's model (identified on the nominal stage).
+    gains : PztGains
+        PID gains.
+    problem : PztTuningProblem
+        The sinusoid.
+    seed : int
+        Seed of the sensor noise.
+    flexure : FlexureStageParams, optional
+        The flexure stage; default the bundled one.
+    kind : str
+        Controller structure (:data:`~stagectl.stages.pzt_xy.feedforward.CONTROLLER_KINDS`).
+
+    Returns
+    -------
+    dict
+        ``max_error_pct_of_range``, ``rms_error_um``, ``max_error_um``, ``peak_voltage_V``.
+    """
+    from ...sim import simulate
+    from .plants import pzt_flexure_plant
+
+    dt = 1.0 / p.control.sample_rate
+    ref = lambda t: np.array([problem.reference(t)])  # noqa: E731
+    res = simulate(pzt_flexure_plant(flexure, p), _controller(kind, ref, model, p, gains, dt),
+                   problem.sine_duration, rng=np.random.default_rng(seed), record_states=False)
+    err = res["x"] - res["ref_x"]
+    span = problem.hi - problem.lo
+    return {"max_error_pct_of_range": float(100 * np.max(np.abs(err)) / span),
+            "rms_error_um": float(np.sqrt(np.mean(err ** 2)) * 1e6),
+            "rms_error_pct_of_range": float(100 * np.sqrt(np.mean(err ** 2)) / span),
+            "max_error_um": float(np.max(np.abs(err)) * 1e6),
+            "peak_voltage_V": float(np.max(res["u_x"]))}
+
+
+def step_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: int,
+             flexure=None, duration: float | None = None) -> dict:
+    """The PID+FF step on the full simulator, scored as the step experiment scores it.
+
+    Parameters
+    ----------
+    p : PztStageParams
+        The stage the run simulates.
+    model : PreisachModel
+        The compensator's model.
+    gains : PztGains
+        PID gains.
+    problem : PztTuningProblem
+        The step (height, time, settling band).
+    seed : int
+        Seed of the sensor noise.
+    flexure : FlexureStageParams, optional
+        The flexure stage; default the bundled one.
+    duration : float, optional
+        Simulated time [s]; default the problem's ``step_duration``.
+
+    Returns
+    -------
+    dict
+        ``overshoot_pct``, ``settling_time_s`` (after the step; None when not settled),
+        ``settled``, ``steady_state_error_pct``, ``peak_voltage_V``.
+    """
+    from ...metrics.step import step_metrics
+    from ...sim import simulate
+    from .plants import pzt_flexure_plant
+
+    dt = 1.0 / p.control.sample_rate
+    H, T = problem.step_height, problem.step_time
+    ref = lambda t: np.array([H if t >= T else 0.0])  # noqa: E731
+    t_final = problem.step_duration if duration is None else duration
+    res = simulate(pzt_flexure_plant(flexure, p), _controller("pid+ff", ref, model, p, gains, dt),
+                   t_final, rng=np.random.default_rng(seed), record_states=False)
+    x = res["x"]
+    m = step_metrics(res.t, x, initial=0.0, target=H, band=problem.settle_band * H, t_step=T)
+    tail = res.t >= t_final - 0.2
+    return {"overshoot_pct": float(m.overshoot_pct),
+            "settling_time_s": float(m.settling_time_s) if m.settled else None,
+            "settled": bool(m.settled),
+            "steady_state_error_pct": float(abs(np.mean(x[tail]) - H) / H * 100),
+            "peak_voltage_V": float(np.max(res["u_x"]))}
+
+
+def simulator_cost(p, model, gains: PztGains, problem: PztTuningProblem, scenarios, *,
+                   seed: int, flexure=None) -> tuple[float, dict]:
+    """The tuning objective measured on the full simulator (penalised constraints).
+
+    Worst max error over the scenarios plus ``rms_weight`` times their mean RMS error
+    (% of range), plus ``100 *`` each constraint's relative excess (step overshoot and
+    settling on the nominal plant, peak voltage).
+
+    Parameters
+    ----------
+    p : PztStageParams
+        Nominal stage.
+    model : PreisachModel
+        The compensator's model.
+    gains : PztGains
+        PID gains.
+    problem : PztTuningProblem
+        Objective and constraints.
+    scenarios : sequence of PztScenario
+        Plant scenarios (the first is the nominal one).
+    seed : int
+        Seed of the sensor noise.
+    flexure : FlexureStageParams, optional
+        Nominal flexure stage.
+
+    Returns
+    -------
+    (float, dict)
+        The cost and its parts.
+    """
+    from ..flexure_xy.params import load_flexure
+
+    fp = flexure if flexure is not None else load_flexure()[0]
+    mx, rms, vmax = [], [], 0.0
+    for sc in scenarios:
+        ps, fs = sc.apply(p, fp)
+        r = sinusoid_run(ps, model, gains, problem, seed=seed, flexure=fs)
+        mx.append(r["max_error_pct_of_range"])
+        rms.append(r["rms_error_pct_of_range"])
+        vmax = max(vmax, r["peak_voltage_V"])
+    st = step_run(p, model, gains, problem, seed=seed + 1, flexure=fp)
+    os_excess = max(st["overshoot_pct"] - 100 * problem.max_overshoot, 0.0)
+    settle_excess = 0.0 if (st["settled"] and st["settling_time_s"] <= problem.settle_time) else 1.0
+    cost = max(mx) + problem.rms_weight * float(np.mean(rms)) + 100.0 * (os_excess + settle_excess)
+    return float(cost), {"max_error_pct": mx, "rms_error_pct": rms, "step": st,
+                         "peak_voltage_V": vmax}
+
+
+def verify_pzt_gains(p, model, gains: PztGains, problem: PztTuningProblem, *,
+                     n_mc: int = 8, ranges: dict | None = None, seed: int = 20141,
+                     flexure=None, progress=None) -> dict:
+    """Verify gains on the full simulator: nominal sinusoid and step, then ``n_mc``
+    seeded perturbed plants (sinusoid).
+
+    Parameters
+    ----------
+    p : PztStageParams
+        Nominal stage.
+    model : PreisachModel
+        The compensator's model (identified on the nominal stage).
+    gains : PztGains
+        PID gains.
+    problem : PztTuningProblem
+        The sinusoid and step.
+    n_mc : int
+        Perturbed plants (0: nominal only).
+    ranges : dict, optional
+        Factor ranges of the perturbed plants; default :data:`DEFAULT_SCENARIO_RANGES`.
+    seed : int
+        Seed of the noise and of the perturbed plants (not the tuning's).
+    flexure : FlexureStageParams, optional
+        Nominal flexure stage.
+    progress : callable, optional
+        ``progress(line)``.
+
+    Returns
+    -------
+    dict
+        ``max_error_pct_of_range``, ``rms_error_um``, ``peak_voltage_V`` (nominal
+        sinusoid), ``step_overshoot_pct``, ``step_settling_time_s``,
+        ``step_steady_state_error_pct`` (nominal step) and, with ``n_mc``, the worst and
+        95th-percentile max error over the perturbed plants.
+    """
+    from ..flexure_xy.params import load_flexure
+
+    emit = progress or (lambda line: None)
+    fp = flexure if flexure is not None else load_flexure()[0]
+    emit("verifying on the full simulator: nominal sinusoid and step")
+    sn = sinusoid_run(p, model, gains, problem, seed=seed + 20, flexure=fp)
+    st = step_run(p, model, gains, problem, seed=seed + 10, flexure=fp, duration=2.0)
+    out = {"max_error_pct_of_range": sn["max_error_pct_of_range"],
+           "rms_error_um": sn["rms_error_um"], "max_error_um": sn["max_error_um"],
+           "peak_voltage_V": sn["peak_voltage_V"],
+           "step_overshoot_pct": st["overshoot_pct"],
+           "step_settling_time_s": st["settling_time_s"], "step_settled": st["settled"],
+           "step_steady_state_error_pct": st["steady_state_error_pct"],
+           "step_peak_voltage_V": st["peak_voltage_V"], "monte_carlo_plants": int(n_mc)}
+    if n_mc > 0:
+        scen = pzt_scenarios(n_mc + 1, ranges, seed=seed + 1000)[1:]
+        mx = []
+        for j, sc in enumerate(scen):
+            ps, fs = sc.apply(p, fp)
+            mx.append(sinusoid_run(ps, model, gains, problem, seed=seed + 21 + j,
+                                   flexure=fs)["max_error_pct_of_range"])
+            emit(f"  perturbed plant {j + 1}/{n_mc}: max error {mx[-1]:.3f} % of range")
+        out.update({"mc_max_error_pct_worst": float(np.max(mx)),
+                    "mc_max_error_pct_p95": float(np.percentile(mx, 95)),
+                    "mc_max_error_pct_median": float(np.median(mx))})
+    return out
+
+
+def derivative_free_pzt(p, model, problem: PztTuningProblem, scenarios, *, start: PztGains,
+                        seed: int, max_evaluations: int = 60, flexure=None,
+                        progress=None) -> dict:
+    """The peer: Nelder-Mead on :func:`simulator_cost` (each evaluation full simulator runs).
+
+    Parameters
+    ----------
+    p : PztStageParams
+        Nominal stage.
+    model : PreisachModel
+        The compensator's model.
+    problem : PztTuningProblem
+        Objective and constraints.
+    scenarios : sequence of PztScenario
+        The same scenarios as the CasADi problem.
+    start : PztGains
+        Starting gains.
+    seed : int
+        Seed of the sensor noise of every evaluation.
+    max_evaluations : int
+        Most cost evaluations.
+    flexure : FlexureStageParams, optional
+        Nominal flexure stage.
+    progress : callable, optional
+        ``progress(line)``.
+
+    Returns
+    -------
+    dict
+        ``gains`` (PztGains), ``cost``, ``evaluations``, ``seconds``.
+    """
+    import scipy.optimize
+
+    emit = progress or (lambda line: None)
+    t0 = time.perf_counter()
+    scale = np.where(start.as_array() > 0, start.as_array(), 1.0)
+    lo = np.array([b[0] for b in problem.bounds])
+    hi = np.array([b[1] for b in problem.bounds])
+    count = [0]
+
+    def f(x):
+        count[0] += 1
+        g = x * scale
+        if np.any(g < lo) or np.any(g > hi):
+            return 1e3
+        c, _ = simulator_cost(p, model, PztGains(*g), problem, scenarios, seed=seed,
+                              flexure=flexure)
+        if count[0] % 10 == 0:
+            emit(f"  Nelder-Mead: {count[0]} evaluations, cost {c:.4f}")
+        return c
+
+    r = scipy.optimize.minimize(f, np.ones(4), method="Nelder-Mead",
+                                options={"maxfev": int(max_evaluations), "xatol": 1e-3,
+                                         "fatol": 1e-4})
+    return {"gains": PztGains(*(r.x * scale)), "cost": float(r.fun),
+            "evaluations": count[0], "seconds": time.perf_counter() - t0,
+            "message": str(r.message)}
