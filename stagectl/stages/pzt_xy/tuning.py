@@ -256,7 +256,7 @@ class PztTuningProblem:
     rounds: int = 4
     bounds: tuple = ((0.0, 60e6), (0.0, 600e6), (0.0, 3e6), (1e-3, 0.05))
     noise_seed: int = 7
-    jit: bool = False
+    jit: bool = True
     hessian: str = "limited-memory"
 
     def __post_init__(self):
@@ -348,7 +348,7 @@ def feedforward_voltages(model, reference, *, u_limits) -> np.ndarray:
 
     The same object the controllers run
     (:class:`~stagectl.stages.pzt_xy.feedforward.InverseFeedforward`), from its reset,
-    one tick per sample.
+    one tick per sample (its inverse run over the whole sequence at once).
 
     Parameters
     ----------
@@ -363,7 +363,7 @@ def feedforward_voltages(model, reference, *, u_limits) -> np.ndarray:
 
     ff = InverseFeedforward(model, u_limits=u_limits)
     ff.reset()
-    return np.array([ff.step(float(r)) for r in np.asarray(reference, dtype=float)])
+    return ff.inverse.run(np.asarray(reference, dtype=float))
 
 
 # ----------------------------------------------------------------------------- rollout
@@ -390,18 +390,43 @@ def _scenario_matrices(p, fp, dt: float) -> dict:
             "h_max": hp.voltage_max}
 
 
-def _tick_function(m: dict, dt: float, u_limits):
-    """CasADi function ``(x, gains, [r, u_ff, noise]) -> (x+, [y, u_cmd, u])`` of one tick."""
+#: scenario numbers carried through the rolled-out state, in this order (sizes from
+#: the stage: ``ns`` stage states, ``npl`` plays, ``nc`` creep lags)
+_THETA_SCALARS = ("P0", "stroke", "s", "ka", "tau", "gamma", "v_min", "v_max", "h_min", "h_max")
+
+
+def _theta(m: dict) -> np.ndarray:
+    """One scenario's numbers as a flat vector (see :data:`_THETA_SCALARS`)."""
+    return np.concatenate([m["As"].ravel(), m["Bs"], m["Cs"], m["Aa"].ravel(), m["Ba"], m["r"],
+                           m["w"], m["ca"], [m[k] for k in _THETA_SCALARS]])
+
+
+def _tick_function(ns: int, npl: int, nc: int, dt: float, u_limits, jit: bool = False):
+    """CasADi function of one tick: ``(z, [r, u_ff, noise]) -> (z+, [y, u_cmd, u])``.
+
+    ``z`` is the loop state (stage, amplifier, plays, previous normalised input,
+    creep lags, PID), then the gains ``(kp, ki, kd, tf)`` and the scenario's numbers
+    (:func:`_theta`), both carried unchanged, so one function rolls out every
+    scenario and the gains' derivatives flow through the state.  With ``jit`` the
+    function and its derivatives are compiled with the system C compiler.
+    """
     import casadi as ca
 
     from ...tuning.pid import casadi_pid_step
 
-    ns, npl, nc = m["As"].shape[0], m["r"].size, m["ca"].size
     nx = ns + 2 + npl + 1 + nc + 4
-    x = ca.SX.sym("x", nx)
-    g = ca.SX.sym("g", 4)
+    nth = ns * ns + 2 * ns + 4 + 2 + 2 * npl + nc + len(_THETA_SCALARS)
+    zz = ca.SX.sym("z", nx + 4 + nth)
     inp = ca.SX.sym("inp", 3)
     r, uff, noise = inp[0], inp[1], inp[2]
+    x, g, th = zz[:nx], zz[nx:nx + 4], zz[nx + 4:]
+    cut = np.cumsum([0, ns * ns, ns, ns, 4, 2, npl, npl, nc])
+    As = ca.reshape(th[cut[0]:cut[1]], ns, ns).T          # row-major ravel
+    Bs, Cs = th[cut[1]:cut[2]], th[cut[2]:cut[3]]
+    Aa, Ba = ca.reshape(th[cut[3]:cut[4]], 2, 2).T, th[cut[4]:cut[5]]
+    thr, w, lag = th[cut[5]:cut[6]], th[cut[6]:cut[7]], th[cut[7]:cut[8]]
+    P0, stroke, s, ka, tau, gamma, v_min, v_max, h_min, h_max = (
+        th[cut[8] + i] for i in range(len(_THETA_SCALARS)))
     i = 0
     xs = x[i:i + ns]; i += ns                       # noqa: E702
     xa = x[i:i + 2]; i += 2                         # noqa: E702
@@ -410,33 +435,53 @@ def _tick_function(m: dict, dt: float, u_limits):
     cr = x[i:i + nc]; i += nc                       # noqa: E702
     pid = x[i:i + 4]
     lo, hi = float(u_limits[0]), float(u_limits[1])
-    y = ca.dot(ca.DM(m["Cs"]), xs)
+    y = ca.dot(Cs, xs)
     u_pid, _, pid_n = casadi_pid_step(pid, g, r, y + noise, dt=dt, u_min=lo - uff,
                                       u_max=hi - uff)
     u_cmd = uff + u_pid
     u = ca.fmin(ca.fmax(u_cmd, lo), hi)
     # actuator (PztActuator.step): rails, stack hysteresis, creep, amplifier update
-    v = ca.fmin(ca.fmax(xa[0], m["v_min"]), m["v_max"])
-    span = m["h_max"] - m["h_min"]
-    a = (ca.fmin(ca.fmax(v, m["h_min"]), m["h_max"]) - m["h_min"]) / span
-    sc = 1.0 + m["tau"] * ca.fabs(a - a_prev) / dt
-    zn = []
-    for k in range(npl):
-        rk = float(m["r"][k]) * sc
-        zn.append(ca.fmin(ca.fmax(z[k], a - rk), a + rk))
-    zn = ca.vertcat(*zn)
-    P = ca.dot(ca.DM(m["w"]), zn)
-    dh = m["stroke"] * ((1.0 - m["s"]) * (P - m["P0"]) + m["s"] * (a + m["ka"] * a * (1.0 - a)))
-    d = dh + m["gamma"] * ca.sum1(cr) if m["gamma"] > 0 else dh
-    crn = ca.DM(m["ca"]) * cr + (1.0 - ca.DM(m["ca"])) * dh
-    xan = ca.mtimes(ca.DM(m["Aa"]), xa) + ca.DM(m["Ba"]) * u
-    xsn = ca.mtimes(ca.DM(m["As"]), xs) + ca.DM(m["Bs"]) * d
-    xn = ca.vertcat(xsn, xan, zn, a, crn, pid_n)
-    f = ca.Function("pzt_tick", [x, g, inp], [xn, ca.vertcat(y, u_cmd, u)])
+    v = ca.fmin(ca.fmax(xa[0], v_min), v_max)
+    a = (ca.fmin(ca.fmax(v, h_min), h_max) - h_min) / (h_max - h_min)
+    sc = 1.0 + tau * ca.fabs(a - a_prev) / dt
+    zn = ca.fmin(ca.fmax(z, a - thr * sc), a + thr * sc)
+    P = ca.dot(w, zn)
+    dh = stroke * ((1.0 - s) * (P - P0) + s * (a + ka * a * (1.0 - a)))
+    d = dh + gamma * ca.sum1(cr)
+    crn = lag * cr + (1.0 - lag) * dh
+    xan = ca.mtimes(Aa, xa) + Ba * u
+    xsn = ca.mtimes(As, xs) + Bs * d
+    zn_all = ca.vertcat(xsn, xan, zn, a, crn, pid_n, g, th)
+    opts = dict(_jit_options(), der_options=_jit_options()) if jit else {}
+    return ca.Function("pzt_tick", [zz, inp], [zn_all, ca.vertcat(y, u_cmd, u)], opts), nx
+
+
+def _initial_state(m: dict, nx: int) -> np.ndarray:
+    """Loop state at rest at 0 V (plays as :meth:`StackHysteresis.reset` leaves them,
+    the PID's first-sample flag set)."""
+    ns, npl = m["As"].shape[0], m["r"].size
     x0 = np.zeros(nx)
-    x0[ns + 2:ns + 2 + npl] = m["r"]               # plays at reset (StackHysteresis.reset)
-    x0[-1] = 1.0                                   # PID first-sample flag
-    return f, x0
+    x0[ns + 2:ns + 2 + npl] = m["r"]
+    x0[-1] = 1.0
+    return x0
+
+
+def _rollout(f, n: int, block: int = 50):
+    """``f`` rolled out over ``n`` ticks as nested ``mapaccum`` (inner blocks of
+    ``block`` ticks: far quicker to build and differentiate than one long one).
+
+    Returns ``(function, padded length)``; pad the inputs to that length and keep the
+    first ``n`` outputs.
+    """
+    outer = -(-int(n) // block)
+    return f.mapaccum("block", block).mapaccum("rollout", outer), outer * block
+
+
+def _padded(a: np.ndarray, n: int) -> np.ndarray:
+    """Columns of ``a`` repeated from the last one up to ``n`` columns."""
+    if a.shape[1] >= n:
+        return a
+    return np.hstack([a, np.repeat(a[:, -1:], n - a.shape[1], axis=1)])
 
 
 class PztPidTuner:
@@ -507,22 +552,24 @@ class PztPidTuner:
         rho = ca.MX.sym("rho", S)
         g = gs * ca.DM(scale)
         N = ts.size
-        jit = _jit_options() if pr.jit else {}
         errs, rms, ucmds = [], [], []
-        for sc, ns_j in zip(self.scenarios, ns_):
-            m = _scenario_matrices(*sc.apply(self.p, self.fp), self.dt)
-            f, x0 = _tick_function(m, self.dt, self.u_limits)
-            roll = f.mapaccum("sine", N)
-            _, out = roll(ca.DM(x0), ca.repmat(g, 1, N), ca.DM(np.vstack([rs, us, ns_j])))
+        ms = [_scenario_matrices(*sc.apply(self.p, self.fp), self.dt) for sc in self.scenarios]
+        ns, npl, nc = ms[0]["As"].shape[0], ms[0]["r"].size, ms[0]["ca"].size
+        f, nx = _tick_function(ns, npl, nc, self.dt, self.u_limits, jit=pr.jit)
+        roll, Np = _rollout(f, N)
+        for m, ns_j in zip(ms, ns_):
+            z0 = ca.vertcat(ca.DM(_initial_state(m, nx)), g, ca.DM(_theta(m)))
+            _, out = roll(z0, ca.DM(_padded(np.vstack([rs, us, ns_j]), Np)))
+            out = out[:, :N]
             e = 100.0 * (out[0, :] - ca.DM(rs).T) / span
             errs.append(e)
             rms.append(ca.sqrt(ca.sum2(e ** 2) / N))
             ucmds.append(out[1, :])
-        m0 = _scenario_matrices(*self.scenarios[0].apply(self.p, self.fp), self.dt)
-        f0, x00 = _tick_function(m0, self.dt, self.u_limits)
         Nt = tt.size
-        _, out_t = f0.mapaccum("step", Nt)(ca.DM(x00), ca.repmat(g, 1, Nt),
-                                           ca.DM(np.vstack([rt, ut, nt_])))
+        roll_t, Ntp = _rollout(f, Nt)
+        z0 = ca.vertcat(ca.DM(_initial_state(ms[0], nx)), g, ca.DM(_theta(ms[0])))
+        _, out_t = roll_t(z0, ca.DM(_padded(np.vstack([rt, ut, nt_]), Ntp)))
+        out_t = out_t[:, :Nt]
         H = pr.step_height
         ystep = out_t[0, :]
         late = np.flatnonzero(tt >= pr.step_time + pr.settle_time - 1e-12)
@@ -549,7 +596,7 @@ class PztPidTuner:
         opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
                 "ipopt.max_iter": int(pr.max_iter), "ipopt.tol": 1e-6,
                 "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 3,
-                "ipopt.hessian_approximation": pr.hessian, **jit}
+                "ipopt.hessian_approximation": pr.hessian}
         solver = ca.nlpsol("pzt_pid_tune", "ipopt", nlp, opts)
         diag = ca.Function("diag", [gs], [ca.vertcat(*[ca.mmax(ca.fabs(e)) for e in errs]),
                                           ca.vertcat(*rms),
