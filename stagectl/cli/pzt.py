@@ -3,7 +3,9 @@
 The stage (models/pzt_stage.toml + models/flexure_xy.toml) is identified in the run by
 the thesis's decaying-sinusoid experiment (or a saved model is used), then tracks
 ``lo + (hi - lo)(1 - cos 2 pi f t)/2`` with one of the four controllers of Huang (2011),
-Figs 8.15-8.18.  Prints ``max_error_pct_of_range`` and ``rms_error_um``.
+Figs 8.15-8.18.  Prints ``max_error_pct_of_range`` and ``rms_error_um``.  ``--gains FILE`` runs the PID
+gains of a ``pzt-xy`` gains file (``stagectl tune --stage pzt-xy --controller pid
+--objective track --out FILE``; :func:`tune_pzt` is that command's PZT path).
 """
 
 from __future__ import annotations
@@ -21,7 +23,12 @@ from ..stages.pzt_xy.plants import PztDrivenController, pzt_actuator, pzt_flexur
 from ..sim import simulate
 from ._common import print_json, quantity_type, seed_int
 
-__all__ = ["register", "track"]
+__all__ = ["register", "track", "tune_pzt", "PZT_SCENARIOS", "PZT_MC"]
+
+#: defaults of the PZT tuning (``stagectl tune`` shares its flags with the VCM path,
+#: whose defaults, 16 scenarios and 200 Monte Carlo plants, would take minutes here)
+PZT_SCENARIOS = 3
+PZT_MC = 8
 
 
 def register(sub) -> None:
@@ -42,6 +49,9 @@ def register(sub) -> None:
     pt.add_argument("--hysteresis-model", metavar="MODEL",
                     help="saved Preisach model (JSON, V -> m of platform displacement) "
                          "instead of identifying one in the run")
+    pt.add_argument("--gains", metavar="FILE",
+                    help="PID gains from a pzt-xy gains file (default: the model file's "
+                         "[control] gains)")
     pt.add_argument("--seed", type=seed_int, default=20141, help="random seed (default 20141)")
     pt.add_argument("--plot", metavar="PNG", help="write a figure of the run")
     pt.add_argument("--json", action="store_true", help="print one JSON object")
@@ -63,6 +73,15 @@ def track(args: argparse.Namespace) -> int:
     if model.u_min > u_lim[0] or model.u_max < u_lim[1]:
         raise StagectlInputError(f"hysteresis model range [{model.u_min}, {model.u_max}] V does "
                                  f"not cover the drive's {u_lim[0]}-{u_lim[1]} V")
+    gains_src = "model file [control]"
+    c = p.control
+    kp, ki, kd, tf = c.kp, c.ki, c.kd, c.tf
+    if args.gains:
+        from ..stages.pzt_xy.tuning import gains_from_file
+
+        g = gains_from_file(args.gains, p)
+        kp, ki, kd, tf = g.kp, g.ki, g.kd, g.tf
+        gains_src = str(args.gains)
     f, peak = args.frequency, args.peak
     reach = nominal_gain(model, u_lim[1]) * u_lim[1]
     if peak > reach:
@@ -70,9 +89,8 @@ def track(args: argparse.Namespace) -> int:
                                  f"{reach * 1e6:.3g} um at {u_lim[1]:g} V (identified model)")
     duration = args.duration if args.duration is not None else 1.0 / f
     ref = lambda t: np.array([peak * 0.5 * (1.0 - np.cos(2 * np.pi * f * t))])  # noqa: E731
-    c = p.control
     ctrl = make_pzt_controller(args.controller, ref, dt=dt, model=model, measure=["x"],
-                               drive=["u_x"], kp=c.kp, ki=c.ki, kd=c.kd, tf=c.tf,
+                               drive=["u_x"], kp=kp, ki=ki, kd=kd, tf=tf,
                                u_limits=u_lim, gain=nominal_gain(model, u_lim[1]))
     loop = PztDrivenController(ctrl, [pzt_actuator(p, dt)], ["d_x"])
     res = simulate(pzt_flexure_plant(pzt_params=p), loop, duration,
@@ -86,6 +104,8 @@ def track(args: argparse.Namespace) -> int:
            "max_error_um": float(np.max(np.abs(err)) * 1e6),
            "feedforward_clipped_samples": int(getattr(ff, "clipped_", 0)) if ff else 0,
            "voltage_max_V": float(np.max(res["u_x"])), "hysteresis_model": source,
+           "gains": gains_src, "kp_V_per_m": kp, "ki_V_per_m_s": ki, "kd_V_s_per_m": kd,
+           "tf_s": tf,
            "model_file": str(mf.path)}
     if args.plot:
         import matplotlib
@@ -106,4 +126,126 @@ def track(args: argparse.Namespace) -> int:
         print(f"{args.controller}: max error {out['max_error_pct_of_range']:.3f} % of the "
               f"{out['range_um']:.3g} um range, RMS {out['rms_error_um']:.4f} um "
               f"({duration:.3g} s at {p.control.sample_rate:.0f} Hz)")
+    return 0
+
+
+def tune_pzt(args: argparse.Namespace) -> int:
+    """``stagectl tune --stage pzt-xy --controller pid --objective track``: tune the PZT
+    stage's PID + inverse feed-forward on the 0.04 Hz sinusoid
+    (:class:`~stagectl.stages.pzt_xy.tuning.PztPidTuner`), verify on the full simulator,
+    write the gains file.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``stagectl tune`` arguments (``--scenarios``, ``--mc``, ``--max-overshoot``,
+        ``--max-iter``, ``--seed``, ``--model``, ``--compare``, ``--out``, ``--json``);
+        ``--scenarios``, ``--mc`` and ``--max-iter`` left at the command's defaults (16,
+        200, 12) become :data:`PZT_SCENARIOS`, :data:`PZT_MC` and the problem's IPOPT
+        iterations per trust-region round; the voltage limit is the model file's
+        ``[control] voltage_limit`` (``--umax`` is a VCM option).
+    """
+    import time
+
+    from ..report import progress_line
+    from ..stages.pzt_xy import tuning as T
+    from ..stages.pzt_xy.experiments.hysteresis import identify_on_simulated_stage
+    from ..tuning.gains_file import GainsFile, file_sha256, write_gains_file
+
+    if args.controller != "pid":
+        raise StagectlInputError("--stage pzt-xy runs a PID with the inverse-hysteresis "
+                                 f"feed-forward: give --controller pid (not {args.controller})")
+    if args.objective != "track":
+        raise StagectlInputError("--stage pzt-xy tunes the tracking of the thesis's 0.04 Hz "
+                                 f"sinusoid: give --objective track (not {args.objective})")
+    emit = progress_line
+    n_sc = PZT_SCENARIOS if args.scenarios == 16 else args.scenarios
+    n_mc = PZT_MC if args.mc == 200 else args.mc
+    p, mf = load_pzt(args.model)
+    t0 = time.perf_counter()
+    emit("identifying the compensator's Preisach model on the simulated stage "
+         "(thesis Fig 8.7 experiment)")
+    model = identify_on_simulated_stage(p, np.random.default_rng(args.seed))[0].model_
+    kw = {} if args.max_iter == 12 else {"max_iter": args.max_iter}
+    problem = T.PztTuningProblem(max_overshoot=args.overshoot, **kw)
+    scen = T.pzt_scenarios(n_sc, seed=args.seed)
+    tuner = T.PztPidTuner(p, model, problem, scen, progress=emit)
+    res = tuner.tune()
+    tuning_s = time.perf_counter() - t0
+    emit(f"tuned in {tuning_s:.1f} s ({res.iterations} IPOPT iterations); verifying on the "
+         "full simulator")
+    g = res.gains
+    ver = T.verify_pzt_gains(p, model, g, problem, n_mc=n_mc, seed=args.seed, progress=emit)
+    start = T.PztGains.from_params(p)
+    ver0 = T.verify_pzt_gains(p, model, start, problem, n_mc=0, seed=args.seed)
+    ms = T.loop_ms(p, g)
+    out = {"stage": "pzt-xy", "controller": "pid", "objective": "track",
+           "gains": {"kp_V_per_m": g.kp, "ki_V_per_m_s": g.ki, "kd_V_s_per_m": g.kd,
+                     "tf_s": g.tf, "dt_s": 1.0 / p.control.sample_rate},
+           "max_error_pct_of_range": ver["max_error_pct_of_range"],
+           "rms_error_um": ver["rms_error_um"],
+           "settling_time_s": ver["step_settling_time_s"], "settling_time_p95_s": None,
+           "settling_time_p95_note": "the Monte Carlo plants run the sinusoid only",
+           "overshoot_pct": ver["step_overshoot_pct"], "peak_voltage_V": ver["peak_voltage_V"],
+           "ms": ms, "tuning_time_s": tuning_s, "solver_status": res.solver_status,
+           "iterations": res.iterations, "surrogate_cost": res.cost,
+           "binding_constraints": res.binding, "scenarios": len(scen),
+           "scenario_factors": [s.factors for s in scen], "verified": ver,
+           "model_file_gains": {"gains": start.to_dict(), "verified": ver0,
+                                "ms": T.loop_ms(p, start)},
+           "surrogate": res.surrogate, "starts": res.starts, "problem": problem.to_dict()}
+    if args.compare:
+        emit("derivative-free peer: Nelder-Mead on the full simulator")
+        bl = T.derivative_free_pzt(p, model, problem, scen, start=start, seed=args.seed,
+                                   progress=emit)
+        casadi_cost, _ = T.simulator_cost(p, model, g, problem, scen, seed=args.seed)
+        out.update({"casadi_s": tuning_s, "baseline_s": bl["seconds"],
+                    "casadi_cost": casadi_cost, "baseline_cost": bl["cost"],
+                    "baseline_evaluations": bl["evaluations"],
+                    "baseline_gains": bl["gains"].to_dict(),
+                    "time_ratio_baseline_over_casadi": bl["seconds"] / tuning_s,
+                    "cost_ratio_baseline_over_casadi": bl["cost"] / casadi_cost})
+    if args.out:
+        meta = {"title": "PZT flexure stage PID + inverse-Preisach feed-forward, tuned for the "
+                         "0.04 Hz sinusoid",
+                "model": str(mf.path), "model_sha256": file_sha256(mf.path),
+                "solver": "casadi/ipopt (trust-region rounds)", "solver_status": res.solver_status}
+        tuning = {"objective": "worst max + RMS tracking error of the sinusoid",
+                  "frequency_hz": problem.frequency, "range_m": problem.hi - problem.lo,
+                  "step_height_m": problem.step_height, "max_overshoot": problem.max_overshoot,
+                  "settle_time_s": problem.settle_time, "settle_band": problem.settle_band,
+                  "scenarios": len(scen), "scenario_seed": args.seed,
+                  "scenario_ranges": ", ".join(f"{k}={a:g}:{b:g}" for k, (a, b)
+                                               in T.DEFAULT_SCENARIO_RANGES.items()),
+                  "tuning_time_s": tuning_s, "ms": ms}
+        verified = {k: v for k, v in ver.items() if v is not None}
+        write_gains_file(args.out, GainsFile("pid", "pzt-xy",
+                                             {"kp": g.kp, "ki": g.ki, "kd": g.kd, "tf": g.tf,
+                                              "dt": 1.0 / p.control.sample_rate},
+                                             meta, tuning, verified),
+                         source=f"stagectl tune --stage pzt-xy ({res.solver_status})")
+        out["gains_file"] = args.out
+    if args.json:
+        print_json(out)
+        return 0
+    v = ver
+    print(f"pzt-xy PID+FF tuned ({len(scen)} scenarios) in {tuning_s:.1f} s: "
+          f"{res.solver_status}, Ms {ms:.2f}")
+    print(f"  kp = {g.kp * 1e-6:.4g} V/um   ki = {g.ki * 1e-6:.4g} V/(um s)   "
+          f"kd = {g.kd * 1e-6:.4g} V s/um   tf = {g.tf * 1e3:.3g} ms")
+    print(f"  verified 0.04 Hz sinusoid: max error {v['max_error_pct_of_range']:.3f} % of range, "
+          f"RMS {v['rms_error_um']:.4f} um (model-file gains: "
+          f"{ver0['max_error_pct_of_range']:.3f} %, {ver0['rms_error_um']:.4f} um)")
+    st = v["step_settling_time_s"]
+    print(f"  verified 9.6 um step: overshoot {v['step_overshoot_pct']:.2f} % (model-file gains "
+          f"{ver0['step_overshoot_pct']:.2f} %), settling "
+          + ("not settled" if st is None else f"{(st - problem.step_time) * 1e3:.0f} ms"))
+    if n_mc:
+        print(f"  over {n_mc} perturbed plants: max error worst {v['mc_max_error_pct_worst']:.3f} %, "
+              f"median {v['mc_max_error_pct_median']:.3f} %")
+    if "casadi_cost" in out:
+        print(f"  derivative-free peer: cost {out['baseline_cost']:.4f} in {out['baseline_s']:.1f} s; "
+              f"CasADi cost {out['casadi_cost']:.4f} in {out['casadi_s']:.1f} s")
+    if args.out:
+        print(f"  gains written to {args.out}")
     return 0

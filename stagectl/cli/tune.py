@@ -266,8 +266,9 @@ def run(args: argparse.Namespace) -> int:
         from ..io import check_writable_dir
         check_writable_dir(Path(args.out).resolve().parent)
     if stage == "pzt-xy":
-        raise StagectlInputError("--stage pzt-xy: use stagectl pzt for the PZT PID+FF; "
-                                 "stagectl tune covers the VCM axes")
+        from .pzt import tune_pzt
+
+        return tune_pzt(args)
     axis = stage[-1]
     params, mf = load_vcm(args.model)
     emit = _emit(args.json)

@@ -56,7 +56,7 @@ from ...errors import StagectlInputError
 __all__ = ["SCENARIO_FIELDS", "DEFAULT_SCENARIO_RANGES", "PztScenario", "pzt_scenarios",
            "PztTuningProblem", "PztTuningResult", "PztPidTuner", "PztGains",
            "feedforward_voltages", "sinusoid_run", "step_run", "verify_pzt_gains",
-           "derivative_free_pzt", "simulator_cost"]
+           "derivative_free_pzt", "simulator_cost", "with_gains", "loop_ms", "gains_from_file"]
 
 #: scenario factor name -> (which parameter set, table, field)
 SCENARIO_FIELDS = {
@@ -917,7 +917,9 @@ def verify_pzt_gains(p, model, gains: PztGains, problem: PztTuningProblem, *,
     ranges : dict, optional
         Factor ranges of the perturbed plants; default :data:`DEFAULT_SCENARIO_RANGES`.
     seed : int
-        Seed of the noise and of the perturbed plants (not the tuning's).
+        Seed of the noise and of the perturbed plants (not the tuning's): the
+        sinusoid's noise is ``seed + 1``, as ``stagectl pzt track --seed`` draws it, and
+        the step's ``seed + 10``, as the step experiment draws it (2 s run).
     flexure : FlexureStageParams, optional
         Nominal flexure stage.
     progress : callable, optional
@@ -936,7 +938,7 @@ def verify_pzt_gains(p, model, gains: PztGains, problem: PztTuningProblem, *,
     emit = progress or (lambda line: None)
     fp = flexure if flexure is not None else load_flexure()[0]
     emit("verifying on the full simulator: nominal sinusoid and step")
-    sn = sinusoid_run(p, model, gains, problem, seed=seed + 20, flexure=fp)
+    sn = sinusoid_run(p, model, gains, problem, seed=seed + 1, flexure=fp)
     st = step_run(p, model, gains, problem, seed=seed + 10, flexure=fp, duration=2.0)
     out = {"max_error_pct_of_range": sn["max_error_pct_of_range"],
            "rms_error_um": sn["rms_error_um"], "max_error_um": sn["max_error_um"],
@@ -1016,3 +1018,59 @@ def derivative_free_pzt(p, model, problem: PztTuningProblem, scenarios, *, start
     return {"gains": PztGains(*(r.x * scale)), "cost": float(r.fun),
             "evaluations": count[0], "seconds": time.perf_counter() - t0,
             "message": str(r.message)}
+
+
+def with_gains(p, gains: PztGains):
+    """``p`` with its ``[control]`` PID gains replaced by ``gains``.
+
+    Parameters
+    ----------
+    p : PztStageParams
+        Stage parameters.
+    gains : PztGains
+        The gains.
+    """
+    return dataclasses.replace(p, control=dataclasses.replace(
+        p.control, kp=gains.kp, ki=gains.ki, kd=gains.kd, tf=gains.tf))
+
+
+def loop_ms(p, gains: PztGains) -> float:
+    """Peak sensitivity Ms of the linearised X PID loop (:func:`~stagectl.stages.pzt_xy.loops.pzt_pid_loops`).
+
+    Parameters
+    ----------
+    p : PztStageParams
+        Stage parameters.
+    gains : PztGains
+        PID gains.
+    """
+    from .loops import pzt_pid_loops
+
+    return float(pzt_pid_loops(with_gains(p, gains), axes=("x",))["pid_x"].margins().Ms)
+
+
+def gains_from_file(path, p) -> PztGains:
+    """The PID gains of a ``pzt-xy`` gains file, checked against the stage's sample rate.
+
+    Parameters
+    ----------
+    path : str or Path
+        The gains file (:mod:`stagectl.tuning.gains_file`).
+    p : PztStageParams
+        The stage parameters the gains will run with.
+
+    Raises
+    ------
+    StagectlInputError
+        Not a gains file, a file for another stage or controller, or gains for another
+        sample period.
+    """
+    from ...tuning.gains_file import read_gains_file
+
+    gf = read_gains_file(path, stage="pzt-xy", controller="pid")
+    g = gf.gains
+    dt = 1.0 / p.control.sample_rate
+    if abs(g["dt"] - dt) > 1e-9 * dt:
+        raise StagectlInputError(f"gains file {path}: dt = {g['dt']:g} s, but the PZT stage's "
+                                 f"controller runs at dt = {dt:g} s (model [control] sample_rate)")
+    return PztGains(g["kp"], g["ki"], g["kd"], g["tf"])

@@ -1,0 +1,182 @@
+"""Tuning of the PZT stage's PID + inverse feed-forward (Huang 2011, eq 7-9/7-10; the
+0.04 Hz sinusoid of section 8.4): the CasADi rollout against the simulator, the PID
+arithmetic against the numba controller, the gains file, bad input."""
+
+import json
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from stagectl.cli import main
+from stagectl.control.pid import DiscretePID
+from stagectl.errors import StagectlInputError
+from stagectl.nonlinear.preisach import PreisachModel
+from stagectl.stages.flexure_xy.params import load_flexure
+from stagectl.stages.pzt_xy import tuning as T
+from stagectl.stages.pzt_xy.feedforward import InverseFeedforward
+from stagectl.stages.pzt_xy.params import load_pzt
+from stagectl.stages.pzt_xy.plants import pzt_flexure_plant
+from stagectl.sim import simulate
+from stagectl.tuning.gains_file import GainsFile, write_gains_file
+from stagectl.tuning.pid import casadi_pid_step
+
+
+def compensator():
+    """A Preisach model near the simulated stack (20 um over 0-75 V, 0.9 stage gain)."""
+    return PreisachModel.from_density(lambda a, b: 4.7e-9 * np.exp(-(a - b) / 25.0), 0, 75, 15)
+
+
+@pytest.mark.parametrize("anti_windup", ["clamp", "none"])
+def test_casadi_pid_step_is_the_numba_pid(anti_windup):
+    """Two implementations of one recursion (stagectl.control.pid.pid_step): the same
+    outputs, with the limits binding part of the time."""
+    rng = np.random.default_rng(5)
+    n = 400
+    r = np.cumsum(rng.normal(0, 0.02, n))
+    y = np.cumsum(rng.normal(0, 0.02, n))
+    lo = -0.5 + 0.1 * rng.random(n)
+    hi = 0.5 + 0.1 * rng.random(n)
+    g = np.array([3.0, 40.0, 0.05, 0.004])
+    dt = 1e-3
+    pid = DiscretePID(*g[:3], dt=dt, tf=g[3], anti_windup=anti_windup)
+    ref = []
+    for k in range(n):
+        pid.params[6], pid.params[7] = lo[k], hi[k]          # P_UMIN, P_UMAX per sample
+        ref.append(pid.step(r[k], y[k]))
+    st = ca.SX.sym("s", 4)
+    gs = ca.SX.sym("g", 4)
+    inp = ca.SX.sym("i", 4)
+    u, _, st_n = casadi_pid_step(st, gs, inp[0], inp[1], dt=dt, u_min=inp[2], u_max=inp[3],
+                                 anti_windup=anti_windup)
+    f = ca.Function("f", [st, gs, inp], [st_n, u])
+    s = np.array([0.0, 0.0, 0.0, 1.0])
+    got = []
+    for k in range(n):
+        s_dm, uk = f(s, g, [r[k], y[k], lo[k], hi[k]])
+        s = np.asarray(s_dm).ravel()
+        got.append(float(uk))
+    assert np.mean(np.isclose(np.abs(ref), 0.5, atol=0.1)) > 0.05       # limits do bind
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
+    with pytest.raises(StagectlInputError, match="anti_windup='backcalc'"):
+        casadi_pid_step(st, gs, 0, 0, dt=dt, u_min=-1, u_max=1, anti_windup="backcalc")
+
+
+def test_rollout_is_the_simulator_on_a_perturbed_plant():
+    """The CasADi tick (amplifier, rails, rate-dependent plays, creep, stage, PID+FF) and
+    stagectl.sim.simulate with the same actuator classes: the same positions."""
+    p, _ = load_pzt()
+    fp = load_flexure()[0]
+    sc = T.PztScenario({"stroke": 1.05, "rate_time": 1.6, "creep": 2.0,
+                        "amplifier_frequency": 0.9, "density": 1.1, "pzt_stiffness": 0.85})
+    ps, fs = sc.apply(p, fp)
+    assert ps.stack.rate_time == pytest.approx(1.6 * p.stack.rate_time)
+    assert fs.material.density == pytest.approx(1.1 * fp.material.density)
+    model = compensator()
+    pr = T.PztTuningProblem(frequency=0.5, hi=12e-6)
+    dt = 1.0 / p.control.sample_rate
+    ts = np.arange(2001) * dt
+    rs = pr.reference(ts)
+    us = T.feedforward_voltages(model, rs, u_limits=(0, p.control.voltage_limit))
+    ff = InverseFeedforward(model, u_limits=(0, p.control.voltage_limit))
+    np.testing.assert_array_equal(us, [ff.step(v) for v in rs])      # run == tick by tick
+    g = T.PztGains(12e6, 30e6, 0.2e6, 0.008)
+    m = T._scenario_matrices(ps, fs, dt)
+    f, nx = T._tick_function(m["As"].shape[0], m["r"].size, m["ca"].size, dt,
+                             (0, p.control.voltage_limit))
+    roll, n_pad = T._rollout(f, ts.size)
+    z0 = np.concatenate([T._initial_state(m, nx), g.as_array(), T._theta(m)])
+    _, out = roll(z0, T._padded(np.vstack([rs, us, 0 * rs]), n_pad))
+    out = np.asarray(out)[:, :ts.size]
+    ref = lambda t: np.array([pr.reference(t)])  # noqa: E731
+    res = simulate(pzt_flexure_plant(fs, ps, noise=False),
+                   T._controller("pid+ff", ref, model, ps, g, dt), ts[-1], record_states=False)
+    assert np.ptp(res["x"]) > 10e-6
+    np.testing.assert_allclose(out[0], res["x"], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(out[2], res["u_x"], rtol=0, atol=1e-9)
+
+
+def small_problem(**kw):
+    base = dict(frequency=0.5, hi=12e-6, step_duration=0.4, step_time=0.05, settle_time=0.15,
+                starts=((1.0, 1.0, 1.0, 1.0), (0.3, 0.3, 0.3, 1.0)), rounds=2, max_iter=4,
+                jit=False)
+    base.update(kw)
+    return T.PztTuningProblem(**base)
+
+
+def test_tuner_improves_on_its_start_and_reports_the_surrogate():
+    """From a poor start (every gain x0.3), the IPOPT rounds lower the rolled-out cost;
+    the figures of the result are those of the kept gains."""
+    p, _ = load_pzt()
+    pr = small_problem(starts=((0.3, 0.3, 0.3, 1.0),), max_overshoot=0.9, settle_band=0.9)
+    tu = T.PztPidTuner(p, compensator(), pr, T.pzt_scenarios(1))
+    solver, diag, gfun = tu.build()
+    start = tu._assess(diag, gfun, np.array([0.3, 0.3, 0.3, 1.0]))
+    res = tu.tune()
+    assert res.cost < start["cost"] - 0.01
+    again = tu._surrogate(diag, res.gains.as_array())
+    assert again["worst_max_error_pct"] == pytest.approx(res.surrogate["worst_max_error_pct"])
+    assert res.iterations > 0 and res.starts[0]["rounds"]
+
+
+def test_infeasible_constraints_name_the_binding_one():
+    p, _ = load_pzt()
+    pr = small_problem(settle_band=1e-4, settle_time=0.01, rounds=1, max_iter=2,
+                       starts=((1.0, 1.0, 1.0, 1.0),))
+    with pytest.raises(StagectlInputError, match="binding: .*step settling"):
+        T.PztPidTuner(p, compensator(), pr, T.pzt_scenarios(1)).tune()
+
+
+def test_scenarios_and_problem_validate():
+    sc = T.pzt_scenarios(4, seed=1)
+    assert sc[0].factors == {} and len(sc) == 4
+    assert sc[1].factors == T.pzt_scenarios(4, seed=1)[1].factors        # seeded
+    for f in sc[1:]:
+        for k, v in f.factors.items():
+            lo, hi = T.DEFAULT_SCENARIO_RANGES[k]
+            assert lo <= v <= hi
+    with pytest.raises(StagectlInputError, match="scenario factor 'mass'"):
+        T.PztScenario({"mass": 1.1})
+    with pytest.raises(StagectlInputError, match="max_overshoot=1.5"):
+        T.PztTuningProblem(max_overshoot=1.5)
+    with pytest.raises(StagectlInputError, match="scenarios=0"):
+        T.pzt_scenarios(0)
+
+
+def _gains_file(path, stage, controller="pid", dt=1e-3):
+    gains = {"kp": 8.5e6, "ki": 6.4e6, "kd": 0.32e6, "tf": 0.0107, "dt": dt}
+    write_gains_file(path, GainsFile(controller, stage, gains, {"title": "test"}, {}, {}))
+    return gains
+
+
+def test_gains_file_round_trip_and_pzt_track_runs_it(tmp_path, capsys):
+    p, _ = load_pzt()
+    f = tmp_path / "g.toml"
+    gains = _gains_file(f, "pzt-xy")
+    g = T.gains_from_file(f, p)
+    assert g == T.PztGains(gains["kp"], gains["ki"], gains["kd"], gains["tf"])
+    code = main(["pzt", "track", "--controller", "pid+ff", "--duration", "2s", "--gains", str(f),
+                 "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["kp_V_per_m"] == gains["kp"] and out["gains"] == str(f)
+
+
+def test_gains_file_for_another_stage_controller_or_rate_exits_2(tmp_path, capsys):
+    p, _ = load_pzt()
+    vcm = tmp_path / "vcm.toml"
+    _gains_file(vcm, "vcm-x")
+    with pytest.raises(StagectlInputError, match="for stage vcm-x .*not for pzt-xy"):
+        T.gains_from_file(vcm, p)
+    assert main(["pzt", "track", "--controller", "pid+ff", "--gains", str(vcm)]) == 2
+    assert "for stage vcm-x" in capsys.readouterr().err
+    slow = tmp_path / "slow.toml"
+    _gains_file(slow, "pzt-xy", dt=2e-3)
+    with pytest.raises(StagectlInputError, match="dt = 0.002 s"):
+        T.gains_from_file(slow, p)
+
+
+def test_tune_pzt_refuses_other_controllers_and_objectives(capsys):
+    assert main(["tune", "--stage", "pzt-xy", "--controller", "cascade"]) == 2
+    assert "give --controller pid" in capsys.readouterr().err
+    assert main(["tune", "--stage", "pzt-xy", "--controller", "pid", "--objective", "settle"]) == 2
+    assert "give --objective track" in capsys.readouterr().err
