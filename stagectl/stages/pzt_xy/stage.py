@@ -42,7 +42,8 @@ def pzt_step(params, *, model=None, height: float = 9.6e-6, start: float = 0.0,
     duration : float
         Simulated time [s].
     gains : str
-        ``"model"``: the PID gains of the model file's ``[control]`` group.
+        ``"model"``: the PID gains of the model file's ``[control]`` group; otherwise
+        the path of a ``pzt-xy`` PID gains file (``stagectl tune --stage pzt-xy --out``).
     seed : int
         Seed of the sensor noise.
 
@@ -55,9 +56,12 @@ def pzt_step(params, *, model=None, height: float = 9.6e-6, start: float = 0.0,
     from .feedforward import make_pzt_controller
     from .plants import PztDrivenController, pzt_actuator, pzt_flexure_plant
 
+    label = "model"
     if gains != "model":
-        raise StagectlInputError(f"--gains {gains}: the pzt-xy step runs the model file's PID "
-                                 "gains ('model')")
+        from .tuning import gains_from_file, with_gains
+
+        params = with_gains(params, gains_from_file(gains, params))
+        label = str(gains)
     if start < 0 or start + height <= 0:
         raise StagectlInputError("pzt-xy moves from 0 upwards: give --start >= 0 and a "
                                  "positive end position")
@@ -74,7 +78,7 @@ def pzt_step(params, *, model=None, height: float = 9.6e-6, start: float = 0.0,
     plant = pzt_flexure_plant(pzt_params=params)
     res = simulate(plant, PztDrivenController(ctrl, [pzt_actuator(params, dt)], ["d_x"]),
                    duration, rng=np.random.default_rng(seed), record_states=False)
-    return StepRun(res, "x", x0, x1, drive="u_x", info={"gains": "model", "controller": "pid"})
+    return StepRun(res, "x", x0, x1, drive="u_x", info={"gains": label, "controller": "pid"})
 
 
 STAGES = (Stage(name="pzt-xy", model="pzt_stage.toml", load=load_pzt, plant=pzt_plant,

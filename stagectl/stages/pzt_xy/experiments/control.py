@@ -189,6 +189,39 @@ def _creep_sensitivity(ctx, p: PztStageParams, rows, values):
     values["sinusoid_creep_sensitivity"] = dict(out, per_decade=gamma)
 
 
+def _identification_rate_sensitivity(ctx, p: PztStageParams, rows, values, errs):
+    """The sinusoid with a compensator identified from faster loops than the thesis's.
+
+    The true stack hysteresis widens with the input rate, so a Preisach model identified
+    from fast loops over-states the hysteresis of the 0.04 Hz test.  ``errs`` holds the
+    default run's max errors (the PID alone does not use the compensator).
+    """
+    from dataclasses import replace
+
+    out = {}
+    for period in (1.0,):
+        pc = replace(p, identification=replace(p.identification, loop_period=period))
+        ctx.progress(f"pzt control: compensator identified from {period:g} s loops")
+        sc = PztSetup(pc, ctx.seed)
+        res = {}
+        for kind in ("feedforward", "pid+ff"):
+            _, met = tracking_run(sc, kind, 1.0 / SINE_FREQUENCY, ctx.seed + 20)
+            res[kind] = met["max_error_pct_of_range"]
+            rows.append(Row(f"0.04 Hz sinusoid max error: {kind}, compensator identified from "
+                            f"{period:g} s loops", THESIS_SINE_ERRORS[kind], res[kind],
+                            "% of range", "", None,
+                            f"sensitivity: the identification's loops last "
+                            f"{p.identification.loop_period:g} s by default (thesis Fig 8.7)"))
+        e = dict(errs, **res)
+        ranked = sorted(e, key=e.get, reverse=True)
+        rows.append(Row(f"0.04 Hz ranking with the compensator from {period:g} s loops",
+                        " > ".join(sorted(THESIS_SINE_ERRORS, key=THESIS_SINE_ERRORS.get,
+                                          reverse=True)),
+                        " > ".join(ranked), "", "", None, "sensitivity, not the default set-up"))
+        out[f"{period:g}_s_loops"] = dict(res, ranking=ranked)
+    values["sinusoid_identification_rate_sensitivity"] = out
+
+
 def _circles(ctx, s: PztSetup, rows, values, figs):
     reach = float(s.model.copy().run(np.array([s.u_limits[1]]))[0])
     R = CIRCLE_DIAMETER / 2
@@ -264,7 +297,8 @@ def _repeat(ctx, s: PztSetup, rows, values, figs):
             f"{tbox[0]:.3f} x {tbox[1]:.3f}", "um", "", None, "what the sensor noise hides"),
         Row(f"{n} moves: mean reading minus target (x, y)", None,
             f"{(mx.mean() - POINT[0]) * 1e6:.3f}, {(my.mean() - POINT[1]) * 1e6:.3f}", "um", "",
-            None, "integral still settling at the end of the 0.5 s hold (ki = 10 V/(um s))"),
+            None, "integral still settling at the end of the 0.5 s hold "
+                  f"(ki = {s.p.control.ki * 1e-6:g} V/(um s))"),
     ]
     values["repeat"] = {"n": n, "measured_box_um": box, "true_box_um": tbox,
                         "mean_error_um": [float((mx.mean() - POINT[0]) * 1e6),
@@ -333,6 +367,10 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     _sinusoid(ctx, s, rows, values, figs)
     if not ctx.quick:
         _creep_sensitivity(ctx, p, rows, values)
+        _identification_rate_sensitivity(
+            ctx, p, rows, values,
+            {k: v["max_error_pct_of_range"] for k, v in values["sinusoid"].items()
+             if k in CONTROLLER_KINDS})
     _circles(ctx, s, rows, values, figs)
     _repeat(ctx, s, rows, values, figs)
     _plot(ctx, figs, plots)

@@ -1,0 +1,122 @@
+"""PZT stage PID + feed-forward tuning: CasADi/IPOPT against a derivative-free peer, and the
+verified figures of the hand gains, the model file's gains and the tuned gains.
+
+The problem is ``stagectl tune --stage pzt-xy --controller pid --objective track``: the
+PID + inverse-Preisach feed-forward (the compensator identified in the run by the
+thesis's Fig 8.7 experiment) rolled out over the 0.04 Hz, 16 um sinusoid (one period) on
+3 plant scenarios (nominal + 2 seeded draws of stroke, amplifier bandwidth and damping,
+hysteresis rate dependence and memoryless share, creep, PZT stiffness and stage mass),
+worst max + mean RMS error, with the 9.6 um step's overshoot <= 1 % and 2 % settling
+within 0.125 s on the nominal plant.  The peer is scipy's Nelder-Mead from the same
+start, every evaluation full simulator runs of the same scenarios, both scored with the
+same simulator cost.  Every figure is simulated in this run on the full simulator
+(sensor noise, amplifier rails, rate-dependent PI stack hysteresis, log creep); the
+sinusoid's max error is given for several noise seeds because it is a peak of a noisy
+signal.  ``--quick``: no peer, 2 Monte Carlo plants, 2 noise seeds.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from stagectl.report import ExperimentContext, ExperimentResult, Row, benchmark_main  # noqa: E402
+
+THESIS_PID_FF = 2.95        # Huang 2011, section 8.4: PID + FF max error, % of range
+#: the gains the model file held before this tuner (chosen by a grid search on the
+#: previous, Preisach-density plant): kp [V/m], ki [V/(m s)], kd [V s/m], tf [s]
+HAND_GAINS = (8.0e6, 10.0e6, 0.3e6, 0.01)
+
+
+def _figures(p, model, gains, problem, seeds, n_mc, seed, progress):
+    from stagectl.stages.pzt_xy import tuning as T
+
+    ver = T.verify_pzt_gains(p, model, gains, problem, n_mc=n_mc, seed=seed, progress=progress)
+    mx = [T.sinusoid_run(p, model, gains, problem, seed=s)["max_error_pct_of_range"]
+          for s in seeds]
+    ver["max_error_pct_noise_seeds"] = mx
+    ver["max_error_pct_mean"] = float(np.mean(mx))
+    ver["ms"] = T.loop_ms(p, gains)
+    return ver
+
+
+def run(ctx: ExperimentContext) -> ExperimentResult:
+    from stagectl.stages.pzt_xy import tuning as T
+    from stagectl.stages.pzt_xy.experiments.hysteresis import identify_on_simulated_stage
+    from stagectl.stages.pzt_xy.params import load_pzt
+
+    p, _ = load_pzt()
+    seed = ctx.seed
+    n_mc = 2 if ctx.quick else 8
+    seeds = [seed + 1 + 100 * k for k in range(2 if ctx.quick else 5)]
+    t0, c0 = time.perf_counter(), time.process_time()
+    ctx.progress("pzt tuning: identifying the compensator (Fig 8.7 experiment)")
+    model = identify_on_simulated_stage(p, np.random.default_rng(seed))[0].model_
+    problem = T.PztTuningProblem()
+    scen = T.pzt_scenarios(3, seed=seed)
+    res = T.PztPidTuner(p, model, problem, scen, progress=ctx.progress).tune()
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    sets = {"hand": T.PztGains(*HAND_GAINS), "model file": T.PztGains.from_params(p),
+            "tuned": res.gains}
+    figs = {}
+    for name, g in sets.items():
+        ctx.progress(f"pzt tuning: verifying the {name} gains")
+        figs[name] = _figures(p, model, g, problem, seeds, n_mc, seed, ctx.progress)
+    t, h = figs["tuned"], figs["hand"]
+    rows = [
+        Row("tuned PID+FF: 0.04 Hz sinusoid max error (nominal)", THESIS_PID_FF,
+            t["max_error_pct_of_range"], "% of range", "<= 2", t["max_error_pct_of_range"] <= 2.0,
+            f"RMS {t['rms_error_um']:.4f} um"),
+        Row(f"tuned: max error, mean over {len(seeds)} noise seeds", None, t["max_error_pct_mean"],
+            "% of range", "<= hand gains", t["max_error_pct_mean"] <= h["max_error_pct_mean"],
+            f"hand gains {h['max_error_pct_mean']:.3f} %, model file "
+            f"{figs['model file']['max_error_pct_mean']:.3f} %"),
+        Row("tuned: 9.6 um step overshoot", 0.0, t["step_overshoot_pct"], "%", "<= 1",
+            t["step_overshoot_pct"] <= 1.0, f"hand gains {h['step_overshoot_pct']:.2f} %"),
+        Row("tuned: 9.6 um step settling (2 %, after the step)", 0.125,
+            "not settled" if t["step_settling_time_s"] is None
+            else t["step_settling_time_s"] - problem.step_time,
+            "s", "< 0.125", t["step_settling_time_s"] is not None
+            and t["step_settling_time_s"] - problem.step_time < 0.125),
+        Row(f"tuned: worst max error over {n_mc} perturbed plants", None,
+            t["mc_max_error_pct_worst"], "% of range", "", None,
+            f"hand gains {h['mc_max_error_pct_worst']:.3f} %"),
+        Row("tuned: Ms of the linearised loop", None, t["ms"], "", "", None,
+            f"hand gains {h['ms']:.2f}"),
+        Row("tuning time (identification + CasADi), wall", None, wall, "s", "< 60", wall < 60.0,
+            f"CPU {cpu:.1f} s in this process (the C compiler runs in its own)"),
+    ]
+    values = {"tuning_time_s": wall, "tuning_cpu_s": cpu, "solver_status": res.solver_status,
+              "iterations": res.iterations, "surrogate_cost": res.cost,
+              "binding_constraints": res.binding, "gains": {k: g.to_dict() for k, g in sets.items()},
+              "verified": figs, "scenarios": [s.factors for s in scen], "problem": problem.to_dict()}
+    if not ctx.quick:
+        ctx.progress("pzt tuning: derivative-free peer (Nelder-Mead on the full simulator)")
+        bl = T.derivative_free_pzt(p, model, problem, scen, start=T.PztGains.from_params(p),
+                                   seed=seed, progress=ctx.progress)
+        casadi_cost, _ = T.simulator_cost(p, model, res.gains, problem, scen, seed=seed)
+        cr, tr = bl["cost"] / casadi_cost, bl["seconds"] / wall
+        values.update({"casadi_s": wall, "baseline_s": bl["seconds"], "casadi_cost": casadi_cost,
+                       "baseline_cost": bl["cost"], "baseline_evaluations": bl["evaluations"],
+                       "baseline_gains": bl["gains"].to_dict()})
+        rows += [
+            Row("simulator cost: CasADi / Nelder-Mead", None,
+                f"{casadi_cost:.4f} / {bl['cost']:.4f}", "", "", None,
+                f"Nelder-Mead: {bl['evaluations']} evaluations"),
+            Row("cost ratio Nelder-Mead / CasADi", None, cr, "x", ">= 1", cr >= 1.0),
+            Row("time ratio Nelder-Mead / CasADi", None, tr, "x", ">= 5", tr >= 5.0,
+                f"CasADi {wall:.1f} s, Nelder-Mead {bl['seconds']:.1f} s"),
+        ]
+    return ExperimentResult("tuning_pzt", "PZT PID + feed-forward tuning (CasADi/IPOPT vs "
+                            "Nelder-Mead), verified on the full simulator", rows, values,
+                            notes="The thesis gives no PID gains; 'hand' are the earlier "
+                                  "model-file gains, 'model file' the current ones.")
+
+
+if __name__ == "__main__":
+    sys.exit(benchmark_main(run, description=__doc__.splitlines()[0]))
