@@ -9,7 +9,9 @@ hysteresis rate dependence and memoryless share, creep, PZT stiffness and stage 
 worst max + mean RMS error, with the 9.6 um step's overshoot <= 1 % and 2 % settling
 within 0.125 s on the nominal plant.  The peer is scipy's Nelder-Mead from the same
 start, every evaluation full simulator runs of the same scenarios, both scored with the
-same simulator cost.  Every figure is simulated in this run on the full simulator
+same simulator cost; both start from the earlier hand gains, and the tuning may not
+worsen the PID-alone sinusoid (the thesis's PID experiment runs the same gains).  Every
+figure is simulated in this run on the full simulator
 (sensor noise, amplifier rails, rate-dependent PI stack hysteresis, log creep); the
 sinusoid's max error is given for several noise seeds because it is a peak of a noisy
 signal.  ``--quick``: no peer, 2 Monte Carlo plants, 2 noise seeds.
@@ -29,7 +31,8 @@ from stagectl.report import ExperimentContext, ExperimentResult, Row, benchmark_
 
 THESIS_PID_FF = 2.95        # Huang 2011, section 8.4: PID + FF max error, % of range
 #: the gains the model file held before this tuner (chosen by a grid search on the
-#: previous, Preisach-density plant): kp [V/m], ki [V/(m s)], kd [V s/m], tf [s]
+#: previous, Preisach-density plant), the start of the tuning here:
+#: kp [V/m], ki [V/(m s)], kd [V s/m], tf [s]
 HAND_GAINS = (8.0e6, 10.0e6, 0.3e6, 0.01)
 
 
@@ -59,7 +62,8 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     model = identify_on_simulated_stage(p, np.random.default_rng(seed))[0].model_
     problem = T.PztTuningProblem()
     scen = T.pzt_scenarios(3, seed=seed)
-    res = T.PztPidTuner(p, model, problem, scen, progress=ctx.progress).tune()
+    res = T.PztPidTuner(p, model, problem, scen, progress=ctx.progress).tune(
+        start=T.PztGains(*HAND_GAINS))
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     sets = {"hand": T.PztGains(*HAND_GAINS), "model file": T.PztGains.from_params(p),
             "tuned": res.gains}
@@ -83,6 +87,11 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
             else t["step_settling_time_s"] - problem.step_time,
             "s", "< 0.125", t["step_settling_time_s"] is not None
             and t["step_settling_time_s"] - problem.step_time < 0.125),
+        Row("tuned gains, PID alone (no FF): sinusoid max error", 5.9,
+            t["pid_only_max_error_pct_of_range"], "% of range", "<= hand gains",
+            t["pid_only_max_error_pct_of_range"] <= h["pid_only_max_error_pct_of_range"] + 0.05,
+            f"hand gains {h['pid_only_max_error_pct_of_range']:.3f} %; the thesis's PID "
+            "experiment runs the same gains (0.05 % noise allowance)"),
         Row(f"tuned: worst max error over {n_mc} perturbed plants", None,
             t["mc_max_error_pct_worst"], "% of range", "", None,
             f"hand gains {h['mc_max_error_pct_worst']:.3f} %"),
@@ -97,8 +106,8 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
               "verified": figs, "scenarios": [s.factors for s in scen], "problem": problem.to_dict()}
     if not ctx.quick:
         ctx.progress("pzt tuning: derivative-free peer (Nelder-Mead on the full simulator)")
-        bl = T.derivative_free_pzt(p, model, problem, scen, start=T.PztGains.from_params(p),
-                                   seed=seed, progress=ctx.progress)
+        bl = T.derivative_free_pzt(p, model, problem, scen, start=T.PztGains(*HAND_GAINS),
+                                   seed=seed, max_evaluations=40, progress=ctx.progress)
         casadi_cost, _ = T.simulator_cost(p, model, res.gains, problem, scen, seed=seed)
         cr, tr = bl["cost"] / casadi_cost, bl["seconds"] / wall
         values.update({"casadi_s": wall, "baseline_s": bl["seconds"], "casadi_cost": casadi_cost,

@@ -108,7 +108,8 @@ def test_tuner_improves_on_its_start_and_reports_the_surrogate():
     """From a poor start (every gain x0.3), the IPOPT rounds lower the rolled-out cost;
     the figures of the result are those of the kept gains."""
     p, _ = load_pzt()
-    pr = small_problem(starts=((0.3, 0.3, 0.3, 1.0),), max_overshoot=0.9, settle_band=0.9)
+    pr = small_problem(starts=((0.3, 0.3, 0.3, 1.0),), max_overshoot=0.9, settle_band=0.9,
+                       pid_only=None)
     tu = T.PztPidTuner(p, compensator(), pr, T.pzt_scenarios(1))
     solver, diag, gfun = tu.build()
     start = tu._assess(diag, gfun, np.array([0.3, 0.3, 0.3, 1.0]))

@@ -234,6 +234,10 @@ class PztTuningProblem:
         (the verification draws its own).
     jit : bool
         Compile the rolled-out functions with the system C compiler (CasADi ``jit``).
+    pid_only : "start", float or None
+        Limit on the max error of the PID alone (no feed-forward) on the nominal
+        sinusoid, % of range: the same gains run the thesis's PID experiment.
+        ``"start"``: the start gains' figure (the tuning may not worsen it); None: free.
     """
 
     frequency: float = 0.04
@@ -257,6 +261,7 @@ class PztTuningProblem:
     bounds: tuple = ((0.0, 60e6), (0.0, 600e6), (0.0, 3e6), (1e-3, 0.05))
     noise_seed: int = 7
     jit: bool = True
+    pid_only: object = "start"
     hessian: str = "limited-memory"
 
     def __post_init__(self):
@@ -570,6 +575,11 @@ class PztPidTuner:
         z0 = ca.vertcat(ca.DM(_initial_state(ms[0], nx)), g, ca.DM(_theta(ms[0])))
         _, out_t = roll_t(z0, ca.DM(_padded(np.vstack([rt, ut, nt_]), Ntp)))
         out_t = out_t[:, :Nt]
+        # the PID alone (no feed-forward) on the nominal sinusoid: the same gains run
+        # the thesis's PID experiment, whose figure the tuning must not worsen
+        z0 = ca.vertcat(ca.DM(_initial_state(ms[0], nx)), g, ca.DM(_theta(ms[0])))
+        _, out_p = roll(z0, ca.DM(_padded(np.vstack([rs, 0 * us, ns_[0]]), Np)))
+        e_pid = 100.0 * (out_p[0, :N] - ca.DM(rs).T) / span
         H = pr.step_height
         ystep = out_t[0, :]
         late = np.flatnonzero(tt >= pr.step_time + pr.settle_time - 1e-12)
@@ -591,6 +601,7 @@ class PztPidTuner:
             add(rms[j] - rho[j], 0.0, "rms tracking error")
         add((100.0 * (ystep / H - 1.0)).T, 100.0 * pr.max_overshoot, "step overshoot")
         add(((ystep[late] - H) / (pr.settle_band * H)).T ** 2, 1.0, "step settling")
+        add((e_pid[dec] ** 2).T, np.inf, "PID-only tracking error")     # bound set in tune()
         xv = ca.vertcat(gs, eps, rho)
         nlp = {"x": xv, "f": J, "g": ca.vertcat(*cons)}
         opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
@@ -602,29 +613,33 @@ class PztPidTuner:
                                           ca.vertcat(*rms),
                                           ca.mmax(ca.vertcat(*[ca.mmax(u) for u in ucmds])),
                                           100.0 * (ca.mmax(ystep) / H - 1.0),
-                                          100.0 * ca.mmax(ca.fabs(ystep[late] - H)) / H])
+                                          100.0 * ca.mmax(ca.fabs(ystep[late] - H)) / H,
+                                          ca.mmax(ca.fabs(e_pid[dec]))])
         # the grid of starts is scored on the nominal plant only
         diag0 = ca.Function("diag0", [gs], [ca.mmax(ca.fabs(errs[0])), rms[0], ca.mmax(ucmds[0]),
                                             100.0 * (ca.mmax(ystep) / H - 1.0),
-                                            100.0 * ca.mmax(ca.fabs(ystep[late] - H)) / H])
+                                            100.0 * ca.mmax(ca.fabs(ystep[late] - H)) / H,
+                                            ca.mmax(ca.fabs(e_pid[dec]))])
         gfun = ca.Function("g", [xv], [ca.vertcat(*cons)])
         self._lbg, self._ubg, self._names = np.concatenate(lbg), np.concatenate(ubg), names
         self._diag0 = diag0
         return solver, diag, gfun
 
     def _surrogate(self, diag, gains: np.ndarray) -> dict:
-        mx, rms, up, os_, late = (np.asarray(v).ravel() for v in diag(gains / self._scale))
+        mx, rms, up, os_, late, pid = (np.asarray(v).ravel() for v in diag(gains / self._scale))
         return {"max_error_pct": [float(v) for v in mx], "rms_error_pct": [float(v) for v in rms],
                 "worst_max_error_pct": float(mx.max()), "mean_rms_error_pct": float(rms.mean()),
                 "peak_voltage_V": float(up[0]), "step_overshoot_pct": float(os_[0]),
-                "step_late_error_pct": float(late[0])}
+                "step_late_error_pct": float(late[0]),
+                "pid_only_max_error_pct": float(pid[0])}
 
     def _penalised(self, s: dict) -> float:
         """Surrogate cost plus the relative excess of each constraint (start ranking)."""
         pr = self.problem
         ex = (max(s["step_overshoot_pct"] - 100 * pr.max_overshoot, 0.0)
               + max(s["step_late_error_pct"] - 100 * pr.settle_band, 0.0)
-              + max(s["peak_voltage_V"] / self.u_limits[1] - 1.0, 0.0) * 100)
+              + max(s["peak_voltage_V"] / self.u_limits[1] - 1.0, 0.0) * 100
+              + max(s["pid_only_max_error_pct"] - self._pid_limit, 0.0))
         return s["worst_max_error_pct"] + pr.rms_weight * s["mean_rms_error_pct"] + 10.0 * ex
 
     def tune(self, start: PztGains | None = None) -> PztTuningResult:
@@ -653,6 +668,12 @@ class PztPidTuner:
         solver, diag, gfun = self.build()
         S = len(self.scenarios)
         g_start = (start or PztGains.from_params(self.p)).as_array()
+        if pr.pid_only == "start":
+            self._pid_limit = self._surrogate(self._diag0, g_start)["pid_only_max_error_pct"]
+        else:
+            self._pid_limit = math.inf if pr.pid_only is None else float(pr.pid_only)
+        sel = np.array([n == "PID-only tracking error" for n in self._names])
+        self._ubg[sel] = self._pid_limit ** 2 if math.isfinite(self._pid_limit) else np.inf
         lb = np.array([b[0] for b in pr.bounds]) / self._scale
         ub = np.array([b[1] for b in pr.bounds]) / self._scale
         grid = []
@@ -710,8 +731,8 @@ class PztPidTuner:
             bind = sorted({b for r in runs for b in r["binding"]})
             raise StagectlInputError(
                 "no PID gains meet the constraints on the rolled-out loop; binding: "
-                + ", ".join(bind) + " (relax --max-overshoot, the settling band or time, or "
-                "the gain bounds)")
+                + ", ".join(bind) + " (relax --max-overshoot, the settling band or time, the "
+                "PID-alone limit or the gain bounds)")
         best = min(ok, key=lambda r: r["cost"])
         status = best.get("status", "grid start kept (no IPOPT round improved it)")
         starts = [{k: v for k, v in r.items() if k != "x"} for r in runs]
@@ -940,13 +961,16 @@ def verify_pzt_gains(p, model, gains: PztGains, problem: PztTuningProblem, *,
     emit("verifying on the full simulator: nominal sinusoid and step")
     sn = sinusoid_run(p, model, gains, problem, seed=seed + 1, flexure=fp)
     st = step_run(p, model, gains, problem, seed=seed + 10, flexure=fp, duration=2.0)
+    po = sinusoid_run(p, model, gains, problem, seed=seed + 1, flexure=fp, kind="pid")
     out = {"max_error_pct_of_range": sn["max_error_pct_of_range"],
            "rms_error_um": sn["rms_error_um"], "max_error_um": sn["max_error_um"],
            "peak_voltage_V": sn["peak_voltage_V"],
            "step_overshoot_pct": st["overshoot_pct"],
            "step_settling_time_s": st["settling_time_s"], "step_settled": st["settled"],
            "step_steady_state_error_pct": st["steady_state_error_pct"],
-           "step_peak_voltage_V": st["peak_voltage_V"], "monte_carlo_plants": int(n_mc)}
+           "step_peak_voltage_V": st["peak_voltage_V"],
+           "pid_only_max_error_pct_of_range": po["max_error_pct_of_range"],
+           "monte_carlo_plants": int(n_mc)}
     if n_mc > 0:
         scen = pzt_scenarios(n_mc + 1, ranges, seed=seed + 1000)[1:]
         mx = []
