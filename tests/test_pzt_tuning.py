@@ -120,11 +120,14 @@ def test_tuner_improves_on_its_start_and_reports_the_surrogate():
     assert res.iterations > 0 and res.starts[0]["rounds"]
 
 
-def test_infeasible_constraints_name_the_binding_one():
+@pytest.mark.parametrize("kw, binding", [
+    (dict(settle_band=1e-4, settle_time=0.01), "step settling"),
+    (dict(pid_only=0.01, max_overshoot=0.9, settle_band=0.9), "PID-only tracking error"),
+])
+def test_infeasible_constraints_name_the_binding_one(kw, binding):
     p, _ = load_pzt()
-    pr = small_problem(settle_band=1e-4, settle_time=0.01, rounds=1, max_iter=2,
-                       starts=((1.0, 1.0, 1.0, 1.0),))
-    with pytest.raises(StagectlInputError, match="binding: .*step settling"):
+    pr = small_problem(rounds=1, max_iter=2, starts=((1.0, 1.0, 1.0, 1.0),), **kw)
+    with pytest.raises(StagectlInputError, match=f"binding: .*{binding}"):
         T.PztPidTuner(p, compensator(), pr, T.pzt_scenarios(1)).tune()
 
 
@@ -181,3 +184,15 @@ def test_tune_pzt_refuses_other_controllers_and_objectives(capsys):
     assert "give --controller pid" in capsys.readouterr().err
     assert main(["tune", "--stage", "pzt-xy", "--controller", "pid", "--objective", "settle"]) == 2
     assert "give --objective track" in capsys.readouterr().err
+
+
+def test_step_runs_a_pzt_gains_file_and_refuses_another_stage(tmp_path, capsys):
+    f = tmp_path / "g.toml"
+    _gains_file(f, "pzt-xy")
+    code = main(["step", "--stage", "pzt-xy", "--gains", str(f), "--duration", "0.3s", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["gains"] == str(f)
+    other = tmp_path / "cascade.toml"
+    _gains_file(other, "pzt-xy", controller="cascade")
+    assert main(["step", "--stage", "pzt-xy", "--gains", str(other)]) == 2
+    assert "holds a cascade controller" in capsys.readouterr().err
