@@ -184,6 +184,9 @@ def test_tune_pzt_refuses_other_controllers_and_objectives(capsys):
     assert "give --controller pid" in capsys.readouterr().err
     assert main(["tune", "--stage", "pzt-xy", "--controller", "pid", "--objective", "settle"]) == 2
     assert "give --objective track" in capsys.readouterr().err
+    assert main(["tune", "--stage", "pzt-xy", "--controller", "pid", "--objective", "track",
+                 "--perturb", "Fc=0.5:2"]) == 2
+    assert "pzt-xy scenarios vary stroke" in capsys.readouterr().err
 
 
 def test_step_runs_a_pzt_gains_file_and_refuses_another_stage(tmp_path, capsys):

@@ -139,7 +139,9 @@ def tune_pzt(args: argparse.Namespace) -> int:
     ----------
     args : argparse.Namespace
         ``stagectl tune`` arguments (``--scenarios``, ``--mc``, ``--max-overshoot``,
-        ``--max-iter``, ``--seed``, ``--model``, ``--compare``, ``--out``, ``--json``);
+        ``--max-iter``, ``--seed``, ``--model``, ``--perturb NAME=LO:HI`` (a scenario
+        factor range, NAME from :data:`~stagectl.stages.pzt_xy.tuning.SCENARIO_FIELDS`),
+        ``--compare``, ``--out``, ``--json``);
         ``--scenarios``, ``--mc`` and ``--max-iter`` left at the command's defaults (16,
         200, 12) become :data:`PZT_SCENARIOS`, :data:`PZT_MC` and the problem's IPOPT
         iterations per trust-region round; the voltage limit is the model file's
@@ -158,6 +160,18 @@ def tune_pzt(args: argparse.Namespace) -> int:
     if args.objective != "track":
         raise StagectlInputError("--stage pzt-xy tunes the tracking of the thesis's 0.04 Hz "
                                  f"sinusoid: give --objective track (not {args.objective})")
+    if getattr(args, "plot", None):
+        raise StagectlInputError("--plot: for pzt-xy plot the run with stagectl pzt track "
+                                 "--gains FILE --plot PNG")
+    from ..tuning.scenarios import parse_perturbation
+
+    ranges = dict(T.DEFAULT_SCENARIO_RANGES)
+    for text in getattr(args, "perturb", []) or []:
+        name, rng = parse_perturbation(text)
+        if name not in T.SCENARIO_FIELDS:
+            raise StagectlInputError(f"--perturb {text}: pzt-xy scenarios vary "
+                                     f"{', '.join(T.SCENARIO_FIELDS)}")
+        ranges[name] = rng
     emit = progress_line
     n_sc = PZT_SCENARIOS if args.scenarios == 16 else args.scenarios
     n_mc = PZT_MC if args.mc == 200 else args.mc
@@ -168,14 +182,15 @@ def tune_pzt(args: argparse.Namespace) -> int:
     model = identify_on_simulated_stage(p, np.random.default_rng(args.seed))[0].model_
     kw = {} if args.max_iter == 12 else {"max_iter": args.max_iter}
     problem = T.PztTuningProblem(max_overshoot=args.overshoot, **kw)
-    scen = T.pzt_scenarios(n_sc, seed=args.seed)
+    scen = T.pzt_scenarios(n_sc, ranges, seed=args.seed)
     tuner = T.PztPidTuner(p, model, problem, scen, progress=emit)
     res = tuner.tune()
     tuning_s = time.perf_counter() - t0
     emit(f"tuned in {tuning_s:.1f} s ({res.iterations} IPOPT iterations); verifying on the "
          "full simulator")
     g = res.gains
-    ver = T.verify_pzt_gains(p, model, g, problem, n_mc=n_mc, seed=args.seed, progress=emit)
+    ver = T.verify_pzt_gains(p, model, g, problem, n_mc=n_mc, ranges=ranges, seed=args.seed,
+                             progress=emit)
     start = T.PztGains.from_params(p)
     ver0 = T.verify_pzt_gains(p, model, start, problem, n_mc=0, seed=args.seed)
     ms = T.loop_ms(p, g)
@@ -216,7 +231,7 @@ def tune_pzt(args: argparse.Namespace) -> int:
                   "settle_time_s": problem.settle_time, "settle_band": problem.settle_band,
                   "scenarios": len(scen), "scenario_seed": args.seed,
                   "scenario_ranges": ", ".join(f"{k}={a:g}:{b:g}" for k, (a, b)
-                                               in T.DEFAULT_SCENARIO_RANGES.items()),
+                                               in ranges.items()),
                   "tuning_time_s": tuning_s, "ms": ms}
         verified = {k: v for k, v in ver.items() if v is not None}
         write_gains_file(args.out, GainsFile("pid", "pzt-xy",

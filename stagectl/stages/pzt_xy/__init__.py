@@ -4,7 +4,9 @@
 - :mod:`.plants`: the simulated actuator (amplifier, hysteresis, creep) and stage;
 - :mod:`.feedforward`: the thesis's four controllers (open loop, inverse feed-forward,
   PID, PID + feed-forward);
-- :mod:`.experiments`: identification and control experiments.
+- :mod:`.experiments`: identification and control experiments;
+- :mod:`.tuning`: the PID + feed-forward tuned with CasADi over plant scenarios and
+  verified on the full simulator (``stagectl tune --stage pzt-xy``).
 """
 
 from .feedforward import (CONTROLLER_KINDS, FeedforwardPIDController, InverseFeedforward,

@@ -253,8 +253,9 @@ class PztTuningProblem:
     rms_weight: float = 1.0
     decimate: int = 5
     max_iter: int = 6
-    starts: tuple = tuple((a, b, c, d) for a in (0.75, 1.0, 1.5) for b in (0.3, 0.6, 1.0)
-                          for c in (1.0, 1.4) for d in (1.0, 2.0))
+    starts: tuple = tuple((a, b, c, d) for a in (0.75, 1.0, 1.25, 1.5)
+                          for b in (0.6, 0.8, 1.0, 1.25) for c in (1.0, 1.17, 1.33)
+                          for d in (0.8, 1.0, 1.3))
     n_starts: int = 1
     trust_region: float = 1.15
     rounds: int = 4
