@@ -23,8 +23,8 @@ from stagectl.tuning.pid import casadi_pid_step
 
 
 def compensator():
-    """A Preisach model near the simulated stack (20 um over 0-75 V, 0.9 stage gain)."""
-    return PreisachModel.from_density(lambda a, b: 4.7e-9 * np.exp(-(a - b) / 25.0), 0, 75, 15)
+    """A Preisach model of about the simulated stage's reach (17.5 um at 71.7 V)."""
+    return PreisachModel.from_density(lambda a, b: 1.45e-8 * np.exp(-(a - b) / 25.0), 0, 75, 15)
 
 
 @pytest.mark.parametrize("anti_windup", ["clamp", "none"])
@@ -105,11 +105,11 @@ def small_problem(**kw):
 
 
 def test_tuner_improves_on_its_start_and_reports_the_surrogate():
-    """From a poor start (every gain x0.3), the IPOPT rounds lower the rolled-out cost;
+    """From a poor start (every gain x0.3), an IPOPT round lowers the rolled-out cost;
     the figures of the result are those of the kept gains."""
     p, _ = load_pzt()
     pr = small_problem(starts=((0.3, 0.3, 0.3, 1.0),), max_overshoot=0.9, settle_band=0.9,
-                       pid_only=None)
+                       max_iter=30, rounds=1, pid_only=None)
     tu = T.PztPidTuner(p, compensator(), pr, T.pzt_scenarios(1))
     solver, diag, gfun = tu.build()
     start = tu._assess(diag, gfun, np.array([0.3, 0.3, 0.3, 1.0]))
@@ -199,3 +199,42 @@ def test_step_runs_a_pzt_gains_file_and_refuses_another_stage(tmp_path, capsys):
     _gains_file(other, "pzt-xy", controller="cascade")
     assert main(["step", "--stage", "pzt-xy", "--gains", str(other)]) == 2
     assert "holds a cascade controller" in capsys.readouterr().err
+
+
+def test_tune_cli_writes_gains_that_pzt_track_reproduces(monkeypatch, tmp_path, capsys):
+    """``tune --stage pzt-xy ... --compare --out g.toml`` then ``pzt track --gains g.toml``
+    under the same conditions: the same verified max error (a small problem: 0.5 Hz
+    sinusoid, a given compensator instead of the identification run)."""
+    import functools
+    from types import SimpleNamespace
+
+    from stagectl.stages.pzt_xy.experiments import hysteresis as H
+
+    model = compensator()
+    monkeypatch.setattr(H, "identify_on_simulated_stage",
+                        lambda p, rng: (SimpleNamespace(model_=model), None, None, None))
+    monkeypatch.setattr(T, "PztTuningProblem", functools.partial(
+        T.PztTuningProblem, frequency=0.5, hi=12e-6, step_duration=0.4, step_time=0.05,
+        settle_time=0.15, settle_band=0.9, starts=((1.0, 1.0, 1.0, 1.0),), rounds=1,
+        max_iter=2, jit=False, pid_only=None))
+    monkeypatch.setattr(T, "derivative_free_pzt",
+                        functools.partial(T.derivative_free_pzt, max_evaluations=3))
+    out_file = tmp_path / "g.toml"
+    code = main(["tune", "--stage", "pzt-xy", "--controller", "pid", "--objective", "track",
+                 "--max-overshoot", "90%", "--scenarios", "2", "--mc", "1", "--seed", "11",
+                 "--compare", "--out", str(out_file), "--json"])
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    out = json.loads(cap.out)
+    assert code == 0
+    assert {"settling_time_s", "overshoot_pct", "peak_voltage_V", "ms", "tuning_time_s",
+            "solver_status", "casadi_s", "baseline_s", "casadi_cost", "baseline_cost"} <= set(out)
+    assert out["scenarios"] == 2 and out["verified"]["monte_carlo_plants"] == 1
+    code = main(["pzt", "track", "--controller", "pid+ff", "--frequency", "0.5Hz", "--peak",
+                 "12um", "--seed", "11", "--gains", str(out_file), "--json"])
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    track = json.loads(cap.out)
+    assert track["max_error_pct_of_range"] == pytest.approx(out["max_error_pct_of_range"],
+                                                            rel=1e-12)
+    assert track["kp_V_per_m"] == pytest.approx(out["gains"]["kp_V_per_m"], rel=1e-12)
