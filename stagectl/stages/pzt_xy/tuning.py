@@ -21,10 +21,18 @@ so IPOPT gets exact derivatives of
 with :math:`e^s_k` the tracking error of the sinusoid (percent of its range) on
 plant scenario :math:`s` (actuator stroke, amplifier bandwidth and damping,
 hysteresis rate dependence and memoryless share, creep, PZT stiffness, stage mass;
-:func:`pzt_scenarios`), and the step constraints on the nominal plant.  The max is
-posed as an epigraph (``epsilon``), so the objective is the worst case over the
-scenarios.  The compensator stays the one identified on the nominal stage: on the
-other scenarios it faces a true actuator it was not identified on.
+:func:`pzt_scenarios`), and the step constraints on the nominal plant; the same gains
+without the feed-forward (the thesis's PID experiment) may not track the sinusoid
+worse than the start gains.  The max and the RMS are posed as epigraphs
+(``epsilon``, ``rho``), so the objective is the worst case over the scenarios.  The
+compensator stays the one identified on the nominal stage: on the other scenarios it
+faces a true actuator it was not identified on.
+
+The step response is very sensitive to the gains (a 10 % change of ``kp`` moves the
+position by a few percent of the step), so a linearisation holds only nearby: a grid
+of starts is scored on the rolled-out loop, and IPOPT refines the best one in
+trust-region rounds (a box around the current gains, grown after a round that lowers
+the cost with every constraint met, shrunk otherwise; a round is kept only then).
 
 The result is verified on the full simulator (:func:`verify_pzt_gains`: the
 experiments' sinusoid and step with sensor noise, nominal and perturbed plants);
@@ -458,7 +466,11 @@ def _tick_function(ns: int, npl: int, nc: int, dt: float, u_limits, jit: bool = 
     xan = ca.mtimes(Aa, xa) + Ba * u
     xsn = ca.mtimes(As, xs) + Bs * d
     zn_all = ca.vertcat(xsn, xan, zn, a, crn, pid_n, g, th)
-    opts = dict(_jit_options(), der_options=_jit_options()) if jit else {}
+    import shutil
+
+    # the JIT needs the system C compiler; without one the function runs interpreted
+    opts = (dict(_jit_options(), der_options=_jit_options())
+            if jit and shutil.which("gcc") else {})
     return ca.Function("pzt_tick", [zz, inp], [zn_all, ca.vertcat(y, u_cmd, u)], opts), nx
 
 
