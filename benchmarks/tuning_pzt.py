@@ -44,6 +44,11 @@ def _figures(p, model, gains, problem, seeds, n_mc, seed, progress):
           for s in seeds]
     ver["max_error_pct_noise_seeds"] = mx
     ver["max_error_pct_mean"] = float(np.mean(mx))
+    os_ = [T.step_run(p, model, gains, problem, seed=seed + 10 + k, duration=2.0)["overshoot_pct"]
+           for k in range(10)]
+    ver["step_overshoot_pct_noise_seeds"] = os_
+    ver["step_overshoot_pct_max_over_seeds"] = float(np.max(os_))
+    ver["step_overshoot_fraction_within_1pct"] = float(np.mean(np.array(os_) <= 1.0))
     ver["ms"] = T.loop_ms(p, gains)
     return ver
 
@@ -82,6 +87,11 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
             f"{figs['model file']['max_error_pct_mean']:.3f} %"),
         Row("tuned: 9.6 um step overshoot", 0.0, t["step_overshoot_pct"], "%", "<= 1",
             t["step_overshoot_pct"] <= 1.0, f"hand gains {h['step_overshoot_pct']:.2f} %"),
+        Row("tuned: step overshoot, largest over 10 noise seeds", None,
+            t["step_overshoot_pct_max_over_seeds"], "%", "<= 1",
+            t["step_overshoot_pct_max_over_seeds"] <= 1.0,
+            f"within 1 % on {100 * t['step_overshoot_fraction_within_1pct']:.0f} % of the seeds; "
+            f"hand gains up to {h['step_overshoot_pct_max_over_seeds']:.2f} %"),
         Row("tuned: 9.6 um step settling (2 %, after the step)", 0.125,
             "not settled" if t["step_settling_time_s"] is None
             else t["step_settling_time_s"] - problem.step_time,

@@ -240,6 +240,8 @@ class PztTuningProblem:
     noise_seed : int
         Seed of the sensor-noise realisations in the rolled-out loop, one per scenario
         (the verification draws its own).
+    step_noise_draws : int
+        Sensor-noise draws of the step run; its constraints hold on each.
     jit : bool
         Compile the rolled-out functions with the system C compiler (CasADi ``jit``).
     pid_only : "start", float or None
@@ -269,6 +271,7 @@ class PztTuningProblem:
     rounds: int = 4
     bounds: tuple = ((0.0, 60e6), (0.0, 600e6), (0.0, 3e6), (1e-3, 0.05))
     noise_seed: int = 7
+    step_noise_draws: int = 4
     jit: bool = True
     pid_only: object = "start"
     hessian: str = "limited-memory"
@@ -545,7 +548,7 @@ class PztPidTuner:
         noise = [rng.standard_normal(ts.size) * std for _ in self.scenarios]
         return (ts, rs, feedforward_voltages(self.model, rs, u_limits=self.u_limits),
                 noise, tt, rt, feedforward_voltages(self.model, rt, u_limits=self.u_limits),
-                rng.standard_normal(tt.size) * std)
+                [rng.standard_normal(tt.size) * std for _ in range(max(1, pr.step_noise_draws))])
 
     def build(self):
         """Build the NLP.
@@ -586,15 +589,16 @@ class PztPidTuner:
         Nt = tt.size
         roll_t, Ntp = _rollout(f, Nt)
         z0 = ca.vertcat(ca.DM(_initial_state(ms[0], nx)), g, ca.DM(_theta(ms[0])))
-        _, out_t = roll_t(z0, ca.DM(_padded(np.vstack([rt, ut, nt_]), Ntp)))
-        out_t = out_t[:, :Nt]
+        # the step on several noise draws: its overshoot moves by +-0.2 % with the noise
+        ysteps = [roll_t(z0, ca.DM(_padded(np.vstack([rt, ut, nk]), Ntp)))[1][0, :Nt]
+                  for nk in nt_]
         # the PID alone (no feed-forward) on the nominal sinusoid: the same gains run
         # the thesis's PID experiment, whose figure the tuning must not worsen
         z0 = ca.vertcat(ca.DM(_initial_state(ms[0], nx)), g, ca.DM(_theta(ms[0])))
         _, out_p = roll(z0, ca.DM(_padded(np.vstack([rs, 0 * us, ns_[0]]), Np)))
         e_pid = 100.0 * (out_p[0, :N] - ca.DM(rs).T) / span
         H = pr.step_height
-        ystep = out_t[0, :]
+        ystep = ca.vertcat(*ysteps)                   # one row per noise draw
         late = np.flatnonzero(tt >= pr.step_time + pr.settle_time - 1e-12)
         dec = np.arange(0, N, pr.decimate)
         # epigraphs: the objective is linear, every derivative comes from the
@@ -612,8 +616,9 @@ class PztPidTuner:
         for j, e in enumerate(errs):
             add((e[dec] ** 2).T - eps ** 2, 0.0, "max tracking error")
             add(rms[j] - rho[j], 0.0, "rms tracking error")
-        add((100.0 * (ystep / H - 1.0)).T, 100.0 * pr.max_overshoot, "step overshoot")
-        add(((ystep[late] - H) / (pr.settle_band * H)).T ** 2, 1.0, "step settling")
+        for ys in ysteps:
+            add((100.0 * (ys / H - 1.0)).T, 100.0 * pr.max_overshoot, "step overshoot")
+            add(((ys[late] - H) / (pr.settle_band * H)).T ** 2, 1.0, "step settling")
         add((e_pid[dec] ** 2).T, np.inf, "PID-only tracking error")     # bound set in tune()
         xv = ca.vertcat(gs, eps, rho)
         nlp = {"x": xv, "f": J, "g": ca.vertcat(*cons)}
@@ -626,12 +631,12 @@ class PztPidTuner:
                                           ca.vertcat(*rms),
                                           ca.mmax(ca.vertcat(*[ca.mmax(u) for u in ucmds])),
                                           100.0 * (ca.mmax(ystep) / H - 1.0),
-                                          100.0 * ca.mmax(ca.fabs(ystep[late] - H)) / H,
+                                          100.0 * ca.mmax(ca.fabs(ystep[:, late] - H)) / H,
                                           ca.mmax(ca.fabs(e_pid[dec]))])
         # the grid of starts is scored on the nominal plant only
         diag0 = ca.Function("diag0", [gs], [ca.mmax(ca.fabs(errs[0])), rms[0], ca.mmax(ucmds[0]),
                                             100.0 * (ca.mmax(ystep) / H - 1.0),
-                                            100.0 * ca.mmax(ca.fabs(ystep[late] - H)) / H,
+                                            100.0 * ca.mmax(ca.fabs(ystep[:, late] - H)) / H,
                                             ca.mmax(ca.fabs(e_pid[dec]))])
         gfun = ca.Function("g", [xv], [ca.vertcat(*cons)])
         self._lbg, self._ubg, self._names = np.concatenate(lbg), np.concatenate(ubg), names
