@@ -271,7 +271,7 @@ class PztTuningProblem:
     rounds: int = 4
     bounds: tuple = ((0.0, 60e6), (0.0, 600e6), (0.0, 3e6), (1e-3, 0.05))
     noise_seed: int = 7
-    step_noise_draws: int = 4
+    step_noise_draws: int = 1
     jit: bool = True
     pid_only: object = "start"
     hessian: str = "limited-memory"
@@ -589,7 +589,7 @@ class PztPidTuner:
         Nt = tt.size
         roll_t, Ntp = _rollout(f, Nt)
         z0 = ca.vertcat(ca.DM(_initial_state(ms[0], nx)), g, ca.DM(_theta(ms[0])))
-        # the step on several noise draws: its overshoot moves by +-0.2 % with the noise
+        # the step on ``step_noise_draws`` noise draws: its overshoot moves +-0.2 % with it
         ysteps = [roll_t(z0, ca.DM(_padded(np.vstack([rt, ut, nk]), Ntp)))[1][0, :Nt]
                   for nk in nt_]
         # the PID alone (no feed-forward) on the nominal sinusoid: the same gains run
