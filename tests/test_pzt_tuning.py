@@ -16,7 +16,7 @@ from stagectl.stages.flexure_xy.params import load_flexure
 from stagectl.stages.pzt_xy import tuning as T
 from stagectl.stages.pzt_xy.feedforward import InverseFeedforward
 from stagectl.stages.pzt_xy.params import load_pzt
-from stagectl.stages.pzt_xy.plants import pzt_flexure_plant
+from stagectl.stages.pzt_xy.plants import pzt_xy_plant
 from stagectl.sim import simulate
 from stagectl.tuning.gains_file import GainsFile, write_gains_file
 from stagectl.tuning.pid import casadi_pid_step
@@ -89,7 +89,7 @@ def test_rollout_is_the_simulator_on_a_perturbed_plant():
     _, out = roll(z0, T._padded(np.vstack([rs, us, 0 * rs]), n_pad))
     out = np.asarray(out)[:, :ts.size]
     ref = lambda t: np.array([pr.reference(t)])  # noqa: E731
-    res = simulate(pzt_flexure_plant(fs, ps, noise=False),
+    res = simulate(pzt_xy_plant(fs, ps, axes=("x",), noise=False, dt=dt),
                    T._controller("pid+ff", ref, model, ps, g, dt), ts[-1], record_states=False)
     assert np.ptp(res["x"]) > 10e-6
     np.testing.assert_allclose(out[0], res["x"], rtol=0, atol=1e-15)

@@ -389,9 +389,11 @@ def _scenario_matrices(p, fp, dt: float) -> dict:
     """Numbers of one scenario's actuator and stage, as the simulator runs them."""
     import control as ct
 
+    from ...nonlinear.elements import amplifier_ad_bd
     from .plants import _stack_thresholds, pzt_actuator, pzt_flexure_plant
 
     act = pzt_actuator(p, dt)
+    Aa, Ba = amplifier_ad_bd(act.amplifier.natural_frequency, act.amplifier.damping_ratio, dt)
     plant = pzt_flexure_plant(fp, p, noise=False)
     sysx = ct.ss(plant.sys.A, plant.sys.B[:, :1], plant.sys.C[:1, :], 0)
     d = ct.c2d(sysx, dt, "zoh")
@@ -400,7 +402,7 @@ def _scenario_matrices(p, fp, dt: float) -> dict:
     taus = p.creep.tau_min * 10.0 ** np.arange(p.creep.decades)
     hp = p.hysteresis
     return {"As": np.asarray(d.A), "Bs": np.asarray(d.B).ravel(), "Cs": np.asarray(d.C).ravel(),
-            "Aa": act._Ad, "Ba": act._Bd, "r": r, "w": w, "P0": float(np.sum(w * r)),
+            "Aa": np.asarray(Aa), "Ba": np.asarray(Ba), "r": r, "w": w, "P0": float(np.sum(w * r)),
             "stroke": hp.free_stroke, "s": sp.static_fraction, "ka": sp.asymmetry,
             "tau": sp.rate_time, "gamma": p.creep.per_decade, "ca": np.exp(-dt / taus),
             "v_min": act.v_min, "v_max": act.v_max, "h_min": hp.voltage_min,
