@@ -216,9 +216,14 @@ def _sinusoid(ctx, s: PztSetup, rows, values, figs):
                     "% of range", "", None,
                     f"RMS {tab['rms_error_um']:.3f} um; Fig 7.12 algorithm, table limited to "
                     "the nominal voltages"))
+    same = ranked == thesis_rank
     rows.append(Row("0.04 Hz sinusoid: controller ranking as in the thesis",
-                    " > ".join(thesis_rank), " > ".join(ranked), "", "same order",
-                    ranked == thesis_rank))
+                    " > ".join(thesis_rank), " > ".join(ranked), "", "same order", same,
+                    "" if same else
+                    "the compensator is identified on the simulated stage itself, whose true "
+                    "hysteresis (the assumed rate-dependent PI stack fitted to the 1 Hz record) "
+                    "differs little from it at 0.04 Hz; the thesis's real stage had larger "
+                    "out-of-model effects (see the sensitivity rows)"))
     values["sinusoid"] = {k: v[1] for k, v in results.items()}
     values["sinusoid"]["ranking"] = ranked
     values["sinusoid"]["feedforward_table_search"] = tab

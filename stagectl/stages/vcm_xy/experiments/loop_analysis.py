@@ -54,15 +54,21 @@ def loop_table(p) -> tuple[list[Row], dict]:
             m = analyse(vcm_cascade_loops(p, axis, g))
             key = f"vcm-{axis} {spec}"
             values[key] = {k: {q: getattr(v, q) for q in _KEYS} for k, v in m.items()}
+            # the paper's gains are in units of its unknown Ki, Kf scalings: read as
+            # stagectl's design-rule units (an assumption) they can miss here
+            why = (" (the paper's gains read in assumed units: their Ki, Kf scalings are not "
+                   "given)" if spec.startswith("paper") else "")
             for k, v in m.items():
                 rows.append(Row(f"{key}: {k} loop", None, _short(v), "", "closed loop stable",
                                 v.stable, "" if v.stable else
-                                f"closed-loop pole |z| - 1 = {v.pole_growth:.2e}"))
+                                f"closed-loop pole |z| - 1 = {v.pole_growth:.2e}{why}"))
             nest = check_nesting(m)
             values[key]["nesting"] = nest
+            ok = all(n["ok"] for n in nest)
             rows.append(Row(f"{key}: inner loops faster (crossover ratios)", None,
                             ", ".join(f"{n['inner']}/{n['outer']} x{n['crossover_ratio']:.1f}"
-                                      for n in nest), "", "> 1", all(n["ok"] for n in nest)))
+                                      for n in nest), "", "> 1", ok,
+                            "" if ok else why.strip(" ()")))
     # a plain discrete PID on the X axis (the loop of the simulator cross-check in
     # stagectl.stages.vcm_xy.experiments.plants: kp 1e4 V/m, ki 5e4 V/(m s), kd 30 V s/m, 10 kHz)
     from ....analysis.loops import pid_loop

@@ -356,5 +356,11 @@ def run(ctx):
                  "(stationary Kalman gain in the compiled loop) on top of KF*sign(v_r), X loop "
                  "designed for 20 ms (the X default). The rigid-body observer fights Y's 67 Hz "
                  "fin-table link (see the rows); state: Y state feedback on the full "
-                 "coil/fin/table observer with table and coil disturbance forces (the Y default).")
+                 "coil/fin/table observer with table and coil disturbance forces (the Y default). "
+                 "What drives the misses: fixed compensation stops where stiction holds the "
+                 "table (Fst = 9 N against 0.5 um counts) once the friction or the mass is not "
+                 "what it assumes; on Y the table's share of the stiction (friction_coil_share "
+                 "0.5, assumed) sits behind the soft fin-table link (Keq, about 9e4 N/m seen "
+                 "at the table), so an error left when the table stops stays until the "
+                 "integrator breaks it free, and breaking free makes it hunt.")
     return res
