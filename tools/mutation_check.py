@@ -91,7 +91,7 @@ MODULE_TESTS = {
     "stagectl/nonlinear/friction.py": ["tests/test_sim.py"],
     "stagectl/nonlinear/elements.py": ["tests/test_plant_elements.py", "tests/test_pzt_plant.py"],
     "stagectl/control/pid.py": ["tests/test_pid.py", "tests/test_pid_antiwindup.py"],
-    "stagectl/stages/vcm_xy/cascade.py": ["tests/test_cascade.py"],
+    "stagectl/stages/vcm_xy/_kernel.py": ["tests/test_cascade.py"],
     "stagectl/trajectories.py": ["tests/test_trajectories.py"],
     "stagectl/metrics/step.py": ["tests/test_metrics_step.py"],
     "stagectl/metrics/tracking.py": ["tests/test_metrics_tracking.py"],
@@ -116,7 +116,7 @@ _K = "stagectl/sim/_kernel.py"
 _F = "stagectl/nonlinear/friction.py"
 _E = "stagectl/nonlinear/elements.py"
 _P = "stagectl/control/pid.py"
-_C = "stagectl/stages/vcm_xy/cascade.py"
+_C = "stagectl/stages/vcm_xy/_kernel.py"
 _T = "stagectl/trajectories.py"
 _S = "stagectl/metrics/step.py"
 _TR = "stagectl/metrics/tracking.py"

@@ -48,7 +48,8 @@ import scipy.linalg
 from ...errors import StagectlInputError
 from ...estimation.disturbance import StationaryObserver, check_variance
 from .params import VcmStageParams
-from .cascade import NO, CascadeGains, moving_mass
+from ._kernel import NO
+from .gains import CascadeGains, moving_mass
 
 __all__ = ["AxisObserver", "OBSERVER_FORMS", "state_feedback_gain", "link_frequency"]
 

@@ -78,7 +78,7 @@ import casadi as ca
 import numpy as np
 import scipy.linalg
 
-from ..cascade import CascadeController, CascadeGains
+from ..cascade import CascadeController, CascadeGains, CoilProfile, step_reference
 from ....errors import StagectlInputError
 from ..plants import vcm_axis_matrices
 
@@ -641,8 +641,6 @@ class CascadeTuner:
     def _reference(self, p, axis, gains, N):
         """Rows [x_r, v_r, a_r(t+lead), v_r(t+lead), a_f(t+lead)] at the outer ticks (the
         controller's own)."""
-        from ..cascade import CoilProfile, step_reference
-
         pr = self.problem
         if pr.objective == "track":
             traj = pr.trajectory

@@ -18,6 +18,7 @@ import numpy as np
 
 from ....errors import StagectlInputError
 from ....trajectories import Dwell, MoveSequence, SampledTrajectory
+from ..gains import moving_mass
 
 __all__ = ["voltage_limited_move", "voltage_limited_step"]
 
@@ -52,8 +53,6 @@ def voltage_limited_move(p, axis: str, start: float, end: float, U_profile: floa
     U_profile : float
         Voltage the profile may use [V].
     """
-    from ..cascade import moving_mass
-
     d = float(end - start)
     if d == 0:
         raise StagectlInputError("voltage-limited move: zero-length move")

@@ -1,0 +1,392 @@
+"""The compiled kernel of the VCM cascade (:class:`~stagectl.stages.vcm_xy.controller.CascadeController`)
+and the layout of its parameter and state vectors, by name.
+
+One tick of the cascade (:func:`_cascade_kernel`) with its parts: the in-loop observer's
+update (:func:`_observer_update`), the stick/slip logic of its compensation
+(:func:`_breakaway`) and the state feedback of the Y axis (:func:`_state_feedback`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ...control.pid import N_PARAMS, N_STATE, S_I, pid_step
+
+__all__ = ["NO", "SIGNALS"]
+
+# ---- compiled kernel ------------------------------------------------------------------
+# params layout: [0:11] position PI, [11:22] current PI, then the scalars below
+_P_POS, _P_CUR = 0, N_PARAMS
+(_P_KA, _P_KF, _P_KV, _P_KV0, _P_KV1, _P_KIC, _P_IMAX, _P_NDIV, _P_TP,
+ _P_TFV, _P_VSRC, _P_VLIN, _P_KBFF, _P_VS, _P_FSTR, _P_KPC) = range(2 * N_PARAMS, 2 * N_PARAMS + 16)
+# the in-loop observer (stagectl.stages.vcm_xy.cascade_observer): flags and scalars, then
+# its matrices F (NO x NO), G (NO), K (NO x 2), H (2 x NO), zero-padded to NO states
+NO = 8
+(_P_OON, _P_ON, _P_ONM, _P_OIX, _P_OIV, _P_OID, _P_OVEL, _P_OFRIC, _P_OKF, _P_OG,
+ _P_OBRK, _P_OVST, _P_OEDB, _P_OSHR, _P_OFS) = range(2 * N_PARAMS + 16, 2 * N_PARAMS + 31)
+_P_OF = 2 * N_PARAMS + 31
+_P_OGV = _P_OF + NO * NO
+_P_OGT = _P_OGV + NO
+_P_OK = _P_OGT + NO
+_P_OH = _P_OK + 2 * NO
+# state feedback on the plant-model observer (Y, ``position_loop = "state"``): flag, number
+# of reference columns before the test signals, integral gain, link stiffness, stick
+# speed, then the gain row over the observer states (zero-padded to NO)
+(_P_SFON, _P_NREF, _P_SFKI, _P_SFKEQ, _P_SFST, _P_SFRATE, _P_SFFC, _P_SFFT,
+ _P_SFMU) = range(_P_OH + 2 * NO, _P_OH + 2 * NO + 9)
+_P_SFK = _P_OH + 2 * NO + 9
+_P_SFR = _P_SFK + NO
+_NP = _P_SFR + NO
+# state layout: [0:6] position PI, [6:12] current PI, then
+_S_POS, _S_CUR = 0, N_STATE
+(_S_XPREV, _S_VF, _S_IREF, _S_FIRST, _S_UC, _S_XRPREV, _S_VRF,
+ _S_VLEAD, _S_CERR, _S_IACC, _S_NACC, _S_UFPREV, _S_DHAT, _S_STUCK, _S_DFROZ,
+ _S_BRK, _S_SPREV) = range(2 * N_STATE, 2 * N_STATE + 17)
+_S_XHAT = 2 * N_STATE + 17
+# state feedback: integral of the table position error, stuck flag, held disturbances
+(_S_SFI, _S_SFSTK, _S_SFDT, _S_SFDC, _S_FCPREV, _S_FTPREV, _S_SFQ,
+ _S_SFX) = range(_S_XHAT + NO, _S_XHAT + NO + 8)
+_NS = _S_XHAT + NO + 8
+
+SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
+
+
+@njit(cache=True)
+def _observer_update(y, state, params):
+    """One step of the stationary observer at the outer rate; returns
+    ``(d_hat, v_hat, f_hat)``.
+
+    The known force over the last period is the force constant times the mean
+    measured coil current, minus the force of the fixed friction compensation
+    ``KF sign`` (the nominal friction it stands for): the observer's disturbance
+    states are the force the fixed compensation leaves over.  A friction-scale state
+    (index ``_P_OFS``, if any) acts as ``f_hat * s`` with ``s`` the compensator's
+    friction shape of the last period: its column of ``F`` and its gain row are
+    scaled by ``s`` and ``|s|`` (the gain is designed for ``|s| = 1``), so it learns
+    only while the reference moves and holds its value at rest.
+    """
+    n = int(params[_P_ON])
+    nm = int(params[_P_ONM])
+    xh = state[_S_XHAT:_S_XHAT + n]
+    z0 = y[0]
+    z1 = y[3]
+    if state[_S_FIRST] != 0.0 or state[_S_NACC] == 0.0:
+        for i in range(n):
+            xh[i] = 0.0
+        xh[int(params[_P_OIX])] = z0
+    else:
+        i_mean = state[_S_IACC] / state[_S_NACC]
+        # the motor force and the coil's share of the nominal friction act on the coil,
+        # the table's share on the table (the same body in the rigid model)
+        ff = params[_P_OG] * state[_S_UFPREV]
+        fk = params[_P_OKF] * i_mean - params[_P_OSHR] * ff
+        ft = -(1.0 - params[_P_OSHR]) * ff
+        if params[_P_SFON] != 0.0:
+            # the state feedback's observer: the nominal coil and table friction as applied
+            fk = params[_P_OKF] * i_mean - state[_S_FCPREV]
+            ft = -state[_S_FTPREV]
+        js = int(params[_P_OFS])
+        sp = state[_S_SPREV]
+        xn = np.empty(n)
+        for i in range(n):
+            acc = params[_P_OGV + i] * fk + params[_P_OGT + i] * ft
+            for j in range(n):
+                fij = params[_P_OF + i * NO + j]
+                if j == js and i != js:
+                    fij *= sp
+                acc += fij * xh[j]
+            xn[i] = acc
+        e0 = z0
+        e1 = z1
+        for j in range(n):
+            e0 -= params[_P_OH + j] * xn[j]
+            e1 -= params[_P_OH + NO + j] * xn[j]
+        for i in range(n):
+            w = min(abs(sp), 1.0) if i == js else 1.0
+            xh[i] = xn[i] + w * params[_P_OK + 2 * i] * e0
+            if nm > 1:
+                xh[i] += w * params[_P_OK + 2 * i + 1] * e1
+    state[_S_IACC] = 0.0
+    state[_S_NACC] = 0.0
+    dhat = 0.0
+    fhat = 0.0
+    js = int(params[_P_OFS])
+    for i in range(int(params[_P_OID]), n):
+        if i == js:
+            fhat = xh[i]
+        else:
+            dhat += xh[i]                                  # the disturbance forces, summed
+    state[_S_DHAT] = dhat
+    return dhat, xh[int(params[_P_OIV])], fhat
+
+
+@njit(cache=True)
+def _breakaway(state, params, dcomp, vhat, vr, err, Tp):
+    """Stick/slip logic on top of the observer's compensation (Karnopp-type).
+
+    While the reference and the estimated velocity are both below ``v_stick`` the
+    table counts as stuck: friction is set-valued there, and the observer, seeing no
+    motion, would attribute every applied force to the disturbance and wind its
+    estimate up in the direction of the force.  So the compensation is frozen at
+    its value when the stick began, and (with a ``rate`` > 0) while the position
+    error is beyond ``e_db`` a break-away force ramps at ``rate`` [N/s] in the
+    direction of the error.  When the table moves again the observer's disturbance state is set to
+    the force then applied (frozen compensation plus ramp) and takes over.
+    Returns the compensation voltage.
+    """
+    g = params[_P_OG]
+    vst = params[_P_OVST]
+    stuck = abs(vhat) < vst and abs(vr) < vst
+    if stuck:
+        if state[_S_STUCK] == 0.0:
+            state[_S_STUCK] = 1.0
+            state[_S_DFROZ] = dcomp
+            state[_S_BRK] = 0.0
+        if abs(err) > params[_P_OEDB] and params[_P_OBRK] > 0.0:
+            state[_S_BRK] += math.copysign(params[_P_OBRK] * Tp / g, err)
+        return state[_S_DFROZ] + state[_S_BRK]
+    if state[_S_STUCK] != 0.0:
+        state[_S_STUCK] = 0.0
+        held = state[_S_DFROZ] + state[_S_BRK]
+        # the held force goes to the disturbance states, shared out as the observer had it
+        dsum = -held * g / params[_P_OFRIC] if params[_P_OFRIC] > 0.0 else 0.0
+        n = int(params[_P_ON])
+        nd = n - int(params[_P_OID])
+        for i in range(int(params[_P_OID]), n):
+            state[_S_XHAT + i] = dsum / nd
+        state[_S_DHAT] = dsum
+        state[_S_BRK] = 0.0
+        return held
+    return dcomp
+
+
+@njit(cache=True)
+def _state_feedback(state, params, ref, x, vc, Tp):
+    """Force of the state feedback on the plant-model observer (Y), as a voltage, and
+    the disturbance compensation voltage it goes with; returns ``(u_sf, dcomp)``.
+
+    The observer states ``[x_t, v_t, q, v_c, d_t, d_c]`` are compared with their
+    references ``[x_r, v_r, d - d_t/Keq, v_r + d']`` (reference columns 0, 6, 5 and 1:
+    the table's profile, the coil's lead ``d`` of :class:`CoilProfile` and its
+    velocity): the link deflection the table's estimated extra force ``d_t`` needs is
+    added to the lead, and ``-(d_t + d_c)`` to the motor force (the disturbance
+    rejection of a state-feedback servo, the unmatched table force through the link).
+    An integral of the measured table position error removes what is left.
+
+    Stick/slip logic (Karnopp-type): while the reference and the estimated table
+    velocity are below the stick speed, the table is held by static friction, which
+    takes whatever force the link applies; the observer would put that force into
+    ``d_t`` and the compensation would follow it (an integrator against stiction: the
+    table hunts).  So the disturbance estimates are held at their values at stick,
+    and written back into the observer when the table moves again.
+    """
+    n = int(params[_P_ON])
+    xh = state[_S_XHAT:_S_XHAT + n]
+    keq = params[_P_SFKEQ]
+    vst = params[_P_SFST]
+    it, ic, iv, iq = -1, -1, -1, -1
+    for i in range(n):
+        r = params[_P_SFR + i]
+        if r == 5.0:
+            it = i
+        elif r == 6.0:
+            ic = i
+        elif r == 2.0:
+            iv = i
+        elif r == 3.0:
+            iq = i
+    dt_h = xh[it] if it >= 0 else 0.0
+    dc_h = xh[ic] if ic >= 0 else 0.0
+    if vst > 0.0:
+        resting = abs(ref[6]) < vst
+        if resting and (state[_S_SFSTK] != 0.0 or abs(xh[iv]) < vst):
+            if state[_S_SFSTK] == 0.0:
+                state[_S_SFSTK] = 1.0
+                state[_S_SFDT] = dt_h
+                state[_S_SFDC] = dc_h
+                state[_S_SFQ] = xh[iq]
+                state[_S_SFX] = x
+            # the link deflection from the motion of its two ends (the coil's measured
+            # velocity, the table's encoder): the observer's model has no static friction
+            state[_S_SFQ] += Tp * vc
+            xh[iq] = state[_S_SFQ] - (x - state[_S_SFX])
+            xh[iv] = 0.0
+            err = ref[0] - x
+            if abs(err) > params[_P_OEDB]:
+                # break-away: while the table sticks off target, the held table force
+                # ramps so that the link is loaded towards the target; held while it slides
+                state[_S_SFDT] -= math.copysign(params[_P_SFRATE] * Tp, err)
+            dt_h, dc_h = state[_S_SFDT], state[_S_SFDC]
+            if it >= 0:
+                xh[it] = dt_h
+            if ic >= 0:
+                xh[ic] = dc_h
+        elif state[_S_SFSTK] != 0.0:
+            state[_S_SFSTK] = 0.0
+    for i in range(n):
+        if params[_P_SFR + i] == 7.0:
+            # friction level: the nominal friction of table and coil, times its regressor
+            fn = params[_P_SFFT] + params[_P_SFFC]
+            dt_h -= xh[i] * state[_S_SPREV] * params[_P_SFFT] / fn
+            dc_h -= xh[i] * state[_S_SPREV] * params[_P_SFFC] / fn
+    force = -params[_P_SFKI] * state[_S_SFI]
+    for i in range(n):
+        r = params[_P_SFR + i]
+        if r == 1.0:
+            e = xh[i] - ref[0]
+        elif r == 2.0:
+            e = xh[i] - ref[6]
+        elif r == 3.0:
+            e = xh[i] - (ref[5] - dt_h / keq)
+        elif r == 4.0:
+            e = xh[i] - ref[1]
+        else:
+            e = 0.0
+        force -= params[_P_SFK + i] * e
+    state[_S_SFI] += Tp * (x - ref[0])
+    g = params[_P_OG]
+    return force / g, -params[_P_OFRIC] * (dt_h + dc_h) / g
+
+
+# not cached: it compiles in pid_step (control/pid.py), and numba keys a cached kernel on
+# its own source file only, so an edit there would leave a stale copy here
+@njit
+def _cascade_kernel(k, t, y, ref, state, params, u):
+    """One tick: outer loops every NDIV ticks, current loop every tick.
+
+    ``y = [pos_table, i_coil, vel_table, vel_coil]``,
+    ``ref = [x_r(t), v_r(t), a_r(t + lead), v_r(t + lead), a_f(t + lead)]`` (``a_f``:
+    the friction part of the acceleration column, for the observer), optionally followed
+    by test signals added to the position feedback of the position PI, the velocity
+    feedback of the damping term and the current feedback of the current PI
+    (columns 5-7, for a frequency-response measurement); writes
+    ``u = [u_cmd, i_ref, U_c, x_ref, v_est, d_hat]``.
+
+    With the in-loop observer on (:mod:`stagectl.stages.vcm_xy.cascade_observer`), its
+    velocity estimate replaces the filtered difference in the damping loop and/or
+    its disturbance-force estimate is added to the force compensation.
+
+    The reference velocity of the damping feedback goes through the same
+    differencing and filter as the measured one, so that their difference holds the
+    tracking error only; the feed-forward terms (inertia, friction, viscous part
+    of eq 24) use the reference ``lead`` seconds ahead, the lag of the current loop.
+    With the coil velocity as damping feedback the integral of its error, the
+    coil's position error, gets the stiffness ``Kpc`` (frozen with the position
+    integral at the current limit).
+    """
+    ndiv = int(params[_P_NDIV])
+    if k % ndiv == 0:
+        x = y[0]
+        Tp = params[_P_TP]
+        xr, vr, ar, vlead = ref[0], ref[1], ref[2], ref[3]
+        if state[_S_FIRST] != 0.0:
+            state[_S_XPREV] = x
+            state[_S_XRPREV] = xr
+            state[_S_FIRST] = 0.0
+        raw = (x - state[_S_XPREV]) / Tp                   # backward difference
+        raw_r = (xr - state[_S_XRPREV]) / Tp
+        if params[_P_VSRC] == 1.0:
+            raw = y[2]                                     # table velocity sensor
+            raw_r = vr
+        elif params[_P_VSRC] == 2.0:
+            raw = y[3]                                     # coil velocity sensor
+            raw_r = vr
+        tf = params[_P_TFV]
+        state[_S_VF] = (tf * state[_S_VF] + Tp * raw) / (tf + Tp)
+        state[_S_VRF] = (tf * state[_S_VRF] + Tp * raw_r) / (tf + Tp)
+        state[_S_XPREV] = x
+        state[_S_XRPREV] = xr
+        v2 = state[_S_VF]
+        vrf = state[_S_VRF]
+        dcomp = 0.0
+        dhat, vhat, fhat = 0.0, 0.0, 0.0
+        if params[_P_OON] != 0.0:
+            dhat, vhat, fhat = _observer_update(y, state, params)
+            if params[_P_OVEL] != 0.0:
+                v2 = vhat                                  # Kalman velocity instead of the difference
+                vrf = vr
+        cerr_before = state[_S_CERR]
+        if params[_P_VSRC] == 2.0:
+            state[_S_CERR] += Tp * (raw_r - raw)          # coil position error x_r + d - x_coil
+        # sign(v_r) of eq 22, with a linear zone |v_r| < v_lin so that the
+        # compensation fades out as the reference comes to rest
+        vlin = params[_P_VLIN]
+        if vlin > 0.0:
+            sgn = min(max(vlead / vlin, -1.0), 1.0)
+        else:
+            sgn = 0.0
+            if vlead > 0.0:
+                sgn = 1.0
+            elif vlead < 0.0:
+                sgn = -1.0
+        # optional Stribeck shape of eq 5: Fc + (Fst - Fc) exp(-(v/vs)^2), relative to Fc
+        vsb = params[_P_VS]
+        if vsb > 0.0:
+            r = vlead / vsb
+            sgn *= 1.0 + (params[_P_FSTR] - 1.0) * math.exp(-r * r)
+        if params[_P_OON] != 0.0:
+            # estimated force (load, and the friction scale times the shape), as a voltage
+            dcomp = -params[_P_OFRIC] * (dhat + fhat * sgn) / params[_P_OG]
+            if params[_P_OVST] > 0.0:
+                dcomp = _breakaway(state, params, dcomp, vhat, vr, xr - x, Tp)
+            state[_S_DHAT] = dhat + fhat * sgn
+        state[_S_SPREV] = sgn
+        pos = params[_P_POS:_P_POS + N_PARAMS]
+        spos = state[_S_POS:_S_POS + N_STATE]
+        i_before = spos[S_I]
+        # optional test signals (frequency-response measurement): reference columns
+        # 4 and 5 are added to the position and velocity feedback of their own loop
+        ninj = ref.shape[0]
+        nref = int(params[_P_NREF]) if params[_P_NREF] > 0.0 else 5
+        x_pi = x + ref[nref] if ninj > nref else x
+        v2_fb = v2 + ref[nref + 1] if ninj > nref + 1 else v2
+        u_p = pid_step(pos, spos, xr, x_pi)                # spring + integral, eq 26
+        sfi_before = state[_S_SFI]
+        if params[_P_SFON] != 0.0:
+            # state feedback on the plant-model observer replaces spring, integral and damping
+            fn = params[_P_SFFC] + params[_P_SFFT]
+            if fn > 0.0:
+                # the friction-level state's regressor: the nominal friction, viscous included
+                state[_S_SPREV] = (ref[7] + ref[8] + params[_P_SFMU] * ref[6]) / fn
+            u_p, dcomp = _state_feedback(state, params, ref, x_pi, y[3], Tp)
+            v2_fb = vrf
+        kv, kv0, kv1 = params[_P_KV], params[_P_KV0], params[_P_KV1]
+        uc = (params[_P_KA] * ar + params[_P_KF] * sgn       # eqs 21, 22
+              + kv * kv0 * (vrf - v2_fb) + kv * (kv1 - kv0) * vlead   # eq 24, split
+              + params[_P_KPC] * state[_S_CERR]
+              + dcomp
+              + u_p)
+        iref = params[_P_KIC] * uc                          # eq 23
+        imax = params[_P_IMAX]
+        if iref > imax or iref < -imax:
+            # anti-windup of the position integral: no integration into the limit
+            if (iref > imax and xr - x > 0.0) or (iref < -imax and xr - x < 0.0):
+                spos[S_I] = i_before
+                state[_S_CERR] = cerr_before
+                state[_S_SFI] = sfi_before
+            iref = min(max(iref, -imax), imax)
+        state[_S_IREF] = iref
+        state[_S_UC] = uc
+        state[_S_VLEAD] = vlead
+        # the fixed friction compensation applied (eq 22 and the coil profile's friction terms)
+        state[_S_UFPREV] = params[_P_KF] * sgn + params[_P_KA] * ref[4]
+        if params[_P_SFON] != 0.0:
+            state[_S_FCPREV] = ref[7]
+            state[_S_FTPREV] = ref[8]
+
+    state[_S_IACC] += y[1]                                 # mean coil current over the period
+    state[_S_NACC] += 1.0
+    cur = params[_P_CUR:_P_CUR + N_PARAMS]
+    scur = state[_S_CUR:_S_CUR + N_STATE]
+    nref = int(params[_P_NREF]) if params[_P_NREF] > 0.0 else 5
+    i_fb = y[1] + ref[nref + 2] if ref.shape[0] > nref + 2 else y[1]   # test signal
+    u[0] = (pid_step(cur, scur, state[_S_IREF], i_fb)      # current loop, Fig 7
+            + params[_P_KBFF] * state[_S_VLEAD])            # back-EMF U_B of Fig 7
+    u[1] = state[_S_IREF]
+    u[2] = state[_S_UC]
+    u[3] = ref[0]
+    u[4] = state[_S_VF]
+    u[5] = state[_S_DHAT]
