@@ -220,6 +220,31 @@ def test_gain_sets_and_file(tmp_path):
     f.write_text('[Ka]\nvalue = 0.5\nunit = "V"\nsource = "test"\n')
     with pytest.raises(ModelFileError, match="not a V/\\(m/s\\^2\\) quantity"):
         resolve_gains(str(f), P, "x")
+    # a misspelt optional gain is refused, naming the file, the key and the closest known key
+    # (else the filter would silently stay at its default)
+    good = ('[Ka]\nvalue = 0.5\nunit = "V/(m/s^2)"\nsource = "test"\n'
+            '[KF]\nvalue = 1.2\nunit = "V"\nsource = "test"\n'
+            '[Kv]\nvalue = 0.16\nunit = "V*s/m"\nsource = "test"\n'
+            '[Kp]\nvalue = 12.7\nunit = "V/mm"\nsource = "test"\n')
+    f.write_text(good + '[velocity_filtre]\nvalue = 1e-3\nunit = "s"\nsource = "test"\n')
+    with pytest.raises(ModelFileError, match=r"gains\.toml: key 'velocity_filtre': unknown key "
+                       r"\(did you mean 'velocity_filter'\?\)"):
+        CascadeGains.from_file(f, P, "x")
+    f.write_text(good + '[KI]\nvalue = 3.0\nunit = "V/(m*s)"\nsource = "test"\n')
+    assert CascadeGains.from_file(f, P, "x").KI == 3.0
+
+
+def test_one_axis_check():
+    # every axis-taking entry point refuses an unknown axis with the same message
+    from stagectl.stages.vcm_xy.cascade import moving_mass
+    from stagectl.stages.vcm_xy.plants import check_axis, vcm_axis_matrices
+
+    for call in (lambda: check_axis("z"), lambda: moving_mass(P, "z"),
+                 lambda: CascadeGains.design_rule(P, "z"), lambda: CascadeGains.paper_sim(P, "z"),
+                 lambda: vcm_axis_matrices(P, "z")):
+        with pytest.raises(StagectlInputError, match="axis must be 'x' or 'y', got 'z'"):
+            call()
+    assert check_axis("y") == "y"
 
 
 def test_bad_gains_rejected():

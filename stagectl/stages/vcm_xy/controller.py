@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ...control.pid import P_KI, P_UMAX, P_UMIN, pid_params
+from ...control.pid import P_KI, P_UMAX, P_UMIN, S_FIRST, S_MODE, pid_params
 from ...errors import StagectlInputError
 from ...sim import CompiledController, simulate
 from ...trajectories import Trajectory
@@ -118,8 +118,8 @@ class CascadeController:
         """Clear the loop memories (both integrators start at 0)."""
         self.state[:] = 0.0
         for off in (_S_POS, _S_CUR):
-            self.state[off + 3] = 1.0      # S_FIRST of each PID
-            self.state[off + 4] = 1.0      # S_MODE: automatic
+            self.state[off + S_FIRST] = 1.0     # first call of each PID
+            self.state[off + S_MODE] = 1.0      # automatic mode
         self.state[_S_FIRST] = 1.0
         self._k = 0
 

@@ -23,6 +23,7 @@ from ...errors import StagectlInputError
 from ...params._loader import build, param, read_model_file
 from ...tuning.gains_file import is_gains_file, read_gains_file
 from .params import CascadeDesign, VcmStageParams
+from .plants import check_axis
 
 __all__ = ["CascadeDesign", "CascadeGains", "GAIN_SETS", "VELOCITY_ESTIMATORS",
            "FRICTION_COMPENSATIONS", "STICTION_MODES", "POSITION_LOOPS", "loop_frequency",
@@ -88,11 +89,9 @@ def coil_stiffness(p: VcmStageParams, axis: str, C: float) -> float:
 
 def moving_mass(p: VcmStageParams, axis: str) -> float:
     """Rigid-body mass the VCM accelerates [kg]: ``Mr + M3`` (X), ``Mr + M1 + M2`` (Y)."""
-    if axis == "x":
+    if check_axis(axis) == "x":
         return p.Mr + p.M3
-    if axis == "y":
-        return p.Mr + p.M1 + p.M2
-    raise StagectlInputError(f"axis must be 'x' or 'y', got '{axis}'")
+    return p.Mr + p.M1 + p.M2
 
 
 @dataclass(frozen=True)
@@ -447,10 +446,7 @@ class CascadeGains:
     @classmethod
     def _paper(cls, p, axis, table, label, design):
         d = p.design if design is None else design
-        try:
-            Ka, KF, Kv, Kp = table[axis]
-        except KeyError:
-            raise StagectlInputError(f"axis must be 'x' or 'y', got '{axis}'") from None
+        Ka, KF, Kv, Kp = table[check_axis(axis)]
         # Units assumed for the printed numbers (the paper gives none): Ka in V/(m/s^2)
         # and KF in V (with Ki = 0.1 A/V, X's Ka = 0.5 is eq 27 for Mr + M3 = 4.3 kg);
         # Kp in V/mm; Kv in V/(mm/s) with Kv0 = Kv1 = 0.1 (not printed).  The integral
@@ -501,7 +497,9 @@ class CascadeGains:
         """Gains from a TOML file of ``value``/``unit``/``source`` entries ``Ka`` [V/(m/s^2)],
         ``KF`` [V], ``Kv`` [V*s/m], ``Kp`` [V/m], optional ``Kv0``, ``Kv1`` [1], ``KI``
         [V/(m*s)], ``Ki`` [A/V], ``velocity_filter`` [s]; the current loop, rates and
-        limits come from the plant parameters ``p``.
+        limits come from the plant parameters ``p``.  Any other entry is refused
+        (:class:`~stagectl.errors.ModelFileError` naming the file, the key and the closest
+        known key).
 
         Parameters
         ----------
@@ -514,6 +512,7 @@ class CascadeGains:
         """
         model = read_model_file(path)
         g = build(_GainFile, model)
+        model.check_no_unknown_keys()       # a misspelt optional gain is not left at its default
         return cls(Ka=g.Ka, KF=g.KF, Kv=g.Kv, Kv0=g.Kv0, Kv1=g.Kv1, Kp=g.Kp, KI=g.KI,
                    label=f"gains from {path}", **cls._hardware(p, g.Ki, g.velocity_filter, axis))
 

@@ -38,7 +38,7 @@ from .params import VcmStageParams
 from ...sim import SampledPlant
 
 __all__ = ["vcm_x_axis", "vcm_y_axis", "vcm_drive", "vcm_axis_with_drive",
-           "vcm_sampled_plant", "vcm_axis_matrices", "vcm_dc_gains", "AXES"]
+           "vcm_sampled_plant", "vcm_axis_matrices", "vcm_dc_gains", "AXES", "check_axis"]
 
 AXES = ("x", "y")
 _INPUTS = ["U", "F_coil", "F_table"]
@@ -47,9 +47,19 @@ _STATES = {"x": ["p2_flux", "p6_coil", "q9_K1", "p12_table", "pos_table"],
            "y": ["p2_flux", "p6_coil", "q9_K1", "p12_fin", "q15_Keq", "p18_table", "pos_table"]}
 
 
-def _axis(axis: str) -> str:
+def check_axis(axis: str, where: str = "axis") -> str:
+    """Return ``axis`` if it is an axis of the stage (:data:`AXES`), else raise
+    :class:`~stagectl.errors.StagectlInputError` naming ``where``.
+
+    Parameters
+    ----------
+    axis : str
+        The axis name given.
+    where : str
+        What the axis was given as, for the message (an argument, a file's key).
+    """
     if axis not in AXES:
-        raise StagectlInputError(f"axis must be 'x' or 'y', got '{axis}'")
+        raise StagectlInputError(f"{where} must be 'x' or 'y', got '{axis}'")
     return axis
 
 
@@ -60,7 +70,7 @@ def vcm_axis_matrices(p: VcmStageParams, axis: str, *, drive: bool = False):
     ``...`` is the broadcast shape of the parameters.  With ``drive`` the PWM
     driver of eq 20 is prepended (input ``u_cmd``, state ``U_pwm``, output ``U``).
     """
-    axis = _axis(axis)
+    axis = check_axis(axis)
     f = {k: np.asarray(getattr(p, k), dtype=float) for k in
          ("Rm", "Lm", "KF", "KB", "Mr", "M1", "M2", "M3", "C1", "C2", "K1", "Keq", "mu", "Ks", "Ts")}
     shape = np.broadcast_shapes(*(v.shape for v in f.values()))
@@ -223,7 +233,7 @@ def vcm_sampled_plant(p: VcmStageParams, axis: str = "x", *, friction: bool = Tr
     drive : bool
         Include the PWM driver (input ``u_cmd``) or drive the coil voltage ``U``.
     """
-    axis = _axis(axis)
+    axis = check_axis(axis)
     batched = p.batched
     first = p.first()
     sys = _axis_ss(first, axis, drive)

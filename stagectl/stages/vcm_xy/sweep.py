@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from ...errors import StagectlInputError
+from .plants import check_axis
 from ...sweep.stages import (STATUS_FAILED, STATUS_UNSTABLE, _check_values, _checks,
                              _err, _model_path, _only, _Result)
 
@@ -58,8 +59,7 @@ class VcmStage:
     def check_stage(self, tab: dict, where: str, base) -> dict:
         _only(tab, {"name", "model", "axis"}, "stage", where)
         axis = tab.get("axis", "x")
-        if axis not in ("x", "y"):
-            raise _err(where, "stage.axis", f"{axis!r} must be \"x\" or \"y\"")
+        check_axis(axis, f"{where}: stage.axis")
         model = _model_path(tab, where, base)
         try:
             _vcm(model)
