@@ -11,6 +11,7 @@ from .._lazy import attach
 #: public name -> module that defines it
 _LAZY = {
     "StribeckFriction": ".friction",
+    "stribeck_force": ".friction",
     "stribeck_magnitude": ".friction",
     "stribeck_update": ".friction",
     "amplifier_element": ".elements",

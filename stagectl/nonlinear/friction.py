@@ -30,9 +30,10 @@ import numpy as np
 from numba import njit
 
 from ..errors import StagectlInputError
+from ..mechanics._backend import is_symbolic
 from ..plants.elements import V_STICK
 
-__all__ = ["StribeckFriction", "stribeck_magnitude", "stribeck_update"]
+__all__ = ["StribeckFriction", "stribeck_force", "stribeck_magnitude", "stribeck_update"]
 
 
 @njit(cache=True)
@@ -52,6 +53,76 @@ def stribeck_magnitude(v, Fc, Fst, vs):
     """
     r = v / vs
     return Fc + (Fst - Fc) * np.exp(-r * r)
+
+
+def stribeck_force(v, Fc, Fst, vs, *, mu=0.0, v_lin=0.0, smooth=0.0):
+    r"""The eq-5 friction law along the motion,
+    :math:`s(v)\,\bigl(F_c + (F_{st} - F_c)\,e^{-(v/v_s)^2}\bigr) + \mu v`, on numbers,
+    numpy arrays or CasADi symbols.
+
+    The magnitude is :func:`stribeck_magnitude` (its compiled form in numba code, its
+    Python form on numpy arrays; on CasADi symbols the same expression with
+    ``casadi.exp``).  The switching function :math:`s(v)` is ``sign(v)`` by default, a
+    linear zone ``clip(v / v_lin, -1, 1)`` with ``v_lin > 0`` (a compensator that fades
+    out as the reference comes to rest), or the smooth surrogate ``tanh(v / smooth)``
+    with ``smooth > 0`` (a differentiable law for gradient-based tuning).
+
+    Parameters
+    ----------
+    v : float, ndarray or casadi.SX
+        Velocity [m/s].
+    Fc, Fst : float, ndarray or casadi.SX
+        Coulomb and static friction [N] (or, with ``Fc = 1``, the shape relative to
+        the Coulomb level [1]).
+    vs : float, ndarray or casadi.SX
+        Stribeck velocity [m/s]; a number ``<= 0`` is the limit ``vs -> 0``: the
+        Coulomb level ``Fc`` at every speed.
+    mu : float
+        Viscous coefficient [N*s/m].
+    v_lin : float
+        Width of the linear zone of the switching function [m/s]; 0: ``sign(v)``.
+    smooth : float
+        Velocity scale of the ``tanh`` switching function [m/s]; 0: not smoothed
+        (takes precedence over ``v_lin``).
+
+    Returns
+    -------
+    float, ndarray or casadi.SX
+        The friction force along ``v`` (the force opposing the motion is its negative) [N].
+
+    Examples
+    --------
+    >>> round(float(stribeck_force(0.004, 11.0, 9.0, 0.004)), 4)
+    10.2642
+    >>> float(stribeck_force(-1e-4, 11.0, 11.0, 0.004, v_lin=2e-4))
+    -5.5
+    """
+    if is_symbolic(v, Fc, Fst, vs):
+        import casadi as ca
+
+        if smooth > 0:
+            sgn = ca.tanh(v / smooth)
+        elif v_lin > 0:
+            sgn = ca.fmin(ca.fmax(v / v_lin, -1), 1)
+        else:
+            sgn = ca.sign(v)
+        if is_symbolic(vs) or np.any(np.asarray(vs) > 0):
+            r = v / vs
+            mag = Fc + (Fst - Fc) * ca.exp(-r * r)          # as stribeck_magnitude
+        else:
+            mag = Fc
+    else:
+        v = np.asarray(v, dtype=float)
+        if smooth > 0:
+            sgn = np.tanh(v / smooth)
+        elif v_lin > 0:
+            sgn = np.clip(v / v_lin, -1, 1)
+        else:
+            sgn = np.sign(v)
+        mag = (stribeck_magnitude.py_func(v, Fc, Fst, vs) if np.any(np.asarray(vs) > 0)
+               else Fc)
+    f = sgn * mag
+    return f + mu * v if mu else f
 
 
 # not cached: it compiles in V_STICK of plants/elements.py, and numba keys a cached

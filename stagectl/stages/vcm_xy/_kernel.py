@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from ...control.pid import N_PARAMS, N_STATE, S_I, pid_step
+from ...nonlinear.friction import stribeck_magnitude
 
 __all__ = ["NO", "SIGNALS"]
 
@@ -325,8 +326,7 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         # optional Stribeck shape of eq 5: Fc + (Fst - Fc) exp(-(v/vs)^2), relative to Fc
         vsb = params[_P_VS]
         if vsb > 0.0:
-            r = vlead / vsb
-            sgn *= 1.0 + (params[_P_FSTR] - 1.0) * math.exp(-r * r)
+            sgn *= stribeck_magnitude(vlead, 1.0, params[_P_FSTR], vsb)
         if params[_P_OON] != 0.0:
             # estimated force (load, and the friction scale times the shape), as a voltage
             dcomp = -params[_P_OFRIC] * (dhat + fhat * sgn) / params[_P_OG]

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ...nonlinear.friction import stribeck_force
 from .params import VcmStageParams
 
 __all__ = ["CoilProfile", "FRICTION_SMOOTHING"]
@@ -165,8 +166,7 @@ class CoilProfile:
         v_r, a_r : ndarray
             The table's reference velocity [m/s] and acceleration [m/s^2] on ``t``.
         """
-        sgn = np.clip(v_r / self.v_lin, -1, 1) if self.v_lin > 0 else np.sign(v_r)
-        fric = sgn * (self.F_table + (self.F_table_static - self.F_table) * np.exp(-(v_r / self.vs) ** 2))
+        fric = stribeck_force(v_r, self.F_table, self.F_table_static, self.vs, v_lin=self.v_lin)
         h = t[1] - t[0]
         fric_s = self.smooth(fric, h)
         dfric = fric_s - fric

@@ -6,12 +6,14 @@ of the stage."""
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
 
 from ...control.pid import P_KI, P_UMAX, P_UMIN, S_FIRST, S_MODE, pid_params
 from ...errors import StagectlInputError
+from ...nonlinear.friction import stribeck_force
 from ...sim import CompiledController, simulate
 from ...trajectories import Trajectory
 from ._kernel import _NP, _NS, _P_OON, _S_CUR, _S_FIRST, _S_POS, SIGNALS, _cascade_kernel
@@ -35,11 +37,8 @@ def _friction_shape(g: CascadeGains, v):
     v : array_like
         Velocities [m/s].
     """
-    v = np.asarray(v, dtype=float)
-    s = np.clip(v / g.friction_linear_zone, -1, 1) if g.friction_linear_zone > 0 else np.sign(v)
-    if g.stribeck_velocity > 0:
-        s = s * (1 + (g.static_ratio - 1) * np.exp(-(v / g.stribeck_velocity) ** 2))
-    return s
+    return stribeck_force(v, 1.0, g.static_ratio, g.stribeck_velocity,
+                          v_lin=g.friction_linear_zone)
 
 
 class CascadeController:
@@ -160,10 +159,7 @@ class CascadeController:
             cp, g = self.coil_profile, self.gains
             vt = f.vel[j]
             vc = vt + np.interp(t + lead, grid, d1, left=0.0, right=0.0)
-            shape = lambda w: ((np.clip(w / g.friction_linear_zone, -1, 1) if g.friction_linear_zone > 0  # noqa: E731
-                                else np.sign(w))
-                               * (1 + (g.static_ratio - 1) * np.exp(-(w / g.stribeck_velocity) ** 2)
-                                  if g.stribeck_velocity > 0 else 1.0))
+            shape = functools.partial(_friction_shape, g)
             if cp.coil_friction:
                 af += cp.F_coil * (shape(vc) - shape(vt)) / (cp.m_coil + cp.m_table)
             if cp.friction_smoothing > 0:

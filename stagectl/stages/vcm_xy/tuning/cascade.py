@@ -80,6 +80,7 @@ import scipy.linalg
 
 from ..cascade import CascadeController, CascadeGains, CoilProfile, step_reference
 from ....errors import StagectlInputError
+from ....nonlinear.friction import stribeck_force
 from ..plants import vcm_axis_matrices
 
 __all__ = ["CascadeProblem", "CascadeTuner", "CascadeTuningResult", "TUNED_FIELDS",
@@ -687,9 +688,7 @@ class CascadeTuner:
         vf = (tf * vf + Tp * raw) / (tf + Tp)
         vrf = (tf * vrf + Tp * raw_r) / (tf + Tp)
         vlin = base.friction_linear_zone
-        sgn = ca.fmin(ca.fmax(vlead / vlin, -1), 1) if vlin > 0 else ca.sign(vlead)
-        if base.stribeck_velocity > 0:
-            sgn = sgn * (1 + (base.static_ratio - 1) * ca.exp(-(vlead / base.stribeck_velocity) ** 2))
+        sgn = stribeck_force(vlead, 1.0, base.static_ratio, base.stribeck_velocity, v_lin=vlin)
         e = xr - pos
         vfb, vrfb, dcomp = vf, vrf, 0.0
         if om is not None:
@@ -711,7 +710,7 @@ class CascadeTuner:
         eps = pr.friction_eps
 
         def fric(v):
-            return ca.tanh(v / eps) * (Fc + (Fst - Fc) * ca.exp(-(v / vs) ** 2))
+            return stribeck_force(v, Fc, Fst, vs, smooth=eps)       # the tanh surrogate
 
         def dfric(v):
             th_ = ca.tanh(v / eps)
