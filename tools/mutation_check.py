@@ -88,7 +88,7 @@ class Mutation:
 # doctests).  Files that do not exist (yet) are skipped.
 MODULE_TESTS = {
     "stagectl/sim/_kernel.py": ["tests/test_sim.py"],
-    "stagectl/nonlinear/friction.py": ["tests/test_sim.py"],
+    "stagectl/nonlinear/friction.py": ["tests/test_sim.py", "tests/test_friction_law.py"],
     "stagectl/nonlinear/elements.py": ["tests/test_plant_elements.py", "tests/test_pzt_plant.py"],
     "stagectl/control/pid.py": ["tests/test_pid.py", "tests/test_pid_antiwindup.py"],
     "stagectl/stages/vcm_xy/_kernel.py": ["tests/test_cascade.py"],

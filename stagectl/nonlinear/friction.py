@@ -107,8 +107,7 @@ def stribeck_force(v, Fc, Fst, vs, *, mu=0.0, v_lin=0.0, smooth=0.0):
         else:
             sgn = ca.sign(v)
         if is_symbolic(vs) or np.any(np.asarray(vs) > 0):
-            r = v / vs
-            mag = Fc + (Fst - Fc) * ca.exp(-r * r)          # as stribeck_magnitude
+            mag = Fc + (Fst - Fc) * ca.exp(-(v / vs) ** 2)  # as stribeck_magnitude
         else:
             mag = Fc
     else:
