@@ -2,7 +2,8 @@
 
 - :mod:`.params`: :class:`VcmStageParams`, :func:`load_vcm` (``models/vcm_xy.toml``);
 - :mod:`.plants`: bond-graph X/Y axis models, the PWM drive, the sampled plant;
-- :mod:`.cascade`, :mod:`.coil_profile`: the cascaded force-compensation controller;
+- :mod:`.cascade`, :mod:`.coil_profile`: the cascaded force-compensation controller
+  (defined in :mod:`.gains`, :mod:`.references`, :mod:`._kernel` and :mod:`.controller`);
 - :mod:`.time_optimal`: the minimum-time move under the supply limit;
 - :mod:`.experiments`: the paper's plant, step, trajectory and ISO 230-2 experiments.
 """

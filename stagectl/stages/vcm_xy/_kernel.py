@@ -252,8 +252,9 @@ def _state_feedback(state, params, ref, x, vc, Tp):
     return force / g, -params[_P_OFRIC] * (dt_h + dc_h) / g
 
 
-# not cached: it compiles in pid_step (control/pid.py), and numba keys a cached kernel on
-# its own source file only, so an edit there would leave a stale copy here
+# not cached: it compiles in pid_step (control/pid.py) and stribeck_magnitude
+# (nonlinear/friction.py), and numba keys a cached kernel on its own source file only, so
+# an edit there would leave a stale copy here
 @njit
 def _cascade_kernel(k, t, y, ref, state, params, u):
     """One tick: outer loops every NDIV ticks, current loop every tick.

@@ -115,6 +115,23 @@ nominal value leaves the table off target (Y step with half the friction: stuck
 11 um off instead of settling in 154 ms; ISO 230-2 Y with the 10 % friction
 spread: A ~ 11 um instead of 1-3 um).  X has no compliant link.
 
+Modules
+-------
+This module gathers the cascade's public names; they are defined in
+
+- :mod:`~stagectl.stages.vcm_xy.gains`: :class:`CascadeGains` (design rules, the
+  paper's gain tables, gain files), :func:`resolve_gains`, :data:`GAIN_SETS`;
+- :mod:`~stagectl.stages.vcm_xy.references`: :func:`step_reference`,
+  :func:`required_voltage`, :func:`check_trajectory`;
+- :mod:`~stagectl.stages.vcm_xy._kernel`: the compiled kernel and the named offsets of
+  its parameter and state vectors;
+- :mod:`~stagectl.stages.vcm_xy.controller`: :class:`CascadeController`,
+  :func:`simulate_axis`;
+- :mod:`~stagectl.stages.vcm_xy.coil_profile`: :class:`CoilProfile`.
+
+The friction compensator's shape is :func:`stagectl.nonlinear.friction.stribeck_force`
+with ``Fc = 1``, ``Fst = static_ratio`` (the kernel calls its compiled magnitude).
+
 Examples
 --------
 >>> from stagectl.stages.vcm_xy.params import load_vcm
