@@ -4,11 +4,12 @@ paper's gain tables, gain files and the named gain sets.
 
 Examples
 --------
+>>> import numpy as np
 >>> from stagectl.stages.vcm_xy.params import load_vcm
 >>> p, _ = load_vcm()
->>> g = CascadeGains.design_rule(p, "x")
->>> round(g.Ka * g.Ki * p.KF, 3)          # = Mr + M3 [kg], eq 27
-4.306
+>>> g = CascadeGains.design_rule(p, "y")
+>>> bool(np.isclose(g.equivalent(p)["M_kg"], moving_mass(p, "y")))   # eq 27 solved for M
+True
 """
 
 from __future__ import annotations
