@@ -230,6 +230,10 @@ def test_tune_cli_writes_gains_that_pzt_track_reproduces(monkeypatch, tmp_path, 
     assert {"settling_time_s", "overshoot_pct", "peak_voltage_V", "ms", "tuning_time_s",
             "solver_status", "casadi_s", "baseline_s", "casadi_cost", "baseline_cost"} <= set(out)
     assert out["scenarios"] == 2 and out["verified"]["monte_carlo_plants"] == 1
+    # the verified figures are checked against the constraints posed, and said
+    over = out["overshoot_pct"] > 90.0
+    assert over == any("overshoot" in v for v in out["constraints_violated"])
+    assert over == ("warning: verified on the full simulator: step overshoot" in cap.err)
     code = main(["pzt", "track", "--controller", "pid+ff", "--frequency", "0.5Hz", "--peak",
                  "12um", "--seed", "11", "--gains", str(out_file), "--json"])
     cap = capsys.readouterr()

@@ -11,6 +11,7 @@ gains of a ``pzt-xy`` gains file (``stagectl tune --stage pzt-xy --controller pi
 from __future__ import annotations
 
 import argparse
+import logging
 
 import numpy as np
 
@@ -22,6 +23,8 @@ from ..stages.pzt_xy.params import load_pzt
 from ..stages.pzt_xy.plants import pzt_xy_plant
 from ..sim import simulate
 from ._common import print_json, quantity_type, seed_int, timed
+
+log = logging.getLogger("stagectl")
 
 __all__ = ["register", "track", "tune_pzt", "PZT_SCENARIOS", "PZT_MC"]
 
@@ -203,6 +206,18 @@ def tune_pzt(args: argparse.Namespace) -> int:
     g = res.gains
     ver = T.verify_pzt_gains(p, model, g, problem, n_mc=n_mc, ranges=ranges, seed=args.seed,
                              progress=emit)
+    # the verified figures against the constraints posed (the surrogate held them; the
+    # simulator, with its sensor noise, may not): said, never hidden
+    violated = []
+    if ver["step_overshoot_pct"] > 100 * problem.max_overshoot:
+        violated.append(f"step overshoot {ver['step_overshoot_pct']:.3g} % > "
+                        f"{100 * problem.max_overshoot:.3g} % (--max-overshoot)")
+    if ver["step_settling_time_s"] is None or ver["step_settling_time_s"] > problem.settle_time:
+        st = ver["step_settling_time_s"]
+        violated.append("step not settled" if st is None else
+                        f"step settling {st * 1e3:.4g} ms > {problem.settle_time * 1e3:.4g} ms")
+    for v_ in violated:
+        log.warning("warning: verified on the full simulator: %s", v_)
     start = T.PztGains.from_params(p)
     ver0 = T.verify_pzt_gains(p, model, start, problem, n_mc=0, seed=args.seed)
     ms = T.loop_ms(p, g)
@@ -216,7 +231,8 @@ def tune_pzt(args: argparse.Namespace) -> int:
            "overshoot_pct": ver["step_overshoot_pct"], "peak_voltage_V": ver["peak_voltage_V"],
            "ms": ms, "tuning_time_s": tuning_s, "solver_status": res.solver_status,
            "iterations": res.iterations, "surrogate_cost": res.cost,
-           "binding_constraints": res.binding, "scenarios": len(scen),
+           "binding_constraints": res.binding, "constraints_violated": violated,
+           "scenarios": len(scen),
            "scenario_factors": [s.factors for s in scen], "verified": ver,
            "model_file_gains": {"gains": start.to_dict(), "verified": ver0,
                                 "ms": T.loop_ms(p, start)},
