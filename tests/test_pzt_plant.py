@@ -204,3 +204,97 @@ def test_stack_hysteresis_is_rate_dependent_and_spans_the_stroke(params):
     assert m.run(np.linspace(0, 75, 200001))[-1] == pytest.approx(20e-6, rel=1e-3)
     c = m.copy()
     np.testing.assert_array_equal(c.run(np.full(5, 30.0)), m.run(np.full(5, 30.0)))
+
+
+# --- the flexure model file a PZT model file names ([flexure_model]) -------------------
+
+def _pzt_copy(tmp_path, flexure_value=None, *, drop=False):
+    """A copy of the bundled PZT model file in ``tmp_path``, its [flexure_model] entry
+    set to ``flexure_value`` or dropped."""
+    from stagectl.params import bundled_model_path
+
+    text = bundled_model_path("pzt_stage.toml").read_text(encoding="utf-8")
+    old = '[flexure_model]\nvalue = "flexure_xy.toml"\n'
+    assert old in text
+    if drop:
+        start = text.index("[flexure_model]")
+        text = text[:start] + text[text.index("\n\n", start) + 2:]
+    elif flexure_value is not None:
+        text = text.replace(old, f'[flexure_model]\nvalue = "{flexure_value}"\n')
+    f = tmp_path / "pzt.toml"
+    f.write_text(text, encoding="utf-8")
+    return f
+
+
+def test_bundled_pzt_file_names_the_bundled_flexure_file_bit_identically(params):
+    # the plant of the named file is the plant of the bundled flexure file the factories
+    # took before (explicit load_flexure()), to the bit
+    from stagectl.params import bundled_model_path
+    from stagectl.stages.flexure_xy.params import load_flexure
+    from stagectl.stages.pzt_xy.plants import pzt_xy_plant
+
+    assert params.flexure_file.resolve() == bundled_model_path("flexure_xy.toml").resolve()
+    fp = load_flexure()[0]
+    for make in (lambda f: pzt_flexure_plant(f, params),
+                 lambda f: pzt_xy_plant(f, params, axes=("x",))):
+        a, b = make(None).sys, make(fp).sys
+        for m in "ABCD":
+            assert np.array_equal(getattr(a, m), getattr(b, m)), m
+
+
+def test_pzt_file_naming_a_modified_flexure_copy_gives_its_plant(tmp_path, params):
+    from stagectl.params import bundled_model_path
+    from stagectl.stages.flexure_xy.params import load_flexure
+    from stagectl.stages.flexure_xy.plants import flexure_xy_stage
+    from stagectl.stages.pzt_xy.plants import pzt_xy_plant
+    import control as ct
+
+    text = bundled_model_path("flexure_xy.toml").read_text(encoding="utf-8")
+    old = "[geometry.platform_mass]\nvalue = 215.2\n"
+    assert old in text
+    (tmp_path / "heavy.toml").write_text(text.replace(old, "[geometry.platform_mass]\nvalue = 430.4\n"),
+                                         encoding="utf-8")
+    p, _ = load_pzt(_pzt_copy(tmp_path, "heavy.toml"))
+    assert p.flexure_file == tmp_path / "heavy.toml"
+    heavy = pzt_flexure_plant(pzt_params=p).sys
+    bundled = pzt_flexure_plant(pzt_params=params).sys
+    # an independent path: the flexure stage of the modified file itself
+    direct = flexure_xy_stage(load_flexure(tmp_path / "heavy.toml")[0])
+    assert np.array_equal(heavy.A, direct.A) and np.array_equal(heavy.B, direct.B)
+    # twice the platform mass: a lower first resonance (the DC gain is stiffness only)
+    w_heavy, w_bundled = (np.sort(np.abs(np.linalg.eigvals(s.A)))[0] for s in (heavy, bundled))
+    assert w_heavy < 0.9 * w_bundled
+    assert np.allclose(ct.dcgain(heavy), ct.dcgain(bundled), rtol=1e-9)
+    assert np.array_equal(pzt_xy_plant(pzt_params=p, axes=("x",)).sys.A, heavy.A)
+
+
+def test_pzt_file_without_flexure_entry_falls_back_with_a_note(tmp_path, params, caplog):
+    import logging
+
+    p, _ = load_pzt(_pzt_copy(tmp_path, drop=True))
+    assert p.flexure_file is None
+    with caplog.at_level(logging.INFO, logger="stagectl"):
+        a = pzt_flexure_plant(pzt_params=p).sys
+    assert "names no flexure model file" in caplog.text and "flexure_xy.toml" in caplog.text
+    assert str(tmp_path / "pzt.toml") in caplog.text
+    assert np.array_equal(a.A, pzt_flexure_plant(pzt_params=params).sys.A)
+
+
+def test_named_flexure_file_missing_or_unreadable_names_both_files(tmp_path):
+    from stagectl.errors import ModelFileError
+    from stagectl.stages.pzt_xy.params import load_pzt_flexure
+
+    with pytest.raises(ModelFileError, match=r"pzt\.toml: key 'flexure_model': names the flexure "
+                                             r"model file '.*nowhere\.toml', which does not exist"):
+        load_pzt(_pzt_copy(tmp_path, "nowhere.toml"))
+    (tmp_path / "broken.toml").write_text("not = [toml", encoding="utf-8")
+    p, _ = load_pzt(_pzt_copy(tmp_path, "broken.toml"))
+    with pytest.raises(ModelFileError, match=r"broken\.toml: not valid TOML.*the flexure model "
+                                             r"file named by .*pzt\.toml, key 'flexure_model'"):
+        load_pzt_flexure(p)
+    with pytest.raises(ModelFileError, match=r"broken\.toml: not valid TOML.*pzt\.toml"):
+        pzt_flexure_plant(pzt_params=p)
+    f = _pzt_copy(tmp_path)
+    f.write_text(f.read_text().replace('unit = "-"', 'unit = "m"', 1))
+    with pytest.raises(ModelFileError, match=r"key 'flexure_model': unit 'm' must be '-'"):
+        load_pzt(f)

@@ -32,7 +32,7 @@ def pzt_pid_loops(pzt=None, flexure=None, *, axes=("x", "y"), notch_hz: float | 
     pzt : PztStageParams, optional
         PZT stage parameters (bundled model by default).
     flexure : FlexureStageParams, optional
-        Flexure parameters (bundled model by default).
+        Flexure parameters; None: the flexure model file ``pzt`` names.
     axes : sequence of str
         Axes with a closed PID (``("x",)`` or ``("x", "y")``).
     notch_hz : float, optional
@@ -54,13 +54,12 @@ def pzt_pid_loops(pzt=None, flexure=None, *, axes=("x", "y"), notch_hz: float | 
         (continuous and as seen at the sample rate), the notch and the gain.
     """
     from .feedforward import nominal_gain
-    from ..flexure_xy.params import load_flexure
-    from .params import load_pzt
+    from .params import load_pzt, load_pzt_flexure
     from ..flexure_xy.plants import flexure_xy_stage
     from .plants import smooth_preisach_model
 
     pp = pzt if pzt is not None else load_pzt()[0]
-    fp = flexure if flexure is not None else load_flexure()[0]
+    fp = flexure if flexure is not None else load_pzt_flexure(pp)
     c = pp.control
     dt = 1.0 / c.sample_rate
     axes = tuple(axes)

@@ -10,16 +10,25 @@ sample rate and gains.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 
-from ...params._loader import Validated, ModelFile, build, param, read_model_file, resolve_model_path
+from ...errors import ModelFileError
+from ...params._loader import (Validated, ModelFile, bundled_model_path, build, param,
+                               read_model_file, resolve_model_path)
 
 __all__ = ["TrueHysteresisParams", "StackHysteresisParams", "AmplifierParams", "CreepParams",
            "SensorParams", "PztControlParams", "PztIdentificationParams", "PztStageParams", "load_pzt",
-           "DEFAULT_PZT_MODEL"]
+           "load_pzt_flexure", "DEFAULT_PZT_MODEL", "FLEXURE_MODEL_KEY"]
 
 DEFAULT_PZT_MODEL = "pzt_stage.toml"
+
+#: The entry of a PZT model file naming the flexure model file its actuators drive
+#: (value: a path relative to the PZT model file, unit ``"-"``, source).
+FLEXURE_MODEL_KEY = "flexure_model"
+
+_log = logging.getLogger("stagectl")
 
 
 @dataclass(frozen=True)
@@ -218,6 +227,12 @@ class PztStageParams:
         Identification experiment (``[identification]``).
     stack : StackHysteresisParams
         The default true hysteresis, a rate-dependent PI stack model (``[stack]``).
+    flexure_file : Path or None
+        The flexure model file the actuators drive (``[flexure_model]``, resolved
+        relative to the PZT model file); None: the file names none, and the plants use
+        the bundled flexure model (:func:`load_pzt_flexure`).
+    source_file : Path or None
+        The PZT model file these parameters were read from (for messages).
     """
 
     hysteresis: TrueHysteresisParams
@@ -227,6 +242,83 @@ class PztStageParams:
     control: PztControlParams
     identification: PztIdentificationParams
     stack: StackHysteresisParams
+    flexure_file: Path | None = None
+    source_file: Path | None = None
+
+
+def _flexure_entry(model: ModelFile) -> Path | None:
+    """The flexure model file the ``[flexure_model]`` entry of ``model`` names, or None."""
+    key = FLEXURE_MODEL_KEY
+    item = model.raw.get(key)
+    if item is None:
+        return None
+    if not isinstance(item, dict) or "value" not in item:
+        raise ModelFileError(model.path, key, "must be a table with value, unit and source")
+    extra = set(item) - {"value", "unit", "source"}
+    if extra:
+        raise ModelFileError(model.path, key, f"unknown field(s) {sorted(extra)}")
+    value = item["value"]
+    if not isinstance(value, str) or not value.strip():
+        raise ModelFileError(model.path, key,
+                             f"value {value!r} is not a file name (a string, relative to this file)")
+    if item.get("unit") != "-":
+        raise ModelFileError(model.path, key, f"unit {item.get('unit')!r} must be '-' (a file name)")
+    source = item.get("source")
+    if not isinstance(source, str) or not source.strip():
+        raise ModelFileError(model.path, key, "missing 'source' (paper + equation/table, or 'assumed: why')")
+    named = Path(value.strip()).expanduser()
+    path = named if named.is_absolute() else Path(model.path).parent / named
+    if not path.is_file():
+        why = "is not a regular file" if path.exists() else "does not exist"
+        raise ModelFileError(model.path, key,
+                             f"names the flexure model file '{path}', which {why} (the name is "
+                             "relative to the PZT model file: put the flexure model beside it "
+                             "or name it by an absolute path)")
+    return path
+
+
+def load_pzt_flexure(p: "PztStageParams"):
+    """The flexure stage parameters the PZT parameters ``p`` name.
+
+    The flexure model file of ``p.flexure_file`` (the PZT model file's
+    ``[flexure_model]`` entry); when ``p`` names none, the bundled flexure model,
+    with a logged note saying so.
+
+    Parameters
+    ----------
+    p : PztStageParams
+        The PZT stage parameters (:func:`load_pzt`).
+
+    Returns
+    -------
+    FlexureStageParams
+
+    Raises
+    ------
+    ModelFileError
+        The named flexure model file is unreadable or invalid; the message names it and
+        the PZT model file that names it.
+
+    Examples
+    --------
+    >>> fp = load_pzt_flexure(load_pzt()[0])
+    >>> round(fp.pzt.max_voltage, 1)
+    75.0
+    """
+    from ..flexure_xy.params import DEFAULT_FLEXURE_MODEL, load_flexure
+
+    if p.flexure_file is None:
+        where = f"the PZT model file '{p.source_file}'" if p.source_file else "the PZT parameters"
+        _log.info("note: %s names no flexure model file (no [%s] entry); using the bundled %s",
+                  where, FLEXURE_MODEL_KEY, DEFAULT_FLEXURE_MODEL)
+        return load_flexure()[0]
+    try:
+        return load_flexure(p.flexure_file)[0]
+    except ModelFileError as exc:
+        pzt = p.source_file if p.source_file is not None else "the PZT parameters"
+        raise ModelFileError(exc.path, exc.key,
+                             f"{exc.problem} (the flexure model file named by {pzt}, "
+                             f"key '{FLEXURE_MODEL_KEY}')") from None
 
 
 def load_pzt(path: str | Path | None = None) -> tuple[PztStageParams, ModelFile]:
@@ -245,7 +337,8 @@ def load_pzt(path: str | Path | None = None) -> tuple[PztStageParams, ModelFile]
     >>> round(p.control.voltage_limit, 1)
     71.7
     """
-    model = read_model_file(resolve_model_path(path, DEFAULT_PZT_MODEL))
+    model = read_model_file(resolve_model_path(path, DEFAULT_PZT_MODEL),
+                            raw_tables=(FLEXURE_MODEL_KEY,))
     p = PztStageParams(
         hysteresis=build(TrueHysteresisParams, model, "hysteresis."),
         amplifier=build(AmplifierParams, model, "amplifier."),
@@ -253,7 +346,9 @@ def load_pzt(path: str | Path | None = None) -> tuple[PztStageParams, ModelFile]
         sensor=build(SensorParams, model, "sensor."),
         control=build(PztControlParams, model, "control."),
         identification=build(PztIdentificationParams, model, "identification."),
-        stack=build(StackHysteresisParams, model, "stack."))
+        stack=build(StackHysteresisParams, model, "stack."),
+        flexure_file=_flexure_entry(model),
+        source_file=Path(model.path))
     model.check_no_unknown_keys()
     return p, model
 

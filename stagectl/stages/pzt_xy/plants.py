@@ -598,7 +598,8 @@ def pzt_flexure_plant(flexure_params=None, pzt_params: PztStageParams | None = N
     Parameters
     ----------
     flexure_params : FlexureStageParams, optional
-        The flexure stage; None: the bundled model file.
+        The flexure stage; None: the flexure model file ``pzt_params`` names
+        (:func:`~stagectl.stages.pzt_xy.params.load_pzt_flexure`).
     pzt_params : PztStageParams, optional
         The PZT stage (sensor noise); None: the bundled model file.
     noise : bool
@@ -606,13 +607,12 @@ def pzt_flexure_plant(flexure_params=None, pzt_params: PztStageParams | None = N
     damping_ratio : float, optional
         Modal damping ratio [1]; None: the flexure model file's.
     """
-    from ..flexure_xy.params import load_flexure
-    from .params import load_pzt
+    from .params import load_pzt, load_pzt_flexure
     from ...sim import SampledPlant
     from ..flexure_xy.plants import flexure_xy_stage
 
-    fp = flexure_params if flexure_params is not None else load_flexure()[0]
     pp = pzt_params if pzt_params is not None else load_pzt()[0]
+    fp = flexure_params if flexure_params is not None else load_pzt_flexure(pp)
     sys = flexure_xy_stage(fp, damping_ratio=damping_ratio)
     std = pp.sensor.noise_std if noise else 0.0
     return SampledPlant(sys, noise_std={"x": std, "y": std} if std > 0 else None)
@@ -657,7 +657,8 @@ def pzt_xy_plant(flexure_params=None, pzt_params: PztStageParams | None = None, 
     Parameters
     ----------
     flexure_params : FlexureStageParams, optional
-        The flexure stage; None: the bundled model file.
+        The flexure stage; None: the flexure model file ``pzt_params`` names
+        (:func:`~stagectl.stages.pzt_xy.params.load_pzt_flexure`).
     pzt_params : PztStageParams, optional
         The PZT stage; None: the bundled model file.
     axes : sequence of {"x", "y"}

@@ -521,17 +521,17 @@ class PztPidTuner:
     scenarios : sequence of PztScenario
         Plant scenarios (the first should be nominal; the step constraints use it).
     flexure : FlexureStageParams, optional
-        Nominal flexure stage; the bundled model by default.
+        Nominal flexure stage; None: the flexure model file ``params`` names.
     progress : callable, optional
         ``progress(line)`` for progress lines.
     """
 
     def __init__(self, params, model, problem: PztTuningProblem, scenarios, *, flexure=None,
                  progress=None):
-        from ..flexure_xy.params import load_flexure
+        from .params import load_pzt_flexure
 
         self.p = params
-        self.fp = flexure if flexure is not None else load_flexure()[0]
+        self.fp = flexure if flexure is not None else load_pzt_flexure(params)
         self.model = model
         self.problem = problem
         self.scenarios = list(scenarios) or [PztScenario({})]
@@ -816,7 +816,7 @@ def sinusoid_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: 
     seed : int
         Seed of the sensor noise.
     flexure : FlexureStageParams, optional
-        The flexure stage; default the bundled one.
+        The flexure stage; None: the flexure model file ``p`` names.
     kind : str
         Controller structure (:data:`~stagectl.stages.pzt_xy.feedforward.CONTROLLER_KINDS`).
 
@@ -859,7 +859,7 @@ def step_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: int,
     seed : int
         Seed of the sensor noise.
     flexure : FlexureStageParams, optional
-        The flexure stage; default the bundled one.
+        The flexure stage; None: the flexure model file ``p`` names.
     duration : float, optional
         Simulated time [s]; default the problem's ``step_duration``.
 
@@ -920,9 +920,9 @@ def simulator_cost(p, model, gains: PztGains, problem: PztTuningProblem, scenari
     (float, dict)
         The cost and its parts.
     """
-    from ..flexure_xy.params import load_flexure
+    from .params import load_pzt_flexure
 
-    fp = flexure if flexure is not None else load_flexure()[0]
+    fp = flexure if flexure is not None else load_pzt_flexure(p)
     mx, rms, vmax = [], [], 0.0
     for sc in scenarios:
         ps, fs = sc.apply(p, fp)
@@ -975,10 +975,10 @@ def verify_pzt_gains(p, model, gains: PztGains, problem: PztTuningProblem, *,
         ``step_steady_state_error_pct`` (nominal step) and, with ``n_mc``, the worst and
         95th-percentile max error over the perturbed plants.
     """
-    from ..flexure_xy.params import load_flexure
+    from .params import load_pzt_flexure
 
     emit = progress or (lambda line: None)
-    fp = flexure if flexure is not None else load_flexure()[0]
+    fp = flexure if flexure is not None else load_pzt_flexure(p)
     emit("verifying on the full simulator: nominal sinusoid and step")
     sn = sinusoid_run(p, model, gains, problem, seed=seed + 1, flexure=fp)
     st = step_run(p, model, gains, problem, seed=seed + 10, flexure=fp, duration=2.0)
