@@ -364,7 +364,8 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..tuning.gains_file import cascade_file, file_sha256, write_gains_file
+    from ..stages.vcm_xy.gains_file import cascade_file
+    from ..tuning.gains_file import file_sha256, write_gains_file
 
     stage = _stage(args)
     if args.out:

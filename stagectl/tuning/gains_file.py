@@ -4,9 +4,10 @@ A TOML file in the model-file format (every gain an entry with ``value``, ``unit
 and ``source``) plus three tables that are not parameters:
 
 ``[meta]``
-    ``format = "stagectl-gains"``, ``controller`` (``"cascade"`` or ``"pid"``),
-    ``stage`` (``"vcm-x"``, ``"vcm-y"``, ``"pzt-xy"``), the plant model file and its
-    SHA-256, the solver and its status, when it was written;
+    ``format = "stagectl-gains"``, ``controller`` (a registered controller structure:
+    ``"pid"`` here, others from their stage packages), ``stage``, the plant model file
+    and its SHA-256, the solver and its status, when it was written, and the
+    structure's text fields;
 ``[tuning]``
     the objective, the constraints and the scenario set it was tuned for;
 ``[verified]``
@@ -14,6 +15,12 @@ and ``source``) plus three tables that are not parameters:
 
 :func:`read_gains_file` checks the stage and the controller the caller runs and
 names both when they differ.  :func:`write_gains_file` writes atomically.
+
+The file format knows no controller structure of its own but the PID
+(:class:`stagectl.params.pid.PidGains`): a structure's entries, units and text fields
+are a :class:`GainsFormat` its stage package registers with
+:func:`register_gains_format` (the VCM cascade's is in
+:mod:`stagectl.stages.vcm_xy.gains_file`).
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ import hashlib
 import json
 import math
 from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -30,35 +38,115 @@ from ..io import write_atomic
 from ..params._loader import read_model_file
 from ..units import to_si
 
-__all__ = ["GainsFile", "write_gains_file", "read_gains_file", "is_gains_file", "file_sha256",
-           "cascade_file",
-           "CASCADE_UNITS", "CASCADE_OPTIONAL", "CASCADE_TEXT", "PID_UNITS", "FORMAT", "STAGES",
-           "CONTROLLERS"]
+__all__ = ["GainsFile", "GainsFormat", "register_gains_format", "gains_format",
+           "write_gains_file", "read_gains_file", "is_gains_file", "file_sha256",
+           "PID_UNITS", "FORMAT", "STAGES"]
 
 FORMAT = "stagectl-gains"
 STAGES = ("vcm-x", "vcm-y", "pzt-xy")
-CONTROLLERS = ("cascade", "pid")
+# names that moved to the VCM stage package, still importable from here
+_MOVED = {"CASCADE_UNITS": "stagectl.stages.vcm_xy.gains_file",
+          "CASCADE_OPTIONAL": "stagectl.stages.vcm_xy.gains_file",
+          "CASCADE_TEXT": "stagectl.stages.vcm_xy.gains_file",
+          "cascade_file": "stagectl.stages.vcm_xy.gains_file"}
 
-#: unit of every numeric :class:`~stagectl.stages.vcm_xy.cascade.CascadeGains` field
-CASCADE_UNITS = {
-    "Ka": "V/(m/s^2)", "KF": "V", "Kv": "V*s/m", "Kv0": "1", "Kv1": "1", "Kp": "V/m",
-    "KI": "V/(m*s)", "Ki": "A/V", "Kcp": "V/A", "Kci": "V/(A*s)", "position_rate": "Hz",
-    "current_rate": "Hz", "velocity_filter": "s", "I_max": "A", "u_max": "V",
-    "friction_linear_zone": "m/s", "feedforward_lead": "s", "Kb_ff": "V*s/m",
-    "stribeck_velocity": "m/s", "static_ratio": "1", "Kpc": "V/m", "move_time": "s",
-    "profile_voltage": "V", "U_supply": "V",
-    "force_psd": "N^2*s", "disturbance_psd": "N^2/s", "coil_velocity_var": "(m/s)^2",
-    "breakaway_rate": "N/s", "stick_velocity": "m/s", "stick_band": "m",
-}
-#: the in-loop observer's entries: optional when reading (files written before the
-#: observer was tunable run without it)
-CASCADE_OPTIONAL = ("force_psd", "disturbance_psd", "coil_velocity_var", "breakaway_rate",
-                    "stick_velocity", "stick_band")
-#: text fields of the cascade, written to ``[meta]`` (estimators, observer form, stiction)
-CASCADE_TEXT = ("velocity_feedback", "velocity_estimator", "friction_compensation",
-                "observer_form", "disturbance_model", "stiction")
+
+def __getattr__(name):
+    if name == "CONTROLLERS":        # the registered controller structures
+        return tuple(_known_controllers())
+    if name in _MOVED:
+        import importlib
+
+        return getattr(importlib.import_module(_MOVED[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 #: unit of every PID gains field (:class:`stagectl.params.pid.PidGains`)
 PID_UNITS = {"kp": "V/m", "ki": "V/(m*s)", "kd": "V*s/m", "tf": "s", "dt": "s"}
+
+
+@dataclass(frozen=True)
+class GainsFormat:
+    """The entries of one controller structure in a gains file.
+
+    Parameters
+    ----------
+    units : mapping of str to str
+        Unit of every numeric gain, in the order the file lists them.
+    optional : tuple of str
+        Entries a file may lack (written before they existed); absent from the gains.
+    text : tuple of str
+        Text fields, written to ``[meta]``.
+    text_defaults : mapping of str to str
+        Text fields always written and read, with the value a file without them means
+        (not type-checked when read, as the first gains files wrote them).
+    build : callable, optional
+        ``build(gains_file)`` -> the structure's gains object
+        (:meth:`GainsFile.gains_object`).
+    """
+
+    units: Mapping[str, str]
+    optional: tuple = ()
+    text: tuple = ()
+    text_defaults: Mapping[str, str] = field(default_factory=dict)
+    build: Callable[["GainsFile"], Any] | None = None
+
+
+def _pid_build(gf: "GainsFile"):
+    from ..params.pid import PidGains
+
+    return PidGains(**{k: gf.gains[k] for k in PID_UNITS})
+
+
+_FORMATS: dict[str, GainsFormat] = {"pid": GainsFormat(PID_UNITS, build=_pid_build)}
+
+
+def register_gains_format(controller: str, fmt: GainsFormat) -> None:
+    """Register the gains-file entries of the controller structure ``controller``.
+
+    Parameters
+    ----------
+    controller : str
+        The structure's name, as ``[meta] controller`` writes it (``"cascade"``).
+    fmt : GainsFormat
+        Its entries, units and text fields.
+    """
+    if not isinstance(fmt, GainsFormat):
+        raise StagectlInputError(f"gains format of {controller!r}: not a GainsFormat")
+    _FORMATS[controller] = fmt
+
+
+def gains_format(controller: str) -> GainsFormat:
+    """The registered :class:`GainsFormat` of ``controller``.
+
+    The built-in stage packages register theirs when first asked for one.
+
+    Parameters
+    ----------
+    controller : str
+        The controller structure (``"pid"``, ``"cascade"``).
+
+    Raises
+    ------
+    StagectlInputError
+        No stage registers ``controller``.
+    """
+    if controller not in _FORMATS:
+        from ..stages._registry import stages
+
+        stages()                     # the built-in stage packages register their formats
+    try:
+        return _FORMATS[controller]
+    except KeyError:
+        raise StagectlInputError(f"gains file: controller {controller!r} unknown (known: "
+                                 f"{', '.join(_known_controllers())})") from None
+
+
+def _known_controllers() -> list[str]:
+    from ..stages._registry import stages
+
+    stages()
+    return sorted(_FORMATS)
 
 
 @dataclass
@@ -68,11 +156,11 @@ class GainsFile:
     Attributes
     ----------
     controller : str
-        ``"cascade"`` or ``"pid"``.
+        A registered controller structure (:func:`gains_format`): ``"pid"``, ``"cascade"``.
     stage : str
-        ``"vcm-x"``, ``"vcm-y"`` or ``"pzt-xy"``.
+        One of :data:`STAGES`.
     gains : dict
-        ``{field: SI value}`` (plus the text fields :data:`CASCADE_TEXT` for the cascade).
+        ``{field: SI value}`` (plus the structure's text fields, :attr:`GainsFormat.text`).
     meta, tuning, verified : dict
         The non-parameter tables.
     path : Path or None
@@ -87,21 +175,31 @@ class GainsFile:
     verified: dict = field(default_factory=dict)
     path: Path | None = None
 
-    def cascade_gains(self):
-        """The :class:`~stagectl.stages.vcm_xy.cascade.CascadeGains` of a cascade file."""
-        from ..stages.vcm_xy.cascade import CascadeGains
+    def gains_object(self, controller: str | None = None):
+        """The gains object of the file's controller structure (its format's ``build``).
 
-        if self.controller != "cascade":
-            raise StagectlInputError(f"{self.path}: a {self.controller} gains file, not a cascade one")
-        return CascadeGains(**self.gains, label=f"gains from {self.path or 'gains file'}")
+        Parameters
+        ----------
+        controller : str, optional
+            The structure the caller expects; a file of another one is an error.
+        """
+        if controller is not None and self.controller != controller:
+            kind = "PID" if controller == "pid" else controller
+            raise StagectlInputError(f"{self.path}: a {self.controller} gains file, not a {kind} one")
+        fmt = gains_format(self.controller)
+        if fmt.build is None:
+            raise StagectlInputError(f"{self.path}: the {self.controller} gains format builds "
+                                     "no gains object")
+        return fmt.build(self)
+
+    def cascade_gains(self):
+        """The VCM cascade's gains of a cascade file (``gains_object("cascade")``;
+        :func:`stagectl.stages.vcm_xy.gains_file.cascade_gains`)."""
+        return self.gains_object("cascade")
 
     def pid_gains(self):
         """The :class:`~stagectl.params.pid.PidGains` of a PID file."""
-        from ..params.pid import PidGains
-
-        if self.controller != "pid":
-            raise StagectlInputError(f"{self.path}: a {self.controller} gains file, not a PID one")
-        return PidGains(**{k: self.gains[k] for k in PID_UNITS})
+        return self.gains_object("pid")
 
 
 def file_sha256(path: str | Path) -> str:
@@ -150,17 +248,19 @@ def write_gains_file(path: str | Path, gf: GainsFile, *, source: str = "stagectl
     source : str
         The ``source`` text of every gain entry.
     """
-    if gf.controller not in CONTROLLERS or gf.stage not in STAGES:
+    if gf.stage not in STAGES:
         raise StagectlInputError(f"gains file: controller {gf.controller!r} / stage {gf.stage!r} unknown")
-    units = CASCADE_UNITS if gf.controller == "cascade" else PID_UNITS
+    fmt = gains_format(gf.controller)
     meta = {"format": FORMAT, "version": 1, "controller": gf.controller, "stage": gf.stage,
             "written": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"), **gf.meta}
-    if gf.controller == "cascade":
-        meta["velocity_feedback"] = gf.gains.get("velocity_feedback", "encoder")
-        meta.update({k: gf.gains[k] for k in CASCADE_TEXT[1:] if k in gf.gains})
+    for k in fmt.text:
+        if k in fmt.text_defaults:
+            meta[k] = gf.gains.get(k, fmt.text_defaults[k])
+        elif k in gf.gains:
+            meta[k] = gf.gains[k]
     lines = [f"# stagectl gains file: {gf.controller} controller of stage {gf.stage}", ""]
     lines += _table("meta", meta) + _table("tuning", gf.tuning) + _table("verified", gf.verified)
-    for k, unit in units.items():
+    for k, unit in fmt.units.items():
         if k not in gf.gains:
             continue
         lines += [f"[{k}]", f"value = {float(gf.gains[k])!r}", f"unit = {json.dumps(unit)}",
@@ -206,8 +306,13 @@ def read_gains_file(path: str | Path, *, stage: str | None = None,
     if meta.get("format") != FORMAT:
         raise ModelFileError(path, "meta.format", f"not a stagectl gains file (expected format = \"{FORMAT}\")")
     ctrl, stg = meta.get("controller"), meta.get("stage")
-    if ctrl not in CONTROLLERS:
-        raise ModelFileError(path, "meta.controller", f"{ctrl!r} is not one of {', '.join(CONTROLLERS)}")
+    try:
+        fmt = gains_format(ctrl) if isinstance(ctrl, str) else None
+    except StagectlInputError:
+        fmt = None
+    if fmt is None:
+        raise ModelFileError(path, "meta.controller",
+                             f"{ctrl!r} is not one of {', '.join(_known_controllers())}")
     if stg not in STAGES:
         raise ModelFileError(path, "meta.stage", f"{stg!r} is not one of {', '.join(STAGES)}")
     if stage is not None and stg != stage:
@@ -217,11 +322,10 @@ def read_gains_file(path: str | Path, *, stage: str | None = None,
     if allowed is not None and ctrl not in allowed:
         raise StagectlInputError(f"gains file {path} holds a {ctrl} controller for {stg}; this "
                                  f"command runs the {' or '.join(allowed)} controller")
-    units = CASCADE_UNITS if ctrl == "cascade" else PID_UNITS
     gains = {}
-    for k, unit in units.items():
+    for k, unit in fmt.units.items():
         e = model.entries.get(k)
-        if e is None and ctrl == "cascade" and k in CASCADE_OPTIONAL:
+        if e is None and k in fmt.optional:
             continue
         if e is None:
             raise ModelFileError(path, k, "missing")
@@ -230,31 +334,13 @@ def read_gains_file(path: str | Path, *, stage: str | None = None,
         if not math.isfinite(e.si_value):
             raise ModelFileError(path, k, f"value {e.value} is not finite")
         gains[k] = e.si_value
-    if ctrl == "cascade":
-        gains["velocity_feedback"] = meta.get("velocity_feedback", "encoder")
-        for k in CASCADE_TEXT[1:]:
-            if k in meta:
-                if not isinstance(meta[k], str):
-                    raise ModelFileError(path, f"meta.{k}", f"{meta[k]!r} is not a text value")
-                gains[k] = meta[k]
+    for k in fmt.text:
+        if k in fmt.text_defaults:
+            gains[k] = meta.get(k, fmt.text_defaults[k])
+        elif k in meta:
+            if not isinstance(meta[k], str):
+                raise ModelFileError(path, f"meta.{k}", f"{meta[k]!r} is not a text value")
+            gains[k] = meta[k]
     return GainsFile(ctrl, stg, gains, meta, dict(model.raw.get("tuning", {})),
                      dict(model.raw.get("verified", {})), Path(path))
-
-
-def cascade_file(gains, stage: str, *, meta=None, tuning=None, verified=None) -> GainsFile:
-    """A :class:`GainsFile` of :class:`~stagectl.stages.vcm_xy.cascade.CascadeGains` ``gains``.
-
-    Parameters
-    ----------
-    gains : CascadeGains
-        The gains.
-    stage : str
-        ``"vcm-x"`` or ``"vcm-y"``.
-    meta, tuning, verified : dict, optional
-        The non-parameter tables.
-    """
-    d = {k: getattr(gains, k) for k in CASCADE_UNITS}
-    d.update({k: getattr(gains, k) for k in CASCADE_TEXT})
-    return GainsFile("cascade", stage, d, dict(meta or {}), dict(tuning or {}), dict(verified or {}))
-
 

@@ -4,6 +4,7 @@
 - :mod:`.plants`: bond-graph X/Y axis models, the PWM drive, the sampled plant;
 - :mod:`.cascade`, :mod:`.coil_profile`: the cascaded force-compensation controller
   (defined in :mod:`.gains`, :mod:`.references`, :mod:`._kernel` and :mod:`.controller`);
+- :mod:`.gains_file`: the cascade's entries in a ``stagectl tune`` gains file;
 - :mod:`.time_optimal`: the minimum-time move under the supply limit;
 - :mod:`.experiments`: the paper's plant, step, trajectory and ISO 230-2 experiments.
 """

@@ -23,6 +23,7 @@ from ..._repr import format_number as n, format_quantity as q
 from ...errors import StagectlInputError
 from ...params._loader import build, param, read_model_file
 from ...tuning.gains_file import is_gains_file, read_gains_file
+from . import gains_file as _gains_file     # registers the "cascade" gains format
 from .params import CascadeDesign, VcmStageParams
 from .plants import check_axis
 
@@ -605,6 +606,7 @@ def resolve_gains(spec: str, p: VcmStageParams, axis: str,
         raise StagectlInputError(f"--gains: '{spec}' is neither one of {', '.join(GAIN_SETS)} "
                                  "nor an existing file")
     if is_gains_file(spec):            # written by stagectl tune: says its stage and controller
-        return read_gains_file(spec, stage=f"vcm-{axis}", controller="cascade").cascade_gains()
+        return _gains_file.cascade_gains(read_gains_file(spec, stage=f"vcm-{axis}",
+                                                         controller="cascade"))
     return CascadeGains.from_file(spec, p, axis)
 

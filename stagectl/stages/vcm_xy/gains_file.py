@@ -1,0 +1,85 @@
+"""The VCM cascade's entries in a gains file (:mod:`stagectl.tuning.gains_file`).
+
+The cascade of :class:`~stagectl.stages.vcm_xy.gains.CascadeGains` is registered as the
+gains-file controller structure ``"cascade"``: its numeric fields with their units
+(:data:`CASCADE_UNITS`), the observer's entries a file may lack
+(:data:`CASCADE_OPTIONAL`) and the text fields written to ``[meta]``
+(:data:`CASCADE_TEXT`).
+
+Examples
+--------
+>>> from stagectl.tuning.gains_file import gains_format
+>>> gains_format("cascade").units["Kp"]
+'V/m'
+"""
+
+from __future__ import annotations
+
+from ...tuning.gains_file import GainsFile, GainsFormat, register_gains_format
+
+__all__ = ["CASCADE_UNITS", "CASCADE_OPTIONAL", "CASCADE_TEXT", "CASCADE_FORMAT",
+           "cascade_gains", "cascade_file"]
+
+#: unit of every numeric :class:`~stagectl.stages.vcm_xy.gains.CascadeGains` field
+CASCADE_UNITS = {
+    "Ka": "V/(m/s^2)", "KF": "V", "Kv": "V*s/m", "Kv0": "1", "Kv1": "1", "Kp": "V/m",
+    "KI": "V/(m*s)", "Ki": "A/V", "Kcp": "V/A", "Kci": "V/(A*s)", "position_rate": "Hz",
+    "current_rate": "Hz", "velocity_filter": "s", "I_max": "A", "u_max": "V",
+    "friction_linear_zone": "m/s", "feedforward_lead": "s", "Kb_ff": "V*s/m",
+    "stribeck_velocity": "m/s", "static_ratio": "1", "Kpc": "V/m", "move_time": "s",
+    "profile_voltage": "V", "U_supply": "V",
+    "force_psd": "N^2*s", "disturbance_psd": "N^2/s", "coil_velocity_var": "(m/s)^2",
+    "breakaway_rate": "N/s", "stick_velocity": "m/s", "stick_band": "m",
+}
+#: the in-loop observer's entries: optional when reading (files written before the
+#: observer was tunable run without it)
+CASCADE_OPTIONAL = ("force_psd", "disturbance_psd", "coil_velocity_var", "breakaway_rate",
+                    "stick_velocity", "stick_band")
+#: text fields of the cascade, written to ``[meta]`` (estimators, observer form, stiction)
+CASCADE_TEXT = ("velocity_feedback", "velocity_estimator", "friction_compensation",
+                "observer_form", "disturbance_model", "stiction")
+
+
+def cascade_gains(gf: GainsFile):
+    """The :class:`~stagectl.stages.vcm_xy.gains.CascadeGains` of a cascade gains file.
+
+    Parameters
+    ----------
+    gf : GainsFile
+        A file read by :func:`stagectl.tuning.gains_file.read_gains_file`.
+
+    Raises
+    ------
+    StagectlInputError
+        ``gf`` holds another controller structure.
+    """
+    from ...errors import StagectlInputError
+    from .gains import CascadeGains
+
+    if gf.controller != "cascade":
+        raise StagectlInputError(f"{gf.path}: a {gf.controller} gains file, not a cascade one")
+    return CascadeGains(**gf.gains, label=f"gains from {gf.path or 'gains file'}")
+
+
+def cascade_file(gains, stage: str, *, meta=None, tuning=None, verified=None) -> GainsFile:
+    """A :class:`~stagectl.tuning.gains_file.GainsFile` of
+    :class:`~stagectl.stages.vcm_xy.gains.CascadeGains` ``gains``.
+
+    Parameters
+    ----------
+    gains : CascadeGains
+        The gains.
+    stage : str
+        ``"vcm-x"`` or ``"vcm-y"``.
+    meta, tuning, verified : dict, optional
+        The non-parameter tables.
+    """
+    d = {k: getattr(gains, k) for k in CASCADE_UNITS}
+    d.update({k: getattr(gains, k) for k in CASCADE_TEXT})
+    return GainsFile("cascade", stage, d, dict(meta or {}), dict(tuning or {}), dict(verified or {}))
+
+
+#: the cascade's gains-file format, registered as ``"cascade"``
+CASCADE_FORMAT = GainsFormat(CASCADE_UNITS, optional=CASCADE_OPTIONAL, text=CASCADE_TEXT,
+                             text_defaults={"velocity_feedback": "encoder"}, build=cascade_gains)
+register_gains_format("cascade", CASCADE_FORMAT)

@@ -1,0 +1,80 @@
+"""The gains file's controller structures: the generic file format (stagectl.tuning.gains_file)
+knows the PID; the VCM cascade's entries live in its stage package
+(stagectl.stages.vcm_xy.gains_file) and a file ``stagectl tune`` wrote still reads identically."""
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+
+from stagectl.errors import ModelFileError, StagectlInputError
+from stagectl.tuning import gains_file as core
+from stagectl.stages.vcm_xy import gains_file as vcm
+
+DATA = Path(__file__).parent / "data"
+# written by `stagectl tune --stage vcm-x --scenarios 2 --select 3 --mc 2 --max-iter 3 --out ...`
+# before the cascade's format moved into the stage package (its [meta] model path shortened);
+# the .expected.json beside it is what read_gains_file and cascade_gains() gave then
+TUNED = DATA / "gains_vcm_x_tuned.toml"
+EXPECTED = json.loads((DATA / "gains_vcm_x_tuned.expected.json").read_text())
+
+
+def test_tuned_file_reads_as_before_moving_the_cascade_format():
+    gf = core.read_gains_file(TUNED, stage="vcm-x", controller="cascade")
+    assert gf.gains == EXPECTED["gains"]
+    assert (gf.meta, gf.tuning, gf.verified) == (EXPECTED["meta"], EXPECTED["tuning"],
+                                                 EXPECTED["verified"])
+    for g in (vcm.cascade_gains(gf), gf.cascade_gains(), gf.gains_object("cascade")):
+        d = dataclasses.asdict(g)
+        assert d.pop("label") == f"gains from {TUNED}"
+        assert d == EXPECTED["cascade_gains"]
+    # the text round trip: writing what was read gives the file byte for byte
+    src = "stagectl tune --stage vcm-x (start point (IPOPT not kept))"
+    assert f'source = "{src}"' in TUNED.read_text()
+
+
+def test_tuned_file_round_trips_byte_for_byte(tmp_path):
+    gf = core.read_gains_file(TUNED)
+    out = core.write_gains_file(tmp_path / "g.toml", gf,
+                                source="stagectl tune --stage vcm-x (start point (IPOPT not kept))")
+    assert out.read_text() == TUNED.read_text()
+    # and through cascade_file (the path `stagectl tune` takes), with the same tables
+    out2 = core.write_gains_file(tmp_path / "g2.toml", vcm.cascade_file(
+        gf.cascade_gains(), "vcm-x", meta=gf.meta, tuning=gf.tuning, verified=gf.verified),
+        source="stagectl tune --stage vcm-x (start point (IPOPT not kept))")
+    assert out2.read_text() == TUNED.read_text()
+
+
+def test_core_names_no_cascade_field_and_old_imports_still_work():
+    import inspect
+
+    text = inspect.getsource(core)
+    for field in ("Kcp", "stribeck_velocity", "friction_compensation", "CascadeGains", "vcm_xy.cascade"):
+        assert field not in text, field
+    # the names that moved stay importable from the core module
+    from stagectl.tuning.gains_file import CASCADE_OPTIONAL, CASCADE_TEXT, CASCADE_UNITS, cascade_file
+    assert (CASCADE_UNITS, CASCADE_OPTIONAL, CASCADE_TEXT, cascade_file) == (
+        vcm.CASCADE_UNITS, vcm.CASCADE_OPTIONAL, vcm.CASCADE_TEXT, vcm.cascade_file)
+    assert core.gains_format("cascade") is vcm.CASCADE_FORMAT
+    assert {"cascade", "pid"} <= set(core.CONTROLLERS)
+    with pytest.raises(AttributeError, match="no attribute 'NOPE'"):
+        core.NOPE
+
+
+def test_wrong_structure_and_unknown_controller_errors(tmp_path):
+    gf = core.read_gains_file(TUNED)
+    with pytest.raises(StagectlInputError, match="a cascade gains file, not a PID one"):
+        gf.pid_gains()
+    pid = core.GainsFile("pid", "vcm-x", {"kp": 2e4, "ki": 1e5, "kd": 80.0, "tf": 2e-4, "dt": 1e-4})
+    with pytest.raises(StagectlInputError, match="a pid gains file, not a cascade one"):
+        pid.cascade_gains()
+    with pytest.raises(StagectlInputError, match="a pid gains file, not a cascade one"):
+        vcm.cascade_gains(pid)
+    assert pid.pid_gains().kp == 2e4
+    bad = tmp_path / "bad.toml"
+    bad.write_text(TUNED.read_text().replace('controller = "cascade"', 'controller = "lqr"'))
+    with pytest.raises(ModelFileError, match=r"key 'meta.controller': 'lqr' is not one of cascade, pid"):
+        core.read_gains_file(bad)
+    with pytest.raises(StagectlInputError, match="controller 'lqr' unknown"):
+        core.write_gains_file(tmp_path / "x.toml", core.GainsFile("lqr", "vcm-x", {}))
