@@ -41,6 +41,8 @@ import numpy as np
 from numba import njit
 
 from ..errors import StagectlInputError
+from ..trajectories import Trajectory
+from .protocol import trajectory_reference
 
 __all__ = ["DiscretePID", "PIDController", "pid_step", "pid_params", "ANTI_WINDUP",
            "P_KP", "P_KI", "P_KD", "P_TF", "P_B", "P_C", "P_UMIN", "P_UMAX", "P_AW",
@@ -312,16 +314,25 @@ class PIDController:
         Plant output the loop measures.
     drive : str
         Plant input the loop drives.
-    reference : float or callable
-        Set-point: a constant or ``r(t)`` (vectorised over a time array) [y].
+    reference : float, callable or Trajectory
+        Set-point: a constant, ``r(t)`` (vectorised over a time array) or a
+        :class:`stagectl.trajectories.Trajectory` (its position) [y]; see
+        :mod:`stagectl.control.protocol` for the convention.
+    axis : str, optional
+        The axis of a multi-axis trajectory ``reference`` the loop follows; None: the
+        axis named ``measure``, or the trajectory's only axis.
     """
 
     def __init__(self, pid: DiscretePID, *, measure: str, drive: str,
-                 reference: float | Callable[[np.ndarray], np.ndarray] = 0.0):
+                 reference: float | Callable[[np.ndarray], np.ndarray] | Trajectory = 0.0,
+                 axis: str | None = None):
         self.pid = pid
         self.inputs = [measure]
         self.outputs = [drive]
         self.reference = reference
+        self.axis = axis
+        if isinstance(reference, Trajectory):
+            trajectory_reference(reference, self.inputs, axis=axis)     # check the axes now
 
     @property
     def dt(self) -> float:
@@ -329,12 +340,15 @@ class PIDController:
 
     def __repr__(self) -> str:
         ref = self.reference
-        ref = (f"{getattr(ref, '__name__', type(ref).__name__)}(t)" if callable(ref)
+        ref = (type(ref).__name__ if isinstance(ref, Trajectory)
+               else f"{getattr(ref, '__name__', type(ref).__name__)}(t)" if callable(ref)
                else f"{float(ref):g}")
         return (f"PIDController(y={self.inputs[0]} -> u={self.outputs[0]}, reference={ref}, "
                 f"{self.pid._gain_text()})")
 
     def _ref(self, t):
+        if isinstance(self.reference, Trajectory):
+            return trajectory_reference(self.reference, self.inputs, axis=self.axis)(t)[0]
         if callable(self.reference):
             return np.broadcast_to(np.asarray(self.reference(t), dtype=float), np.shape(t))
         return np.full(np.shape(t), float(self.reference))

@@ -23,9 +23,20 @@ A controller is any object with these members (python-control's
     The same law as a :class:`stagectl.sim.CompiledController` (numba kernel,
     parameters, state, reference samples at ``t_ticks``), run inside the compiled loop.
 
-References are part of the controller: it holds its reference (a number, a callable
-``r(t)`` or a :class:`stagectl.trajectories.Trajectory`) and evaluates it in
-``step``/``compile``.
+References are part of the controller: it holds its reference and evaluates it in
+``step``/``compile``.  One convention holds for the controllers of stagectl
+(:class:`stagectl.control.PIDController`, the PZT stage's
+``FeedforwardPIDController``, the VCM stage's ``CascadeController``): a reference is
+
+- a :class:`stagectl.trajectories.Trajectory` (every controller): its position
+  ``evaluate(t).pos`` of the axis each loop follows [m].  A loop follows the axis
+  named as its measured output when the trajectory has one, else the trajectory's
+  axes in the order of the loops (:func:`trajectory_reference`);
+- a callable ``r(t)`` (PID and PZT controllers): for a single loop vectorised over a
+  time array (same shape out), for several loops an array ``(n_loops,)`` at a time;
+- a number (PID): a constant set-point.
+
+The three forms of the same reference give the same run to the bit.
 """
 
 from __future__ import annotations
@@ -37,7 +48,7 @@ import numpy as np
 
 from ..errors import StagectlInputError
 
-__all__ = ["Controller", "check_controller"]
+__all__ = ["Controller", "check_controller", "trajectory_reference"]
 
 
 @runtime_checkable
@@ -106,3 +117,63 @@ def check_controller(controller, plant=None) -> None:
             if s not in plant.input_names:
                 raise StagectlInputError(f"controller {name} drives '{s}', which is not an "
                                          f"input of the plant ({', '.join(plant.input_names)})")
+
+
+def trajectory_reference(trajectory, loops, *, axis=None):
+    """The reference function of ``trajectory`` for the loops measuring ``loops``.
+
+    Parameters
+    ----------
+    trajectory : stagectl.trajectories.Trajectory
+        The reference.
+    loops : sequence of str
+        The measured output of each loop (the controller's ``inputs``).
+    axis : str or sequence of str, optional
+        The trajectory axis each loop follows; None: the axis named as the loop's
+        measured output if the trajectory has all of them, else the trajectory's axes
+        in order (then it must have one axis per loop).
+
+    Returns
+    -------
+    callable
+        ``r(t)`` -> positions [m] of shape ``(len(loops),) + shape(t)``.
+
+    Raises
+    ------
+    StagectlInputError
+        ``trajectory`` is not a Trajectory, or its axes do not match the loops.
+
+    Examples
+    --------
+    >>> from stagectl.trajectories import Circle
+    >>> r = trajectory_reference(Circle(4e-3, 0.01), ["y", "x"])
+    >>> r(0.0).shape
+    (2,)
+    """
+    from ..trajectories import Trajectory
+
+    if not isinstance(trajectory, Trajectory):
+        raise StagectlInputError(f"reference: {type(trajectory).__name__} is not a Trajectory")
+    loops = list(loops)
+    axes = tuple(trajectory.axes)
+    if axis is not None:
+        names = [axis] if isinstance(axis, str) else list(axis)
+        missing = [a for a in names if a not in axes]
+        if missing or len(names) != len(loops):
+            raise StagectlInputError(f"reference: axis {axis!r} does not name one trajectory axis "
+                                     f"per loop ({len(loops)}; trajectory axes: {', '.join(axes)})")
+    elif all(m in axes for m in loops):
+        names = loops
+    elif len(axes) == len(loops):
+        names = list(axes)
+    else:
+        raise StagectlInputError(f"reference: a trajectory of axes {', '.join(axes)} for "
+                                 f"{len(loops)} loop(s) measuring {', '.join(loops)}: name the "
+                                 "axis each loop follows (axis=...)")
+    idx = [axes.index(a) for a in names]
+
+    def r(t):
+        pos = trajectory.evaluate(np.ravel(np.asarray(t, dtype=float))).pos[idx]
+        return pos.reshape((len(idx),) + np.shape(t))
+
+    return r

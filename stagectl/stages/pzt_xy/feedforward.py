@@ -33,6 +33,8 @@ import numpy as np
 from ...errors import StagectlInputError
 from ...nonlinear.preisach import PreisachInverse, PreisachModel, table_search_inverse
 from ...control.pid import P_UMAX, P_UMIN, DiscretePID
+from ...control.protocol import trajectory_reference
+from ...trajectories import Trajectory
 
 __all__ = ["LinearFeedforward", "InverseFeedforward", "TableSearchFeedforward",
            "FeedforwardPIDController", "VoltagePlayback",
@@ -153,8 +155,10 @@ class FeedforwardPIDController:
 
     Parameters
     ----------
-    reference : callable
-        ``reference(t) -> array (n_axes,)``: desired displacements [m] at time t [s].
+    reference : callable or Trajectory
+        ``reference(t) -> array (n_axes,)``: desired displacements [m] at time t [s],
+        or a :class:`stagectl.trajectories.Trajectory` whose positions they are (the
+        convention of :mod:`stagectl.control.protocol`).
     dt : float
         Sample period [s].
     measure : sequence of str
@@ -168,6 +172,10 @@ class FeedforwardPIDController:
     u_limits : (float, float)
         Voltage limits of the total command [V]; the PID's own limits follow
         ``u_limits - u_ff`` each sample, so its anti-windup acts on the real limit.
+    axis : str or sequence of str, optional
+        The trajectory axis each axis of the controller follows (a Trajectory
+        ``reference`` only); None: the axes named as ``measure``, else the
+        trajectory's axes in order.
 
     Notes
     -----
@@ -175,9 +183,9 @@ class FeedforwardPIDController:
     ``u_pid_<drive>`` per axis.
     """
 
-    def __init__(self, reference: Callable[[float], np.ndarray], *, dt: float,
+    def __init__(self, reference: Callable[[float], np.ndarray] | Trajectory, *, dt: float,
                  measure: Sequence[str], drive: Sequence[str], feedforward=None, pid=None,
-                 u_limits=(0.0, 75.0)):
+                 u_limits=(0.0, 75.0), axis=None):
         self.reference = reference
         self.dt = float(dt)
         self.inputs = list(measure)
@@ -185,6 +193,9 @@ class FeedforwardPIDController:
         n = len(self.inputs)
         if len(self.outputs) != n or n == 0:
             raise StagectlInputError("one measured output and one drive per axis")
+        self.axis = axis
+        if isinstance(reference, Trajectory):
+            trajectory_reference(reference, self.inputs, axis=axis)     # check the axes now
         self.feedforward = None if feedforward is None else list(feedforward)
         self.pid = None if pid is None else list(pid)
         for name, group in (("feedforward", self.feedforward), ("pid", self.pid)):
@@ -223,7 +234,10 @@ class FeedforwardPIDController:
             The voltages [V], then the signals: references [m], feed-forward and PID
             voltages [V].
         """
-        r = np.atleast_1d(np.asarray(self.reference(t), dtype=float))
+        ref = self.reference
+        if isinstance(ref, Trajectory):
+            ref = trajectory_reference(ref, self.inputs, axis=self.axis)
+        r = np.atleast_1d(np.asarray(ref(t), dtype=float))
         n = len(self.inputs)
         lo, hi = self.u_limits
         u = np.empty(n)
@@ -252,7 +266,8 @@ def nominal_gain(model: PreisachModel, u_top: float) -> float:
     return (y_top - model.offset) / (u_top - model.u_min)
 
 
-def make_pzt_controller(kind: str, reference: Callable[[float], np.ndarray], *, dt: float,
+def make_pzt_controller(kind: str, reference: Callable[[float], np.ndarray] | Trajectory, *,
+                        dt: float,
                         model: PreisachModel | None, measure: Sequence[str],
                         drive: Sequence[str], kp: float, ki: float, kd: float, tf: float,
                         u_limits=(0.0, 71.7), gain: float | None = None):
@@ -262,8 +277,9 @@ def make_pzt_controller(kind: str, reference: Callable[[float], np.ndarray], *, 
     ----------
     kind : {"open-loop", "feedforward", "pid", "pid+ff"}
         Structure.
-    reference : callable
-        Desired displacements, ``reference(t) -> array (n_axes,)`` [m].
+    reference : callable or Trajectory
+        Desired displacements, ``reference(t) -> array (n_axes,)`` [m], or a
+        :class:`stagectl.trajectories.Trajectory` of them.
     dt : float
         Sample period [s].
     model : PreisachModel or None
