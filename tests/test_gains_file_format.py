@@ -10,6 +10,7 @@ import pytest
 
 from stagectl.errors import ModelFileError, StagectlInputError
 from stagectl.tuning import gains_file as core
+from stagectl.stages.vcm_xy import gains as vcm_gains
 from stagectl.stages.vcm_xy import gains_file as vcm
 
 DATA = Path(__file__).parent / "data"
@@ -25,7 +26,7 @@ def test_tuned_file_reads_as_before_moving_the_cascade_format():
     assert gf.gains == EXPECTED["gains"]
     assert (gf.meta, gf.tuning, gf.verified) == (EXPECTED["meta"], EXPECTED["tuning"],
                                                  EXPECTED["verified"])
-    for g in (vcm.cascade_gains(gf), gf.cascade_gains(), gf.gains_object("cascade")):
+    for g in (vcm_gains.cascade_gains(gf), gf.cascade_gains(), gf.gains_object("cascade")):
         d = dataclasses.asdict(g)
         assert d.pop("label") == f"gains from {TUNED}"
         assert d == EXPECTED["cascade_gains"]
@@ -56,7 +57,10 @@ def test_core_names_no_cascade_field_and_old_imports_still_work():
     from stagectl.tuning.gains_file import CASCADE_OPTIONAL, CASCADE_TEXT, CASCADE_UNITS, cascade_file
     assert (CASCADE_UNITS, CASCADE_OPTIONAL, CASCADE_TEXT, cascade_file) == (
         vcm.CASCADE_UNITS, vcm.CASCADE_OPTIONAL, vcm.CASCADE_TEXT, vcm.cascade_file)
-    assert core.gains_format("cascade") is vcm.CASCADE_FORMAT
+    from stagectl.stages.vcm_xy.gains import CASCADE_FORMAT, cascade_gains
+
+    assert core.gains_format("cascade") is CASCADE_FORMAT
+    assert CASCADE_FORMAT.build is cascade_gains
     assert {"cascade", "pid"} <= set(core.CONTROLLERS)
     with pytest.raises(AttributeError, match="no attribute 'NOPE'"):
         core.NOPE
@@ -70,7 +74,7 @@ def test_wrong_structure_and_unknown_controller_errors(tmp_path):
     with pytest.raises(StagectlInputError, match="a pid gains file, not a cascade one"):
         pid.cascade_gains()
     with pytest.raises(StagectlInputError, match="a pid gains file, not a cascade one"):
-        vcm.cascade_gains(pid)
+        vcm_gains.cascade_gains(pid)
     assert pid.pid_gains().kp == 2e4
     bad = tmp_path / "bad.toml"
     bad.write_text(TUNED.read_text().replace('controller = "cascade"', 'controller = "lqr"'))

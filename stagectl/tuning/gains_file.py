@@ -194,7 +194,7 @@ class GainsFile:
 
     def cascade_gains(self):
         """The VCM cascade's gains of a cascade file (``gains_object("cascade")``;
-        :func:`stagectl.stages.vcm_xy.gains_file.cascade_gains`)."""
+        :func:`stagectl.stages.vcm_xy.gains.cascade_gains`)."""
         return self.gains_object("cascade")
 
     def pid_gains(self):

@@ -22,14 +22,15 @@ from pathlib import Path
 from ..._repr import format_number as n, format_quantity as q
 from ...errors import StagectlInputError
 from ...params._loader import build, param, read_model_file
-from ...tuning.gains_file import is_gains_file, read_gains_file
-from . import gains_file as _gains_file     # registers the "cascade" gains format
+from ...tuning.gains_file import (GainsFile, GainsFormat, is_gains_file, read_gains_file,
+                                  register_gains_format)
+from .gains_file import CASCADE_OPTIONAL, CASCADE_TEXT, CASCADE_UNITS
 from .params import CascadeDesign, VcmStageParams
 from .plants import check_axis
 
 __all__ = ["CascadeDesign", "CascadeGains", "GAIN_SETS", "VELOCITY_ESTIMATORS",
            "FRICTION_COMPENSATIONS", "STICTION_MODES", "POSITION_LOOPS", "loop_frequency",
-           "coil_stiffness", "moving_mass", "resolve_gains"]
+           "coil_stiffness", "moving_mass", "resolve_gains", "cascade_gains", "CASCADE_FORMAT"]
 
 GAIN_SETS = ("paper-sim", "paper-exp", "design-rule")
 #: velocity of the damping loop: filtered backward difference or the in-loop Kalman filter
@@ -606,7 +607,29 @@ def resolve_gains(spec: str, p: VcmStageParams, axis: str,
         raise StagectlInputError(f"--gains: '{spec}' is neither one of {', '.join(GAIN_SETS)} "
                                  "nor an existing file")
     if is_gains_file(spec):            # written by stagectl tune: says its stage and controller
-        return _gains_file.cascade_gains(read_gains_file(spec, stage=f"vcm-{axis}",
-                                                         controller="cascade"))
+        return cascade_gains(read_gains_file(spec, stage=f"vcm-{axis}", controller="cascade"))
     return CascadeGains.from_file(spec, p, axis)
 
+
+def cascade_gains(gf: GainsFile):
+    """The :class:`~stagectl.stages.vcm_xy.gains.CascadeGains` of a cascade gains file.
+
+    Parameters
+    ----------
+    gf : GainsFile
+        A file read by :func:`stagectl.tuning.gains_file.read_gains_file`.
+
+    Raises
+    ------
+    StagectlInputError
+        ``gf`` holds another controller structure.
+    """
+    if gf.controller != "cascade":
+        raise StagectlInputError(f"{gf.path}: a {gf.controller} gains file, not a cascade one")
+    return CascadeGains(**gf.gains, label=f"gains from {gf.path or 'gains file'}")
+
+
+#: the cascade's gains-file format, registered as ``"cascade"``
+CASCADE_FORMAT = GainsFormat(CASCADE_UNITS, optional=CASCADE_OPTIONAL, text=CASCADE_TEXT,
+                             text_defaults={"velocity_feedback": "encoder"}, build=cascade_gains)
+register_gains_format("cascade", CASCADE_FORMAT)

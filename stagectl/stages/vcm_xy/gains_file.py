@@ -4,7 +4,8 @@ The cascade of :class:`~stagectl.stages.vcm_xy.gains.CascadeGains` is registered
 gains-file controller structure ``"cascade"``: its numeric fields with their units
 (:data:`CASCADE_UNITS`), the observer's entries a file may lack
 (:data:`CASCADE_OPTIONAL`) and the text fields written to ``[meta]``
-(:data:`CASCADE_TEXT`).
+(:data:`CASCADE_TEXT`); :mod:`stagectl.stages.vcm_xy.gains` registers the format with
+its builder (:func:`~stagectl.stages.vcm_xy.gains.cascade_gains`).
 
 Examples
 --------
@@ -15,10 +16,9 @@ Examples
 
 from __future__ import annotations
 
-from ...tuning.gains_file import GainsFile, GainsFormat, register_gains_format
+from ...tuning.gains_file import GainsFile
 
-__all__ = ["CASCADE_UNITS", "CASCADE_OPTIONAL", "CASCADE_TEXT", "CASCADE_FORMAT",
-           "cascade_gains", "cascade_file"]
+__all__ = ["CASCADE_UNITS", "CASCADE_OPTIONAL", "CASCADE_TEXT", "cascade_file"]
 
 #: unit of every numeric :class:`~stagectl.stages.vcm_xy.gains.CascadeGains` field
 CASCADE_UNITS = {
@@ -40,27 +40,6 @@ CASCADE_TEXT = ("velocity_feedback", "velocity_estimator", "friction_compensatio
                 "observer_form", "disturbance_model", "stiction")
 
 
-def cascade_gains(gf: GainsFile):
-    """The :class:`~stagectl.stages.vcm_xy.gains.CascadeGains` of a cascade gains file.
-
-    Parameters
-    ----------
-    gf : GainsFile
-        A file read by :func:`stagectl.tuning.gains_file.read_gains_file`.
-
-    Raises
-    ------
-    StagectlInputError
-        ``gf`` holds another controller structure.
-    """
-    from ...errors import StagectlInputError
-    from .gains import CascadeGains
-
-    if gf.controller != "cascade":
-        raise StagectlInputError(f"{gf.path}: a {gf.controller} gains file, not a cascade one")
-    return CascadeGains(**gf.gains, label=f"gains from {gf.path or 'gains file'}")
-
-
 def cascade_file(gains, stage: str, *, meta=None, tuning=None, verified=None) -> GainsFile:
     """A :class:`~stagectl.tuning.gains_file.GainsFile` of
     :class:`~stagectl.stages.vcm_xy.gains.CascadeGains` ``gains``.
@@ -77,9 +56,3 @@ def cascade_file(gains, stage: str, *, meta=None, tuning=None, verified=None) ->
     d = {k: getattr(gains, k) for k in CASCADE_UNITS}
     d.update({k: getattr(gains, k) for k in CASCADE_TEXT})
     return GainsFile("cascade", stage, d, dict(meta or {}), dict(tuning or {}), dict(verified or {}))
-
-
-#: the cascade's gains-file format, registered as ``"cascade"``
-CASCADE_FORMAT = GainsFormat(CASCADE_UNITS, optional=CASCADE_OPTIONAL, text=CASCADE_TEXT,
-                             text_defaults={"velocity_feedback": "encoder"}, build=cascade_gains)
-register_gains_format("cascade", CASCADE_FORMAT)
