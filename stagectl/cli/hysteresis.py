@@ -30,7 +30,7 @@ from ..nonlinear.hysteresis import (MODEL_TYPES, hysteresis_inverse, identify_hy
                                     start_transient)
 from ..nonlinear.preisach import (HysteresisClipWarning, prediction_errors,
                                   straight_line_errors)
-from ..nonlinear.preisach._identify import _score
+from ..nonlinear._records import _score
 from ..units import to_si
 from ._common import count_type, print_json, timed
 

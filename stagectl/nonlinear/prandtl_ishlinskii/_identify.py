@@ -17,7 +17,7 @@ import numpy as np
 from scipy.optimize import lsq_linear
 
 from ...errors import StagectlInputError
-from ..preisach._identify import _check_record, identification_range
+from .._records import _check_record, _score, identification_range
 from ._model import PrandtlIshlinskiiModel, play_states, shape_basis
 
 __all__ = ["PrandtlIshlinskiiIdentifier"]
@@ -116,7 +116,6 @@ class PrandtlIshlinskiiIdentifier:
             if tr.size >= A.shape[1] + 2 and te.size >= 2:
                 x, y0 = self._solve(A[tr], y[tr], u_min, u_max)
                 pred = A[te] @ x + y0
-                from ..preisach._identify import _score
                 self.holdout_ = _score(pred, y[te])
                 self.holdout_["rows"] = [int(cut), int(u.size)]
         x, y0 = self._solve(A[rows], y[rows], u_min, u_max)
