@@ -231,8 +231,14 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
         for ax in traj.axes:
             paper = PAPER.get(key, {}).get(ax) if key != "line" else None
             e = metrics.axes[ax].max_abs * UM
+            note = "" if paper is not None else "paper: figure only"
+            if e > 5.0 and ax == "y":
+                # what drives the miss: the assumed friction split (see the sensitivity rows)
+                note = "; ".join(filter(None, [note, "the table's assumed share of the stiction "
+                                               "(friction_coil_share 0.5) waits behind the soft "
+                                               "fin-table link"]))
             rows.append(Row(f"{name}: max |error| {ax.upper()}", paper, e, "um", "<= 5", e <= 5.0,
-                            "" if paper is not None else "paper: figure only"))
+                            note))
         if not math.isnan(metrics.max_contour_error):
             rows.append(Row(f"{name}: max contour error", None, metrics.max_contour_error * UM, "um"))
         values[f"track_{name}"] = metrics.to_dict()
