@@ -47,11 +47,11 @@ def check_linear_loops(params, axis: str, gains, *, what: str) -> None:
     import control as ct
 
     from ..analysis.margins import STABILITY_TOL
-    from ..stages.vcm_xy.loops import vcm_cascade_loops
+    from ..stages.vcm_xy.loops import linearised, vcm_cascade_loops
 
     import dataclasses
 
-    held = (gains.velocity_estimator == "diff" and gains.position_loop == "cascade")
+    held = linearised(gains)
     plain = gains if held else dataclasses.replace(
         gains, velocity_estimator="diff", friction_compensation="fixed", position_loop="cascade")
     loops = vcm_cascade_loops(params.first(), axis, plain)

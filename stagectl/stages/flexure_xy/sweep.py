@@ -70,11 +70,12 @@ class FlexureStage:
         if kind != "design":
             raise _err(where, "experiment.type", f"{kind!r}: stage flexure_xy runs \"design\"")
         _only(tab, {"type", "formula", "force"}, "experiment", where)
-        from ...mechanics.hinges import FORMULA_SETS
+        from ...mechanics.hinges import formula_set
 
-        formula = tab.get("formula", "yong2008")
-        if formula not in FORMULA_SETS:
-            raise _err(where, "experiment.formula", f"{formula!r} is not one of {', '.join(FORMULA_SETS)}")
+        try:
+            formula = formula_set(tab.get("formula", "yong2008"))
+        except StagectlInputError as exc:
+            raise _err(where, "experiment.formula", str(exc)) from None
         force = tab.get("force", "operating")
         if not isinstance(force, str):
             raise _err(where, "experiment.force", "must be a string")

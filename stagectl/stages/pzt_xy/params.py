@@ -277,6 +277,10 @@ def _flexure_entry(model: ModelFile) -> Path | None:
     return path
 
 
+#: PZT files already noted as naming no flexure model file
+_NOTED: set = set()
+
+
 def load_pzt_flexure(p: "PztStageParams"):
     """The flexure stage parameters the PZT parameters ``p`` name.
 
@@ -309,8 +313,10 @@ def load_pzt_flexure(p: "PztStageParams"):
 
     if p.flexure_file is None:
         where = f"the PZT model file '{p.source_file}'" if p.source_file else "the PZT parameters"
-        _log.info("note: %s names no flexure model file (no [%s] entry); using the bundled %s",
-                  where, FLEXURE_MODEL_KEY, DEFAULT_FLEXURE_MODEL)
+        if where not in _NOTED:                      # once per file, not per plant built
+            _NOTED.add(where)
+            _log.info("note: %s names no flexure model file (no [%s] entry); using the "
+                      "bundled %s", where, FLEXURE_MODEL_KEY, DEFAULT_FLEXURE_MODEL)
         return load_flexure()[0]
     try:
         return load_flexure(p.flexure_file)[0]

@@ -12,7 +12,7 @@ from ...analysis.loops import Loop, connect, gain_block, negated, VCM_LOOP_ORDER
 from ...analysis.systems import delay, lift, rename, sampled, subsystem, upsample
 from ...control.pid import DiscretePID
 
-__all__ = ["vcm_cascade_loops"]
+__all__ = ["vcm_cascade_loops", "linearised"]
 
 
 def _velocity_estimator(source: str, Tp: float, tf: float) -> ct.StateSpace:
@@ -33,6 +33,19 @@ def _velocity_estimator(source: str, Tp: float, tf: float) -> ct.StateSpace:
                  name="velocity_estimate")
 
 
+def linearised(gains) -> bool:
+    """Whether :func:`vcm_cascade_loops` linearises the controller of ``gains`` as it runs:
+    the cascade with the backward-difference velocity, with or without the disturbance
+    observer (not the Kalman velocity, not the Y state-feedback loop).
+
+    Parameters
+    ----------
+    gains : CascadeGains
+        Controller gains.
+    """
+    return gains.position_loop == "cascade" and gains.velocity_estimator == "diff"
+
+
 def _observer_block(p, axis: str, gains, Tp: float) -> ct.StateSpace:
     """The in-loop disturbance observer of the kernel (``_observer_update``), linearised:
     at tick ``k`` the prediction from ``x_hat[k-1]`` and the last period's motor force
@@ -41,7 +54,7 @@ def _observer_block(p, axis: str, gains, Tp: float) -> ct.StateSpace:
     fixed friction compensation is a known input, constant in a linearisation."""
     from .cascade_observer import AxisObserver
 
-    if gains.position_loop != "cascade" or gains.velocity_estimator != "diff":
+    if not linearised(gains):
         raise StagectlInputError("the loop analysis linearises the cascade with the observer's "
                                  "force estimate only (--friction observer, --velocity diff)")
     ob = AxisObserver.design(p, axis, gains)
