@@ -89,6 +89,31 @@ def test_sinusoid_ranking_open_loop_worst_pid_ff_best(control_result):
     assert rows["0.04 Hz sinusoid max error: pid+ff"].stagectl == pytest.approx(e["pid+ff"])
 
 
+def test_pid_alone_error_is_its_loop_lag(control_result):
+    """Two independent paths to the PID alone's max error on the 0.04 Hz sinusoid: the
+    nonlinear simulation (hysteresis, creep, noise) and the linearised loop's
+    A |1 - T(j 2 pi f)| (tracking error e = S r; Astrom & Murray, Feedback Systems, 2008,
+    section 11.1) agree within 10 % with the model file's gains: the error is the loop's
+    lag.  The PID alone tuned for tracking ([tracking_pid]) lags far less, tracks better
+    and keeps its own step within the 1 % it was tuned for."""
+    v = control_result.values
+    sim = v["sinusoid"]["pid"]["max_error_pct_of_range"]
+    lin = v["sinusoid"]["pid_linear_loop_prediction"]
+    assert lin["max_error_pct_of_range"] == pytest.approx(sim, rel=0.1)
+    assert lin["integral_corner_hz"] < 0.5 < lin["crossover_hz"]
+    tp = v["sinusoid_tracking_pid"]
+    assert tp["pid_linear_loop_prediction"]["max_error_pct_of_range"] < lin["max_error_pct_of_range"] / 5
+    assert tp["pid"]["max_error_pct_of_range"] < sim / 2
+    assert tp["step_pid"]["overshoot_pct"] <= 1.0
+    rows = {r.quantity: r for r in control_result.rows}
+    assert (rows["0.04 Hz sinusoid: PID alone, error the linearised loop predicts"].stagectl
+            == lin["max_error_pct_of_range"])
+    ratio = rows["0.04 Hz sinusoid: feed-forward / open-loop max error"]
+    assert ratio.stagectl == pytest.approx(v["sinusoid"]["feedforward"]["max_error_pct_of_range"]
+                                           / v["sinusoid"]["open-loop"]["max_error_pct_of_range"])
+    assert ratio.paper == pytest.approx(7.1 / 29.5, abs=1e-3)      # thesis section 8.4
+
+
 def test_closed_loop_step_beats_open_loop(control_result):
     st = control_result.values["step"]
     assert st["closed_loop"]["settling_time_s"] < st["open_loop"]["settling_time_s"]

@@ -298,3 +298,31 @@ def test_named_flexure_file_missing_or_unreadable_names_both_files(tmp_path):
     f.write_text(f.read_text().replace('unit = "-"', 'unit = "m"', 1))
     with pytest.raises(ModelFileError, match=r"key 'flexure_model': unit 'm' must be '-'"):
         load_pzt(f)
+
+
+def _without_table(text, table):
+    """``text`` without every ``[table.*]`` entry (each runs to the next blank line)."""
+    out = text
+    while f"[{table}." in out:
+        start = out.index(f"[{table}.")
+        out = out[:start] + out[out.index("\n\n", start) + 2:]
+    return out
+
+
+def test_tracking_pid_table_is_optional_but_complete(tmp_path):
+    """[tracking_pid] (the PID alone tuned for tracking): read in SI when present, None
+    when the file has none, and a partial table names the missing key."""
+    from stagectl.errors import ModelFileError
+
+    p, _ = load_pzt()
+    assert p.tracking_pid.kp == pytest.approx(15.3128e6)          # 15.3128 V/um in the file
+    assert p.tracking_pid.ki > 10 * p.control.ki                   # the integral it is about
+    text = _pzt_copy(tmp_path, drop=True).read_text(encoding="utf-8")
+    f = tmp_path / "pzt.toml"
+    f.write_text(_without_table(text, "tracking_pid"), encoding="utf-8")
+    q, _ = load_pzt(f)
+    assert q.tracking_pid is None and q.control == p.control
+    start = text.index("[tracking_pid.ki]")
+    f.write_text(text[:start] + text[text.index("\n\n", start) + 2:], encoding="utf-8")
+    with pytest.raises(ModelFileError, match=r"pzt\.toml: key 'tracking_pid\.ki': missing"):
+        load_pzt(f)

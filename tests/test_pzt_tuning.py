@@ -96,6 +96,38 @@ def test_rollout_is_the_simulator_on_a_perturbed_plant():
     np.testing.assert_allclose(out[2], res["u_x"], rtol=0, atol=1e-9)
 
 
+def test_pid_alone_problem_rolls_out_the_pid_without_feedforward():
+    """PztTuningProblem(feedforward=False) (the thesis's PID experiment, Fig 8.17): the
+    tuner's sequences carry no feed-forward voltage, and the rollout with them is the
+    simulator running the "pid" controller; the simulator helpers follow the problem's
+    structure."""
+    p, _ = load_pzt()
+    fp = load_flexure()[0]
+    model = compensator()
+    pr = small_problem(feedforward=False)
+    assert pr.kind == "pid" and small_problem().kind == "pid+ff"
+    tu = T.PztPidTuner(p, model, pr, T.pzt_scenarios(1), flexure=fp)
+    ts, rs, us, _, tt, rt, ut, _ = tu._sequences()
+    assert not us.any() and not ut.any() and np.ptp(rs) > 10e-6
+    dt = 1.0 / p.control.sample_rate
+    g = T.PztGains(12e6, 60e6, 0.2e6, 0.008)
+    m = T._scenario_matrices(p, fp, dt)
+    f, nx = T._tick_function(m["As"].shape[0], m["r"].size, m["ca"].size, dt,
+                             (0, p.control.voltage_limit))
+    n = 1001
+    roll, n_pad = T._rollout(f, n)
+    z0 = np.concatenate([T._initial_state(m, nx), g.as_array(), T._theta(m)])
+    _, out = roll(z0, T._padded(np.vstack([rs[:n], us[:n], 0 * rs[:n]]), n_pad))
+    ref = lambda t: np.array([pr.reference(t)])  # noqa: E731
+    res = simulate(pzt_xy_plant(fp, p, axes=("x",), noise=False, dt=dt),
+                   T._controller("pid", ref, model, p, g, dt), ts[n - 1], record_states=False)
+    assert np.all(res["u_ff_u_x"] == 0.0)
+    np.testing.assert_allclose(np.asarray(out)[0, :n], res["x"], rtol=0, atol=1e-15)
+    alone = T.step_run(p, model, g, pr, seed=1, flexure=fp, kind="pid")
+    with_ff = T.step_run(p, model, g, pr, seed=1, flexure=fp)
+    assert alone["overshoot_pct"] != with_ff["overshoot_pct"]
+
+
 def small_problem(**kw):
     base = dict(frequency=0.5, hi=12e-6, step_duration=0.4, step_time=0.05, settle_time=0.15,
                 starts=((1.0, 1.0, 1.0, 1.0), (0.3, 0.3, 0.3, 1.0)), rounds=2, max_iter=4,
@@ -187,6 +219,8 @@ def test_tune_pzt_refuses_other_controllers_and_objectives(capsys):
     assert main(["tune", "--stage", "pzt-xy", "--controller", "pid", "--objective", "track",
                  "--perturb", "Fc=0.5:2"]) == 2
     assert "pzt-xy scenarios vary stroke" in capsys.readouterr().err
+    assert main(["tune", "--stage", "vcm-x", "--no-feedforward"]) == 2
+    assert "--no-feedforward: only --stage pzt-xy" in capsys.readouterr().err
 
 
 def test_step_runs_a_pzt_gains_file_and_refuses_another_stage(tmp_path, capsys):

@@ -156,7 +156,7 @@ def tune_pzt(args: argparse.Namespace) -> int:
         ``stagectl tune`` arguments (``--scenarios``, ``--mc``, ``--max-overshoot``,
         ``--max-iter``, ``--seed``, ``--model``, ``--perturb NAME=LO:HI`` (a scenario
         factor range, NAME from :data:`~stagectl.stages.pzt_xy.tuning.SCENARIO_FIELDS`),
-        ``--compare``, ``--out``, ``--json``);
+        ``--compare``, ``--no-feedforward`` (tune the PID alone), ``--out``, ``--json``);
         ``--scenarios``, ``--mc`` and ``--max-iter`` left at the command's defaults (16,
         200, 12) become :data:`PZT_SCENARIOS`, :data:`PZT_MC` and the problem's IPOPT
         iterations per trust-region round; the voltage limit is the model file's
@@ -196,6 +196,10 @@ def tune_pzt(args: argparse.Namespace) -> int:
          "(thesis Fig 8.7 experiment)")
     model = identify_on_simulated_stage(p, np.random.default_rng(args.seed))[0].model_
     kw = {} if args.max_iter == 12 else {"max_iter": args.max_iter}
+    if getattr(args, "no_feedforward", False):
+        kw.update(feedforward=False, starts=T.PID_ALONE_STARTS)
+    if getattr(args, "settle", None) is not None:
+        kw["settle_time"] = args.settle
     problem = T.PztTuningProblem(max_overshoot=args.overshoot, **kw)
     scen = T.pzt_scenarios(n_sc, ranges, seed=args.seed)
     tuner = T.PztPidTuner(p, model, problem, scen, progress=emit)
@@ -222,6 +226,7 @@ def tune_pzt(args: argparse.Namespace) -> int:
     ver0 = T.verify_pzt_gains(p, model, start, problem, n_mc=0, seed=args.seed)
     ms = T.loop_ms(p, g)
     out = {"stage": "pzt-xy", "controller": "pid", "objective": "track",
+           "feedforward": problem.feedforward,
            "gains": {"kp_V_per_m": g.kp, "ki_V_per_m_s": g.ki, "kd_V_s_per_m": g.kd,
                      "tf_s": g.tf, "dt_s": 1.0 / p.control.sample_rate},
            "max_error_pct_of_range": ver["max_error_pct_of_range"],
@@ -249,11 +254,14 @@ def tune_pzt(args: argparse.Namespace) -> int:
                     "time_ratio_baseline_over_casadi": bl["seconds"] / tuning_s,
                     "cost_ratio_baseline_over_casadi": bl["cost"] / casadi_cost})
     if args.out:
-        meta = {"title": "PZT flexure stage PID + inverse-Preisach feed-forward, tuned for the "
-                         "0.04 Hz sinusoid",
+        meta = {"title": ("PZT flexure stage PID + inverse-Preisach feed-forward, tuned for "
+                          "the 0.04 Hz sinusoid" if problem.feedforward else
+                          "PZT flexure stage PID alone (no feed-forward), tuned for the "
+                          "0.04 Hz sinusoid"),
                 "model": str(mf.path), "model_sha256": file_sha256(mf.path),
                 "solver": "casadi/ipopt (trust-region rounds)", "solver_status": res.solver_status}
         tuning = {"objective": "worst max + RMS tracking error of the sinusoid",
+                  "structure": problem.kind,
                   "frequency_hz": problem.frequency, "range_m": problem.hi - problem.lo,
                   "step_height_m": problem.step_height, "max_overshoot": problem.max_overshoot,
                   "settle_time_s": problem.settle_time, "settle_band": problem.settle_band,
@@ -272,7 +280,7 @@ def tune_pzt(args: argparse.Namespace) -> int:
         print_json(out)
         return 0
     v = ver
-    print(f"pzt-xy PID+FF tuned ({len(scen)} scenarios) in {tuning_s:.1f} s: "
+    print(f"pzt-xy {problem.label} tuned ({len(scen)} scenarios) in {tuning_s:.1f} s: "
           f"{res.solver_status}, Ms {ms:.2f}")
     print(f"  kp = {g.kp * 1e-6:.4g} V/um   ki = {g.ki * 1e-6:.4g} V/(um s)   "
           f"kd = {g.kd * 1e-6:.4g} V s/um   tf = {g.tf * 1e3:.3g} ms")

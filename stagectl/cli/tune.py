@@ -88,7 +88,7 @@ def register(sub) -> None:
     p.add_argument("--settle", type=quantity_type("s", minimum=1e-3, maximum=2.0,
                                                   why="the rolled-out horizon"), default=None,
                    help="PID only: require settling into the band by this time (default: half "
-                        "the horizon, 60ms)")
+                        "the horizon, 60ms; pzt-xy: 125ms after the step)")
     p.add_argument("--horizon", type=quantity_type("s", minimum=1e-3, maximum=2.0,
                                                    why="every tick of the horizon is part of "
                                                        "the optimisation problem"),
@@ -100,6 +100,9 @@ def register(sub) -> None:
                    help="PID only: position-loop rate (default: the model's position_rate)")
     p.add_argument("--no-friction-load", action="store_true",
                    help="PID only: tune without the Coulomb-friction load on the table")
+    p.add_argument("--no-feedforward", action="store_true",
+                   help="pzt-xy only: tune the PID alone on the sinusoid and the step (the "
+                        "thesis's PID experiment), without the inverse-hysteresis feed-forward")
     from ._vcm_args import add_estimator_args
     add_estimator_args(p)
     p.add_argument("--compare", action="store_true",
@@ -375,6 +378,9 @@ def run(args: argparse.Namespace) -> int:
         from .pzt import tune_pzt
 
         return tune_pzt(args)
+    if getattr(args, "no_feedforward", False):
+        raise StagectlInputError("--no-feedforward: only --stage pzt-xy has an inverse-hysteresis "
+                                 "feed-forward to leave out")
     axis = stage[-1]
     params, mf = load_vcm(args.model)
     emit = _emit(args.json)

@@ -19,7 +19,8 @@ from ...params._loader import (Validated, ModelFile, bundled_model_path, build, 
                                read_model_file, resolve_model_path)
 
 __all__ = ["TrueHysteresisParams", "StackHysteresisParams", "AmplifierParams", "CreepParams",
-           "SensorParams", "PztControlParams", "PztIdentificationParams", "PztStageParams", "load_pzt",
+           "SensorParams", "PztControlParams", "PztTrackingPidParams",
+           "PztIdentificationParams", "PztStageParams", "load_pzt",
            "load_pzt_flexure", "DEFAULT_PZT_MODEL", "FLEXURE_MODEL_KEY"]
 
 DEFAULT_PZT_MODEL = "pzt_stage.toml"
@@ -186,6 +187,34 @@ class PztControlParams(Validated):
 
 
 @dataclass(frozen=True)
+class PztTrackingPidParams(Validated):
+    """A PID for the PID-alone experiment (thesis Fig 8.17), tuned for tracking.
+
+    The ``[control]`` gains serve the PID alone and the PID + feed-forward alike; these
+    are the PID alone's own gains, tuned for the 0.04 Hz sinusoid without the
+    feed-forward (``stagectl tune --stage pzt-xy --controller pid --objective track
+    --no-feedforward``).  The control experiment reports them beside the ``[control]``
+    gains.
+
+    Attributes
+    ----------
+    kp : float
+        Proportional gain [V/m].
+    ki : float
+        Integral gain [V/(m*s)].
+    kd : float
+        Derivative gain [V*s/m].
+    tf : float
+        Derivative filter time constant [s].
+    """
+
+    kp: float = param("V/m", check="nonnegative")
+    ki: float = param("V/(m*s)", check="nonnegative")
+    kd: float = param("V*s/m", check="nonnegative")
+    tf: float = param("s", check="nonnegative")
+
+
+@dataclass(frozen=True)
 class PztIdentificationParams(Validated):
     """The identification experiment of thesis section 8.3 (Fig 8.7).
 
@@ -227,6 +256,8 @@ class PztStageParams:
         Identification experiment (``[identification]``).
     stack : StackHysteresisParams
         The default true hysteresis, a rate-dependent PI stack model (``[stack]``).
+    tracking_pid : PztTrackingPidParams or None
+        The PID alone tuned for tracking (``[tracking_pid]``); None: the file has none.
     flexure_file : Path or None
         The flexure model file the actuators drive (``[flexure_model]``, resolved
         relative to the PZT model file); None: the file names none, and the plants use
@@ -242,6 +273,7 @@ class PztStageParams:
     control: PztControlParams
     identification: PztIdentificationParams
     stack: StackHysteresisParams
+    tracking_pid: PztTrackingPidParams | None = None
     flexure_file: Path | None = None
     source_file: Path | None = None
 
@@ -353,6 +385,8 @@ def load_pzt(path: str | Path | None = None) -> tuple[PztStageParams, ModelFile]
         control=build(PztControlParams, model, "control."),
         identification=build(PztIdentificationParams, model, "identification."),
         stack=build(StackHysteresisParams, model, "stack."),
+        tracking_pid=(build(PztTrackingPidParams, model, "tracking_pid.")
+                      if any(k.startswith("tracking_pid.") for k in model.entries) else None),
         flexure_file=_flexure_entry(model),
         source_file=Path(model.path))
     model.check_no_unknown_keys()

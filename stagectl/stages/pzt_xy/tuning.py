@@ -61,7 +61,7 @@ import numpy as np
 
 from ...errors import StagectlInputError
 
-__all__ = ["SCENARIO_FIELDS", "DEFAULT_SCENARIO_RANGES", "PztScenario", "pzt_scenarios",
+__all__ = ["SCENARIO_FIELDS", "DEFAULT_SCENARIO_RANGES", "PID_ALONE_STARTS", "PztScenario", "pzt_scenarios",
            "PztTuningProblem", "PztTuningResult", "PztPidTuner", "PztGains",
            "feedforward_voltages", "sinusoid_run", "step_run", "verify_pzt_gains",
            "derivative_free_pzt", "simulator_cost", "with_gains", "loop_ms", "gains_from_file"]
@@ -196,6 +196,13 @@ def pzt_scenarios(n: int, ranges: dict | None = None, *, seed: int = 0) -> list[
     return out
 
 
+#: grid of start factors ``(kp, ki, kd, tf)`` for the PID alone: without the
+#: feed-forward the integral has to supply the whole voltage, so the grid reaches
+#: integral gains up to 16 times the model file's (PID + FF) figure
+PID_ALONE_STARTS = tuple((a, b, c, 1.0) for a in (0.5, 0.75, 1.0, 1.5)
+                         for b in (2.0, 4.0, 8.0, 16.0) for c in (0.5, 1.0, 1.5))
+
+
 @dataclass(frozen=True)
 class PztTuningProblem:
     """What the PZT PID + feed-forward is tuned for.
@@ -248,6 +255,11 @@ class PztTuningProblem:
         Limit on the max error of the PID alone (no feed-forward) on the nominal
         sinusoid, % of range: the same gains run the thesis's PID experiment.
         ``"start"``: the start gains' figure (the tuning may not worsen it); None: free.
+        Ignored without the feed-forward (the sinusoid tuned is then the PID alone).
+    feedforward : bool
+        True: tune the PID + inverse feed-forward (thesis eq 7-9, the default); False:
+        tune the PID alone (the thesis's PID experiment, Fig 8.17), the sinusoid and
+        the step both run without the feed-forward.
     """
 
     frequency: float = 0.04
@@ -275,6 +287,7 @@ class PztTuningProblem:
     jit: bool = True
     pid_only: object = "start"
     hessian: str = "limited-memory"
+    feedforward: bool = True
 
     def __post_init__(self):
         for name in ("frequency", "step_height", "step_time", "step_duration",
@@ -290,6 +303,16 @@ class PztTuningProblem:
             raise StagectlInputError("step_time + settle_time must lie inside step_duration")
         if len(self.bounds) != 4 or any(not lo <= hi for lo, hi in self.bounds):
             raise StagectlInputError("bounds: four (lo, hi) pairs for kp, ki, kd, tf")
+
+    @property
+    def kind(self) -> str:
+        """The controller structure tuned (``"pid+ff"`` or ``"pid"``)."""
+        return "pid+ff" if self.feedforward else "pid"
+
+    @property
+    def label(self) -> str:
+        """``"PID+FF"`` or ``"PID alone"`` (progress and report text)."""
+        return "PID+FF" if self.feedforward else "PID alone"
 
     @property
     def sine_duration(self) -> float:
@@ -548,8 +571,13 @@ class PztPidTuner:
         rng = np.random.default_rng(pr.noise_seed)
         std = self.p.sensor.noise_std
         noise = [rng.standard_normal(ts.size) * std for _ in self.scenarios]
-        return (ts, rs, feedforward_voltages(self.model, rs, u_limits=self.u_limits),
-                noise, tt, rt, feedforward_voltages(self.model, rt, u_limits=self.u_limits),
+        if pr.feedforward:
+            us = feedforward_voltages(self.model, rs, u_limits=self.u_limits)
+            ut = feedforward_voltages(self.model, rt, u_limits=self.u_limits)
+        else:
+            us, ut = np.zeros(ts.size), np.zeros(tt.size)
+        return (ts, rs, us,
+                noise, tt, rt, ut,
                 [rng.standard_normal(tt.size) * std for _ in range(max(1, pr.step_noise_draws))])
 
     def build(self):
@@ -682,13 +710,15 @@ class PztPidTuner:
         """
         t0 = time.perf_counter()
         pr = self.problem
-        self.progress(f"pzt-xy PID+FF: building the rolled-out loop ({len(self.scenarios)} "
+        self.progress(f"pzt-xy {pr.label}: building the rolled-out loop ({len(self.scenarios)} "
                       f"scenarios, {pr.sine_duration:g} s sinusoid + {pr.step_duration:g} s "
                       "step)")
         solver, diag, gfun = self.build()
         S = len(self.scenarios)
         g_start = (start or PztGains.from_params(self.p)).as_array()
-        if pr.pid_only == "start":
+        if not pr.feedforward:
+            self._pid_limit = math.inf          # the tracking objective is the PID alone
+        elif pr.pid_only == "start":
             self._pid_limit = self._surrogate(self._diag0, g_start)["pid_only_max_error_pct"]
         else:
             self._pid_limit = math.inf if pr.pid_only is None else float(pr.pid_only)
@@ -843,8 +873,9 @@ def sinusoid_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: 
 
 
 def step_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: int,
-             flexure=None, duration: float | None = None) -> dict:
-    """The PID+FF step on the full simulator, scored as the step experiment scores it.
+             flexure=None, duration: float | None = None, kind: str = "pid+ff") -> dict:
+    """The PID+FF (or ``kind``) step on the full simulator, scored as the step experiment
+    scores it.
 
     Parameters
     ----------
@@ -862,6 +893,8 @@ def step_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: int,
         The flexure stage; None: the flexure model file ``p`` names.
     duration : float, optional
         Simulated time [s]; default the problem's ``step_duration``.
+    kind : str
+        Controller structure (``"pid+ff"`` or ``"pid"``).
 
     Returns
     -------
@@ -878,7 +911,7 @@ def step_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: int,
     ref = lambda t: np.array([H if t >= T else 0.0])  # noqa: E731
     t_final = problem.step_duration if duration is None else duration
     res = simulate(pzt_xy_plant(flexure, p, axes=("x",), dt=dt),
-                   _controller("pid+ff", ref, model, p, gains, dt),
+                   _controller(kind, ref, model, p, gains, dt),
                    t_final, rng=np.random.default_rng(seed), record_states=False)
     x = res["x"]
     m = step_metrics(res.t, x, initial=0.0, target=H, band=problem.settle_band * H, t_step=T)
@@ -926,11 +959,11 @@ def simulator_cost(p, model, gains: PztGains, problem: PztTuningProblem, scenari
     mx, rms, vmax = [], [], 0.0
     for sc in scenarios:
         ps, fs = sc.apply(p, fp)
-        r = sinusoid_run(ps, model, gains, problem, seed=seed, flexure=fs)
+        r = sinusoid_run(ps, model, gains, problem, seed=seed, flexure=fs, kind=problem.kind)
         mx.append(r["max_error_pct_of_range"])
         rms.append(r["rms_error_pct_of_range"])
         vmax = max(vmax, r["peak_voltage_V"])
-    st = step_run(p, model, gains, problem, seed=seed + 1, flexure=fp)
+    st = step_run(p, model, gains, problem, seed=seed + 1, flexure=fp, kind=problem.kind)
     os_excess = max(st["overshoot_pct"] - 100 * problem.max_overshoot, 0.0)
     settle_excess = 0.0 if (st["settled"] and st["settling_time_s"] <= problem.settle_time) else 1.0
     cost = max(mx) + problem.rms_weight * float(np.mean(rms)) + 100.0 * (os_excess + settle_excess)
@@ -942,7 +975,9 @@ def verify_pzt_gains(p, model, gains: PztGains, problem: PztTuningProblem, *,
                      n_mc: int = 8, ranges: dict | None = None, seed: int = 20141,
                      flexure=None, progress=None) -> dict:
     """Verify gains on the full simulator: nominal sinusoid and step, then ``n_mc``
-    seeded perturbed plants (sinusoid).
+    seeded perturbed plants (sinusoid), all with the problem's structure
+    (:attr:`PztTuningProblem.kind`); ``pid_only_max_error_pct_of_range`` is the PID
+    alone on the nominal sinusoid either way.
 
     Parameters
     ----------
@@ -980,8 +1015,9 @@ def verify_pzt_gains(p, model, gains: PztGains, problem: PztTuningProblem, *,
     emit = progress or (lambda line: None)
     fp = flexure if flexure is not None else load_pzt_flexure(p)
     emit("verifying on the full simulator: nominal sinusoid and step")
-    sn = sinusoid_run(p, model, gains, problem, seed=seed + 1, flexure=fp)
-    st = step_run(p, model, gains, problem, seed=seed + 10, flexure=fp, duration=2.0)
+    sn = sinusoid_run(p, model, gains, problem, seed=seed + 1, flexure=fp, kind=problem.kind)
+    st = step_run(p, model, gains, problem, seed=seed + 10, flexure=fp, duration=2.0,
+                  kind=problem.kind)
     po = sinusoid_run(p, model, gains, problem, seed=seed + 1, flexure=fp, kind="pid")
     out = {"max_error_pct_of_range": sn["max_error_pct_of_range"],
            "rms_error_um": sn["rms_error_um"], "max_error_um": sn["max_error_um"],
@@ -998,7 +1034,7 @@ def verify_pzt_gains(p, model, gains: PztGains, problem: PztTuningProblem, *,
         for j, sc in enumerate(scen):
             ps, fs = sc.apply(p, fp)
             mx.append(sinusoid_run(ps, model, gains, problem, seed=seed + 21 + j,
-                                   flexure=fs)["max_error_pct_of_range"])
+                                   flexure=fs, kind=problem.kind)["max_error_pct_of_range"])
             emit(f"  perturbed plant {j + 1}/{n_mc}: max error {mx[-1]:.3f} % of range")
         out.update({"mc_max_error_pct_worst": float(np.max(mx)),
                     "mc_max_error_pct_p95": float(np.percentile(mx, 95)),

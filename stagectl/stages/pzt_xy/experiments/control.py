@@ -9,10 +9,17 @@ amplifier, the flexure dynamics and laser-sensor noise.  The controllers use the
 experiment (:func:`stagectl.stages.pzt_xy.experiments.hysteresis.identify_on_simulated_stage`),
 so the feed-forward sees a model that is not the plant.  Errors are the true platform
 position minus the reference (the sensor noise enters through the feedback only).
+
+Beside the thesis's four controllers, the sinusoid part reports what sets each error:
+the PID alone's as its linearised loop predicts it (:func:`pid_lag_prediction`, the
+loop's lag), the feed-forward's as a share of the open-loop error, the PID alone with
+gains of its own tuned for tracking (the model file's ``[tracking_pid]``), and (full
+run) the feed-forward on a stage whose stroke changed after the identification.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -29,7 +36,7 @@ from ....sim import simulate
 from .hysteresis import identify_on_simulated_stage
 
 __all__ = ["TITLE", "run", "PztSetup", "tracking_run", "sinusoid_reference",
-           "SINE_FREQUENCY", "SINE_RANGE", "THESIS_SINE_ERRORS"]
+           "pid_lag_prediction", "SINE_FREQUENCY", "SINE_RANGE", "THESIS_SINE_ERRORS"]
 
 TITLE = ("PZT flexure stage control: steps, tracking, contouring, repeatability "
          "(Huang 2011 sec. 8.2-8.4)")
@@ -57,6 +64,21 @@ class PztSetup:
         self.gain = nominal_gain(self.model, self.u_limits[1])
         self.plant = pzt_flexure_plant(pzt_params=p)
         self._actuated = {}
+
+    def tested_on(self, p: PztStageParams) -> "PztSetup":
+        """This set-up (its identified compensator) run on another stage ``p``: the
+        stage changed between the identification and the test.
+
+        Parameters
+        ----------
+        p : PztStageParams
+            The stage the runs simulate.
+        """
+        other = copy.copy(self)
+        other.p = p
+        other.plant = pzt_flexure_plant(pzt_params=p)
+        other._actuated = {}
+        return other
 
     def actuated_plant(self, axes=("x",)):
         """The stage with the PZT actuators of ``axes`` in the plant (voltages in).
@@ -142,6 +164,59 @@ def tracking_run(setup: PztSetup, kind: str, t_final: float, seed: int):
                  "max_error_um": float(np.max(np.abs(err)) * 1e6)}
 
 
+def pid_lag_prediction(p: PztStageParams, gain: float, gains=None, *,
+                       f: float = SINE_FREQUENCY) -> dict:
+    """The PID alone's error on the sinusoid as its linearised loop predicts it.
+
+    The reference ``lo + A (1 - cos 2 pi f t)`` has a constant part, which the integral
+    removes, and a sinusoid of amplitude ``A`` (half the range), which leaves the error
+    ``A |1 - T(j 2 pi f)|`` once the start transient has gone, ``T`` the reference
+    response of the X loop of :func:`~stagectl.stages.pzt_xy.loops.pzt_pid_loops`
+    (amplifier, hysteresis linearised as its chord, flexure stage, sampled PID).  It
+    leaves out the hysteresis's loop width and the sensor noise, so set beside the
+    simulated figure it says how much of the PID's error is the loop's lag.
+
+    Parameters
+    ----------
+    p : PztStageParams
+        Stage parameters.
+    gain : float
+        Chord of the actuator, platform displacement per volt [m/V] (the compensator's
+        :func:`~stagectl.stages.pzt_xy.feedforward.nominal_gain`); divided by the
+        flexure stage's static gain it is the free-displacement gain of the loop.
+    gains : PztGains, optional
+        PID gains; default the model file's ``[control]`` gains.
+    f : float
+        Frequency of the sinusoid [Hz].
+
+    Returns
+    -------
+    dict
+        ``max_error_pct_of_range`` (``100 |1 - T| / 2``), ``sensitivity`` ``|1 - T|``,
+        ``crossover_hz``, ``phase_margin_deg``, ``integral_corner_hz`` (``ki / kp / 2 pi``).
+    """
+    import control as ct
+
+    from ....analysis.margins import evaluate
+    from ....analysis.systems import subsystem
+    from ...flexure_xy.plants import flexure_xy_stage
+    from ..loops import pzt_pid_loops
+    from ..params import load_pzt_flexure
+    from ..tuning import PztGains, with_gains
+
+    g = gains if gains is not None else PztGains.from_params(p)
+    stage_dc = float(np.real(ct.dcgain(subsystem(flexure_xy_stage(load_pzt_flexure(p)), "x",
+                                                  "d_x", prune=False))))
+    loop = pzt_pid_loops(with_gains(p, g), axes=("x",),
+                         hysteresis_gain=gain / stage_dc)["pid_x"]
+    t_ref = complex(evaluate(loop.reference_response, [2 * math.pi * f])[0])
+    m = loop.margins()
+    sens = abs(1.0 - t_ref)
+    return {"max_error_pct_of_range": 50.0 * sens, "sensitivity": sens,
+            "crossover_hz": float(m.crossover_hz), "phase_margin_deg": float(m.phase_margin_deg),
+            "integral_corner_hz": g.ki / g.kp / (2 * math.pi) if g.kp > 0 else math.inf}
+
+
 def _steps(ctx, s: PztSetup, rows, values, figs):
     t_final = 1.0 if ctx.quick else 2.0
     ref = lambda t: np.array([STEP if t >= T_STEP else 0.0])  # noqa: E731
@@ -217,17 +292,81 @@ def _sinusoid(ctx, s: PztSetup, rows, values, figs):
                     f"RMS {tab['rms_error_um']:.3f} um; Fig 7.12 algorithm, table limited to "
                     "the nominal voltages"))
     same = ranked == thesis_rank
+    ratio = errs["feedforward"] / errs["open-loop"]
+    thesis_ratio = THESIS_SINE_ERRORS["feedforward"] / THESIS_SINE_ERRORS["open-loop"]
     rows.append(Row("0.04 Hz sinusoid: controller ranking as in the thesis",
                     " > ".join(thesis_rank), " > ".join(ranked), "", "same order", same,
                     "" if same else
-                    "the compensator is identified on the simulated stage itself, whose true "
-                    "hysteresis (the assumed rate-dependent PI stack fitted to the 1 Hz record) "
-                    "differs little from it at 0.04 Hz; the thesis's real stage had larger "
-                    "out-of-model effects (see the sensitivity rows)"))
+                    "the PID alone's error is its loop's lag (the linear-loop row), the "
+                    "feed-forward's a share of the open-loop error (the ratio row); the "
+                    f"simulated stage's open-loop error is {THESIS_SINE_ERRORS['open-loop'] / errs['open-loop']:.1f}x "
+                    "smaller than the thesis's real stage's, so the feed-forward's is too, "
+                    "while the lag is not"))
+    rows.append(Row("0.04 Hz sinusoid: feed-forward / open-loop max error",
+                    round(thesis_ratio, 3), ratio, "1", "", None,
+                    "the share of the open-loop error the identified compensator leaves"))
+    lag = pid_lag_prediction(s.p, s.gain)
+    rows.append(Row("0.04 Hz sinusoid: PID alone, error the linearised loop predicts", None,
+                    lag["max_error_pct_of_range"], "% of range", "", None,
+                    f"A |1 - T(j 2 pi f)|: the loop's lag (crossover {lag['crossover_hz']:.2f} Hz, "
+                    f"phase margin {lag['phase_margin_deg']:.0f} deg, integral corner "
+                    f"ki/kp = {lag['integral_corner_hz']:.3f} Hz); simulated "
+                    f"{errs['pid']:.2f} %"))
     values["sinusoid"] = {k: v[1] for k, v in results.items()}
     values["sinusoid"]["ranking"] = ranked
     values["sinusoid"]["feedforward_table_search"] = tab
+    values["sinusoid"]["feedforward_over_open_loop"] = ratio
+    values["sinusoid"]["pid_linear_loop_prediction"] = lag
+    _tracking_pid(ctx, s, rows, values, errs)
     figs["sine"] = {k: (v[0].t, v[0]["x"], v[0]["ref_x"]) for k, v in results.items()}
+
+
+def _tracking_pid(ctx, s: PztSetup, rows, values, errs):
+    """The PID alone with the model file's ``[tracking_pid]`` gains (tuned for the
+    sinusoid without the feed-forward); the other rows keep the ``[control]`` gains."""
+    from ..tuning import PztGains, PztTuningProblem, sinusoid_run, step_run
+
+    tp = s.p.tracking_pid
+    if tp is None:
+        return
+    g = PztGains(tp.kp, tp.ki, tp.kd, tp.tf)
+    ctx.progress("pzt control: 0.04 Hz sinusoid, PID alone with the [tracking_pid] gains")
+    pr = PztTuningProblem(frequency=SINE_FREQUENCY, lo=SINE_RANGE[0], hi=SINE_RANGE[1],
+                          step_height=STEP, step_time=T_STEP)
+    seed = ctx.seed + 20
+    pid = sinusoid_run(s.p, s.model, g, pr, seed=seed, kind="pid")
+    pff = sinusoid_run(s.p, s.model, g, pr, seed=seed, kind="pid+ff")
+    st = {k: step_run(s.p, s.model, g, pr, seed=ctx.seed + 10, duration=2.0, kind=k)
+          for k in ("pid", "pid+ff")}
+    lag = pid_lag_prediction(s.p, s.gain, g)
+    e = dict(errs, pid=pid["max_error_pct_of_range"])
+    ranked = sorted(e, key=e.get, reverse=True)
+    gains_text = (f"kp {g.kp * 1e-6:.3g} V/um, ki {g.ki * 1e-6:.3g} V/(um s), "
+                  f"kd {g.kd * 1e-6:.3g} V s/um")
+
+    def step_text(k):
+        m = st[k]
+        settle = ("not settled" if m["settling_time_s"] is None
+                  else f"settles in {m['settling_time_s']:.3f} s")
+        return f"its 9.6 um step overshoots {m['overshoot_pct']:.2f} %, {settle}"
+
+    rows += [
+        Row("0.04 Hz sinusoid max error: PID alone, tuned for tracking ([tracking_pid])",
+            THESIS_SINE_ERRORS["pid"], pid["max_error_pct_of_range"], "% of range", "", None,
+            f"{gains_text}; {step_text('pid')}; linear-loop lag "
+            f"{lag['max_error_pct_of_range']:.2f} %, the rest sensor noise and hysteresis"),
+        Row("0.04 Hz sinusoid max error: PID+FF with the [tracking_pid] gains",
+            THESIS_SINE_ERRORS["pid+ff"], pff["max_error_pct_of_range"], "% of range", "",
+            None, f"{step_text('pid+ff')} (the [control] gains keep it <= 1 %)"),
+        Row("0.04 Hz ranking with the PID alone tuned for tracking",
+            " > ".join(sorted(THESIS_SINE_ERRORS, key=THESIS_SINE_ERRORS.get, reverse=True)),
+            " > ".join(ranked), "", "", None,
+            "sensitivity: the thesis gives no gains; PID+FF keeps the [control] gains"),
+    ]
+    values["sinusoid_tracking_pid"] = {
+        "gains": g.to_dict(), "pid": pid, "pid+ff": pff,
+        "step_pid": st["pid"], "step_pid+ff": st["pid+ff"],
+        "pid_linear_loop_prediction": lag, "ranking": ranked}
 
 
 def _creep_sensitivity(ctx, p: PztStageParams, rows, values):
@@ -248,6 +387,89 @@ def _creep_sensitivity(ctx, p: PztStageParams, rows, values):
                         f"sensitivity: creep in the true PZT ({100 * p.creep.per_decade:.0f} "
                         "%/decade by default), present during the identification too"))
     values["sinusoid_creep_sensitivity"] = dict(out, per_decade=gamma)
+
+
+#: stroke changes of the true actuator between the identification and the test [1]
+STROKE_CHANGES = (-0.05, -0.025, 0.025, 0.05)
+
+
+def _stroke_change_sensitivity(ctx, s: PztSetup, rows, values, errs):
+    """The sinusoid on a stage whose stroke changed after the compensator was identified.
+
+    The compensator is the one identified on the default stage; the test runs with the
+    stack's free stroke scaled by ``1 + delta`` (``STROKE_CHANGES``).  The rows give the
+    feed-forward and PID errors at each change, and the change (interpolated between
+    the measured ones) at which the feed-forward's error reaches the PID alone's.
+    ``errs`` holds the default run's max errors (``delta = 0``).
+    """
+    from dataclasses import replace
+
+    p = s.p
+    out = {}
+    for d in STROKE_CHANGES:
+        ctx.progress(f"pzt control: stroke changed by {100 * d:+.1f} % after the identification")
+        ps = replace(p, hysteresis=replace(p.hysteresis,
+                                           free_stroke=p.hysteresis.free_stroke * (1 + d)))
+        sd = s.tested_on(ps)
+        kinds = CONTROLLER_KINDS if abs(d) == max(abs(v) for v in STROKE_CHANGES) else \
+            ("feedforward", "pid")
+        out[d] = {k: tracking_run(sd, k, 1.0 / SINE_FREQUENCY, ctx.seed + 20)[1]
+                  ["max_error_pct_of_range"] for k in kinds}
+    thresholds = {}
+    for sign in (-1, 1):
+        ds = [0.0] + sorted((d for d in out if d * sign > 0), key=abs)
+        gap = [errs["feedforward"] - errs["pid"]] + [out[d]["feedforward"] - out[d]["pid"]
+                                                      for d in ds[1:]]
+        thr = None
+        for (d0, g0), (d1, g1) in zip(zip(ds, gap), zip(ds[1:], gap[1:])):
+            if g0 < 0 <= g1:
+                thr = d0 + (d1 - d0) * (-g0) / (g1 - g0)
+                break
+        thresholds["smaller" if sign < 0 else "larger"] = thr
+    for d in sorted(out):
+        e = out[d]
+        note = f"PID alone {e['pid']:.2f} %"
+        if "open-loop" in e:
+            ranked = sorted(e, key=e.get, reverse=True)
+            note += f"; ranking {' > '.join(ranked)}"
+            out[d]["ranking"] = ranked
+        rows.append(Row(f"0.04 Hz feedforward max error, stroke {100 * d:+.1f} % after the "
+                        "identification", THESIS_SINE_ERRORS["feedforward"], e["feedforward"],
+                        "% of range", "", None, "sensitivity: " + note))
+
+    def txt(v):
+        return "not within the changes run" if v is None else f"{100 * abs(v):.1f} %"
+
+    spread = measured_stroke_spread()
+    record = ("the measured record is not available" if spread is None else
+              f"the measured record's stroke varies by {100 * spread:.2f} % between its "
+              "cycles, so no drift is fitted")
+
+    rows.append(Row("stroke change after the identification at which the feed-forward's "
+                    "error reaches the PID alone's", None,
+                    f"{txt(thresholds['smaller'])} smaller, {txt(thresholds['larger'])} larger",
+                    "", "", None,
+                    "sensitivity, not the default set-up: interpolated between the changes "
+                    f"run; {record}"))
+    values["sinusoid_stroke_change_sensitivity"] = {
+        f"{100 * d:+.1f}_pct": e for d, e in out.items()}
+    values["sinusoid_stroke_change_sensitivity"].update(threshold=thresholds,
+                                                        measured_stroke_spread=spread)
+
+
+def measured_stroke_spread() -> float | None:
+    """Spread of the peak-to-peak displacement over the measured record's full cycles
+    (max minus min over the mean) [1]; None when the record is not available."""
+    from .hysteresis import load_measured_loops, measured_data_path
+
+    path = measured_data_path()
+    if path is None:
+        return None
+    _, x, mins = load_measured_loops(path)
+    ptp = np.array([np.ptp(x[a:b]) for a, b in zip(mins[:-1], mins[1:])])
+    if ptp.size < 2:
+        return None
+    return float(np.ptp(ptp) / np.mean(ptp))
 
 
 def _identification_rate_sensitivity(ctx, p: PztStageParams, rows, values, errs):
@@ -428,10 +650,10 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     _sinusoid(ctx, s, rows, values, figs)
     if not ctx.quick:
         _creep_sensitivity(ctx, p, rows, values)
-        _identification_rate_sensitivity(
-            ctx, p, rows, values,
-            {k: v["max_error_pct_of_range"] for k, v in values["sinusoid"].items()
-             if k in CONTROLLER_KINDS})
+        default_errs = {k: v["max_error_pct_of_range"] for k, v in values["sinusoid"].items()
+                        if k in CONTROLLER_KINDS}
+        _identification_rate_sensitivity(ctx, p, rows, values, default_errs)
+        _stroke_change_sensitivity(ctx, s, rows, values, default_errs)
     _circles(ctx, s, rows, values, figs)
     _repeat(ctx, s, rows, values, figs)
     _plot(ctx, figs, plots)
