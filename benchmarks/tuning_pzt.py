@@ -14,7 +14,10 @@ worsen the PID-alone sinusoid (the thesis's PID experiment runs the same gains).
 figure is simulated in this run on the full simulator
 (sensor noise, amplifier rails, rate-dependent PI stack hysteresis, log creep); the
 sinusoid's max error is given for several noise seeds because it is a peak of a noisy
-signal.  ``--quick``: no peer, 2 Monte Carlo plants, 2 noise seeds.
+signal.  The full run also tunes the PID alone (``--no-feedforward``: the thesis's
+PID experiment, its own step within 1 % overshoot and settled within 0.35 s) and sets
+it beside the model file's ``[tracking_pid]`` gains and the ``[control]`` gains run
+alone.  ``--quick``: no peer, no PID-alone tuning, 2 Monte Carlo plants, 2 noise seeds.
 """
 
 from __future__ import annotations
@@ -51,6 +54,53 @@ def _figures(p, model, gains, problem, seeds, n_mc, seed, progress):
     ver["step_overshoot_fraction_within_1pct"] = float(np.mean(np.array(os_) <= 1.0))
     ver["ms"] = T.loop_ms(p, gains)
     return ver
+
+
+def _pid_alone(ctx, p, model, seed, seeds, rows, values, figs):
+    """The PID alone tuned for the sinusoid (``tune --no-feedforward --settle 0.35s``),
+    against the model file's [tracking_pid] gains and the [control] gains run alone."""
+    from stagectl.stages.pzt_xy import tuning as T
+
+    problem = T.PztTuningProblem(feedforward=False, settle_time=0.35, starts=T.PID_ALONE_STARTS)
+    scen = T.pzt_scenarios(3, seed=seed)
+    t0 = time.perf_counter()
+    res = T.PztPidTuner(p, model, problem, scen, progress=ctx.progress).tune()
+    wall = time.perf_counter() - t0
+    tp = p.tracking_pid
+    sets = {"tuned": res.gains}
+    if tp is not None:
+        sets["model file [tracking_pid]"] = T.PztGains(tp.kp, tp.ki, tp.kd, tp.tf)
+    ver = {}
+    for name, g in sets.items():
+        ctx.progress(f"pzt tuning: verifying the PID alone with the {name} gains")
+        v = T.verify_pzt_gains(p, model, g, problem, n_mc=0, seed=seed)
+        v["max_error_pct_noise_seeds"] = [
+            T.sinusoid_run(p, model, g, problem, seed=s_, kind="pid")["max_error_pct_of_range"]
+            for s_ in seeds]
+        v["max_error_pct_mean"] = float(np.mean(v["max_error_pct_noise_seeds"]))
+        v["ms"] = T.loop_ms(p, g)
+        ver[name] = v
+    t = ver["tuned"]
+    base = figs["model file"]["pid_only_max_error_pct_of_range"]
+    mf = ver.get("model file [tracking_pid]")
+    rows += [
+        Row("tuned PID alone (no FF): 0.04 Hz sinusoid max error", 5.9,
+            t["max_error_pct_of_range"], "% of range", "< [control] gains alone",
+            t["max_error_pct_of_range"] < base,
+            f"[control] gains alone {base:.3f} %; mean over {len(seeds)} noise seeds "
+            f"{t['max_error_pct_mean']:.3f} %"
+            + ("" if mf is None else f"; model file [tracking_pid] {mf['max_error_pct_of_range']:.3f} %")),
+        Row("tuned PID alone: 9.6 um step overshoot", None, t["step_overshoot_pct"], "%", "<= 1",
+            t["step_overshoot_pct"] <= 1.0,
+            f"settling within {problem.settle_time:g} s required (the open-loop settling of "
+            "Fig 8.5; the PID alone cannot reach the PID+FF's 0.125 s)"),
+        Row("tuned PID alone: Ms of the linearised loop", None, t["ms"], "", "", None,
+            f"tuned in {wall:.1f} s; gains kp {res.gains.kp * 1e-6:.4g} V/um, "
+            f"ki {res.gains.ki * 1e-6:.4g} V/(um s), kd {res.gains.kd * 1e-6:.4g} V s/um"),
+    ]
+    values["pid_alone"] = {"gains": {k: g.to_dict() for k, g in sets.items()}, "verified": ver,
+                           "tuning_time_s": wall, "solver_status": res.solver_status,
+                           "binding_constraints": res.binding, "problem": problem.to_dict()}
 
 
 def run(ctx: ExperimentContext) -> ExperimentResult:
@@ -131,6 +181,8 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
             Row("time ratio Nelder-Mead / CasADi", None, tr, "x", ">= 5", tr >= 5.0,
                 f"CasADi {wall:.1f} s, Nelder-Mead {bl['seconds']:.1f} s"),
         ]
+    if not ctx.quick:
+        _pid_alone(ctx, p, model, seed, seeds, rows, values, figs)
     return ExperimentResult("tuning_pzt", "PZT PID + feed-forward tuning (CasADi/IPOPT vs "
                             "Nelder-Mead), verified on the full simulator", rows, values,
                             notes="The thesis gives no PID gains; 'hand' are the earlier "
