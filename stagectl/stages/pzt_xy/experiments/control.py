@@ -301,7 +301,9 @@ def _sinusoid(ctx, s: PztSetup, rows, values, figs):
                     "feed-forward's a share of the open-loop error (the ratio row); the "
                     f"simulated stage's open-loop error is {THESIS_SINE_ERRORS['open-loop'] / errs['open-loop']:.1f}x "
                     "smaller than the thesis's real stage's, so the feed-forward's is too, "
-                    "while the lag is not"))
+                    "while the lag is not; an actuator stroke change of a few per cent "
+                    "between the identification and the test gives the thesis's order (full "
+                    "run: the stroke-change rows)"))
     rows.append(Row("0.04 Hz sinusoid: feed-forward / open-loop max error",
                     round(thesis_ratio, 3), ratio, "1", "", None,
                     "the share of the open-loop error the identified compensator leaves"))
