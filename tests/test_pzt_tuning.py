@@ -276,3 +276,44 @@ def test_tune_cli_writes_gains_that_pzt_track_reproduces(monkeypatch, tmp_path, 
     assert track["max_error_pct_of_range"] == pytest.approx(out["max_error_pct_of_range"],
                                                             rel=1e-12)
     assert track["kp_V_per_m"] == pytest.approx(out["gains"]["kp_V_per_m"], rel=1e-12)
+
+
+def test_tune_cli_pid_alone_writes_gains_that_pzt_track_pid_reproduces(monkeypatch, tmp_path,
+                                                                       capsys):
+    """``tune --stage pzt-xy ... --no-feedforward --settle`` tunes the PID alone: the JSON
+    and the gains file say so, the settling time posed is --settle, and ``pzt track
+    --controller pid --gains`` gives the verified figure (small problem as above)."""
+    import functools
+    from types import SimpleNamespace
+
+    from stagectl.stages.pzt_xy.experiments import hysteresis as H
+    from stagectl.tuning.gains_file import read_gains_file
+
+    model = compensator()
+    monkeypatch.setattr(H, "identify_on_simulated_stage",
+                        lambda p, rng: (SimpleNamespace(model_=model), None, None, None))
+    monkeypatch.setattr(T, "PztTuningProblem", functools.partial(
+        T.PztTuningProblem, frequency=0.5, hi=12e-6, duration=1.0, step_duration=0.4,
+        step_time=0.05, settle_band=0.9, rounds=1, max_iter=2, jit=False))
+    monkeypatch.setattr(T, "PID_ALONE_STARTS", ((1.0, 4.0, 1.0, 1.0), (0.5, 2.0, 1.0, 1.0)))
+    out_file = tmp_path / "g.toml"
+    code = main(["tune", "--stage", "pzt-xy", "--controller", "pid", "--objective", "track",
+                 "--no-feedforward", "--settle", "0.3s", "--max-overshoot", "90%",
+                 "--scenarios", "1", "--mc", "0", "--seed", "11", "--out", str(out_file),
+                 "--json"])
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    out = json.loads(cap.out)
+    assert out["feedforward"] is False and out["problem"]["feedforward"] is False
+    assert out["problem"]["settle_time"] == pytest.approx(0.3)
+    assert len(out["problem"]["starts"]) == len(T.PID_ALONE_STARTS)
+    assert out["max_error_pct_of_range"] == out["verified"]["pid_only_max_error_pct_of_range"]
+    gf = read_gains_file(out_file, stage="pzt-xy", controller="pid")
+    assert gf.tuning["structure"] == "pid" and "PID alone" in gf.meta["title"]
+    code = main(["pzt", "track", "--controller", "pid", "--frequency", "0.5Hz", "--peak",
+                 "12um", "--duration", "1s", "--seed", "11", "--gains", str(out_file),
+                 "--json"])
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    assert json.loads(cap.out)["max_error_pct_of_range"] == pytest.approx(
+        out["max_error_pct_of_range"], rel=1e-12)
