@@ -105,6 +105,10 @@ def test_pid_alone_error_is_its_loop_lag(control_result):
     assert tp["pid_linear_loop_prediction"]["max_error_pct_of_range"] < lin["max_error_pct_of_range"] / 5
     assert tp["pid"]["max_error_pct_of_range"] < sim / 2
     assert tp["step_pid"]["overshoot_pct"] <= 1.0
+    # the same gains with the feed-forward: the step the [control] gains keep within 1 %
+    # overshoots, which is why the experiment's PID+FF keeps the [control] gains
+    assert tp["step_pid+ff"]["overshoot_pct"] > 1.0
+    assert sorted(tp["ranking_same_gains"]) == sorted(CONTROLLER_KINDS)
     rows = {r.quantity: r for r in control_result.rows}
     assert (rows["0.04 Hz sinusoid: PID alone, error the linearised loop predicts"].stagectl
             == lin["max_error_pct_of_range"])

@@ -343,6 +343,10 @@ def _tracking_pid(ctx, s: PztSetup, rows, values, errs):
     lag = pid_lag_prediction(s.p, s.gain, g)
     e = dict(errs, pid=pid["max_error_pct_of_range"])
     ranked = sorted(e, key=e.get, reverse=True)
+    e_both = dict(e, **{"pid+ff": pff["max_error_pct_of_range"]})
+    ranked_both = sorted(e_both, key=e_both.get, reverse=True)
+    thesis_rank = " > ".join(sorted(THESIS_SINE_ERRORS, key=THESIS_SINE_ERRORS.get,
+                                    reverse=True))
     gains_text = (f"kp {g.kp * 1e-6:.3g} V/um, ki {g.ki * 1e-6:.3g} V/(um s), "
                   f"kd {g.kd * 1e-6:.3g} V s/um")
 
@@ -360,15 +364,20 @@ def _tracking_pid(ctx, s: PztSetup, rows, values, errs):
         Row("0.04 Hz sinusoid max error: PID+FF with the [tracking_pid] gains",
             THESIS_SINE_ERRORS["pid+ff"], pff["max_error_pct_of_range"], "% of range", "",
             None, f"{step_text('pid+ff')} (the [control] gains keep it <= 1 %)"),
-        Row("0.04 Hz ranking with the PID alone tuned for tracking",
-            " > ".join(sorted(THESIS_SINE_ERRORS, key=THESIS_SINE_ERRORS.get, reverse=True)),
+        Row("0.04 Hz ranking with the PID alone tuned for tracking", thesis_rank,
             " > ".join(ranked), "", "", None,
             "sensitivity: the thesis gives no gains; PID+FF keeps the [control] gains"),
+        Row("0.04 Hz ranking with the [tracking_pid] gains in both PID structures",
+            thesis_rank, " > ".join(ranked_both), "", "", None,
+            f"sensitivity: PID alone {e_both['pid']:.3f} %, PID+FF {e_both['pid+ff']:.3f} % "
+            f"(both near the sensor-noise floor); the PID+FF step then overshoots "
+            f"{st['pid+ff']['overshoot_pct']:.1f} %"),
     ]
     values["sinusoid_tracking_pid"] = {
         "gains": g.to_dict(), "pid": pid, "pid+ff": pff,
         "step_pid": st["pid"], "step_pid+ff": st["pid+ff"],
-        "pid_linear_loop_prediction": lag, "ranking": ranked}
+        "pid_linear_loop_prediction": lag, "ranking": ranked,
+        "ranking_same_gains": ranked_both}
 
 
 def _creep_sensitivity(ctx, p: PztStageParams, rows, values):
