@@ -29,10 +29,11 @@ from __future__ import annotations
 from typing import Callable, Sequence
 
 import numpy as np
+from numba import njit
 
 from ...errors import StagectlInputError
 from ...nonlinear.preisach import PreisachInverse, PreisachModel, table_search_inverse
-from ...control.pid import P_UMAX, P_UMIN, DiscretePID
+from ...control.pid import N_PARAMS, N_STATE, P_UMAX, P_UMIN, DiscretePID, pid_step
 from ...control.protocol import trajectory_reference
 from ...trajectories import Trajectory
 
@@ -74,6 +75,16 @@ class LinearFeedforward:
         """Voltage for one desired displacement [m] -> [V]."""
         return self.u_offset + float(y_desired) / self.gain
 
+    def run(self, y_desired) -> np.ndarray:
+        """Voltages for desired displacements in order, as :meth:`step` on each [V].
+
+        Parameters
+        ----------
+        y_desired : array_like, shape (N,)
+            Desired displacements [m].
+        """
+        return self.u_offset + np.asarray(y_desired, dtype=float) / self.gain
+
 
 class InverseFeedforward:
     """Inverse-Preisach feed-forward ``u_d = P^-1(y_d)`` (bisection on the current branch).
@@ -112,6 +123,17 @@ class InverseFeedforward:
         """
         return self.inverse.step(y_desired)
 
+    def run(self, y_desired) -> np.ndarray:
+        """Voltages for desired displacements in order, from the memory, as :meth:`step`
+        on each (the memory ends where those steps leave it) [V].
+
+        Parameters
+        ----------
+        y_desired : array_like, shape (N,)
+            Desired displacements [m].
+        """
+        return self.inverse.run(y_desired)
+
 
 class TableSearchFeedforward:
     """The thesis's precomputed feed-forward (Fig 7.12): table search over a known trajectory.
@@ -149,6 +171,20 @@ class TableSearchFeedforward:
         self._k += 1
         return u
 
+    def run(self, y_desired) -> np.ndarray:
+        """The precomputed voltages of the next ``len(y_desired)`` ticks, as :meth:`step`
+        on each [V].
+
+        Parameters
+        ----------
+        y_desired : array_like, shape (N,)
+            Desired displacements (ignored, as by :meth:`step`) [m].
+        """
+        n = np.asarray(y_desired).size
+        k = np.minimum(self._k + np.arange(n), self.voltages.size - 1)
+        self._k += n
+        return self.voltages[k].astype(float)
+
 
 class FeedforwardPIDController:
     """Per-axis ``u = u_ff(y_d) + u_PID(y_d, y)`` with voltage limits (thesis eq 7-9/7-10).
@@ -180,7 +216,8 @@ class FeedforwardPIDController:
     Notes
     -----
     Extra reported signals (``signals``): ``ref_<measure>``, ``u_ff_<drive>``,
-    ``u_pid_<drive>`` per axis.
+    ``u_pid_<drive>`` per axis.  :meth:`compile` gives the same law in the simulator's
+    compiled loop.
     """
 
     def __init__(self, reference: Callable[[float], np.ndarray] | Trajectory, *, dt: float,
@@ -253,6 +290,92 @@ class FeedforwardPIDController:
                 upid[a] = p.step(r[a], y[a])
             u[a] = min(max(uff[a] + upid[a], lo), hi)
         return np.concatenate([u, r[:n], uff, upid])
+
+    def _reference_rows(self, t_ticks: np.ndarray) -> np.ndarray:
+        """The references at the ticks, ``(nt, n_axes)`` [m], as :meth:`step` reads them."""
+        n = len(self.inputs)
+        t_ticks = np.asarray(t_ticks, dtype=float)
+        if isinstance(self.reference, Trajectory):
+            r = trajectory_reference(self.reference, self.inputs, axis=self.axis)(t_ticks)
+            return np.ascontiguousarray(r.T, dtype=float)
+        rows = np.empty((t_ticks.size, n))
+        for k, tk in enumerate(t_ticks):     # one call a tick: r(t) need not take arrays
+            r = np.atleast_1d(np.asarray(self.reference(tk), dtype=float))
+            if r.size < n:
+                raise StagectlInputError(f"reference(t) gave {r.size} value(s) at t = {tk:g} s, "
+                                         f"need one per axis ({n})")
+            rows[k] = r[:n]
+        return rows
+
+    def compile(self, t_ticks: np.ndarray):
+        """The compiled form for :func:`stagectl.sim.simulate` (the same law as :meth:`step`).
+
+        The feed-forward depends on the reference alone, so it is evaluated here over
+        the ticks, in order, from the feed-forward's present memory (its ``run``, or
+        ``step`` tick by tick): the inverse's memory follows the reference history
+        exactly as in the Python loop, and ends, with its ``clipped_`` count, where the
+        Python loop leaves it.  The compiled kernel adds the PIDs, whose limits follow
+        ``u_limits - u_ff`` each tick, and the total limits.
+
+        Parameters
+        ----------
+        t_ticks : ndarray, shape (nt,)
+            Times of the controller ticks [s]; the reference is sampled at them.
+
+        Returns
+        -------
+        stagectl.sim.CompiledController
+            Reference rows ``[y_d (n_axes), u_ff (n_axes)]`` per tick.
+        """
+        from ...sim import CompiledController
+
+        n = len(self.inputs)
+        r = self._reference_rows(t_ticks)
+        uff = np.zeros_like(r)
+        for a, ff in enumerate(self.feedforward or ()):
+            if hasattr(ff, "run"):
+                uff[:, a] = ff.run(np.ascontiguousarray(r[:, a]))
+            else:
+                uff[:, a] = [ff.step(v) for v in r[:, a]]
+        lo, hi = self.u_limits
+        params = np.array([n, lo, hi, 0.0 if self.pid is None else 1.0, 1.0])
+        state = np.zeros(n * _AXIS_STATE)
+        for a, p in enumerate(self.pid or ()):
+            o = a * _AXIS_STATE
+            state[o:o + N_STATE] = p.state
+            state[o + N_STATE:o + _AXIS_STATE] = p.params
+        return CompiledController(_ffpid_kernel, params, state,
+                                  np.ascontiguousarray(np.hstack([r, uff])))
+
+
+# compiled state per axis: the PID's state, then a working copy of its parameters
+# (its voltage limits move with u_ff every tick)
+_AXIS_STATE = N_STATE + N_PARAMS
+
+
+@njit(cache=True)
+def _ffpid_kernel(k, t, y, ref, state, params, u):
+    """One tick of :class:`FeedforwardPIDController` (and :class:`VoltagePlayback`):
+    ``params = [n, lo, hi, has_pid, has_signals]``, ``ref = [y_d (n), u_ff (n)]``;
+    writes ``u`` and, with signals, ``y_d, u_ff, u_pid`` after it."""
+    n = int(params[0])
+    lo = params[1]
+    hi = params[2]
+    signals = params[4] != 0.0
+    for a in range(n):
+        uff = ref[n + a]
+        upid = 0.0
+        if params[3] != 0.0:
+            o = a * _AXIS_STATE
+            pp = state[o + N_STATE:o + _AXIS_STATE]
+            pp[P_UMIN] = lo - uff
+            pp[P_UMAX] = hi - uff
+            upid = pid_step(pp, state[o:o + N_STATE], ref[a], y[a])
+        u[a] = min(max(uff + upid, lo), hi)
+        if signals:
+            u[n + a] = ref[a]
+            u[2 * n + a] = uff
+            u[3 * n + a] = upid
 
 
 def nominal_gain(model: PreisachModel, u_top: float) -> float:
@@ -363,3 +486,26 @@ class VoltagePlayback:
         """
         k = min(int(round(t / self.dt)), self.voltages.shape[0] - 1)
         return self.voltages[k].copy()
+
+    def compile(self, t_ticks: np.ndarray):
+        """The compiled form for :func:`stagectl.sim.simulate` (the voltages of
+        :meth:`step` at the ticks, as feed-forward rows of the PID + feed-forward kernel
+        without PID, limits or signals).
+
+        Parameters
+        ----------
+        t_ticks : ndarray, shape (nt,)
+            Times of the controller ticks [s].
+
+        Returns
+        -------
+        stagectl.sim.CompiledController
+        """
+        from ...sim import CompiledController
+
+        n = len(self.outputs)
+        k = np.minimum(np.rint(np.asarray(t_ticks, dtype=float) / self.dt).astype(np.int64),
+                       self.voltages.shape[0] - 1)
+        rows = np.hstack([np.zeros((k.size, n)), self.voltages[k]])
+        return CompiledController(_ffpid_kernel, np.array([n, -np.inf, np.inf, 0.0, 0.0]),
+                                  np.zeros(n * _AXIS_STATE), np.ascontiguousarray(rows))
