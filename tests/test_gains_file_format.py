@@ -82,3 +82,33 @@ def test_wrong_structure_and_unknown_controller_errors(tmp_path):
         core.read_gains_file(bad)
     with pytest.raises(StagectlInputError, match="controller 'lqr' unknown"):
         core.write_gains_file(tmp_path / "x.toml", core.GainsFile("lqr", "vcm-x", {}))
+
+
+def test_gains_file_stages_are_the_registered_stages(tmp_path, monkeypatch):
+    """The core names no stage: a gains file may be for any stage of the registry, and
+    a stage the registry does not know is refused with the registered ones listed."""
+    import ast
+    import inspect
+
+    from stagectl.stages import _registry
+
+    tree = ast.parse(inspect.getsource(core))
+    docs = {id(n.body[0].value) for n in ast.walk(tree)
+            if isinstance(n, (ast.Module, ast.FunctionDef, ast.ClassDef)) and n.body
+            and isinstance(n.body[0], ast.Expr) and isinstance(n.body[0].value, ast.Constant)}
+    code_strings = {n.value for n in ast.walk(tree)
+                    if isinstance(n, ast.Constant) and isinstance(n.value, str) and id(n) not in docs}
+    assert not code_strings & {"vcm-x", "vcm-y", "pzt-xy", "flexure-xy", "rrr"}
+    assert core.STAGES == tuple(_registry.stage_names())
+    assert {"vcm-x", "vcm-y", "pzt-xy"} <= set(core.STAGES)
+    pid = {"kp": 2e4, "ki": 1e5, "kd": 80.0, "tf": 2e-4, "dt": 1e-4}
+    with pytest.raises(StagectlInputError, match=r"stage 'toy-z' unknown \(known stages: vcm-x, "):
+        core.write_gains_file(tmp_path / "toy.toml", core.GainsFile("pid", "toy-z", pid))
+    vcm_x = _registry.get_stage("vcm-x")
+    monkeypatch.setitem(_registry._STAGES, "toy-z", dataclasses.replace(vcm_x, name="toy-z"))
+    path = core.write_gains_file(tmp_path / "toy.toml", core.GainsFile("pid", "toy-z", pid))
+    assert core.read_gains_file(path, stage="toy-z", controller="pid").pid_gains().kp == 2e4
+    assert "toy-z" in core.STAGES
+    monkeypatch.delitem(_registry._STAGES, "toy-z")
+    with pytest.raises(ModelFileError, match=r"key 'meta.stage': 'toy-z' is not one of vcm-x, "):
+        core.read_gains_file(path)

@@ -127,3 +127,146 @@ def test_table_search_feedforward_plays_the_precomputed_voltages():
     assert u[-1] == u[-2]                     # held after the last tick
     ff.reset()
     assert ff.step(0.0) == u[0]
+
+
+# --- the compiled form (FeedforwardPIDController.compile, VoltagePlayback.compile) -----------
+# Cross-check between two independent paths: the simulator's Python loop calls step() per
+# tick (the feed-forward's memory driven sample by sample); the compiled loop evaluates the
+# feed-forward over the tick grid up front and runs the PID in a numba kernel.  Same law,
+# same arithmetic: agreement to 1e-12 relative (one axis: to the bit).
+
+def _pzt_loop_parts(axes=("x",)):
+    from stagectl.stages.pzt_xy.params import load_pzt
+    from stagectl.stages.pzt_xy.plants import pzt_xy_plant, smooth_preisach_model
+
+    p, _ = load_pzt()
+    dt = 1.0 / p.control.sample_rate
+    model = smooth_preisach_model(p.hysteresis, n_cells=10)   # a model that is not the plant
+    return p, dt, model, pzt_xy_plant(pzt_params=p, axes=axes, dt=dt)
+
+
+def _sine(t, phase=0.0):
+    return 2e-6 + 6e-6 * (1.0 - np.cos(2.0 * np.pi * 2.0 * t + phase))
+
+
+def _assert_paths_agree(a, b, names):
+    for k in names:
+        np.testing.assert_allclose(a[k], b[k], rtol=1e-12, atol=1e-12 * np.max(np.abs(b[k])),
+                                   err_msg=k)
+
+
+@pytest.mark.parametrize("kind", CONTROLLER_KINDS)
+def test_compiled_feedforward_pid_agrees_with_the_python_loop(kind):
+    from stagectl.sim import simulate
+
+    p, dt, model, plant = _pzt_loop_parts()
+    c = p.control
+    runs, ffs = [], []
+    for compiled in (False, True):
+        ctrl = make_pzt_controller(kind, lambda t: np.array([_sine(t)]), dt=dt, model=model,
+                                   measure=["x"], drive=["u_x"], kp=c.kp, ki=c.ki, kd=c.kd,
+                                   tf=c.tf, u_limits=(0.0, c.voltage_limit))
+        assert hasattr(ctrl, "compile")
+        runs.append(simulate(plant, ctrl, 0.4, rng=np.random.default_rng(7),
+                             record_states=False, compiled=compiled))
+        ffs.append(ctrl.feedforward)
+    py, cc = runs
+    names = ["x", "u_x", "ref_x", "u_ff_u_x", "u_pid_u_x"]
+    _assert_paths_agree(cc, py, names)
+    for k in names:                                   # one axis: the very same numbers
+        assert np.array_equal(cc[k], py[k]), k
+    if kind in ("feedforward", "pid+ff"):
+        assert np.ptp(py["u_ff_u_x"]) > 10.0         # the inverse really works the run
+        # the inverse's memory ends where the Python loop leaves it
+        (a,), (b,) = ffs
+        ma, mb = a.inverse.model, b.inverse.model
+        d = int(ma._depth[0])
+        assert d == int(mb._depth[0]) and np.array_equal(ma._stack[:d + 1], mb._stack[:d + 1])
+        assert a.clipped_ == b.clipped_
+    if kind in ("pid", "pid+ff"):
+        assert np.ptp(py["u_pid_u_x"]) > 1.0
+
+
+@pytest.mark.parametrize("kind", ["open-loop", "pid+ff"])
+def test_compiled_feedforward_pid_agrees_on_two_axes_with_the_limits_active(kind):
+    """Two axes; a reference beyond the stage's reach drives the total limits (and the
+    PID limits, moving with u_ff) into action."""
+    from stagectl.sim import simulate
+
+    p, dt, model, plant = _pzt_loop_parts(("x", "y"))
+    c = p.control
+    ref = lambda t: np.array([_sine(t), 3.0 * _sine(t, 1.0)])   # noqa: E731
+    runs = [simulate(plant, make_pzt_controller(kind, ref, dt=dt, model=model,
+                                                measure=["x", "y"], drive=["u_x", "u_y"],
+                                                kp=c.kp, ki=c.ki, kd=c.kd, tf=c.tf,
+                                                u_limits=(0.0, c.voltage_limit)),
+                         0.4, rng=np.random.default_rng(8), record_states=False,
+                         compiled=compiled) for compiled in (False, True)]
+    py, cc = runs
+    assert np.max(py["u_y"]) == c.voltage_limit       # the limit is reached
+    if kind == "open-loop":
+        assert np.max(py["u_ff_u_y"]) > 1.2 * c.voltage_limit
+    names = [f"{s}{a}" for a in "xy" for s in ("", "u_", "ref_", "u_ff_u_", "u_pid_u_")]
+    _assert_paths_agree(cc, py, names)
+    for k in ("ref_x", "ref_y", "u_ff_u_x", "u_ff_u_y"):   # the feed-forward: to the bit
+        assert np.array_equal(cc[k], py[k]), k
+
+
+def test_compiled_table_search_and_playback_agree_with_the_python_loop():
+    from stagectl.sim import simulate
+
+    p, dt, model, plant = _pzt_loop_parts()
+    ticks = np.arange(int(round(0.3 / dt)) + 1) * dt
+    runs = []
+    for compiled in (False, True):
+        ff = TableSearchFeedforward(model, _sine(ticks[:-50]), nominal_gain=nominal_gain(model, 70.0),
+                                    u_limits=(0.0, 70.0))        # held after its last tick
+        ctrl = FeedforwardPIDController(lambda t: np.array([_sine(t)]), dt=dt, measure=["x"],
+                                        drive=["u_x"], feedforward=[ff], u_limits=(0.0, 70.0))
+        play = VoltagePlayback(np.linspace(0.0, 60.0, 200), dt=dt, drive=["u_x"], measure=["x"])
+        runs.append([simulate(plant, c, 0.3, rng=np.random.default_rng(9), record_states=False,
+                              compiled=compiled) for c in (ctrl, play)])
+    for py, cc in zip(*runs):
+        for k in py.signals.keys() | {"x", "u_x"}:
+            assert np.array_equal(cc[k], py[k]), k
+    assert runs[1][1]["u_x"][-1] == 60.0                      # playback holds its last voltage
+
+
+def test_feedforward_run_is_step_on_each_sample():
+    m = pzt_like_model()
+    lo, hi = m.output_range
+    yd = lo + (hi - lo) * np.abs(np.sin(np.linspace(0.0, 9.0, 400))) ** 1.5
+    yd[::37] = hi * 1.1                                        # some clipped samples
+    for make in (lambda: InverseFeedforward(m, u_limits=(0, 75)),
+                 lambda: LinearFeedforward(1e-7, u_offset=2.0),
+                 lambda: TableSearchFeedforward(m, yd[:300], nominal_gain=nominal_gain(m, 75.0),
+                                                u_limits=(0.0, 75.0))):
+        a, b = make(), make()
+        u_step = np.array([a.step(v) for v in yd])
+        u_run = np.concatenate([b.run(yd[:150]), b.run(yd[150:])])   # in two pieces
+        assert np.array_equal(u_run, u_step), type(a).__name__
+        assert a.clipped_ == b.clipped_
+    assert a.clipped_ == 0 and InverseFeedforward(m, u_limits=(0, 75)).run(yd).size == yd.size
+
+
+def test_compile_uses_step_of_a_feedforward_without_run_and_checks_the_reference():
+    class Doubler:                                   # the protocol's minimum: reset, step
+        def reset(self):
+            self.n = 0
+
+        def step(self, y):
+            self.n += 1
+            return 2e6 * y + self.n
+
+    ff = Doubler()
+    ctrl = FeedforwardPIDController(lambda t: np.array([t * 1e-6]), dt=0.1, measure=["x"],
+                                    drive=["u_x"], feedforward=[ff], u_limits=(0.0, 75.0))
+    ctrl.reset()
+    cc = ctrl.compile(np.arange(4) * 0.1)
+    np.testing.assert_allclose(cc.ref[:, 1], 2.0 * np.arange(4) * 0.1 + [1, 2, 3, 4], rtol=1e-15)
+    assert ff.n == 4
+    bad = FeedforwardPIDController(lambda t: np.array([t]), dt=0.1, measure=["x", "y"],
+                                   drive=["u_x", "u_y"])
+    with pytest.raises(StagectlInputError, match=r"gave 1 value\(s\) at t = 0 s, need one per "
+                                                 r"axis \(2\)"):
+        bad.compile(np.arange(3) * 0.1)

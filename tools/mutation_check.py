@@ -110,6 +110,7 @@ MODULE_TESTS = {
                                                  "tests/test_workspace.py"],
     "stagectl/kinematics/workspace.py": ["tests/test_workspace.py", "tests/test_kinematics.py"],
     "stagectl/estimation/kalman.py": ["tests/test_estimation.py"],
+    "stagectl/stages/pzt_xy/feedforward.py": ["tests/test_pzt_control.py"],
 }
 
 _K = "stagectl/sim/_kernel.py"
@@ -130,6 +131,7 @@ _ME = "stagectl/stages/flexure_xy/mechanisms.py"
 _J = "stagectl/kinematics/constant_jacobian.py"
 _W = "stagectl/kinematics/workspace.py"
 _KF = "stagectl/estimation/kalman.py"
+_FF = "stagectl/stages/pzt_xy/feedforward.py"
 
 MUTATIONS = [
     # --- simulator kernel: friction time-stepping, quantisation, saturation
@@ -173,6 +175,11 @@ MUTATIONS = [
     Mutation("P6", _P, "d = (tf * state[S_D] + params[P_KD] * (ed - state[S_ED])) / (tf + h)",
              "d = (tf * state[S_D] + params[P_KD] * (ed - state[S_ED])) / (tf + 2 * h)",
              "derivative filter discretisation"),
+    # --- PZT PID + feed-forward, compiled form
+    Mutation("FF1", _FF, "pp[P_UMIN] = lo - uff", "pp[P_UMIN] = lo",
+             "compiled PID's lower limit does not follow the feed-forward"),
+    Mutation("FF2", _FF, "u[a] = min(max(uff + upid, lo), hi)", "u[a] = uff + upid",
+             "compiled total command not limited"),
     # --- cascade kernel
     Mutation("C1", _C, "(iref < -imax and xr - x < 0.0)", "(iref < -imax and xr - x > 0.0)",
              "cascade anti-windup at the negative current limit inverted"),

@@ -43,7 +43,6 @@ __all__ = ["GainsFile", "GainsFormat", "register_gains_format", "gains_format",
            "PID_UNITS", "FORMAT", "STAGES"]
 
 FORMAT = "stagectl-gains"
-STAGES = ("vcm-x", "vcm-y", "pzt-xy")
 # names that moved to the VCM stage package, still importable from here
 _MOVED = {"CASCADE_UNITS": "stagectl.stages.vcm_xy.gains_file",
           "CASCADE_OPTIONAL": "stagectl.stages.vcm_xy.gains_file",
@@ -54,6 +53,8 @@ _MOVED = {"CASCADE_UNITS": "stagectl.stages.vcm_xy.gains_file",
 def __getattr__(name):
     if name == "CONTROLLERS":        # the registered controller structures
         return tuple(_known_controllers())
+    if name == "STAGES":             # the registered stages
+        return tuple(_known_stages())
     if name in _MOVED:
         import importlib
 
@@ -149,6 +150,12 @@ def _known_controllers() -> list[str]:
     return sorted(_FORMATS)
 
 
+def _known_stages() -> list[str]:
+    from ..stages._registry import stage_names
+
+    return stage_names()
+
+
 @dataclass
 class GainsFile:
     """A gains file's content.
@@ -158,7 +165,8 @@ class GainsFile:
     controller : str
         A registered controller structure (:func:`gains_format`): ``"pid"``, ``"cascade"``.
     stage : str
-        One of :data:`STAGES`.
+        A registered stage (:func:`stagectl.stages.stage_names`; the module's
+        ``STAGES`` lists them).
     gains : dict
         ``{field: SI value}`` (plus the structure's text fields, :attr:`GainsFormat.text`).
     meta, tuning, verified : dict
@@ -248,8 +256,9 @@ def write_gains_file(path: str | Path, gf: GainsFile, *, source: str = "stagectl
     source : str
         The ``source`` text of every gain entry.
     """
-    if gf.stage not in STAGES:
-        raise StagectlInputError(f"gains file: controller {gf.controller!r} / stage {gf.stage!r} unknown")
+    if gf.stage not in _known_stages():
+        raise StagectlInputError(f"gains file: controller {gf.controller!r} / stage {gf.stage!r} "
+                                 f"unknown (known stages: {', '.join(_known_stages())})")
     fmt = gains_format(gf.controller)
     meta = {"format": FORMAT, "version": 1, "controller": gf.controller, "stage": gf.stage,
             "written": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"), **gf.meta}
@@ -313,8 +322,9 @@ def read_gains_file(path: str | Path, *, stage: str | None = None,
     if fmt is None:
         raise ModelFileError(path, "meta.controller",
                              f"{ctrl!r} is not one of {', '.join(_known_controllers())}")
-    if stg not in STAGES:
-        raise ModelFileError(path, "meta.stage", f"{stg!r} is not one of {', '.join(STAGES)}")
+    if stg not in _known_stages():
+        raise ModelFileError(path, "meta.stage",
+                             f"{stg!r} is not one of {', '.join(_known_stages())}")
     if stage is not None and stg != stage:
         raise StagectlInputError(f"gains file {path} is for stage {stg} ({ctrl} controller), "
                                  f"not for {stage}: tune {stage} or pick its gains file")
