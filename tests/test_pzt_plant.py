@@ -298,3 +298,29 @@ def test_named_flexure_file_missing_or_unreadable_names_both_files(tmp_path):
     f.write_text(f.read_text().replace('unit = "-"', 'unit = "m"', 1))
     with pytest.raises(ModelFileError, match=r"key 'flexure_model': unit 'm' must be '-'"):
         load_pzt(f)
+
+
+def test_one_axis_check_for_the_pzt_stage(params):
+    """The PZT entry points refuse unknown, repeated or missing axes through the stage
+    packages' one check (stagectl.stages.check_axis/check_axes), the VCM stage's too."""
+    from stagectl.stages import check_axes, check_axis
+    from stagectl.stages.pzt_xy.loops import pzt_pid_loops
+    from stagectl.stages.pzt_xy.plants import pzt_actuator_elements, pzt_xy_plant
+    from stagectl.stages.vcm_xy import plants as vcm_plants
+
+    assert vcm_plants.check_axis is check_axis
+    with pytest.raises(StagectlInputError, match="axis must be 'x' or 'y', got 'z'"):
+        pzt_actuator_elements(params, "z")
+    for bad in (("x", "z"), (), ("x", "x")):
+        for call in (lambda: pzt_xy_plant(pzt_params=params, axes=bad),
+                     lambda: pzt_pid_loops(params, axes=bad), lambda: check_axes(bad)):
+            with pytest.raises(StagectlInputError,
+                               match=r"axes must be 'x' and/or 'y', got \(.*\)"):
+                call()
+    assert check_axes(["y", "x"]) == ("y", "x")
+    # a stage of other axes gives the same message with its own names
+    assert check_axis("z", axes=("x", "y", "z")) == "z"
+    with pytest.raises(StagectlInputError, match=r"stage\.axis must be 'x', 'y' or 'z', got 'w'"):
+        check_axis("w", "stage.axis", axes=("x", "y", "z"))
+    with pytest.raises(StagectlInputError, match=r"axes must be 'theta' and/or 'x', got \('y',\)"):
+        check_axes(("y",), known=("theta", "x"))

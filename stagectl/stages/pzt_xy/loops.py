@@ -13,6 +13,7 @@ from ...analysis.margins import evaluate, lightly_damped_modes
 from ...analysis.systems import delay, rename, sampled, subsystem
 from ...control.pid import DiscretePID
 from ...errors import StagectlInputError
+from .._axes import check_axes
 
 __all__ = ["pzt_pid_loops"]
 
@@ -62,9 +63,7 @@ def pzt_pid_loops(pzt=None, flexure=None, *, axes=("x", "y"), notch_hz: float | 
     fp = flexure if flexure is not None else load_pzt_flexure(pp)
     c = pp.control
     dt = 1.0 / c.sample_rate
-    axes = tuple(axes)
-    if not axes or any(a not in ("x", "y") for a in axes):
-        raise StagectlInputError(f"axes must be 'x' and/or 'y', got {axes}")
+    axes = check_axes(axes)
     if hysteresis_gain is None:
         hysteresis_gain = nominal_gain(smooth_preisach_model(pp.hysteresis), c.voltage_limit)
     if not (math.isfinite(hysteresis_gain) and hysteresis_gain > 0):

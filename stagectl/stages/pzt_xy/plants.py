@@ -55,6 +55,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ...errors import StagectlInputError
+from .._axes import check_axes, check_axis
 from ...nonlinear.preisach import PreisachModel, density_to_everett
 from .params import (AmplifierParams, CreepParams, PztStageParams, StackHysteresisParams,
                           TrueHysteresisParams)
@@ -636,8 +637,7 @@ def pzt_actuator_elements(p: PztStageParams, axis: str, dt: float | None = None,
     creep : bool
         Include the model file's log creep.
     """
-    if axis not in ("x", "y"):
-        raise StagectlInputError(f"axis must be 'x' or 'y', got {axis!r}")
+    check_axis(axis)
     act = pzt_actuator(p, dt, creep=creep)
     return act.elements(f"u_{axis}", f"d_{axis}")
 
@@ -687,9 +687,7 @@ def pzt_xy_plant(flexure_params=None, pzt_params: PztStageParams | None = None, 
     from .params import load_pzt
 
     pp = pzt_params if pzt_params is not None else load_pzt()[0]
-    axes = tuple(axes)
-    if not axes or len(set(axes)) != len(axes) or any(a not in ("x", "y") for a in axes):
-        raise StagectlInputError(f"axes must be 'x' and/or 'y', got {axes}")
+    axes = check_axes(axes)
     bare = pzt_flexure_plant(flexure_params, pp, noise=noise, damping_ratio=damping_ratio)
     els = [e for a in axes for e in pzt_actuator_elements(pp, a, dt, creep=creep)]
     return SampledPlant(bare.sys, elements=els, noise_std=bare.noise_std or None)

@@ -36,6 +36,7 @@ from ...errors import StagectlInputError
 from ...nonlinear.friction import StribeckFriction
 from .params import VcmStageParams
 from ...sim import SampledPlant
+from .._axes import check_axis
 
 __all__ = ["vcm_x_axis", "vcm_y_axis", "vcm_drive", "vcm_axis_with_drive",
            "vcm_sampled_plant", "vcm_axis_matrices", "vcm_dc_gains", "AXES", "check_axis"]
@@ -45,22 +46,6 @@ _INPUTS = ["U", "F_coil", "F_table"]
 _OUTPUTS = ["pos_table", "vel_table", "i_coil", "vel_coil"]
 _STATES = {"x": ["p2_flux", "p6_coil", "q9_K1", "p12_table", "pos_table"],
            "y": ["p2_flux", "p6_coil", "q9_K1", "p12_fin", "q15_Keq", "p18_table", "pos_table"]}
-
-
-def check_axis(axis: str, where: str = "axis") -> str:
-    """Return ``axis`` if it is an axis of the stage (:data:`AXES`), else raise
-    :class:`~stagectl.errors.StagectlInputError` naming ``where``.
-
-    Parameters
-    ----------
-    axis : str
-        The axis name given.
-    where : str
-        What the axis was given as, for the message (an argument, a file's key).
-    """
-    if axis not in AXES:
-        raise StagectlInputError(f"{where} must be 'x' or 'y', got '{axis}'")
-    return axis
 
 
 def vcm_axis_matrices(p: VcmStageParams, axis: str, *, drive: bool = False):
