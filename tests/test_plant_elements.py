@@ -310,7 +310,10 @@ def test_pzt_in_loop_equals_the_wrapper_path(pzt, axes):
                  rng=np.random.default_rng(3))
     plant = pzt_xy_plant(pzt_params=pzt, axes=axes)
     assert [s for s in plant.input_names if s.startswith("u_")] == [f"u_{x}" for x in axes]
-    b = simulate(plant, _pzt_controller(pzt, n), 0.25, rng=np.random.default_rng(3))
+    # the Python loop, as for the wrapper (the compiled loop sums the 2-axis plant in
+    # another order: tests/test_pzt_control.py compares the two paths)
+    b = simulate(plant, _pzt_controller(pzt, n), 0.25, rng=np.random.default_rng(3),
+                 compiled=False)
     for ax in axes:
         for k in ("x", "y", f"u_{ax}", f"d_{ax}", f"v_amp_d_{ax}"):
             np.testing.assert_array_equal(a[k], b[k], err_msg=k)

@@ -22,6 +22,10 @@ compares (Figs 8.15-8.18):
 ``pid``         ``u_PID`` only                             Fig 8.17
 ``pid+ff``      ``P^-1(y_d) + u_PID`` (eq 7-9)             Fig 8.18
 ==============  =========================================  ===================
+
+The feed-forward depends on the desired displacement alone, so the controller's
+``compile`` evaluates it over the whole run up front and the simulator's compiled loop
+runs the PIDs; the Python loop (``step``) and the compiled loop give the same run.
 """
 
 from __future__ import annotations
