@@ -270,3 +270,21 @@ def test_compile_uses_step_of_a_feedforward_without_run_and_checks_the_reference
     with pytest.raises(StagectlInputError, match=r"gave 1 value\(s\) at t = 0 s, need one per "
                                                  r"axis \(2\)"):
         bad.compile(np.arange(3) * 0.1)
+
+
+def test_compiled_feedforward_pid_with_a_trajectory_reference_agrees_with_the_python_loop():
+    # compile() evaluates a Trajectory over the ticks at once, step() one tick at a time
+    from stagectl.sim import simulate
+    from stagectl.trajectories import ParabolicMove
+
+    p, dt, model, plant = _pzt_loop_parts()
+    c = p.control
+    move = ParabolicMove(2e-6, 12e-6, duration=0.1)
+    move.axes = ("x",)
+    runs = [simulate(plant, make_pzt_controller("pid+ff", move, dt=dt, model=model,
+                                                measure=["x"], drive=["u_x"], kp=c.kp, ki=c.ki,
+                                                kd=c.kd, tf=c.tf, u_limits=(0.0, c.voltage_limit)),
+                     0.15, rng=np.random.default_rng(5), record_states=False, compiled=compiled)
+            for compiled in (False, True)]
+    _assert_paths_agree(runs[1], runs[0], ["x", "u_x", "ref_x", "u_ff_u_x", "u_pid_u_x"])
+    assert runs[0]["ref_x"][-1] == 12e-6
