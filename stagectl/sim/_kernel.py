@@ -23,11 +23,13 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 
 import numpy as np
 from numba import njit
 
 from ..nonlinear.friction import stribeck_update
+from ._cache import compile_generated
 from ..plants.elements import V_STICK
 
 __all__ = ["advance", "measure", "kernels", "V_STICK", "ElementLayout"]
@@ -200,7 +202,7 @@ def _run_batch_source(n: int, ny: int, nu: int, nd: int, lay: ElementLayout) -> 
     forces, inputs, sensors, ue_src, nrec, ny_lti, u_direct, dfree = lay
     nf, nue, nud = len(forces), len(ue_src), len(u_direct)
     put = _Src()
-    put("def run_batch(kernel, Ad, Bu, Bf, Bdist, C, meas_idx, quant, noise, ulo, uhi, fvel, "
+    put("def run_batch(Ad, Bu, Bf, Bdist, C, meas_idx, quant, noise, ulo, uhi, fvel, "
         "fr, dist, x0, cparams, cstate, ref, nsub, Tc, nu, out_y, out_ym, out_u, out_x, "
         "eparams, estate, out_e, b0, b1):", 0)
     put("nt = out_y.shape[1]", 1)
@@ -277,14 +279,16 @@ def _run_batch_source(n: int, ny: int, nu: int, nd: int, lay: ElementLayout) -> 
     return put.text()
 
 
-def _compile(source: str, name: str, label: str, lay: ElementLayout):
+def _compile(source: str, name: str, label: str, lay: ElementLayout, kernel=None):
     forces, inputs, sensors = lay[0], lay[1], lay[2]
-    ns = {"_stick_slip": _stick_slip, "_pick": _pick, "measure": measure, "np": np}
-    ns.update({f"force{j}": e[0] for j, e in enumerate(forces)})
-    ns.update({f"inel{j}": e[0] for j, e in enumerate(inputs)})
-    ns.update({f"senel{j}": e[0] for j, e in enumerate(sensors)})
-    exec(compile(source, f"<stagectl.sim {label}>", "exec"), ns)
-    return njit(nogil=True)(ns[name])
+    refs = {"_stick_slip": _stick_slip, "_pick": _pick, "measure": measure}
+    refs.update({f"force{j}": e[0] for j, e in enumerate(forces)})
+    refs.update({f"inel{j}": e[0] for j, e in enumerate(inputs)})
+    refs.update({f"senel{j}": e[0] for j, e in enumerate(sensors)})
+    if kernel is not None:
+        refs["kernel"] = kernel
+    used = {k: v for k, v in refs.items() if re.search(rf"\b{k}\(", source)}
+    return compile_generated(source, name, used, label, nogil=True)
 
 
 @functools.lru_cache(maxsize=None)
@@ -302,8 +306,9 @@ def _advance_kernel(n: int, forces: tuple):
 
 
 @functools.lru_cache(maxsize=None)
-def kernels(n: int, nf: int, ny: int, nu: int, nd: int, layout: ElementLayout | None = None):
-    """Compiled closed-loop batch runner for one plant shape.
+def kernels(n: int, nf: int, ny: int, nu: int, nd: int, layout: ElementLayout | None = None,
+            kernel=None):
+    """Compiled closed-loop batch runner for one plant shape and controller kernel.
 
     Parameters
     ----------
@@ -314,26 +319,34 @@ def kernels(n: int, nf: int, ny: int, nu: int, nd: int, layout: ElementLayout | 
         Controller outputs (limited) and free (disturbance) inputs of the LTI part.
     layout : ElementLayout, optional
         The plant's elements; default ``nf`` Stribeck frictions and nothing else.
+    kernel : numba dispatcher
+        The controller's kernel (:class:`stagectl.sim.CompiledController`), called
+        once per tick.
 
     Returns
     -------
     numba dispatcher
-        ``run_batch(kernel, Ad, Bu, Bf, Bdist, C, meas_idx, quant, noise, ulo, uhi, fvel,
-        fr, dist, x0, cparams, cstate, ref, nsub, Tc, nu, out_y, out_ym, out_u, out_x,
+        ``run_batch(Ad, Bu, Bf, Bdist, C, meas_idx, quant, noise, ulo, uhi, fvel, fr,
+        dist, x0, cparams, cstate, ref, nsub, Tc, nu, out_y, out_ym, out_u, out_x,
         eparams, estate, out_e, b0, b1)``: the closed-loop runs ``b0 <= b < b1`` of a
         batch, run ``b`` using index ``b`` of every batched array (index 0 of arrays
         with a leading dimension of 1).  ``Bu`` holds the columns of the LTI inputs the
-        controller drives, then those the input elements drive.  Generated source as :func:`_advance_kernel`,
-        the state kept in scalars across ticks.  Releases the GIL, so disjoint ranges
-        of one batch run in parallel threads.  Compiled on first use, once per process
-        (numba caches neither generated functions nor functions taking a dispatcher
-        argument).
+        controller drives, then those the input elements drive.  Generated source as
+        :func:`_advance_kernel`, the state kept in scalars across ticks, the controller
+        kernel and the elements' updates called as globals.  Releases the GIL, so
+        disjoint ranges of one batch run in parallel threads.  Built once per process
+        for each generated source; cached on disk when every function it compiles in
+        is a top-level function of stagectl (:mod:`stagectl.sim._cache`: keyed on the
+        source of the whole package, so an edit anywhere cannot leave stale code).
     """
+    if not hasattr(kernel, "py_func"):
+        raise ValueError(f"kernel must be a numba dispatcher (numba.njit), got {kernel!r}")
     lay = ElementLayout.friction_only(nf, ny, nu, nd) if layout is None else layout
     if len(lay[0]) != nf:
         raise ValueError("layout and nf disagree on the force elements")
     return _compile(_run_batch_source(int(n), int(ny), int(nu), int(nd), lay),
-                    "run_batch", f"run_batch n={n} nf={nf} ny={ny} nu={nu} nd={nd}", lay)
+                    "run_batch", f"run_batch n={n} nf={nf} ny={ny} nu={nu} nd={nd}", lay,
+                    kernel)
 
 
 def advance(x, ud, Ad, Bf, Cv, W, fr, nsub, f, work, forces=None):

@@ -344,9 +344,9 @@ def simulate(plant: SampledPlant, controller, t_final: float, *, substeps: int =
         ref = _batch3(cc.ref)
         if ref.shape[1] != nt:
             raise StagectlInputError(f"controller reference has {ref.shape[1]} ticks, need {nt}")
-        run_batch = kernels(*w.kernel_shape)
+        run_batch = kernels(*w.kernel_shape, cc.kernel)
         def args(ref_rows):
-            return (cc.kernel, Ad, Bu, Bf, Bdist, plant.C, meas_idx, quant, noise, lo, hi,
+            return (Ad, Bu, Bf, Bdist, plant.C, meas_idx, quant, noise, lo, hi,
                     f_vel, fr, dist, x0a, cparams, cstate, ref_rows, int(substeps), Tc, nu,
                     out_y, out_ym, out_u, out_x, w.eparams, w.estate, out_e)
         nthreads = min(nb, _threads(threads))

@@ -1,0 +1,210 @@
+"""A disk cache for generated numba kernels that cannot go stale.
+
+numba's ``cache=True`` keys a compiled function on the source of its own file only: a
+function it compiles in from another module (a controller kernel, a plant element's
+update, the friction law) is not part of the key, so after an edit there a warm cache
+would run the old code.  The simulator's loops are generated per plant shape and
+compile in such functions, so they are cached here in a way that is keyed on all of
+them:
+
+- the generated source names every function it calls as a module global imported by
+  its qualified name (``from stagectl.nonlinear.friction import stribeck_update``), so
+  the compiled code depends on nothing but importable source;
+- it is written to a module file whose directory is named by a hash of every ``.py``
+  file of the stagectl package (:func:`source_key`), and whose name is a hash of the
+  generated source itself, then imported and compiled with ``cache=True``.  Any edit of
+  any stagectl source gives a new directory, so a new module and a new compilation.
+
+A source that calls a function from outside the stagectl package (a user's controller
+kernel or plant element, which may in turn call anything) is not written to disk: it
+is compiled in memory once per process, as numba does for any function without
+``cache=True``.
+
+Where the modules go: ``$STAGECTL_KERNEL_CACHE`` if set (``0``, ``off`` or ``none``
+turn the disk cache off), else ``$NUMBA_CACHE_DIR/stagectl-kernels``, else the user's
+cache directory (``$XDG_CACHE_HOME/stagectl/kernels``, by default
+``~/.cache/stagectl/kernels``).  A directory that cannot be written turns the disk cache
+off for the process.
+
+This module imports nothing from stagectl or numba at module level, so that a test
+configuration can load it on its own to key its numba cache the same way.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import importlib.util
+import os
+import sys
+import tempfile
+import threading
+from pathlib import Path
+
+__all__ = ["source_key", "kernel_dir", "compile_generated"]
+
+_PACKAGE = Path(__file__).resolve().parents[1]          # the stagectl package folder
+_OFF = {"0", "off", "none", "no", "false"}
+_LOCK = threading.Lock()
+_COMPILED: dict = {}                                    # (source, refs) -> dispatcher
+
+
+@functools.lru_cache(maxsize=None)
+def _package_key(package: str) -> str:
+    h = hashlib.sha256()
+    root = Path(package)
+    for path in sorted(root.rglob("*.py")):
+        rel = path.relative_to(root).as_posix()
+        if "__pycache__" in rel:
+            continue
+        h.update(rel.encode() + b"\0")
+        h.update(path.read_bytes())
+        h.update(b"\0")
+    return h.hexdigest()
+
+
+def source_key(package: str | os.PathLike | None = None) -> str:
+    """Hash of every ``.py`` file (path and content) of a package folder.
+
+    Parameters
+    ----------
+    package : path, optional
+        The package folder; default the stagectl package this module belongs to.
+
+    Returns
+    -------
+    str
+        A hex digest; it changes with any edit, addition or removal of a source file.
+        Computed once per process and folder.
+    """
+    return _package_key(str(Path(package).resolve() if package else _PACKAGE))
+
+
+def kernel_dir() -> Path | None:
+    """The folder of this source version's generated kernel modules, or None when the
+    disk cache is off (see the module text).
+
+    Returns
+    -------
+    pathlib.Path or None
+    """
+    env = os.environ.get("STAGECTL_KERNEL_CACHE", "").strip()
+    if env.lower() in _OFF:
+        return None
+    if env:
+        root = Path(env)
+    elif os.environ.get("NUMBA_CACHE_DIR"):
+        root = Path(os.environ["NUMBA_CACHE_DIR"]) / "stagectl-kernels"
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"),
+                                                                ".cache")
+        root = Path(base) / "stagectl" / "kernels"
+    return root / f"src-{source_key()[:20]}"
+
+
+def _import_name(obj) -> tuple[str, str] | None:
+    """``(module, name)`` under which ``obj`` (a numba dispatcher) is a top-level global of
+    a stagectl module, or None."""
+    py_func = getattr(obj, "py_func", None)
+    if py_func is None:
+        return None
+    mod_name, name = getattr(py_func, "__module__", None), getattr(py_func, "__qualname__", "")
+    module = sys.modules.get(mod_name or "")
+    if module is None or "." in name or getattr(module, name, None) is not obj:
+        return None
+    try:
+        Path(module.__file__).resolve().relative_to(_PACKAGE)
+    except (TypeError, ValueError, AttributeError):
+        return None                         # outside the package: not covered by the key
+    return mod_name, name
+
+
+def _write_once(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` unless it holds it already (atomic rename)."""
+    if path.is_file() and path.read_text(encoding="utf-8") == text:
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _module_source(source: str, name: str, imports: dict, label: str, options: str) -> str:
+    lines = [f'"""Generated by stagectl: {label}."""', "import numpy as np",
+             "from numba import njit"]
+    for alias, (mod, attr) in sorted(imports.items()):
+        lines.append(f"from {mod} import {attr} as {alias}" if attr != alias
+                     else f"from {mod} import {attr}")
+    decorated = source.replace(f"def {name}(", f"@njit({options})\ndef {name}(", 1)
+    return "\n".join(lines) + "\n\n\n" + decorated
+
+
+def compile_generated(source: str, name: str, refs: dict, label: str, *,
+                      nogil: bool = False):
+    """The numba dispatcher of the generated function ``name`` in ``source``.
+
+    Parameters
+    ----------
+    source : str
+        Source of one top-level function (no decorator); it may use ``np`` (numpy) and
+        the names of ``refs`` as globals.
+    name : str
+        The function's name.
+    refs : dict
+        ``{global name: numba dispatcher}`` the source calls.
+    label : str
+        What the function is (in the generated module's text and in-memory file name).
+    nogil : bool
+        Compile with ``nogil=True``.
+
+    Returns
+    -------
+    numba dispatcher
+        Built once per process for each source and set of ``refs``; cached on disk
+        (loaded instead of compiled in a later process) when every one of ``refs`` is
+        a top-level function of a stagectl module and the disk cache is on.
+    """
+    key = (source, name, tuple(sorted((k, id(v)) for k, v in refs.items())), nogil)
+    with _LOCK:
+        hit = _COMPILED.get(key)
+        if hit is not None:
+            return hit[0]
+        from numba import njit
+
+        imports = {alias: _import_name(obj) for alias, obj in refs.items()}
+        folder = kernel_dir() if all(imports.values()) else None
+        fn = None
+        if folder is not None:
+            options = "cache=True" + (", nogil=True" if nogil else "")
+            text = _module_source(source, name, imports, label, options)
+            digest = hashlib.sha256(text.encode()).hexdigest()[:24]
+            path = folder / f"k_{digest}.py"
+            try:
+                _write_once(path, text)
+            except OSError:
+                folder = None                       # not writable: in memory instead
+            else:
+                # registered under its own name: numba finds a function's globals (and a
+                # cached function's environment) through its module in sys.modules
+                mod_name = f"_stagectl_kernel_{digest}"
+                module = sys.modules.get(mod_name)
+                if module is None:
+                    spec = importlib.util.spec_from_file_location(mod_name, path)
+                    module = importlib.util.module_from_spec(spec)
+                    sys.modules[mod_name] = module
+                    spec.loader.exec_module(module)
+                fn = getattr(module, name)
+        if fn is None:
+            import numpy
+
+            ns = {"np": numpy} | dict(refs)
+            exec(compile(source, f"<stagectl.sim {label}>", "exec"), ns)
+            fn = njit(nogil=nogil)(ns[name])
+        _COMPILED[key] = (fn, tuple(refs.values()))   # the refs kept alive with their ids
+        return fn
