@@ -1,47 +1,89 @@
-"""Root pytest configuration: a fresh compiled-code cache for every test run.
+"""Root pytest configuration: a compiled-code cache keyed on the package's source.
 
 numba's ``cache=True`` keys a cached kernel on its own source file only.  A kernel
 loaded from a cache written before an edit to a function it compiles in (from another
 module) would run the old code, so the tests would not test the working tree.  This
 file is loaded by pytest before any test module imports stagectl (hence numba), and
-points ``NUMBA_CACHE_DIR`` at a new temporary directory, removed at exit.
+points ``NUMBA_CACHE_DIR`` at a directory named by a hash of every ``.py`` file of the
+stagectl package (:func:`stagectl.sim._cache.source_key`, the key of the simulator's
+own kernel cache), under ``.pytest_cache/`` of the repository:
 
-Under pytest-xdist (``-n 2``) the controlling process makes the directory and its
-workers (its direct children, started after this file ran there) share it, so a kernel
-one worker compiled and cached is loaded by the other instead of compiled again; it is
-still new for the run.
+- an edit of any stagectl source gives a new directory, so every kernel is compiled
+  afresh from the code under test;
+- a second run on unchanged sources loads the kernels the first one compiled, and the
+  pytest-xdist workers of a run (``-n 2``) share them.
+
+Older directories are removed (the newest few are kept).  ``STAGECTL_TEST_FRESH_CACHE=1``
+gives the run a new empty cache instead, removed at exit (a cold run).
 """
 
 import atexit
+import importlib.util
 import os
 import shutil
 import sys
 import tempfile
+from pathlib import Path
+
+_ROOT = Path(__file__).resolve().parent
+_KEEP = 3                                    # cache directories kept besides this one
+
+
+def _source_key() -> str:
+    # the library's own key function, loaded from its file alone (importing stagectl.sim
+    # would import numba before NUMBA_CACHE_DIR is set)
+    spec = importlib.util.spec_from_file_location("_stagectl_cache_key",
+                                                  _ROOT / "stagectl" / "sim" / "_cache.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.source_key(_ROOT / "stagectl")
+
+
+def _keyed_cache_dir() -> str:
+    base = _ROOT / ".pytest_cache" / "stagectl-numba"
+    key = f"{_source_key()[:20]}-py{sys.version_info[0]}{sys.version_info[1]}"
+    path = base / key
+    path.mkdir(parents=True, exist_ok=True)
+    os.utime(path)                           # newest first when pruning
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        old = sorted((p for p in base.iterdir() if p.is_dir() and p != path),
+                     key=lambda p: p.stat().st_mtime, reverse=True)
+        for p in old[_KEEP:]:
+            shutil.rmtree(p, ignore_errors=True)
+    return str(path)
+
 
 _SHARED = "STAGECTL_TEST_NUMBA_CACHE"        # "<controller pid>:<directory>"
 _pid, _, _dir = os.environ.get(_SHARED, "").partition(":")
+_FRESH = os.environ.get("STAGECTL_TEST_FRESH_CACHE", "") not in ("", "0")
 if (os.environ.get("PYTEST_XDIST_WORKER") and _pid == str(os.getppid())
         and os.path.isdir(_dir)):
     _CACHE_DIR = _dir                        # an xdist worker of this run's controller
 else:
-    _CACHE_DIR = tempfile.mkdtemp(prefix="stagectl-test-numba-")
+    if _FRESH:
+        _CACHE_DIR = tempfile.mkdtemp(prefix="stagectl-test-numba-")
+        atexit.register(shutil.rmtree, _CACHE_DIR, ignore_errors=True)
+    else:
+        _CACHE_DIR = _keyed_cache_dir()
     os.environ[_SHARED] = f"{os.getpid()}:{_CACHE_DIR}"
-    atexit.register(shutil.rmtree, _CACHE_DIR, ignore_errors=True)
 os.environ["NUMBA_CACHE_DIR"] = _CACHE_DIR
+os.environ.pop("STAGECTL_KERNEL_CACHE", None)  # the kernels go under NUMBA_CACHE_DIR
 if "numba" in sys.modules:                  # imported by a plugin: repoint its config too
     sys.modules["numba"].config.CACHE_DIR = _CACHE_DIR
 
 
 def pytest_report_header(config):
-    return f"numba cache (fresh for this run): {_CACHE_DIR}"
+    kind = "fresh for this run" if _FRESH else "keyed on the stagectl sources"
+    return f"numba cache ({kind}): {_CACHE_DIR}"
 
 
 # ``-n 2 --dist loadgroup`` sends each group of tests to one worker.  Each test module is
 # a group of its own (its module-scoped fixtures, e.g. a Dask cluster or a quick
 # experiment, are built once per run, not once per worker), except the modules that run
 # the VCM loops through the simulator: they need the same generated kernels (one per
-# plant size and controller, compiled on first use in a process and never cached on
-# disk), so they form one group and each of those kernels compiles once per run.
+# plant size and controller), so they form one group, and in a cold run each of those
+# kernels compiles once, not once on each worker at the same time (a warm run loads
+# them from the cache).
 _VCM_LOOP_MODULES = {"test_cascade.py", "test_cli_vcm.py", "test_sim.py", "test_examples.py",
                      "test_loops.py", "test_tuning_cascade.py", "test_robust_control.py"}
 _VCM_GROUP = "vcm-loop-kernels"

@@ -1,9 +1,14 @@
-"""No stale compiled code: an edit to a function that a compiled simulator kernel
-compiles in (the Stribeck law of ``nonlinear/friction.py``, used by ``sim/_kernel.py``)
-reaches the simulator even with a warm numba cache.
+"""No stale compiled code, and no needless compilation.
 
-The package is copied to a temporary directory, run once in a subprocess to fill a
-shared cache, edited there, and run again against the same cache."""
+The simulator's generated kernels are cached on disk keyed on the source of the whole
+stagectl package (:mod:`stagectl.sim._cache`).  An edit to a function that a kernel
+compiles in from another module (the Stribeck law of ``nonlinear/friction.py``, used by
+the generated substep loop; ``pid_step`` of ``control/pid.py``, called by the PID
+controller kernel the generated closed loop calls) reaches the simulator even with a
+warm numba cache; an unchanged package loads its kernels instead of compiling them.
+
+The package is copied to a temporary directory, run in a subprocess to fill a cache,
+run again unchanged, then edited there and run again against the same cache."""
 
 import json
 import os
@@ -40,8 +45,14 @@ sys_ = ct.ss([[0, 1], [0, 0]], [[0, 0], [1.0, 1.0]], np.eye(2), np.zeros((2, 2))
 fr = StribeckFriction("vel", "F_fric", Fc=2.0, Fst=3.0, vs=0.01)
 res = simulate(SampledPlant(sys_, frictions=[fr]), ConstantForce(), 0.3, substeps=10)
 slope = float(np.polyfit(res.t[100:], res["vel"][100:], 1)[0])
+# a compiled PID loop (kp = 1, the plant at rest at 0, set-point 1): first drive kp * 1
+from stagectl.control import DiscretePID, PIDController
+pid = PIDController(DiscretePID(1.0, dt=1e-3), measure="pos", drive="F", reference=1.0)
+res_pid = simulate(SampledPlant(sys_, frictions=[fr]), pid, 0.01, substeps=2)
+from stagectl.sim import _cache
 # the law itself, called from Python (the scalar signature the kernel compiled)
-print(json.dumps({"slope": slope, "force": -float(stribeck_magnitude(1.0, 2.0, 3.0, 0.01))}))
+print(json.dumps({"slope": slope, "force": -float(stribeck_magnitude(1.0, 2.0, 3.0, 0.01)),
+                  "u0": float(res_pid.inputs["F"][0]), "kernels": _cache.stats()}))
 """
 
 
@@ -53,7 +64,13 @@ def _run(tree, cache):
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def test_edit_of_inlined_friction_law_reaches_warm_cached_simulator(tmp_path):
+def _edit(path, old, new):
+    src = path.read_text()
+    assert src.count(old) == 1, f"{path.name}: the line to edit is not there once"
+    path.write_text(src.replace(old, new))
+
+
+def test_edit_of_inlined_functions_reaches_warm_cached_simulator(tmp_path):
     tree = tmp_path / "tree"
     shutil.copytree(REPO / "stagectl", tree / "stagectl",
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
@@ -63,16 +80,26 @@ def test_edit_of_inlined_friction_law_reaches_warm_cached_simulator(tmp_path):
     before = _run(tree, cache)
     assert before["force"] == pytest.approx(-2.0, rel=1e-12)
     assert before["slope"] == pytest.approx(3.0, rel=1e-3)
+    assert before["u0"] == pytest.approx(1.0, rel=1e-12)
     assert any(cache.rglob("*.nbi")), "the first run should have filled the cache"
+    # the substep loop (Python-path controller) and the closed loop: both on disk
+    assert before["kernels"]["on_disk"] == 2 and before["kernels"]["compiled"] == 2
 
-    friction = tree / "stagectl" / "nonlinear" / "friction.py"
-    src = friction.read_text()
-    old = "    return Fc + (Fst - Fc) * np.exp(-r * r)\n"
-    assert src.count(old) == 1
-    friction.write_text(src.replace(old, "    return 2.0 * Fc + (Fst - 2.0 * Fc) * np.exp(-r * r)\n"))
+    again = _run(tree, cache)                   # unchanged sources: loaded, not compiled
+    assert again == {**before, "kernels": {"built": 2, "on_disk": 2, "loaded": 2,
+                                           "compiled": 0}}
+
+    _edit(tree / "stagectl" / "nonlinear" / "friction.py",
+          "    return Fc + (Fst - Fc) * np.exp(-r * r)\n",
+          "    return 2.0 * Fc + (Fst - 2.0 * Fc) * np.exp(-r * r)\n")
+    _edit(tree / "stagectl" / "control" / "pid.py",
+          "    p = params[P_KP] * (params[P_B] * r - y)\n",
+          "    p = 3.0 * params[P_KP] * (params[P_B] * r - y)\n")
 
     after = _run(tree, cache)
     assert after["force"] == pytest.approx(-4.0, rel=1e-12)     # the Python path sees the edit
     # and so does the compiled simulator: (5 - 4) / 1 instead of the stale (5 - 2) / 1
     assert after["slope"] == pytest.approx(1.0, rel=1e-3)
-    assert np.isfinite(after["slope"])
+    # and the closed loop through the controller kernel: 3 kp instead of the stale kp
+    assert after["u0"] == pytest.approx(3.0, rel=1e-12)
+    assert after["kernels"]["loaded"] == 0 and after["kernels"]["compiled"] == 2

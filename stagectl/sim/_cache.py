@@ -41,7 +41,7 @@ import tempfile
 import threading
 from pathlib import Path
 
-__all__ = ["source_key", "kernel_dir", "compile_generated"]
+__all__ = ["source_key", "kernel_dir", "compile_generated", "stats"]
 
 _PACKAGE = Path(__file__).resolve().parents[1]          # the stagectl package folder
 _OFF = {"0", "off", "none", "no", "false"}
@@ -208,3 +208,23 @@ def compile_generated(source: str, name: str, refs: dict, label: str, *,
             fn = njit(nogil=nogil)(ns[name])
         _COMPILED[key] = (fn, tuple(refs.values()))   # the refs kept alive with their ids
         return fn
+
+
+def stats() -> dict:
+    """What this process did with its generated kernels.
+
+    Returns
+    -------
+    dict
+        ``built``: generated functions made; ``on_disk``: those cached on disk;
+        ``loaded``: compiled signatures loaded from the disk cache; ``compiled``:
+        signatures compiled in this process.
+    """
+    with _LOCK:
+        fns = [fn for fn, _ in _COMPILED.values()]
+    on_disk = [fn for fn in fns if getattr(fn, "_cache", None) is not None
+               and type(fn._cache).__name__ != "NullCache"]
+    loaded = sum(sum(fn.stats.cache_hits.values()) for fn in on_disk)
+    sigs = sum(len(fn.signatures) for fn in fns)
+    return {"built": len(fns), "on_disk": len(on_disk), "loaded": loaded,
+            "compiled": sigs - loaded}
