@@ -45,14 +45,33 @@ sys_ = ct.ss([[0, 1], [0, 0]], [[0, 0], [1.0, 1.0]], np.eye(2), np.zeros((2, 2))
 fr = StribeckFriction("vel", "F_fric", Fc=2.0, Fst=3.0, vs=0.01)
 res = simulate(SampledPlant(sys_, frictions=[fr]), ConstantForce(), 0.3, substeps=10)
 slope = float(np.polyfit(res.t[100:], res["vel"][100:], 1)[0])
-# a compiled PID loop (kp = 1, the plant at rest at 0, set-point 1): first drive kp * 1
+# a compiled PID loop (kp = 1, the plant at rest at 0, set-point 1): first drive kp * 1,
+# through a user's amplifier element (user_amp.py, outside the package, which calls
+# user_gain.py): F = gain * u with the gain 2
 from stagectl.control import DiscretePID, PIDController
-pid = PIDController(DiscretePID(1.0, dt=1e-3), measure="pos", drive="F", reference=1.0)
-res_pid = simulate(SampledPlant(sys_, frictions=[fr]), pid, 0.01, substeps=2)
+from stagectl.plants.elements import PlantElement
+from user_amp import amplifier
+amp = PlantElement(amplifier, "input", inputs=["u"], outputs=["F"], params=[2.0])
+pid = PIDController(DiscretePID(1.0, dt=1e-3), measure="pos", drive="u", reference=1.0)
+res_pid = simulate(SampledPlant(sys_, frictions=[fr], elements=[amp]), pid, 0.01, substeps=2)
 from stagectl.sim import _cache
 # the law itself, called from Python (the scalar signature the kernel compiled)
 print(json.dumps({"slope": slope, "force": -float(stribeck_magnitude(1.0, 2.0, 3.0, 0.01)),
-                  "u0": float(res_pid.inputs["F"][0]), "kernels": _cache.stats()}))
+                  "u0": float(res_pid.inputs["u"][0]), "F0": float(res_pid.signals["F"][0]),
+                  "kernels": _cache.stats()}))
+"""
+USER_AMP = """from numba import njit
+from user_gain import gain
+
+@njit
+def amplifier(t, dt, w, x, p, z):
+    z[0] = gain(p[0]) * w[0]
+"""
+USER_GAIN = """from numba import njit
+
+@njit
+def gain(g):
+    return 1.0 * g
 """
 
 
@@ -75,19 +94,25 @@ def test_edit_of_inlined_functions_reaches_warm_cached_simulator(tmp_path):
     shutil.copytree(REPO / "stagectl", tree / "stagectl",
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     shutil.copytree(REPO / "models", tree / "models")
+    (tree / "user_amp.py").write_text(USER_AMP)
+    (tree / "user_gain.py").write_text(USER_GAIN)
     cache = tmp_path / "numba_cache"
 
     before = _run(tree, cache)
     assert before["force"] == pytest.approx(-2.0, rel=1e-12)
     assert before["slope"] == pytest.approx(3.0, rel=1e-3)
     assert before["u0"] == pytest.approx(1.0, rel=1e-12)
+    assert before["F0"] == pytest.approx(2.0, rel=1e-12)
     assert any(cache.rglob("*.nbi")), "the first run should have filled the cache"
     # the substep loop (Python-path controller) and the closed loop: both on disk
     assert before["kernels"]["on_disk"] == 2 and before["kernels"]["compiled"] == 2
 
-    again = _run(tree, cache)                   # unchanged sources: loaded, not compiled
-    assert again == {**before, "kernels": {"built": 2, "on_disk": 2, "loaded": 2,
-                                           "compiled": 0}}
+    # an edit outside the package, in a module the user's element calls: the closed loop
+    # follows it; the substep loop of the Python-path run, unchanged, is loaded, not compiled
+    _edit(tree / "user_gain.py", "    return 1.0 * g\n", "    return 5.0 * g\n")
+    user = _run(tree, cache)
+    assert user == {**before, "F0": pytest.approx(10.0, rel=1e-12),
+                    "kernels": {"built": 2, "on_disk": 2, "loaded": 1, "compiled": 1}}
 
     _edit(tree / "stagectl" / "nonlinear" / "friction.py",
           "    return Fc + (Fst - Fc) * np.exp(-r * r)\n",
@@ -102,4 +127,6 @@ def test_edit_of_inlined_functions_reaches_warm_cached_simulator(tmp_path):
     assert after["slope"] == pytest.approx(1.0, rel=1e-3)
     # and the closed loop through the controller kernel: 3 kp instead of the stale kp
     assert after["u0"] == pytest.approx(3.0, rel=1e-12)
+    # and the user's element through the helper module it calls: 5 x 2 x 3 instead of 2 x 3
+    assert after["F0"] == pytest.approx(30.0, rel=1e-12)
     assert after["kernels"]["loaded"] == 0 and after["kernels"]["compiled"] == 2

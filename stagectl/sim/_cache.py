@@ -15,10 +15,13 @@ them:
   generated source itself, then imported and compiled with ``cache=True``.  Any edit of
   any stagectl source gives a new directory, so a new module and a new compilation.
 
-A source that calls a function from outside the stagectl package (a user's controller
-kernel or plant element, which may in turn call anything) is not written to disk: it
-is compiled in memory once per process, as numba does for any function without
-``cache=True``.
+A function from outside the stagectl package (a user's controller kernel or plant
+element) is keyed on what it compiles in: the hash of its module's file and, for every
+global its code names, the constant's value, the module (numpy, math), the stagectl
+function, or, for another function from outside, the same again.  A function that
+cannot be keyed so (a closure, a function that is not a top-level global of its
+module, a global of another kind) makes the source compile in memory, once per
+process, as numba does for any function without ``cache=True``.
 
 Where the modules go: ``$STAGECTL_KERNEL_CACHE`` if set (``0``, ``off`` or ``none``
 turn the disk cache off), else ``$NUMBA_CACHE_DIR/stagectl-kernels``, else the user's
@@ -102,9 +105,17 @@ def kernel_dir() -> Path | None:
     return root / f"src-{source_key()[:20]}"
 
 
+def _in_package(module) -> bool:
+    try:
+        Path(module.__file__).resolve().relative_to(_PACKAGE)
+    except (TypeError, ValueError, AttributeError):
+        return False
+    return True
+
+
 def _import_name(obj) -> tuple[str, str] | None:
     """``(module, name)`` under which ``obj`` (a numba dispatcher) is a top-level global of
-    a stagectl module, or None."""
+    an importable module, or None."""
     py_func = getattr(obj, "py_func", None)
     if py_func is None:
         return None
@@ -112,11 +123,79 @@ def _import_name(obj) -> tuple[str, str] | None:
     module = sys.modules.get(mod_name or "")
     if module is None or "." in name or getattr(module, name, None) is not obj:
         return None
-    try:
-        Path(module.__file__).resolve().relative_to(_PACKAGE)
-    except (TypeError, ValueError, AttributeError):
-        return None                         # outside the package: not covered by the key
     return mod_name, name
+
+
+#: modules whose functions numba implements itself (its version is part of numba's key)
+_NUMBA_IMPLEMENTED = {"numpy", "math", "cmath", "numba", "builtins"}
+
+
+def _code_names(code) -> set:
+    names = set(code.co_names)
+    for c in code.co_consts:
+        if hasattr(c, "co_names"):                  # nested code (comprehensions)
+            names |= _code_names(c)
+    return names
+
+
+@functools.lru_cache(maxsize=None)
+def _file_digest(path: str, mtime_ns: int, size: int) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _outside_key(obj, seen: set) -> str | None:
+    """What a dispatcher from outside the package compiles in, as text: its module file's
+    hash and, for every global its code names, the value (constants), the module
+    (numpy, math, ...), the stagectl object, or the same again (other dispatchers).
+    None when something else is used (it cannot be keyed, so it is not disk-cached)."""
+    py_func = obj.py_func
+    module = sys.modules.get(getattr(py_func, "__module__", None) or "")
+    path = getattr(module, "__file__", None)
+    if py_func.__closure__ or not path or not os.path.isfile(path):
+        return None
+    st = os.stat(path)
+    parts = [f"{py_func.__module__}.{py_func.__qualname__} "
+             f"{_file_digest(path, st.st_mtime_ns, st.st_size)}"]
+    glb = py_func.__globals__
+    for name in sorted(_code_names(py_func.__code__)):
+        if name not in glb:
+            continue                                # an attribute name or a builtin
+        v = glb[name]
+        if isinstance(v, (bool, int, float, complex, str, type(None))):
+            parts.append(f"{name} = {v!r}")         # numba compiles globals in as constants
+        elif hasattr(v, "py_func"):
+            if _import_name(v) and _in_package(sys.modules[v.py_func.__module__]):
+                parts.append(f"{name} = {v.py_func.__module__}.{v.py_func.__qualname__}")
+            elif id(v) not in seen:
+                seen.add(id(v))
+                sub = _outside_key(v, seen)
+                if sub is None:
+                    return None
+                parts.append(f"{name}: {sub}")
+        else:
+            mod = v.__name__ if isinstance(v, type(sys)) else (
+                getattr(v, "__module__", None) or type(v).__module__)
+            if isinstance(v, type(sys)) and _in_package(v):
+                parts.append(f"{name} = module {mod}")
+            elif (mod or "").split(".")[0] in _NUMBA_IMPLEMENTED:
+                parts.append(f"{name} = {mod}.{getattr(v, '__name__', type(v).__name__)}")
+            elif not isinstance(v, type(sys)) and _in_package(sys.modules.get(mod or "")):
+                parts.append(f"{name} = {mod}.{getattr(v, '__qualname__', type(v).__name__)}")
+            else:
+                return None
+    return "\n".join(parts)
+
+
+def _dependency_key(obj) -> str | None:
+    """The part of the cache key a called dispatcher adds: "" for a stagectl function
+    (the package's source is the key already), the text of :func:`_outside_key` for
+    one defined elsewhere, None when it cannot be keyed."""
+    imp = _import_name(obj)
+    if imp is None:
+        return None
+    if _in_package(sys.modules[imp[0]]):
+        return ""
+    return _outside_key(obj, {id(obj)})
 
 
 def _write_once(path: Path, text: str) -> None:
@@ -135,9 +214,13 @@ def _write_once(path: Path, text: str) -> None:
         raise
 
 
-def _module_source(source: str, name: str, imports: dict, label: str, options: str) -> str:
+def _module_source(source: str, name: str, imports: dict, label: str, options: str,
+                   outside: str) -> str:
     lines = [f'"""Generated by stagectl: {label}."""', "import numpy as np",
              "from numba import njit"]
+    if outside:                                 # what the functions from elsewhere compile in
+        digest = hashlib.sha256(outside.encode()).hexdigest()
+        lines.insert(1, f"# functions from outside stagectl, keyed: {digest}")
     for alias, (mod, attr) in sorted(imports.items()):
         lines.append(f"from {mod} import {attr} as {alias}" if attr != alias
                      else f"from {mod} import {attr}")
@@ -178,11 +261,13 @@ def compile_generated(source: str, name: str, refs: dict, label: str, *,
         from numba import njit
 
         imports = {alias: _import_name(obj) for alias, obj in refs.items()}
-        folder = kernel_dir() if all(imports.values()) else None
+        deps = [_dependency_key(obj) for obj in refs.values()]
+        folder = kernel_dir() if all(d is not None for d in deps) else None
         fn = None
         if folder is not None:
             options = "cache=True" + (", nogil=True" if nogil else "")
-            text = _module_source(source, name, imports, label, options)
+            text = _module_source(source, name, imports, label, options,
+                                  "\n".join(d for d in deps if d))
             digest = hashlib.sha256(text.encode()).hexdigest()[:24]
             path = folder / f"k_{digest}.py"
             try:
