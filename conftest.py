@@ -5,7 +5,7 @@ loaded from a cache written before an edit to a function it compiles in (from an
 module) would run the old code, so the tests would not test the working tree.  This
 file is loaded by pytest before any test module imports stagectl (hence numba), and
 points ``NUMBA_CACHE_DIR`` at a directory named by a hash of every ``.py`` file of the
-stagectl package (:func:`stagectl.sim._cache.source_key`, the key of the simulator's
+stagectl package (:func:`stagectl._numba_cache.source_key`, the key of the simulator's
 own kernel cache), under ``.pytest_cache/`` of the repository:
 
 - an edit of any stagectl source gives a new directory, so every kernel is compiled
@@ -33,7 +33,7 @@ def _source_key() -> str:
     # the library's own key function, loaded from its file alone (importing stagectl.sim
     # would import numba before NUMBA_CACHE_DIR is set)
     spec = importlib.util.spec_from_file_location("_stagectl_cache_key",
-                                                  _ROOT / "stagectl" / "sim" / "_cache.py")
+                                                  _ROOT / "stagectl" / "_numba_cache.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod.source_key(_ROOT / "stagectl")

@@ -1,7 +1,7 @@
 """No stale compiled code, and no needless compilation.
 
 The simulator's generated kernels are cached on disk keyed on the source of the whole
-stagectl package (:mod:`stagectl.sim._cache`).  An edit to a function that a kernel
+stagectl package (:mod:`stagectl._numba_cache`).  An edit to a function that a kernel
 compiles in from another module (the Stribeck law of ``nonlinear/friction.py``, used by
 the generated substep loop; ``pid_step`` of ``control/pid.py``, called by the PID
 controller kernel the generated closed loop calls) reaches the simulator even with a
@@ -54,9 +54,13 @@ from user_amp import amplifier
 amp = PlantElement(amplifier, "input", inputs=["u"], outputs=["F"], params=[2.0])
 pid = PIDController(DiscretePID(1.0, dt=1e-3), measure="pos", drive="u", reference=1.0)
 res_pid = simulate(SampledPlant(sys_, frictions=[fr], elements=[amp]), pid, 0.01, substeps=2)
-from stagectl.sim import _cache
+from stagectl import _numba_cache as _cache
+from stagectl.nonlinear.friction import stribeck_update
+# the element law called from Python (a kernel cached on the package's source)
+slide = float(stribeck_update(1.0, (2.0, 3.0, 0.01))[0])
 # the law itself, called from Python (the scalar signature the kernel compiled)
 print(json.dumps({"slope": slope, "force": -float(stribeck_magnitude(1.0, 2.0, 3.0, 0.01)),
+                  "slide": slide, "law_loaded": sum(stribeck_update.stats.cache_hits.values()),
                   "u0": float(res_pid.inputs["u"][0]), "F0": float(res_pid.signals["F"][0]),
                   "kernels": _cache.stats()}))
 """
@@ -103,6 +107,7 @@ def test_edit_of_inlined_functions_reaches_warm_cached_simulator(tmp_path):
     assert before["slope"] == pytest.approx(3.0, rel=1e-3)
     assert before["u0"] == pytest.approx(1.0, rel=1e-12)
     assert before["F0"] == pytest.approx(2.0, rel=1e-12)
+    assert before["slide"] == pytest.approx(-2.0, rel=1e-12) and before["law_loaded"] == 0
     assert any(cache.rglob("*.nbi")), "the first run should have filled the cache"
     # the substep loop (Python-path controller) and the closed loop: both on disk
     assert before["kernels"]["on_disk"] == 2 and before["kernels"]["compiled"] == 2
@@ -111,7 +116,7 @@ def test_edit_of_inlined_functions_reaches_warm_cached_simulator(tmp_path):
     # follows it; the substep loop of the Python-path run, unchanged, is loaded, not compiled
     _edit(tree / "user_gain.py", "    return 1.0 * g\n", "    return 5.0 * g\n")
     user = _run(tree, cache)
-    assert user == {**before, "F0": pytest.approx(10.0, rel=1e-12),
+    assert user == {**before, "F0": pytest.approx(10.0, rel=1e-12), "law_loaded": 1,
                     "kernels": {"built": 2, "on_disk": 2, "loaded": 1, "compiled": 1}}
 
     _edit(tree / "stagectl" / "nonlinear" / "friction.py",
@@ -123,6 +128,7 @@ def test_edit_of_inlined_functions_reaches_warm_cached_simulator(tmp_path):
 
     after = _run(tree, cache)
     assert after["force"] == pytest.approx(-4.0, rel=1e-12)     # the Python path sees the edit
+    assert after["slide"] == pytest.approx(-4.0, rel=1e-12) and after["law_loaded"] == 0
     # and so does the compiled simulator: (5 - 4) / 1 instead of the stale (5 - 2) / 1
     assert after["slope"] == pytest.approx(1.0, rel=1e-3)
     # and the closed loop through the controller kernel: 3 kp instead of the stale kp
@@ -130,3 +136,24 @@ def test_edit_of_inlined_functions_reaches_warm_cached_simulator(tmp_path):
     # and the user's element through the helper module it calls: 5 x 2 x 3 instead of 2 x 3
     assert after["F0"] == pytest.approx(30.0, rel=1e-12)
     assert after["kernels"]["loaded"] == 0 and after["kernels"]["compiled"] == 2
+
+
+def test_kernels_compiling_in_other_modules_are_keyed_on_the_whole_package(tmp_path):
+    # stribeck_update compiles in V_STICK of plants/elements.py: numba's own cache=True
+    # would stamp it with friction.py alone; its stamp holds the package's source key
+    from stagectl import _numba_cache
+    from stagectl.nonlinear.friction import stribeck_update
+    from stagectl.nonlinear.preisach import _identify, _inverse
+
+    for kernel in (stribeck_update, _identify._regressor_kernel, _inverse._inverse_kernel,
+                   _inverse._trial):
+        stamp = kernel._cache._cache_file._source_stamp
+        assert isinstance(stamp, tuple) and stamp[1] == _numba_cache.source_key()
+    # the key of a copy of the package is the same; one edited byte in any file changes it
+    copy = tmp_path / "stagectl"
+    shutil.copytree(REPO / "stagectl", copy, ignore=shutil.ignore_patterns("__pycache__"))
+    assert _numba_cache.source_key(copy) == _numba_cache.source_key()
+    edited = tmp_path / "edited" / "stagectl"           # (a key is computed once per folder)
+    shutil.copytree(copy, edited)
+    _edit(edited / "plants" / "elements.py", "V_STICK = 1e-9\n", "V_STICK = 2e-9\n")
+    assert _numba_cache.source_key(edited) != _numba_cache.source_key()

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .._numba_cache import package_cached
 from ..errors import StagectlInputError
 from ..mechanics._backend import is_symbolic
 from ..plants.elements import V_STICK
@@ -124,8 +125,9 @@ def stribeck_force(v, Fc, Fst, vs, *, mu=0.0, v_lin=0.0, smooth=0.0):
     return f + mu * v if mu else f
 
 
-# not cached: it compiles in V_STICK of plants/elements.py, and numba keys a cached
-# function on its own source file only, so an edit there would leave a stale copy
+# cached on the package's source, not by numba's cache=True: it compiles in V_STICK of
+# plants/elements.py, and numba keys a cached function on its own source file only
+@package_cached
 @njit
 def stribeck_update(v0, p):
     """The ``"force"`` element law of Stribeck friction, ``p = (Fc, Fst, vs)``.

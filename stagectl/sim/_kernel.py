@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from ..nonlinear.friction import stribeck_update
-from ._cache import compile_generated
+from .._numba_cache import compile_generated, package_cached
 from ..plants.elements import V_STICK
 
 __all__ = ["advance", "measure", "kernels", "V_STICK", "ElementLayout"]
@@ -51,8 +51,9 @@ def _pick(a, b):
     return a[b] if a.shape[0] > 1 else a[0]
 
 
-# not cached: it compiles in V_STICK of plants/elements.py, and numba keys a cached
-# function on its own source file only, so an edit there would leave a stale copy
+# cached on the package's source, not by numba's cache=True: it compiles in V_STICK of
+# plants/elements.py, and numba keys a cached function on its own source file only
+@package_cached
 @njit
 def _stick_slip(vw, wjj, v0, fs, fmax):
     """One Gauss-Seidel update of a force element's force.
@@ -336,8 +337,9 @@ def kernels(n: int, nf: int, ny: int, nu: int, nd: int, layout: ElementLayout | 
         kernel and the elements' updates called as globals.  Releases the GIL, so
         disjoint ranges of one batch run in parallel threads.  Built once per process
         for each generated source; cached on disk when every function it compiles in
-        is a top-level function of stagectl (:mod:`stagectl.sim._cache`: keyed on the
-        source of the whole package, so an edit anywhere cannot leave stale code).
+        can be keyed (:mod:`stagectl._numba_cache`: a stagectl function on the source
+        of the whole package, another on its file and what it calls), so an edit
+        cannot leave stale code.
     """
     if not hasattr(kernel, "py_func"):
         raise ValueError(f"kernel must be a numba dispatcher (numba.njit), got {kernel!r}")

@@ -45,6 +45,7 @@ import numpy as np
 from numba import njit
 from scipy.optimize import nnls
 
+from ..._numba_cache import package_cached
 from ...errors import StagectlInputError
 from .._records import _check_record, _score, identification_range
 from ._model import PreisachModel, density_to_everett, everett_to_density, staircase_update
@@ -150,8 +151,9 @@ def turning_points(u: np.ndarray, tolerance: float) -> np.ndarray:
     return np.unique(np.array(idx))
 
 
-# not cached: it compiles in staircase_update (_model.py), and numba keys a cached kernel on
-# its own source file only, so an edit there would leave a stale copy here
+# cached on the package's source, not by numba's cache=True: it compiles in
+# staircase_update (_model.py), and numba keys a cached kernel on its own source file only
+@package_cached
 @njit
 def _regressor_kernel(u, stride, u0, h, n, R):
     """Coefficients of the Everett node values in the output, sample by sample.

@@ -18,14 +18,16 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..._numba_cache import package_cached
 from ...errors import StagectlInputError
 from ._model import PreisachModel, _advance, everett_interp
 
 __all__ = ["PreisachInverse", "table_search_inverse"]
 
 
-# not cached: it compiles in everett_interp (_model.py), and numba keys a cached kernel on
-# its own source file only, so an edit there would leave a stale copy here
+# cached on the package's source, not by numba's cache=True: it compiles in
+# everett_interp (_model.py), and numba keys a cached kernel on its own source file only
+@package_cached
 @njit
 def _trial(stack, psum, d, x, E, u0, h, n):
     """Output above the offset if the input moved monotonically from stack[d] to x.
@@ -58,8 +60,9 @@ def _trial(stack, psum, d, x, E, u0, h, n):
     return base - everett_interp(E, u0, h, n, stack[k - 1], x)
 
 
-# not cached: it compiles in _advance (_model.py), and numba keys a cached kernel on
-# its own source file only, so an edit there would leave a stale copy here
+# cached on the package's source, not by numba's cache=True: it compiles in _advance
+# (_model.py), and numba keys a cached kernel on its own source file only
+@package_cached
 @njit
 def _inverse_kernel(yd, u_out, clipped, start, stack, psum, depth, E, u0, h, n, offset,
                     lo_lim, hi_lim, xtol, ytol):

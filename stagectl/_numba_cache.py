@@ -44,9 +44,9 @@ import tempfile
 import threading
 from pathlib import Path
 
-__all__ = ["source_key", "kernel_dir", "compile_generated", "stats"]
+__all__ = ["source_key", "kernel_dir", "compile_generated", "package_cached", "stats"]
 
-_PACKAGE = Path(__file__).resolve().parents[1]          # the stagectl package folder
+_PACKAGE = Path(__file__).resolve().parent             # the stagectl package folder
 _OFF = {"0", "off", "none", "no", "false"}
 _LOCK = threading.Lock()
 _COMPILED: dict = {}                                    # (source, refs) -> dispatcher
@@ -313,3 +313,51 @@ def stats() -> dict:
     sigs = sum(len(fn.signatures) for fn in fns)
     return {"built": len(fns), "on_disk": len(on_disk), "loaded": loaded,
             "compiled": sigs - loaded}
+
+
+@functools.lru_cache(maxsize=None)
+def _package_function_cache():
+    """numba's per-function disk cache with the package's source key in the stamp."""
+    from numba.core import caching
+
+    class _PackageStamp:
+        def get_source_stamp(self):
+            return (super().get_source_stamp(), source_key())
+
+    locators = [type(f"Package{c.__name__}", (_PackageStamp, c), {})
+                for c in caching.CacheImpl._locator_classes]
+    impl = type("PackageCacheImpl", (caching.CompileResultCacheImpl,),
+                {"_locator_classes": locators})
+    return type("PackageFunctionCache", (caching.FunctionCache,), {"_impl_class": impl})
+
+
+def package_cached(dispatcher):
+    """Cache a kernel that compiles in functions of other stagectl modules on disk, keyed
+    on the source of the whole package (a decorator above ``@njit``).
+
+    numba's ``cache=True`` keys a kernel on its own file only, which is stale-safe only
+    for a kernel that calls nothing from another module.  This cache's stamp is the
+    file's and :func:`source_key`, so an edit of any stagectl source recompiles it.
+
+    Parameters
+    ----------
+    dispatcher : numba dispatcher
+        A kernel of the stagectl package, made with ``numba.njit`` without ``cache``.
+
+    Returns
+    -------
+    numba dispatcher
+        The same dispatcher.  Left without a disk cache when numba's cache machinery is
+        not the one this was written for, or when ``NUMBA_CACHE_LOCATOR_CLASSES`` picks
+        other locators (never a cache keyed on less).
+    """
+    try:
+        from numba.core import config
+
+        if config.CACHE_LOCATOR_CLASSES or not _in_package(
+                sys.modules.get(dispatcher.py_func.__module__)):
+            return dispatcher
+        dispatcher._cache = _package_function_cache()(dispatcher.py_func)
+    except (AttributeError, ImportError, TypeError, RuntimeError):
+        pass
+    return dispatcher
