@@ -7,7 +7,6 @@ folder with its own model file; the real ``stagectl`` command finds it through
 
 import json
 import os
-import subprocess
 import sys
 import textwrap
 
@@ -89,11 +88,6 @@ def toy_env(tmp_path):
     return env
 
 
-def _cli(env, *args):
-    return subprocess.run([sys.executable, "-m", "stagectl", *args], env=env,
-                          capture_output=True, text=True, timeout=300)
-
-
 def test_builtin_stages_registered():
     assert stage_names()[:5] == ["vcm-x", "vcm-y", "rrr", "flexure-xy", "pzt-xy"]
     assert isinstance(get_stage("vcm-x"), Stage)
@@ -132,27 +126,26 @@ def test_rrr_plant_is_the_jacobian(capsys):
 
 
 def test_toy_fourth_stage_plant_and_step(toy_env, tmp_path, monkeypatch, capsys):
-    # the real command (a new process) finds the toy stage through STAGECTL_STAGES
-    r = _cli(toy_env, "plant", "toy", "--json")
-    assert r.returncode == 0, r.stderr
-    d = json.loads(r.stdout)
-    assert d["states"] == ["pos", "vel"] and d["inputs"] == ["f"]
-    # poles of m s^2 + c s: 0 and -c/m = -20 1/s
-    assert sorted(p[0] for p in d["poles"]) == pytest.approx([-20.0, 0.0], abs=1e-9)
-    # the steps through main() in this process, the registry loaded afresh from the same
-    # environment (one new process per command would only repeat the start-up above)
+    # the commands through main() in this process, the registry loaded afresh from the
+    # environment a new process would see (STAGECTL_STAGES and the module on the path);
+    # the entry point itself has its one smoke test in test_params_and_cli.py
     from stagectl.stages import _registry
 
-    monkeypatch.setenv("STAGECTL_STAGES", "toy_stage")
+    monkeypatch.setenv("STAGECTL_STAGES", toy_env["STAGECTL_STAGES"])
     monkeypatch.syspath_prepend(str(tmp_path))
     for name in ("_STAGES", "_EXPERIMENTS", "_SWEEP"):
         monkeypatch.setattr(_registry, name, dict(getattr(_registry, name)))
     monkeypatch.setattr(_registry, "_loaded", False)
     monkeypatch.delitem(sys.modules, "toy_stage", raising=False)
     try:
+        assert main(["plant", "toy", "--json"]) == 0
+        d = json.loads(capsys.readouterr().out)
         assert main(["step", "--stage", "toy", "--json"]) == 0
     finally:
         sys.modules.pop("toy_stage", None)
+    assert d["states"] == ["pos", "vel"] and d["inputs"] == ["f"]
+    # poles of m s^2 + c s: 0 and -c/m = -20 1/s
+    assert sorted(p[0] for p in d["poles"]) == pytest.approx([-20.0, 0.0], abs=1e-9)
     s = json.loads(capsys.readouterr().out)
     assert "toy" in _registry._STAGES
     assert s["stage"] == "toy" and s["target_m"] == pytest.approx(1e-3, rel=1e-12, abs=0)
