@@ -6,8 +6,8 @@ the step/tracking/ISO 230-2 metrics, the Preisach model, identification and inve
 the hinge formulas, the compliance-matrix method, kinematics and workspace, the Kalman
 filters).  For every mutation a scratch copy of the project is made, the mutation
 applied there, and pytest run on the test files mapped to it plus the mutated
-module's own doctests, with a fresh numba cache (the root ``conftest.py`` gives each
-pytest run a new ``NUMBA_CACHE_DIR``; the scratch copy gets its own as well).  A
+module's own doctests, with a fresh numba cache (``STAGECTL_TEST_FRESH_CACHE=1``: the
+root ``conftest.py`` gives the run a new ``NUMBA_CACHE_DIR``).  A
 mutation is *caught* when that run fails (or times out); a *missed* mutation is a gap
 in the tests, unless it cannot change behaviour (an equivalent mutation).
 
@@ -352,6 +352,7 @@ def _pytest(root: Path, args: list[str], timeout: float) -> tuple[int | None, st
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env["PYTHONPATH"] = str(root)
     env["NUMBA_CACHE_DIR"] = str(root / ".numba_cache")
+    env["STAGECTL_TEST_FRESH_CACHE"] = "1"
     env["MPLBACKEND"] = "Agg"
     t0 = time.perf_counter()
     try:
