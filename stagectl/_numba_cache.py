@@ -27,7 +27,8 @@ Where the modules go: ``$STAGECTL_KERNEL_CACHE`` if set (``0``, ``off`` or ``non
 turn the disk cache off), else ``$NUMBA_CACHE_DIR/stagectl-kernels``, else the user's
 cache directory (``$XDG_CACHE_HOME/stagectl/kernels``, by default
 ``~/.cache/stagectl/kernels``).  A directory that cannot be written turns the disk cache
-off for the process.
+off for the process.  When a new source version makes its folder, the folders of other
+versions that nothing wrote to for two weeks are removed.
 
 This module imports nothing from stagectl or numba at module level, so that a test
 configuration can load it on its own to key its numba cache the same way.
@@ -198,11 +199,32 @@ def _dependency_key(obj) -> str | None:
     return _outside_key(obj, {id(obj)})
 
 
+#: a folder of another source version unused for this long is removed [s]
+_PRUNE_AGE = 14 * 86400
+
+
+def _prune(folder: Path) -> None:
+    """Remove the kernel folders of other source versions beside ``folder`` that nothing
+    has written to for :data:`_PRUNE_AGE` (a process still using one writes its numba
+    cache there on every new compilation)."""
+    import shutil
+    import time
+
+    for other in folder.parent.glob("src-*"):
+        try:
+            if other != folder and time.time() - other.stat().st_mtime > _PRUNE_AGE:
+                shutil.rmtree(other, ignore_errors=True)
+        except OSError:
+            pass
+
+
 def _write_once(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` unless it holds it already (atomic rename)."""
     if path.is_file() and path.read_text(encoding="utf-8") == text:
         return
-    path.parent.mkdir(parents=True, exist_ok=True)
+    if not path.parent.is_dir():                # a new source version: drop stale ones
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _prune(path.parent)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as fh:

@@ -157,3 +157,19 @@ def test_kernels_compiling_in_other_modules_are_keyed_on_the_whole_package(tmp_p
     shutil.copytree(copy, edited)
     _edit(edited / "plants" / "elements.py", "V_STICK = 1e-9\n", "V_STICK = 2e-9\n")
     assert _numba_cache.source_key(edited) != _numba_cache.source_key()
+
+
+def test_a_new_source_version_prunes_folders_unused_for_two_weeks(tmp_path):
+    from stagectl import _numba_cache
+
+    old, recent = tmp_path / "src-old", tmp_path / "src-recent"
+    for d in (old, recent):
+        d.mkdir()
+        (d / "k_x.py").write_text("x = 1\n")
+    ages = {old: _numba_cache._PRUNE_AGE + 3600, recent: _numba_cache._PRUNE_AGE - 3600}
+    for d, age in ages.items():
+        t = os.path.getmtime(d) - age
+        os.utime(d, (t, t))
+    _numba_cache._write_once(tmp_path / "src-new" / "k_y.py", "y = 2\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["src-new", "src-recent"]
+    assert (tmp_path / "src-new" / "k_y.py").read_text() == "y = 2\n"

@@ -341,7 +341,7 @@ def kernels(n: int, nf: int, ny: int, nu: int, nd: int, layout: ElementLayout | 
         of the whole package, another on its file and what it calls), so an edit
         cannot leave stale code.
     """
-    if not hasattr(kernel, "py_func"):
+    if not callable(kernel):
         raise ValueError(f"kernel must be a numba dispatcher (numba.njit), got {kernel!r}")
     lay = ElementLayout.friction_only(nf, ny, nu, nd) if layout is None else layout
     if len(lay[0]) != nf:
