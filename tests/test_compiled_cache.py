@@ -53,7 +53,7 @@ from stagectl.plants.elements import PlantElement
 from user_amp import amplifier
 amp = PlantElement(amplifier, "input", inputs=["u"], outputs=["F"], params=[2.0])
 pid = PIDController(DiscretePID(1.0, dt=1e-3), measure="pos", drive="u", reference=1.0)
-res_pid = simulate(SampledPlant(sys_, frictions=[fr], elements=[amp]), pid, 0.01, substeps=2)
+res_pid = simulate(SampledPlant(sys_, elements=[amp]), pid, 0.01, substeps=2)
 from stagectl import _numba_cache as _cache
 from stagectl.nonlinear.friction import stribeck_update
 # the element law called from Python (a kernel cached on the package's source)
