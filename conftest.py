@@ -43,7 +43,12 @@ def _keyed_cache_dir() -> str:
     base = _ROOT / ".pytest_cache" / "stagectl-numba"
     key = f"{_source_key()[:20]}-py{sys.version_info[0]}{sys.version_info[1]}"
     path = base / key
-    path.mkdir(parents=True, exist_ok=True)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:                          # a read-only checkout: the same key in /tmp
+        base = Path(tempfile.gettempdir()) / f"stagectl-numba-{os.getuid()}"
+        path = base / key
+        path.mkdir(parents=True, exist_ok=True)
     os.utime(path)                           # newest first when pruning
     if not os.environ.get("PYTEST_XDIST_WORKER"):
         old = sorted((p for p in base.iterdir() if p.is_dir() and p != path),
