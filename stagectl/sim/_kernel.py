@@ -14,7 +14,9 @@ contract is :mod:`stagectl.plants.elements`.
 The loops are compiled once per plant shape (number of states, force elements,
 outputs, element wiring; :func:`kernels`) from generated source that holds the small
 matrices and the state in scalar locals, as a C loop written for that plant would, and
-the elements' update functions as globals (inlined by the compiler).  The arithmetic,
+the controller kernel and the elements' update functions as imported globals (inlined
+by the compiler), so that the compiled loops can be cached on disk under a key of
+everything they compile in (:mod:`stagectl._numba_cache`).  The arithmetic,
 and its order, is the same for every shape, so results do not depend on how a batch
 is split.
 """
