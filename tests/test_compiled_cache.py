@@ -159,6 +159,38 @@ def test_kernels_compiling_in_other_modules_are_keyed_on_the_whole_package(tmp_p
     assert _numba_cache.source_key(edited) != _numba_cache.source_key()
 
 
+def test_every_disk_cached_kernel_of_the_package_is_keyed_on_the_package():
+    # numba's cache=True alone is stale-safe only for a kernel that compiles in nothing
+    # from another module (pid_step's offsets, the PID kernel inside the PZT loop, ...);
+    # the one rule: every dispatcher of the package with a disk cache has the package key
+    import importlib
+    import pkgutil
+
+    import stagectl
+    from numba.core.registry import CPUDispatcher
+
+    from stagectl import _numba_cache
+
+    key, seen = _numba_cache.source_key(), []
+    for mod in pkgutil.walk_packages(stagectl.__path__, "stagectl."):
+        if mod.name.endswith("__main__"):              # runs the CLI when imported
+            continue
+        try:
+            m = importlib.import_module(mod.name)
+        except ImportError:                             # an optional extra (FEA, sweeps)
+            continue
+        for name, obj in vars(m).items():
+            if (isinstance(obj, CPUDispatcher) and obj.py_func.__module__ == m.__name__
+                    and obj._cache.__class__.__name__ != "NullCache"):
+                seen.append(f"{m.__name__}.{name}")
+                stamp = obj._cache._cache_file._source_stamp
+                assert isinstance(stamp, tuple) and stamp[1] == key, seen[-1]
+    assert {"stagectl.control.pid.pid_step", "stagectl.stages.pzt_xy.feedforward._ffpid_kernel",
+            "stagectl.nonlinear.friction.stribeck_update"} <= set(seen)
+    for path in (REPO / "stagectl").rglob("*.py"):
+        assert "cache=True" not in path.read_text(encoding="utf-8"), path
+
+
 def test_a_new_source_version_prunes_folders_unused_for_two_weeks(tmp_path):
     from stagectl import _numba_cache
 

@@ -39,6 +39,7 @@ from typing import Callable
 import control as ct
 import numpy as np
 from numba import njit
+from .._numba_cache import package_cached
 
 from ..errors import StagectlInputError
 from ..trajectories import Trajectory
@@ -61,7 +62,8 @@ N_STATE = 6
 ANTI_WINDUP = {"none": 0.0, "clamp": 1.0, "backcalc": 2.0}
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def pid_step(params, state, r, y):
     """One PID sample: returns the (limited) output and updates ``state`` in place.
 
@@ -392,6 +394,7 @@ class PIDController:
                                   self.pid.state.copy(), ref)
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def _pid_loop_kernel(k, t, y, ref, state, params, u):
     u[0] = pid_step(params, state, ref[0], y[0])

@@ -29,6 +29,7 @@ import math
 import numpy as np
 import scipy.linalg
 from numba import njit
+from .._numba_cache import package_cached
 
 from ..errors import StagectlInputError
 from ..plants.elements import PlantElement
@@ -39,7 +40,8 @@ __all__ = ["amplifier_update", "rate_dependent_pi_update", "rate_dependent_pi_ru
            "numpy_sum"]
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def numpy_sum(a, i0, n):
     """``numpy.sum(a[i0:i0 + n])`` with numpy's summation order (bit for bit).
 
@@ -80,7 +82,8 @@ def numpy_sum(a, i0, n):
 
 # ------------------------------------------------------------------------------ amplifier
 
-@njit(cache=True)
+@package_cached
+@njit
 def amplifier_update(t, dt, w, x, p, z):
     """Second-order low-pass amplifier with rails, one tick.
 
@@ -166,7 +169,8 @@ def amplifier_element(command: str, output: str, *, natural_frequency: float,
 PI_U_MIN, PI_U_MAX, PI_STROKE, PI_STATIC, PI_ASYM, PI_P0, PI_RATE, PI_DT, PI_N = range(9)
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def rate_dependent_pi_update(t, dt, w, x, p, z):
     """Rate-dependent asymmetric Prandtl–Ishlinskii hysteresis, one tick.
 
@@ -205,7 +209,8 @@ def rate_dependent_pi_update(t, dt, w, x, p, z):
     z[0] = p[2] * ((1.0 - st) * (s - p[5]) + st * (a + p[4] * a * (1.0 - a)))
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def rate_dependent_pi_run(v, x, p, out):
     """:func:`rate_dependent_pi_update` over a record: one voltage per sample.
 
@@ -272,7 +277,8 @@ def rate_dependent_pi_element(voltage: str, output: str, *, u_min: float, u_max:
 
 # -------------------------------------------------------------------------------- creep
 
-@njit(cache=True)
+@package_cached
+@njit
 def log_creep_update(t, dt, w, x, p, z):
     """Log creep as first-order lags, one tick.
 

@@ -37,7 +37,8 @@ from ..plants.elements import V_STICK
 __all__ = ["StribeckFriction", "stribeck_force", "stribeck_magnitude", "stribeck_update"]
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def stribeck_magnitude(v, Fc, Fst, vs):
     """Magnitude of the eq-5 friction at speed ``|v|`` (no viscous term) [N].
 

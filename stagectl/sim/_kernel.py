@@ -37,7 +37,8 @@ from ..plants.elements import V_STICK
 __all__ = ["advance", "measure", "kernels", "V_STICK", "ElementLayout"]
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def measure(y, meas_idx, quant, noise, k, ym):
     """Measured outputs at tick ``k``: selected ``y`` plus noise (row ``k`` of ``noise``, or
     its only row), rounded to the quantum."""
@@ -48,7 +49,8 @@ def measure(y, meas_idx, quant, noise, k, ym):
         ym[j] = np.rint(v / q) * q if q > 0.0 else v
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def _pick(a, b):
     return a[b] if a.shape[0] > 1 else a[0]
 

@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from ..._numba_cache import package_cached
 
 __all__: list[str] = []
 
 
-@njit(cache=True, inline="always")
+@package_cached
+@njit(inline="always")
 def _play(z, x, r):
     """One play-operator update: the state ``z`` clamped to ``[x - r, x + r]``."""
     lo = x - r
@@ -25,7 +27,8 @@ def _play(z, x, r):
     return z
 
 
-@njit(cache=True, inline="always")
+@package_cached
+@njit(inline="always")
 def _add_shape(s, x, knots, up, down):
     """``s`` plus the piecewise-linear memoryless part at input ``x``."""
     for k in range(knots.shape[0]):
@@ -36,7 +39,8 @@ def _add_shape(s, x, knots, up, down):
     return s
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def run_kernel(u, y, z, r, w, w0, offset, knots, up, down):
     """Apply inputs ``u`` from play states ``z`` (updated in place); write outputs ``y``."""
     for t in range(u.shape[0]):
@@ -49,7 +53,8 @@ def run_kernel(u, y, z, r, w, w0, offset, knots, up, down):
         y[t] = _add_shape(s, x, knots, up, down)
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def states_kernel(u, z, r, Z):
     """Play outputs for every sample: ``Z[t, i]`` (state ``z`` updated in place)."""
     for t in range(u.shape[0]):
@@ -60,7 +65,8 @@ def states_kernel(u, z, r, Z):
             Z[t, i] = zi
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def analytic_kernel(yd, u_out, clipped, z, r, w, w0, offset, r_inv, w_inv, w0_inv,
                     lo_lim, hi_lim, ytol):
     """Kuhnen's analytic inverse (a PI operator of its own), clipped to the drive limits."""
@@ -96,7 +102,8 @@ def analytic_kernel(yd, u_out, clipped, z, r, w, w0, offset, r_inv, w_inv, w0_in
         clipped[t] = flag
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def trial(z, x, r, w, w0, offset, knots, up, down):
     """The output the model would give for input ``x`` from states ``z`` (unchanged)."""
     s = offset + w0 * x
@@ -105,7 +112,8 @@ def trial(z, x, r, w, w0, offset, knots, up, down):
     return _add_shape(s, x, knots, up, down)
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def bisection_kernel(yd, u_out, clipped, z, r, w, w0, offset, knots, up, down,
                      lo_lim, hi_lim, xtol, ytol):
     """Inverse by bisection on the current branch (any monotone model), clipped."""

@@ -261,7 +261,8 @@ def table_search_inverse(model: PreisachModel, y_desired, *, nominal_gain: float
     return _table_search(yd, u_r, y_r)
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def _table_search(yd, u_r, y_r):
     n = yd.shape[0]
     out = np.empty(n)

@@ -27,6 +27,7 @@ import warnings
 
 import numpy as np
 from numba import njit
+from ..._numba_cache import package_cached
 
 from ...errors import StagectlInputError
 
@@ -41,7 +42,8 @@ class HysteresisClipWarning(UserWarning):
 
 # ----------------------------------------------------------------------------- kernels
 
-@njit(cache=True, inline="always")
+@package_cached
+@njit(inline="always")
 def everett_interp(E, u0, h, n, a, b):
     """Everett value Y(a, b), a >= b, on a uniform mesh (thesis eq 7-8).
 
@@ -73,7 +75,8 @@ def everett_interp(E, u0, h, n, a, b):
     return e00 + (e10 - e00) * x + (e11 - e10) * z
 
 
-@njit(cache=True, inline="always")
+@package_cached
+@njit(inline="always")
 def staircase_update(stack, d, x):
     """Update the staircase memory ``stack[0..d]`` with input ``x``; return the new depth.
 
@@ -119,7 +122,8 @@ def staircase_update(stack, d, x):
     return d
 
 
-@njit(cache=True, inline="always")
+@package_cached
+@njit(inline="always")
 def _store_extremum(stack, psum, d, E, u0, h, n):
     """After a reversal kept at depth ``d + 1``: fix the Everett partial sum of term ``d``."""
     if d & 1:
@@ -128,7 +132,8 @@ def _store_extremum(stack, psum, d, E, u0, h, n):
         psum[d] = psum[d - 1] - everett_interp(E, u0, h, n, stack[d - 1], stack[d])
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def _advance(x, stack, psum, d, E, u0, h, n):
     """:func:`staircase_update` plus the Everett partial sums ``psum[k]`` (the sum of
     the fixed terms 1..k); returns the new depth or -1 if the stack is full."""
@@ -138,7 +143,8 @@ def _advance(x, stack, psum, d, E, u0, h, n):
     return nd
 
 
-@njit(cache=True, inline="always")
+@package_cached
+@njit(inline="always")
 def _output(stack, psum, d, E, u0, h, n):
     """Output above the offset for the memory ``stack[0..d]`` (eq 7-5 / 7-6)."""
     if d == 0:
@@ -148,7 +154,8 @@ def _output(stack, psum, d, E, u0, h, n):
     return psum[d - 1] - everett_interp(E, u0, h, n, stack[d - 1], stack[d])
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def _run_kernel(u, y, start, stack, psum, depth, E, u0, h, n, offset):
     """Apply inputs ``u[start:]``; write outputs to ``y``; return the next index.
 

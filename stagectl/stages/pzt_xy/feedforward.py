@@ -34,6 +34,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 from numba import njit
+from ..._numba_cache import package_cached
 
 from ...errors import StagectlInputError
 from ...nonlinear.preisach import PreisachInverse, PreisachModel, table_search_inverse
@@ -357,7 +358,8 @@ class FeedforwardPIDController:
 _AXIS_STATE = N_STATE + N_PARAMS
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def _ffpid_kernel(k, t, y, ref, state, params, u):
     """One tick of :class:`FeedforwardPIDController` (and :class:`VoltagePlayback`):
     ``params = [n, lo, hi, has_pid, has_signals]``, ``ref = [y_d (n), u_ff (n)]``;
