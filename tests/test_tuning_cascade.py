@@ -64,13 +64,13 @@ def test_pid_tuner_finds_the_deadbeat_optimum_of_an_integrator():
 
 
 # -- the rollout is the simulator's loop --------------------------------------------
-def _rollout(axis, g, N=400):
+def _rollout(axis, g, N=400, rq=0.0):
     from stagectl.stages.vcm_xy.plants import vcm_axis_matrices
 
     tu = CascadeTuner(CascadeProblem(horizon=0.04))
     n = vcm_axis_matrices(P, axis, drive=True)[0].shape[0]
     om = ObserverModel.from_gains(P, axis, g) if g.uses_observer else None
-    f, _ = tu._step_function(axis, g, n, om)
+    f, _ = tu._step_function(axis, g, n, om, quantum=P.encoder_resolution)
     ref, _, _ = tu._reference(P, axis, g, N)
     th = np.array([getattr(g, k) for k in TUNED_FIELDS])
     K = (np.asarray(observer_gain_function(om)(g.force_psd, g.disturbance_psd)).ravel()
@@ -78,7 +78,8 @@ def _rollout(axis, g, N=400):
     pp = tu._scenario_vector(P, axis, 1 / g.current_rate)
     z0 = np.zeros(n + 6 + (5 if om is not None else 0))
     _, out = f.mapaccum("r", N)(z0, ref.T, np.tile(th[:, None], (1, N)),
-                               np.tile(pp[:, None], (1, N)), np.tile(K[:, None], (1, N)))
+                               np.tile(pp[:, None], (1, N)), np.tile(K[:, None], (1, N)),
+                               [rq, 0.0])
     return out
 
 
@@ -348,3 +349,87 @@ def test_tune_cli_cascade_end_to_end(tmp_path, monkeypatch, capsys):
     assert rc == 0
     s = json.loads(out)
     assert s["settling_time_s"] == d["settling_time_s"] and s["friction"] == "observer"
+
+
+# -- the settle surrogate and the encoder ------------------------------------------
+def test_smooth_quantiser_limits_against_numpy_rounding():
+    from stagectl.stages.vcm_xy.tuning.cascade import smooth_quantiser
+
+    q = P.encoder_resolution                       # 0.5 um (model file, Wang et al. 2014 s. 4)
+    x = np.linspace(-3e-6, 2e-3 + 3e-6, 2001)
+    frac = np.abs(x / q - np.floor(x / q) - 0.5)     # distance of x/q from a rounding step
+    away = frac > 0.05
+    exact = np.rint(x / q) * q                      # what the simulator's encoder reads
+    sharp = np.array([float(smooth_quantiser(v, q, 0.999)) for v in x])
+    assert np.max(np.abs(sharp - exact)[away]) < 0.02 * q
+    assert np.array([float(smooth_quantiser(v, q, 0.0)) for v in x]) == pytest.approx(x, abs=1e-15)
+    soft = np.array([float(smooth_quantiser(v, q, 0.8)) for v in x])
+    assert np.all(np.diff(soft) > 0)                # smooth and increasing for r < 1
+    assert np.max(np.abs(soft - x)) < 0.5 * q and np.max(np.abs(soft - exact)[away]) < 0.5 * q
+    assert smooth_quantiser(1e-6, 0.0, 0.9) == 1e-6
+
+
+def test_last_exit_surrogate_is_the_verified_settling_time():
+    # a decaying oscillation through the band, then at rest inside it: the smoothed
+    # last-exit time against step_metrics (the verifier's settling time)
+    import casadi as ca
+    from stagectl.metrics.step import step_metrics
+    from stagectl.stages.vcm_xy.tuning.cascade import _last_exit_time
+
+    b, H, Tp = 1.5e-6, 2e-3, 1e-4
+    t = np.arange(400) * Tp
+    e = -50e-6 * np.exp(-t / 4e-3) * np.cos(2 * np.pi * 300 * t)
+    e = np.where(t > 0.02, np.clip(e, -0.8 * b, 0.8 * b), e)
+    m = step_metrics(t, H + e, initial=0.0, target=H, band=b)
+    T = float(_last_exit_time(ca.DM(e).T, b, 0.05, Tp, 0.0))
+    assert m.settled and T == pytest.approx(m.settling_time_s, abs=3 * Tp)
+    # resting anywhere inside the band costs nothing; resting outside it, the whole record
+    assert float(_last_exit_time(ca.DM(np.full((1, 400), 0.8 * b)), b, 0.15, Tp, 0.0)) == 0.0
+    assert float(_last_exit_time(ca.DM(np.full((1, 400), 1.2 * b)), b, 0.15, Tp, 0.0)) == \
+        pytest.approx(400 * Tp, rel=0.01)
+
+
+def test_surrogate_settles_as_the_simulator_without_quantisation(monkeypatch):
+    # the rollout has exact friction shape but no encoder rounding: against the
+    # simulator with the encoder's quantisation off it settles within 1 ms, nominal and
+    # off-nominal (friction 0.5x, masses 1.2x); with the 0.5 um encoder the simulator
+    # departs from it (the rounding drives the command near rest)
+    import functools
+
+    import stagectl.stages.vcm_xy.controller as controller
+    from stagectl.tuning.scenarios import batch_params
+
+    g = dataclasses.replace(CascadeGains.observer_design(P, "x"), U_supply=24.0,
+                            profile_voltage=0.7 * 24.0)
+    heavy = dataclasses.replace(P, Fc=0.5 * P.Fc, Fst=0.5 * P.Fst,
+                                **{k: 1.2 * getattr(P, k) for k in MASS_FIELDS})
+    plants = [P, heavy]
+    t = np.arange(1000) * 1e-4
+
+    def settle(pos):
+        out = np.nonzero(np.abs(pos - 2e-3) > 1.5e-6)[0]
+        return t[out[-1] + 1]
+
+    from stagectl.stages.vcm_xy.plants import vcm_axis_matrices
+
+    tu = CascadeTuner(CascadeProblem(horizon=0.1))
+    n = vcm_axis_matrices(P, "x", drive=True)[0].shape[0]
+    om = ObserverModel.from_gains(P, "x", g)
+    f, _ = tu._step_function("x", g, n, om, quantum=P.encoder_resolution)
+    ref, _, _ = tu._reference(P, "x", g, 1000)
+    th = np.array([getattr(g, k) for k in TUNED_FIELDS])
+    K = np.asarray(observer_gain_function(om)(g.force_psd, g.disturbance_psd)).ravel()
+    sur = []
+    for q in plants:
+        pp = tu._scenario_vector(q, "x", 1 / g.current_rate)
+        _, out = f.mapaccum("r", 1000)(np.zeros(n + 11), ref.T, np.tile(th[:, None], (1, 1000)),
+                                       np.tile(pp[:, None], (1, 1000)),
+                                       np.tile(K[:, None], (1, 1000)), [0.0, 0.0])
+        sur.append(settle(np.asarray(out[0, :]).ravel()))
+    ms_q, _, _ = step_run(batch_params(plants), "x", g, duration=0.1, nominal=P)
+    monkeypatch.setattr(controller, "vcm_sampled_plant",
+                        functools.partial(controller.vcm_sampled_plant, quantize=False))
+    ms_x, _, _ = step_run(batch_params(plants), "x", g, duration=0.1, nominal=P)
+    for s_, m in zip(sur, ms_x):
+        assert abs(s_ - m.settling_time_s) < 1e-3
+    assert max(abs(s_ - m.settling_time_s) for s_, m in zip(sur, ms_q)) > 3e-3

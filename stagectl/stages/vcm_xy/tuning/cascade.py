@@ -172,6 +172,22 @@ class CascadeProblem:
         rest as the simulator's stick rule does, instead of creeping).
     band_margin : float
         The band of the surrogate is ``band_margin * band`` [1].
+    settle_form : {"last-exit", "time-outside"}
+        The settle surrogate: the smoothed time of the last exit from the band (the
+        verified settling time) or the smoothed time spent outside the band.
+    band_widths : tuple of float
+        ``last-exit``: widths of the band edge's smooth step, fractions of the band [1],
+        a continuation: IPOPT solves with the first, then again from its solution with
+        each next (sharper) one; every stage's solution is a candidate.
+    quantiser_sharpness : float
+        ``r`` of the encoder's smooth quantiser in the rollout (:func:`smooth_quantiser`;
+        0: the controller sees the exact position) [1].
+    ms_aggregate : bool
+        The Ms limit as one constraint (a smooth minimum of ``|1 + L|`` over the grid)
+        instead of one per frequency (fewer slacks for the interior-point method).
+    trust_radius : float
+        Each IPOPT solve moves the log-gains at most this far from its start (halved
+        after a solve that does not lower the surrogate cost) [1].
     nominal_weight : float
         Weight ``w`` of the nominal plant's settling time in the settle cost [1].
     friction_eps : float
@@ -221,14 +237,19 @@ class CascadeProblem:
     ms_points: int = 400
     friction_implicit: bool = True
     expand: bool = False
-    band_margin: float = 0.6
+    band_margin: float = 1.0
+    settle_form: str = "last-exit"
+    band_widths: tuple = (0.3, 0.15)
+    quantiser_sharpness: float = 0.9
+    trust_radius: float = 0.3
+    ms_aggregate: bool = True
     nominal_weight: float = 0.5
     friction_eps: float = 2e-5
     trajectory: object = None
     max_iter: int = 12
     ipopt_starts: int | None = None
-    mu_strategy: str = "adaptive"
-    mu_init: float = 1e-3
+    mu_strategy: str = "monotone"
+    mu_init: float = 1e-6
     lbfgs_init: float | None = None
     curvature_scaling: bool = True
     start_points_compete: bool = False
@@ -243,6 +264,14 @@ class CascadeProblem:
                 raise StagectlInputError(f"{name}={v} must be > 0")
         if not 0 <= self.max_overshoot < 1:
             raise StagectlInputError(f"max overshoot {self.max_overshoot} must be in [0, 1)")
+        if self.settle_form not in ("last-exit", "time-outside"):
+            raise StagectlInputError(f"settle form must be last-exit or time-outside, got "
+                                     f"'{self.settle_form}'")
+        if not self.band_widths or any(not (0 < w < 1) for w in self.band_widths):
+            raise StagectlInputError(f"band widths {self.band_widths} must lie in (0, 1)")
+        if not 0 <= self.quantiser_sharpness < 1:
+            raise StagectlInputError(f"quantiser sharpness {self.quantiser_sharpness} must lie "
+                                     "in [0, 1)")
         if self.objective == "track" and self.trajectory is None:
             raise StagectlInputError("the track objective needs a trajectory")
         if any(not (0 < f < 1) for f in self.profile_fractions):
@@ -251,7 +280,9 @@ class CascadeProblem:
     def to_dict(self) -> dict:
         d = {k: getattr(self, k) for k in ("objective", "height", "band", "max_overshoot", "u_max",
                                              "ms_max", "horizon", "band_margin", "nominal_weight",
-                                             "friction_eps")}
+                                             "friction_eps", "settle_form",
+                                             "quantiser_sharpness")}
+        d["band_widths"] = list(self.band_widths)
         d["profile_fractions"] = list(self.profile_fractions)
         d["move_times"] = list(self.move_times)
         d["gain_bounds"] = list(self.gain_bounds)
@@ -603,6 +634,51 @@ def _smooth_max(x, k: float = 300.0):
     return m + ca.log(ca.sum2(ca.exp(k * (x - m)))) / k
 
 
+def smooth_quantiser(x, q: float, r):
+    r"""The encoder's rounding ``q round(x/q)``, smoothed: :math:`x - \tfrac{q}{\pi}
+    \operatorname{atan2}(r \sin\theta, 1 + r\cos\theta)`, :math:`\theta = 2\pi x/q`
+    (the Fourier series of the sawtooth ``x - q round(x/q)`` with its n-th harmonic
+    weighted by :math:`r^n`): the exact position at ``r = 0``, the staircase as
+    :math:`r \to 1`, smooth for ``r < 1``.
+
+    Parameters
+    ----------
+    x : casadi expression or float
+        Position [m].
+    q : float
+        Quantum [m] (``0``: no quantisation).
+    r : casadi expression or float
+        Sharpness in ``[0, 1)`` [1].
+    """
+    if not q:
+        return x
+    th = (2 * math.pi / q) * x
+    return x - (q / math.pi) * ca.atan2(r * ca.sin(th), 1 + r * ca.cos(th))
+
+
+def _last_exit_time(e, b, width, Tp, log_weight):
+    r"""Smoothed time of the last exit of the error row ``e`` from the band ``+-b`` [s].
+
+    Outside-ness :math:`s_k = \mathrm{smoothstep}((|e_k|/b - 1 + w)/(2w))` (0 inside
+    ``(1 - w) b``, 1 beyond ``(1 + w) b``, :math:`C^1`), "not settled at k"
+    :math:`o_k = 1 - \exp(-3 \sum_{j \ge k} s_j)`, :math:`T = T_p \sum_k o_k`: the
+    settling time ``stagectl step`` measures (the end of the last interval outside the
+    band) when the error crosses the edge sharply, smooth in the gains otherwise; a
+    response resting anywhere inside the band costs nothing.  Plus ``log_weight`` times
+    the mean excess :math:`\log(|e|/b)^+` over the last quarter of the samples, a
+    gradient for a response that has not settled by the end.
+    """
+    a = ca.sqrt(e * e + (1e-3 * b) ** 2)
+    t = ca.fmin(ca.fmax((a / b - 1 + width) / (2 * width), 0), 1)
+    sk = t * t * (3 - 2 * t)
+    R = ca.sum2(sk) - ca.cumsum(sk, 1) + sk                  # sum over j >= k
+    T = ca.sum2(1 - ca.exp(-3 * R)) * Tp
+    N = e.shape[1]
+    k0 = (3 * N) // 4
+    ex = ca.fmax(ca.log(a[:, k0:] / b), 0)
+    return T + log_weight * ca.sum2(ex) * Tp * N / (N - k0)
+
+
 def _smooth_abs(x, d):
     return ca.sqrt(x * x + d * d)
 
@@ -655,11 +731,16 @@ class CascadeTuner:
         return ref - np.array([ref[0, 0], 0, 0, 0, 0]), t, traj
 
     # -- rollout -------------------------------------------------------------------------
-    def _step_function(self, axis, base: CascadeGains, n, om: ObserverModel | None = None):
+    def _step_function(self, axis, base: CascadeGains, n, om: ObserverModel | None = None,
+                       quantum: float = 0.0):
         """One outer period; symbolic plant matrices (per scenario) as parameters.
 
-        Inputs ``(z, ref, th, pp, K)``: state, reference row, the :data:`TUNED_FIELDS`
-        values, the scenario vector and the observer gain (unused without ``om``)."""
+        Inputs ``(z, ref, th, pp, K, rq)``: state, reference row, the :data:`TUNED_FIELDS`
+        values, the scenario vector, the observer gain (unused without ``om``) and
+        ``rq = [r, phase]``: the sharpness ``0 <= r < 1`` of the encoder's smooth
+        quantiser (:func:`smooth_quantiser`; 0: the exact position) and the grating's
+        offset [m]; output rows
+        ``[pos, iref, u...]`` with the true position."""
         pr = self.problem
         ndiv = int(round(base.current_rate / base.position_rate))
         Tp, dt = 1.0 / base.position_rate, 1.0 / base.current_rate
@@ -670,6 +751,7 @@ class CascadeTuner:
         th = ca.SX.sym("th", len(TUNED_FIELDS))
         Ko = ca.SX.sym("K", 3)
         ref = ca.SX.sym("ref", 5)
+        rq = ca.SX.sym("rq", 2)
         pp = ca.SX.sym("pp", n * n + 3 * n + 5 * n + 4)  # Ad, Bd, C, [Fc, Fst, share, vs]
         Ad = ca.reshape(pp[:n * n], n, n)
         Bd = ca.reshape(pp[n * n:n * n + 3 * n], n, 3)
@@ -680,7 +762,8 @@ class CascadeTuner:
                                                  z[n + 5])
         xr, vr, ar, vlead, af = ref[0], ref[1], ref[2], ref[3], ref[4]
         y = ca.mtimes(C, x)
-        pos = y[0]
+        pos_true = y[0]
+        pos = smooth_quantiser(pos_true + rq[1], quantum, rq[0]) - rq[1]   # the encoder's reading
         if coil:
             raw, raw_r = y[3], vr
         else:
@@ -755,8 +838,8 @@ class CascadeTuner:
         zn = ca.vertcat(x, vf, vrf, pos, xr, Ipos_n, Icur)
         if om is not None:
             zn = ca.vertcat(zn, xh, KF * sgn + Ka * af, isum_n)
-        out = ca.vertcat(pos, iref, *upre)
-        return ca.Function("outer", [z, ref, th, pp, Ko], [zn, out]), ndiv
+        out = ca.vertcat(pos_true, iref, *upre)
+        return ca.Function("outer", [z, ref, th, pp, Ko, rq], [zn, out]), ndiv
 
     def _scenario_vector(self, p, axis, dt):
         Ad, Bd, C = _plant(p, axis, dt)
@@ -792,7 +875,8 @@ class CascadeTuner:
         N = int(round(horizon / Tp))
         n = vcm_axis_matrices(plants[0], axis, drive=True)[0].shape[0]
         om = ObserverModel.from_gains(plants[0], axis, base) if base.uses_observer else None
-        f, ndiv = self._step_function(axis, base, n, om)
+        quantum = float(np.min(plants[0].encoder_resolution))
+        f, ndiv = self._step_function(axis, base, n, om, quantum=quantum)
         roll = f.mapaccum("roll", N)
         PP = np.column_stack([self._scenario_vector(q, axis, dt) for q in plants])
         scale = _gain_vector(base)
@@ -812,6 +896,7 @@ class CascadeTuner:
         Kobs = (observer_gain_function(om)(th[7], th[8]) if om is not None else ca.DM.zeros(3))
         t_k = np.arange(N) * Tp
         REF = ca.MX.sym("ref", 5, N)            # the start's step profile: a parameter
+        WB = ca.MX.sym("wband")                 # width of the band edge (continuation)
         g, lbg, ubg, names = [], [], [], []
         costs = []
         target = pr.height if pr.objective != "track" else None
@@ -820,45 +905,72 @@ class CascadeTuner:
             w = np.logspace(0, math.log10(0.999 * math.pi / Tp), pr.ms_points)
             loop = _loop_function(base.velocity_feedback == "coil", base.Ki, base.Kv0, Tp,
                                   om).map(len(w))
-        for j in range(S):
+        def rollout(j, rq):
             _, out = roll(z0, REF, ca.repmat(th, 1, N), ca.repmat(ca.DM(PP[:, j]), 1, N),
-                          ca.repmat(Kobs, 1, N))
-            pos, iref, U = out[0, :], out[1, :], out[2:, :]
+                          ca.repmat(Kobs, 1, N), ca.DM(rq))
+            return out[0, :], out[1, :], out[2:, :]
+
+        def cost_of(pos):
             e = (pos - (target if target is not None else REF[0, :]))
+            if pr.objective == "settle" and pr.settle_form == "last-exit":
+                return _last_exit_time(e, pr.band * pr.band_margin, WB, Tp, pr.log_weight)
             if pr.objective == "settle":
                 b = pr.band * pr.band_margin
                 lr = (ca.log(e * e + (0.05 * b) ** 2) - math.log(b * b)) / pr.band_softness
                 sp = ca.log1p(ca.exp(-ca.fabs(lr))) + ca.fmax(lr, 0)      # softplus
-                costs.append(ca.sum2(1 / (1 + ca.exp(-lr)) + pr.log_weight * sp) * Tp)
-            elif pr.objective == "itae":
-                costs.append(ca.sum2(ca.DM(t_k).T * _smooth_abs(e, 0.1 * pr.band)) * Tp / pr.height)
-            else:
-                costs.append(ca.sqrt(ca.sum2(e * e) / N + 1e-18) / pr.band)
+                return ca.sum2(1 / (1 + ca.exp(-lr)) + pr.log_weight * sp) * Tp
+            if pr.objective == "itae":
+                return ca.sum2(ca.DM(t_k).T * _smooth_abs(e, 0.1 * pr.band)) * Tp / pr.height
+            return ca.sqrt(ca.sum2(e * e) / N + 1e-18) / pr.band
+
+        quantised = pr.quantiser_sharpness > 0 and quantum > 0
+        exact0 = None
+        for j in range(S):
+            # each scenario its own grating offset (golden-ratio sequence): the set
+            # averages over where the quantiser's steps fall
+            pos, iref, U = rollout(j, [pr.quantiser_sharpness, quantum * ((0.6180339887 * j) % 1.0)])
+            costs.append(cost_of(pos))
+            if quantised:
+                # the constraints on the command and the overshoot hold for the exact
+                # encoder on the nominal plant: the quantiser's steps make the command
+                # chatter, which the drive clips (in the simulator as in the rollout)
+                if j == 0:
+                    pos, iref, U = exact0 = rollout(0, [0.0, 0.0])
+            command = not quantised or j == 0
             if j == 0 and pr.objective != "track":
                 g.append(_smooth_max((pos - pr.height) / pr.height / max(pr.max_overshoot, 1e-4)))
                 lbg.append([-np.inf])
                 ubg.append([1.0])
                 names += ["overshoot"]
-            if j == 0 or not pr.voltage_nominal_only:
+            if command and (j == 0 or not pr.voltage_nominal_only):
                 k0 = int(round(pr.voltage_skip / Tp))
                 Uv = U[-1, k0:] / (pr.u_max * pr.voltage_headroom)
                 g.append(_smooth_max(ca.horzcat(Uv, -Uv)))
                 lbg.append([-np.inf])
                 ubg.append([1.0])
                 names += ["peak voltage"]
-            g.append(_smooth_max(ca.horzcat(iref, -iref) / base.I_max))
-            lbg.append([-np.inf])
-            ubg.append([1.0])
-            names += ["peak current"]
+            if command:
+                g.append(_smooth_max(ca.horzcat(iref, -iref) / base.I_max))
+                lbg.append([-np.inf])
+                ubg.append([1.0])
+                names += ["peak current"]
             if math.isfinite(pr.ms_max) and (j == 0 or not pr.ms_nominal_only):
                 P, z = _plant_response(plants[j], axis, base, w)
                 PR = np.vstack([P.real[:, 0], P.imag[:, 0], P.real[:, 1], P.imag[:, 1],
                                 P.real[:, 2], P.imag[:, 2]])
                 re, im = loop(th, Kobs, PR, np.vstack([z.real, z.imag]))
-                g.append((re * re + im * im).T)
-                lbg.append(np.full(len(z), 1.0 / pr.ms_max ** 2))
-                ubg.append(np.full(len(z), np.inf))
-                names += ["Ms"] * len(z)
+                if pr.ms_aggregate:
+                    # one constraint: the smooth minimum of |1 + L|^2 Ms_max^2 over the grid
+                    # (under-estimates by at most log(n)/300: on the safe side)
+                    g.append(-_smooth_max(-(re * re + im * im) * pr.ms_max ** 2))
+                    lbg.append([1.0])
+                    ubg.append([np.inf])
+                    names += ["Ms"]
+                else:
+                    g.append((re * re + im * im).T)
+                    lbg.append(np.full(len(z), 1.0 / pr.ms_max ** 2))
+                    ubg.append(np.full(len(z), np.inf))
+                    names += ["Ms"] * len(z)
         if pr.objective == "settle":
             # as the simulator's settling cost: nominal, mean and a smooth maximum (the tail)
             wn = pr.nominal_weight if S > 1 else 1.0
@@ -867,7 +979,7 @@ class CascadeTuner:
         else:
             J = sum(costs) / S
         lbg, ubg = np.concatenate(lbg), np.concatenate(ubg)
-        nlp = {"x": yv, "p": ca.vertcat(ca.vec(REF), Dp), "f": J, "g": ca.vertcat(*g)}
+        nlp = {"x": yv, "p": ca.vertcat(ca.vec(REF), Dp, WB), "f": J, "g": ca.vertcat(*g)}
         bounds = [pr.psd_bounds if TUNED_FIELDS[i] in OBSERVER_FIELDS else pr.gain_bounds
                   for i in free]
         lbx = np.array([math.log(b[0]) for b in bounds])
@@ -878,17 +990,20 @@ class CascadeTuner:
             "ipopt.max_iter": pr.max_iter, "ipopt.hessian_approximation": pr.hessian,
             "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             "iteration_callback": cb, "expand": pr.expand, "ipopt.mu_strategy": pr.mu_strategy,
-            "ipopt.mu_init": pr.mu_init,
+            "ipopt.mu_init": pr.mu_init, "ipopt.watchdog_shortened_iter_trigger": 0,
             **({"ipopt.limited_memory_initialization": "constant",
                 "ipopt.limited_memory_init_val": pr.lbfgs_init}
                if pr.hessian == "limited-memory" and pr.lbfgs_init else {})})
         fg = ca.Function("fg", [yv, nlp["p"]], [J, nlp["g"]])
+        c_curv = cost_of(exact0[0]) if exact0 is not None else costs[0]
         hdiag = (ca.Function("hdiag", [yv, nlp["p"]],
-                             [ca.diag(ca.hessian(costs[0] / 0.01, yv)[0])])
+                             [ca.diag(ca.hessian(c_curv / 0.01, yv)[0])])
                  if pr.curvature_scaling else None)
         self.progress(f"  NLP: {nf} variables, {nlp['g'].shape[0]} constraints, {S} scenarios, "
                       f"{N} outer samples (built in {time.perf_counter() - t0:.1f} s)")
 
+        widths = np.array(pr.band_widths if pr.objective == "settle"
+                          and pr.settle_form == "last-exit" else pr.band_widths[:1], dtype=float)
         if pr.objective == "track":
             start_list = [{}]
         elif pr.move_times:
@@ -915,7 +1030,8 @@ class CascadeTuner:
                 if gmul:
                     tag += ", " + ", ".join(f"{k} x{v:g}" for k, v in gmul.items())
                 x0 = np.array([math.log(gmul.get(TUNED_FIELDS[i], 1.0)) for i in free])
-                J0, g0 = (np.asarray(v).ravel() for v in fg(x0, np.concatenate([pval, np.ones(nf)])))
+                J0, g0 = (np.asarray(v).ravel() for v in fg(x0, np.concatenate([pval, np.ones(nf),
+                                                                             widths[:1]])))
                 v0 = np.maximum(lbg - g0, 0) + np.maximum(g0 - ubg, 0)
                 worst0 = {}
                 for nm, v in zip(names, v0):
@@ -950,34 +1066,54 @@ class CascadeTuner:
                 # the nominal cost's curvature per log-gain at the start: a variable whose
                 # cost changes by its curvature h over a step has its unit at 1/sqrt(|h|)
                 # (Ka: about 1 %), none larger than 1
-                h = np.abs(np.asarray(hdiag(x0, np.concatenate([pval, D]))).ravel())
+                h = np.abs(np.asarray(hdiag(x0, np.concatenate([pval, D, widths[:1]]))).ravel())
                 D = 1.0 / np.sqrt(np.maximum(np.nan_to_num(h, nan=1.0), 1.0))
                 self.progress(f"  start ({tag}): variable scales "
                               + ", ".join(f"{TUNED_FIELDS[i]} {d:.3g}" for i, d in zip(free, D)))
-            sol = solver(x0=x0 / D, p=np.concatenate([pval, D]), lbx=lbx / D, ubx=ubx / D,
-                         lbg=lbg, ubg=ubg)
-            st = solver.stats()
-            iters += int(st.get("iter_count", 0))
-            gval = np.asarray(sol["g"]).ravel()
-            viol = np.maximum(lbg - gval, 0) + np.maximum(gval - ubg, 0)
-            status = st["return_status"]
-            ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level") or (
-                status == "Maximum_Iterations_Exceeded" and float(np.max(viol)) < 1e-4)
-            xs = np.asarray(sol["x"]).ravel() * D
-            entry = {"profile": tag, "status": status, "cost": float(sol["f"]),
-                     "max_violation": float(np.max(viol)),
-                     "iterations": int(st.get("iter_count", 0))}
-            if not ok:
-                bind = {}
-                for nm, v in zip(names, viol):
-                    bind[nm] = max(bind.get(nm, 0.0), float(v))
-                entry["binding"] = sorted((k for k, v in bind.items() if v > 1e-6),
-                                          key=lambda k: -bind[k])
-            starts.append(entry)
-            self.progress(f"  start ({tag}): {status}, surrogate cost {entry['cost']:.4g}, "
-                          f"{entry['iterations']} iterations")
-            if ok:
+            xk, radius = x0, pr.trust_radius
+            for stage, wb in enumerate(widths):
+                # continuation over the band edge's width: each stage starts from the last;
+                # each solve within a box of `radius` around its start (a trust region:
+                # the surrogate holds near the simulator only so far), kept only if it
+                # lowers the surrogate cost, the box halved otherwise
+                stag = tag + (f", band edge {wb:g}" if len(widths) > 1 else "")
+                cb.tag = stag
+                pk = np.concatenate([pval, D, [wb]])
+                Jk, gk = (np.asarray(v).ravel() for v in fg(xk, pk))
+                feas_k = float(np.max(np.maximum(lbg - gk, 0) + np.maximum(gk - ubg, 0))) <= 1e-6
+                lo_k, hi_k = np.maximum(lbx, xk - radius), np.minimum(ubx, xk + radius)
+                cb.reset(lbg, ubg, D)
+                sol = solver(x0=xk / D, p=pk, lbx=lo_k / D, ubx=hi_k / D, lbg=lbg, ubg=ubg)
+                st = solver.stats()
+                iters += int(st.get("iter_count", 0))
+                xs, fs = np.asarray(sol["x"]).ravel() * D, float(sol["f"])
+                if cb.best is not None and cb.best[0] < fs:
+                    # the interior-point iterates need not descend monotonically on this
+                    # rough surrogate: keep the best feasible one it visited
+                    fs, xs = cb.best
+                Jx, gx = fg(xs, pk)
+                gval = np.asarray(gx).ravel()
+                viol = np.maximum(lbg - gval, 0) + np.maximum(gval - ubg, 0)
+                status = st["return_status"]
+                ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level") or (
+                    status == "Maximum_Iterations_Exceeded" and float(np.max(viol)) < 1e-4)
+                entry = {"profile": stag, "status": status, "cost": float(Jx),
+                         "max_violation": float(np.max(viol)),
+                         "iterations": int(st.get("iter_count", 0))}
+                if not ok:
+                    bind = {}
+                    for nm, v in zip(names, viol):
+                        bind[nm] = max(bind.get(nm, 0.0), float(v))
+                    entry["binding"] = sorted((k for k, v in bind.items() if v > 1e-6),
+                                              key=lambda k: -bind[k])
+                starts.append(entry)
+                self.progress(f"  start ({stag}): {status}, surrogate cost {entry['cost']:.4g}, "
+                              f"{entry['iterations']} iterations")
+                if not ok or (feas_k and entry["cost"] >= float(Jk[0])):
+                    radius *= 0.5
+                    continue
                 cands.append((entry["cost"], xs, status, prof, entry, False))
+                xk = xs
 
         best = None
         for c in cands:
@@ -1034,7 +1170,19 @@ class _Progress(ca.Callback):
             return ca.Sparsity.dense(self.ng)
         return ca.Sparsity(0, 0)
 
+    def reset(self, lbg, ubg, D):
+        """Track the best feasible iterate of the next solve (bounds ``lbg``, ``ubg``;
+        the decision vector is scaled by ``D``)."""
+        self.lbg, self.ubg, self.D = lbg, ubg, D
+        self.best = None
+
     def eval(self, arg):
+        f, x, gv = float(arg[1]), np.asarray(arg[0]).ravel(), np.asarray(arg[2]).ravel()
+        if getattr(self, "lbg", None) is not None and np.all(np.isfinite(gv)) and math.isfinite(f):
+            viol = float(np.max(np.maximum(self.lbg - gv, 0) + np.maximum(gv - self.ubg, 0),
+                                initial=0.0))
+            if viol <= 1e-6 and (self.best is None or f < self.best[0]):
+                self.best = (f, x * self.D)
         self.k += 1
         if self.k % self.every == 0 or self.k == 1:
             self.emit(f"  IPOPT {self.tag}: iteration {self.k}, cost {float(arg[1]):.5g}")
