@@ -36,7 +36,7 @@ def _args(quick: bool, compare: bool, seed: int) -> argparse.Namespace:
                               voltage_headroom=1.25, select=8 if quick else 48,
                               ipopt_starts=1, baseline_evaluations=50 if quick else 200,
                               scenarios=4 if quick else 16, perturb=[], friction_range="0.5:2",
-                              mass_spread=0.2, mc=50 if quick else 200, seed=seed, max_iter=12,
+                              mass_spread=0.2, mc=50 if quick else 200, seed=seed, max_iter=6,
                               horizon=None, objective="settle", compare=compare,
                               velocity=None, friction=None)
 

@@ -83,8 +83,9 @@ def register(sub) -> None:
                    default=200,
                    help="perturbed plants of the verification (default 200)")
     p.add_argument("--seed", type=seed_int, default=2014, help="seed of the Monte Carlo plants")
-    p.add_argument("--max-iter", type=count_type(10000, "IPOPT iterations per start"),
-                   default=12, help="IPOPT iterations per start")
+    p.add_argument("--max-iter", type=count_type(10000, "IPOPT iterations per round"),
+                   default=6, help="IPOPT iterations per trust-region round of a start (four "
+                                   "rounds, default 6)")
     p.add_argument("--settle", type=quantity_type("s", minimum=1e-3, maximum=2.0,
                                                   why="the rolled-out horizon"), default=None,
                    help="PID only: require settling into the band by this time (default: half "

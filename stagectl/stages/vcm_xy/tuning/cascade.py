@@ -36,16 +36,37 @@ than the scenarios) the starts are ranked first and IPOPT runs from the best
 Objectives (``objective``):
 
 ``settle``
-    the time spent outside the band (tightened by ``band_margin``), smoothed in the
-    log of the error, :math:`T^{(j)} = T_p \sum_k \mathrm{sigmoid}(\log(e_k^2/b^2)/\kappa)`
-    (for a response that stays in the band once in, its settling time), plus
-    ``log_weight`` times the smoothed log excess (a gradient where the error is
-    outside the band throughout); minimise
-    :math:`w T^{(0)} + (1 - w)\,\mathrm{mean}_j T^{(j)}` (nominal first).
+    the settling time the verifier measures, the end of the last interval outside the
+    band, smoothed (``settle_form = "last-exit"``, :func:`_last_exit_time`): with the
+    band edge a smooth step of relative width ``w`` (:math:`s_k` from 0 inside
+    ``(1 - w) b`` to 1 beyond ``(1 + w) b``), :math:`T^{(j)} = T_p \sum_k (1 -
+    \exp(-3 \sum_{i \ge k} s_i))`, plus ``log_weight`` times the log excess over the
+    last quarter (a gradient for a response still outside at the end); a response
+    resting anywhere inside the band costs nothing.  (``"time-outside"``: the smoothed
+    time spent outside a band tightened by ``band_margin``, as before; resting at
+    0.6-1 um inside the 1.5 um band cost about as much as the move itself, so its
+    optimum minimised the rest error rather than the settling time.)  Minimised: the
+    simulator cost's mix :math:`w_n T^{(0)} + (1 - w_n)(\mathrm{mean}_j T^{(j)} +
+    \mathrm{smax}_j T^{(j)})/2` (nominal first).  The band edge's width ``w`` is a
+    continuation over IPOPT rounds (``band_widths``, wide to sharp).
 ``itae``
     :math:`\mathrm{mean}_j \sum_k t_k |e_k|` (smoothed absolute value).
 ``track``
     :math:`\mathrm{mean}_j \sqrt{\mathrm{mean}_k e_k^2}` over the given trajectory.
+
+What the rollout leaves out is the encoder: with the rounding to 0.5 um switched off
+in the simulator, the rollout's settling times agree with it within about 0.1 ms on
+nominal and perturbed plants; with it on, the simulator's command chatters near rest
+(the differenced position steps by one count) and some plants stick outside the band
+for tens of ms.  That effect is chaotic in the gains: a smooth quantiser in the rollout
+(:func:`smooth_quantiser`, ``quantiser_sharpness`` > 0, each scenario its own grating
+offset) ranks random gain sets a little more like the simulator, but its derivatives
+grow by orders of magnitude over the horizon (the rollout becomes sensitive to its
+initial conditions), so it is off by default and the simulator judges every
+candidate instead: IPOPT runs in trust-region rounds (``trust_radius`` around the best
+point so far, halved after a round whose solution the simulator does not score
+better), each round's best feasible iterate a candidate.  The step function is
+compiled to C by CasADi's JIT (``jit``).
 
 Constraints: overshoot of the nominal step, peak drive voltage (before the smooth
 clip, every tick; the nominal plant by default), peak current reference, and the peak
@@ -156,7 +177,8 @@ class CascadeProblem:
         transient of the reference (Y: the coil profile's lead), which the tuned gains
         do not change.
     voltage_nominal_only : bool
-        The command limit before the clip holds on the nominal plant only (a plant with
+        The command limit before the clip and the current reference's limit hold on the
+        nominal plant only (a plant with
         twice the friction needs more than the profile's voltage: there the drive
         clips, in the rollout as in the simulator).
     ms_nominal_only : bool
@@ -185,6 +207,9 @@ class CascadeProblem:
     ms_aggregate : bool
         The Ms limit as one constraint (a smooth minimum of ``|1 + L|`` over the grid)
         instead of one per frequency (fewer slacks for the interior-point method).
+    jit : bool
+        Compile the rollout's step to C (CasADi's JIT with the system C compiler;
+        interpreted when none runs).
     trust_radius : float
         Each IPOPT solve moves the log-gains at most this far from its start (halved
         after a solve that does not lower the surrogate cost) [1].
@@ -239,10 +264,11 @@ class CascadeProblem:
     expand: bool = False
     band_margin: float = 1.0
     settle_form: str = "last-exit"
-    band_widths: tuple = (0.3, 0.15)
-    quantiser_sharpness: float = 0.9
+    band_widths: tuple = (0.3, 0.25, 0.2, 0.15)
+    quantiser_sharpness: float = 0.0
     trust_radius: float = 0.3
     ms_aggregate: bool = True
+    jit: bool = True
     nominal_weight: float = 0.5
     friction_eps: float = 2e-5
     trajectory: object = None
@@ -877,6 +903,8 @@ class CascadeTuner:
         om = ObserverModel.from_gains(plants[0], axis, base) if base.uses_observer else None
         quantum = float(np.min(plants[0].encoder_resolution))
         f, ndiv = self._step_function(axis, base, n, om, quantum=quantum)
+        if pr.jit:
+            f = _compiled(f, self.progress)
         roll = f.mapaccum("roll", N)
         PP = np.column_stack([self._scenario_vector(q, axis, dt) for q in plants])
         scale = _gain_vector(base)
@@ -936,13 +964,14 @@ class CascadeTuner:
                 # chatter, which the drive clips (in the simulator as in the rollout)
                 if j == 0:
                     pos, iref, U = exact0 = rollout(0, [0.0, 0.0])
-            command = not quantised or j == 0
+            # the command limits (voltage, current) on the plants `voltage_nominal_only` says
+            command = (not quantised or j == 0) and (j == 0 or not pr.voltage_nominal_only)
             if j == 0 and pr.objective != "track":
                 g.append(_smooth_max((pos - pr.height) / pr.height / max(pr.max_overshoot, 1e-4)))
                 lbg.append([-np.inf])
                 ubg.append([1.0])
                 names += ["overshoot"]
-            if command and (j == 0 or not pr.voltage_nominal_only):
+            if command:
                 k0 = int(round(pr.voltage_skip / Tp))
                 Uv = U[-1, k0:] / (pr.u_max * pr.voltage_headroom)
                 g.append(_smooth_max(ca.horzcat(Uv, -Uv)))
@@ -996,9 +1025,22 @@ class CascadeTuner:
                if pr.hessian == "limited-memory" and pr.lbfgs_init else {})})
         fg = ca.Function("fg", [yv, nlp["p"]], [J, nlp["g"]])
         c_curv = cost_of(exact0[0]) if exact0 is not None else costs[0]
-        hdiag = (ca.Function("hdiag", [yv, nlp["p"]],
-                             [ca.diag(ca.hessian(c_curv / 0.01, yv)[0])])
-                 if pr.curvature_scaling else None)
+        grad0 = ca.Function("grad0", [yv, nlp["p"]], [ca.gradient(c_curv / 0.01, yv)])
+
+        def hdiag(x, pv, h=1e-3):
+            # the diagonal of the nominal cost's Hessian by central differences of its
+            # exact gradient (second derivatives of the compiled rollout cost a long
+            # compile)
+            out = np.zeros(nf)
+            for i in range(nf):
+                dx = np.zeros(nf)
+                dx[i] = h
+                out[i] = float((np.asarray(grad0(x + dx, pv)).ravel()[i]
+                                - np.asarray(grad0(x - dx, pv)).ravel()[i]) / (2 * h))
+            return out
+
+        if not pr.curvature_scaling:
+            hdiag = None
         self.progress(f"  NLP: {nf} variables, {nlp['g'].shape[0]} constraints, {S} scenarios, "
                       f"{N} outer samples (built in {time.perf_counter() - t0:.1f} s)")
 
@@ -1070,12 +1112,15 @@ class CascadeTuner:
                 D = 1.0 / np.sqrt(np.maximum(np.nan_to_num(h, nan=1.0), 1.0))
                 self.progress(f"  start ({tag}): variable scales "
                               + ", ".join(f"{TUNED_FIELDS[i]} {d:.3g}" for i, d in zip(free, D)))
-            xk, radius = x0, pr.trust_radius
+            xk, radius, score_k = x0, pr.trust_radius, c["score"]
+            if self.select is not None and score_k is None:
+                score_k = self.select(gains_of(x0, prof))
             for stage, wb in enumerate(widths):
-                # continuation over the band edge's width: each stage starts from the last;
-                # each solve within a box of `radius` around its start (a trust region:
-                # the surrogate holds near the simulator only so far), kept only if it
-                # lowers the surrogate cost, the box halved otherwise
+                # continuation over the band edge's width: each round starts from the best
+                # point so far and solves within a box of `radius` around it (a trust
+                # region: the surrogate follows the simulator only so far); its solution
+                # is the next round's start if it lowers the simulator's score (with
+                # `select`; else the surrogate cost), else the box is halved
                 stag = tag + (f", band edge {wb:g}" if len(widths) > 1 else "")
                 cb.tag = stag
                 pk = np.concatenate([pval, D, [wb]])
@@ -1109,19 +1154,27 @@ class CascadeTuner:
                 starts.append(entry)
                 self.progress(f"  start ({stag}): {status}, surrogate cost {entry['cost']:.4g}, "
                               f"{entry['iterations']} iterations")
-                if not ok or (feas_k and entry["cost"] >= float(Jk[0])):
+                if not ok:
                     radius *= 0.5
                     continue
+                if self.select is not None:
+                    sc_ = self.select(gains_of(xs, prof))
+                    entry["simulator_cost"] = sc_
+                    self.progress(f"  IPOPT ({stag}): simulator cost {sc_ * 1e3:.2f} ms")
+                    improved = sc_ < score_k
+                else:
+                    sc_, improved = None, not (feas_k and entry["cost"] >= float(Jk[0]))
                 cands.append((entry["cost"], xs, status, prof, entry, False))
-                xk = xs
+                if improved:
+                    xk, score_k = xs, sc_
+                else:
+                    radius *= 0.5
 
         best = None
         for c in cands:
             score = c[0]
             if self.select is not None and not c[5]:
-                score = self.select(gains_of(c[1], c[3]))
-                c[4]["simulator_cost"] = score
-                self.progress(f"  IPOPT ({c[4]['profile']}): simulator cost {score * 1e3:.2f} ms")
+                score = c[4]["simulator_cost"]
             if best is None or score < best[0]:
                 best = (score, c[1], c[2], c[3], c[0])
         if best is None:
@@ -1137,6 +1190,21 @@ class CascadeTuner:
         ms = max(peak_sensitivity(q, axis, gains) for q in plants)
         return CascadeTuningResult(gains, sur_cost, status, iters, time.perf_counter() - t0, ms, {},
                                    starts)
+
+
+def _compiled(f: ca.Function, emit) -> ca.Function:
+    """``f`` (and the derivatives CasADi takes of it) compiled to C by CasADi's JIT
+    (about 7x faster rollouts and gradients); ``f`` itself when no C compiler runs."""
+    ins = f.sx_in()
+    try:
+        fj = ca.Function(f.name() + "_c", ins, f.call(ins),
+                         {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"]}})
+        fj(*[np.zeros(i.shape) for i in ins])
+        return fj
+    except RuntimeError as exc:           # no compiler: the same function, interpreted
+        emit(f"  (no C compiler for CasADi's JIT, the rollout runs interpreted: "
+             f"{str(exc).splitlines()[0][:80]})")
+        return f
 
 
 class _Progress(ca.Callback):
