@@ -260,6 +260,15 @@ def _profiles(problem, params) -> list:
                 for f in problem.profile_fractions])
 
 
+def _cpu_s() -> float:
+    """CPU seconds of this process and its finished children (the C compiler of
+    CasADi's JIT runs as one)."""
+    import os
+
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, object]:
     """Tune, verify (and compare); returns (summary dict, tuned CascadeGains).
 
@@ -287,7 +296,7 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
     if args.umax > params.U_max:
         raise StagectlInputError(f"--umax {args.umax:g} V is above the model's supply U_max "
                                  f"{params.U_max:g} V")
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0 = time.perf_counter(), _cpu_s()
     spec = _spec(args)
     scen = tuning_scenarios(params, args.scenarios, spec, seed=args.seed)
     plants = [q for q, _ in scen]
@@ -305,11 +314,11 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
         simulator_cost(sel[:1], axis, dataclasses.replace(start, U_supply=args.umax, **prof),
                        problem, duration=0.002)
     warm_s = time.perf_counter() - t0
-    t1, c1 = time.perf_counter(), time.process_time()
+    t1, c1 = time.perf_counter(), _cpu_s()
     res = CascadeTuner(problem, progress=emit,
                        select=lambda g: simulator_cost(sel, axis, g, problem)).tune(plants, axis, start)
-    casadi_s, casadi_cpu = time.perf_counter() - t1, time.process_time() - c1
-    tuning_s, tuning_cpu = time.perf_counter() - t0, time.process_time() - c0
+    casadi_s, casadi_cpu = time.perf_counter() - t1, _cpu_s() - c1
+    tuning_s, tuning_cpu = time.perf_counter() - t0, _cpu_s() - c0
     emit(f"tuned in {tuning_s:.1f} s ({tuning_cpu:.1f} CPU s; {res.iterations} IPOPT iterations, "
          f"{res.solver_status}); verifying on the nonlinear simulator")
     ver = verify_step(params, axis, res.gains, height=args.step, band=args.band, n_mc=args.mc,
@@ -342,11 +351,11 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
         emit("derivative-free peer: Nelder-Mead on the full simulator, the same starts and plants")
         profiles = _profiles(problem, params)
         base = dataclasses.replace(start, U_supply=problem.u_max * params.Ks)
-        c2 = time.process_time()
+        c2 = _cpu_s()
         bl = derivative_free_cascade(sel, axis, base, problem, profiles=profiles,
                                      max_evaluations=getattr(args, "baseline_evaluations", 200),
                                      progress=emit)
-        bl_cpu = time.process_time() - c2
+        bl_cpu = _cpu_s() - c2
         casadi_cost = simulator_cost(sel, axis, g, problem)
         reach = next((t for t, c in bl["trace"] if c <= casadi_cost), None)
         out.update({"casadi_s": casadi_s, "casadi_cpu_s": casadi_cpu, "baseline_s": bl["seconds"],

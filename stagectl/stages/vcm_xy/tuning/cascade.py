@@ -204,6 +204,9 @@ class CascadeProblem:
     quantiser_sharpness : float
         ``r`` of the encoder's smooth quantiser in the rollout (:func:`smooth_quantiser`;
         0: the controller sees the exact position) [1].
+    tail_sharpness : float
+        ``k`` of the log-sum-exp maximum over the scenarios' settle surrogates in the
+        settle cost (the simulator cost's tail term) [1/s].
     ms_aggregate : bool
         The Ms limit as one constraint (a smooth minimum of ``|1 + L|`` over the grid)
         instead of one per frequency (fewer slacks for the interior-point method).
@@ -268,6 +271,7 @@ class CascadeProblem:
     quantiser_sharpness: float = 0.0
     trust_radius: float = 0.3
     ms_aggregate: bool = True
+    tail_sharpness: float = 500.0
     jit: bool = True
     nominal_weight: float = 0.5
     friction_eps: float = 2e-5
@@ -1004,7 +1008,8 @@ class CascadeTuner:
             # as the simulator's settling cost: nominal, mean and a smooth maximum (the tail)
             wn = pr.nominal_weight if S > 1 else 1.0
             cv = ca.vertcat(*costs).T
-            J = (wn * costs[0] + (1 - wn) * 0.5 * (ca.sum2(cv) / S + _smooth_max(cv, 500.0))) / 0.01
+            J = (wn * costs[0] + (1 - wn) * 0.5 * (ca.sum2(cv) / S
+                                                  + _smooth_max(cv, pr.tail_sharpness))) / 0.01
         else:
             J = sum(costs) / S
         lbg, ubg = np.concatenate(lbg), np.concatenate(ubg)
@@ -1193,12 +1198,18 @@ class CascadeTuner:
 
 
 def _compiled(f: ca.Function, emit) -> ca.Function:
-    """``f`` (and the derivatives CasADi takes of it) compiled to C by CasADi's JIT
-    (about 7x faster rollouts and gradients); ``f`` itself when no C compiler runs."""
+    """``f`` compiled to C by CasADi's JIT (rollouts about 30x, with their gradient
+    about 2x faster); ``f`` itself when no C compiler runs."""
     ins = f.sx_in()
     try:
+        # the step itself compiled; its derivatives (which CasADi derives per number of
+        # directions, each a compile of its own) stay interpreted: a compile of each
+        # costs more than it saves over one tuning run
+        interp = {"jit": False}
         fj = ca.Function(f.name() + "_c", ins, f.call(ins),
-                         {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"]}})
+                         {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"]},
+                          "der_options": interp, "forward_options": interp,
+                          "reverse_options": interp})
         fj(*[np.zeros(i.shape) for i in ins])
         return fj
     except RuntimeError as exc:           # no compiler: the same function, interpreted
