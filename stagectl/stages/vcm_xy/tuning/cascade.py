@@ -199,8 +199,8 @@ class CascadeProblem:
         verified settling time) or the smoothed time spent outside the band.
     band_widths : tuple of float
         ``last-exit``: widths of the band edge's smooth step, fractions of the band [1],
-        a continuation: IPOPT solves with the first, then again from its solution with
-        each next (sharper) one; every stage's solution is a candidate.
+        one IPOPT round each (a continuation, wide to sharp): each round starts from
+        the best point so far; every round's solution is a candidate.
     quantiser_sharpness : float
         ``r`` of the encoder's smooth quantiser in the rollout (:func:`smooth_quantiser`;
         0: the controller sees the exact position) [1].
@@ -214,8 +214,9 @@ class CascadeProblem:
         Compile the rollout's step to C (CasADi's JIT with the system C compiler;
         interpreted when none runs).
     trust_radius : float
-        Each IPOPT solve moves the log-gains at most this far from its start (halved
-        after a solve that does not lower the surrogate cost) [1].
+        Each IPOPT round moves the log-gains at most this far from its start (halved
+        after a round whose solution does not lower the ``select`` score, or without
+        ``select`` the surrogate cost) [1].
     nominal_weight : float
         Weight ``w`` of the nominal plant's settling time in the settle cost [1].
     friction_eps : float
@@ -223,7 +224,7 @@ class CascadeProblem:
     trajectory : Trajectory, optional
         Reference of the ``track`` objective.
     max_iter : int
-        IPOPT iterations per start.
+        IPOPT iterations per round (``band_widths``) of a start.
     start_points_compete : bool
         With a ``select`` score, every start point (not only those meeting the NLP's
         constraints on every scenario) competes with the IPOPT solutions.
