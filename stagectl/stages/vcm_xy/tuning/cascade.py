@@ -105,7 +105,8 @@ from ....nonlinear.friction import stribeck_force
 from ..plants import vcm_axis_matrices
 
 __all__ = ["CascadeProblem", "CascadeTuner", "CascadeTuningResult", "TUNED_FIELDS",
-           "OBSERVER_FIELDS", "lifted_loop", "peak_sensitivity", "InfeasibleTuningError",
+           "OBSERVER_FIELDS", "lifted_loop", "peak_sensitivity", "peak_sensitivities",
+           "InfeasibleTuningError",
            "ObserverModel", "observer_gain_function"]
 
 #: the gain fields the tuner moves (scaled by the starting set); the last two are the
@@ -337,7 +338,8 @@ class CascadeTuningResult:
     seconds : float
         Wall time.
     ms : float
-        Largest peak sensitivity over the scenarios (linearised loop).
+        Largest peak sensitivity over the scenarios (linearised loop, the observer
+        designed on the nominal plant as the simulator runs it).
     surrogate : dict
         Per-scenario surrogate figures (settling-time variables, peak voltage).
     starts : list of dict
@@ -642,20 +644,54 @@ def peak_sensitivity(p, axis: str, gains: CascadeGains, *, n: int = 400) -> floa
     n : int
         Frequency grid points (log-spaced up to Nyquist).
     """
+    return peak_sensitivities([p], axis, gains, n=n)[0]
+
+
+def peak_sensitivities(plants, axis: str, gains: CascadeGains, *, n: int = 400,
+                       model=None) -> list:
+    """:func:`peak_sensitivity` of each plant, the controller (its observer) designed
+    on ``model``, as the simulator runs a batch (the loop function built once).
+
+    Parameters
+    ----------
+    plants : sequence of VcmStageParams
+        Plants (scalars).
+    axis : {"x", "y"}
+        Axis.
+    gains : CascadeGains
+        Gains.
+    n : int
+        Frequency grid points (log-spaced up to Nyquist).
+    model : VcmStageParams, optional
+        The plant the observer is designed on (default: each plant itself).
+    """
     Tp = 1.0 / gains.position_rate
     w = np.logspace(0, math.log10(0.999 * math.pi / Tp), n)
-    P, z = _plant_response(p, axis, gains, w)
-    om, K = None, np.zeros(3)
-    if gains.uses_observer:
-        from ..cascade_observer import AxisObserver
+    coil = gains.velocity_feedback == "coil"
+    cache = {}
 
-        om = ObserverModel.from_gains(p, axis, gains)
-        K = AxisObserver.design(p, axis, gains).obs.K[:, 0]
-    f = _loop_function(gains.velocity_feedback == "coil", gains.Ki, gains.Kv0, Tp, om)
-    PR = np.vstack([P.real[:, 0], P.imag[:, 0], P.real[:, 1], P.imag[:, 1], P.real[:, 2],
-                    P.imag[:, 2]])
-    re, im = f.map(len(z))(_gain_vector(gains), K, PR, np.vstack([z.real, z.imag]))
-    return float(np.max(1.0 / np.hypot(np.asarray(re), np.asarray(im))))
+    def loop_for(q):
+        key = id(q) if model is None else None
+        if key not in cache:
+            om, K = None, np.zeros(3)
+            if gains.uses_observer:
+                from ..cascade_observer import AxisObserver
+
+                om = ObserverModel.from_gains(q, axis, gains)
+                K = AxisObserver.design(q, axis, gains).obs.K[:, 0]
+            f = _loop_function(coil, gains.Ki, gains.Kv0, Tp, om).map(len(w))
+            cache[key] = (f, K)
+        return cache[key]
+
+    out = []
+    for q in plants:
+        f, K = loop_for(q if model is None else model)
+        P, z = _plant_response(q, axis, gains, w)
+        PR = np.vstack([P.real[:, 0], P.imag[:, 0], P.real[:, 1], P.imag[:, 1], P.real[:, 2],
+                        P.imag[:, 2]])
+        re, im = f(_gain_vector(gains), K, PR, np.vstack([z.real, z.imag]))
+        out.append(float(np.max(1.0 / np.hypot(np.asarray(re), np.asarray(im)))))
+    return out
 
 
 def _smooth_max(x, k: float = 300.0):
@@ -1193,7 +1229,7 @@ class CascadeTuner:
         _, xs, status, prof, sur_cost = best
         gains = dataclasses.replace(gains_of(xs, prof),
                                     label=f"tuned (CasADi/IPOPT, {pr.objective}, {S} scenarios)")
-        ms = max(peak_sensitivity(q, axis, gains) for q in plants)
+        ms = max(peak_sensitivities(plants, axis, gains, model=plants[0]))
         return CascadeTuningResult(gains, sur_cost, status, iters, time.perf_counter() - t0, ms, {},
                                    starts)
 
