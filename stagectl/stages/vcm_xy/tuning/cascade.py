@@ -91,6 +91,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import tempfile
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -1242,9 +1244,13 @@ def _compiled(f: ca.Function, emit) -> ca.Function:
         # the step itself compiled; its derivatives (which CasADi derives per number of
         # directions, each a compile of its own) stay interpreted: a compile of each
         # costs more than it saves over one tuning run
+        # (the source and objects in the system's temporary directory, removed after)
         interp = {"jit": False}
+        tmp = tempfile.gettempdir()
         fj = ca.Function(f.name() + "_c", ins, f.call(ins),
-                         {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"]},
+                         {"jit": True, "compiler": "shell",
+                          "jit_name": "stagectl_cascade_jit",
+                          "jit_options": {"flags": ["-O1"], "directory": tmp + os.sep},
                           "der_options": interp, "forward_options": interp,
                           "reverse_options": interp})
         fj(*[np.zeros(i.shape) for i in ins])
