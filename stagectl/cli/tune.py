@@ -83,8 +83,9 @@ def register(sub) -> None:
                    default=200,
                    help="perturbed plants of the verification (default 200)")
     p.add_argument("--seed", type=seed_int, default=2014, help="seed of the Monte Carlo plants")
-    p.add_argument("--max-iter", type=count_type(10000, "IPOPT iterations per start"),
-                   default=12, help="IPOPT iterations per start")
+    p.add_argument("--max-iter", type=count_type(10000, "IPOPT iterations per round"),
+                   default=6, help="IPOPT iterations per trust-region round of a start (four "
+                                   "rounds, default 6)")
     p.add_argument("--settle", type=quantity_type("s", minimum=1e-3, maximum=2.0,
                                                   why="the rolled-out horizon"), default=None,
                    help="PID only: require settling into the band by this time (default: half "
@@ -262,6 +263,15 @@ def _profiles(problem, params) -> list:
                 for f in problem.profile_fractions])
 
 
+def _cpu_s() -> float:
+    """CPU seconds of this process and its finished children (the C compiler of
+    CasADi's JIT runs as one)."""
+    import os
+
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
 def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, object]:
     """Tune, verify (and compare); returns (summary dict, tuned CascadeGains).
 
@@ -289,7 +299,7 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
     if args.umax > params.U_max:
         raise StagectlInputError(f"--umax {args.umax:g} V is above the model's supply U_max "
                                  f"{params.U_max:g} V")
-    t0, c0 = time.perf_counter(), time.process_time()
+    t0, c0 = time.perf_counter(), _cpu_s()
     spec = _spec(args)
     scen = tuning_scenarios(params, args.scenarios, spec, seed=args.seed)
     plants = [q for q, _ in scen]
@@ -307,11 +317,11 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
         simulator_cost(sel[:1], axis, dataclasses.replace(start, U_supply=args.umax, **prof),
                        problem, duration=0.002)
     warm_s = time.perf_counter() - t0
-    t1, c1 = time.perf_counter(), time.process_time()
+    t1, c1 = time.perf_counter(), _cpu_s()
     res = CascadeTuner(problem, progress=emit,
                        select=lambda g: simulator_cost(sel, axis, g, problem)).tune(plants, axis, start)
-    casadi_s, casadi_cpu = time.perf_counter() - t1, time.process_time() - c1
-    tuning_s, tuning_cpu = time.perf_counter() - t0, time.process_time() - c0
+    casadi_s, casadi_cpu = time.perf_counter() - t1, _cpu_s() - c1
+    tuning_s, tuning_cpu = time.perf_counter() - t0, _cpu_s() - c0
     emit(f"tuned in {tuning_s:.1f} s ({tuning_cpu:.1f} CPU s; {res.iterations} IPOPT iterations, "
          f"{res.solver_status}); verifying on the nonlinear simulator")
     ver = verify_step(params, axis, res.gains, height=args.step, band=args.band, n_mc=args.mc,
@@ -344,11 +354,11 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
         emit("derivative-free peer: Nelder-Mead on the full simulator, the same starts and plants")
         profiles = _profiles(problem, params)
         base = dataclasses.replace(start, U_supply=problem.u_max * params.Ks)
-        c2 = time.process_time()
+        c2 = _cpu_s()
         bl = derivative_free_cascade(sel, axis, base, problem, profiles=profiles,
                                      max_evaluations=getattr(args, "baseline_evaluations", 200),
                                      progress=emit)
-        bl_cpu = time.process_time() - c2
+        bl_cpu = _cpu_s() - c2
         casadi_cost = simulator_cost(sel, axis, g, problem)
         reach = next((t for t, c in bl["trace"] if c <= casadi_cost), None)
         out.update({"casadi_s": casadi_s, "casadi_cpu_s": casadi_cpu, "baseline_s": bl["seconds"],
