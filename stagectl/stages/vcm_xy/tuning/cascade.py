@@ -90,6 +90,7 @@ References
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import tempfile
@@ -125,6 +126,16 @@ class InfeasibleTuningError(StagectlInputError):
     def __init__(self, message: str, report: dict):
         super().__init__(message)
         self.report = report
+
+
+
+@functools.lru_cache(maxsize=None)
+def _stribeck_slope(eps: float) -> ca.Function:
+    """``dF/dv (v, Fc, Fst, vs)`` of the one Stribeck law's tanh surrogate (width
+    ``eps``), by CasADi's differentiation of :func:`stribeck_force` itself."""
+    v, fc, fst, vs = (ca.SX.sym(n) for n in ("v", "Fc", "Fst", "vs"))
+    f = stribeck_force(v, fc, fst, vs, smooth=eps)
+    return ca.Function("stribeck_slope", [v, fc, fst, vs], [ca.jacobian(f, v)])
 
 
 @dataclass(frozen=True)
@@ -864,11 +875,10 @@ class CascadeTuner:
         def fric(v):
             return stribeck_force(v, Fc, Fst, vs, smooth=eps)       # the tanh surrogate
 
+        dfric_law = _stribeck_slope(eps)
+
         def dfric(v):
-            th_ = ca.tanh(v / eps)
-            ex = ca.exp(-(v / vs) ** 2)
-            return ((1 - th_ * th_) / eps * (Fc + (Fst - Fc) * ex)
-                    + th_ * (Fst - Fc) * ex * (-2 * v / vs ** 2))
+            return dfric_law(v, Fc, Fst, vs)                       # d fric / dv, exact
 
         # velocity rows of the coil and the table, and their response to the friction
         # forces over one tick (for the linearly implicit friction below)
