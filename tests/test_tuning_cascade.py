@@ -345,10 +345,14 @@ def test_tune_cli_cascade_end_to_end(tmp_path, monkeypatch, capsys):
     # X tunes its default controller, the one with the disturbance observer
     assert d["friction_compensation"] == "observer" and d["selection_plants"] == 3
     assert read_gains_file(f).cascade_gains().friction_compensation == "observer"
-    rc, out, _ = run(monkeypatch, capsys, "step", "--axis", "x", "--gains", str(f), "--json")
+    # the file says which stage it is for: no --stage needed
+    rc, out, _ = run(monkeypatch, capsys, "step", "--gains", str(f), "--json")
     assert rc == 0
     s = json.loads(out)
+    assert s["stage"] == "vcm-x"
     assert s["settling_time_s"] == d["settling_time_s"] and s["friction"] == "observer"
+    rc, _, err = run(monkeypatch, capsys, "step", "--axis", "y", "--gains", str(f))
+    assert rc == 2 and "is for stage vcm-x" in err
 
 
 # -- the settle surrogate and the encoder ------------------------------------------

@@ -45,7 +45,7 @@ def register(sub) -> None:
                                    "force-compensation controller and print its metrics.")
     p.add_argument("--stage", metavar="NAME",
                    help="stage to simulate: vcm-x, vcm-y, pzt-xy or any registered stage "
-                        "with a position loop")
+                        "with a position loop (default: the stage a --gains file is for)")
     p.add_argument("--axis", choices=("x", "y"), help="shorthand for --stage vcm-x|vcm-y")
     p.add_argument("--data", metavar="CSV", help="measured step record instead of a simulation")
     p.add_argument("--time-col", default="t", help="time column of --data (name or index; default t)")
@@ -120,6 +120,18 @@ def _stage_name(args) -> str:
     return args.stage or f"vcm-{args.axis}"
 
 
+def _stage_of_gains_file(gains: str | None) -> str | None:
+    """The stage a ``--gains`` file from ``stagectl tune`` was written for, else None
+    (a gains set name such as ``paper-sim``, or no ``--gains``)."""
+    from pathlib import Path
+
+    if gains is None or not Path(gains).is_file():
+        return None
+    from ..tuning.gains_file import read_gains_file
+
+    return read_gains_file(gains).stage
+
+
 def run(args: argparse.Namespace) -> int:
     from ..metrics.step import step_metrics
     from ..stages import get_stage
@@ -128,6 +140,8 @@ def run(args: argparse.Namespace) -> int:
         if args.axis is not None or args.stage is not None:
             raise StagectlInputError("give either --stage/--axis (simulate) or --data (measured record)")
         return run_data(args)
+    if args.axis is None and args.stage is None:
+        args.stage = _stage_of_gains_file(args.gains)
     if args.axis is None and args.stage is None:
         raise StagectlInputError("give --stage NAME (or --axis x|y) to simulate, or --data FILE")
     name = _stage_name(args)
