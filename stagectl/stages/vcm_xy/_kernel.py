@@ -24,23 +24,30 @@ _P_POS, _P_CUR = 0, N_PARAMS
 (_P_KA, _P_KF, _P_KV, _P_KV0, _P_KV1, _P_KIC, _P_IMAX, _P_NDIV, _P_TP,
  _P_TFV, _P_VSRC, _P_VLIN, _P_KBFF, _P_VS, _P_FSTR, _P_KPC) = range(2 * N_PARAMS, 2 * N_PARAMS + 16)
 # the in-loop observer (stagectl.stages.vcm_xy.cascade_observer): flags and scalars, then
-# its matrices F (NO x NO), G (NO), K (NO x 2), H (2 x NO), zero-padded to NO states
+# its matrices F (NO x NO), G (NO), K (NO x NM), H (NM x NO), zero-padded to NO states and
+# NM measurements (table encoder, coil velocity, coil position)
 NO = 8
+NM = 3
 (_P_OON, _P_ON, _P_ONM, _P_OIX, _P_OIV, _P_OID, _P_OVEL, _P_OFRIC, _P_OKF, _P_OG,
  _P_OBRK, _P_OVST, _P_OEDB, _P_OSHR, _P_OFS) = range(2 * N_PARAMS + 16, 2 * N_PARAMS + 31)
 _P_OF = 2 * N_PARAMS + 31
 _P_OGV = _P_OF + NO * NO
 _P_OGT = _P_OGV + NO
 _P_OK = _P_OGT + NO
-_P_OH = _P_OK + 2 * NO
+_P_OH = _P_OK + NM * NO
 # state feedback on the plant-model observer (Y, ``position_loop = "state"``): flag, number
 # of reference columns before the test signals, integral gain, link stiffness, stick
 # speed, then the gain row over the observer states (zero-padded to NO)
 (_P_SFON, _P_NREF, _P_SFKI, _P_SFKEQ, _P_SFST, _P_SFRATE, _P_SFFC, _P_SFFT,
- _P_SFMU) = range(_P_OH + 2 * NO, _P_OH + 2 * NO + 9)
-_P_SFK = _P_OH + 2 * NO + 9
+ _P_SFMU) = range(_P_OH + NM * NO, _P_OH + NM * NO + 9)
+_P_SFK = _P_OH + NM * NO + 9
 _P_SFR = _P_SFK + NO
-_NP = _P_SFR + NO
+# the link-force loop (Y, ``position_loop = "link"``): flag, table stiffness, damping and
+# integral gain, table and coil-and-fin masses, link stiffness and damping, coil loop
+# stiffness and damping, viscous coefficient
+(_P_LKON, _P_LKKP, _P_LKKD, _P_LKKI, _P_LKM2, _P_LKMC, _P_LKKEQ, _P_LKC2, _P_LKCP, _P_LKCD,
+ _P_LKMU, _P_LKTF, _P_LKCI) = range(_P_SFR + NO, _P_SFR + NO + 13)
+_NP = _P_SFR + NO + 13
 # state layout: [0:6] position PI, [6:12] current PI, then
 _S_POS, _S_CUR = 0, N_STATE
 (_S_XPREV, _S_VF, _S_IREF, _S_FIRST, _S_UC, _S_XRPREV, _S_VRF,
@@ -50,7 +57,13 @@ _S_XHAT = 2 * N_STATE + 17
 # state feedback: integral of the table position error, stuck flag, held disturbances
 (_S_SFI, _S_SFSTK, _S_SFDT, _S_SFDC, _S_FCPREV, _S_FTPREV, _S_SFQ,
  _S_SFX) = range(_S_XHAT + NO, _S_XHAT + NO + 8)
-_NS = _S_XHAT + NO + 8
+# the coil position: the measured coil velocity integrated (trapezoidal, at the current rate)
+# from the table position at the start (the links unloaded), its last sample, started flag
+(_S_XC, _S_VCPREV, _S_XCON) = range(_S_XHAT + NO + 8, _S_XHAT + NO + 11)
+# the link-force loop: integral of the table position error, link force at the last and
+# at this outer tick
+(_S_LKI, _S_FLPREV, _S_FLNOW, _S_LKVC, _S_LKIC) = range(_S_XHAT + NO + 11, _S_XHAT + NO + 16)
+_NS = _S_XHAT + NO + 16
 
 SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
 
@@ -74,6 +87,7 @@ def _observer_update(y, state, params):
     xh = state[_S_XHAT:_S_XHAT + n]
     z0 = y[0]
     z1 = y[3]
+    z2 = state[_S_XC]
     if state[_S_FIRST] != 0.0 or state[_S_NACC] == 0.0:
         for i in range(n):
             xh[i] = 0.0
@@ -89,6 +103,11 @@ def _observer_update(y, state, params):
             # the state feedback's observer: the nominal coil and table friction as applied
             fk = params[_P_OKF] * i_mean - state[_S_FCPREV]
             ft = -state[_S_FTPREV]
+        if params[_P_LKON] != 0.0:
+            # the table observer of the link-force loop: the measured link force over the
+            # period, less the table's nominal friction the loop applied
+            fk = 0.5 * (state[_S_FLPREV] + state[_S_FLNOW]) - state[_S_FTPREV]
+            ft = 0.0
         js = int(params[_P_OFS])
         sp = state[_S_SPREV]
         xn = np.empty(n)
@@ -102,14 +121,18 @@ def _observer_update(y, state, params):
             xn[i] = acc
         e0 = z0
         e1 = z1
+        e2 = z2
         for j in range(n):
             e0 -= params[_P_OH + j] * xn[j]
             e1 -= params[_P_OH + NO + j] * xn[j]
+            e2 -= params[_P_OH + 2 * NO + j] * xn[j]
         for i in range(n):
             w = min(abs(sp), 1.0) if i == js else 1.0
-            xh[i] = xn[i] + w * params[_P_OK + 2 * i] * e0
+            xh[i] = xn[i] + w * params[_P_OK + NM * i] * e0
             if nm > 1:
-                xh[i] += w * params[_P_OK + 2 * i + 1] * e1
+                xh[i] += w * params[_P_OK + NM * i + 1] * e1
+            if nm > 2:
+                xh[i] += w * params[_P_OK + NM * i + 2] * e2
     state[_S_IACC] = 0.0
     state[_S_NACC] = 0.0
     dhat = 0.0
@@ -213,7 +236,8 @@ def _state_feedback(state, params, ref, x, vc, Tp):
             # the link deflection from the motion of its two ends (the coil's measured
             # velocity, the table's encoder): the observer's model has no static friction
             state[_S_SFQ] += Tp * vc
-            xh[iq] = state[_S_SFQ] - (x - state[_S_SFX])
+            if int(params[_P_ONM]) < 3:                    # else the observer measures it
+                xh[iq] = state[_S_SFQ] - (x - state[_S_SFX])
             xh[iv] = 0.0
             err = ref[0] - x
             if abs(err) > params[_P_OEDB]:
@@ -255,6 +279,36 @@ def _state_feedback(state, params, ref, x, vc, Tp):
 # not cached: it compiles in pid_step (control/pid.py) and stribeck_magnitude
 # (nonlinear/friction.py), and numba keys a cached kernel on its own source file only, so
 # an edit there would leave a stale copy here
+@njit(cache=True)
+def _link_law(state, params, ref, x, vc, dhat, vhat, Tp):
+    """Motor force of the Y link-force loop, as a voltage.
+
+    The table asks for the link force
+    ``F* = M2 a_r + F_t + mu v_r - d_hat + K e + C (v_r - v_hat) + K_I int e``
+    (``F_t``: the table's nominal friction, ``d_hat``: the table observer's estimate of
+    the rest, ``v_hat`` its velocity); the coil's PD sets the link deflection
+    ``q = x_c - x_t`` to ``F*/Keq`` with the measured link force, the coil's nominal
+    friction and its inertia ``(Mr + M1) a_r`` fed forward.  Reference columns:
+    ``x_r`` (0), ``a_r`` (2), ``v_r`` (6), nominal coil and table friction (7, 8).
+    """
+    e = ref[0] - x
+    vr = ref[6]
+    ar = ref[2]
+    f_req = (params[_P_LKM2] * ar + ref[8] + params[_P_LKMU] * vr - dhat
+             + params[_P_LKKP] * e + params[_P_LKKD] * (vr - vhat)
+             + params[_P_LKKI] * state[_S_LKI])
+    q_req = f_req / params[_P_LKKEQ]
+    q = state[_S_XC] - x
+    tf = params[_P_LKTF]
+    state[_S_LKVC] = (tf * state[_S_LKVC] + Tp * vc) / (tf + Tp)
+    fm = (params[_P_LKMC] * ar + state[_S_FLNOW] + ref[7]
+          + params[_P_LKCP] * (q_req - q) + params[_P_LKCD] * (vr - state[_S_LKVC])
+          + params[_P_LKCI] * state[_S_LKIC])
+    state[_S_LKIC] += Tp * (q_req - q)
+    state[_S_LKI] += Tp * e
+    return fm / params[_P_OG]
+
+
 @njit
 def _cascade_kernel(k, t, y, ref, state, params, u):
     """One tick: outer loops every NDIV ticks, current loop every tick.
@@ -280,6 +334,12 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
     integral at the current limit).
     """
     ndiv = int(params[_P_NDIV])
+    if state[_S_XCON] == 0.0:
+        state[_S_XCON] = 1.0
+        state[_S_XC] = y[0]
+    else:
+        state[_S_XC] += 0.5 * params[_P_TP] / ndiv * (y[3] + state[_S_VCPREV])
+    state[_S_VCPREV] = y[3]
     if k % ndiv == 0:
         x = y[0]
         Tp = params[_P_TP]
@@ -305,6 +365,12 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         vrf = state[_S_VRF]
         dcomp = 0.0
         dhat, vhat, fhat = 0.0, 0.0, 0.0
+        if params[_P_LKON] != 0.0:
+            # the link force from the measured deflection (coil position less table position)
+            ivh = _S_XHAT + int(params[_P_OIV])
+            state[_S_FLPREV] = state[_S_FLNOW]
+            state[_S_FLNOW] = (params[_P_LKKEQ] * (state[_S_XC] - x)
+                               + params[_P_LKC2] * (y[3] - state[ivh]))
         if params[_P_OON] != 0.0:
             dhat, vhat, fhat = _observer_update(y, state, params)
             if params[_P_OVEL] != 0.0:
@@ -346,6 +412,11 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         v2_fb = v2 + ref[nref + 1] if ninj > nref + 1 else v2
         u_p = pid_step(pos, spos, xr, x_pi)                # spring + integral, eq 26
         sfi_before = state[_S_SFI]
+        lki_before = state[_S_LKI]
+        lkic_before = state[_S_LKIC]
+        u_link = 0.0
+        if params[_P_LKON] != 0.0:
+            u_link = _link_law(state, params, ref, x, y[3], dhat, vhat, Tp)
         if params[_P_SFON] != 0.0:
             # state feedback on the plant-model observer replaces spring, integral and damping
             fn = params[_P_SFFC] + params[_P_SFFT]
@@ -360,6 +431,8 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
               + params[_P_KPC] * state[_S_CERR]
               + dcomp
               + u_p)
+        if params[_P_LKON] != 0.0:
+            uc = u_link                                     # the link-force loop's motor force
         iref = params[_P_KIC] * uc                          # eq 23
         imax = params[_P_IMAX]
         if iref > imax or iref < -imax:
@@ -368,13 +441,15 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
                 spos[S_I] = i_before
                 state[_S_CERR] = cerr_before
                 state[_S_SFI] = sfi_before
+                state[_S_LKI] = lki_before
+                state[_S_LKIC] = lkic_before
             iref = min(max(iref, -imax), imax)
         state[_S_IREF] = iref
         state[_S_UC] = uc
         state[_S_VLEAD] = vlead
         # the fixed friction compensation applied (eq 22 and the coil profile's friction terms)
         state[_S_UFPREV] = params[_P_KF] * sgn + params[_P_KA] * ref[4]
-        if params[_P_SFON] != 0.0:
+        if params[_P_SFON] != 0.0 or params[_P_LKON] != 0.0:
             state[_S_FCPREV] = ref[7]
             state[_S_FTPREV] = ref[8]
 

@@ -13,6 +13,9 @@ disturbance forces:
 - ``full`` (Y): as ``model`` with the coil and the fin apart, joined by their stiff
   connection ``K1``/``C1`` (the 1.7 kHz mode the coil velocity sees), states
   ``[x_t, v_t, x_f - x_t, v_f, x_c - x_f, v_c, d_t, d_c]``;
+- ``table`` (Y, for the link-force loop): the table ``M2`` alone, its known force
+  the link force measured from the coil position (the integrated coil velocity) and
+  the table encoder, states ``[x_t, v_t, d_t]``;
 - ``model`` (Y): coil and guiding fin (``Mr + M1``) and table ``M2`` joined by the
   ``Keq``/``C2`` link (Wang et al. 2014, eqs 15-17 with the stiff coil connection
   K1 taken as rigid), states ``[x_t, v_t, x_c - x_t, v_c, d_t, d_c]``, one
@@ -48,22 +51,30 @@ import scipy.linalg
 from ...errors import StagectlInputError
 from ...estimation.disturbance import StationaryObserver, check_variance
 from .params import VcmStageParams
-from ._kernel import NO
+from ._kernel import NM, NO
 from .gains import CascadeGains, moving_mass
 
-__all__ = ["AxisObserver", "OBSERVER_FORMS", "state_feedback_gain", "link_frequency"]
+__all__ = ["AxisObserver", "OBSERVER_FORMS", "state_feedback_gain", "link_frequency",
+           "link_loop_gains"]
 
-OBSERVER_FORMS = ("kinematic", "model", "full")
+OBSERVER_FORMS = ("kinematic", "model", "full", "table")
 
 
-def _model(p: VcmStageParams, axis: str, form: str, friction_scale: bool = False):
+def _model(p: VcmStageParams, axis: str, form: str, friction_scale: bool = False,
+           coil_position: bool = False):
     """Continuous ``(A, B, H, Bd, Bt, labels, ix, iv)`` of the observer model
     (``Bt``: where a known force on the table acts); with ``friction_scale`` (``full``
     form) the coil disturbance is replaced by a friction-level state ``f_scale``, the
-    nominal friction of coil and table scaled by it."""
+    nominal friction of coil and table scaled by it; with ``coil_position`` (``model``
+    and ``full`` forms) the coil position is a third measurement."""
     if form not in OBSERVER_FORMS:
         raise StagectlInputError(f"observer form must be one of {', '.join(OBSERVER_FORMS)}, "
                                  f"got {form!r}")
+    if form == "table":
+        # the Y table alone, driven by the measured link force (position_loop "link")
+        A = np.array([[0.0, 1.0], [0.0, -p.mu / p.M2]])
+        B = np.array([[0.0], [1.0 / p.M2]])
+        return A, B, np.array([[1.0, 0.0]]), None, B, ["x_t", "v_t", "d_t"], 0, 1
     if form == "kinematic" or axis == "x":
         M = moving_mass(p, axis)
         A = np.array([[0.0, 1.0], [0.0, -p.mu / M]])
@@ -82,8 +93,10 @@ def _model(p: VcmStageParams, axis: str, form: str, friction_scale: bool = False
         B = np.array([[0.0], [0.0], [0.0], [0.0], [0.0], [1.0 / mr]])
         Bd = np.zeros((6, 2))
         Bd[1, 0], Bd[5, 1] = 1.0 / mt, 1.0 / mr
-        H = np.zeros((2, 6))
+        H = np.zeros((3 if coil_position else 2, 6))
         H[0, 0], H[1, 5] = 1.0, 1.0
+        if coil_position:
+            H[2, 0], H[2, 2], H[2, 4] = 1.0, 1.0, 1.0     # x_c = x_t + q + q1
         labels = ["x_t", "v_t", "q_link", "v_f", "q_K1", "v_c", "d_t", "d_c"]
         Bt = Bd[:, :1].copy()                       # a known force on the table
         if friction_scale:
@@ -103,7 +116,8 @@ def _model(p: VcmStageParams, axis: str, form: str, friction_scale: bool = False
                   [0.0, p.C2 / mc, -p.Keq / mc, -p.C2 / mc]])
     B = np.array([[0.0], [0.0], [0.0], [1.0 / mc]])
     Bd = np.array([[0.0, 0.0], [1.0 / mt, 0.0], [0.0, 0.0], [0.0, 1.0 / mc]])
-    H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+                 + ([[1.0, 0.0, 1.0, 0.0]] if coil_position else []))
     return A, B, H, Bd, Bd[:, :1], ["x_t", "v_t", "q_link", "v_c", "d_t", "d_c"], 0, 1
 
 
@@ -179,6 +193,39 @@ def state_feedback_gain(p: VcmStageParams, gains: CascadeGains) -> np.ndarray:
         return np.r_[K, 0.0]
     poles.append(-gains.state_integral_ratio * w)
     return np.real(np.asarray(ct.acker(F, G, np.exp(np.array(poles) * dt)))).ravel()
+
+
+def link_loop_gains(p: VcmStageParams, gains: CascadeGains) -> tuple:
+    r"""Gains of the Y link-force loop (``position_loop = "link"``), SI.
+
+    The table loop is the design rule's critically damped rigid-body loop on the
+    table mass alone, ``K = M_2 w^2``, ``C = 2 M_2 w``, ``K_I = K r w`` with
+    ``w = gains.state_bandwidth`` and ``r = gains.state_integral_ratio``: its closed
+    loop (with the link force as a perfect actuator) has the characteristic polynomial
+    ``M_2 s^3 + C s^2 + K s + K_I``.  The coil loop that sets the link deflection is a
+    PD on the coil and fin, ``K_c = (M_r + M_1) w_c^2``, ``C_c = 2 z_c (M_r + M_1) w_c``
+    (``w_c = gains.link_coil_bandwidth``, ``z_c = gains.link_coil_damping``).
+
+    Parameters
+    ----------
+    p : VcmStageParams
+        The model the controller is designed on.
+    gains : CascadeGains
+        Supplies ``state_bandwidth``, ``state_integral_ratio``, ``link_coil_bandwidth``
+        and ``link_coil_damping``.
+
+    Returns
+    -------
+    tuple of float
+        ``(K, C, K_I, M2, Mr + M1, Keq, C2, K_c, C_c, mu)``.
+    """
+    w, r = gains.state_bandwidth, gains.state_integral_ratio
+    mt, mc = float(p.M2), float(p.Mr + p.M1)
+    K = mt * w * w
+    wc, zc = gains.link_coil_bandwidth, gains.link_coil_damping
+    return (K, 2.0 * mt * w, K * r * w, mt, mc, float(p.Keq), float(p.C2),
+            mc * wc * wc, 2.0 * zc * mc * wc, float(p.mu), gains.link_velocity_filter,
+            mc * wc * wc * wc * gains.link_coil_integral_ratio)
 
 
 #: what each observer state is compared with in the kernel's state feedback (the roles
@@ -267,6 +314,11 @@ class AxisObserver:
         Friction-level state of the ``full`` form: the nominal Coulomb friction of the
         coil and of the table [N] and the viscous coefficient [N*s/m] it scales (zeros
         without that state).
+    link_gains : tuple of float, optional
+        Link-force loop (``position_loop = "link"``, :func:`link_loop_gains`): table
+        stiffness, damping and integral gain [N/m, N*s/m, N/(m*s)], table and
+        coil-and-fin masses [kg], link stiffness and damping [N/m, N*s/m], coil loop
+        stiffness and damping [N/m, N*s/m], viscous coefficient [N*s/m]; None: off.
     """
 
     obs: StationaryObserver
@@ -289,6 +341,7 @@ class AxisObserver:
     mass_split: float = 0.0
     state_breakaway_rate: float = 0.0
     friction_regressor: tuple = (0.0, 0.0, 0.0)
+    link_gains: tuple | None = None
 
     @classmethod
     def design(cls, p: VcmStageParams, axis: str, gains: CascadeGains, *, form: str | None = None,
@@ -312,15 +365,18 @@ class AxisObserver:
         """
         form = gains.observer_form if form is None else form
         fscale = gains.disturbance_model == "friction" and form == "full"
-        A, B, H, Bd, Bt, labels, ix, iv = _model(p, axis, form, fscale)
+        A, B, H, Bd, Bt, labels, ix, iv = _model(p, axis, form, fscale,
+                                                 gains.coil_position_var > 0)
         if gains.disturbance_model == "friction" and Bd is not None and not fscale:
             raise StagectlInputError("the friction-level disturbance model needs the kinematic "
                                      "or the full observer form")
         q = float(p.encoder_resolution)
         check_variance("noise_std^2", noise_std ** 2)
         mv = [q * q / 12.0 + noise_std ** 2]
-        if H.shape[0] == 2:
+        if H.shape[0] >= 2:
             mv.append(gains.coil_velocity_var)
+        if H.shape[0] == 3:
+            mv.append(gains.coil_position_var)
         obs = StationaryObserver.design(A, B, H, dt=1.0 / gains.position_rate,
                                         force_psd=gains.force_psd,
                                         disturbance_psd=gains.disturbance_psd,
@@ -339,7 +395,13 @@ class AxisObserver:
                 raise StagectlInputError("position_loop 'state' is the Y axis's, with the "
                                          "plant-model observer form")
             state_gain = state_feedback_gain(p, gains)
-        return cls(obs=obs, labels=labels, ix=ix, iv=iv, Gt=Gt, state_gain=state_gain,
+        link = None
+        if gains.position_loop == "link":
+            if axis != "y" or form != "table":
+                raise StagectlInputError("position_loop 'link' is the Y axis's, with the "
+                                         "table observer form")
+            link = link_loop_gains(p, gains)
+        return cls(obs=obs, link_gains=link, labels=labels, ix=ix, iv=iv, Gt=Gt, state_gain=state_gain,
                    Keq=float(p.Keq), mass_split=float(p.M1 / (p.Mr + p.M1)) if form == "full" else 0.0,
                    state_stick_velocity=gains.stick_velocity if gains.stiction != "none" else 0.0,
                    state_breakaway_rate=(gains.breakaway_rate if gains.stiction == "breakaway"
@@ -367,9 +429,9 @@ class AxisObserver:
         G[:n] = o.G[:, 0]
         Gt = np.zeros(NO)
         Gt[:n] = (o.G if self.Gt is None else self.Gt)[:, 0]
-        K = np.zeros((NO, 2))
+        K = np.zeros((NO, NM))
         K[:n, :nm] = o.K
-        H = np.zeros((2, NO))
+        H = np.zeros((NM, NO))
         H[:nm, :n] = o.H
         head = [1.0, n, nm, self.ix, self.iv, n - o.n_disturbances, float(self.use_velocity),
                 self.friction_gain, self.KF, self.g, self.breakaway_rate, self.stick_velocity,
@@ -377,7 +439,7 @@ class AxisObserver:
                 float(self.labels.index("f_scale")) if "f_scale" in self.labels
                 else (n - 1) if self.friction_scale else -1.0]
         sf = np.zeros(9 + 2 * NO)
-        sf[1] = 5.0                                   # reference columns before the test signals
+        sf[1] = 9.0 if self.link_gains is not None else 5.0   # reference columns before the test signals
         if self.state_gain is not None:
             k = self.state_gain
             sf[:9] = (1.0, 9.0, k[4], self.Keq, self.state_stick_velocity,
@@ -385,4 +447,8 @@ class AxisObserver:
             gain, role = _state_roles(self.labels, k, self.mass_split)
             sf[9:9 + len(gain)] = gain
             sf[9 + NO:9 + NO + len(role)] = role
-        return np.concatenate([head, F.ravel(), G, Gt, K.ravel(), H.ravel(), sf])
+        lk = np.zeros(13)
+        if self.link_gains is not None:
+            lk[0] = 1.0
+            lk[1:] = self.link_gains
+        return np.concatenate([head, F.ravel(), G, Gt, K.ravel(), H.ravel(), sf, lk])

@@ -150,6 +150,15 @@ class CascadeController:
         # inertia and the friction terms (the observer's rigid model knows them as inputs)
         af = np.zeros_like(a)
         cols = []
+        if self.gains.position_loop == "link":
+            # the table's own profile (the coil follows the link force the table asks
+            # for) and the nominal friction of coil and table at the table's speed
+            cp = self.coil_profile
+            shape = _friction_shape(self.gains, f.vel[j])
+            fc, ft = (cp.F_coil, cp.F_table) if cp is not None else (0.0, 0.0)
+            zero = np.zeros_like(v)
+            return np.ascontiguousarray(np.column_stack(
+                [s.pos[j], v, a, f.vel[j], zero, zero, s.vel[j], fc * shape, ft * shape]))
         if self.coil_profile is not None:
             d0, d1, d2, dfric = self._coil_terms()
             grid = self._grid

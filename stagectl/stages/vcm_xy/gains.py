@@ -42,8 +42,9 @@ FRICTION_COMPENSATIONS = ("fixed", "observer")
 STICTION_MODES = ("none", "freeze", "breakaway")
 _TEXT_FIELDS = ("label", "velocity_feedback", "velocity_estimator", "friction_compensation",
                 "observer_form", "disturbance_model", "stiction", "position_loop")
-#: position loop: the cascade of the paper, or state feedback on the plant-model observer (Y)
-POSITION_LOOPS = ("cascade", "state")
+#: position loop: the cascade of the paper, state feedback on the plant-model observer (Y),
+#: or the table servoed through a link-force loop on the measured link deflection (Y)
+POSITION_LOOPS = ("cascade", "state", "link")
 #: velocity feedback source of the damping loop, as the kernel codes it
 _VSRC = {"encoder": 0.0, "table": 1.0, "coil": 2.0}
 
@@ -171,15 +172,20 @@ class CascadeGains:
     friction_compensation : {"fixed", "observer"}
         ``"fixed"``: the compensator of eq 22 alone; ``"observer"``: plus the
         observer's disturbance-force estimate (``-d_hat / (Ki KF)``).
-    observer_form : {"kinematic", "model", "full"}
+    observer_form : {"kinematic", "model", "full", "table"}
         Observer model: rigid body, or (Y) coil/fin and table with the link, or (Y)
-        coil, fin and table apart (:mod:`stagectl.stages.vcm_xy.cascade_observer`).
+        coil, fin and table apart, or (Y, ``position_loop = "link"``) the table alone
+        driven by the measured link force (:mod:`stagectl.stages.vcm_xy.cascade_observer`).
     force_psd : float
         Observer: intensity of the white force noise with the motor force [N^2*s].
     disturbance_psd : float
         Observer: intensity of the disturbance force's rate [N^2/s].
     coil_velocity_var : float
         Observer (Y plant-model form): variance of the coil velocity measurement [(m/s)^2].
+    coil_position_var : float
+        Observer (Y plant-model form): variance of the coil position measurement [m^2],
+        the measured coil velocity integrated from the start (the links unloaded); 0:
+        the coil position is not measured.
     disturbance_model : {"force", "friction"}
         Observer disturbance state: a random-walk force (``"force"``), or a random-walk
         correction of the Coulomb friction level acting through the compensator's
@@ -196,19 +202,32 @@ class CascadeGains:
         Stick/slip logic: speed below which reference and table count as at rest [m/s].
     stick_band : float
         Stick/slip logic: position error beyond which a stuck table is pushed [m].
-    position_loop : {"cascade", "state"}
+    position_loop : {"cascade", "state", "link"}
         ``"cascade"``: the spring, integral and damping compensators of eqs 24-26;
         ``"state"`` (Y): state feedback on the plant-model observer's coil, link and
         table states with the disturbance forces rejected through the link
-        (:func:`stagectl.stages.vcm_xy.cascade_observer.state_feedback_gain`).
+        (:func:`stagectl.stages.vcm_xy.cascade_observer.state_feedback_gain`);
+        ``"link"`` (Y): the table servoed as a rigid body whose actuator is the link
+        force, measured from the coil position (:meth:`link_design`).
     state_bandwidth : float
         ``position_loop = "state"``: the table's closed-loop poles (three at this
-        frequency, with the integral) [rad/s].
+        frequency, with the integral) [rad/s]; ``"link"``: the table loop's frequency.
     state_link_damping : float
         ``position_loop = "state"``: damping ratio of the closed-loop link mode [1].
     state_integral_ratio : float
         ``position_loop = "state"``: the integrator's pole as a fraction of
-        ``state_bandwidth`` [1].
+        ``state_bandwidth`` [1]; ``"link"``: the table loop's PI zero as that fraction.
+    link_coil_bandwidth : float
+        ``position_loop = "link"``: natural frequency of the coil's position loop that
+        sets the link deflection [rad/s].
+    link_coil_damping : float
+        ``position_loop = "link"``: damping ratio of that loop [1].
+    link_velocity_filter : float
+        ``position_loop = "link"``: time constant of the low-pass filter on the coil
+        velocity of that loop's damping [s].
+    link_coil_integral_ratio : float
+        ``position_loop = "link"``: the coil loop's PI zero as a fraction of
+        ``link_coil_bandwidth`` (the integral carries the coil's friction) [1].
     """
 
     Ka: float
@@ -243,6 +262,7 @@ class CascadeGains:
     force_psd: float = 0.0
     disturbance_psd: float = 0.0
     coil_velocity_var: float = 1e-8
+    coil_position_var: float = 0.0
     disturbance_model: str = "force"
     stiction: str = "none"
     breakaway_rate: float = 0.0
@@ -252,6 +272,10 @@ class CascadeGains:
     state_bandwidth: float = 0.0
     state_link_damping: float = 0.7
     state_integral_ratio: float = 0.3
+    link_coil_bandwidth: float = 0.0
+    link_coil_damping: float = 0.7
+    link_velocity_filter: float = 0.0
+    link_coil_integral_ratio: float = 0.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -263,7 +287,7 @@ class CascadeGains:
                 raise StagectlInputError(f"cascade gain {name} must be > 0")
         for name, allowed in (("velocity_estimator", VELOCITY_ESTIMATORS),
                               ("friction_compensation", FRICTION_COMPENSATIONS),
-                              ("observer_form", ("kinematic", "model", "full")),
+                              ("observer_form", ("kinematic", "model", "full", "table")),
                               ("disturbance_model", ("force", "friction")),
                               ("stiction", STICTION_MODES),
                               ("position_loop", POSITION_LOOPS)):
@@ -275,6 +299,13 @@ class CascadeGains:
                                                   and self.state_bandwidth > 0):
             raise StagectlInputError("position_loop 'state' needs friction_compensation "
                                      "'observer', observer_form 'model' or 'full' and state_bandwidth > 0")
+        if (self.position_loop == "link") != (self.observer_form == "table"):
+            raise StagectlInputError("position_loop 'link' and observer_form 'table' go together")
+        if self.position_loop == "link" and not (self.friction_compensation == "observer"
+                                                 and self.state_bandwidth > 0
+                                                 and self.link_coil_bandwidth > 0):
+            raise StagectlInputError("position_loop 'link' needs friction_compensation "
+                                     "'observer', state_bandwidth > 0 and link_coil_bandwidth > 0")
         if self.uses_observer and not (self.disturbance_psd > 0 or self.force_psd > 0):
             raise StagectlInputError("the observer needs force_psd > 0 or disturbance_psd > 0")
         if self.velocity_feedback not in _VSRC:
@@ -420,6 +451,65 @@ class CascadeGains:
             state_link_damping=d.state_link_damping_y,
             breakaway_rate=1000.0 if stiction == "breakaway" else 0.0,
             label=base.label + f", state feedback {d.state_bandwidth_y:g} rad/s on the full observer")
+
+    @classmethod
+    def link_design(cls, p: VcmStageParams, axis: str = "y",
+                    design: CascadeDesign | None = None) -> "CascadeGains":
+        """The Y axis with the table servoed through the link force
+        (``position_loop = "link"``).
+
+        The coil position is the measured coil velocity integrated from the start, so
+        the link deflection ``q = x_c - x_t`` and with it the link force
+        ``F_L = Keq q + C2 (v_c - v_t)`` are measured, not estimated.  The table is then
+        a rigid body ``M2`` driven by a known force: a disturbance observer on it alone
+        (``observer_form = "table"``) estimates its friction, static or sliding, as the
+        X axis's observer does (the holding force while it sticks is ``-F_L``, which
+        the coil side could not tell apart from its own friction).  The table loop
+        asks for the link force
+
+        .. math:: F_L^* = M_2 a_r + \hat F_{f} + \mu v_r + K e + C (v_r - \hat v_t)
+                  + K_I \int e\,dt
+
+        (``K, C, K_I`` of a critically damped loop on ``M2`` at
+        ``design.observer_settling_time``, the X observer design), and a stiff loop
+        on the coil (``link_coil_bandwidth``, the motor force collocated with the
+        measured coil motion) sets the deflection ``F_L^*/Keq``, with the measured
+        link force, the coil's nominal friction and its inertia fed forward.  The
+        soft link is no longer in the table's loop: the table's stiction is met by
+        the link force it needs, not by the integral winding the coil through the
+        link's play of ``2 F_st/Keq``.
+
+        Parameters
+        ----------
+        p : VcmStageParams
+            The model.
+        axis : {"y"}
+            Only Y has the compliant link.
+        design : CascadeDesign, optional
+            ``[control]`` design choices (default: ``p.design``).
+
+        References
+        ----------
+        .. [1] G. F. Franklin, J. D. Powell, A. Emami-Naeini, *Feedback Control of
+           Dynamic Systems*, 4th ed., Prentice Hall, 2002, sec. 4.3 (cascade control).
+        .. [2] C. D. Johnson, "Accommodation of external disturbances in linear regulator
+           and servomechanism problems", IEEE Trans. Automatic Control 16(6), 1971.
+        """
+        if axis != "y":
+            raise StagectlInputError(f"the link-force loop is the Y axis's (compliant link), "
+                                     f"got axis '{axis}'")
+        d = p.design if design is None else design
+        base = cls.design_rule(p, axis, d)
+        w = loop_frequency(d.observer_settling_time, d.band, d.step_height)
+        return dataclasses.replace(
+            base, friction_compensation="observer", velocity_estimator="diff",
+            observer_form="table", position_loop="link", stiction="none",
+            force_psd=d.force_psd, disturbance_psd=d.link_disturbance_psd_y,
+            state_bandwidth=w, state_integral_ratio=d.integral_ratio,
+            link_coil_bandwidth=d.link_coil_bandwidth_y,
+            link_coil_damping=d.link_coil_damping_y,
+            label=base.label + f", table loop {w:.0f} rad/s through the link force, "
+                               f"coil loop {d.link_coil_bandwidth_y:g} rad/s")
 
     def with_estimators(self, velocity: str = "diff", friction: str = "fixed", *,
                         design: CascadeDesign | None = None) -> "CascadeGains":

@@ -63,6 +63,14 @@ class CascadeDesign(Validated):
     coil_velocity_var_y : float
         Y state feedback: variance of the coil velocity measurement in the full-model
         observer [(m/s)^2].
+    link_coil_bandwidth_y : float
+        Y link-force loop (:meth:`CascadeGains.link_design`): natural frequency of the
+        coil's position loop [rad/s].
+    link_coil_damping_y : float
+        Y link-force loop: damping ratio of the coil's position loop [1].
+    link_disturbance_psd_y : float
+        Y link-force loop: intensity of the rate of the table observer's friction
+        force [N^2/s].
     """
 
     Ki: float = param("A/V", default=0.1)
@@ -82,6 +90,9 @@ class CascadeDesign(Validated):
     state_link_damping_y: float = param("1", default=0.7)
     state_disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e5)
     coil_velocity_var_y: float = param("(m/s)^2", default=1e-6)
+    link_coil_bandwidth_y: float = param("rad/s", default=1500.0)
+    link_coil_damping_y: float = param("1", default=0.7)
+    link_disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e5)
 
     def velocity_filter_for(self, axis: str) -> float:
         """The velocity-filter time constant of ``axis`` [s].
