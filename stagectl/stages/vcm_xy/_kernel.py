@@ -62,8 +62,9 @@ _S_XHAT = 2 * N_STATE + 17
 (_S_XC, _S_VCPREV, _S_XCON) = range(_S_XHAT + NO + 8, _S_XHAT + NO + 11)
 # the link-force loop: integral of the table position error, link force at the last and
 # at this outer tick
-(_S_LKI, _S_FLPREV, _S_FLNOW, _S_LKVC, _S_LKIC) = range(_S_XHAT + NO + 11, _S_XHAT + NO + 16)
-_NS = _S_XHAT + NO + 16
+(_S_LKI, _S_FLPREV, _S_FLNOW, _S_LKVC, _S_LKIC, _S_LKIM) = range(_S_XHAT + NO + 11,
+                                                                _S_XHAT + NO + 17)
+_NS = _S_XHAT + NO + 17
 
 SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
 
@@ -299,8 +300,16 @@ def _link_law(state, params, ref, x, vc, dhat, vhat, Tp):
              + params[_P_LKKI] * state[_S_LKI])
     q_req = f_req / params[_P_LKKEQ]
     q = state[_S_XC] - x
-    tf = params[_P_LKTF]
-    state[_S_LKVC] = (tf * state[_S_LKVC] + Tp * vc) / (tf + Tp)
+    # the coil and fin's common velocity: the known forces on the two as one body
+    # integrated, pulled to the measured coil velocity below the crossover (the
+    # 1.7 kHz coil-fin mode, which the coil velocity carries, stays out of the damping)
+    wx = params[_P_LKTF]
+    if wx > 0.0:
+        fk = params[_P_OKF] * state[_S_LKIM] - state[_S_FLNOW] - state[_S_FCPREV]
+        state[_S_LKVC] += Tp * fk / params[_P_LKMC]
+        state[_S_LKVC] += min(wx * Tp, 1.0) * (vc - state[_S_LKVC])
+    else:
+        state[_S_LKVC] = vc
     fm = (params[_P_LKMC] * ar + state[_S_FLNOW] + ref[7]
           + params[_P_LKCP] * (q_req - q) + params[_P_LKCD] * (vr - state[_S_LKVC])
           + params[_P_LKCI] * state[_S_LKIC])
@@ -366,11 +375,13 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         dcomp = 0.0
         dhat, vhat, fhat = 0.0, 0.0, 0.0
         if params[_P_LKON] != 0.0:
+            state[_S_LKIM] = state[_S_IACC] / state[_S_NACC] if state[_S_NACC] > 0.0 else 0.0
             # the link force from the measured deflection (coil position less table position)
             ivh = _S_XHAT + int(params[_P_OIV])
             state[_S_FLPREV] = state[_S_FLNOW]
+            vcl = state[_S_LKVC] if params[_P_LKTF] > 0.0 else y[3]
             state[_S_FLNOW] = (params[_P_LKKEQ] * (state[_S_XC] - x)
-                               + params[_P_LKC2] * (y[3] - state[ivh]))
+                               + params[_P_LKC2] * (vcl - state[ivh]))
         if params[_P_OON] != 0.0:
             dhat, vhat, fhat = _observer_update(y, state, params)
             if params[_P_OVEL] != 0.0:

@@ -224,7 +224,7 @@ def link_loop_gains(p: VcmStageParams, gains: CascadeGains) -> tuple:
     K = mt * w * w
     wc, zc = gains.link_coil_bandwidth, gains.link_coil_damping
     return (K, 2.0 * mt * w, K * r * w, mt, mc, float(p.Keq), float(p.C2),
-            mc * wc * wc, 2.0 * zc * mc * wc, float(p.mu), gains.link_velocity_filter,
+            mc * wc * wc, 2.0 * zc * mc * wc, float(p.mu), gains.link_velocity_crossover,
             mc * wc * wc * wc * gains.link_coil_integral_ratio)
 
 

@@ -222,9 +222,10 @@ class CascadeGains:
         sets the link deflection [rad/s].
     link_coil_damping : float
         ``position_loop = "link"``: damping ratio of that loop [1].
-    link_velocity_filter : float
-        ``position_loop = "link"``: time constant of the low-pass filter on the coil
-        velocity of that loop's damping [s].
+    link_velocity_crossover : float
+        ``position_loop = "link"``: the coil loop damps the common velocity of coil
+        and fin, the known forces on them integrated and pulled to the measured coil
+        velocity below this crossover [rad/s] (0: the measured coil velocity).
     link_coil_integral_ratio : float
         ``position_loop = "link"``: the coil loop's PI zero as a fraction of
         ``link_coil_bandwidth`` (the integral carries the coil's friction) [1].
@@ -274,7 +275,7 @@ class CascadeGains:
     state_integral_ratio: float = 0.3
     link_coil_bandwidth: float = 0.0
     link_coil_damping: float = 0.7
-    link_velocity_filter: float = 0.0
+    link_velocity_crossover: float = 0.0
     link_coil_integral_ratio: float = 0.0
 
     def __post_init__(self):
