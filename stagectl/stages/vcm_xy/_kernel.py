@@ -46,8 +46,9 @@ _P_SFR = _P_SFK + NO
 # integral gain, table and coil-and-fin masses, link stiffness and damping, coil loop
 # stiffness and damping, viscous coefficient
 (_P_LKON, _P_LKKP, _P_LKKD, _P_LKKI, _P_LKM2, _P_LKMC, _P_LKKEQ, _P_LKC2, _P_LKCP, _P_LKCD,
- _P_LKMU, _P_LKTF, _P_LKCI) = range(_P_SFR + NO, _P_SFR + NO + 13)
-_NP = _P_SFR + NO + 13
+ _P_LKMU, _P_LKTF, _P_LKCI, _P_LKVST, _P_LKEDB, _P_LKFS0, _P_LKVSL, _P_LKLR,
+ _P_LKRMP) = range(_P_SFR + NO, _P_SFR + NO + 19)
+_NP = _P_SFR + NO + 19
 # state layout: [0:6] position PI, [6:12] current PI, then
 _S_POS, _S_CUR = 0, N_STATE
 (_S_XPREV, _S_VF, _S_IREF, _S_FIRST, _S_UC, _S_XRPREV, _S_VRF,
@@ -62,9 +63,9 @@ _S_XHAT = 2 * N_STATE + 17
 (_S_XC, _S_VCPREV, _S_XCON) = range(_S_XHAT + NO + 8, _S_XHAT + NO + 11)
 # the link-force loop: integral of the table position error, link force at the last and
 # at this outer tick
-(_S_LKI, _S_FLPREV, _S_FLNOW, _S_LKVC, _S_LKIC, _S_LKIM) = range(_S_XHAT + NO + 11,
-                                                                _S_XHAT + NO + 17)
-_NS = _S_XHAT + NO + 17
+(_S_LKI, _S_FLPREV, _S_FLNOW, _S_LKVC, _S_LKIC, _S_LKIM, _S_LKFS, _S_LKSTK, _S_LKDH,
+ _S_LKRAMP) = range(_S_XHAT + NO + 11, _S_XHAT + NO + 21)
+_NS = _S_XHAT + NO + 21
 
 SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
 
@@ -281,6 +282,38 @@ def _state_feedback(state, params, ref, x, vc, Tp):
 # (nonlinear/friction.py), and numba keys a cached kernel on its own source file only, so
 # an edit there would leave a stale copy here
 @njit(cache=True)
+def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
+    """Stick logic of the link-force loop; returns the table force estimate to compensate.
+
+    While the table slides slowly (``v_stick < |v_hat| < v_learn``) the friction
+    along the motion, ``sign(v_hat) (F_t - d_hat)``, is learnt as the break-away level
+    ``F_s`` (first-order, starting from the model's static friction).  While the
+    reference and the table rest, friction is set-valued and the observer's estimate
+    is the holding force (compensating it would integrate against stiction): inside
+    the band ``e_db`` the estimate is held at its value when the table stopped; outside
+    it the compensation is the break-away level towards the target,
+    ``d = F_t - sign(e) (F_s + r t)`` with a ramp ``r`` in case the level is low.
+    """
+    resting = abs(ref[6]) < vst and abs(vhat) < vst
+    if not resting:
+        state[_S_LKSTK] = 0.0
+        if abs(vhat) < params[_P_LKVSL]:
+            lvl = math.copysign(1.0, vhat) * (ref[8] - dhat)
+            state[_S_LKFS] += params[_P_LKLR] * (max(lvl, 0.0) - state[_S_LKFS])
+        return dhat
+    if state[_S_LKSTK] == 0.0:
+        state[_S_LKSTK] = 1.0
+        state[_S_LKDH] = dhat
+        state[_S_LKRAMP] = 0.0
+    if abs(e) <= params[_P_LKEDB]:
+        return state[_S_LKDH]
+    state[_S_LKRAMP] += params[_P_LKRMP] * Tp
+    d = ref[8] - math.copysign(state[_S_LKFS] + state[_S_LKRAMP], e)
+    state[_S_LKDH] = d
+    return d
+
+
+@njit(cache=True)
 def _link_law(state, params, ref, x, vc, dhat, vhat, Tp):
     """Motor force of the Y link-force loop, as a voltage.
 
@@ -295,6 +328,9 @@ def _link_law(state, params, ref, x, vc, dhat, vhat, Tp):
     e = ref[0] - x
     vr = ref[6]
     ar = ref[2]
+    vst = params[_P_LKVST]
+    if vst > 0.0:
+        dhat = _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp)
     f_req = (params[_P_LKM2] * ar + ref[8] + params[_P_LKMU] * vr - dhat
              + params[_P_LKKP] * e + params[_P_LKKD] * (vr - vhat)
              + params[_P_LKKI] * state[_S_LKI])
@@ -375,6 +411,8 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
         dcomp = 0.0
         dhat, vhat, fhat = 0.0, 0.0, 0.0
         if params[_P_LKON] != 0.0:
+            if k == 0:
+                state[_S_LKFS] = params[_P_LKFS0]         # the model's static friction
             state[_S_LKIM] = state[_S_IACC] / state[_S_NACC] if state[_S_NACC] > 0.0 else 0.0
             # the link force from the measured deflection (coil position less table position)
             ivh = _S_XHAT + int(params[_P_OIV])

@@ -195,6 +195,10 @@ def state_feedback_gain(p: VcmStageParams, gains: CascadeGains) -> np.ndarray:
     return np.real(np.asarray(ct.acker(F, G, np.exp(np.array(poles) * dt)))).ravel()
 
 
+#: time constant of the link-force loop's learning of the table's break-away level [s]
+LINK_LEARN_TIME = 5e-3
+
+
 def link_loop_gains(p: VcmStageParams, gains: CascadeGains) -> tuple:
     r"""Gains of the Y link-force loop (``position_loop = "link"``), SI.
 
@@ -217,7 +221,13 @@ def link_loop_gains(p: VcmStageParams, gains: CascadeGains) -> tuple:
     Returns
     -------
     tuple of float
-        ``(K, C, K_I, M2, Mr + M1, Keq, C2, K_c, C_c, mu)``.
+        ``(K, C, K_I, M2, Mr + M1, Keq, C2, K_c, C_c, mu, w_x, K_Ic, v_stick, e_db,
+        F_s0, v_learn, learn, ramp)``: the gains, the crossover of the coil-and-fin
+        velocity, the coil integral, and the stick logic (``_link_stiction`` of the
+        kernel): stick speed (0: off), band, the model's table static friction
+        ``Fst (1 - friction_coil_share)`` the break-away level starts from, the speed
+        below which it is learnt (the Stribeck velocity), the learning step per tick and
+        the break-away ramp [N/s].
     """
     w, r = gains.state_bandwidth, gains.state_integral_ratio
     mt, mc = float(p.M2), float(p.Mr + p.M1)
@@ -225,7 +235,11 @@ def link_loop_gains(p: VcmStageParams, gains: CascadeGains) -> tuple:
     wc, zc = gains.link_coil_bandwidth, gains.link_coil_damping
     return (K, 2.0 * mt * w, K * r * w, mt, mc, float(p.Keq), float(p.C2),
             mc * wc * wc, 2.0 * zc * mc * wc, float(p.mu), gains.link_velocity_crossover,
-            mc * wc * wc * wc * gains.link_coil_integral_ratio)
+            mc * wc * wc * wc * gains.link_coil_integral_ratio,
+            gains.stick_velocity if gains.stiction != "none" else 0.0,
+            gains.stick_band, float(p.Fst * (1.0 - p.friction_coil_share)), float(p.vs),
+            min(1.0, 1.0 / (gains.position_rate * LINK_LEARN_TIME)),
+            gains.breakaway_rate if gains.stiction == "breakaway" else 0.0)
 
 
 #: what each observer state is compared with in the kernel's state feedback (the roles
@@ -416,7 +430,7 @@ class AxisObserver:
                    breakaway_rate=gains.breakaway_rate if gains.stiction == "breakaway" else 0.0,
                    stick_velocity=(gains.stick_velocity if gains.stiction != "none"
                                    and gains.friction_compensation == "observer"
-                                   and gains.position_loop != "state" else 0.0),
+                                   and gains.position_loop == "cascade" else 0.0),
                    stick_band=gains.stick_band)
 
     def pack(self) -> np.ndarray:
@@ -447,7 +461,7 @@ class AxisObserver:
             gain, role = _state_roles(self.labels, k, self.mass_split)
             sf[9:9 + len(gain)] = gain
             sf[9 + NO:9 + NO + len(role)] = role
-        lk = np.zeros(13)
+        lk = np.zeros(19)
         if self.link_gains is not None:
             lk[0] = 1.0
             lk[1:] = self.link_gains

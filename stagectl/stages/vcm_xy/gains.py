@@ -455,7 +455,8 @@ class CascadeGains:
 
     @classmethod
     def link_design(cls, p: VcmStageParams, axis: str = "y",
-                    design: CascadeDesign | None = None) -> "CascadeGains":
+                    design: CascadeDesign | None = None, *,
+                    stiction: str = "breakaway") -> "CascadeGains":
         """The Y axis with the table servoed through the link force
         (``position_loop = "link"``).
 
@@ -471,8 +472,8 @@ class CascadeGains:
         .. math:: F_L^* = M_2 a_r + \hat F_{f} + \mu v_r + K e + C (v_r - \hat v_t)
                   + K_I \int e\,dt
 
-        (``K, C, K_I`` of a critically damped loop on ``M2`` at
-        ``design.observer_settling_time``, the X observer design), and a stiff loop
+        (``K, C`` of a critically damped loop on ``M2`` at ``design.link_bandwidth_y``;
+        no integral: the observer carries the friction), and a stiff loop
         on the coil (``link_coil_bandwidth``, the motor force collocated with the
         measured coil motion) sets the deflection ``F_L^*/Keq``, with the measured
         link force, the coil's nominal friction and its inertia fed forward.  The
@@ -488,6 +489,12 @@ class CascadeGains:
             Only Y has the compliant link.
         design : CascadeDesign, optional
             ``[control]`` design choices (default: ``p.design``).
+        stiction : {"breakaway", "freeze", "none"}
+            Stick logic (``_link_stiction`` of the kernel): while reference and table
+            rest, hold the table force estimate inside the band and, outside it,
+            compensate the learnt break-away level towards the target (with a ramp at
+            ``design.link_breakaway_rate_y``); ``"freeze"``: hold only; ``"none"``: the
+            observer's estimate throughout.
 
         References
         ----------
@@ -499,16 +506,21 @@ class CascadeGains:
         if axis != "y":
             raise StagectlInputError(f"the link-force loop is the Y axis's (compliant link), "
                                      f"got axis '{axis}'")
+        if stiction not in STICTION_MODES:
+            raise StagectlInputError(f"stiction must be one of {', '.join(STICTION_MODES)}, "
+                                     f"got {stiction!r}")
         d = p.design if design is None else design
         base = cls.design_rule(p, axis, d)
-        w = loop_frequency(d.observer_settling_time, d.band, d.step_height)
+        w = d.link_bandwidth_y
         return dataclasses.replace(
             base, friction_compensation="observer", velocity_estimator="diff",
-            observer_form="table", position_loop="link", stiction="none",
+            observer_form="table", position_loop="link", stiction=stiction,
+            breakaway_rate=d.link_breakaway_rate_y if stiction == "breakaway" else 0.0,
             force_psd=d.force_psd, disturbance_psd=d.link_disturbance_psd_y,
-            state_bandwidth=w, state_integral_ratio=d.integral_ratio,
+            state_bandwidth=w, state_integral_ratio=0.0,
             link_coil_bandwidth=d.link_coil_bandwidth_y,
             link_coil_damping=d.link_coil_damping_y,
+            link_velocity_crossover=d.link_velocity_crossover_y,
             label=base.label + f", table loop {w:.0f} rad/s through the link force, "
                                f"coil loop {d.link_coil_bandwidth_y:g} rad/s")
 

@@ -63,14 +63,22 @@ class CascadeDesign(Validated):
     coil_velocity_var_y : float
         Y state feedback: variance of the coil velocity measurement in the full-model
         observer [(m/s)^2].
-    link_coil_bandwidth_y : float
+    link_bandwidth_y : float
         Y link-force loop (:meth:`CascadeGains.link_design`): natural frequency of the
-        coil's position loop [rad/s].
+        table's critically damped loop [rad/s].
+    link_coil_bandwidth_y : float
+        Y link-force loop: natural frequency of the coil's position loop [rad/s].
     link_coil_damping_y : float
         Y link-force loop: damping ratio of the coil's position loop [1].
     link_disturbance_psd_y : float
         Y link-force loop: intensity of the rate of the table observer's friction
         force [N^2/s].
+    link_velocity_crossover_y : float
+        Y link-force loop: crossover of the coil-and-fin velocity estimate its coil loop
+        damps [rad/s].
+    link_breakaway_rate_y : float
+        Y link-force loop: ramp on the break-away force while the table sticks off
+        target [N/s].
     """
 
     Ki: float = param("A/V", default=0.1)
@@ -90,9 +98,12 @@ class CascadeDesign(Validated):
     state_link_damping_y: float = param("1", default=0.7)
     state_disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e5)
     coil_velocity_var_y: float = param("(m/s)^2", default=1e-6)
-    link_coil_bandwidth_y: float = param("rad/s", default=1500.0)
+    link_bandwidth_y: float = param("rad/s", default=350.0)
+    link_coil_bandwidth_y: float = param("rad/s", default=1000.0)
     link_coil_damping_y: float = param("1", default=0.7)
-    link_disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e5)
+    link_velocity_crossover_y: float = param("rad/s", default=500.0)
+    link_disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e4)
+    link_breakaway_rate_y: float = param("N/s", check="nonnegative", default=200.0)
 
     def velocity_filter_for(self, axis: str) -> float:
         """The velocity-filter time constant of ``axis`` [s].
