@@ -285,20 +285,29 @@ def _state_feedback(state, params, ref, x, vc, Tp):
 def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
     """Stick logic of the link-force loop; returns the table force estimate to compensate.
 
-    While the table slides slowly (``v_stick < |v_hat| < v_learn``) the friction
-    along the motion, ``sign(v_hat) (F_t - d_hat)``, is learnt as the break-away level
-    ``F_s`` (first-order, starting from the model's static friction).  While the
+    While the reference moves faster than ``v_learn`` (outside the linear zone of the
+    nominal compensation, where the estimate lags the friction's turn) the friction
+    met, ``F_t - d_hat``, as a multiple of the model's at that speed ``F_t``, scales
+    the model's static level ``F_s0`` into the break-away level ``F_s`` (learnt
+    first-order, starting from ``F_s0``): the friction is taken to keep the model's
+    Stribeck shape.  While the
     reference and the table rest, friction is set-valued and the observer's estimate
     is the holding force (compensating it would integrate against stiction): inside
     the band ``e_db`` the estimate is held at its value when the table stopped; outside
     it the compensation is the break-away level towards the target,
-    ``d = F_t - sign(e) (F_s + r t)`` with a ramp ``r`` in case the level is low.
+    ``d = F_t - sign(e) F_s (1 + r t)``, ramped at the relative rate ``r`` [1/s] in
+    case the level is low (no ramp on a table without friction).
     """
-    resting = abs(ref[6]) < vst and abs(vhat) < vst
-    if not resting:
+    moving = abs(ref[6]) >= vst
+    # at rest the table counts as stuck until it moves at twice the stick speed (the
+    # estimate of a resting table's speed is noisy: no flicker between the two)
+    vrel = vst if state[_S_LKSTK] == 0.0 else 2.0 * vst
+    if moving or abs(vhat) >= vrel:
         state[_S_LKSTK] = 0.0
-        if abs(vhat) < params[_P_LKVSL]:
-            lvl = math.copysign(1.0, vhat) * (ref[8] - dhat)
+        if abs(ref[6]) >= params[_P_LKVSL] and abs(vhat) >= vst and ref[8] != 0.0:
+            # the friction met, as a multiple of the model's at this speed, times the
+            # model's static level
+            lvl = (ref[8] - dhat) / ref[8] * params[_P_LKFS0]
             state[_S_LKFS] += params[_P_LKLR] * (max(lvl, 0.0) - state[_S_LKFS])
         return dhat
     if state[_S_LKSTK] == 0.0:
@@ -307,7 +316,7 @@ def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
         state[_S_LKRAMP] = 0.0
     if abs(e) <= params[_P_LKEDB]:
         return state[_S_LKDH]
-    state[_S_LKRAMP] += params[_P_LKRMP] * Tp
+    state[_S_LKRAMP] += params[_P_LKRMP] * state[_S_LKFS] * Tp
     d = ref[8] - math.copysign(state[_S_LKFS] + state[_S_LKRAMP], e)
     state[_S_LKDH] = d
     return d

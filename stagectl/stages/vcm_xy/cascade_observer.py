@@ -197,6 +197,9 @@ def state_feedback_gain(p: VcmStageParams, gains: CascadeGains) -> np.ndarray:
 
 #: time constant of the link-force loop's learning of the table's break-away level [s]
 LINK_LEARN_TIME = 5e-3
+#: the link-force loop learns the break-away level while the reference moves faster than
+#: this multiple of the nominal compensation's linear zone [1]
+LINK_LEARN_SPEED_RATIO = 2.5
 
 
 def link_loop_gains(p: VcmStageParams, gains: CascadeGains) -> tuple:
@@ -237,7 +240,8 @@ def link_loop_gains(p: VcmStageParams, gains: CascadeGains) -> tuple:
             mc * wc * wc, 2.0 * zc * mc * wc, float(p.mu), gains.link_velocity_crossover,
             mc * wc * wc * wc * gains.link_coil_integral_ratio,
             gains.stick_velocity if gains.stiction != "none" else 0.0,
-            gains.stick_band, float(p.Fst * (1.0 - p.friction_coil_share)), float(p.vs),
+            gains.stick_band, float(p.Fst * (1.0 - p.friction_coil_share)),
+            LINK_LEARN_SPEED_RATIO * gains.friction_linear_zone,
             min(1.0, 1.0 / (gains.position_rate * LINK_LEARN_TIME)),
             gains.breakaway_rate if gains.stiction == "breakaway" else 0.0)
 
