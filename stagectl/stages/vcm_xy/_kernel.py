@@ -47,8 +47,8 @@ _P_SFR = _P_SFK + NO
 # stiffness and damping, viscous coefficient
 (_P_LKON, _P_LKKP, _P_LKKD, _P_LKKI, _P_LKM2, _P_LKMC, _P_LKKEQ, _P_LKC2, _P_LKCP, _P_LKCD,
  _P_LKMU, _P_LKTF, _P_LKCI, _P_LKVST, _P_LKEDB, _P_LKFS0, _P_LKVSL, _P_LKLR,
- _P_LKRMP) = range(_P_SFR + NO, _P_SFR + NO + 19)
-_NP = _P_SFR + NO + 19
+ _P_LKRMP, _P_LKFC0) = range(_P_SFR + NO, _P_SFR + NO + 20)
+_NP = _P_SFR + NO + 20
 # state layout: [0:6] position PI, [6:12] current PI, then
 _S_POS, _S_CUR = 0, N_STATE
 (_S_XPREV, _S_VF, _S_IREF, _S_FIRST, _S_UC, _S_XRPREV, _S_VRF,
@@ -287,7 +287,8 @@ def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
 
     While the reference moves faster than ``v_learn`` (outside the linear zone of the
     nominal compensation, where the estimate lags the friction's turn) the friction
-    met, ``F_t - d_hat``, as a multiple of the model's at that speed ``F_t``, scales
+    met, ``F_t + mu v_r - d_hat``, as a multiple of the model's at that speed
+    ``F_t + mu v_r`` (the observer's model has the nominal viscous term), scales
     the model's static level ``F_s0`` into the break-away level ``F_s`` (learnt
     first-order, starting from ``F_s0``): the friction is taken to keep the model's
     Stribeck shape.  While the
@@ -304,10 +305,11 @@ def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
     vrel = vst if state[_S_LKSTK] == 0.0 else 2.0 * vst
     if moving or abs(vhat) >= vrel:
         state[_S_LKSTK] = 0.0
-        if abs(ref[6]) >= params[_P_LKVSL] and abs(vhat) >= vst and ref[8] != 0.0:
-            # the friction met, as a multiple of the model's at this speed, times the
-            # model's static level
-            lvl = (ref[8] - dhat) / ref[8] * params[_P_LKFS0]
+        fnom = ref[8] + params[_P_LKMU] * ref[6]
+        if abs(ref[6]) >= params[_P_LKVSL] and abs(vhat) >= vst and fnom != 0.0:
+            # the friction met, as a multiple of the model's at this speed (Coulomb,
+            # Stribeck and viscous), times the model's static level
+            lvl = (fnom - dhat) / fnom * params[_P_LKFS0]
             state[_S_LKFS] += params[_P_LKLR] * (max(lvl, 0.0) - state[_S_LKFS])
         return dhat
     if state[_S_LKSTK] == 0.0:
@@ -358,6 +360,10 @@ def _link_law(state, params, ref, x, vc, dhat, vhat, Tp):
     fm = (params[_P_LKMC] * ar + state[_S_FLNOW] + ref[7]
           + params[_P_LKCP] * (q_req - q) + params[_P_LKCD] * (vr - state[_S_LKVC])
           + params[_P_LKCI] * state[_S_LKIC])
+    if state[_S_LKSTK] != 0.0 and abs(e) > params[_P_LKEDB] and params[_P_LKFS0] > 0.0:
+        # the table sticks off target: the coil, resting too, is moved against its own
+        # break-away friction (the model's, times the learnt scale)
+        fm += math.copysign(params[_P_LKFC0] * state[_S_LKFS] / params[_P_LKFS0], q_req - q)
     state[_S_LKIC] += Tp * (q_req - q)
     state[_S_LKI] += Tp * e
     return fm / params[_P_OG]
