@@ -197,7 +197,8 @@ class CascadeGains:
         and hunt); ``"breakaway"`` also ramps a break-away force at ``breakaway_rate``
         in the direction of the position error.
     breakaway_rate : float
-        Break-away force ramp of ``stiction = "breakaway"`` [N/s].
+        Break-away force ramp of ``stiction = "breakaway"`` [N/s]; with
+        ``position_loop = "link"`` relative to the learnt break-away level [1/s].
     stick_velocity : float
         Stick/slip logic: speed below which reference and table count as at rest [m/s].
     stick_band : float

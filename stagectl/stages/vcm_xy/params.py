@@ -77,8 +77,8 @@ class CascadeDesign(Validated):
         Y link-force loop: crossover of the coil-and-fin velocity estimate its coil loop
         damps [rad/s].
     link_breakaway_rate_y : float
-        Y link-force loop: ramp on the break-away force while the table sticks off
-        target [N/s].
+        Y link-force loop: while the table sticks off target, the break-away force
+        ramps at this rate relative to the learnt break-away level [1/s].
     """
 
     Ki: float = param("A/V", default=0.1)
@@ -98,12 +98,12 @@ class CascadeDesign(Validated):
     state_link_damping_y: float = param("1", default=0.7)
     state_disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e5)
     coil_velocity_var_y: float = param("(m/s)^2", default=1e-6)
-    link_bandwidth_y: float = param("rad/s", default=350.0)
+    link_bandwidth_y: float = param("rad/s", default=420.0)
     link_coil_bandwidth_y: float = param("rad/s", default=1000.0)
     link_coil_damping_y: float = param("1", default=0.7)
     link_velocity_crossover_y: float = param("rad/s", default=500.0)
     link_disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e4)
-    link_breakaway_rate_y: float = param("N/s", check="nonnegative", default=200.0)
+    link_breakaway_rate_y: float = param("1/s", check="nonnegative", default=60.0)
 
     def velocity_filter_for(self, axis: str) -> float:
         """The velocity-filter time constant of ``axis`` [s].
