@@ -8,7 +8,7 @@ __all__ = ["add_plant_args", "add_estimator_args", "plant_params", "controller_g
 
 #: Defaults of ``--friction`` and ``--velocity`` per axis: what holds best over plant
 #: friction 0-3x and masses +-20 % (``benchmarks/robustness.py``).
-DEFAULT_FRICTION = {"x": "observer", "y": "state"}
+DEFAULT_FRICTION = {"x": "observer", "y": "link"}
 DEFAULT_VELOCITY = {"x": "diff", "y": "diff"}
 
 
@@ -30,14 +30,18 @@ def add_estimator_args(p) -> None:
                         "in-loop Kalman filter (on Y the filter's rigid-body table velocity "
                         "replaces the collocated coil velocity and excites the 67 Hz fin-table "
                         f"link) (default: {ve})")
-    p.add_argument("--friction", choices=("fixed", "observer", "state"),
+    p.add_argument("--friction", choices=("fixed", "observer", "state", "link"),
                    help="friction compensation: the fixed KF*sign(v_r) of the paper, or that plus "
                         "the disturbance observer's force estimate (a stationary Kalman filter in "
                         "the loop; at rest it integrates against static friction); with --gains "
                         "design-rule, observer also designs the X loop stiffer (20 ms); state "
                         "(Y only, design-rule feed-forward): state feedback on the full "
                         "coil/fin/table observer, its table and coil disturbance forces "
-                        "rejected through the link, held while the table sticks "
+                        "rejected through the link, held while the table sticks; link (Y only, "
+                        "design-rule feed-forward): the table servoed through the link force "
+                        "measured from the coil position (the integrated coil velocity), its "
+                        "friction from an observer on the table, the learnt break-away level "
+                        "applied while it sticks off target "
                         f"(default: {fr} -- Y fixed with other --gains or --velocity kf -- "
                         "measured best over plant friction 0-2x, masses "
                         "+-20 %%, the ISO test and the Y parabolic move and 45-degree line)")
@@ -71,18 +75,21 @@ def controller_gains(args, params, axis: str, design):
         return resolve_gains(spec, params, axis, design)
     friction = args.friction or DEFAULT_FRICTION[axis]
     velocity = args.velocity or DEFAULT_VELOCITY[axis]
-    if args.friction is None and friction == "state" and (spec != "design-rule"
-                                                          or velocity != "diff"):
-        friction = "fixed"          # the state loop is designed from the design rule only
-    if friction == "state":
+    if args.friction is None and friction in ("state", "link") and (spec != "design-rule"
+                                                                    or velocity != "diff"):
+        friction = "fixed"          # the Y loops are designed from the design rule only
+    if friction in ("state", "link"):
         from ..errors import StagectlInputError
 
+        what = "state-feedback loop" if friction == "state" else "link-force loop"
         if axis != "y":
-            raise StagectlInputError(f"--friction state: the state-feedback loop is the Y axis's "
+            raise StagectlInputError(f"--friction {friction}: the {what} is the Y axis's "
                                      f"(its compliant link), not axis {axis}")
         if spec != "design-rule" or velocity != "diff":
-            raise StagectlInputError("--friction state designs its own loop: it takes --gains "
-                                     "design-rule and --velocity diff only")
+            raise StagectlInputError(f"--friction {friction} designs its own loop: it takes "
+                                     "--gains design-rule and --velocity diff only")
+        if friction == "link":
+            return CascadeGains.link_design(params, axis, design)
         return CascadeGains.state_design(params, axis, design)
     if spec == "design-rule" and friction == "observer":
         return CascadeGains.observer_design(params, axis, design, velocity=velocity,

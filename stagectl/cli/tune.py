@@ -237,11 +237,11 @@ def start_gains(params, model_path, axis: str, args):
     design = CascadeDesign.from_model(model_path)
     friction = getattr(args, "friction", None) or DEFAULT_FRICTION[axis]
     velocity = getattr(args, "velocity", None) or DEFAULT_VELOCITY[axis]
-    if friction == "state":
-        if getattr(args, "friction", None) == "state":
-            raise StagectlInputError("--friction state: the tuner poses the cascade (fixed or "
-                                     "observer friction compensation); the Y state-feedback "
-                                     "loop is designed by pole placement, not tuned")
+    if friction in ("state", "link"):
+        if getattr(args, "friction", None) == friction:
+            raise StagectlInputError(f"--friction {friction}: the tuner poses the cascade (fixed "
+                                     "or observer friction compensation); the Y state-feedback "
+                                     "and link-force loops are designed, not tuned")
         friction = "fixed"       # Y's default state loop is not a tuning structure
     if friction == "observer":
         return CascadeGains.observer_design(params, axis, design, velocity=velocity,

@@ -47,8 +47,8 @@ _P_SFR = _P_SFK + NO
 # stiffness and damping, viscous coefficient
 (_P_LKON, _P_LKKP, _P_LKKD, _P_LKKI, _P_LKM2, _P_LKMC, _P_LKKEQ, _P_LKC2, _P_LKCP, _P_LKCD,
  _P_LKMU, _P_LKTF, _P_LKCI, _P_LKVST, _P_LKEDB, _P_LKFS0, _P_LKVSL, _P_LKLR,
- _P_LKRMP, _P_LKFC0) = range(_P_SFR + NO, _P_SFR + NO + 20)
-_NP = _P_SFR + NO + 20
+ _P_LKRMP, _P_LKFC0, _P_LKJMP, _P_LKPER) = range(_P_SFR + NO, _P_SFR + NO + 22)
+_NP = _P_SFR + NO + 22
 # state layout: [0:6] position PI, [6:12] current PI, then
 _S_POS, _S_CUR = 0, N_STATE
 (_S_XPREV, _S_VF, _S_IREF, _S_FIRST, _S_UC, _S_XRPREV, _S_VRF,
@@ -64,8 +64,8 @@ _S_XHAT = 2 * N_STATE + 17
 # the link-force loop: integral of the table position error, link force at the last and
 # at this outer tick
 (_S_LKI, _S_FLPREV, _S_FLNOW, _S_LKVC, _S_LKIC, _S_LKIM, _S_LKFS, _S_LKSTK, _S_LKDH,
- _S_LKRAMP) = range(_S_XHAT + NO + 11, _S_XHAT + NO + 21)
-_NS = _S_XHAT + NO + 21
+ _S_LKRAMP, _S_LKOUT) = range(_S_XHAT + NO + 11, _S_XHAT + NO + 22)
+_NS = _S_XHAT + NO + 22
 
 SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
 
@@ -294,10 +294,13 @@ def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
     Stribeck shape.  While the
     reference and the table rest, friction is set-valued and the observer's estimate
     is the holding force (compensating it would integrate against stiction): inside
-    the band ``e_db`` the estimate is held at its value when the table stopped; outside
-    it the compensation is the break-away level towards the target,
-    ``d = F_t - sign(e) F_s (1 + r t)``, ramped at the relative rate ``r`` [1/s] in
-    case the level is low (no ramp on a table without friction).
+    the band ``e_db`` (and for ``t_persist`` after the error left it: encoder noise)
+    the estimate is held at its value when the table stopped; outside it the
+    compensation is the break-away level towards the target,
+    ``d = F_t - sign(e) F_s (j + r t)``: a share ``j`` of the level at once (the level
+    is learnt from the sliding friction, which can exceed the static), then ramped at
+    the relative rate ``r`` [1/s] until the table moves (no ramp on a table without
+    friction).
     """
     moving = abs(ref[6]) >= vst
     # at rest the table counts as stuck until it moves at twice the stick speed (the
@@ -316,11 +319,19 @@ def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
         state[_S_LKSTK] = 1.0
         state[_S_LKDH] = dhat
         state[_S_LKRAMP] = 0.0
+        state[_S_LKOUT] = 0.0
     if abs(e) <= params[_P_LKEDB]:
+        if state[_S_LKOUT] >= params[_P_LKPER] and state[_S_LKOUT] > 0.0:
+            # back in the band after a push: hold the force that holds the table now
+            state[_S_LKDH] = dhat
+        state[_S_LKOUT] = 0.0
+        state[_S_LKRAMP] = 0.0
         return state[_S_LKDH]
+    state[_S_LKOUT] += Tp
+    if state[_S_LKOUT] < params[_P_LKPER]:
+        return state[_S_LKDH]                     # one count of encoder noise is not an error
+    d = ref[8] - math.copysign(params[_P_LKJMP] * state[_S_LKFS] + state[_S_LKRAMP], e)
     state[_S_LKRAMP] += params[_P_LKRMP] * state[_S_LKFS] * Tp
-    d = ref[8] - math.copysign(state[_S_LKFS] + state[_S_LKRAMP], e)
-    state[_S_LKDH] = d
     return d
 
 

@@ -227,6 +227,13 @@ class CascadeGains:
         ``position_loop = "link"``: the coil loop damps the common velocity of coil
         and fin, the known forces on them integrated and pulled to the measured coil
         velocity below this crossover [rad/s] (0: the measured coil velocity).
+    link_breakaway_share : float
+        ``position_loop = "link"``, ``stiction = "breakaway"``: the share of the learnt
+        break-away level applied at once when the table sticks off target (the ramp
+        adds the rest) [1].
+    link_stick_persist : float
+        ``position_loop = "link"``: the error of a resting table must stay outside
+        ``stick_band`` this long before the break-away force acts [s].
     link_coil_integral_ratio : float
         ``position_loop = "link"``: the coil loop's PI zero as a fraction of
         ``link_coil_bandwidth`` (the integral carries the coil's friction) [1].
@@ -278,6 +285,8 @@ class CascadeGains:
     link_coil_damping: float = 0.7
     link_velocity_crossover: float = 0.0
     link_coil_integral_ratio: float = 0.0
+    link_breakaway_share: float = 1.0
+    link_stick_persist: float = 0.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -301,8 +310,12 @@ class CascadeGains:
                                                   and self.state_bandwidth > 0):
             raise StagectlInputError("position_loop 'state' needs friction_compensation "
                                      "'observer', observer_form 'model' or 'full' and state_bandwidth > 0")
-        if (self.position_loop == "link") != (self.observer_form == "table"):
-            raise StagectlInputError("position_loop 'link' and observer_form 'table' go together")
+        if self.position_loop == "link" and self.observer_form != "table":
+            raise StagectlInputError("position_loop 'link' needs observer_form 'table'")
+        if (self.observer_form == "table" and self.position_loop != "link"
+                and self.friction_compensation == "observer"):
+            raise StagectlInputError("observer_form 'table' (the link force as the table's "
+                                     "known force) is the observer of position_loop 'link'")
         if self.position_loop == "link" and not (self.friction_compensation == "observer"
                                                  and self.state_bandwidth > 0
                                                  and self.link_coil_bandwidth > 0):
@@ -522,6 +535,7 @@ class CascadeGains:
             link_coil_bandwidth=d.link_coil_bandwidth_y,
             link_coil_damping=d.link_coil_damping_y,
             link_velocity_crossover=d.link_velocity_crossover_y,
+            stick_band=0.5 * float(p.encoder_resolution),
             label=base.label + f", table loop {w:.0f} rad/s through the link force, "
                                f"coil loop {d.link_coil_bandwidth_y:g} rad/s")
 

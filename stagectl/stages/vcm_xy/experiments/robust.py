@@ -27,7 +27,13 @@ The controllers compared (:data:`CONTROLLERS`):
   forces, the estimates held while the table sticks; ``state-none``: never held;
   ``state-breakaway``: held, and the table force ramped towards the target while the
   table sticks off it; ``state-friction``: one friction-level state scaling the nominal
-  friction instead of the two disturbance forces.
+  friction instead of the two disturbance forces;
+- ``link`` (Y): :meth:`~stagectl.stages.vcm_xy.cascade.CascadeGains.link_design`, the table
+  servoed as a rigid body through the link force measured from the coil position, a
+  stiff coil loop setting the link deflection, the table's friction from an observer on
+  the table alone, and the stick logic: the learnt break-away level towards the target
+  while the table sticks off it; ``link-freeze``: the estimate only held while the table
+  sticks.
 """
 
 from __future__ import annotations
@@ -52,13 +58,14 @@ FRICTION_SCALES = (0.0, 0.5, 1.0, 2.0, 3.0)
 MASS_SCALES = (0.8, 1.2)
 CONTROLLERS = ("fixed", "observer", "observer-kf", "observer-breakaway", "observer-freeze",
                "observer-friction", "observer-model", "state", "state-none", "state-breakaway",
-               "state-friction")
+               "state-friction", "link", "link-freeze")
 #: The default controller per axis (what measures best in ``benchmarks/robustness.py``;
 #: the CLI's ``--friction`` default says the same): X the disturbance observer, Y the
-#: state feedback on the full-model observer.
-DEFAULT_CONTROLLERS = {"x": "observer", "y": "state"}
-#: controllers that exist on Y only (the state feedback through the compliant link)
-Y_ONLY = ("state", "state-none", "state-breakaway", "state-friction")
+#: table servoed through the measured link force.
+DEFAULT_CONTROLLERS = {"x": "observer", "y": "link"}
+#: controllers that exist on Y only (the state feedback and the link-force loop through
+#: the compliant link)
+Y_ONLY = ("state", "state-none", "state-breakaway", "state-friction", "link", "link-freeze")
 #: The target of a robust step: settled into +-1.5 um within 75 ms, overshoot <= 1.5 %.
 STEP_TARGET = {"settling_time_s": 0.075, "overshoot_pct": 1.5}
 HEIGHT = 2e-3
@@ -113,6 +120,10 @@ def controller(p: VcmStageParams, axis: str, name: str,
     if name == "state-friction":
         return dataclasses.replace(CascadeGains.state_design(p, axis, design),
                                    disturbance_model="friction")
+    if name == "link":
+        return CascadeGains.link_design(p, axis, design)
+    if name == "link-freeze":
+        return CascadeGains.link_design(p, axis, design, stiction="freeze")
     raise StagectlInputError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
 
 
@@ -269,7 +280,7 @@ ISO_TARGET = {"x": (1.75e-6, 0.9e-6), "y": (1.5e-6, 0.8e-6)}
 REQUIRED_FRICTION = (0.0, 0.5, 1.0, 2.0)
 
 
-def iso_rows(p: VcmStageParams, axes=("x", "y"), controllers=("fixed", "observer", "state"),
+def iso_rows(p: VcmStageParams, axes=("x", "y"), controllers=("fixed", "observer", "state", "link"),
              seeds=range(1, 9), design: CascadeDesign | None = None, progress=None) -> list[dict]:
     """The simulated ISO 230-2 test (10 % friction spread between cycles, the error
     sources of :class:`~stagectl.stages.vcm_xy.experiments.iso.IsoErrorModel`) per axis,
@@ -327,7 +338,7 @@ def run(ctx):
     p, _ = load_vcm()
     res = ExperimentResult(name="vcm_robust", title=TITLE)
     fr = (0.0, 1.0, 2.0) if ctx.quick else FRICTION_SCALES
-    steps = robustness_rows(p, controllers=("fixed", "observer", "state"), friction_scales=fr,
+    steps = robustness_rows(p, controllers=("fixed", "observer", "state", "link"), friction_scales=fr,
                             mass_scales=() if ctx.quick else MASS_SCALES, progress=ctx.progress)
     for r in steps:
         req = r["case"].startswith("mass") or r["scales"].get("friction") in REQUIRED_FRICTION
@@ -356,7 +367,9 @@ def run(ctx):
                  "(stationary Kalman gain in the compiled loop) on top of KF*sign(v_r), X loop "
                  "designed for 20 ms (the X default). The rigid-body observer fights Y's 67 Hz "
                  "fin-table link (see the rows); state: Y state feedback on the full "
-                 "coil/fin/table observer with table and coil disturbance forces (the Y default). "
+                 "coil/fin/table observer with table and coil disturbance forces; link: the Y "
+                 "table servoed through the link force measured from the coil position, with a "
+                 "learnt break-away level while it sticks (the Y default). "
                  "What drives the misses: fixed compensation stops where stiction holds the "
                  "table (Fst = 9 N against 0.5 um counts) once the friction or the mass is not "
                  "what it assumes; on Y the table's share of the stiction (friction_coil_share "
