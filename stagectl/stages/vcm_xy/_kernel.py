@@ -47,8 +47,8 @@ _P_SFR = _P_SFK + NO
 # stiffness and damping, viscous coefficient
 (_P_LKON, _P_LKKP, _P_LKKD, _P_LKKI, _P_LKM2, _P_LKMC, _P_LKKEQ, _P_LKC2, _P_LKCP, _P_LKCD,
  _P_LKMU, _P_LKTF, _P_LKCI, _P_LKVST, _P_LKEDB, _P_LKFS0, _P_LKVSL, _P_LKLR,
- _P_LKRMP, _P_LKFC0, _P_LKJMP, _P_LKPER) = range(_P_SFR + NO, _P_SFR + NO + 22)
-_NP = _P_SFR + NO + 22
+ _P_LKRMP, _P_LKFC0, _P_LKJMP, _P_LKPER, _P_LKQF) = range(_P_SFR + NO, _P_SFR + NO + 23)
+_NP = _P_SFR + NO + 23
 # state layout: [0:6] position PI, [6:12] current PI, then
 _S_POS, _S_CUR = 0, N_STATE
 (_S_XPREV, _S_VF, _S_IREF, _S_FIRST, _S_UC, _S_XRPREV, _S_VRF,
@@ -64,8 +64,8 @@ _S_XHAT = 2 * N_STATE + 17
 # the link-force loop: integral of the table position error, link force at the last and
 # at this outer tick
 (_S_LKI, _S_FLPREV, _S_FLNOW, _S_LKVC, _S_LKIC, _S_LKIM, _S_LKFS, _S_LKSTK, _S_LKDH,
- _S_LKRAMP, _S_LKOUT) = range(_S_XHAT + NO + 11, _S_XHAT + NO + 22)
-_NS = _S_XHAT + NO + 22
+ _S_LKRAMP, _S_LKOUT, _S_LKQ) = range(_S_XHAT + NO + 11, _S_XHAT + NO + 23)
+_NS = _S_XHAT + NO + 23
 
 SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
 
@@ -356,7 +356,11 @@ def _link_law(state, params, ref, x, vc, dhat, vhat, Tp):
     f_req = (params[_P_LKM2] * ar + ref[8] + params[_P_LKMU] * vr - dhat
              + params[_P_LKKP] * e + params[_P_LKKD] * (vr - vhat)
              + params[_P_LKKI] * state[_S_LKI])
-    q_req = f_req / params[_P_LKKEQ]
+    # the deflection asked for, low-pass filtered (the encoder's counts and the force
+    # estimate's noise would otherwise reach the stiff coil loop amplified Kc/Keq times)
+    tq = params[_P_LKQF]
+    state[_S_LKQ] = (tq * state[_S_LKQ] + Tp * f_req / params[_P_LKKEQ]) / (tq + Tp)
+    q_req = state[_S_LKQ]
     q = state[_S_XC] - x
     # the coil and fin's common velocity: the known forces on the two as one body
     # integrated, pulled to the measured coil velocity below the crossover (the

@@ -231,6 +231,9 @@ class CascadeGains:
         ``position_loop = "link"``, ``stiction = "breakaway"``: the share of the learnt
         break-away level applied at once when the table sticks off target (the ramp
         adds the rest) [1].
+    link_force_filter : float
+        ``position_loop = "link"``: time constant of the low-pass filter on the link
+        deflection the table asks of the coil loop [s].
     link_stick_persist : float
         ``position_loop = "link"``: the error of a resting table must stay outside
         ``stick_band`` this long before the break-away force acts [s].
@@ -287,6 +290,7 @@ class CascadeGains:
     link_coil_integral_ratio: float = 0.0
     link_breakaway_share: float = 1.0
     link_stick_persist: float = 0.0
+    link_force_filter: float = 0.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -471,7 +475,7 @@ class CascadeGains:
     def link_design(cls, p: VcmStageParams, axis: str = "y",
                     design: CascadeDesign | None = None, *,
                     stiction: str = "breakaway") -> "CascadeGains":
-        """The Y axis with the table servoed through the link force
+        r"""The Y axis with the table servoed through the link force
         (``position_loop = "link"``).
 
         The coil position is the measured coil velocity integrated from the start, so

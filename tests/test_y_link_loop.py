@@ -1,0 +1,134 @@
+"""The Y link-force loop (``position_loop = "link"``, :meth:`CascadeGains.link_design`).
+
+Sources: the Y axis model of Wang et al. 2014 (eqs 15-17: coil Mr, connection K1/C1, fin
+M1, link Keq/C2, table M2; friction eq 5 split by ``friction_coil_share``); the 2 mm step
+and its +-1.5 um band (section 3); the robust target of 75 ms / 1.5 % overshoot and the
+design of the loops (critically damped table loop, PD coil loop) are this library's.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from stagectl.cli import main
+from stagectl.errors import StagectlInputError
+from stagectl.stages.vcm_xy.cascade import CascadeGains, simulate_axis, step_reference
+from stagectl.stages.vcm_xy.cascade_observer import AxisObserver, _model, link_loop_gains
+from stagectl.stages.vcm_xy.experiments import robust as vr
+from stagectl.stages.vcm_xy.params import load_vcm
+from stagectl.stages.vcm_xy.scale import scale_vcm_params
+
+P, _ = load_vcm()
+G = CascadeGains.link_design(P)
+
+
+def test_link_loop_gains_place_the_designed_poles():
+    K, C, KI, m2, mc, keq, c2, kc, cc, mu, *_ = link_loop_gains(P, G)
+    assert (m2, mc, keq, c2, mu) == (P.M2, P.Mr + P.M1, P.Keq, P.C2, P.mu)
+    assert KI == 0.0                                   # the observer carries the friction
+    # table loop with the link force as its actuator: M2 s^2 + C s + K, a double root at -w
+    r = np.roots([m2, C, K])
+    np.testing.assert_allclose(r, [-G.state_bandwidth] * 2, rtol=1e-6)
+    # coil loop: (Mr + M1) s^2 + Cc s + Kc, natural frequency w_c, damping z_c
+    rc = np.roots([mc, cc, kc])
+    np.testing.assert_allclose(np.abs(rc), G.link_coil_bandwidth, rtol=1e-12)
+    assert -rc[0].real / np.abs(rc[0]) == pytest.approx(G.link_coil_damping, rel=1e-12)
+    # the coil loop is the faster one (the table loop sees the link force it asks for)
+    assert G.link_coil_bandwidth > 2 * G.state_bandwidth
+
+
+def test_table_observer_estimate_converges_to_a_known_load():
+    # offline: a table M2 pushed by a known link force against a constant 3 N load,
+    # simulated exactly (continuous solution between samples, quantised encoder)
+    import scipy.linalg
+
+    ob = AxisObserver.design(P, "y", G).obs
+    A, B, H, *_ = _model(P, "y", "table")
+    dt = ob.dt
+    M = np.zeros((3, 3))
+    M[:2, :2], M[:2, 2:] = A, B
+    E = scipy.linalg.expm(M * dt)
+    q = P.encoder_resolution
+    for quantised in (False, True):
+        x = np.zeros(2)
+        xh = np.zeros(3)
+        hist = []
+        for k in range(6000):
+            f = 2.0 * np.sin(2 * np.pi * 20 * k * dt) + 5.0   # known force [N]
+            x = E[:2, :2] @ x + E[:2, 2] * (f - 3.0)          # the load -3 N acts with it
+            z = q * np.round(x[0] / q) if quantised else x[0]
+            xp = ob.F @ xh + ob.G[:, 0] * f
+            xh = xp + ob.K[:, 0] * (z - ob.H[0] @ xp)
+            hist.append(xh[2])
+        if quantised:       # the 0.5 um counts leave a noisy estimate: its mean
+            assert np.mean(hist[-2000:]) == pytest.approx(-3.0, abs=0.05)
+        else:
+            assert hist[-1] == pytest.approx(-3.0, abs=1e-6)
+
+
+def test_in_loop_estimate_is_the_friction_the_model_assumed_but_the_plant_lacks():
+    # a frictionless plant (Fc, Fst, mu scaled by 0): at the step's top speed the table
+    # observer's estimate is the nominal friction the loop applied, Coulomb share of the
+    # table plus viscous mu v (model values, section 2.2)
+    plant = scale_vcm_params(P, {"friction": 0.0})
+    traj = step_reference(0.0, 2e-3, axis="y", duration=0.1)
+    r = simulate_axis(P, "y", G, traj, t_final=0.1, plant_params=plant, friction=False)
+    i = int(np.argmax(r["vel_table"]))
+    v = r["vel_table"][i]
+    want = P.Fc * (1 - P.friction_coil_share) * (1 + (P.Fst / P.Fc - 1) * np.exp(-(v / P.vs) ** 2)) + P.mu * v
+    assert r["d_hat"][i] == pytest.approx(want, rel=0.1)
+
+
+@pytest.mark.parametrize("scales", [{"friction": 2.0}, {"mass": 0.8}, {"friction": 0.0}])
+def test_link_loop_meets_the_robust_step_target(scales):
+    # the cases the state-feedback loop misses (2x friction ends 1.7 um off, mass 0.8
+    # settles at 186 ms, no friction overshoots 5.6 %)
+    row = vr.step_case(P, "y", vr.controller(P, "y", "link"), scales)
+    assert row["meets_target"], row
+
+
+def test_coil_and_fin_velocity_keeps_the_coil_connection_mode_out_of_the_damping():
+    # the 1.7 kHz coil-fin mode (K1 between Mr and M1): damping the measured coil velocity
+    # at this coil-loop bandwidth makes it grow to the supply; the common velocity of
+    # coil and fin (known forces integrated, crossover 500 rad/s) keeps it still
+    traj = step_reference(0.0, 2e-3, axis="y", duration=0.1)
+
+    def coil_ripple(g):
+        r = simulate_axis(P, "y", g, traj, t_final=0.1, friction=False)
+        late = r.t > 0.08
+        return float(np.std(r["vel_coil"][late])), float(np.max(np.abs(r["U"][late])))
+
+    ok, ok_u = coil_ripple(G)
+    bad, bad_u = coil_ripple(dataclasses.replace(G, link_velocity_crossover=0.0))
+    assert ok < 1e-3 and bad > 10 * ok and bad_u > 40.0 > ok_u
+
+
+def test_link_loop_configuration_errors_name_what_is_wrong():
+    with pytest.raises(StagectlInputError, match="Y axis"):
+        CascadeGains.link_design(P, "x")
+    with pytest.raises(StagectlInputError, match="Y axis"):
+        vr.controller(P, "x", "link")
+    with pytest.raises(StagectlInputError, match="stiction must be one of"):
+        CascadeGains.link_design(P, stiction="ramp")
+    with pytest.raises(StagectlInputError, match="needs observer_form 'table'"):
+        dataclasses.replace(G, observer_form="full")
+    with pytest.raises(StagectlInputError, match="position_loop 'link' needs"):
+        dataclasses.replace(G, link_coil_bandwidth=0.0)
+    with pytest.raises(StagectlInputError, match="observer of position_loop 'link'"):
+        dataclasses.replace(G, position_loop="cascade")
+    # the CLI's stability check replaces the loop by the plain cascade: allowed
+    plain = dataclasses.replace(G, position_loop="cascade", friction_compensation="fixed")
+    assert not plain.uses_observer
+
+
+def test_cli_link_flag(capsys):
+    assert main(["step", "--axis", "x", "--friction", "link"]) == 2
+    err = capsys.readouterr().err
+    assert "--friction link" in err and "Y axis" in err and "Traceback" not in err
+    assert main(["step", "--axis", "y", "--friction", "link", "--gains", "paper-sim"]) == 2
+    assert "--gains design-rule" in capsys.readouterr().err
+    assert main(["tune", "--stage", "vcm-y", "--friction", "link"]) == 2
+    assert "not tuned" in capsys.readouterr().err
+    assert main(["step", "--help"]) == 0
+    assert "Y link" in " ".join(capsys.readouterr().out.split())
