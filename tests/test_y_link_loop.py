@@ -91,12 +91,13 @@ def test_link_loop_meets_the_robust_step_target(scales):
 def test_coil_and_fin_velocity_keeps_the_coil_connection_mode_out_of_the_damping():
     # the 1.7 kHz coil-fin mode (K1 between Mr and M1): damping the measured coil velocity
     # at this coil-loop bandwidth makes it grow to the supply; the common velocity of
-    # coil and fin (known forces integrated, crossover 500 rad/s) keeps it still
-    traj = step_reference(0.0, 2e-3, axis="y", duration=0.1)
+    # coil and fin (known forces integrated, crossover 500 rad/s) keeps the resting
+    # axis still
+    traj = step_reference(0.0, 2e-3, axis="y", duration=0.2)
 
     def coil_ripple(g):
-        r = simulate_axis(P, "y", g, traj, t_final=0.1, friction=False)
-        late = r.t > 0.08
+        r = simulate_axis(P, "y", g, traj, t_final=0.2)
+        late = r.t > 0.12                     # settled: the table rests on its friction
         return float(np.std(r["vel_coil"][late])), float(np.max(np.abs(r["U"][late])))
 
     ok, ok_u = coil_ripple(G)
@@ -130,5 +131,7 @@ def test_cli_link_flag(capsys):
     assert "--gains design-rule" in capsys.readouterr().err
     assert main(["tune", "--stage", "vcm-y", "--friction", "link"]) == 2
     assert "not tuned" in capsys.readouterr().err
-    assert main(["step", "--help"]) == 0
-    assert "Y link" in " ".join(capsys.readouterr().out.split())
+    with pytest.raises(SystemExit) as exc:
+        main(["step", "--help"])
+    assert exc.value.code == 0
+    assert "Y link" in " ".join(capsys.readouterr().out.split())     # the default, said

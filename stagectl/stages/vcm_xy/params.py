@@ -99,7 +99,7 @@ class CascadeDesign(Validated):
     state_disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e5)
     coil_velocity_var_y: float = param("(m/s)^2", default=1e-6)
     link_bandwidth_y: float = param("rad/s", default=420.0)
-    link_coil_bandwidth_y: float = param("rad/s", default=1000.0)
+    link_coil_bandwidth_y: float = param("rad/s", default=850.0)
     link_coil_damping_y: float = param("1", default=0.7)
     link_velocity_crossover_y: float = param("rad/s", default=500.0)
     link_disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e4)
