@@ -11,7 +11,10 @@ parabolic 10 mm / 0.25 s and 45-degree line within +-5 um.
 
 Controllers (:data:`stagectl.stages.vcm_xy.experiments.robust.CONTROLLERS`): the fixed
 compensator, the disturbance observer and its variants, and on Y the state feedback on
-the full coil/fin/table observer (``state`` and its variants, Y only).
+the full coil/fin/table observer (``state`` and its variants) and the table servoed
+through the link force measured from the coil position (``link``, the Y default, and
+``link-freeze``).  The last table lists, per Y controller, the step cases meeting the
+target, the ISO A/R (worst seed) and the tracking errors: what was tried on Y.
 
 ``--iso-seeds 1-8`` (default) sets the ISO seeds (each ISO test simulates 5 cycles of
 12 mm: about 20-30 s per seed, axis and controller on one core); ``--quick``: seeds
@@ -79,12 +82,12 @@ def main(argv=None) -> int:
                             verbose=not args.json)
     t0 = time.perf_counter()
     p, _ = load_vcm()
-    controllers = ("fixed", "observer", "state") if args.quick else vr.CONTROLLERS
+    controllers = ("fixed", "observer", "state", "link") if args.quick else vr.CONTROLLERS
     fr = (0.0, 1.0, 2.0) if args.quick else vr.FRICTION_SCALES
     steps = vr.robustness_rows(p, controllers=controllers, friction_scales=fr, progress=ctx.progress)
     seeds = [] if args.no_iso else (args.iso_seeds or ([1, 2] if args.quick else list(range(1, 9))))
     iso = vr.iso_rows(p, seeds=seeds, progress=ctx.progress) if seeds else []
-    track = tracking_rows(p, ctx, ("fixed", "observer", "state"))
+    track = tracking_rows(p, ctx, ("fixed", "observer", "state", "link", "link-freeze"))
 
     rows = []
     for r in steps:
@@ -109,7 +112,7 @@ def main(argv=None) -> int:
                             f"{n_ok}/{len(sel)}", "", "all", n_ok == len(sel)))
     for ax in ("x", "y"):
         A_t, R_t = vr.ISO_TARGET[ax]
-        for c in ("fixed", "observer", "state"):
+        for c in ("fixed", "observer", "state", "link"):
             sel = [r for r in iso if r["axis"] == ax and r["controller"] == c]
             if not sel:
                 continue
@@ -129,6 +132,18 @@ def main(argv=None) -> int:
         e = r["max_abs_error_m"] * UM
         rows.append(Row(f"Y {r['case']}: max |error|, {r['controller']}", 4.0 if "parabolic" in r["case"] else None,
                         e, "um", "<= 5", e <= 5.0))
+    # what was tried on Y, one row per controller: steps meeting the target, ISO, tracking
+    variants = []
+    for c in dict.fromkeys(r["controller"] for r in steps if r["axis"] == "y"):
+        st = summary.get(f"y_{c}", {})
+        isel = [r for r in iso if r["axis"] == "y" and r["controller"] == c and r["seed"] in (1, 2, 3, 4)]
+        tr = {r["case"]: r["max_abs_error_m"] for r in track if r["controller"] == c}
+        variants.append({"controller": c, "steps_meeting_target": st.get("cases_meeting_target"),
+                         "steps": st.get("cases"),
+                         "iso_A_max_m": max((r["A_m"] for r in isel), default=None),
+                         "iso_R_max_m": max((r["R_m"] for r in isel), default=None),
+                         "iso_stuck": sum(r["stuck_readings"] for r in isel) if isel else None,
+                         "tracking_max_m": tr or None})
     plot = None
     if ctx.plot_path("x") is not None:
         import matplotlib
@@ -138,11 +153,22 @@ def main(argv=None) -> int:
     if args.json:
         print(json.dumps(to_jsonable({"steps": steps, "iso": iso, "tracking": track,
                                       "summary": summary, "iso_seeds": seeds, "plot": plot,
-                                      "seconds": seconds})))
+                                      "seconds": seconds, "y_variants": variants})))
         return 0
     print("VCM cascade robustness: designed on the nominal model, run on perturbed plants\n")
     print(format_table(rows))
     print(f"\nISO seeds measured: {seeds or 'none'}; ISO targets apply to seeds 1-4.")
+    print("\nY controllers tried (steps meeting the target; ISO worst of seeds 1-4 where "
+          "measured; max |error| of the tracking cases):")
+    print(f"  {'controller':<20}{'steps':>7}{'ISO A / R [um]':>18}{'stuck':>7}  tracking [um]")
+    for v in variants:
+        steps_txt = (f"{v['steps_meeting_target']}/{v['steps']}" if v["steps"] else "-")
+        iso_txt = ("-" if v["iso_A_max_m"] is None
+                   else f"{v['iso_A_max_m'] * UM:.2f} / {v['iso_R_max_m'] * UM:.2f}")
+        stuck_txt = "-" if v["iso_stuck"] is None else str(v["iso_stuck"])
+        tr_txt = ("-" if not v["tracking_max_m"] else
+                  ", ".join(f"{e * UM:.2f}" for e in v["tracking_max_m"].values()))
+        print(f"  {v['controller']:<20}{steps_txt:>7}{iso_txt:>18}{stuck_txt:>7}  {tr_txt}")
     print(f"({seconds:.1f} s)")
     return 0
 
