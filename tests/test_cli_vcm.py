@@ -100,8 +100,8 @@ def test_iso230_data(capsys, tmp_path):
 
 
 def test_iso230_simulated_small(capsys):
-    # the fixed compensator: the servo these bounds were measured on (the Y default, the
-    # state-feedback loop, gives A 1.75 um here; its robustness rows are benchmarks/robustness.py's)
+    # the fixed compensator: the servo these bounds were measured on (the Y default's
+    # robustness rows are benchmarks/robustness.py's)
     out = run_json(capsys, ["iso230", "--axis", "y", "--targets", "3", "--cycles", "2",
                             "--range", "4mm", "--friction", "fixed", "--json"])
     assert out["error_sources"]["seed"] == 20141

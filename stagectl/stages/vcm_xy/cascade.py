@@ -96,6 +96,20 @@ motion of its two ends, and the state feedback's integral acts alone.  The refer
 then carries four more columns (lead ``d``, table velocity, nominal coil and table
 friction), and the test signals of a frequency-response measurement follow them.
 
+The link-force loop (Y)
+-----------------------
+With ``position_loop = "link"`` (:meth:`CascadeGains.link_design`) the soft link leaves
+the table's loop: the coil position (the measured coil velocity integrated from the
+start, when the links are unloaded) less the table encoder is the link deflection, so
+the link force is measured.  The table is servoed as a rigid body ``M2`` driven by that
+force (observer ``"table"``: its friction, static or sliding, estimated from the known
+force), and a stiff PD on the coil and fin sets the deflection ``F*/Keq`` the table asks
+for (damping their common velocity, so the 1.7 kHz coil-fin mode is not fed back).
+While the reference and the table rest the estimate is held inside the stick band and,
+outside it, the compensation is the break-away level towards the target, learnt while
+moving (``_link_stiction`` in the kernel).  The reference then carries nine columns:
+the table's profile and the nominal coil and table friction.
+
 The coil-position term (Y)
 --------------------------
 The lead ``d`` of eq 32 reaches the coil only as the velocity ``v_r + d'`` of the

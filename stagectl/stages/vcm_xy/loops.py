@@ -36,7 +36,7 @@ def _velocity_estimator(source: str, Tp: float, tf: float) -> ct.StateSpace:
 def linearised(gains) -> bool:
     """Whether :func:`vcm_cascade_loops` linearises the controller of ``gains`` as it runs:
     the cascade with the backward-difference velocity, with or without the disturbance
-    observer (not the Kalman velocity, not the Y state-feedback loop).
+    observer (not the Kalman velocity, not the Y state-feedback or link-force loops).
 
     Parameters
     ----------
