@@ -47,8 +47,9 @@ _P_SFR = _P_SFK + NO
 # stiffness and damping, viscous coefficient
 (_P_LKON, _P_LKKP, _P_LKKD, _P_LKKI, _P_LKM2, _P_LKMC, _P_LKKEQ, _P_LKC2, _P_LKCP, _P_LKCD,
  _P_LKMU, _P_LKTF, _P_LKCI, _P_LKVST, _P_LKEDB, _P_LKFS0, _P_LKVSL, _P_LKLR,
- _P_LKRMP, _P_LKFC0, _P_LKJMP, _P_LKPER, _P_LKQF) = range(_P_SFR + NO, _P_SFR + NO + 23)
-_NP = _P_SFR + NO + 23
+ _P_LKRMP, _P_LKFC0, _P_LKJMP, _P_LKPER, _P_LKQF, _P_LKSHR) = range(_P_SFR + NO,
+                                                                  _P_SFR + NO + 24)
+_NP = _P_SFR + NO + 24
 # state layout: [0:6] position PI, [6:12] current PI, then
 _S_POS, _S_CUR = 0, N_STATE
 (_S_XPREV, _S_VF, _S_IREF, _S_FIRST, _S_UC, _S_XRPREV, _S_VRF,
@@ -64,8 +65,8 @@ _S_XHAT = 2 * N_STATE + 17
 # the link-force loop: integral of the table position error, link force at the last and
 # at this outer tick
 (_S_LKI, _S_FLPREV, _S_FLNOW, _S_LKVC, _S_LKIC, _S_LKIM, _S_LKFS, _S_LKSTK, _S_LKDH,
- _S_LKRAMP, _S_LKOUT, _S_LKQ) = range(_S_XHAT + NO + 11, _S_XHAT + NO + 23)
-_NS = _S_XHAT + NO + 23
+ _S_LKRAMP, _S_LKOUT, _S_LKQ, _S_LKLAST) = range(_S_XHAT + NO + 11, _S_XHAT + NO + 24)
+_NS = _S_XHAT + NO + 24
 
 SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
 
@@ -300,7 +301,8 @@ def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
     ``d = F_t - sign(e) F_s (j + r t)``: a share ``j`` of the level at once (the level
     is learnt from the sliding friction, which can exceed the static), then ramped at
     the relative rate ``r`` [1/s] until the table moves (no ramp on a table without
-    friction).
+    friction).  A push that carries the table past the target shrinks the level (the
+    break-away force is learnt from the pushes too).
     """
     moving = abs(ref[6]) >= vst
     # at rest the table counts as stuck until it moves at twice the stick speed (the
@@ -308,6 +310,8 @@ def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
     vrel = vst if state[_S_LKSTK] == 0.0 else 2.0 * vst
     if moving or abs(vhat) >= vrel:
         state[_S_LKSTK] = 0.0
+        if moving:
+            state[_S_LKLAST] = 0.0
         fnom = ref[8] + params[_P_LKMU] * ref[6]
         if abs(ref[6]) >= params[_P_LKVSL] and abs(vhat) >= vst and fnom != 0.0:
             # the friction met, as a multiple of the model's at this speed (Coulomb,
@@ -320,6 +324,10 @@ def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
         state[_S_LKDH] = dhat
         state[_S_LKRAMP] = 0.0
         state[_S_LKOUT] = 0.0
+        if (abs(e) > params[_P_LKEDB] and state[_S_LKLAST] != 0.0
+                and math.copysign(1.0, e) != state[_S_LKLAST]):
+            # the last push carried the table past the target: its level was high
+            state[_S_LKFS] *= params[_P_LKSHR]
     if abs(e) <= params[_P_LKEDB]:
         if state[_S_LKOUT] >= params[_P_LKPER] and state[_S_LKOUT] > 0.0:
             # back in the band after a push: hold the force that holds the table now
@@ -330,6 +338,7 @@ def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
     state[_S_LKOUT] += Tp
     if state[_S_LKOUT] < params[_P_LKPER]:
         return state[_S_LKDH]                     # one count of encoder noise is not an error
+    state[_S_LKLAST] = math.copysign(1.0, e)
     d = ref[8] - math.copysign(params[_P_LKJMP] * state[_S_LKFS] + state[_S_LKRAMP], e)
     state[_S_LKRAMP] += params[_P_LKRMP] * state[_S_LKFS] * Tp
     return d

@@ -234,6 +234,9 @@ class CascadeGains:
     link_force_filter : float
         ``position_loop = "link"``: time constant of the low-pass filter on the link
         deflection the table asks of the coil loop [s].
+    link_overshoot_shrink : float
+        ``position_loop = "link"``: when a break-away push carried the resting table past
+        the target, the learnt break-away level is multiplied by this [1] (1: kept).
     link_stick_persist : float
         ``position_loop = "link"``: the error of a resting table must stay outside
         ``stick_band`` this long before the break-away force acts [s].
@@ -291,6 +294,7 @@ class CascadeGains:
     link_breakaway_share: float = 1.0
     link_stick_persist: float = 0.0
     link_force_filter: float = 0.0
+    link_overshoot_shrink: float = 1.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -540,6 +544,7 @@ class CascadeGains:
             link_coil_damping=d.link_coil_damping_y,
             link_velocity_crossover=d.link_velocity_crossover_y,
             stick_band=0.5 * float(p.encoder_resolution),
+            link_overshoot_shrink=d.link_overshoot_shrink_y,
             label=base.label + f", table loop {w:.0f} rad/s through the link force, "
                                f"coil loop {d.link_coil_bandwidth_y:g} rad/s")
 
