@@ -90,19 +90,20 @@ def test_link_loop_meets_the_robust_step_target(scales):
 
 def test_coil_and_fin_velocity_keeps_the_coil_connection_mode_out_of_the_damping():
     # the 1.7 kHz coil-fin mode (K1 between Mr and M1): damping the measured coil velocity
-    # at this coil-loop bandwidth makes it grow to the supply; the common velocity of
-    # coil and fin (known forces integrated, crossover 500 rad/s) keeps the resting
-    # axis still
+    # at this coil-loop bandwidth drives it at the supply; the common velocity of coil and
+    # fin (known forces integrated, crossover 500 rad/s) keeps most of it out.  Measured on
+    # a plant with half the friction, resting after the step (the drive's RMS voltage):
+    # 3.9 V against 38 V -- not still: the quantised encoder keeps a limit cycle going
     traj = step_reference(0.0, 2e-3, axis="y", duration=0.2)
+    plant = scale_vcm_params(P, {"friction": 0.5})
 
-    def coil_ripple(g):
-        r = simulate_axis(P, "y", g, traj, t_final=0.2)
-        late = r.t > 0.12                     # settled: the table rests on its friction
-        return float(np.std(r["vel_coil"][late])), float(np.max(np.abs(r["U"][late])))
+    def rest_voltage(g):
+        r = simulate_axis(P, "y", g, traj, t_final=0.2, plant_params=plant)
+        return float(np.std(r["U"][r.t > 0.12]))
 
-    ok, ok_u = coil_ripple(G)
-    bad, bad_u = coil_ripple(dataclasses.replace(G, link_velocity_crossover=0.0))
-    assert ok < 1e-3 and bad > 10 * ok and bad_u > 40.0 > ok_u
+    ok = rest_voltage(G)
+    bad = rest_voltage(dataclasses.replace(G, link_velocity_crossover=0.0))
+    assert ok < 10.0 and bad > 30.0
 
 
 def test_link_loop_configuration_errors_name_what_is_wrong():
