@@ -87,7 +87,8 @@ def main(argv=None) -> int:
     steps = vr.robustness_rows(p, controllers=controllers, friction_scales=fr, progress=ctx.progress)
     seeds = [] if args.no_iso else (args.iso_seeds or ([1, 2] if args.quick else list(range(1, 9))))
     iso = vr.iso_rows(p, seeds=seeds, progress=ctx.progress) if seeds else []
-    track = tracking_rows(p, ctx, ("fixed", "observer", "state", "link", "link-freeze"))
+    track = tracking_rows(p, ctx, ("fixed", "observer", "state", "link", "link-freeze",
+                                   "link-shrink"))
 
     rows = []
     for r in steps:
@@ -112,7 +113,7 @@ def main(argv=None) -> int:
                             f"{n_ok}/{len(sel)}", "", "all", n_ok == len(sel)))
     for ax in ("x", "y"):
         A_t, R_t = vr.ISO_TARGET[ax]
-        for c in ("fixed", "observer", "state", "link"):
+        for c in ("fixed", "observer", "state", "link", "link-shrink"):
             sel = [r for r in iso if r["axis"] == ax and r["controller"] == c]
             if not sel:
                 continue

@@ -81,7 +81,8 @@ class CascadeDesign(Validated):
         ramps at this rate relative to the learnt break-away level [1/s].
     link_overshoot_shrink_y : float
         Y link-force loop: factor on the learnt break-away level after a push carried
-        the resting table past the target [1].
+        the resting table past the target [1] (1: kept; 0.7 is the benchmark's
+        ``link-shrink``).
     """
 
     Ki: float = param("A/V", default=0.1)
@@ -107,7 +108,7 @@ class CascadeDesign(Validated):
     link_velocity_crossover_y: float = param("rad/s", default=500.0)
     link_disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e4)
     link_breakaway_rate_y: float = param("1/s", check="nonnegative", default=60.0)
-    link_overshoot_shrink_y: float = param("1", check="nonnegative", default=0.7)
+    link_overshoot_shrink_y: float = param("1", check="nonnegative", default=1.0)
 
     def velocity_filter_for(self, axis: str) -> float:
         """The velocity-filter time constant of ``axis`` [s].

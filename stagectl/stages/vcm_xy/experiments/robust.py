@@ -33,7 +33,8 @@ The controllers compared (:data:`CONTROLLERS`):
   stiff coil loop setting the link deflection, the table's friction from an observer on
   the table alone, and the stick logic: the learnt break-away level towards the target
   while the table sticks off it; ``link-freeze``: the estimate only held while the table
-  sticks.
+  sticks; ``link-shrink``: a push that carries the table past the target shrinks the
+  learnt level.
 """
 
 from __future__ import annotations
@@ -58,14 +59,17 @@ FRICTION_SCALES = (0.0, 0.5, 1.0, 2.0, 3.0)
 MASS_SCALES = (0.8, 1.2)
 CONTROLLERS = ("fixed", "observer", "observer-kf", "observer-breakaway", "observer-freeze",
                "observer-friction", "observer-model", "state", "state-none", "state-breakaway",
-               "state-friction", "link", "link-freeze")
+               "state-friction", "link", "link-freeze", "link-shrink")
 #: The default controller per axis (what measures best in ``benchmarks/robustness.py``;
 #: the CLI's ``--friction`` default says the same): X the disturbance observer, Y the
 #: table servoed through the measured link force.
 DEFAULT_CONTROLLERS = {"x": "observer", "y": "link"}
 #: controllers that exist on Y only (the state feedback and the link-force loop through
 #: the compliant link)
-Y_ONLY = ("state", "state-none", "state-breakaway", "state-friction", "link", "link-freeze")
+Y_ONLY = ("state", "state-none", "state-breakaway", "state-friction", "link", "link-freeze",
+          "link-shrink")
+#: the ``link-shrink`` controller's factor on the break-away level after an overshooting push
+LINK_SHRINK = 0.7
 #: The target of a robust step: settled into +-1.5 um within 75 ms, overshoot <= 1.5 %.
 STEP_TARGET = {"settling_time_s": 0.075, "overshoot_pct": 1.5}
 HEIGHT = 2e-3
@@ -124,6 +128,9 @@ def controller(p: VcmStageParams, axis: str, name: str,
         return CascadeGains.link_design(p, axis, design)
     if name == "link-freeze":
         return CascadeGains.link_design(p, axis, design, stiction="freeze")
+    if name == "link-shrink":
+        return dataclasses.replace(CascadeGains.link_design(p, axis, design),
+                                   link_overshoot_shrink=LINK_SHRINK)
     raise StagectlInputError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
 
 
@@ -280,7 +287,8 @@ ISO_TARGET = {"x": (1.75e-6, 0.9e-6), "y": (1.5e-6, 0.8e-6)}
 REQUIRED_FRICTION = (0.0, 0.5, 1.0, 2.0)
 
 
-def iso_rows(p: VcmStageParams, axes=("x", "y"), controllers=("fixed", "observer", "state", "link"),
+def iso_rows(p: VcmStageParams, axes=("x", "y"),
+             controllers=("fixed", "observer", "state", "link", "link-shrink"),
              seeds=range(1, 9), design: CascadeDesign | None = None, progress=None) -> list[dict]:
     """The simulated ISO 230-2 test (10 % friction spread between cycles, the error
     sources of :class:`~stagectl.stages.vcm_xy.experiments.iso.IsoErrorModel`) per axis,
