@@ -92,10 +92,11 @@ def test_coil_and_fin_velocity_keeps_the_coil_connection_mode_out_of_the_damping
     # the 1.7 kHz coil-fin mode (K1 between Mr and M1): damping the measured coil velocity
     # at this coil-loop bandwidth drives it at the supply; the common velocity of coil and
     # fin (known forces integrated, crossover 500 rad/s) keeps most of it out.  Measured on
-    # a plant with half the friction, resting after the step (the drive's RMS voltage):
-    # 3.9 V against 38 V -- not still: the quantised encoder keeps a limit cycle going
+    # a plant with twice the friction, resting after the step (the drive's RMS voltage):
+    # 0 V against 37 V (with half the friction 10 V against 38 V: not still, the quantised
+    # encoder keeps a limit cycle going there)
     traj = step_reference(0.0, 2e-3, axis="y", duration=0.2)
-    plant = scale_vcm_params(P, {"friction": 0.5})
+    plant = scale_vcm_params(P, {"friction": 2.0})
 
     def rest_voltage(g):
         r = simulate_axis(P, "y", g, traj, t_final=0.2, plant_params=plant)
@@ -103,7 +104,7 @@ def test_coil_and_fin_velocity_keeps_the_coil_connection_mode_out_of_the_damping
 
     ok = rest_voltage(G)
     bad = rest_voltage(dataclasses.replace(G, link_velocity_crossover=0.0))
-    assert ok < 10.0 and bad > 30.0
+    assert ok < 1.0 and bad > 30.0
 
 
 def test_link_loop_configuration_errors_name_what_is_wrong():
