@@ -63,6 +63,26 @@ class CascadeDesign(Validated):
     coil_velocity_var_y : float
         Y state feedback: variance of the coil velocity measurement in the full-model
         observer [(m/s)^2].
+    link_bandwidth_y : float
+        Y link-force loop (:meth:`CascadeGains.link_design`): natural frequency of the
+        table's critically damped loop [rad/s].
+    link_coil_bandwidth_y : float
+        Y link-force loop: natural frequency of the coil's position loop [rad/s].
+    link_coil_damping_y : float
+        Y link-force loop: damping ratio of the coil's position loop [1].
+    link_disturbance_psd_y : float
+        Y link-force loop: intensity of the rate of the table observer's friction
+        force [N^2/s].
+    link_velocity_crossover_y : float
+        Y link-force loop: crossover of the coil-and-fin velocity estimate its coil loop
+        damps [rad/s].
+    link_breakaway_rate_y : float
+        Y link-force loop: while the table sticks off target, the break-away force
+        ramps at this rate relative to the learnt break-away level [1/s].
+    link_overshoot_shrink_y : float
+        Y link-force loop: factor on the learnt break-away level after a push carried
+        the resting table past the target [1] (1: kept; 0.7 is the benchmark's
+        ``link-shrink``).
     """
 
     Ki: float = param("A/V", default=0.1)
@@ -82,6 +102,13 @@ class CascadeDesign(Validated):
     state_link_damping_y: float = param("1", default=0.7)
     state_disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e5)
     coil_velocity_var_y: float = param("(m/s)^2", default=1e-6)
+    link_bandwidth_y: float = param("rad/s", default=420.0)
+    link_coil_bandwidth_y: float = param("rad/s", default=850.0)
+    link_coil_damping_y: float = param("1", default=0.7)
+    link_velocity_crossover_y: float = param("rad/s", default=500.0)
+    link_disturbance_psd_y: float = param("N^2/s", check="nonnegative", default=1e4)
+    link_breakaway_rate_y: float = param("1/s", check="nonnegative", default=60.0)
+    link_overshoot_shrink_y: float = param("1", check="nonnegative", default=1.0)
 
     def velocity_filter_for(self, axis: str) -> float:
         """The velocity-filter time constant of ``axis`` [s].
