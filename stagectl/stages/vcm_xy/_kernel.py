@@ -13,6 +13,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..._numba_cache import package_cached
 from ...control.pid import N_PARAMS, N_STATE, S_I, pid_step
 from ...nonlinear.friction import stribeck_magnitude
 
@@ -71,7 +72,8 @@ _NS = _S_XHAT + NO + 24
 SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def _observer_update(y, state, params):
     """One step of the stationary observer at the outer rate; returns
     ``(d_hat, v_hat, f_hat)``.
@@ -150,7 +152,8 @@ def _observer_update(y, state, params):
     return dhat, xh[int(params[_P_OIV])], fhat
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def _breakaway(state, params, dcomp, vhat, vr, err, Tp):
     """Stick/slip logic on top of the observer's compensation (Karnopp-type).
 
@@ -190,7 +193,8 @@ def _breakaway(state, params, dcomp, vhat, vr, err, Tp):
     return dcomp
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def _state_feedback(state, params, ref, x, vc, Tp):
     """Force of the state feedback on the plant-model observer (Y), as a voltage, and
     the disturbance compensation voltage it goes with; returns ``(u_sf, dcomp)``.
@@ -282,7 +286,8 @@ def _state_feedback(state, params, ref, x, vc, Tp):
 # not cached: it compiles in pid_step (control/pid.py) and stribeck_magnitude
 # (nonlinear/friction.py), and numba keys a cached kernel on its own source file only, so
 # an edit there would leave a stale copy here
-@njit(cache=True)
+@package_cached
+@njit
 def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
     """Stick logic of the link-force loop; returns the table force estimate to compensate.
 
@@ -344,7 +349,8 @@ def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
     return d
 
 
-@njit(cache=True)
+@package_cached
+@njit
 def _link_law(state, params, ref, x, vc, dhat, vhat, Tp):
     """Motor force of the Y link-force loop, as a voltage.
 
@@ -393,6 +399,7 @@ def _link_law(state, params, ref, x, vc, dhat, vhat, Tp):
     return fm / params[_P_OG]
 
 
+@package_cached
 @njit
 def _cascade_kernel(k, t, y, ref, state, params, u):
     """One tick: outer loops every NDIV ticks, current loop every tick.
