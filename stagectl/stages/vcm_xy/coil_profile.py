@@ -73,7 +73,7 @@ class CoilProfile:
         no longer sticks 2.5 um short, as it did with the switched one).
     friction_smoothing : float
         Width of the zero-phase Hann window on the table friction of the lead [s]
-        (0: the friction as switched, the behaviour before; default
+        (0: the friction as switched; default
         :data:`FRICTION_SMOOTHING`).
     vs : float
         Stribeck velocity [m/s].

@@ -259,7 +259,7 @@ def simulate_axis(p: VcmStageParams, axis: str, gains: CascadeGains, trajectory:
         switch the coil's friction share with the coil's velocity (default on).
     friction_smoothing : float
         Window on the table friction of the Y lead [s] (:class:`CoilProfile`;
-        0: switched friction, the behaviour before).
+        0: switched friction).
     traj_axis : str, optional
         Axis of ``trajectory`` to follow (default: ``axis`` if the trajectory has it,
         else its first).

@@ -155,7 +155,7 @@ class CascadeGains:
         Coil-position term [V/m]: stiffness on the integral of the damping loop's
         velocity error when that loop feeds back the coil velocity (Y: the coil's
         position error against its profile ``x_r + d``); ignored with the other
-        velocity sources; 0 (X, or the behaviour before) leaves it out.
+        velocity sources; 0 (X) leaves it out.
     Kb_ff : float
         Back-EMF feed-forward at the current-loop output [V*s/m]: ``Kb_ff v_r`` is
         added to ``u_cmd`` (the ``U_B`` of Fig 7, ``KB / Ks``; 0 leaves it to the PI).
