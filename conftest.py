@@ -47,6 +47,10 @@ def _keyed_cache_dir() -> str:
         path.mkdir(parents=True, exist_ok=True)
     except OSError:                          # a read-only checkout: the same key in /tmp
         base = Path(tempfile.gettempdir()) / f"stagectl-numba-{os.getuid()}"
+        base.mkdir(mode=0o700, exist_ok=True)
+        st = base.stat()
+        if st.st_uid != os.getuid() or st.st_mode & 0o022:   # not ours alone: never load it
+            base = Path(tempfile.mkdtemp(prefix="stagectl-numba-"))
         path = base / key
         path.mkdir(parents=True, exist_ok=True)
     os.utime(path)                           # newest first when pruning

@@ -164,6 +164,9 @@ def _outside_key(obj, seen: set) -> str | None:
         v = glb[name]
         if isinstance(v, (bool, int, float, complex, str, type(None))):
             parts.append(f"{name} = {v!r}")         # numba compiles globals in as constants
+        elif isinstance(v, tuple) or (hasattr(v, "dtype") and not isinstance(v, type(sys))):
+            return None                             # an array, tuple or numpy scalar global:
+                                                    # compiled in by value; not keyed here
         elif hasattr(v, "py_func"):
             if _import_name(v) and _in_package(sys.modules[v.py_func.__module__]):
                 parts.append(f"{name} = {v.py_func.__module__}.{v.py_func.__qualname__}")
@@ -204,9 +207,9 @@ _PRUNE_AGE = 14 * 86400
 
 
 def _prune(folder: Path) -> None:
-    """Remove the kernel folders of other source versions beside ``folder`` that nothing
-    has written to for :data:`_PRUNE_AGE` (a process still using one writes its numba
-    cache there on every new compilation)."""
+    """Remove the kernel folders of other source versions beside ``folder`` that no
+    process has used for :data:`_PRUNE_AGE` (every load or write of a kernel marks its
+    folder, :func:`_touch`)."""
     import shutil
     import time
 
@@ -216,6 +219,15 @@ def _prune(folder: Path) -> None:
                 shutil.rmtree(other, ignore_errors=True)
         except OSError:
             pass
+
+
+def _touch(folder: Path) -> None:
+    """Mark a kernel folder as in use (its time is what :func:`_prune` reads); numba
+    writes its index files elsewhere and loading writes nothing."""
+    try:
+        os.utime(folder)
+    except OSError:
+        pass
 
 
 def _write_once(path: Path, text: str) -> None:
@@ -301,12 +313,20 @@ def compile_generated(source: str, name: str, refs: dict, label: str, *,
                 # cached function's environment) through its module in sys.modules
                 mod_name = f"_stagectl_kernel_{digest}"
                 module = sys.modules.get(mod_name)
-                if module is None:
-                    spec = importlib.util.spec_from_file_location(mod_name, path)
-                    module = importlib.util.module_from_spec(spec)
-                    sys.modules[mod_name] = module
-                    spec.loader.exec_module(module)
-                fn = getattr(module, name)
+                try:
+                    if module is None:
+                        spec = importlib.util.spec_from_file_location(mod_name, path)
+                        module = importlib.util.module_from_spec(spec)
+                        sys.modules[mod_name] = module
+                        spec.loader.exec_module(module)
+                    fn = getattr(module, name)
+                except (OSError, RuntimeError, AttributeError):
+                    # the file went (another process pruned it) or numba finds no
+                    # writable cache location for it: compile in memory instead
+                    sys.modules.pop(mod_name, None)
+                    fn = None
+                else:
+                    _touch(folder)                  # in use: not pruned by other versions
         if fn is None:
             import numpy
 

@@ -187,8 +187,10 @@ def test_every_disk_cached_kernel_of_the_package_is_keyed_on_the_package():
                 assert isinstance(stamp, tuple) and stamp[1] == key, seen[-1]
     assert {"stagectl.control.pid.pid_step", "stagectl.stages.pzt_xy.feedforward._ffpid_kernel",
             "stagectl.nonlinear.friction.stribeck_update"} <= set(seen)
+    import re
+
     for path in (REPO / "stagectl").rglob("*.py"):                # no decorator of its own
-        assert "njit(cache=True" not in path.read_text(encoding="utf-8"), path
+        assert not re.search(r"jit\([^)]*cache\s*=\s*True", path.read_text(encoding="utf-8")), path
 
 
 def test_a_new_source_version_prunes_folders_unused_for_two_weeks(tmp_path):

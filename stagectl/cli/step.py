@@ -125,7 +125,11 @@ def _stage_of_gains_file(gains: str | None) -> str | None:
     (a gains set name such as ``paper-sim``, or no ``--gains``)."""
     from pathlib import Path
 
-    if gains is None or not Path(gains).is_file():
+    if gains is None:
+        return None
+    if not Path(gains).is_file():
+        if Path(gains).suffix or "/" in gains or "\\" in gains:
+            raise StagectlInputError(f"--gains {gains}: no such file")
         return None
     from ..tuning.gains_file import read_gains_file
 

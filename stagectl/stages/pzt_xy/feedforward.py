@@ -320,7 +320,10 @@ class FeedforwardPIDController:
         ``step`` tick by tick): the inverse's memory follows the reference history
         exactly as in the Python loop, and ends, with its ``clipped_`` count, where the
         Python loop leaves it.  The compiled kernel adds the PIDs, whose limits follow
-        ``u_limits - u_ff`` each tick, and the total limits.
+        ``u_limits - u_ff`` each tick, and the total limits.  The PIDs run on a copy
+        of their state: after a compiled run the :class:`DiscretePID` objects are
+        where they were before it (call :meth:`reset` before reusing the controller
+        either way).
 
         Parameters
         ----------

@@ -283,9 +283,8 @@ def _state_feedback(state, params, ref, x, vc, Tp):
     return force / g, -params[_P_OFRIC] * (dt_h + dc_h) / g
 
 
-# not cached: it compiles in pid_step (control/pid.py) and stribeck_magnitude
-# (nonlinear/friction.py), and numba keys a cached kernel on its own source file only, so
-# an edit there would leave a stale copy here
+# it compiles in pid_step (control/pid.py) and stribeck_magnitude (nonlinear/friction.py):
+# cached under the package's source key, not numba's own file-only key
 @package_cached
 @njit
 def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
