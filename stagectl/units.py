@@ -29,7 +29,7 @@ UNITS: dict[str, tuple[float, str]] = {
     "nm": (1e-9, "m"), "cm": (1e-2, "m"),
     # time, frequency
     "s": (1.0, "s"), "ms": (1e-3, "s"), "us": (1e-6, "s"), "µs": (1e-6, "s"),
-    "Hz": (1.0, "Hz"), "kHz": (1e3, "Hz"),
+    "Hz": (1.0, "Hz"), "kHz": (1e3, "Hz"), "rad/s": (1.0, "rad/s"), "1/s": (1.0, "1/s"),
     # mass, density
     "kg": (1.0, "kg"), "g": (1e-3, "kg"), "kg/m^3": (1.0, "kg/m^3"),
     # electrical

@@ -63,6 +63,20 @@ def test_every_entry_has_unit_and_source():
         assert mf.entry(key).assumed, key                     # not in the paper
 
 
+def test_every_design_choice_is_in_the_model_file_with_a_source():
+    # no design choice hides as a code default: the bundled [control] group holds every
+    # CascadeDesign field, each with a unit and a source, and reads back the defaults
+    import dataclasses
+
+    from stagectl.stages.vcm_xy.params import CascadeDesign
+
+    _, mf = load_vcm()
+    for f in dataclasses.fields(CascadeDesign):
+        e = mf.entry(f"control.{f.name}")
+        assert e.unit and e.source, f.name
+    assert CascadeDesign.from_model() == CascadeDesign()
+
+
 @pytest.mark.parametrize("name, nstates", [("vcm-x", 5), ("vcm-y", 7)])
 def test_cli_plant_json(capsys, name, nstates):
     assert main(["plant", name, "--json"]) == 0
