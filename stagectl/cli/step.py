@@ -113,10 +113,16 @@ def run_data(args: argparse.Namespace) -> int:
 
 
 def _stage_name(args) -> str:
-    """``--stage NAME``, with ``--axis x|y`` the shorthand of ``--stage vcm-x|vcm-y``."""
+    """``--stage NAME``, with ``--axis x|y`` the shorthand of ``--stage vcm-x|vcm-y``;
+    without either, the stage a ``--gains`` file is for."""
     if args.axis is not None and args.stage is not None and args.stage != f"vcm-{args.axis}":
         raise StagectlInputError(f"--axis {args.axis} means --stage vcm-{args.axis}, "
                                  f"not --stage {args.stage}: give one of them")
+    if args.axis is None and args.stage is None:
+        stage = _stage_of_gains_file(args.gains)
+        if stage is None:
+            raise StagectlInputError("give --stage NAME (or --axis x|y) to simulate, or --data FILE")
+        return stage
     return args.stage or f"vcm-{args.axis}"
 
 
@@ -144,10 +150,6 @@ def run(args: argparse.Namespace) -> int:
         if args.axis is not None or args.stage is not None:
             raise StagectlInputError("give either --stage/--axis (simulate) or --data (measured record)")
         return run_data(args)
-    if args.axis is None and args.stage is None:
-        args.stage = _stage_of_gains_file(args.gains)
-    if args.axis is None and args.stage is None:
-        raise StagectlInputError("give --stage NAME (or --axis x|y) to simulate, or --data FILE")
     name = _stage_name(args)
     stage = get_stage(name)
     if stage.step is None:

@@ -311,8 +311,8 @@ def _advance_kernel(n: int, forces: tuple):
 
 
 @functools.lru_cache(maxsize=None)
-def kernels(n: int, nf: int, ny: int, nu: int, nd: int, layout: ElementLayout | None = None,
-            kernel=None):
+def kernels(n: int, nf: int, ny: int, nu: int, nd: int, layout: ElementLayout | None,
+            kernel):
     """Compiled closed-loop batch runner for one plant shape and controller kernel.
 
     Parameters
@@ -322,8 +322,8 @@ def kernels(n: int, nf: int, ny: int, nu: int, nd: int, layout: ElementLayout | 
         elements).
     nu, nd : int
         Controller outputs (limited) and free (disturbance) inputs of the LTI part.
-    layout : ElementLayout, optional
-        The plant's elements; default ``nf`` Stribeck frictions and nothing else.
+    layout : ElementLayout or None
+        The plant's elements; None: ``nf`` Stribeck frictions and nothing else.
     kernel : numba dispatcher
         The controller's kernel (:class:`stagectl.sim.CompiledController`), called
         once per tick.

@@ -70,17 +70,15 @@ def _model(p: VcmStageParams, axis: str, form: str, friction_scale: bool = False
     if form not in OBSERVER_FORMS:
         raise StagectlInputError(f"observer form must be one of {', '.join(OBSERVER_FORMS)}, "
                                  f"got {form!r}")
-    if form == "table":
-        # the Y table alone, driven by the measured link force (position_loop "link")
-        A = np.array([[0.0, 1.0], [0.0, -p.mu / p.M2]])
-        B = np.array([[0.0], [1.0 / p.M2]])
-        return A, B, np.array([[1.0, 0.0]]), None, B, ["x_t", "v_t", "d_t"], 0, 1
-    if form == "kinematic" or axis == "x":
-        M = moving_mass(p, axis)
+    if form in ("table", "kinematic") or axis == "x":
+        # one rigid body: the moving mass, or (form "table", position_loop "link") the
+        # Y table alone, driven by the measured link force
+        table = form == "table"
+        M = p.M2 if table else moving_mass(p, axis)
         A = np.array([[0.0, 1.0], [0.0, -p.mu / M]])
         B = np.array([[0.0], [1.0 / M]])
-        H = np.array([[1.0, 0.0]])
-        return A, B, H, None, B, ["x", "v", "d"], 0, 1
+        labels = ["x_t", "v_t", "d_t"] if table else ["x", "v", "d"]
+        return A, B, np.array([[1.0, 0.0]]), None, B, labels, 0, 1
     if form == "full":
         mr, mf, mt = p.Mr, p.M1, p.M2
         # states x_t, v_t, q = x_f - x_t (link), v_f (fin), q1 = x_c - x_f (coil connection), v_c
