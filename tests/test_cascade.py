@@ -73,16 +73,17 @@ def test_compiled_and_python_paths_agree(axis):
     assert (cp is None) == (axis == "x") and (g.Kpc > 0) == (axis == "y")
     from stagectl.stages.vcm_xy._kernel import _cascade_kernel
 
-    sigs = len(_cascade_kernel.signatures)
+    before = set(_cascade_kernel.signatures)
     a = simulate(plant, CascadeController(g, traj, coil_profile=cp), 0.01, compiled=True)
-    after_compiled = set(_cascade_kernel.signatures)
     b = simulate(plant, CascadeController(g, traj, coil_profile=cp), 0.01, compiled=False)
     for name in ("pos_table", "u_cmd", "i_ref", "U_c"):
         assert np.allclose(a[name], b[name], rtol=1e-9, atol=1e-12), name
     # both paths call the kernel with the same argument types: it compiles once, not once
-    # for each (the compiled loop hands it the reference row as the Python path does)
-    assert len(_cascade_kernel.signatures) - sigs <= 1, _cascade_kernel.signatures
-    assert set(_cascade_kernel.signatures) == after_compiled, _cascade_kernel.signatures
+    # for each (the compiled loop hands it the reference row as the Python path does).
+    # With a warm cache the compiled loop is loaded, not compiled, and adds no signature
+    # to the dispatcher; the Python path then adds the one: at most one either way
+    new = set(_cascade_kernel.signatures) - before
+    assert len(new) <= 1, new
 
 
 # Issue 3 targets for the design-rule gains on the 2 mm step (Wang et al. 2014, section 3:
