@@ -79,6 +79,10 @@ def test_wrong_structure_and_unknown_controller_errors(tmp_path):
     with pytest.raises(StagectlInputError, match="a pid gains file, not a cascade one"):
         vcm_gains.cascade_gains(pid)
     assert pid.pid_gains().kp == 2e4
+    # the integrator input limit a PID file may record reaches the gains (0: none, absent)
+    assert pid.pid_gains().integral_error_limit == 0.0
+    lim = core.GainsFile("pid", "pzt-xy", {**pid.gains, "integral_error_limit": 3e-7})
+    assert lim.pid_gains().integral_error_limit == 3e-7
     bad = tmp_path / "bad.toml"
     bad.write_text(TUNED.read_text().replace('controller = "cascade"', 'controller = "lqr"'))
     with pytest.raises(ModelFileError, match=r"key 'meta.controller': 'lqr' is not one of cascade, pid"):

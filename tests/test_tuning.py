@@ -64,3 +64,7 @@ def test_gains_file_round_trip(tmp_path):
     f = tmp_path / "g.toml"
     f.write_text(pid_gains_toml(g, "test", {"title": "t"}))
     assert load_pid_gains(f) == g
+    assert "integral_error_limit" not in f.read_text()        # 0: none, no entry
+    g2 = PidGains(23951.1, 1.05e5, 80.4, 2e-4, 1e-4, integral_error_limit=3e-7)
+    f.write_text(pid_gains_toml(g2, "test", {"title": "t"}))
+    assert load_pid_gains(f) == g2

@@ -96,7 +96,8 @@ class GainsFormat:
 def _pid_build(gf: "GainsFile"):
     from ..params.pid import PidGains
 
-    return PidGains(**{k: gf.gains[k] for k in PID_UNITS})
+    extra = {k: gf.gains[k] for k in ("integral_error_limit",) if k in gf.gains}
+    return PidGains(**{k: gf.gains[k] for k in PID_UNITS}, **extra)
 
 
 #: a PID file may also record the limit of the integrator's input
