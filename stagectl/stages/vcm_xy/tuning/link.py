@@ -41,6 +41,16 @@ decides.  A tanh that steep also makes this rollout chaotic (exact gradients 1e6
 times the central differences): pose ``friction_eps`` of about 2e-4 m/s
 (``stagectl tune`` does).
 
+The same gap sets the slow plants' settling: a plant with more friction and a heavier
+table than the model lags the loop into the target, sticks short of the band and waits
+for the break-away pushes (the simulator's slowest plants; the rollout's table creeps on
+instead).  A stiffer table loop closes that lag, up to where some perturbed plant loses
+its stability; the rollout does not locate that trade, so the simulator does, along one
+line: from the best candidate, ``stiffness_steps`` scale the table loop's frequency by
+``s`` and divide its damping ratio by ``s`` (the stiffness ``M_2 \omega^2`` times
+``s^2`` at the same damping coefficient ``2 \zeta M_2 \omega``, which the noise of the
+velocity estimate bounds), each scored by ``select``; the lowest score is kept.
+
 Decision vector (:data:`LINK_TUNED_FIELDS`, log-scaled by the start, bounded): the table
 loop's frequency and damping, the coil loop's frequency and damping, the table
 observer's two noise intensities and the deflection filter's time constant.  The step
@@ -140,12 +150,16 @@ class LinkTuner(CascadeTuner):
         exact position) [1].
     noise_seed : int
         Seed of its draws.
+    stiffness_steps : tuple of float
+        Factors ``s`` on the table loop's frequency (its damping ratio over ``s``: the
+        same damping coefficient) tried with ``select`` from the best candidate (needs
+        ``select`` and both fields tuned; empty: none) [1].
     """
 
     def __init__(self, problem: CascadeProblem, *, progress: Callable[[str], None] | None = None,
                  progress_every: int = 10, select: Callable | None = None,
                  tuned: tuple = LINK_TUNED_FIELDS, noise_counts: float = 1.0,
-                 noise_seed: int = 2014):
+                 noise_seed: int = 2014, stiffness_steps: tuple = ()):
         super().__init__(problem, progress=progress, progress_every=progress_every, select=select,
                          noise_counts=noise_counts, noise_seed=noise_seed)
         bad = [k for k in tuned if k not in LINK_TUNED_FIELDS]
@@ -153,6 +167,10 @@ class LinkTuner(CascadeTuner):
             raise StagectlInputError(f"link tuner: tuned fields {tuned} must be among "
                                      f"{', '.join(LINK_TUNED_FIELDS)}")
         self.tuned = tuple(tuned)
+        if any(not (v > 0 and math.isfinite(v)) for v in stiffness_steps):
+            raise StagectlInputError(f"link tuner: stiffness steps {stiffness_steps} must be "
+                                     "positive factors")
+        self.stiffness_steps = tuple(stiffness_steps)
 
     def _link_reference(self, p, gains, N):
         """The kernel's nine reference columns at the outer ticks."""
@@ -411,6 +429,25 @@ class LinkTuner(CascadeTuner):
                     self.progress(f"  best IPOPT point with the {tag}: simulator cost {so * 1e3:.2f} ms")
                     starts.append({"profile": tag + " (best IPOPT point)", "simulator_cost": so})
                     cands.append((so, xs, status, other))
+        line = ("state_bandwidth", "link_table_damping")
+        if self.select is not None and self.stiffness_steps and cands and all(
+                k in free for k in line):
+            # the simulator's line along the table loop's stiffness at the same damping
+            # coefficient (the rollout has no stick short of the target; module docstring)
+            sc_, xs, status, prof = min(cands, key=lambda c: c[0])
+            jw, jz = (free.index(k) for k in line)
+            for s_ in self.stiffness_steps:
+                xl = np.array(xs, dtype=float)
+                xl[jw] += math.log(s_)
+                xl[jz] -= math.log(s_)
+                xl = np.clip(xl, lbx, ubx)
+                so = self.select(gains_of(xl, prof))
+                self.progress(f"  table loop frequency x{s_:g}, damping ratio /{s_:g}: "
+                              f"simulator cost {so * 1e3:.2f} ms")
+                starts.append({"profile": f"best candidate, table loop frequency x{s_:g} "
+                                          f"at the same damping coefficient",
+                               "simulator_cost": so})
+                cands.append((so, xl, status, prof))
         if not cands:
             binding = [b for e in starts for b in e.get("binding", [])]
             raise InfeasibleTuningError(
