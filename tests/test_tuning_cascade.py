@@ -543,13 +543,40 @@ def test_link_rollout_follows_the_simulator():
 
 def test_tune_cli_link_loop_end_to_end(tmp_path, monkeypatch, capsys):
     # Y tunes its default controller, the link-force loop; the file says so and
-    # `stagectl step --gains` reproduces the verified settling time
+    # `stagectl step --gains` reproduces the verified settling time.  The simulator's
+    # line from the best candidate scales the table loop's frequency by the steps at
+    # the same damping coefficient (frequency x damping ratio), and the kept gains are
+    # the lowest simulator score of all the candidates scored
+    from stagectl.cli.tune import LINK_STIFFNESS_STEPS
+    from stagectl.stages.vcm_xy.tuning import baseline
+
+    scored, cost = [], baseline.simulator_cost
+
+    def recording(plants, axis, gains, problem, **kw):
+        c = cost(plants, axis, gains, problem, **kw)
+        if kw.get("duration") is None:               # (not the kernel's warm-up)
+            scored.append((c, gains))
+        return c
+
+    monkeypatch.setattr(baseline, "simulator_cost", recording)
     f = tmp_path / "y.toml"
     rc, out, err = run(monkeypatch, capsys, "tune", "--stage", "vcm-y", "--scenarios", "2",
-                       "--select", "3", "--mc", "2", "--max-iter", "2", "--out", str(f), "--json")
+                       "--select", "3", "--mc", "2", "--max-iter", "2", "--ipopt-starts", "1",
+                       "--out", str(f), "--json")
     assert rc == 0, err
     d = json.loads(out)
     assert d["position_loop"] == "link" and d["ms"] is None and "link NLP" in err
+    n = len(LINK_STIFFNESS_STEPS)
+    before, line = scored[:-n], scored[-n:]
+    c0, g0 = min(before, key=lambda t: t[0])
+    for s_, (_, g) in zip(LINK_STIFFNESS_STEPS, line):
+        assert g.state_bandwidth == pytest.approx(s_ * g0.state_bandwidth, rel=1e-9)
+        assert (g.state_bandwidth * g.link_table_damping
+                == pytest.approx(g0.state_bandwidth * g0.link_table_damping, rel=1e-9))
+        assert g.link_coil_bandwidth == g0.link_coil_bandwidth and g.move_time == g0.move_time
+    best = min(scored, key=lambda t: t[0])[1]
+    assert d["gains"]["state_bandwidth"] == pytest.approx(best.state_bandwidth, rel=1e-12)
+    assert d["gains"]["link_table_damping"] == pytest.approx(best.link_table_damping, rel=1e-12)
     assert read_gains_file(f).meta["position_loop"] == "link"
     rc, out, _ = run(monkeypatch, capsys, "step", "--gains", str(f), "--json")
     assert rc == 0
