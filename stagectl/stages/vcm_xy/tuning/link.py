@@ -48,8 +48,8 @@ instead).  A stiffer table loop closes that lag, up to where some perturbed plan
 its stability; the rollout does not locate that trade, so the simulator does, along one
 line: from the best candidate, ``stiffness_steps`` scale the table loop's frequency by
 ``s`` and divide its damping ratio by ``s`` (the stiffness ``M_2 \omega^2`` times
-``s^2`` at the same damping coefficient ``2 \zeta M_2 \omega``, which the noise of the
-velocity estimate bounds), each scored by ``select``; the lowest score is kept.
+``s^2`` at the same damping coefficient ``2 \zeta M_2 \omega``), each scored by
+``select``; the lowest score is kept.
 
 Decision vector (:data:`LINK_TUNED_FIELDS`, log-scaled by the start, bounded): the table
 loop's frequency and damping, the coil loop's frequency and damping, the table
