@@ -69,9 +69,8 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     for axis in (("x",) if ctx.quick else ("x", "y")):
         args = _args(ctx.quick, compare=axis == "x", seed=2014)
         if axis == "y":
-            # the link loop's own defaults: IPOPT from both S-curve starts, 30 iterations
-            # a round (README)
-            args.max_iter, args.ipopt_starts = None, None
+            # the link loop: IPOPT from both S-curve starts, 30 iterations a round (README)
+            args.max_iter, args.ipopt_starts = 30, 2
         ctx.progress(f"{axis}: tuning (CasADi) and verifying")
         relaxed = None
         try:

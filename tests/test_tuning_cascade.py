@@ -544,10 +544,10 @@ def test_link_rollout_follows_the_simulator():
 def test_tune_cli_link_loop_end_to_end(tmp_path, monkeypatch, capsys):
     # Y tunes its default controller, the link-force loop; the file says so and
     # `stagectl step --gains` reproduces the verified settling time.  The simulator's
-    # line from the best candidate scales the table loop's frequency by the steps at
-    # the same damping coefficient (frequency x damping ratio), and the kept gains are
-    # the lowest simulator score of all the candidates scored
-    from stagectl.cli.tune import LINK_STIFFNESS_STEPS
+    # grid from the best candidate scales the table loop's frequency at the same damping
+    # coefficient (frequency x damping ratio) by the coil loop's damping steps, and the
+    # kept gains are the lowest simulator score of all the candidates scored
+    from stagectl.cli.tune import LINK_COIL_DAMPING_STEPS, LINK_STIFFNESS_STEPS
     from stagectl.stages.vcm_xy.tuning import baseline
 
     scored, cost = [], baseline.simulator_cost
@@ -561,22 +561,23 @@ def test_tune_cli_link_loop_end_to_end(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(baseline, "simulator_cost", recording)
     f = tmp_path / "y.toml"
     rc, out, err = run(monkeypatch, capsys, "tune", "--stage", "vcm-y", "--scenarios", "2",
-                       "--select", "3", "--mc", "2", "--max-iter", "2", "--ipopt-starts", "1",
-                       "--out", str(f), "--json")
+                       "--select", "3", "--mc", "2", "--max-iter", "2", "--out", str(f), "--json")
     assert rc == 0, err
     d = json.loads(out)
     assert d["position_loop"] == "link" and d["ms"] is None and "link NLP" in err
-    n = len(LINK_STIFFNESS_STEPS)
-    before, line = scored[:-n], scored[-n:]
+    grid = [(s_, c_) for c_ in LINK_COIL_DAMPING_STEPS for s_ in (1.0,) + LINK_STIFFNESS_STEPS
+            if (s_, c_) != (1.0, 1.0)]
+    before, line = scored[:-len(grid)], scored[-len(grid):]
     c0, g0 = min(before, key=lambda t: t[0])
-    for s_, (_, g) in zip(LINK_STIFFNESS_STEPS, line):
+    for (s_, c_), (_, g) in zip(grid, line):
         assert g.state_bandwidth == pytest.approx(s_ * g0.state_bandwidth, rel=1e-9)
         assert (g.state_bandwidth * g.link_table_damping
                 == pytest.approx(g0.state_bandwidth * g0.link_table_damping, rel=1e-9))
+        assert g.link_coil_damping == pytest.approx(c_ * g0.link_coil_damping, rel=1e-9)
         assert g.link_coil_bandwidth == g0.link_coil_bandwidth and g.move_time == g0.move_time
     best = min(scored, key=lambda t: t[0])[1]
-    assert d["gains"]["state_bandwidth"] == pytest.approx(best.state_bandwidth, rel=1e-12)
-    assert d["gains"]["link_table_damping"] == pytest.approx(best.link_table_damping, rel=1e-12)
+    for k in ("state_bandwidth", "link_table_damping", "link_coil_damping"):
+        assert d["gains"][k] == pytest.approx(getattr(best, k), rel=1e-12)
     assert read_gains_file(f).meta["position_loop"] == "link"
     rc, out, _ = run(monkeypatch, capsys, "step", "--gains", str(f), "--json")
     assert rc == 0

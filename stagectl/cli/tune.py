@@ -77,10 +77,8 @@ def register(sub) -> None:
     p.add_argument("--select", type=count_type(10000, "each is a simulated step per candidate"), default=48, metavar="N",
                    help="plants every candidate is judged on with the full simulator: the "
                         "tuning scenarios plus independent random draws up to N (default 48)")
-    p.add_argument("--ipopt-starts", type=count_type(64, "each is a full IPOPT solve"), default=None,
-                   metavar="N",
-                   help="IPOPT runs from the N best starts by their simulator cost (default 1; "
-                        "the Y link-force loop 2)")
+    p.add_argument("--ipopt-starts", type=count_type(64, "each is a full IPOPT solve"), default=1, metavar="N",
+                   help="IPOPT runs from the N best starts by their simulator cost (default 1)")
     p.add_argument("--baseline-evaluations",
                    type=count_type(100000, "each is a simulation of every selection plant"), default=200, metavar="N",
                    help="--compare: simulator evaluations of the Nelder-Mead search (default 200)")
@@ -89,9 +87,8 @@ def register(sub) -> None:
                    help="perturbed plants of the verification (default 200)")
     p.add_argument("--seed", type=seed_int, default=2014, help="seed of the Monte Carlo plants")
     p.add_argument("--max-iter", type=count_type(10000, "IPOPT iterations per round"),
-                   default=None, help="IPOPT iterations per trust-region round of a start "
-                                      "(default 6, four rounds; the Y link-force loop 30, two "
-                                      "rounds)")
+                   default=6, help="IPOPT iterations per trust-region round of a start (four "
+                                   "rounds, default 6)")
     p.add_argument("--settle", type=quantity_type("s", minimum=1e-3, maximum=2.0,
                                                   why="the rolled-out horizon"), default=None,
                    help="PID only: require settling into the band by this time (default: half "
@@ -222,16 +219,9 @@ def cascade_problem(args, axis: str, Ks: float, observer: bool = False):
                           max_overshoot=args.overshoot, u_max=args.umax / Ks,
                           ms_max=2.0 if getattr(args, "ms", None) is None else args.ms,
                           horizon=args.horizon or (0.15 if traj is not None else 0.04),
-                          trajectory=traj,
-                          max_iter=_given(args, "max_iter", CASCADE_MAX_ITER),
-                          ipopt_starts=_given(args, "ipopt_starts", CASCADE_IPOPT_STARTS),
+                          trajectory=traj, max_iter=args.max_iter,
+                          ipopt_starts=getattr(args, "ipopt_starts", None),
                           voltage_headroom=getattr(args, "voltage_headroom", None) or 1.25, **kw)
-
-
-def _given(args, name: str, default):
-    """``args.name`` if given (not None), else ``default``."""
-    v = getattr(args, name, None)
-    return default if v is None else v
 
 
 def start_gains(params, model_path, axis: str, args):
@@ -292,22 +282,17 @@ def start_gains(params, model_path, axis: str, args):
                                                                           design=design)
 
 
-#: IPOPT iterations per round and IPOPT starts of the cascade tuner (and the PZT tuner's
-#: iterations) when not given
-CASCADE_MAX_ITER = 6
-CASCADE_IPOPT_STARTS = 1
-#: the same for the link tuner (two rounds, from both S-curve starts): with 6 iterations
-#: and one start its IPOPT point stays near the design (table loop 438 rad/s, damping 0.98)
-#: where a stiffer table loop loses perturbed plants (p95 65-69 ms over two Monte Carlo
-#: seeds); with 30 and 2, the point from the 40 ms start (567 rad/s, 0.75) is where the
-#: stiffness line below shortens the tail
-LINK_MAX_ITER = 30
-LINK_IPOPT_STARTS = 2
-#: factors on the link loop's table frequency, its damping ratio divided by them (the
-#: same damping coefficient), scored on the simulator from the best candidate
-#: (``LinkTuner(stiffness_steps=...)``): the rollout has no stick short of the target, the
-#: tail's cause, so it does not locate the stiffness the tail wants
-LINK_STIFFNESS_STEPS = (0.9, 1.1, 1.2, 1.3)
+#: the link tuner's simulator grid from its best candidate (``LinkTuner(stiffness_steps=,
+#: coil_damping_steps=)``): factors on the table loop's frequency with its damping ratio
+#: divided by them (the same damping coefficient), by factors on the coil loop's damping
+#: ratio. The rollout has no stick short of the target, the slow plants' cause (friction
+#: up to 2x with a heavy table), so it does not locate the stiffness they want; a stiffer
+#: table loop alone loses perturbed plants sooner than with the coil loop better damped
+#: (from the IPOPT point of the defaults: frequency x1.45 alone left over 5 % of 200 plants
+#: unsettled, with the coil damping x1.2 p95 47 ms). Tune's p95 with the grid 46.3 ms,
+#: without 62.5 ms (README)
+LINK_STIFFNESS_STEPS = (0.9, 1.1, 1.2, 1.3, 1.4, 1.5)
+LINK_COIL_DAMPING_STEPS = (1.0, 1.2)
 #: step profiles of the link loop's starts: S-curves of these durations [s] (the shortest
 #: within 90 % of a 24 V supply on the model)
 LINK_MOVE_TIMES = (0.036, 0.04)
@@ -391,9 +376,6 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
         # the link loop: S-curve profiles, no Ms limit (the linearised link loop is not
         # posed), a horizon the Y move settles in
         problem = dataclasses.replace(problem, move_times=LINK_MOVE_TIMES,
-                                      max_iter=_given(args, "max_iter", LINK_MAX_ITER),
-                                      ipopt_starts=_given(args, "ipopt_starts",
-                                                          LINK_IPOPT_STARTS),
                                       ms_max=math.inf, gain_starts=((),),
                                       friction_eps=LINK_FRICTION_EPS,
                                       band_widths=(0.3, 0.2),
@@ -415,7 +397,8 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
     if not link:
         problem = dataclasses.replace(problem, line_search=CASCADE_LINE_SEARCH)
     tuner = tuner(problem, progress=emit, select=lambda g: simulator_cost(sel, axis, g, problem),
-                  **({"stiffness_steps": LINK_STIFFNESS_STEPS} if link
+                  **({"stiffness_steps": LINK_STIFFNESS_STEPS,
+                      "coil_damping_steps": LINK_COIL_DAMPING_STEPS} if link
                      else {"noise_counts": CASCADE_NOISE_COUNTS}))
     res = tuner.tune(plants, axis, start)
     casadi_s, casadi_cpu = time.perf_counter() - t1, _cpu_s() - c1
@@ -489,7 +472,6 @@ def run(args: argparse.Namespace) -> int:
     if stage == "pzt-xy":
         from .pzt import tune_pzt
 
-        args.max_iter = _given(args, "max_iter", CASCADE_MAX_ITER)
         return tune_pzt(args)
     if getattr(args, "no_feedforward", False):
         raise StagectlInputError("--no-feedforward: only --stage pzt-xy has an inverse-hysteresis "

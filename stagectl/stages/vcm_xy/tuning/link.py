@@ -45,11 +45,12 @@ The same gap sets the slow plants' settling: a plant with more friction and a he
 table than the model lags the loop into the target, sticks short of the band and waits
 for the break-away pushes (the simulator's slowest plants; the rollout's table creeps on
 instead).  A stiffer table loop closes that lag, up to where some perturbed plant loses
-its stability; the rollout does not locate that trade, so the simulator does, along one
-line: from the best candidate, ``stiffness_steps`` scale the table loop's frequency by
-``s`` and divide its damping ratio by ``s`` (the stiffness ``M_2 \omega^2`` times
-``s^2`` at the same damping coefficient ``2 \zeta M_2 \omega``), each scored by
-``select``; the lowest score is kept.
+its stability, and a better damped coil loop moves that limit; the rollout does not
+locate the trade, so the simulator does, on a coarse grid: from the best candidate,
+``stiffness_steps`` scale the table loop's frequency by ``s`` and divide its damping
+ratio by ``s`` (the stiffness ``M_2 \omega^2`` times ``s^2`` at the same damping
+coefficient ``2 \zeta M_2 \omega``), with each of ``coil_damping_steps`` on the coil
+loop's damping ratio, each point scored by ``select``; the lowest score is kept.
 
 Decision vector (:data:`LINK_TUNED_FIELDS`, log-scaled by the start, bounded): the table
 loop's frequency and damping, the coil loop's frequency and damping, the table
@@ -153,13 +154,17 @@ class LinkTuner(CascadeTuner):
     stiffness_steps : tuple of float
         Factors ``s`` on the table loop's frequency (its damping ratio over ``s``: the
         same damping coefficient) tried with ``select`` from the best candidate (needs
-        ``select`` and both fields tuned; empty: none) [1].
+        ``select`` and the three fields tuned; empty: none) [1].
+    coil_damping_steps : tuple of float
+        Factors on the coil loop's damping ratio, each with every stiffness step (and
+        with none) [1].
     """
 
     def __init__(self, problem: CascadeProblem, *, progress: Callable[[str], None] | None = None,
                  progress_every: int = 10, select: Callable | None = None,
                  tuned: tuple = LINK_TUNED_FIELDS, noise_counts: float = 1.0,
-                 noise_seed: int = 2014, stiffness_steps: tuple = ()):
+                 noise_seed: int = 2014, stiffness_steps: tuple = (),
+                 coil_damping_steps: tuple = (1.0,)):
         super().__init__(problem, progress=progress, progress_every=progress_every, select=select,
                          noise_counts=noise_counts, noise_seed=noise_seed)
         bad = [k for k in tuned if k not in LINK_TUNED_FIELDS]
@@ -167,10 +172,12 @@ class LinkTuner(CascadeTuner):
             raise StagectlInputError(f"link tuner: tuned fields {tuned} must be among "
                                      f"{', '.join(LINK_TUNED_FIELDS)}")
         self.tuned = tuple(tuned)
-        if any(not (v > 0 and math.isfinite(v)) for v in stiffness_steps):
-            raise StagectlInputError(f"link tuner: stiffness steps {stiffness_steps} must be "
-                                     "positive factors")
+        for name, steps in (("stiffness", stiffness_steps), ("coil damping", coil_damping_steps)):
+            if any(not (v > 0 and math.isfinite(v)) for v in steps):
+                raise StagectlInputError(f"link tuner: {name} steps {steps} must be positive "
+                                         "factors")
         self.stiffness_steps = tuple(stiffness_steps)
+        self.coil_damping_steps = tuple(coil_damping_steps) or (1.0,)
 
     def _link_reference(self, p, gains, N):
         """The kernel's nine reference columns at the outer ticks."""
@@ -429,25 +436,29 @@ class LinkTuner(CascadeTuner):
                     self.progress(f"  best IPOPT point with the {tag}: simulator cost {so * 1e3:.2f} ms")
                     starts.append({"profile": tag + " (best IPOPT point)", "simulator_cost": so})
                     cands.append((so, xs, status, other))
-        line = ("state_bandwidth", "link_table_damping")
+        line = ("state_bandwidth", "link_table_damping", "link_coil_damping")
         if self.select is not None and self.stiffness_steps and cands and all(
                 k in free for k in line):
-            # the simulator's line along the table loop's stiffness at the same damping
-            # coefficient (the rollout has no stick short of the target; module docstring)
+            # the simulator's grid: the table loop's stiffness at the same damping
+            # coefficient, by the coil loop's damping (the rollout has no stick short of
+            # the target; module docstring)
             sc_, xs, status, prof = min(cands, key=lambda c: c[0])
-            jw, jz = (free.index(k) for k in line)
-            for s_ in self.stiffness_steps:
-                xl = np.array(xs, dtype=float)
-                xl[jw] += math.log(s_)
-                xl[jz] -= math.log(s_)
-                xl = np.clip(xl, lbx, ubx)
-                so = self.select(gains_of(xl, prof))
-                self.progress(f"  table loop frequency x{s_:g}, damping ratio /{s_:g}: "
-                              f"simulator cost {so * 1e3:.2f} ms")
-                starts.append({"profile": f"best candidate, table loop frequency x{s_:g} "
-                                          f"at the same damping coefficient",
-                               "simulator_cost": so})
-                cands.append((so, xl, status, prof))
+            jw, jz, jc = (free.index(k) for k in line)
+            for c_ in self.coil_damping_steps:
+                for s_ in (1.0,) + self.stiffness_steps:
+                    if s_ == 1.0 and c_ == 1.0:
+                        continue
+                    xl = np.array(xs, dtype=float)
+                    xl[jw] += math.log(s_)
+                    xl[jz] -= math.log(s_)
+                    xl[jc] += math.log(c_)
+                    xl = np.clip(xl, lbx, ubx)
+                    so = self.select(gains_of(xl, prof))
+                    tag = (f"table loop frequency x{s_:g}, damping ratio /{s_:g}, coil loop "
+                           f"damping x{c_:g}")
+                    self.progress(f"  {tag}: simulator cost {so * 1e3:.2f} ms")
+                    starts.append({"profile": f"best candidate, {tag}", "simulator_cost": so})
+                    cands.append((so, xl, status, prof))
         if not cands:
             binding = [b for e in starts for b in e.get("binding", [])]
             raise InfeasibleTuningError(
