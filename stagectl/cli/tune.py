@@ -282,6 +282,17 @@ def start_gains(params, model_path, axis: str, args):
                                                                           design=design)
 
 
+#: the link tuner's simulator grid from its best candidate (``LinkTuner(stiffness_steps=,
+#: coil_damping_steps=)``): factors on the table loop's frequency with its damping ratio
+#: divided by them (the same damping coefficient), by factors on the coil loop's damping
+#: ratio. The rollout has no stick short of the target, the slow plants' cause (friction
+#: up to 2x with a heavy table), so it does not locate the stiffness they want; a stiffer
+#: table loop alone loses perturbed plants sooner than with the coil loop better damped
+#: (from the IPOPT point of the defaults: frequency x1.45 alone left over 5 % of 200 plants
+#: unsettled, with the coil damping x1.2 p95 47 ms). Tune's p95 with the grid 46.3 ms,
+#: without 62.5 ms (README)
+LINK_STIFFNESS_STEPS = (0.9, 1.1, 1.2, 1.3, 1.4, 1.5)
+LINK_COIL_DAMPING_STEPS = (1.0, 1.2)
 #: step profiles of the link loop's starts: S-curves of these durations [s] (the shortest
 #: within 90 % of a 24 V supply on the model)
 LINK_MOVE_TIMES = (0.036, 0.04)
@@ -386,7 +397,9 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
     if not link:
         problem = dataclasses.replace(problem, line_search=CASCADE_LINE_SEARCH)
     tuner = tuner(problem, progress=emit, select=lambda g: simulator_cost(sel, axis, g, problem),
-                  **({} if link else {"noise_counts": CASCADE_NOISE_COUNTS}))
+                  **({"stiffness_steps": LINK_STIFFNESS_STEPS,
+                      "coil_damping_steps": LINK_COIL_DAMPING_STEPS} if link
+                     else {"noise_counts": CASCADE_NOISE_COUNTS}))
     res = tuner.tune(plants, axis, start)
     casadi_s, casadi_cpu = time.perf_counter() - t1, _cpu_s() - c1
     tuning_s, tuning_cpu = time.perf_counter() - t0, _cpu_s() - c0
