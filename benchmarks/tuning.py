@@ -21,6 +21,7 @@ the Monte Carlo sets are 200 seeded perturbed plants (independent of the scenari
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -145,8 +146,14 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
             keys = ("casadi_s", "baseline_s", "casadi_cost", "baseline_cost", "casadi_cpu_s",
                     "baseline_cpu_s", "baseline_evaluations", "baseline_s_to_casadi_cost",
                     "cost_ratio_baseline_over_casadi", "time_ratio_baseline_over_casadi",
-                    "cpu_ratio_baseline_over_casadi", "baseline_verified")
+                    "cpu_ratio_baseline_over_casadi", "baseline_verified", "casadi_cost_heldout",
+                    "baseline_cost_heldout", "cost_ratio_heldout_baseline_over_casadi")
             values.update({k: out[k] for k in keys})
+            # the BLAS threads both optimisers ran with (the peer's simulator cost calls
+            # numpy's linear algebra; its threads spin on a loaded machine)
+            values["blas_threads"] = {k: os.environ.get(k, "library default")
+                                      for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS",
+                                                "MKL_NUM_THREADS")}
             reach = out["baseline_s_to_casadi_cost"]
             bv = out["baseline_verified"]
             rows += [
@@ -155,11 +162,16 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
                     note=f"Nelder-Mead gains verified: nominal {_fmt_ms(bv['settling_time_s'])}, "
                          f"p95 {_fmt_ms(bv['settling_time_p95_s'])}"),
                 Row("X cost ratio Nelder-Mead / CasADi", None, cr, "x", ">= 1", cr >= 1.0),
+                Row(f"X cost ratio on the {args.mc} verification plants (seen by neither)", None,
+                    out["cost_ratio_heldout_baseline_over_casadi"], "x",
+                    note=f"CasADi {out['casadi_cost_heldout'] * 1e3:.2f} ms, Nelder-Mead "
+                         f"{out['baseline_cost_heldout'] * 1e3:.2f} ms"),
                 Row("X time ratio Nelder-Mead / CasADi", None, tr, "x", ">= 5",
                     tr >= 5.0 and cr >= 1.0,
                     f"CasADi {out['casadi_s']:.1f} s ({out['casadi_cpu_s']:.1f} CPU s), "
                     f"Nelder-Mead {out['baseline_s']:.1f} s ({out['baseline_cpu_s']:.1f} CPU s, "
-                    f"{out['baseline_evaluations']} simulator runs); Nelder-Mead reached "
+                    f"{out['baseline_evaluations']} simulator runs; BLAS threads "
+                    f"{os.environ.get('OPENBLAS_NUM_THREADS', 'default')}); Nelder-Mead reached "
                     "CasADi's cost after "
                     + (f"{reach:.1f} s" if reach is not None else "— (never)")),
             ]

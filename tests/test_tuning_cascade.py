@@ -363,7 +363,8 @@ def test_tune_cli_cascade_end_to_end(tmp_path, monkeypatch, capsys):
     # whose verified settling time `stagectl step --gains` reproduces
     f = tmp_path / "g.toml"
     rc, out, err = run(monkeypatch, capsys, "tune", "--stage", "vcm-x", "--scenarios", "2",
-                       "--select", "3", "--mc", "2", "--max-iter", "3", "--out", str(f), "--json")
+                       "--select", "3", "--mc", "2", "--max-iter", "3", "--out", str(f), "--json",
+                       "--compare", "--baseline-evaluations", "2")
     assert rc == 0, err
     d = json.loads(out)
     assert d["controller"] == "cascade" and f.is_file()
@@ -373,6 +374,15 @@ def test_tune_cli_cascade_end_to_end(tmp_path, monkeypatch, capsys):
     # every simulator score the tuner asked for is counted (at least the start's)
     assert d["casadi_simulator_evals"] >= 1
     assert read_gains_file(f).cascade_gains().friction_compensation == "observer"
+    # the compared cost on the verification's plants (nominal first), which neither
+    # optimiser saw: the simulator cost of the written gains recomputed on them
+    from stagectl.stages.vcm_xy.tuning.baseline import simulator_cost
+
+    held = [P] + [q for q, _ in monte_carlo_scenarios(P, 2, scenario_spec(), seed=2014)]
+    c = simulator_cost(held, "x", read_gains_file(f).cascade_gains(), CascadeProblem())
+    assert d["casadi_cost_heldout"] == pytest.approx(c, rel=1e-12)
+    assert d["cost_ratio_heldout_baseline_over_casadi"] == pytest.approx(
+        d["baseline_cost_heldout"] / c, rel=1e-12)
     # the file says which stage it is for: no --stage needed
     rc, out, _ = run(monkeypatch, capsys, "step", "--gains", str(f), "--json")
     assert rc == 0

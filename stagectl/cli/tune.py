@@ -433,6 +433,17 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
         bl_cpu = _cpu_s() - c2
         casadi_cost = simulator_cost(sel, axis, g, problem)
         reach = next((t for t, c in bl["trace"] if c <= casadi_cost), None)
+        if args.mc > 0:
+            # the same cost on the verification's perturbed plants, which neither
+            # optimiser saw (the peer's many looks at the selection plants can fit where
+            # the encoder's counts fall on them; the CasADi tuner's few cannot)
+            from ..tuning.scenarios import monte_carlo_scenarios
+
+            held = [params] + [q for q, _ in monte_carlo_scenarios(params, args.mc, spec,
+                                                                  seed=args.seed)]
+            held_c, held_b = (simulator_cost(held, axis, x, problem) for x in (g, bl["gains"]))
+            out.update({"casadi_cost_heldout": held_c, "baseline_cost_heldout": held_b,
+                        "cost_ratio_heldout_baseline_over_casadi": held_b / held_c})
         out.update({"casadi_s": casadi_s, "casadi_cpu_s": casadi_cpu, "baseline_s": bl["seconds"],
                     "baseline_cpu_s": bl_cpu, "casadi_cost": casadi_cost,
                     "baseline_cost": bl["cost"], "baseline_evaluations": bl["evaluations"],
