@@ -291,3 +291,30 @@ def test_a_held_table_near_a_count_edge_leaves_the_drive_quiet():
     rest = r.t > 0.2
     assert abs(np.mean(r["pos_table"][rest]) - target) < 0.5 * P.encoder_resolution
     assert np.std(r["U"][rest]) < 1.0
+
+
+@pytest.mark.parametrize("park", [True, False])
+def test_a_resting_table_is_parked_at_the_edge_of_its_count(park):
+    # encoder noise (0.05 um, as the ISO 230-2 test's) on 2 mm steps with 0.8, 1 and 1.25x
+    # the model's friction: the table comes to rest anywhere in the target count (here
+    # 0.09-0.19 um above the target).  Parked (the coil creeps the table on until it reads
+    # the next count), it rests at the count's upper edge, target + q/2 (the edge nearest a
+    # target in the count's middle), within 0.075 um whatever the friction, and the drive
+    # is quiet; unparked, two of them rest 0.16-0.17 um from the edge and the one nearest
+    # it chatters the drive by 3.6 V RMS
+    q = P.encoder_resolution
+    g = G if park else dataclasses.replace(G, link_park_delay=0.0)
+    assert G.link_park_delay == P.design.link_park_delay_y > 0.0
+    off, drive = [], []
+    for friction in (0.8, 1.0, 1.25):
+        traj = step_reference(0.0, 2e-3, axis="y", duration=0.2)
+        r = simulate_axis(P, "y", g, traj, t_final=0.9, noise_std=0.05e-6,
+                          rng=np.random.default_rng(1),
+                          plant_params=scale_vcm_params(P, {"friction": friction}))
+        rest = r.t > 0.8
+        off.append(abs(np.mean(r["pos_table"][rest]) - (2e-3 + 0.5 * q)))
+        drive.append(np.std(r["U"][rest]))
+    if park:
+        assert max(off) < 0.075e-6 and max(drive) < 1.0
+    else:
+        assert max(off) > 0.15e-6 and max(drive) > 3.0

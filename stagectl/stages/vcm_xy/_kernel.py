@@ -46,12 +46,12 @@ _P_SFK = _P_OH + NM * NO + 9
 _P_SFR = _P_SFK + NO
 # the link-force loop (Y, ``position_loop = "link"``): flag, table stiffness, damping and
 # integral gain, table and coil-and-fin masses, link stiffness and damping, coil loop
-# stiffness and damping, viscous coefficient
+# stiffness and damping, viscous coefficient, ..., the delay of the parking at rest
 (_P_LKON, _P_LKKP, _P_LKKD, _P_LKKI, _P_LKM2, _P_LKMC, _P_LKKEQ, _P_LKC2, _P_LKCP, _P_LKCD,
  _P_LKMU, _P_LKTF, _P_LKCI, _P_LKVST, _P_LKEDB, _P_LKFS0, _P_LKVSL, _P_LKLR,
- _P_LKRMP, _P_LKFC0, _P_LKJMP, _P_LKPER, _P_LKQF, _P_LKSHR, _P_LKSLP) = range(_P_SFR + NO,
-                                                                           _P_SFR + NO + 25)
-_NP = _P_SFR + NO + 25
+ _P_LKRMP, _P_LKFC0, _P_LKJMP, _P_LKPER, _P_LKQF, _P_LKSHR, _P_LKSLP,
+ _P_LKPKT) = range(_P_SFR + NO, _P_SFR + NO + 26)
+_NP = _P_SFR + NO + 26
 # state layout: [0:6] position PI, [6:12] current PI, then
 _S_POS, _S_CUR = 0, N_STATE
 (_S_XPREV, _S_VF, _S_IREF, _S_FIRST, _S_UC, _S_XRPREV, _S_VRF,
@@ -66,15 +66,33 @@ _S_XHAT = 2 * N_STATE + 17
 (_S_XC, _S_VCPREV, _S_XCON) = range(_S_XHAT + NO + 8, _S_XHAT + NO + 11)
 # the link-force loop: integral of the table position error, link force at the last and
 # at this outer tick, ..., the position error when the table stuck, the supervisor's
-# arrived flag, its count of readings in the target count and the reading it holds
+# arrived flag, its count of readings in the target count and the reading it holds; the
+# parking at rest: time the reference has rested, phase (0 off, 1 creeping, 2 parked),
+# coil position commanded and the reading held
 (_S_LKI, _S_FLPREV, _S_FLNOW, _S_LKVC, _S_LKIC, _S_LKIM, _S_LKFS, _S_LKSTK, _S_LKDH,
  _S_LKRAMP, _S_LKOUT, _S_LKQ, _S_LKLAST, _S_LKE0, _S_LKARR, _S_LKIN,
- _S_LKXH) = range(_S_XHAT + NO + 11, _S_XHAT + NO + 28)
-_NS = _S_XHAT + NO + 28
+ _S_LKXH, _S_PKT, _S_PKPH, _S_PKXC, _S_PKX0, _S_PKN) = range(_S_XHAT + NO + 11,
+                                                            _S_XHAT + NO + 33)
+_NS = _S_XHAT + NO + 33
 #: the link loop's settle-and-hold supervisor (with a slip band): consecutive readings in
 #: the target count that end a push, and out of it that end the hold
 _ARRIVE_READINGS = 3.0
 _LEAVE_READINGS = 2.0
+#: the link loop's parking at rest (:func:`_link_park`): the link is loaded at the fast
+#: coil speed up to this share of the model's table static friction, then at the creep
+#: speed [m/s] until the table reaches the count's edge; parked, the coil backs off by
+#: this share of it (the table stays stuck), and the creep gives up after this many
+#: times the static friction's deflection plus counts of coil travel; the table is at the
+#: edge once its readings of the next count, counted leakily over a window of ticks,
+#: reach a threshold
+_PARK_FAST_SHARE = 0.6
+_PARK_FAST_SPEED = 1.5e-3
+_PARK_CREEP_SPEED = 5e-5
+_PARK_BACKOFF_SHARE = 0.1
+_PARK_TRAVEL_FRICTION = 3.0
+_PARK_TRAVEL_COUNTS = 8.0
+_PARK_WINDOW = 16.0
+_PARK_OUT = 2.5
 
 SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
 
@@ -94,7 +112,7 @@ def _observer_update(y, state, params):
     scaled by ``s`` and ``|s|`` (the gain is designed for ``|s| = 1``), so it learns
     only while the reference moves and holds its value at rest.  The table encoder's
     reading is the link loop's held reading while its settle-and-hold supervisor holds
-    (:func:`_link_stiction`).
+    (:func:`_link_stiction`) or it parks the table (:func:`_link_park`).
     """
     n = int(params[_P_ON])
     nm = int(params[_P_ONM])
@@ -102,6 +120,8 @@ def _observer_update(y, state, params):
     z0 = y[0]
     if params[_P_LKON] != 0.0 and state[_S_LKARR] != 0.0:
         z0 = state[_S_LKXH]                           # the link loop's held reading
+    if params[_P_LKON] != 0.0 and state[_S_PKPH] != 0.0:
+        z0 = state[_S_PKX0]                           # the parking's held reading
     z1 = y[3]
     z2 = state[_S_XC]
     if state[_S_FIRST] != 0.0 or state[_S_NACC] == 0.0:
@@ -426,6 +446,78 @@ def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
 
 @package_cached
 @njit
+def _link_park(state, params, ref, x, Tp):
+    """Parking of the Y link-force loop at rest; updates the parking's state.
+
+    A table resting inside the target count can be anywhere in it: the encoder does not
+    see where.  Its count's edges are the one place it does: a table there reads the
+    next count (with the encoder's noise) now and then.  Once the reference has rested
+    for ``t_park``, the table has read within a count of the target all that time and
+    the stick logic has it stuck in the target count, the coil is position-controlled
+    in its own (measured) coordinate and moved towards the edge nearest the target: at
+    ``_PARK_FAST_SPEED`` while the link force, known from the coil's travel while the
+    table sticks, is below ``_PARK_FAST_SHARE`` of the model's table static friction,
+    then at ``_PARK_CREEP_SPEED``.  Past its break-away the table follows the coil
+    quasi-statically (the model's friction rises with speed: no stick-slip), so it
+    creeps to the edge at the creep speed and stops as the coil does.  Once the readings
+    of the next count reach ``_PARK_OUT`` in a leaky count over ``_PARK_WINDOW`` ticks
+    (single noise readings of a table still short of the edge do not), the table is at
+    the edge and the coil backs off by ``_PARK_BACKOFF_SHARE`` of that
+    friction and holds: the table stays stuck on the edge (reading either count), the
+    same point on every approach from either side (a fixed offset from the target,
+    half a count, not a spread over the count).
+    While the parking is on, the loops see the reading held when it began (the
+    flicker at the edge is not motion).  It ends when the reference moves.
+
+    References
+    ----------
+    .. [1] B. Armstrong-Helouvry, P. Dupont and C. Canudas de Wit, "A survey of models,
+       analysis tools and compensation methods for the control of machines with
+       friction", Automatica 30(7), 1994, sec. 5 (stiction and motion at rest).
+    """
+    if params[_P_LKPKT] <= 0.0:
+        return
+    if abs(ref[6]) >= params[_P_LKVST]:
+        if state[_S_PKPH] != 0.0:
+            # the coil loop takes over from the deflection the parking left
+            state[_S_LKQ] = state[_S_PKXC] - state[_S_PKX0]
+        state[_S_PKT] = 0.0
+        state[_S_PKPH] = 0.0
+        return
+    edb = params[_P_LKEDB]
+    fs0 = params[_P_LKFS0]
+    if state[_S_PKPH] == 0.0:
+        # settled: the table has read within a count of the target since the delay began
+        state[_S_PKT] = 0.0 if abs(ref[0] - x) > 3.0 * edb else state[_S_PKT] + Tp
+        if (state[_S_PKT] >= params[_P_LKPKT] and abs(ref[0] - x) <= edb
+                and state[_S_LKSTK] != 0.0):
+            state[_S_PKPH] = 1.0
+            state[_S_PKX0] = x
+            state[_S_PKXC] = state[_S_XC]
+            state[_S_PKN] = 0.0
+        return
+    if state[_S_PKPH] != 1.0:
+        return
+    # towards the edge nearest the target (a target in the count's middle: the upper one)
+    s = -1.0 if ref[0] - state[_S_PKX0] < -1e-3 * edb else 1.0
+    state[_S_PKN] *= 1.0 - 1.0 / _PARK_WINDOW
+    if s * (x - state[_S_PKX0]) > edb:
+        state[_S_PKN] += 1.0
+    if state[_S_PKN] >= _PARK_OUT:
+        state[_S_PKPH] = 2.0                          # at the edge: parked
+        state[_S_PKXC] = state[_S_XC] - s * _PARK_BACKOFF_SHARE * fs0 / params[_P_LKKEQ]
+        return
+    fl = s * params[_P_LKKEQ] * (state[_S_XC] - state[_S_PKX0])
+    v = _PARK_FAST_SPEED if fl < _PARK_FAST_SHARE * fs0 else _PARK_CREEP_SPEED
+    state[_S_PKXC] += s * v * Tp
+    if (s * (state[_S_PKXC] - state[_S_PKX0])
+            > _PARK_TRAVEL_FRICTION * fs0 / params[_P_LKKEQ] + _PARK_TRAVEL_COUNTS * edb):
+        state[_S_PKPH] = 2.0                          # no edge found: hold where it is
+        state[_S_PKXC] = state[_S_XC]
+
+
+@package_cached
+@njit
 def _link_law(state, params, ref, x, vc, dhat, vhat, Tp):
     """Motor force of the Y link-force loop, as a voltage.
 
@@ -437,7 +529,9 @@ def _link_law(state, params, ref, x, vc, dhat, vhat, Tp):
     friction and its inertia ``(Mr + M1) a_r`` fed forward.  Reference columns:
     ``x_r`` (0), ``a_r`` (2), ``v_r`` (6), nominal coil and table friction (7, 8).
     While the settle-and-hold supervisor of :func:`_link_stiction` holds, ``x`` is its
-    held reading of the target count.
+    held reading of the target count.  While :func:`_link_park` parks the table, the
+    coil is held at (or moved to) its commanded position in its own coordinate, and the
+    table's loop is frozen on the reading held when the parking began.
     """
     e = ref[0] - x
     vr = ref[6]
@@ -451,6 +545,10 @@ def _link_law(state, params, ref, x, vc, dhat, vhat, Tp):
             # holds, not motion; acted on, it chattered the drive by tens of volts)
             x = state[_S_LKXH]
             e = ref[0] - x
+    park = state[_S_PKPH] != 0.0
+    if park:
+        x = state[_S_PKX0]
+        e = ref[0] - x
     f_req = (params[_P_LKM2] * ar + ref[8] + params[_P_LKMU] * vr - dhat
              + params[_P_LKKP] * e + params[_P_LKKD] * (vr - vhat)
              + params[_P_LKKI] * state[_S_LKI])
@@ -460,6 +558,8 @@ def _link_law(state, params, ref, x, vc, dhat, vhat, Tp):
     state[_S_LKQ] = (tq * state[_S_LKQ] + Tp * f_req / params[_P_LKKEQ]) / (tq + Tp)
     q_req = state[_S_LKQ]
     q = state[_S_XC] - x
+    if park:
+        q_req = state[_S_PKXC] - x                    # the coil's commanded position
     # the coil and fin's common velocity: the known forces on the two as one body
     # integrated, pulled to the measured coil velocity below the crossover (the
     # 1.7 kHz coil-fin mode, which the coil velocity carries, stays out of the damping)
@@ -473,12 +573,14 @@ def _link_law(state, params, ref, x, vc, dhat, vhat, Tp):
     fm = (params[_P_LKMC] * ar + state[_S_FLNOW] + ref[7]
           + params[_P_LKCP] * (q_req - q) + params[_P_LKCD] * (vr - state[_S_LKVC])
           + params[_P_LKCI] * state[_S_LKIC])
-    if state[_S_LKSTK] != 0.0 and abs(e) > params[_P_LKEDB] and params[_P_LKFS0] > 0.0:
+    if (state[_S_LKSTK] != 0.0 and abs(e) > params[_P_LKEDB] and params[_P_LKFS0] > 0.0
+            and not park):
         # the table sticks off target: the coil, resting too, is moved against its own
         # break-away friction (the model's, times the learnt scale)
         fm += math.copysign(params[_P_LKFC0] * state[_S_LKFS] / params[_P_LKFS0], q_req - q)
     state[_S_LKIC] += Tp * (q_req - q)
-    state[_S_LKI] += Tp * e
+    if not park:
+        state[_S_LKI] += Tp * e
     return fm / params[_P_OG]
 
 
@@ -549,7 +651,10 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
             ivh = _S_XHAT + int(params[_P_OIV])
             state[_S_FLPREV] = state[_S_FLNOW]
             vcl = state[_S_LKVC] if params[_P_LKTF] > 0.0 else y[3]
+            _link_park(state, params, ref, x, Tp)
             xl = state[_S_LKXH] if state[_S_LKARR] != 0.0 else x     # held reading
+            if state[_S_PKPH] != 0.0:
+                xl = state[_S_PKX0]
             state[_S_FLNOW] = (params[_P_LKKEQ] * (state[_S_XC] - xl)
                                + params[_P_LKC2] * (vcl - state[ivh]))
         if params[_P_OON] != 0.0:

@@ -224,13 +224,15 @@ def link_loop_gains(p: VcmStageParams, gains: CascadeGains) -> tuple:
     -------
     tuple of float
         ``(K, C, K_I, M2, Mr + M1, Keq, C2, K_c, C_c, mu, w_x, K_Ic, v_stick, e_db,
-        F_s0, v_learn, learn, ramp, F_c0, share, persist, filter, shrink, e_slip)``: the
+        F_s0, v_learn, learn, ramp, F_c0, share, persist, filter, shrink, e_slip,
+        t_park)``: the
         gains, the crossover of the coil-and-fin velocity, the coil integral, and the
         stick logic (``_link_stiction`` of the kernel): stick speed (0: off), band, the
         model's table static friction ``Fst (1 - friction_coil_share)`` the break-away
         level starts from, the speed below which it is learnt (the Stribeck velocity),
         the learning step per tick, the break-away ramp [N/s], the coil's static
-        friction, the link fields of ``gains`` and its slip band [m].
+        friction, the link fields of ``gains``, its slip band [m] and the delay of its
+        parking at rest [s] (0: off).
     """
     w, r = gains.state_bandwidth, gains.state_integral_ratio
     mt, mc = float(p.M2), float(p.Mr + p.M1)
@@ -247,7 +249,7 @@ def link_loop_gains(p: VcmStageParams, gains: CascadeGains) -> tuple:
             gains.breakaway_rate if gains.stiction == "breakaway" else 0.0,
             float(p.Fst * p.friction_coil_share), gains.link_breakaway_share,
             gains.link_stick_persist, gains.link_force_filter, gains.link_overshoot_shrink,
-            gains.link_slip_band)
+            gains.link_slip_band, gains.link_park_delay)
 
 
 #: what each observer state is compared with in the kernel's state feedback (the roles
@@ -469,7 +471,7 @@ class AxisObserver:
             gain, role = _state_roles(self.labels, k, self.mass_split)
             sf[9:9 + len(gain)] = gain
             sf[9 + NO:9 + NO + len(role)] = role
-        lk = np.zeros(25)
+        lk = np.zeros(26)
         if self.link_gains is not None:
             lk[0] = 1.0
             lk[1:] = self.link_gains

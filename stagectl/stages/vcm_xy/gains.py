@@ -251,6 +251,11 @@ class CascadeGains:
         it stuck (its encoder's reading) resumes the stick logic's push instead of
         restarting it [m] (0: every stick restarts it; :meth:`link_design`:
         ``design.link_slip_counts_y`` encoder counts).
+    link_park_delay : float
+        ``position_loop = "link"``: once the reference has rested this long, a table
+        reading the target count is parked at the edge of its count nearest the target
+        (the coil moved in its own coordinate until the table reads the next count) [s]
+        (0: off; :meth:`link_design`: ``design.link_park_delay_y``).
     """
 
     Ka: float
@@ -305,6 +310,7 @@ class CascadeGains:
     link_overshoot_shrink: float = 1.0
     link_slip_band: float = 0.0
     link_table_damping: float = 1.0
+    link_park_delay: float = 0.0
 
     def __post_init__(self):
         for f in dataclasses.fields(self):
@@ -556,6 +562,7 @@ class CascadeGains:
             stick_band=0.5 * float(p.encoder_resolution),
             link_overshoot_shrink=d.link_overshoot_shrink_y,
             link_slip_band=d.link_slip_counts_y * float(p.encoder_resolution),
+            link_park_delay=d.link_park_delay_y,
             label=base.label + f", table loop {w:.0f} rad/s through the link force, "
                                f"coil loop {d.link_coil_bandwidth_y:g} rad/s")
 

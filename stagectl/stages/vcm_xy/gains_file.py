@@ -35,6 +35,7 @@ CASCADE_UNITS = {
     "link_velocity_crossover": "rad/s", "link_coil_integral_ratio": "1",
     "link_breakaway_share": "1", "link_stick_persist": "s", "link_force_filter": "s",
     "link_overshoot_shrink": "1", "link_table_damping": "1", "link_slip_band": "m",
+    "link_park_delay": "s",
 }
 #: the in-loop observer's and the Y position loops' entries: optional when reading
 #: (files written before the observer was tunable, or before the position loop was
@@ -44,13 +45,14 @@ CASCADE_OPTIONAL = ("force_psd", "disturbance_psd", "coil_velocity_var", "breaka
                     "state_link_damping", "state_integral_ratio", "link_coil_bandwidth",
                     "link_coil_damping", "link_velocity_crossover", "link_coil_integral_ratio",
                     "link_breakaway_share", "link_stick_persist", "link_force_filter",
-                    "link_overshoot_shrink", "link_table_damping", "link_slip_band")
+                    "link_overshoot_shrink", "link_table_damping", "link_slip_band",
+                    "link_park_delay")
 #: the entries of the Y state and link position loops (written with those loops only)
 _POSITION_LOOP_ENTRIES = ("state_bandwidth", "state_link_damping", "state_integral_ratio",
                           "link_coil_bandwidth", "link_coil_damping", "link_velocity_crossover",
                           "link_coil_integral_ratio", "link_breakaway_share",
                           "link_stick_persist", "link_force_filter", "link_overshoot_shrink",
-                          "link_table_damping", "link_slip_band")
+                          "link_table_damping", "link_slip_band", "link_park_delay")
 #: text fields of the cascade, written to ``[meta]`` (estimators, observer form, stiction,
 #: and the structure of the position loop: ``position_loop``, ``"cascade"`` when absent)
 CASCADE_TEXT = ("velocity_feedback", "velocity_estimator", "friction_compensation",

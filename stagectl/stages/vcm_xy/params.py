@@ -91,6 +91,11 @@ class CascadeDesign(Validated):
         Non-zero, the stick logic also settles and holds: a push ends once the table
         reads the target count, and the compensation relaxes to the nominal until the
         table has left the count (``_link_stiction`` of the kernel).
+    link_park_delay_y : float
+        Y link-force loop: once the reference has rested this long, a table reading the
+        target count is parked at the edge of the count nearest the target, found by
+        creeping it with the coil until it reads the next count [s] (0: off;
+        ``_link_park`` of the kernel).
     """
 
     Ki: float = param("A/V", default=0.1)
@@ -118,6 +123,7 @@ class CascadeDesign(Validated):
     link_breakaway_rate_y: float = param("1/s", check="nonnegative", default=55.0)
     link_overshoot_shrink_y: float = param("1", check="nonnegative", default=1.0)
     link_slip_counts_y: float = param("1", check="nonnegative", default=1.5)
+    link_park_delay_y: float = param("s", check="nonnegative", default=0.2)
 
     def velocity_filter_for(self, axis: str) -> float:
         """The velocity-filter time constant of ``axis`` [s].
