@@ -498,3 +498,58 @@ def test_casadi_jit_leaves_no_files_in_the_working_directory(tmp_path, monkeypat
     assert os.listdir(tmp_path) == []
     assert casadi_jit_options("a")["der_options"] == {"jit": False}
     assert casadi_jit_options("a", derivatives=True)["der_options"]["jit"] is True
+
+
+def test_sensitivity_rollout_is_casadis_forward_mode_and_the_nlps_jacobian():
+    """Two paths to d(position)/d(gains) of the rolled-out loop: the sensitivity tick
+    carried through the rollout (what IPOPT's Jacobian comes from) and CasADi's own
+    forward mode through the rollout of the plain tick; with the integrator input limit
+    binding, the rails and the plays switching.  The NLP's constraint Jacobian is the
+    chain rule on it (the max-error rows: 2 e de/dgains), and a finite difference of
+    the rollout agrees to its truncation error."""
+    p, _ = load_pzt()
+    fp = load_flexure()[0]
+    model = compensator()
+    dt = 1.0 / p.control.sample_rate
+    m = T._scenario_matrices(p, fp, dt)
+    dims = (m["As"].shape[0], m["r"].size, m["ca"].size, dt, (0, p.control.voltage_limit))
+    f, nx = T._tick_function(*dims, integral_error_limit=0.05e-6)
+    fs, _ = T._tick_function(*dims, integral_error_limit=0.05e-6, sensitivities=True)
+    n = 400
+    ts = np.arange(n) * dt
+    rs = 8e-6 * (1 - np.cos(2 * np.pi * 2.0 * ts))
+    us = T.feedforward_voltages(model, rs, u_limits=(0, p.control.voltage_limit))
+    inp = np.vstack([rs, us, np.random.default_rng(3).standard_normal(n) * 5e-9])
+    roll, n_pad = T._rollout(f, n)
+    rolls, _ = T._rollout(fs, n)
+    g = ca.MX.sym("g", 4)
+    g0 = np.array([12e6, 60e6, 0.3e6, 0.008])
+    z0 = ca.vertcat(ca.DM(T._initial_state(m, nx)), g, ca.DM(T._theta(m)))
+    y = roll(z0, T._padded(inp, n_pad))[1][0, :n].T
+    ad = np.asarray(ca.Function("ad", [g], [ca.jacobian(y, g)])(g0))
+    out = np.asarray(ca.Function("s", [g], [rolls(ca.vertcat(z0, ca.DM.zeros(4 * nx)),
+                                                  T._padded(inp, n_pad))[1]])(g0))
+    sens = out[3:15:3, :n].T                                # dy/d(kp, ki, kd, tf)
+    np.testing.assert_allclose(out[0, :n], np.asarray(ca.Function("y", [g], [y])(g0)).ravel(),
+                               rtol=0, atol=0)
+    np.testing.assert_allclose(sens, ad, rtol=1e-12, atol=1e-12 * np.abs(ad).max())
+    assert np.all(np.abs(sens).max(axis=0) > 0)              # every gain moves the position
+    yf = ca.Function("y", [g], [y])
+    h = 1e-6 * g0[1]
+    fd = (np.asarray(yf(g0 + [0, h, 0, 0])) - np.asarray(yf(g0 - [0, h, 0, 0]))).ravel() / (2 * h)
+    assert np.abs(fd - sens[:, 1]).max() < 1e-3 * np.abs(sens[:, 1]).max()
+    # the NLP of the tuner: its constraint Jacobian comes from the sensitivity rollout
+    pr = small_problem(step_noise_draws=2)
+    tu = T.PztPidTuner(p, model, pr, T.pzt_scenarios(1), flexure=fp)
+    solver, diag, gfun = tu.build()
+    x = ca.MX.sym("x", gfun.size1_in(0))
+    jg = ca.Function("jg", [x], [ca.jacobian(gfun(x), x)])
+    xv = np.concatenate([np.array([1.1, 0.9, 1.0, 1.0]), [1.0], [1.0]])
+    J = np.asarray(jg(xv))
+    rows = [i for i, nm in enumerate(tu._names) if nm == "max tracking error"]
+    assert J.shape == (len(tu._names), 6) and np.abs(J[rows, :4]).max() > 0
+    for k in range(4):                     # central differences of the constraints
+        d = np.zeros(6)
+        d[k] = 1e-6
+        fd = (np.asarray(gfun(xv + d)) - np.asarray(gfun(xv - d))).ravel()[rows] / 2e-6
+        assert np.abs(fd - J[rows, k]).max() < 1e-3 * np.abs(J[rows, k]).max()

@@ -39,6 +39,11 @@ of starts is scored on the rolled-out loop, and IPOPT refines the best one in
 trust-region rounds (a box around the current gains, grown after a round that lowers
 the cost with every constraint met, shrunk otherwise; a round is kept only then).
 
+IPOPT's constraint Jacobian comes from a sensitivity rollout (the tick carries the
+derivatives of the loop state to the four gains, ``S+ = (dx+/dx) S + dx+/dg``): the
+derivative CasADi's forward mode forms through the rollout, without building that
+graph (seconds for the sinusoid's 25 000 ticks).
+
 The rolled-out loop draws the sensor noise :func:`stagectl.sim.simulate` draws with
 the problem's ``noise_seed``, so its figures are those of :func:`simulator_cost` at that
 seed.  The result is verified on the full simulator (:func:`verify_pzt_gains`: the
@@ -255,7 +260,11 @@ class PztTuningProblem:
     rms_weight : float
         Weight ``w`` of the mean RMS error beside the worst max error [1].
     decimate : int
-        Every ``decimate``-th tick enters the max-error constraints.
+        Every ``decimate``-th tick enters the max-error constraints (and the PID
+        alone's).  The figures a round is judged by take every tick; with a
+        ``decimate`` above 1 IPOPT can lower the max over the ticks it sees while the
+        max over all ticks grows (the sensor noise in the loop makes the error jagged
+        from tick to tick).
     max_iter : int
         IPOPT iterations per trust-region round.
     starts : tuple of tuple
@@ -311,6 +320,16 @@ class PztTuningProblem:
         Limit of the PID's integrator input [m], held during the tuning (the tuner and
         the derivative-free peer): None, the stage's ``[control] integral_error_limit``;
         0: none (the plain integrator).
+    hessian : str
+        IPOPT's ``hessian_approximation``: ``"limited-memory"`` (L-BFGS) or
+        ``"exact"``, here the Gauss-Newton Hessian (the rollout's second derivatives
+        taken as zero, the functions of its positions differentiated twice).
+    active_margin : float or None
+        None: every round poses the max-error, PID-alone and settling constraints on
+        all their (decimated) ticks.  A fraction ``m``: a round poses them only on the
+        ticks whose figure at the round's start is within ``m`` of its bound (of the
+        worst max error for the tracking errors), a smaller NLP; the round's result is
+        still judged on every tick.
     """
 
     frequency: float = 0.04
@@ -344,6 +363,7 @@ class PztTuningProblem:
     hessian: str = "limited-memory"
     feedforward: bool = True
     integral_error_limit: float | None = None
+    active_margin: float | None = None
 
     def __post_init__(self):
         for name in ("frequency", "step_height", "step_time", "step_duration",
@@ -367,6 +387,11 @@ class PztTuningProblem:
         if e is not None and not (math.isfinite(e) and e >= 0):
             raise StagectlInputError(f"integral_error_limit={e} must be a finite number >= 0 "
                                      "(0: none) or None (the stage's)")
+        m = self.active_margin
+        if m is not None and not (math.isfinite(m) and 0 < m <= 1):
+            raise StagectlInputError(f"active_margin={m} must be in (0, 1] or None (all ticks)")
+        if not (isinstance(self.decimate, (int, np.integer)) and self.decimate >= 1):
+            raise StagectlInputError(f"decimate={self.decimate} must be a whole number >= 1")
         if len(self.bounds) != 4 or any(not lo <= hi for lo, hi in self.bounds):
             raise StagectlInputError("bounds: four (lo, hi) pairs for kp, ki, kd, tf")
 
@@ -547,7 +572,8 @@ def _theta(m: dict) -> np.ndarray:
 
 
 def _tick_function(ns: int, npl: int, nc: int, dt: float, u_limits, jit: bool = False,
-                   integral_error_limit: float = math.inf, jit_derivatives: bool = True):
+                   integral_error_limit: float = math.inf, jit_derivatives: bool = True,
+                   sensitivities: bool = False):
     """CasADi function of one tick: ``(z, [r, u_ff, noise]) -> (z+, [y, u_cmd, u])``.
 
     ``z`` is the loop state (stage, amplifier, plays, previous normalised input,
@@ -601,6 +627,7 @@ def _tick_function(ns: int, npl: int, nc: int, dt: float, u_limits, jit: bool = 
     xan = ca.mtimes(Aa, xa) + Ba * u
     xsn = ca.mtimes(As, xs) + Bs * d
     zn_all = ca.vertcat(xsn, xan, zn, a, crn, pid_n, g, th)
+    out = ca.vertcat(y, u_cmd, u)
     import shutil
 
     from ...tuning.jit import casadi_jit_options
@@ -608,7 +635,20 @@ def _tick_function(ns: int, npl: int, nc: int, dt: float, u_limits, jit: bool = 
     # the JIT needs the system C compiler; without one the function runs interpreted
     opts = (casadi_jit_options("stagectl_pzt_jit", derivatives=jit_derivatives)
             if jit and shutil.which("gcc") else {})
-    return ca.Function("pzt_tick", [zz, inp], [zn_all, ca.vertcat(y, u_cmd, u)], opts), nx
+    if not sensitivities:
+        return ca.Function("pzt_tick", [zz, inp], [zn_all, out], opts), nx
+    # forward sensitivities to the gains carried in the state: S = d(loop state)/d(gains)
+    # (nx x 4, column-major after z), S+ = (dx+/dx) S + dx+/dg, and the outputs'
+    # derivatives (dy/dg, du_cmd/dg, du/dg, column-major after the outputs): the
+    # directional derivatives CasADi's forward mode forms, one tick at a time
+    S = ca.SX.sym("S", nx, 4)
+    xg = zz[:nx + 4]
+    seed = ca.vertcat(S, ca.SX.eye(4))
+    Sn = ca.jtimes(zn_all[:nx], xg, seed)
+    dout = ca.jtimes(out, xg, seed)
+    return ca.Function("pzt_tick_sens", [ca.vertcat(zz, ca.vec(S)), inp],
+                       [ca.vertcat(zn_all, ca.vec(Sn)), ca.vertcat(out, ca.vec(dout))],
+                       casadi_jit_options("stagectl_pzt_sens_jit") if opts else {}), nx
 
 
 def _initial_state(m: dict, nx: int) -> np.ndarray:
@@ -637,6 +677,96 @@ def _padded(a: np.ndarray, n: int) -> np.ndarray:
     if a.shape[1] >= n:
         return a
     return np.hstack([a, np.repeat(a[:, -1:], n - a.shape[1], axis=1)])
+
+
+def _rollouts_callback():
+    """The class :class:`_Rollouts` (defined on first use: it derives from
+    :class:`casadi.Callback`, and casadi is imported lazily)."""
+    global _Rollouts
+    if _Rollouts is not None:
+        return _Rollouts
+    import casadi as ca
+
+    class Rollouts(ca.Callback):
+        """A vector function of the gains given by two CasADi functions, its value and
+        its Jacobian (the sensitivity rollout), so that the NLP built on it does not
+        differentiate the rollout graph."""
+
+        def __init__(self, name, value, jacobian):
+            ca.Callback.__init__(self)
+            self._value, self._jacobian = value, jacobian
+            self.construct(name, {})
+
+        def get_n_in(self):
+            return 1
+
+        def get_n_out(self):
+            return 1
+
+        def get_sparsity_in(self, i):
+            return self._value.sparsity_in(0)
+
+        def get_sparsity_out(self, i):
+            return self._value.sparsity_out(0)
+
+        def eval(self, arg):
+            return [self._value(arg[0])]
+
+        def has_jacobian(self):
+            return True
+
+        def get_jacobian(self, name, inames, onames, opts):
+            x = ca.MX.sym("x", self._value.sparsity_in(0))
+            y = ca.MX.sym("y", self._value.sparsity_out(0))
+            if self._jac_cb is None:
+                self._jac_cb = Jacobian(name + "_rollout", self._jacobian)
+            return ca.Function(name, [x, y], [self._jac_cb(x)], inames, onames, opts)
+
+        _jac_cb = None
+
+    class Jacobian(ca.Callback):
+        """The rollout's Jacobian, the last one kept (IPOPT asks for it again for the
+        Hessian); its own derivative is taken as zero: the Hessian of the Lagrangian
+        is then the Gauss-Newton one (the rollout linearised, the functions of its
+        positions, squares, RMS, maxima, differentiated twice)."""
+
+        def __init__(self, name, jacobian):
+            ca.Callback.__init__(self)
+            self._jacobian, self._last = jacobian, (None, None)
+            self.construct(name, {})
+
+        def get_n_in(self):
+            return 1
+
+        def get_n_out(self):
+            return 1
+
+        def get_sparsity_in(self, i):
+            return self._jacobian.sparsity_in(0)
+
+        def get_sparsity_out(self, i):
+            return self._jacobian.sparsity_out(0)
+
+        def eval(self, arg):
+            x = np.asarray(arg[0]).ravel()
+            if self._last[0] is None or not np.array_equal(self._last[0], x):
+                self._last = (x.copy(), self._jacobian(arg[0]))
+            return [self._last[1]]
+
+        def has_jacobian(self):
+            return True
+
+        def get_jacobian(self, name, inames, onames, opts):
+            x = ca.MX.sym("x", self._jacobian.sparsity_in(0))
+            o = ca.MX.sym("o", self._jacobian.sparsity_out(0))
+            zero = ca.MX(ca.Sparsity(o.numel(), x.numel()))
+            return ca.Function(name, [x, o], [zero], inames, onames, opts)
+
+    _Rollouts = Rollouts
+    return Rollouts
+
+
+_Rollouts = None
 
 
 class PztPidTuner:
@@ -725,10 +855,14 @@ class PztPidTuner:
                                    pr.held_integral_error_limit(self.p)),
                                jit_derivatives=pr.jit_derivatives)
         roll, Np = _rollout(f, N)
+        runs, ysin = [], []         # (initial state, padded inputs, ticks): IPOPT's rollouts
         for m, ns_j in zip(ms, ns_):
             z0 = ca.vertcat(ca.DM(_initial_state(m, nx)), g, ca.DM(_theta(m)))
-            _, out = roll(z0, ca.DM(_padded(np.vstack([rs, us, ns_j]), Np)))
+            inp = ca.DM(_padded(np.vstack([rs, us, ns_j]), Np))
+            runs.append((z0, inp, N))
+            _, out = roll(z0, inp)
             out = out[:, :N]
+            ysin.append(out[0, :])
             e = 100.0 * (out[0, :] - ca.DM(rs).T) / span
             errs.append(e)
             rms.append(ca.sqrt(ca.sum2(e ** 2) / N))
@@ -737,48 +871,54 @@ class PztPidTuner:
         roll_t, Ntp = _rollout(f, Nt)
         z0 = ca.vertcat(ca.DM(_initial_state(ms[0], nx)), g, ca.DM(_theta(ms[0])))
         # the step on ``step_noise_draws`` noise draws: its overshoot moves +-0.2 % with it
-        ysteps = [roll_t(z0, ca.DM(_padded(np.vstack([rt, ut, nk]), Ntp)))[1][0, :Nt]
-                  for nk in nt_]
+        ysteps = []
+        for nk in nt_:
+            inp = ca.DM(_padded(np.vstack([rt, ut, nk]), Ntp))
+            ysteps.append(roll_t(z0, inp)[1][0, :Nt])
+            runs.append((z0, inp, Nt))
         # the PID alone (no feed-forward) on the nominal sinusoid: the same gains run
         # the thesis's PID experiment, whose figure the tuning must not worsen
         z0 = ca.vertcat(ca.DM(_initial_state(ms[0], nx)), g, ca.DM(_theta(ms[0])))
-        _, out_p = roll(z0, ca.DM(_padded(np.vstack([rs, 0 * us, ns_[0]]), Np)))
+        inp = ca.DM(_padded(np.vstack([rs, 0 * us, ns_[0]]), Np))
+        _, out_p = roll(z0, inp)
+        runs.append((z0, inp, N))
         e_pid = 100.0 * (out_p[0, :N] - ca.DM(rs).T) / span
+        # IPOPT's constraints are formed from the positions of these runs, one vector
+        # Y(gains) whose Jacobian the sensitivity rollout gives (the same derivative as
+        # CasADi's forward mode through the nested mapaccum, whose graph takes seconds
+        # to build): the diagnostics below keep the direct expressions
+        fs, _ = _tick_function(ns, npl, nc, self.dt, self.u_limits, jit=pr.jit,
+                               integral_error_limit=pid_error_limit(
+                                   pr.held_integral_error_limit(self.p)),
+                               sensitivities=True)
+        sens = {n: _rollout(fs, n)[0] for n in {N, Nt}}
+        zs = ca.DM.zeros(4 * nx)
+        yv = ca.vertcat(*[y.T for y in ysin],
+                        *[ys.T for ys in ysteps], out_p[0, :N].T)
+        jv = ca.vertcat(*[ca.mtimes(sens[n](ca.vertcat(z0, zs), inp)[1][3:15:3, :n].T,
+                                    ca.diag(ca.DM(scale))) for z0, inp, n in runs])
+        cb = _rollouts_callback()("pzt_rollouts", ca.Function("Y", [gs], [yv]),
+                       ca.Function("dY", [gs], [jv]))
+        self._rollouts = cb             # a Callback lives while referenced
+        Y = cb(gs)
+        off = np.cumsum([0] + [n for _, _, n in runs])
+        errs_n = [100.0 * (Y[off[j]:off[j + 1]].T - ca.DM(rs).T) / span for j in range(S)]
+        rms_n = [ca.sqrt(ca.sum2(e ** 2) / N) for e in errs_n]
+        ysteps_n = [Y[off[S + k]:off[S + k + 1]].T for k in range(len(ysteps))]
+        e_pid_n = 100.0 * (Y[off[-2]:off[-1]].T - ca.DM(rs).T) / span
         H = pr.step_height
         ystep = ca.vertcat(*ysteps)                   # one row per noise draw
         late = np.flatnonzero(tt >= pr.step_time + pr.settle_time - 1e-12)
         dec = np.arange(0, N, pr.decimate)
-        # epigraphs: the objective is linear, every derivative comes from the
-        # constraints' Jacobian (forward mode over the four gains)
-        J = eps + pr.rms_weight * ca.sum1(rho) / S
-        cons, lbg, ubg, names = [], [], [], []
-
-        def add(expr, hi, name):
-            cons.append(expr)
-            n = expr.numel()
-            lbg.append(np.full(n, -np.inf))
-            ubg.append(np.full(n, hi))
-            names.extend([name] * n)
-
-        for j, e in enumerate(errs):
-            add((e[dec] ** 2).T - eps ** 2, 0.0, "max tracking error")
-            add(rms[j] - rho[j], 0.0, "rms tracking error")
         os_bound = overshoot_bound([100.0 * (ca.mmax(ys) / H - 1.0) for ys in ysteps],
                                    pr.overshoot_noise_z)
-        if pr.overshoot_noise_z > 0:
-            add(os_bound, 100.0 * pr.max_overshoot, "step overshoot")
-        for ys in ysteps:
-            if pr.overshoot_noise_z == 0:
-                add((100.0 * (ys / H - 1.0)).T, 100.0 * pr.max_overshoot, "step overshoot")
-            add(((ys[late] - H) / (pr.settle_band * H)).T ** 2, 1.0, "step settling")
-        add((e_pid[dec] ** 2).T, np.inf, "PID-only tracking error")     # bound set in tune()
-        xv = ca.vertcat(gs, eps, rho)
-        nlp = {"x": xv, "f": J, "g": ca.vertcat(*cons)}
-        opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-                "ipopt.max_iter": int(pr.max_iter), "ipopt.tol": 1e-6,
-                "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 3,
-                "ipopt.hessian_approximation": pr.hessian}
-        solver = ca.nlpsol("pzt_pid_tune", "ipopt", nlp, opts)
+        # the NLP's pieces: the constraints on the ticks given (:meth:`_nlp`)
+        self._nlp_parts = {"gs": gs, "eps": eps, "rho": rho, "errs": errs_n, "rms": rms_n,
+                           "ysteps": ysteps_n, "e_pid": e_pid_n, "late": late, "N": N}
+        self._yfun = cb
+        self._rs, self._span = rs, span
+        full = {"sine": [dec] * S, "pid": dec, "late": [late] * len(ysteps)}
+        solver, gfun, self._lbg, self._ubg, self._names = self._nlp(full)
         diag = ca.Function("diag", [gs], [ca.vertcat(*[ca.mmax(ca.fabs(e)) for e in errs]),
                                           ca.vertcat(*rms),
                                           ca.mmax(ca.vertcat(*[ca.mmax(u) for u in ucmds])),
@@ -790,10 +930,63 @@ class PztPidTuner:
                                             100.0 * (ca.mmax(ystep) / H - 1.0),
                                             100.0 * ca.mmax(ca.fabs(ystep[:, late] - H)) / H,
                                             ca.mmax(ca.fabs(e_pid[dec])), os_bound])
-        gfun = ca.Function("g", [xv], [ca.vertcat(*cons)])
-        self._lbg, self._ubg, self._names = np.concatenate(lbg), np.concatenate(ubg), names
         self._diag0 = diag0
         return solver, diag, gfun
+
+    def _nlp(self, ticks: dict, pid_limit: float = math.inf):
+        """IPOPT over ``[gains / scale, epsilon, rho_1..rho_S]`` with the max-error,
+        PID-alone and settling constraints on the ticks given.
+
+        Parameters
+        ----------
+        ticks : dict
+            ``"sine"``: per scenario the sinusoid's ticks in the max-error constraints;
+            ``"pid"``: the PID alone's; ``"late"``: per step draw the settling ticks.
+        pid_limit : float
+            Bound on the PID alone's max error [% of range].
+
+        Returns
+        -------
+        (solver, gfun, lbg, ubg, names)
+        """
+        import casadi as ca
+
+        pr, q = self.problem, self._nlp_parts
+        eps, rho, S, H = q["eps"], q["rho"], len(q["errs"]), pr.step_height
+        # epigraphs: the objective is linear, every derivative comes from the
+        # constraints' Jacobian (the sensitivity rollout over the four gains)
+        J = eps + pr.rms_weight * ca.sum1(rho) / S
+        cons, lbg, ubg, names = [], [], [], []
+
+        def add(expr, hi, name):
+            cons.append(expr)
+            n = expr.numel()
+            lbg.append(np.full(n, -np.inf))
+            ubg.append(np.full(n, hi))
+            names.extend([name] * n)
+
+        for j, e in enumerate(q["errs"]):
+            add((e[ticks["sine"][j]] ** 2).T - eps ** 2, 0.0, "max tracking error")
+            add(q["rms"][j] - rho[j], 0.0, "rms tracking error")
+        ysteps = q["ysteps"]
+        if pr.overshoot_noise_z > 0:
+            add(overshoot_bound([100.0 * (ca.mmax(ys) / H - 1.0) for ys in ysteps],
+                                pr.overshoot_noise_z), 100.0 * pr.max_overshoot, "step overshoot")
+        for k, ys in enumerate(ysteps):
+            if pr.overshoot_noise_z == 0:
+                add((100.0 * (ys / H - 1.0)).T, 100.0 * pr.max_overshoot, "step overshoot")
+            add(((ys[ticks["late"][k]] - H) / (pr.settle_band * H)).T ** 2, 1.0, "step settling")
+        add((q["e_pid"][ticks["pid"]] ** 2).T,
+            pid_limit ** 2 if math.isfinite(pid_limit) else np.inf, "PID-only tracking error")
+        xv = ca.vertcat(q["gs"], eps, rho)
+        g = ca.vertcat(*cons)
+        opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+                "ipopt.max_iter": int(pr.max_iter), "ipopt.tol": 1e-6,
+                "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 3,
+                "ipopt.hessian_approximation": pr.hessian}
+        solver = ca.nlpsol("pzt_pid_tune", "ipopt", {"x": xv, "f": J, "g": g}, opts)
+        return (solver, ca.Function("g", [xv], [g]), np.concatenate(lbg), np.concatenate(ubg),
+                names)
 
     def _surrogate(self, diag, gains: np.ndarray) -> dict:
         mx, rms, up, os_, late, pid, osb = (np.asarray(v).ravel()
@@ -881,10 +1074,16 @@ class PztPidTuner:
                 ubx = np.minimum(ub, cur["x"] * rho)
                 xi = np.concatenate([cur["x"], [1.02 * cur["surrogate"]["worst_max_error_pct"]],
                                      1.02 * np.asarray(cur["surrogate"]["rms_error_pct"])])
-                sol = solver(x0=xi, lbx=np.concatenate([lbx, np.zeros(1 + S)]),
-                             ubx=np.concatenate([ubx, np.full(1 + S, np.inf)]),
-                             lbg=self._lbg, ubg=self._ubg)
-                st = solver.stats()
+                if pr.active_margin is None:
+                    solve, lbg_k, ubg_k = solver, self._lbg, self._ubg
+                else:
+                    # the round's constraints on the ticks near their bounds at its start
+                    solve, _, lbg_k, ubg_k, _ = self._nlp(self._active_ticks(cur["x"]),
+                                                          self._pid_limit)
+                sol = solve(x0=xi, lbx=np.concatenate([lbx, np.zeros(1 + S)]),
+                            ubx=np.concatenate([ubx, np.full(1 + S, np.inf)]),
+                            lbg=lbg_k, ubg=ubg_k)
+                st = solve.stats()
                 iters += int(st.get("iter_count", 0))
                 cand = self._assess(diag, gfun, np.asarray(sol["x"]).ravel()[:4])
                 if cur["feasible"] and not cand["feasible"]:
@@ -936,22 +1135,54 @@ class PztPidTuner:
                                time.perf_counter() - t0, best["binding"])
 
     def _assess(self, diag, gfun, x) -> dict:
-        """Surrogate figures, cost, feasibility and binding constraints at scaled gains."""
+        """Surrogate figures, cost, feasibility and binding constraints at scaled gains,
+        on every tick (the figures of :meth:`_surrogate`, not the constraints of one
+        round's ticks; ``gfun`` is not used)."""
         pr = self.problem
         s = self._surrogate(diag, x * self._scale)
-        gv = np.asarray(gfun(np.concatenate([x, [s["worst_max_error_pct"]],
-                                             s["rms_error_pct"]]))).ravel()
-        excess = np.maximum(gv - self._ubg, 0.0) / np.maximum(np.abs(self._ubg), 1.0)
-        feasible = bool(np.max(excess) <= 1e-4)
-        active = sorted({n for n, v, u in zip(self._names, gv, self._ubg)
-                         if "tracking error" not in n and v >= u - 1e-3 * max(abs(u), 1.0)})
+        lim = getattr(self, "_pid_limit", math.inf)
+        # each constraint's largest value as the NLP poses it, and its bound
+        checks = {"step overshoot": (s["step_overshoot_bound_pct"] if pr.overshoot_noise_z > 0
+                                     else s["step_overshoot_pct"], 100.0 * pr.max_overshoot),
+                  "step settling": ((s["step_late_error_pct"] / (100.0 * pr.settle_band)) ** 2,
+                                    1.0),
+                  "PID-only tracking error": (s["pid_only_max_error_pct"] ** 2,
+                                              lim ** 2 if math.isfinite(lim) else np.inf)}
+        excess = {n: max(v - u, 0.0) / max(abs(u), 1.0) if math.isfinite(u) else 0.0
+                  for n, (v, u) in checks.items()}
+        feasible = bool(max(excess.values()) <= 1e-4)
+        active = sorted(n for n, (v, u) in checks.items()
+                        if math.isfinite(u) and v >= u - 1e-3 * max(abs(u), 1.0))
         return {"x": np.asarray(x, dtype=float).copy(),
                 "gains": [float(v) for v in x * self._scale],
                 "cost": s["worst_max_error_pct"] + pr.rms_weight * s["mean_rms_error_pct"],
-                "feasible": feasible, "violation": float(np.sum(excess)),
-                "binding": active if feasible else sorted(
-                    {n for n, v in zip(self._names, excess) if v > 1e-4}),
+                "feasible": feasible, "violation": float(sum(excess.values())),
+                "binding": active if feasible else sorted(n for n, v in excess.items()
+                                                          if v > 1e-4),
                 "surrogate": s}
+
+    def _active_ticks(self, x) -> dict:
+        """The ticks of one round's constraints (:attr:`PztTuningProblem.active_margin`):
+        those whose figure at the scaled gains ``x`` is within the margin of its bound
+        (the max errors: of the worst max error)."""
+        pr = self.problem
+        q = self._nlp_parts
+        N, S, m = q["N"], len(q["errs"]), pr.active_margin
+        y = np.asarray(self._yfun(x)).ravel()
+        dec = np.arange(0, N, pr.decimate)
+        errs = [100.0 * (y[j * N:(j + 1) * N] - self._rs) / self._span for j in range(S)]
+        top = max(np.max(np.abs(e)) for e in errs)
+        sine = [dec[np.abs(e[dec]) >= (1.0 - m) * top] for e in errs]
+        e_pid = 100.0 * (y[-N:] - self._rs) / self._span
+        lim = getattr(self, "_pid_limit", math.inf)
+        pid = (dec[np.abs(e_pid[dec]) >= (1.0 - m) * lim] if math.isfinite(lim)
+               else dec[:0])
+        late, H = q["late"], pr.step_height
+        Nt = (y.size - (S + 1) * N) // len(q["ysteps"])
+        ys = [y[S * N + k * Nt:S * N + (k + 1) * Nt] for k in range(len(q["ysteps"]))]
+        band = pr.settle_band * H
+        return {"sine": sine, "pid": pid,
+                "late": [late[np.abs(v[late] - H) >= (1.0 - m) * band] for v in ys]}
 
 
 # ----------------------------------------------------------------------------- simulator
