@@ -330,6 +330,13 @@ class PztTuningProblem:
         ticks whose figure at the round's start is within ``m`` of its bound (of the
         worst max error for the tracking errors), a smaller NLP; the round's result is
         still judged on every tick.
+    mu_strategy : str
+        IPOPT's barrier parameter update, ``"monotone"`` (IPOPT's default) or
+        ``"adaptive"``.
+    active_passes : int
+        With ``active_margin``: when a round's result fails a constraint on every tick,
+        the round is solved again this many times more, from its start, with the ticks
+        near their bounds at that result added.
     """
 
     frequency: float = 0.04
@@ -364,6 +371,8 @@ class PztTuningProblem:
     feedforward: bool = True
     integral_error_limit: float | None = None
     active_margin: float | None = None
+    mu_strategy: str = "monotone"
+    active_passes: int = 1
 
     def __post_init__(self):
         for name in ("frequency", "step_height", "step_time", "step_duration",
@@ -661,15 +670,20 @@ def _initial_state(m: dict, nx: int) -> np.ndarray:
     return x0
 
 
-def _rollout(f, n: int, block: int = 50):
+def _rollout(f, n: int, block: int = 50, cache: dict | None = None):
     """``f`` rolled out over ``n`` ticks as nested ``mapaccum`` (inner blocks of
     ``block`` ticks: far quicker to build and differentiate than one long one).
+
+    ``cache``: a dict keeping the inner block, shared by rollouts of several lengths.
 
     Returns ``(function, padded length)``; pad the inputs to that length and keep the
     first ``n`` outputs.
     """
+    cache = {} if cache is None else cache
+    if "block" not in cache:
+        cache["block"] = f.mapaccum("block", block)
     outer = -(-int(n) // block)
-    return f.mapaccum("block", block).mapaccum("rollout", outer), outer * block
+    return cache["block"].mapaccum("rollout", outer), outer * block
 
 
 def _padded(a: np.ndarray, n: int) -> np.ndarray:
@@ -854,7 +868,8 @@ class PztPidTuner:
                                integral_error_limit=pid_error_limit(
                                    pr.held_integral_error_limit(self.p)),
                                jit_derivatives=pr.jit_derivatives)
-        roll, Np = _rollout(f, N)
+        inner = {}
+        roll, Np = _rollout(f, N, cache=inner)
         runs, ysin = [], []         # (initial state, padded inputs, ticks): IPOPT's rollouts
         for m, ns_j in zip(ms, ns_):
             z0 = ca.vertcat(ca.DM(_initial_state(m, nx)), g, ca.DM(_theta(m)))
@@ -868,7 +883,7 @@ class PztPidTuner:
             rms.append(ca.sqrt(ca.sum2(e ** 2) / N))
             ucmds.append(out[1, :])
         Nt = tt.size
-        roll_t, Ntp = _rollout(f, Nt)
+        roll_t, Ntp = _rollout(f, Nt, cache=inner)
         z0 = ca.vertcat(ca.DM(_initial_state(ms[0], nx)), g, ca.DM(_theta(ms[0])))
         # the step on ``step_noise_draws`` noise draws: its overshoot moves +-0.2 % with it
         ysteps = []
@@ -891,7 +906,8 @@ class PztPidTuner:
                                integral_error_limit=pid_error_limit(
                                    pr.held_integral_error_limit(self.p)),
                                sensitivities=True)
-        sens = {n: _rollout(fs, n)[0] for n in {N, Nt}}
+        inner_s = {}
+        sens = {n: _rollout(fs, n, cache=inner_s)[0] for n in {N, Nt}}
         zs = ca.DM.zeros(4 * nx)
         yv = ca.vertcat(*[y.T for y in ysin],
                         *[ys.T for ys in ysteps], out_p[0, :N].T)
@@ -983,7 +999,7 @@ class PztPidTuner:
         opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
                 "ipopt.max_iter": int(pr.max_iter), "ipopt.tol": 1e-6,
                 "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 3,
-                "ipopt.hessian_approximation": pr.hessian}
+                "ipopt.hessian_approximation": pr.hessian, "ipopt.mu_strategy": pr.mu_strategy}
         solver = ca.nlpsol("pzt_pid_tune", "ipopt", {"x": xv, "f": J, "g": g}, opts)
         return (solver, ca.Function("g", [xv], [g]), np.concatenate(lbg), np.concatenate(ubg),
                 names)
@@ -1074,18 +1090,26 @@ class PztPidTuner:
                 ubx = np.minimum(ub, cur["x"] * rho)
                 xi = np.concatenate([cur["x"], [1.02 * cur["surrogate"]["worst_max_error_pct"]],
                                      1.02 * np.asarray(cur["surrogate"]["rms_error_pct"])])
-                if pr.active_margin is None:
-                    solve, lbg_k, ubg_k = solver, self._lbg, self._ubg
-                else:
-                    # the round's constraints on the ticks near their bounds at its start
-                    solve, _, lbg_k, ubg_k, _ = self._nlp(self._active_ticks(cur["x"]),
-                                                          self._pid_limit)
-                sol = solve(x0=xi, lbx=np.concatenate([lbx, np.zeros(1 + S)]),
-                            ubx=np.concatenate([ubx, np.full(1 + S, np.inf)]),
-                            lbg=lbg_k, ubg=ubg_k)
-                st = solve.stats()
-                iters += int(st.get("iter_count", 0))
-                cand = self._assess(diag, gfun, np.asarray(sol["x"]).ravel()[:4])
+                ticks = None if pr.active_margin is None else self._active_ticks(cur["x"])
+                for again in range(1 if ticks is None else 1 + int(pr.active_passes)):
+                    if ticks is None:
+                        solve, lbg_k, ubg_k = solver, self._lbg, self._ubg
+                    else:
+                        # the round's constraints on the ticks near their bounds at its
+                        # start (and, passed again, at the result of the pass before)
+                        solve, _, lbg_k, ubg_k, _ = self._nlp(ticks, self._pid_limit)
+                    sol = solve(x0=xi, lbx=np.concatenate([lbx, np.zeros(1 + S)]),
+                                ubx=np.concatenate([ubx, np.full(1 + S, np.inf)]),
+                                lbg=lbg_k, ubg=ubg_k)
+                    st = solve.stats()
+                    iters += int(st.get("iter_count", 0))
+                    cand = self._assess(diag, gfun, np.asarray(sol["x"]).ravel()[:4])
+                    if ticks is None or cand["feasible"] or again == pr.active_passes:
+                        break
+                    more = self._active_ticks(cand["x"])
+                    ticks = {k: ([np.union1d(a, b) for a, b in zip(ticks[k], more[k])]
+                                 if isinstance(ticks[k], list) else np.union1d(ticks[k], more[k]))
+                             for k in ticks}
                 if cur["feasible"] and not cand["feasible"]:
                     # a round cut short by max_iter ends at an interior-point iterate that
                     # may cross a constraint it approaches (typically the overshoot by a
