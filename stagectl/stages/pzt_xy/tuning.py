@@ -999,7 +999,9 @@ class PztPidTuner:
         opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
                 "ipopt.max_iter": int(pr.max_iter), "ipopt.tol": 1e-6,
                 "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 3,
-                "ipopt.hessian_approximation": pr.hessian, "ipopt.mu_strategy": pr.mu_strategy}
+                "ipopt.hessian_approximation": pr.hessian}
+        if pr.mu_strategy != "monotone":            # IPOPT's default otherwise
+            opts["ipopt.mu_strategy"] = pr.mu_strategy
         solver = ca.nlpsol("pzt_pid_tune", "ipopt", {"x": xv, "f": J, "g": g}, opts)
         return (solver, ca.Function("g", [xv], [g]), np.concatenate(lbg), np.concatenate(ubg),
                 names)
