@@ -144,42 +144,69 @@ def test_misspelt_model_key_is_an_error(tmp_path, model, old, new, expected):
     assert expected in str(exc.value)
 
 
-def test_reproduce_folder_has_a_manifest_and_a_lock(tmp_path, capsys):
+@pytest.fixture(scope="module")
+def rrr_runs(tmp_path_factory):
+    """Two quick ``reproduce --only rrr_workspace`` runs into one folder, shared by the
+    tests of the folder contract and of the progress lines (a run takes seconds): the
+    first over an old report, the second with ``-q`` over a lock left by a dead
+    process.  Each run's exit code and stderr, the files after the first run and the
+    ``stagectl`` logger's handlers after the second."""
+    import contextlib
+    import io
     import json
+    import logging
+    from types import SimpleNamespace
+
+    from stagectl.cli import main
+
+    out = tmp_path_factory.mktemp("reproduce") / "out"
+    out.mkdir()
+    (out / "report.md").write_text("an old report")
+    args = ["reproduce", "--only", "rrr_workspace", "--quick", "--out", str(out)]
+    r = SimpleNamespace(out=out, args=args)
+    with contextlib.redirect_stderr(io.StringIO()) as err:
+        r.rc = main(args)
+    r.err = err.getvalue()
+    r.manifest = json.loads((out / "manifest.json").read_text())
+    r.report = (out / "report.md").read_text()
+    r.lock_left = (out / ".stagectl-reproduce.lock").exists()
+    (out / ".stagectl-reproduce.lock").write_text("999999999")
+    with contextlib.redirect_stderr(io.StringIO()) as err:
+        r.rc_quiet = main(["-q", *args])
+    r.err_quiet = err.getvalue()
+    r.handlers_after = list(logging.getLogger("stagectl").handlers)
+    return r
+
+
+def test_reproduce_folder_has_a_manifest_and_a_lock(rrr_runs, tmp_path, capsys):
     import os
 
     from stagectl.cli import main
 
-    out = tmp_path / "out"
-    (out).mkdir()
-    (out / "report.md").write_text("an old report")
-    assert main(["reproduce", "--only", "rrr_workspace", "--quick", "--out", str(out)]) == 0
-    man = json.loads((out / "manifest.json").read_text())
+    assert rrr_runs.rc == 0
+    man = rrr_runs.manifest
     assert man["complete"] is True and man["experiments"] == ["rrr_workspace"]
     assert "report.md" in man["files"] and "values.json" in man["files"]
-    assert "an old report" not in (out / "report.md").read_text()
-    assert not (out / ".stagectl-reproduce.lock").exists()
+    assert "an old report" not in rrr_runs.report
+    assert not rrr_runs.lock_left
     # a live run holding the folder: a second run is refused before any work
+    out = tmp_path / "out"
+    out.mkdir()
     (out / ".stagectl-reproduce.lock").write_text(str(os.getpid()))
     capsys.readouterr()
     assert main(["reproduce", "--only", "rrr_workspace", "--quick", "--out", str(out)]) == 2
     assert "another stagectl reproduce" in capsys.readouterr().err
+    assert not (out / "manifest.json").exists() and not (out / "report.md").exists()
     # a lock left by a dead process is taken over
-    (out / ".stagectl-reproduce.lock").write_text("999999999")
-    assert main(["reproduce", "--only", "rrr_workspace", "--quick", "--out", str(out)]) == 0
+    assert rrr_runs.rc_quiet == 0
+    assert not (rrr_runs.out / ".stagectl-reproduce.lock").exists()
 
 
-def test_progress_goes_through_the_stagectl_logger(tmp_path, capsys):
-    import logging
-
-    from stagectl.cli import main
-
-    args = ["reproduce", "--only", "rrr_workspace", "--quick", "--out", str(tmp_path / "o")]
-    assert main(args) == 0
-    assert "rrr" in capsys.readouterr().err.lower()            # progress lines on stderr
-    assert main(["-q", *args]) == 0
-    assert capsys.readouterr().err == ""                        # -q: no progress
-    assert not logging.getLogger("stagectl").handlers          # released after the command
+def test_progress_goes_through_the_stagectl_logger(rrr_runs):
+    assert rrr_runs.rc == 0 and rrr_runs.rc_quiet == 0
+    assert "rrr" in rrr_runs.err.lower()                        # progress lines on stderr
+    assert rrr_runs.err_quiet == ""                             # -q: no progress
+    assert not rrr_runs.handlers_after                          # released after the command
 
 
 def test_hysteresis_model_file_that_is_a_device_is_refused(capsys):
