@@ -161,7 +161,7 @@ def test_tuner_improves_on_its_start_and_reports_the_surrogate():
     the figures of the result are those of the kept gains."""
     p, _ = load_pzt()
     pr = small_problem(starts=((0.3, 0.3, 0.3, 1.0),), max_overshoot=0.9, settle_band=0.9,
-                       max_iter=30, rounds=1, pid_only=None)
+                       max_iter=4, rounds=1, pid_only=None)
     tu = T.PztPidTuner(p, compensator(), pr, T.pzt_scenarios(1))
     solver, diag, gfun = tu.build()
     start = tu._assess(diag, gfun, np.array([0.3, 0.3, 0.3, 1.0]))

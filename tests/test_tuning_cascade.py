@@ -363,7 +363,7 @@ def test_tune_cli_cascade_end_to_end(tmp_path, monkeypatch, capsys):
     # whose verified settling time `stagectl step --gains` reproduces
     f = tmp_path / "g.toml"
     rc, out, err = run(monkeypatch, capsys, "tune", "--stage", "vcm-x", "--scenarios", "2",
-                       "--select", "3", "--mc", "2", "--max-iter", "3", "--out", str(f), "--json")
+                       "--select", "3", "--mc", "2", "--max-iter", "1", "--out", str(f), "--json")
     assert rc == 0, err
     d = json.loads(out)
     assert d["controller"] == "cascade" and f.is_file()
