@@ -23,14 +23,20 @@ def write(path, cols, header=("time", "volts", "disp_um"), sep=","):
     return path
 
 
-@pytest.fixture()
-def sine(tmp_path):
-    """Three 0-75 V loops then two loops of 10-65 V, 'measured' through the true model."""
+def sine_record(path):
+    """Three 0-75 V loops then two loops of 10-65 V, 'measured' through the true model,
+    written to ``path`` (comma-separated)."""
     t = np.arange(0, 10, 0.005)
     u = np.where(t < 6, 37.5 - 37.5 * np.cos(2 * np.pi * t / 2),
                  37.5 - 27.5 * np.cos(2 * np.pi * t / 2))
     y = true_model().run(u) * 1e6
-    return write(tmp_path / "rec.csv", [t, u, y]), t, u, y
+    return write(path, [t, u, y]), t, u, y
+
+
+@pytest.fixture()
+def sine(tmp_path):
+    """:func:`sine_record` in the test's folder."""
+    return sine_record(tmp_path / "rec.csv")
 
 
 def run(capsys, argv):
@@ -44,8 +50,24 @@ def ident_argv(path, out, *extra):
             "--displacement-col", "disp_um", "--out", str(out), "--json", *extra]
 
 
+@pytest.fixture(scope="module")
+def comma_fit(tmp_path_factory):
+    """``hysteresis identify --json`` on rows 0:1200 of the comma-separated record: the
+    figure each delimited copy must give (identified once, not once per delimiter)."""
+    import contextlib
+    import io
+
+    d = tmp_path_factory.mktemp("comma")
+    path = sine_record(d / "rec.csv")[0]
+    with contextlib.redirect_stdout(io.StringIO()) as out, \
+            contextlib.redirect_stderr(io.StringIO()):
+        assert main(ident_argv(path, d / "a.json", "--rows", "0:1200")) == 0
+    return json.loads(out.getvalue())
+
+
 @pytest.mark.parametrize("sep,name", [("\t", "tab"), ("  ", "whitespace"), (";", "semicolon")])
-def test_delimited_file_reads_the_same_as_its_comma_copy(tmp_path, capsys, sine, sep, name):
+def test_delimited_file_reads_the_same_as_its_comma_copy(tmp_path, capsys, sine, comma_fit,
+                                                         sep, name):
     path, t, u, y = sine
     other = write(tmp_path / "rec.dat", [t, u, y], sep=sep)
     a = read_csv_columns(path, ["volts", 2], delimiter="auto")
@@ -54,9 +76,8 @@ def test_delimited_file_reads_the_same_as_its_comma_copy(tmp_path, capsys, sine,
     for x, z, w in zip(a, b, c):
         np.testing.assert_array_equal(x, z)
         np.testing.assert_array_equal(x, w)
-    _, ja, _ = run(capsys, ident_argv(path, tmp_path / "a.json", "--rows", "0:1200"))
     _, jb, _ = run(capsys, ident_argv(other, tmp_path / "b.json", "--rows", "0:1200"))
-    assert ja["rms_error_pct_of_range"] == jb["rms_error_pct_of_range"]
+    assert comma_fit["rms_error_pct_of_range"] == jb["rms_error_pct_of_range"]
     # the comma reader of the old behaviour would see one column: now named
     assert main(ident_argv(other, tmp_path / "c.json", "--delimiter", "comma")) == 2
     assert "no column 'volts'" in capsys.readouterr().err
