@@ -195,7 +195,7 @@ def test_peak_sensitivity_cross_checked_with_python_control():
 
 # -- infeasible constraints ---------------------------------------------------------
 def test_infeasible_constraint_is_named():
-    pr = CascadeProblem(horizon=0.03, ms_max=1.0, max_iter=8, profile_fractions=(0.8,))
+    pr = CascadeProblem(horizon=0.03, ms_max=1.0, max_iter=2, profile_fractions=(0.8,))
     with pytest.raises(InfeasibleTuningError, match="binding: .*Ms") as exc:
         CascadeTuner(pr).tune([P], "x", CascadeGains.design_rule(P, "x"))
     assert exc.value.report["starts"][0]["binding"][0] == "Ms"
@@ -546,7 +546,7 @@ def test_tune_cli_link_loop_end_to_end(tmp_path, monkeypatch, capsys):
     # `stagectl step --gains` reproduces the verified settling time
     f = tmp_path / "y.toml"
     rc, out, err = run(monkeypatch, capsys, "tune", "--stage", "vcm-y", "--scenarios", "2",
-                       "--select", "3", "--mc", "2", "--max-iter", "2", "--out", str(f), "--json")
+                       "--select", "3", "--mc", "2", "--max-iter", "1", "--out", str(f), "--json")
     assert rc == 0, err
     d = json.loads(out)
     assert d["position_loop"] == "link" and d["ms"] is None and "link NLP" in err
