@@ -99,9 +99,10 @@ _VCM_GROUP = "vcm-loop-kernels"
 # Groups handed out first, costliest first (CPU seconds of a run, measured), so that
 # the many short modules fill the workers up at the end; the others follow in their
 # collection order.
-_COSTLY_FIRST = [_VCM_GROUP, "test_sweep.py", "test_pzt_control.py", "test_tuning.py",
-                 "test_contracts.py", "test_compiled_cache.py", "test_hysteresis_cli.py",
-                 "test_stage_registry.py"]
+_COSTLY_FIRST = [_VCM_GROUP, "test_sweep.py", "test_pzt_control.py", "test_pzt_tuning.py",
+                 "test_compiled_cache.py", "test_plant_elements.py", "test_tuning.py",
+                 "test_hysteresis_cli.py", "test_contracts.py", "test_fea.py",
+                 "test_params_and_cli.py", "test_flexure_stage.py", "test_stage_registry.py"]
 
 
 def _group(item):
