@@ -35,8 +35,10 @@ PAPER_MS = {"x": 63.0, "y": 65.0}      # Wang et al. 2014, section 3 (simulated 
 
 
 def _args(quick: bool, compare: bool, seed: int) -> argparse.Namespace:
-    return argparse.Namespace(step=2e-3, band=1.5e-6, overshoot=0.01, umax=24.0, ms=2.0,
-                              voltage_headroom=1.25, select=8 if quick else 48,
+    # ms / voltage_headroom None: the CLI's defaults (Ms <= 2, 1.25 x umax for the
+    # cascade; not posed for the Y link-force loop)
+    return argparse.Namespace(step=2e-3, band=1.5e-6, overshoot=0.01, umax=24.0, ms=None,
+                              voltage_headroom=None, select=8 if quick else 48,
                               ipopt_starts=1, baseline_evaluations=50 if quick else 200,
                               scenarios=4 if quick else 16, perturb=[], friction_range="0.5:2",
                               mass_spread=0.2, mc=50 if quick else 200, seed=seed, max_iter=6,
@@ -69,9 +71,6 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     rows, values = [], {}
     for axis in (("x",) if ctx.quick else ("x", "y")):
         args = _args(ctx.quick, compare=axis == "x", seed=2014)
-        if axis == "y":
-            # the link loop: IPOPT from both S-curve starts, 30 iterations a round (README)
-            args.max_iter, args.ipopt_starts = 30, 2
         ctx.progress(f"{axis}: tuning (CasADi) and verifying")
         relaxed = None
         try:
@@ -116,8 +115,10 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
             Row(f"{A} tuned: 2 mm step settling (±1.5 µm, nominal)", PAPER_MS[axis],
                 _ms(t["step_settling_s"]), "ms", "<= 35",
                 t["step_settling_s"] is not None and t["step_settling_s"] <= 0.035,
-                f"velocity {out['velocity_estimator']}, friction {out['friction_compensation']}; "
-                "verified on the nonlinear simulator; paper value for reference"),
+                ("link-force loop" if out["position_loop"] == "link" else "cascade")
+                + f", velocity {out['velocity_estimator']}, friction "
+                f"{out['friction_compensation']}; verified on the nonlinear simulator; paper "
+                "value for reference"),
             Row(f"{A} tuned: overshoot (nominal)", None, t["step_overshoot_pct"], "%", "<= 1",
                 t["step_overshoot_pct"] <= 1.0),
             Row(f"{A} tuned: peak voltage (nominal)", None, t["step_peak_voltage_V"], "V", "<= 24",
