@@ -701,14 +701,12 @@ def _rollouts_callback():
         return _Rollouts
     import casadi as ca
 
-    class Rollouts(ca.Callback):
-        """A vector function of the gains given by two CasADi functions, its value and
-        its Jacobian (the sensitivity rollout), so that the NLP built on it does not
-        differentiate the rollout graph."""
+    class Unary(ca.Callback):
+        """A callback of one input and one output, with the sparsity of ``self._f``."""
 
-        def __init__(self, name, value, jacobian):
+        def __init__(self, name, f):
             ca.Callback.__init__(self)
-            self._value, self._jacobian = value, jacobian
+            self._f = f
             self.construct(name, {})
 
         def get_n_in(self):
@@ -718,10 +716,19 @@ def _rollouts_callback():
             return 1
 
         def get_sparsity_in(self, i):
-            return self._value.sparsity_in(0)
+            return self._f.sparsity_in(0)
 
         def get_sparsity_out(self, i):
-            return self._value.sparsity_out(0)
+            return self._f.sparsity_out(0)
+
+    class Rollouts(Unary):
+        """A vector function of the gains given by two CasADi functions, its value and
+        its Jacobian (the sensitivity rollout), so that the NLP built on it does not
+        differentiate the rollout graph."""
+
+        def __init__(self, name, value, jacobian):
+            self._value, self._jacobian = value, jacobian
+            Unary.__init__(self, name, value)
 
         def eval(self, arg):
             return [self._value(arg[0])]
@@ -738,28 +745,15 @@ def _rollouts_callback():
 
         _jac_cb = None
 
-    class Jacobian(ca.Callback):
+    class Jacobian(Unary):
         """The rollout's Jacobian, the last one kept (IPOPT asks for it again for the
         Hessian); its own derivative is taken as zero: the Hessian of the Lagrangian
         is then the Gauss-Newton one (the rollout linearised, the functions of its
         positions, squares, RMS, maxima, differentiated twice)."""
 
         def __init__(self, name, jacobian):
-            ca.Callback.__init__(self)
             self._jacobian, self._last = jacobian, (None, None)
-            self.construct(name, {})
-
-        def get_n_in(self):
-            return 1
-
-        def get_n_out(self):
-            return 1
-
-        def get_sparsity_in(self, i):
-            return self._jacobian.sparsity_in(0)
-
-        def get_sparsity_out(self, i):
-            return self._jacobian.sparsity_out(0)
+            Unary.__init__(self, name, jacobian)
 
         def eval(self, arg):
             x = np.asarray(arg[0]).ravel()
