@@ -92,6 +92,22 @@ def test_steady_state_error_and_t_step():
     assert m.steady_state_error_m == pytest.approx(1e-6)
 
 
+def test_delayed_step_times_count_from_t_step():
+    # the same second-order step (zeta = 0.5) started at t_step = 50 ms: every time metric
+    # is measured from the step, so it equals the undelayed one (peak pi / (wn sqrt(1 - zeta^2)))
+    zeta, wn, t_step = 0.5, 200.0, 0.05
+    sys = ct.tf([wn ** 2], [1, 2 * zeta * wn, wn ** 2])
+    _, y = ct.step_response(sys, T)
+    H = 2e-3
+    n0 = int(round(t_step / (T[1] - T[0])))
+    y_late = np.concatenate([np.zeros(n0), H * y[:len(T) - n0]])
+    m = step_metrics(T, H * y, initial=0.0, target=H, band=1.5e-6)
+    late = step_metrics(T, y_late, initial=0.0, target=H, band=1.5e-6, t_step=T[n0])
+    assert late.peak_time_s == pytest.approx(math.pi / (wn * math.sqrt(1 - zeta ** 2)), abs=2e-5)
+    for k in ("peak_time_s", "rise_time_s", "settling_time_s"):
+        assert getattr(late, k) == pytest.approx(getattr(m, k), abs=1e-9), k
+
+
 @pytest.mark.parametrize("kwargs, match", [
     (dict(initial=1e-3, target=1e-3, band=1e-6), "zero-height"),
     (dict(initial=0.0, target=1e-3, band=0.0), "band must be > 0"),
