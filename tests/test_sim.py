@@ -172,6 +172,19 @@ def test_noise_is_reproducible_and_seeded():
         simulate(plant, pid_loop(), 0.02)
 
 
+def test_noise_is_white_with_the_given_std():
+    # no quantisation: the reading minus the true position is the noise itself, a fresh
+    # N(0, sigma^2) draw at every sample (not one draw held for the whole run)
+    sigma = 0.2e-6
+    plant = vcm_sampled_plant(P, "x", quantize=False, noise_std=sigma)
+    res = simulate(plant, pid_loop(), 0.05, rng=np.random.default_rng(4))
+    e = res["pos_table_meas"] - res["pos_table"]
+    assert np.std(e) == pytest.approx(sigma, rel=0.15)          # 500 samples: std within ~3 sigma
+    assert abs(np.mean(e)) < 4 * sigma / math.sqrt(e.size)
+    lag1 = np.corrcoef(e[:-1], e[1:])[0, 1]
+    assert abs(lag1) < 4 / math.sqrt(e.size)                     # successive draws independent
+
+
 def test_quantisation_and_saturation():
     plant = vcm_sampled_plant(P, "x")
     res = simulate(plant, pid_loop(kp=1e6, ki=0.0, kd=0.0), 0.02)
