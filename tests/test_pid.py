@@ -60,6 +60,22 @@ def test_bumpless_enable_with_moving_measurement_and_derivative():
                                          rel=1e-12)
 
 
+def test_manual_mode_integrator_tracks_output_minus_p_and_d():
+    # in manual the integrator tracks u_manual - P - D (Astrom & Hagglund 2006, sec 3.5),
+    # so the integral read during manual already is the value a transfer would start from
+    kp, b = 2.0, 1.0
+    pid = DiscretePID(kp, 5.0, 0.5, dt=0.01, tf=0.02, b=b)
+    pid.disable(3.0)
+    y = 0.0
+    pid.step(1.0, y)                  # the first sample has no derivative
+    for _ in range(5):
+        y += 0.01
+        assert pid.step(1.0, y) == 3.0
+        d = pid.state[S_D]
+        assert abs(d) > 0.1
+        assert pid.integral == pytest.approx(3.0 - kp * (b * 1.0 - y) - d, rel=1e-12)
+
+
 @pytest.mark.parametrize("kw, match", [
     ({"kp": -1.0}, "kp"), ({"dt": 0.0}, "dt"), ({"u_min": 1.0, "u_max": 0.0}, "limits"),
     ({"anti_windup": "magic"}, "anti_windup"),
