@@ -126,6 +126,21 @@ def test_outside_duration_rests():
     assert s.vel.tolist() == [[0.0, 0.0]] and s.acc.tolist() == [[0.0, 0.0]]
 
 
+# (duration [s], dt [s], samples): t = 0, dt, ..., up to and including the end when the
+# duration is a whole number of steps (round-off of T / dt must not drop it)
+SAMPLE_COUNTS = [(0.05, 1e-3, 51), (0.05, 1e-4, 501), (0.3, 0.1, 4), (0.05, 0.03, 2)]
+
+
+@pytest.mark.parametrize("T, dt, n", SAMPLE_COUNTS)
+def test_sample_grid_includes_the_end(T, dt, n):
+    m = ParabolicMove(0.0, 2e-3, duration=T)
+    s = m.sample(dt)
+    assert s.t.size == n
+    np.testing.assert_allclose(s.t, np.arange(n) * dt, rtol=0, atol=1e-15)
+    if (n - 1) * dt == pytest.approx(T):
+        assert s.pos[0, -1] == pytest.approx(2e-3, rel=1e-12)
+
+
 def test_stroke_check():
     check_stroke(Circle(16e-3, 0.05), 50e-3)
     with pytest.raises(StagectlInputError, match="beyond the 50 mm stroke"):
