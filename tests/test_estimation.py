@@ -78,6 +78,17 @@ def test_kinematic_model_is_the_exact_discretisation(order):
     np.testing.assert_array_equal(kf.H, np.eye(1, order))
 
 
+# the driving noise enters as G w with w ~ N(0, accel_std^2) held over one sample:
+# G = [dt^2/2, dt] for the piecewise-constant acceleration (order 2), G = [dt^2/2, dt, 1]
+# for the per-sample change of acceleration (order 3) (Bar-Shalom, Li & Kirubarajan 2001,
+# Estimation with Applications to Tracking and Navigation, sec 6.3.2 and 6.3.3)
+@pytest.mark.parametrize("order, accel_std", [(2, 20.0), (3, 20.0), (3, 0.3)])
+def test_process_noise_is_the_discrete_white_noise_model(order, accel_std):
+    kf = encoder_kalman(DT, resolution=0.5e-6, accel_std=accel_std, order=order)
+    G = np.array([DT ** 2 / 2, DT, 1.0])[:order]
+    np.testing.assert_allclose(kf.Q, accel_std ** 2 * np.outer(G, G), rtol=1e-12, atol=0)
+
+
 def test_measurement_variance_is_the_quantisation_noise():
     # rounding to a count q adds an error uniform on +-q/2 (variance q^2/12) to any signal
     # that moves over many counts; the filter's R is that plus the white noise variance

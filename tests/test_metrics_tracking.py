@@ -52,6 +52,19 @@ def test_contour_error_line_offset():
     assert contour_error(ref, pts) == pytest.approx([3e-6, 1e-6], rel=1e-9, abs=0)
 
 
+# an L-shaped path (0, 0) -> (10, 0) -> (10, 10) mm sampled at its corners only:
+# (point [mm], distance to the path [mm]); the last two points lie beside the last segment
+L_PATH_CASES = [((5.0, 0.003), 0.003), ((10.002, 9.0), 0.002), ((9.999, 10.0), 0.001),
+                ((10.0, 10.004), 0.004), ((10.003, -0.004), 0.005)]
+
+
+@pytest.mark.parametrize("point, dist", L_PATH_CASES)
+def test_contour_error_every_segment_of_a_corner_path(point, dist):
+    path = np.array([[0.0, 10.0, 10.0], [0.0, 0.0, 10.0]]) * 1e-3
+    pt = np.array(point)[:, None] * 1e-3
+    assert contour_error(path, pt)[0] == pytest.approx(dist * 1e-3, rel=1e-9, abs=0)
+
+
 @pytest.mark.parametrize("ref, meas, match", [
     (np.zeros((2, 10)), np.zeros((2, 9)), "differ in shape"),
     (np.zeros((2, 10)), np.full((2, 10), np.nan), "NaN"),

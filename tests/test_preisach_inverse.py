@@ -47,6 +47,22 @@ def test_unreachable_targets_are_clipped_and_counted():
     assert inv.clipped_ == 2
 
 
+def test_reachable_range_is_the_forward_model_at_the_limits_and_not_clipped():
+    # reachable = (output at u_lo, output at u_hi) from the present memory, as the
+    # forward model gives them (an independent path: the model's run, not the inverse's
+    # trial); a target exactly at either end is met by the limit itself, not clipped
+    m = smooth_model()
+    lims = (5.0, 71.7)
+    inv = PreisachInverse(m, u_limits=lims)
+    inv.run(np.array([0.6, 0.3, 0.5]) * m.output_range[1])         # some history
+    for end in (0, 1, 1, 0):
+        fwd = [inv.model.copy().step(x) for x in lims]
+        assert inv.reachable == pytest.approx(tuple(fwd), rel=1e-12, abs=0)
+        u, clipped = inv.run(np.array([fwd[end]]), return_clipped=True)
+        assert u[0] == pytest.approx(lims[end], rel=1e-7) and not clipped[0]
+    assert inv.clipped_ == 0
+
+
 def test_inverse_rejects_nan_and_bad_limits():
     m = smooth_model()
     with pytest.raises(StagectlInputError, match="NaN"):

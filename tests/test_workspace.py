@@ -143,6 +143,20 @@ def test_two_output_stage_slice_is_the_whole_workspace():
         constant_slice(st, 0.0)
 
 
+@pytest.mark.parametrize("lower, upper", [([-5 * UM, -2 * UM, 1 * UM], [5 * UM, 14 * UM, 9 * UM]),
+                                          ([0, 0, 0], [10 * UM, 12 * UM, 8 * UM])])
+def test_centre_pose_is_the_middle_of_the_output_ranges(lower, upper):
+    # a linear map sends the stroke box to a centrally symmetric polytope whose centre is
+    # the image of the box centre: the midpoints of the exact output ranges (computed from
+    # the per-actuator extremes) are the centre pose, also for strokes not starting at 0
+    rng = np.random.default_rng(5)
+    st = ConstantJacobianStage(rng.normal(size=(3, 3)) * [[1], [1], [40]], lower, upper,
+                               outputs=["x", "y", "gamma"])
+    ranges = exact_workspace(st).ranges
+    np.testing.assert_allclose(centre_pose(st), ranges.mean(axis=1), rtol=1e-12,
+                               atol=1e-12 * np.max(np.abs(ranges)))
+
+
 # ---------------------------------------------------------------- inscribed shapes
 def _brute_inscribed(sl, n=400):
     A, b = sl.halfspaces()
