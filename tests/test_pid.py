@@ -76,6 +76,20 @@ def test_manual_mode_integrator_tracks_output_minus_p_and_d():
         assert pid.integral == pytest.approx(3.0 - kp * (b * 1.0 - y) - d, rel=1e-12)
 
 
+def test_default_derivative_filter_is_one_sample():
+    # the documented default tf = dt: the same outputs as tf given explicitly, and not those
+    # of another filter constant
+    rng = np.random.default_rng(8)
+    r, y = rng.standard_normal(50), rng.standard_normal(50)
+
+    def run(**kw):
+        pid = DiscretePID(1.0, 2.0, 0.05, dt=0.01, **kw)
+        return [pid.step(a, b) for a, b in zip(r, y)]
+
+    assert run() == run(tf=0.01)
+    assert run() != run(tf=0.02)
+
+
 @pytest.mark.parametrize("kw, match", [
     ({"kp": -1.0}, "kp"), ({"dt": 0.0}, "dt"), ({"u_min": 1.0, "u_max": 0.0}, "limits"),
     ({"anti_windup": "magic"}, "anti_windup"),
