@@ -108,6 +108,19 @@ def test_delayed_step_times_count_from_t_step():
         assert getattr(late, k) == pytest.approx(getattr(m, k), abs=1e-9), k
 
 
+def test_default_tail_is_the_last_tenth_and_max_error_is_two_sided():
+    # settled at the target, then +1 um over [182, 190) ms and -2 um over [190, 200] ms:
+    # the default tail (10 % of the 200 ms record: t >= 180 ms) holds 800 samples at +1 um,
+    # 1001 at -2 um and about 200 at 0 (one sample either way at its edge); the largest
+    # |error| is the -2 um side
+    err = np.where(T >= 0.19, -2e-6, np.where(T >= 0.182, 1e-6, 0.0))
+    m = step_metrics(T, first_order(0.0, 2e-3) * (T < 0.1) + (2e-3 + err) * (T >= 0.1),
+                     initial=0.0, target=2e-3, band=1.5e-6)
+    assert m.tail_s == pytest.approx(0.02, rel=1e-12)
+    assert m.steady_state_max_error_m == pytest.approx(2e-6, rel=1e-9)
+    assert m.steady_state_error_m == pytest.approx((800 * 1e-6 - 1001 * 2e-6) / 2001, rel=1e-3)
+
+
 @pytest.mark.parametrize("kwargs, match", [
     (dict(initial=1e-3, target=1e-3, band=1e-6), "zero-height"),
     (dict(initial=0.0, target=1e-3, band=0.0), "band must be > 0"),

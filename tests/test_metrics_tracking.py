@@ -52,6 +52,17 @@ def test_contour_error_line_offset():
     assert contour_error(ref, pts) == pytest.approx([3e-6, 1e-6], rel=1e-9, abs=0)
 
 
+def test_contour_error_statistics():
+    # points alternately 3 um and 1 um beside a straight path: max 3 um, RMS sqrt(5) um
+    # (the mean would be 2 um)
+    s = np.linspace(0, 1, 1000)
+    ref = np.vstack([s * 1e-2, np.zeros_like(s)])
+    off = np.where(np.arange(s.size) % 2 == 0, 3e-6, -1e-6)
+    m = tracking_errors(ref, ref + np.vstack([np.zeros_like(s), off]))
+    assert m.max_contour_error == pytest.approx(3e-6, rel=1e-9)
+    assert m.rms_contour_error == pytest.approx(np.sqrt(5) * 1e-6, rel=1e-9)
+
+
 # an L-shaped path (0, 0) -> (10, 0) -> (10, 10) mm sampled at its corners only:
 # (point [mm], distance to the path [mm]); the last two points lie beside the last segment
 L_PATH_CASES = [((5.0, 0.003), 0.003), ((10.002, 9.0), 0.002), ((9.999, 10.0), 0.001),
