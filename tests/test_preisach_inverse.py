@@ -104,6 +104,24 @@ def test_table_search_is_the_thesis_walk():
                                   _table_walk(yd, u_r, y_r))
 
 
+def test_table_search_walks_back_to_the_first_entry():
+    # a slow rising ramp with the nominal gain a fifth of the model's: every table output
+    # overshoots its target, so the walk steps back, down to entry 0 for the first targets
+    # (the thesis walk, Fig 7.12, may end on any entry, the first included)
+    m = random_model()
+    lo, hi = m.output_range
+    yd = lo + (hi - lo) * np.linspace(0.0, 0.2, 200)
+    gain = 0.2 * (hi - lo) / 75.0
+    u_r = np.clip(yd / gain, 0.0, 75.0)
+    fwd = m.copy()
+    fwd.reset()
+    y_r = fwd.run(u_r)
+    out = table_search_inverse(m, yd, nominal_gain=gain)
+    walk = _table_walk(yd, u_r, y_r)
+    np.testing.assert_array_equal(out, walk)
+    assert np.count_nonzero(walk[1:] == u_r[0]) >= 1
+
+
 def test_table_search_agrees_with_bisection_on_a_slow_sinusoid():
     """Two independent inverses of one PZT-like model (the smooth density of
     models/pzt_stage.toml): the thesis's table search is limited by its table (the
