@@ -157,6 +157,35 @@ def test_centre_pose_is_the_middle_of_the_output_ranges(lower, upper):
                                atol=1e-12 * np.max(np.abs(ranges)))
 
 
+# (stroke [um], grid step [um], grid levels [um]): steps of the stroke, the upper end added
+# when the step does not divide it
+GRID_LEVELS = [(10.0, 2.5, [0, 2.5, 5, 7.5, 10]), (10.0, 3.0, [0, 3, 6, 9, 10]),
+               (10.0, 4.0, [0, 4, 8, 10]), (10.0, 20.0, [0, 10])]
+
+
+@pytest.mark.parametrize("stroke, step, levels", GRID_LEVELS)
+def test_actuator_grid_levels(stroke, step, levels):
+    st = ConstantJacobianStage(np.eye(2), [0, 0], [stroke * UM, 6 * UM], outputs=["x", "y"])
+    g = actuator_grid(st, [step * UM, 6 * UM])
+    np.testing.assert_allclose(np.unique(g[:, 0]), np.array(levels) * UM, rtol=0, atol=1e-18)
+    assert len(g) == 2 * len(levels)
+
+
+@pytest.mark.parametrize("theta", [0.3, -0.5])
+def test_largest_square_at_an_angle_is_the_rotated_problem(theta):
+    # a square at angle theta inside a slice is an axis-aligned square inside the slice
+    # turned by -theta: the stage with J' = R(-theta) J (a sheared, not mirror-symmetric
+    # parallelogram, so +theta and -theta differ)
+    J = np.array([[1.0, 0.6], [0.1, 1.0]])
+    c, s = np.cos(-theta), np.sin(-theta)
+    st = ConstantJacobianStage(J, [0, 0], [10 * UM, 10 * UM], outputs=["x", "y"])
+    turned = ConstantJacobianStage(np.array([[c, -s], [s, c]]) @ J, [0, 0], [10 * UM, 10 * UM],
+                                   outputs=["x", "y"])
+    side = largest_square(constant_slice(st), theta)[1]
+    assert side == pytest.approx(largest_square(constant_slice(turned))[1], rel=1e-7)
+    assert abs(side - largest_square(constant_slice(st), -theta)[1]) > 1e-3 * side
+
+
 # ---------------------------------------------------------------- inscribed shapes
 def _brute_inscribed(sl, n=400):
     A, b = sl.halfspaces()
