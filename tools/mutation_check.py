@@ -91,7 +91,10 @@ MODULE_TESTS = {
     "stagectl/nonlinear/friction.py": ["tests/test_sim.py", "tests/test_friction_law.py"],
     "stagectl/nonlinear/elements.py": ["tests/test_plant_elements.py", "tests/test_pzt_plant.py"],
     "stagectl/control/pid.py": ["tests/test_pid.py", "tests/test_pid_antiwindup.py"],
-    "stagectl/stages/vcm_xy/_kernel.py": ["tests/test_cascade.py"],
+    # the kernel also holds the Y link-force loop, the state feedback and the coil
+    # position they read (the trapezoid of the coil velocity): their tests
+    "stagectl/stages/vcm_xy/_kernel.py": ["tests/test_cascade.py", "tests/test_y_link_loop.py",
+                                          "tests/test_y_state_feedback.py"],
     "stagectl/trajectories.py": ["tests/test_trajectories.py"],
     "stagectl/metrics/step.py": ["tests/test_metrics_step.py"],
     "stagectl/metrics/tracking.py": ["tests/test_metrics_tracking.py"],
