@@ -185,6 +185,21 @@ def test_noise_is_white_with_the_given_std():
     assert abs(lag1) < 4 / math.sqrt(e.size)                     # successive draws independent
 
 
+class TwoSensorForce(ConstantForce):
+    inputs = ["pos", "vel"]
+
+
+def test_noise_goes_to_its_own_sensor():
+    # noise on the velocity sensor only: the position reading is exact, the velocity
+    # reading carries N(0, sigma^2) draws (each sensor its own column of the noise)
+    sigma = 1e-3
+    sys = one_mass().sys
+    plant = SampledPlant(sys, noise_std={"vel": sigma})
+    res = simulate(plant, TwoSensorForce(1.0), 0.5, rng=np.random.default_rng(3))
+    np.testing.assert_array_equal(res["pos_meas"], res["pos"])
+    assert np.std(res["vel_meas"] - res["vel"]) == pytest.approx(sigma, rel=0.15)
+
+
 def test_quantisation_and_saturation():
     plant = vcm_sampled_plant(P, "x")
     res = simulate(plant, pid_loop(kp=1e6, ki=0.0, kd=0.0), 0.02)
