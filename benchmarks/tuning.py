@@ -163,7 +163,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
                     note=f"Nelder-Mead gains verified: nominal {_fmt_ms(bv['settling_time_s'])}, "
                          f"p95 {_fmt_ms(bv['settling_time_p95_s'])}"),
                 Row("X cost ratio Nelder-Mead / CasADi", None, cr, "x", ">= 1", cr >= 1.0),
-                Row(f"X cost ratio on the {args.mc} verification plants (seen by neither)", None,
+                Row(f"X cost ratio on the {args.mc + 1} verification plants (not selected on)", None,
                     out["cost_ratio_heldout_baseline_over_casadi"], "x",
                     note=f"CasADi {out['casadi_cost_heldout'] * 1e3:.2f} ms, Nelder-Mead "
                          f"{out['baseline_cost_heldout'] * 1e3:.2f} ms"),

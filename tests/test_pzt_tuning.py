@@ -287,6 +287,11 @@ def test_scenarios_and_problem_validate():
         T.PztScenario({"mass": 1.1})
     with pytest.raises(StagectlInputError, match="max_overshoot=1.5"):
         T.PztTuningProblem(max_overshoot=1.5)
+    for kw, match in (({"active_passes": -1}, "active_passes=-1"),
+                      ({"mu_strategy": "adapt"}, "mu_strategy='adapt'"),
+                      ({"hessian": "bfgs"}, "hessian='bfgs'")):
+        with pytest.raises(StagectlInputError, match=match):
+            T.PztTuningProblem(**kw)
     with pytest.raises(StagectlInputError, match="scenarios=0"):
         T.pzt_scenarios(0)
     p, _ = load_pzt()                  # the limit held: the stage's unless the problem gives one

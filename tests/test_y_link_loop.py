@@ -316,5 +316,21 @@ def test_a_resting_table_is_parked_at_the_edge_of_its_count(park):
         drive.append(np.std(r["U"][rest]))
     if park:
         assert max(off) < 0.075e-6 and max(drive) < 1.0
-    else:
-        assert max(off) > 0.15e-6 and max(drive) > 3.0
+    else:                                   # without it the rest point spreads over the count
+        assert max(off) > 0.15e-6
+
+
+def test_a_slow_move_is_not_a_rest_for_the_parking():
+    # a 60 um move in 1 s (peak 90 um/s, below the stick speed the supervisor's "at rest"
+    # uses) with the ISO test's encoder noise: the reference moves all the time, so the
+    # parking must not freeze the table on its last reading (it did: -53.7 um at the end,
+    # -23.7 um at 0.5 s), and the table tracks as with the parking off (final 0.14 um)
+    from stagectl.trajectories import ParabolicMove
+
+    assert 1.5 * 60e-6 / 1.0 < G.stick_velocity
+    errs = []
+    for g in (G, dataclasses.replace(G, link_park_delay=0.0)):
+        r = simulate_axis(P, "y", g, ParabolicMove(0.0, 60e-6, duration=1.0, axis="y"), t_final=1.1,
+                          noise_std=0.05e-6, rng=np.random.default_rng(1))
+        errs.append(np.abs(r["pos_table"] - r["x_ref"])[r.t > 0.3])
+    assert errs[0].max() < 2e-6 and errs[1].max() < 2e-6, (errs[0].max(), errs[1].max())

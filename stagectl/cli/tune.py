@@ -447,8 +447,9 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
         casadi_cost = simulator_cost(sel, axis, g, problem)
         reach = next((t for t, c in bl["trace"] if c <= casadi_cost), None)
         if args.mc > 0:
-            # the same cost on the verification's perturbed plants, which neither
-            # optimiser saw (the peer's many looks at the selection plants can fit where
+            # the same cost on the verification's plants, which the optimisers did not
+            # select on (but the nominal, and one random draw of the same seed stream, are
+            # also tuning plants; the peer's many looks at the selection plants can fit where
             # the encoder's counts fall on them; the CasADi tuner's few cannot)
             from ..tuning.scenarios import monte_carlo_scenarios
 

@@ -396,6 +396,15 @@ class PztTuningProblem:
         if e is not None and not (math.isfinite(e) and e >= 0):
             raise StagectlInputError(f"integral_error_limit={e} must be a finite number >= 0 "
                                      "(0: none) or None (the stage's)")
+        if not (isinstance(self.active_passes, (int, np.integer)) and self.active_passes >= 0):
+            raise StagectlInputError(f"active_passes={self.active_passes} must be a whole "
+                                     "number >= 0")
+        if self.mu_strategy not in ("monotone", "adaptive"):
+            raise StagectlInputError(f"mu_strategy={self.mu_strategy!r} must be 'monotone' or "
+                                     "'adaptive'")
+        if self.hessian not in ("limited-memory", "exact"):
+            raise StagectlInputError(f"hessian={self.hessian!r} must be 'limited-memory' or "
+                                     "'exact'")
         m = self.active_margin
         if m is not None and not (math.isfinite(m) and 0 < m <= 1):
             raise StagectlInputError(f"active_margin={m} must be in (0, 1] or None (all ticks)")

@@ -93,6 +93,8 @@ _PARK_TRAVEL_FRICTION = 3.0
 _PARK_TRAVEL_COUNTS = 8.0
 _PARK_WINDOW = 16.0
 _PARK_OUT = 2.5
+_PARK_LEAVE_COUNTS = 3.0
+_PARK_REF_SHIFT = 0.5
 
 SIGNALS = ["i_ref", "U_c", "x_ref", "v_est", "d_hat"]
 
@@ -467,7 +469,10 @@ def _link_park(state, params, ref, x, Tp):
     same point on every approach from either side (a fixed offset from the target,
     half a count, not a spread over the count).
     While the parking is on, the loops see the reading held when it began (the
-    flicker at the edge is not motion).  It ends when the reference moves.
+    flicker at the edge is not motion).  It ends when the reference moves (faster than
+    the stick speed, or by more than ``_PARK_REF_SHIFT`` of a count ``e_db``: a slow
+    move is not a rest, and restarts the delay) or the table reads more than
+    ``_PARK_LEAVE_COUNTS`` counts from where the parking began.
 
     References
     ----------
@@ -477,18 +482,32 @@ def _link_park(state, params, ref, x, Tp):
     """
     if params[_P_LKPKT] <= 0.0:
         return
-    if abs(ref[6]) >= params[_P_LKVST]:
+    # moving: the reference faster than the stick speed; once parked, also a reference
+    # more than half a count from where the parking began (a slow move is not a rest) or
+    # a table pushed off it by more than a few counts
+    edb = params[_P_LKEDB]
+    if (abs(ref[6]) >= params[_P_LKVST]
+            or (state[_S_PKPH] != 0.0
+                and (abs(ref[0] - state[_S_PKX0]) > (1.0 + _PARK_REF_SHIFT) * edb
+                     or abs(x - state[_S_PKX0]) > _PARK_LEAVE_COUNTS * edb))):
         if state[_S_PKPH] != 0.0:
             # the coil loop takes over from the deflection the parking left
             state[_S_LKQ] = state[_S_PKXC] - state[_S_PKX0]
         state[_S_PKT] = 0.0
         state[_S_PKPH] = 0.0
         return
-    edb = params[_P_LKEDB]
     fs0 = params[_P_LKFS0]
     if state[_S_PKPH] == 0.0:
-        # settled: the table has read within a count of the target since the delay began
-        state[_S_PKT] = 0.0 if abs(ref[0] - x) > 3.0 * edb else state[_S_PKT] + Tp
+        # settled: the table has read within a count of the target, and the reference
+        # has stood within half a count of where it was, since the delay began (the
+        # reference then is kept in the coil command's slot, unused until parking)
+        if state[_S_PKT] == 0.0:
+            state[_S_PKXC] = ref[0]
+        if (abs(ref[0] - x) > 3.0 * edb
+                or abs(ref[0] - state[_S_PKXC]) > _PARK_REF_SHIFT * edb):
+            state[_S_PKT] = 0.0
+        else:
+            state[_S_PKT] += Tp
         if (state[_S_PKT] >= params[_P_LKPKT] and abs(ref[0] - x) <= edb
                 and state[_S_LKSTK] != 0.0):
             state[_S_PKPH] = 1.0
