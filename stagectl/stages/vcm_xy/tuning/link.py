@@ -437,6 +437,10 @@ class LinkTuner(CascadeTuner):
                     starts.append({"profile": tag + " (best IPOPT point)", "simulator_cost": so})
                     cands.append((so, xs, status, other))
         line = ("state_bandwidth", "link_table_damping", "link_coil_damping")
+        if self.stiffness_steps and cands and (self.select is None
+                                               or not all(k in free for k in line)):
+            self.progress("  simulator grid not run: it needs the selection plants and "
+                          f"{', '.join(line)} among the tuned parameters")
         if self.select is not None and self.stiffness_steps and cands and all(
                 k in free for k in line):
             # the simulator's grid: the table loop's stiffness at the same damping
@@ -458,7 +462,8 @@ class LinkTuner(CascadeTuner):
                            f"damping x{c_:g}")
                     self.progress(f"  {tag}: simulator cost {so * 1e3:.2f} ms")
                     starts.append({"profile": f"best candidate, {tag}", "simulator_cost": so})
-                    cands.append((so, xl, status, prof))
+                    cands.append((so, xl, f"{status}; kept a simulator grid point ({tag})",
+                                  prof))
         if not cands:
             binding = [b for e in starts for b in e.get("binding", [])]
             raise InfeasibleTuningError(
