@@ -68,12 +68,13 @@ _S_XHAT = 2 * N_STATE + 17
 # at this outer tick, ..., the position error when the table stuck, the supervisor's
 # arrived flag, its count of readings in the target count and the reading it holds; the
 # parking at rest: time the reference has rested, phase (0 off, 1 creeping, 2 parked),
-# coil position commanded and the reading held
+# coil position commanded, the reading held, its leaky count of next-count readings and
+# the reference when the rest began
 (_S_LKI, _S_FLPREV, _S_FLNOW, _S_LKVC, _S_LKIC, _S_LKIM, _S_LKFS, _S_LKSTK, _S_LKDH,
  _S_LKRAMP, _S_LKOUT, _S_LKQ, _S_LKLAST, _S_LKE0, _S_LKARR, _S_LKIN,
- _S_LKXH, _S_PKT, _S_PKPH, _S_PKXC, _S_PKX0, _S_PKN) = range(_S_XHAT + NO + 11,
-                                                            _S_XHAT + NO + 33)
-_NS = _S_XHAT + NO + 33
+ _S_LKXH, _S_PKT, _S_PKPH, _S_PKXC, _S_PKX0, _S_PKN, _S_PKR) = range(_S_XHAT + NO + 11,
+                                                                    _S_XHAT + NO + 34)
+_NS = _S_XHAT + NO + 34
 #: the link loop's settle-and-hold supervisor (with a slip band): consecutive readings in
 #: the target count that end a push, and out of it that end the hold
 _ARRIVE_READINGS = 3.0
@@ -119,11 +120,7 @@ def _observer_update(y, state, params):
     n = int(params[_P_ON])
     nm = int(params[_P_ONM])
     xh = state[_S_XHAT:_S_XHAT + n]
-    z0 = y[0]
-    if params[_P_LKON] != 0.0 and state[_S_LKARR] != 0.0:
-        z0 = state[_S_LKXH]                           # the link loop's held reading
-    if params[_P_LKON] != 0.0 and state[_S_PKPH] != 0.0:
-        z0 = state[_S_PKX0]                           # the parking's held reading
+    z0 = _link_reading(state, y[0]) if params[_P_LKON] != 0.0 else y[0]
     z1 = y[3]
     z2 = state[_S_XC]
     if state[_S_FIRST] != 0.0 or state[_S_NACC] == 0.0:
@@ -448,6 +445,24 @@ def _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp):
 
 @package_cached
 @njit
+def _link_reading(state, x):
+    """The table reading the link loop's loops and observer see: the one held when the
+    parking (:func:`_link_park`) began while it parks, the one held on arrival while the
+    settle-and-hold supervisor (:func:`_link_stiction`) holds, else the encoder's ``x``.
+
+    A reading out of the target count while either holds is the encoder's noise on a
+    table static friction holds, not motion (acted on, it chattered the drive by tens of
+    volts).
+    """
+    if state[_S_PKPH] != 0.0:
+        return state[_S_PKX0]
+    if state[_S_LKARR] != 0.0:
+        return state[_S_LKXH]
+    return x
+
+
+@package_cached
+@njit
 def _link_park(state, params, ref, x, Tp):
     """Parking of the Y link-force loop at rest; updates the parking's state.
 
@@ -499,12 +514,11 @@ def _link_park(state, params, ref, x, Tp):
     fs0 = params[_P_LKFS0]
     if state[_S_PKPH] == 0.0:
         # settled: the table has read within a count of the target, and the reference
-        # has stood within half a count of where it was, since the delay began (the
-        # reference then is kept in the coil command's slot, unused until parking)
+        # has stood within half a count of where it was, since the delay began
         if state[_S_PKT] == 0.0:
-            state[_S_PKXC] = ref[0]
+            state[_S_PKR] = ref[0]
         if (abs(ref[0] - x) > 3.0 * edb
-                or abs(ref[0] - state[_S_PKXC]) > _PARK_REF_SHIFT * edb):
+                or abs(ref[0] - state[_S_PKR]) > _PARK_REF_SHIFT * edb):
             state[_S_PKT] = 0.0
         else:
             state[_S_PKT] += Tp
@@ -558,16 +572,9 @@ def _link_law(state, params, ref, x, vc, dhat, vhat, Tp):
     vst = params[_P_LKVST]
     if vst > 0.0:
         dhat = _link_stiction(state, params, ref, e, dhat, vhat, vst, Tp)
-        if state[_S_LKARR] != 0.0:
-            # held: the loops see the reading of the target count (a reading out of it
-            # before the hold ends is the encoder's noise on a table static friction
-            # holds, not motion; acted on, it chattered the drive by tens of volts)
-            x = state[_S_LKXH]
-            e = ref[0] - x
     park = state[_S_PKPH] != 0.0
-    if park:
-        x = state[_S_PKX0]
-        e = ref[0] - x
+    x = _link_reading(state, x)
+    e = ref[0] - x
     f_req = (params[_P_LKM2] * ar + ref[8] + params[_P_LKMU] * vr - dhat
              + params[_P_LKKP] * e + params[_P_LKKD] * (vr - vhat)
              + params[_P_LKKI] * state[_S_LKI])
@@ -671,9 +678,7 @@ def _cascade_kernel(k, t, y, ref, state, params, u):
             state[_S_FLPREV] = state[_S_FLNOW]
             vcl = state[_S_LKVC] if params[_P_LKTF] > 0.0 else y[3]
             _link_park(state, params, ref, x, Tp)
-            xl = state[_S_LKXH] if state[_S_LKARR] != 0.0 else x     # held reading
-            if state[_S_PKPH] != 0.0:
-                xl = state[_S_PKX0]
+            xl = _link_reading(state, x)
             state[_S_FLNOW] = (params[_P_LKKEQ] * (state[_S_XC] - xl)
                                + params[_P_LKC2] * (vcl - state[ivh]))
         if params[_P_OON] != 0.0:
