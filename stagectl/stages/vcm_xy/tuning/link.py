@@ -437,12 +437,12 @@ class LinkTuner(CascadeTuner):
                     starts.append({"profile": tag + " (best IPOPT point)", "simulator_cost": so})
                     cands.append((so, xs, status, other))
         line = ("state_bandwidth", "link_table_damping", "link_coil_damping")
-        if self.stiffness_steps and cands and (self.select is None
-                                               or not all(k in free for k in line)):
+        grid = bool(self.stiffness_steps and cands)
+        if grid and (self.select is None or not all(k in free for k in line)):
+            grid = False
             self.progress("  simulator grid not run: it needs the selection plants and "
                           f"{', '.join(line)} among the tuned parameters")
-        if self.select is not None and self.stiffness_steps and cands and all(
-                k in free for k in line):
+        if grid:
             # the simulator's grid: the table loop's stiffness at the same damping
             # coefficient, by the coil loop's damping (the rollout has no stick short of
             # the target; module docstring)
