@@ -686,3 +686,34 @@ def test_cascade_rollout_gradient_is_the_finite_difference():
     # the reading error is in the rollout: without it the derivatives differ
     grad0 = np.asarray(cost(np.zeros((1, N)))(np.zeros(len(names)))[1]).ravel()
     assert np.max(np.abs(grad - grad0) / np.abs(grad)) > 0.5
+
+
+@pytest.mark.parametrize("s, c, clipped", [
+    (1.5, 1.0, ()),                                  # inside the bounds: on the line
+    (1.5, 1.2, ("link_coil_damping",)),              # coil damping past its upper bound
+    (4.0, 1.0, ("state_bandwidth", "link_table_damping")),   # both table fields out
+])
+def test_link_grid_point_keeps_the_damping_coefficient_or_says_it_clipped(s, c, clipped):
+    # the link tuner's simulator grid: frequency x s, damping ratio / s (the damping
+    # coefficient 2 zeta M w unchanged), coil damping x c; a point the bounds cut off
+    # that line is labelled with the clipped fields, not passed off as on the line
+    from stagectl.stages.vcm_xy.tuning.link import _grid_point
+
+    names = ["link_coil_bandwidth", "state_bandwidth", "link_table_damping",
+             "link_coil_damping"]
+    xs = np.log([2000.0, 200.0, 0.7, 0.5])
+    lbx = np.log([100.0, 50.0, 0.2, 0.1])
+    ubx = np.log([1e4, 600.0, 2.0, 0.55])
+    x, tag = _grid_point(xs, (1, 2, 3), s, c, lbx, ubx, names)
+    w, z, cd = np.exp(x[1:])
+    assert np.all(x >= lbx - 1e-15) and np.all(x <= ubx + 1e-15)
+    assert np.exp(x[0]) == pytest.approx(2000.0, rel=1e-15)
+    assert tag.startswith(f"table loop frequency x{s:g}, damping ratio /{s:g}, coil loop "
+                          f"damping x{c:g}")
+    if clipped:
+        assert tag.endswith("clipped to the bounds of " + ", ".join(clipped))
+    else:
+        assert "clipped" not in tag
+        assert w * z == pytest.approx(200.0 * 0.7, rel=1e-12)
+        assert w == pytest.approx(s * 200.0, rel=1e-12)
+        assert cd == pytest.approx(c * 0.5, rel=1e-12)

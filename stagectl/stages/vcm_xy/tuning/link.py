@@ -129,6 +129,27 @@ def table_observer_model(p, gains) -> ObserverModel:
                          use_velocity=False, friction_gain=1.0)
 
 
+def _grid_point(xs, idx, s, c, lbx, ubx, names):
+    """A point of the link tuner's simulator grid and its label.
+
+    From the log-scaled decision vector ``xs``, the table loop's frequency times ``s``
+    and its damping ratio over ``s`` (the same damping coefficient), the coil loop's
+    damping ratio times ``c`` (``idx``: the three entries), clipped to the bounds
+    ``lbx``, ``ubx``; the label says when the clip moved the point off that line, and
+    which of ``names`` it clipped.
+    """
+    jw, jz, jc = idx
+    xl = np.array(xs, dtype=float)
+    xl[jw] += math.log(s)
+    xl[jz] -= math.log(s)
+    xl[jc] += math.log(c)
+    xc = np.clip(xl, lbx, ubx)
+    tag = f"table loop frequency x{s:g}, damping ratio /{s:g}, coil loop damping x{c:g}"
+    if not np.array_equal(xc, xl):
+        tag += ", clipped to the bounds of " + ", ".join(names[j] for j in np.flatnonzero(xc != xl))
+    return xc, tag
+
+
 class LinkTuner(CascadeTuner):
     """Tune the Y link-force loop over a scenario set (see the module docstring).
 
@@ -452,14 +473,8 @@ class LinkTuner(CascadeTuner):
                 for s_ in (1.0,) + self.stiffness_steps:
                     if s_ == 1.0 and c_ == 1.0:
                         continue
-                    xl = np.array(xs, dtype=float)
-                    xl[jw] += math.log(s_)
-                    xl[jz] -= math.log(s_)
-                    xl[jc] += math.log(c_)
-                    xl = np.clip(xl, lbx, ubx)
+                    xl, tag = _grid_point(xs, (jw, jz, jc), s_, c_, lbx, ubx, free)
                     so = self.select(gains_of(xl, prof))
-                    tag = (f"table loop frequency x{s_:g}, damping ratio /{s_:g}, coil loop "
-                           f"damping x{c_:g}")
                     self.progress(f"  {tag}: simulator cost {so * 1e3:.2f} ms")
                     starts.append({"profile": f"best candidate, {tag}", "simulator_cost": so})
                     cands.append((so, xl, f"{status}; kept a simulator grid point ({tag})",
