@@ -717,3 +717,32 @@ def test_link_grid_point_keeps_the_damping_coefficient_or_says_it_clipped(s, c, 
         assert w * z == pytest.approx(200.0 * 0.7, rel=1e-12)
         assert w == pytest.approx(s * 200.0, rel=1e-12)
         assert cd == pytest.approx(c * 0.5, rel=1e-12)
+
+
+@pytest.mark.parametrize("design, loop, unit", [
+    ("link", "link", "1/s"),           # relative to the learnt break-away level (gains.py)
+    ("observer", "cascade", "N/s"),    # a force ramp [N/s]
+])
+def test_gains_file_writes_the_breakaway_rate_in_its_loop_unit(tmp_path, design, loop, unit):
+    # the break-away ramp is a force rate in the cascade and a rate relative to the
+    # learnt level in the link loop: the file says which, reads back the value, reads a
+    # link file that wrote the cascade's label (older files) and refuses another quantity
+    g = (CascadeGains.link_design(P, "y") if design == "link"
+         else dataclasses.replace(CascadeGains.observer_design(P, "x"), stiction="breakaway",
+                                  breakaway_rate=800.0))
+    f = write_gains_file(tmp_path / "g.toml", cascade_file(g, "vcm-y"))
+    text = f.read_text()
+    entry = text[text.index("[breakaway_rate]"):].split("\n\n")[0]
+    assert f'unit = "{unit}"' in entry
+    gf = read_gains_file(f)
+    assert gf.meta["position_loop"] == loop and gf.gains["breakaway_rate"] == g.breakaway_rate > 0
+    other = "N/s" if unit == "1/s" else "1/s"
+    (tmp_path / "o.toml").write_text(text.replace(entry, entry.replace(unit, other)))
+    if loop == "link":
+        assert read_gains_file(tmp_path / "o.toml").gains["breakaway_rate"] == g.breakaway_rate
+    else:
+        with pytest.raises(StagectlInputError, match="breakaway_rate.*not a N/s quantity"):
+            read_gains_file(tmp_path / "o.toml")
+    (tmp_path / "m.toml").write_text(text.replace(entry, entry.replace(unit, "m")))
+    with pytest.raises(StagectlInputError, match=f"breakaway_rate.*'m' is not a {unit} quantity"):
+        read_gains_file(tmp_path / "m.toml")

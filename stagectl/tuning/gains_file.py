@@ -84,6 +84,12 @@ class GainsFormat:
     build : callable, optional
         ``build(gains_file)`` -> the structure's gains object
         (:meth:`GainsFile.gains_object`).
+    unit_of : callable, optional
+        ``unit_of(key, text) -> str``: the unit of an entry whose unit depends on the
+        text fields ``text`` (a mapping), e.g. a rate relative to a learnt level in
+        one loop structure and a force rate in another; ``units`` when None.  A file
+        that wrote ``units[key]`` for such an entry is still read (the value is the
+        same number; files before the unit depended on the structure wrote that).
     """
 
     units: Mapping[str, str]
@@ -91,6 +97,19 @@ class GainsFormat:
     text: tuple = ()
     text_defaults: Mapping[str, str] = field(default_factory=dict)
     build: Callable[["GainsFile"], Any] | None = None
+    unit_of: Callable[[str, Mapping[str, str]], str] | None = None
+
+    def unit(self, key: str, text: Mapping[str, str]) -> str:
+        """Unit of entry ``key`` of a file with the text fields ``text``.
+
+        Parameters
+        ----------
+        key : str
+            The entry.
+        text : mapping of str to str
+            The file's text fields.
+        """
+        return self.units[key] if self.unit_of is None else self.unit_of(key, text)
 
 
 def _pid_build(gf: "GainsFile"):
@@ -274,9 +293,10 @@ def write_gains_file(path: str | Path, gf: GainsFile, *, source: str = "stagectl
             meta[k] = gf.gains[k]
     lines = [f"# stagectl gains file: {gf.controller} controller of stage {gf.stage}", ""]
     lines += _table("meta", meta) + _table("tuning", gf.tuning) + _table("verified", gf.verified)
-    for k, unit in fmt.units.items():
+    for k in fmt.units:
         if k not in gf.gains:
             continue
+        unit = fmt.unit(k, meta)
         lines += [f"[{k}]", f"value = {float(gf.gains[k])!r}", f"unit = {json.dumps(unit)}",
                   f"source = {json.dumps(source)}", ""]
     return write_atomic(path, "\n".join(lines))
@@ -338,13 +358,15 @@ def read_gains_file(path: str | Path, *, stage: str | None = None,
         raise StagectlInputError(f"gains file {path} holds a {ctrl} controller for {stg}; this "
                                  f"command runs the {' or '.join(allowed)} controller")
     gains = {}
-    for k, unit in fmt.units.items():
+    text = {k: meta.get(k, fmt.text_defaults.get(k)) for k in fmt.text}
+    for k, listed in fmt.units.items():
         e = model.entries.get(k)
         if e is None and k in fmt.optional:
             continue
         if e is None:
             raise ModelFileError(path, k, "missing")
-        if to_si(1.0, e.unit)[1] != to_si(1.0, unit)[1]:
+        unit = fmt.unit(k, text)
+        if to_si(1.0, e.unit)[1] != to_si(1.0, unit)[1] and e.unit != listed:
             raise ModelFileError(path, k, f"unit '{e.unit}' is not a {unit} quantity")
         if not math.isfinite(e.si_value):
             raise ModelFileError(path, k, f"value {e.value} is not finite")

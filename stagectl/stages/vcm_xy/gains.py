@@ -775,6 +775,14 @@ def cascade_gains(gf: GainsFile):
 
 
 #: the cascade's gains-file format, registered as ``"cascade"``
+def _cascade_unit(key: str, text) -> str:
+    # the link loop's break-away ramp is relative to its learnt break-away level
+    if key == "breakaway_rate" and text.get("position_loop") == "link":
+        return "1/s"
+    return CASCADE_UNITS[key]
+
+
 CASCADE_FORMAT = GainsFormat(CASCADE_UNITS, optional=CASCADE_OPTIONAL, text=CASCADE_TEXT,
-                             text_defaults={"velocity_feedback": "encoder"}, build=cascade_gains)
+                             text_defaults={"velocity_feedback": "encoder"}, build=cascade_gains,
+                             unit_of=_cascade_unit)
 register_gains_format("cascade", CASCADE_FORMAT)
