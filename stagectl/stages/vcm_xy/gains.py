@@ -255,7 +255,9 @@ class CascadeGains:
         ``position_loop = "link"``: once the reference has rested this long, a table
         reading the target count is parked at the edge of its count nearest the target
         (the coil moved in its own coordinate until the table reads the next count) [s]
-        (0: off; :meth:`link_design`: ``design.link_park_delay_y``).
+        (0: off; :meth:`link_design`: ``design.link_park_delay_y``).  It needs the
+        stick logic's rest detection: with ``stiction = "none"`` (no stick speed) it
+        never engages.
     """
 
     Ka: float
