@@ -43,7 +43,7 @@ class HysteresisClipWarning(UserWarning):
 # ----------------------------------------------------------------------------- kernels
 
 @package_cached
-@njit(inline="always")
+@njit
 def everett_interp(E, u0, h, n, a, b):
     """Everett value Y(a, b), a >= b, on a uniform mesh (thesis eq 7-8).
 
@@ -123,7 +123,7 @@ def staircase_update(stack, d, x):
 
 
 @package_cached
-@njit(inline="always")
+@njit
 def _store_extremum(stack, psum, d, E, u0, h, n):
     """After a reversal kept at depth ``d + 1``: fix the Everett partial sum of term ``d``."""
     if d & 1:
@@ -144,7 +144,7 @@ def _advance(x, stack, psum, d, E, u0, h, n):
 
 
 @package_cached
-@njit(inline="always")
+@njit
 def _output(stack, psum, d, E, u0, h, n):
     """Output above the offset for the memory ``stack[0..d]`` (eq 7-5 / 7-6)."""
     if d == 0:
