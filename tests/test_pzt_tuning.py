@@ -151,17 +151,18 @@ def test_pid_alone_problem_rolls_out_the_pid_without_feedforward():
 def small_problem(**kw):
     base = dict(frequency=0.5, hi=12e-6, step_duration=0.4, step_time=0.05, settle_time=0.15,
                 starts=((1.0, 1.0, 1.0, 1.0), (0.3, 0.3, 0.3, 1.0)), rounds=2, max_iter=4,
-                jit=False)
+                jit=False, minimax_iter=4)
     base.update(kw)
     return T.PztTuningProblem(**base)
 
 
 def test_tuner_improves_on_its_start_and_reports_the_surrogate():
-    """From a poor start (every gain x0.3), an IPOPT round lowers the rolled-out cost;
+    """From a poor start (every gain x0.3), an IPOPT round (``solver="ipopt"``) lowers the
+    rolled-out cost;
     the figures of the result are those of the kept gains."""
     p, _ = load_pzt()
     pr = small_problem(starts=((0.3, 0.3, 0.3, 1.0),), max_overshoot=0.9, settle_band=0.9,
-                       max_iter=4, rounds=1, pid_only=None)
+                       max_iter=4, rounds=1, pid_only=None, solver="ipopt")
     tu = T.PztPidTuner(p, compensator(), pr, T.pzt_scenarios(1))
     solver, diag, gfun = tu.build()
     start = tu._assess(diag, gfun, np.array([0.3, 0.3, 0.3, 1.0]))
@@ -264,13 +265,15 @@ def test_simulator_cost_scores_the_pid_alone_limit():
                                       seed=3) == 4.0
 
 
+@pytest.mark.parametrize("solver", ["minimax", "ipopt"])
 @pytest.mark.parametrize("kw, binding", [
     (dict(settle_band=1e-4, settle_time=0.01), "step settling"),
     (dict(pid_only=0.01, max_overshoot=0.9, settle_band=0.9), "PID-only tracking error"),
 ])
-def test_infeasible_constraints_name_the_binding_one(kw, binding):
+def test_infeasible_constraints_name_the_binding_one(kw, binding, solver):
     p, _ = load_pzt()
-    pr = small_problem(rounds=1, max_iter=2, starts=((1.0, 1.0, 1.0, 1.0),), **kw)
+    pr = small_problem(rounds=1, max_iter=2, starts=((1.0, 1.0, 1.0, 1.0),), minimax_iter=2,
+                       solver=solver, **kw)
     with pytest.raises(StagectlInputError, match=f"binding: .*{binding}"):
         T.PztPidTuner(p, compensator(), pr, T.pzt_scenarios(1)).tune()
 
@@ -289,7 +292,10 @@ def test_scenarios_and_problem_validate():
         T.PztTuningProblem(max_overshoot=1.5)
     for kw, match in (({"active_passes": -1}, "active_passes=-1"),
                       ({"mu_strategy": "adapt"}, "mu_strategy='adapt'"),
-                      ({"hessian": "bfgs"}, "hessian='bfgs'")):
+                      ({"hessian": "bfgs"}, "hessian='bfgs'"),
+                      ({"solver": "slp"}, "solver='slp'"),
+                      ({"minimax_iter": 0}, "minimax_iter=0"),
+                      ({"minimax_starts": ((1.0, 1.0, 0.0, 1.0),)}, "minimax_starts")):
         with pytest.raises(StagectlInputError, match=match):
             T.PztTuningProblem(**kw)
     with pytest.raises(StagectlInputError, match="scenarios=0"):
@@ -403,7 +409,7 @@ def test_tune_cli_writes_gains_that_pzt_track_reproduces(monkeypatch, tmp_path, 
     monkeypatch.setattr(T, "PztTuningProblem", functools.partial(
         T.PztTuningProblem, frequency=0.5, hi=12e-6, step_duration=0.4, step_time=0.05,
         settle_time=0.15, settle_band=0.9, starts=((1.0, 1.0, 1.0, 1.0),), rounds=1,
-        max_iter=2, jit=False, pid_only=None))
+        max_iter=2, jit=False, pid_only=None, minimax_iter=2))
     monkeypatch.setattr(T, "derivative_free_pzt",
                         functools.partial(T.derivative_free_pzt, max_evaluations=3))
     out_file = tmp_path / "g.toml"
@@ -558,3 +564,99 @@ def test_sensitivity_rollout_is_casadis_forward_mode_and_the_nlps_jacobian():
         d[k] = 1e-6
         fd = (np.asarray(gfun(xv + d)) - np.asarray(gfun(xv - d))).ravel()[rows] / 2e-6
         assert np.abs(fd - J[rows, k]).max() < 1e-3 * np.abs(J[rows, k]).max()
+
+
+def _minimax_case(**kw):
+    """A small tuner set up for the minimax solver, its PID-alone limit the start's."""
+    p, _ = load_pzt()
+    pr = small_problem(step_noise_draws=4, noise_seed=5, **kw)
+    tu = T.PztPidTuner(p, compensator(), pr, T.pzt_scenarios(2, seed=3),
+                       flexure=load_flexure()[0])
+    tu._numeric_setup()
+    tu._pid_limit = tu._figures(tu._roll(np.ones(4))[0])["pid_only_max_error_pct"]
+    return p, pr, tu
+
+
+def test_minimax_rollout_is_the_simulator_cost_and_its_jacobian_the_finite_difference():
+    """The minimax solver's rollouts (blocks of ticks, numbers only): at gains off the
+    start, their penalised cost on every tick is simulator_cost's (with the PID-alone
+    limit the simulator poses from the start gains), and their Jacobian is a central
+    difference of the positions."""
+    p, pr, tu = _minimax_case(max_overshoot=0.002, settle_band=0.9)
+    x = np.array([1.1, 0.9, 1.05, 0.95])
+    y, J, _ = tu._roll(x, sensitivities=True)
+    np.testing.assert_array_equal(y, tu._roll(x)[0])
+    g = T.PztGains(*(x * tu._scale), pr.held_integral_error_limit(p))
+    lim = T.simulator_pid_only_limit(p, tu.model, pr, T.PztGains.from_params(p), seed=5,
+                                     flexure=tu.fp)
+    assert lim == pytest.approx(tu._pid_limit, rel=1e-9)
+    cost, parts = T.simulator_cost(p, tu.model, g, pr, tu.scenarios, seed=5, flexure=tu.fp,
+                                   pid_only_limit=lim)
+    assert parts["step_overshoot_bound_pct"] > 0.2 + 0.01      # the penalty counts
+    assert tu._merit(y) == pytest.approx(cost, rel=1e-9)
+    for k in range(4):
+        h = np.zeros(4)
+        h[k] = 1e-6
+        fd = (tu._roll(x + h)[0] - tu._roll(x - h)[0]) / 2e-6
+        assert np.abs(fd - J[:, k]).max() < 1e-3 * np.abs(J[:, k]).max()
+
+
+@pytest.mark.parametrize("z", [0.0, 2.0])
+def test_minimax_step_poses_every_tick_and_the_overshoot_bound(z):
+    """The linear program of a minimax step (constraint generation over the ticks, cutting
+    planes for the overshoot bound's standard deviation) against the same linearised
+    cost evaluated on every tick at its step: the max of the linearised errors over all
+    ticks, the linearised RMS, the overshoot bound of the linearised draws' peaks, the
+    late error and the PID alone's max error, each excess x 100.  With the limit on each
+    draw (z = 0) the two are equal: no tick above the bounds the program posed.  With
+    the spread (z = 2) the program is never below it; above it by at most what a draw
+    under the mean (a negative weight of its peak in the bound) gains from a tick other
+    than its peak, where the program takes the peak tick's line."""
+    p, pr, tu = _minimax_case(max_overshoot=0.002, overshoot_noise_z=z)
+    x = np.ones(4)
+    y, J, _ = tu._roll(x, sensitivities=True)
+    phi, m = tu._merit(y, J)
+    K = len(m["steps"])
+
+    def linearised(d):
+        e = m["e"] + m["A"] @ d
+        o = np.array([np.max(v + A @ d) for v, A in m["steps"]])
+        late = np.max(np.abs(m["late"] + m["Alate"] @ d))
+        ep = np.max(np.abs(m["ep"] + m["Ap"] @ d))
+        gain = sum(np.max(v + A @ d) - (v + A @ d)[np.argmax(v)] for v, A in m["steps"])
+        return (np.max(np.abs(e)) + pr.rms_weight * (m["rms"] + m["drms"] @ d)
+                + 100 * (max(tu._overshoot_of(o) - 100 * pr.max_overshoot, 0)
+                         + max(late - 100 * pr.settle_band, 0)
+                         + max(ep - tu._pid_limit, 0))), 100 * z / np.sqrt(K - 1) * gain
+
+    for box in (1e-3, 0.1):
+        d, pred = tu._lp_step(m, -box * x, box * x)
+        assert np.all(np.abs(d) <= box * x + 1e-12)
+        assert pred < phi                                 # the step lowers the model
+        value, slack = linearised(d)
+        if z == 0:
+            assert pred == pytest.approx(value, rel=1e-9, abs=1e-9)
+        else:
+            assert value - 1e-6 <= pred <= value + slack + 1e-6
+    # the overshoot bound is over its limit at the start: the program has to pose it
+    assert tu._overshoot_of(np.array([v.max() for v, _ in m["steps"]])) > 0.2
+
+
+def test_minimax_tuner_lowers_the_cost_and_reports_simulator_figures():
+    """The minimax solver from a start whose overshoot bound is over its limit ends
+    feasible, at a lower penalised cost than the start's, and the result's surrogate
+    figures are the simulator's at the problem's noise seed."""
+    p, pr, tu = _minimax_case(max_overshoot=0.02, settle_band=0.9, minimax_iter=10,
+                              minimax_starts=((1.0, 1.0, 1.0, 1.0),))
+    start = tu._figures(tu._roll(np.ones(4))[0])
+    assert start["step_overshoot_bound_pct"] > 2.0 + 1.0          # the start is infeasible
+    res = tu.tune()
+    assert res.starts[0]["source"] == "minimax" and 1 <= res.iterations <= 10
+    assert res.cost < tu._merit(tu._roll(np.ones(4))[0])
+    _, parts = T.simulator_cost(p, tu.model, res.gains, pr, tu.scenarios, seed=5,
+                                flexure=tu.fp)
+    np.testing.assert_allclose(res.surrogate["max_error_pct"], parts["max_error_pct"],
+                               rtol=1e-9)
+    assert res.surrogate["step_overshoot_bound_pct"] == pytest.approx(
+        parts["step_overshoot_bound_pct"], rel=1e-9)
+    assert res.surrogate["step_overshoot_bound_pct"] <= 2.0 + 1e-4

@@ -206,8 +206,11 @@ def tune_pzt(args: argparse.Namespace) -> int:
     if getattr(args, "no_feedforward", False):
         # the PID alone with the plain integrator, as the model file's [tracking_pid]
         # (held at the stage's 0.3 um limit it integrates at most ki * 0.3 um and tracks
-        # worse); the PID + feed-forward holds the stage's limit
-        kw.update(feedforward=False, starts=T.PID_ALONE_STARTS, integral_error_limit=0.0)
+        # worse); the PID + feed-forward holds the stage's limit.  The PID alone needs an
+        # integral up to 16 times the model file's: the grid of starts and IPOPT's rounds
+        # (the minimax solver starts next to the model file's gains)
+        kw.update(feedforward=False, starts=T.PID_ALONE_STARTS, integral_error_limit=0.0,
+                  solver="ipopt")
     if getattr(args, "settle", None) is not None:
         kw["settle_time"] = args.settle
     # the rolled-out loop draws the sensor noise the simulator cost draws with --seed
@@ -216,7 +219,8 @@ def tune_pzt(args: argparse.Namespace) -> int:
     tuner = T.PztPidTuner(p, model, problem, scen, progress=emit)
     res = tuner.tune()
     tuning_s, tuning_cpu = time.perf_counter() - t0, _cpu_s() - c0
-    emit(f"tuned in {tuning_s:.1f} s ({res.iterations} IPOPT iterations); verifying on the "
+    steps = "minimax steps" if problem.solver == "minimax" else "IPOPT iterations"
+    emit(f"tuned in {tuning_s:.1f} s ({res.iterations} {steps}); verifying on the "
          "full simulator")
     g = res.gains
     ver = T.verify_pzt_gains(p, model, g, problem, n_mc=n_mc, ranges=ranges, seed=args.seed,
@@ -277,7 +281,10 @@ def tune_pzt(args: argparse.Namespace) -> int:
                           "PZT flexure stage PID alone (no feed-forward), tuned for the "
                           "0.04 Hz sinusoid"),
                 "model": str(mf.path), "model_sha256": file_sha256(mf.path),
-                "solver": "casadi/ipopt (trust-region rounds)", "solver_status": res.solver_status}
+                "solver": ("casadi + linear programs (exact-tick minimax, trust region)"
+                           if problem.solver == "minimax" else
+                           "casadi/ipopt (trust-region rounds)"),
+                "solver_status": res.solver_status}
         tuning = {"objective": "worst max + RMS tracking error of the sinusoid",
                   "structure": problem.kind,
                   "frequency_hz": problem.frequency, "range_m": problem.hi - problem.lo,

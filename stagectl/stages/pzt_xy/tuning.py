@@ -33,13 +33,21 @@ worse than the start gains.  The max and the RMS are posed as epigraphs
 compensator stays the one identified on the nominal stage: on the other scenarios it
 faces a true actuator it was not identified on.
 
-The step response is very sensitive to the gains (a 10 % change of ``kp`` moves the
-position by a few percent of the step), so a linearisation holds only nearby: a grid
-of starts is scored on the rolled-out loop, and IPOPT refines the best one in
-trust-region rounds (a box around the current gains, grown after a round that lowers
-the cost with every constraint met, shrunk otherwise; a round is kept only then).
+The default solver (``solver="minimax"``) minimises this exactly, on every tick: the
+penalised cost (the max and RMS errors plus ``100 *`` each constraint's excess, the
+figure :func:`simulator_cost` measures) by trust-region sequential linear programming
+on the four gains [3]_, each step a linear program whose max-over-ticks rows are
+generated as the step's linearisation needs them, the overshoot bound's standard
+deviation by cutting planes [4]_, a rejected step corrected once for the curvature it
+showed; from a few starts, the least result kept.  The step response is very sensitive
+to the gains (a 10 % change of ``kp`` moves the position by a few percent of the step),
+so a linearisation holds only nearby.  ``solver="ipopt"``: a grid of starts is scored
+on the rolled-out loop, and IPOPT refines the best one in trust-region rounds (a box
+around the current gains, grown after a round that lowers the cost with every
+constraint met, shrunk otherwise; a round is kept only then), the max-error
+constraints on every ``decimate``-th tick.
 
-IPOPT's constraint Jacobian comes from a sensitivity rollout (the tick carries the
+The Jacobian (IPOPT's constraints', the linear programs') comes from a sensitivity rollout (the tick carries the
 derivatives of the loop state to the four gains, ``S+ = (dx+/dx) S + dx+/dg``): the
 derivative CasADi's forward mode forms through the rollout, without building that
 graph (seconds for the sinusoid's 25 000 ticks).
@@ -60,6 +68,10 @@ References
 .. [2] A. Waechter, L. T. Biegler, "On the implementation of an interior-point filter
    line-search algorithm for large-scale nonlinear programming", Math. Programming
    106(1), 25-57, 2006.
+.. [3] R. Fletcher, "Practical Methods of Optimization", 2nd ed., Wiley, 1987, chapter 14
+   (exact penalty functions, trust regions, second-order correction).
+.. [4] J. E. Kelley, "The cutting-plane method for solving convex programs", J. SIAM
+   8(4), 703-712, 1960.
 """
 
 from __future__ import annotations
@@ -337,6 +349,19 @@ class PztTuningProblem:
         With ``active_margin``: when a round's result fails a constraint on every tick,
         the round is solved again this many times more, from its start, with the ticks
         near their bounds at that result added.
+    solver : str
+        ``"minimax"``: trust-region sequential linear programming on the exact-tick
+        penalised cost from each of ``minimax_starts`` (``starts``, ``n_starts``,
+        ``rescore_starts``, ``rounds``, ``max_iter``, ``decimate``, ``backoff`` and the
+        IPOPT options unused); ``"ipopt"``: the grid and IPOPT's trust-region rounds.
+    minimax_starts : tuple of tuple
+        Starts of the minimax solver, factors on the start gains ``(kp, ki, kd, tf)``
+        [1], the least result kept.  Default: the start gains with ``kp`` and ``kd``
+        lowered by the first box.  The cost has several local minima; on three noise
+        seeds (2014, 20141, 7) this start ended 4-7 % lower than the start gains
+        themselves, which stop in the minimum next to them.
+    minimax_iter : int
+        Most steps of the minimax solver per start.
     """
 
     frequency: float = 0.04
@@ -373,6 +398,9 @@ class PztTuningProblem:
     active_margin: float | None = None
     mu_strategy: str = "monotone"
     active_passes: int = 1
+    solver: str = "minimax"
+    minimax_starts: tuple = ((0.85, 1.0, 0.85, 1.0),)
+    minimax_iter: int = 40
 
     def __post_init__(self):
         for name in ("frequency", "step_height", "step_time", "step_duration",
@@ -402,6 +430,14 @@ class PztTuningProblem:
         if self.mu_strategy not in ("monotone", "adaptive"):
             raise StagectlInputError(f"mu_strategy={self.mu_strategy!r} must be 'monotone' or "
                                      "'adaptive'")
+        if self.solver not in ("minimax", "ipopt"):
+            raise StagectlInputError(f"solver={self.solver!r} must be 'minimax' or 'ipopt'")
+        if not (isinstance(self.minimax_iter, (int, np.integer)) and self.minimax_iter >= 1):
+            raise StagectlInputError(f"minimax_iter={self.minimax_iter} must be a whole "
+                                     "number >= 1")
+        if not self.minimax_starts or any(len(s) != 4 or not all(v > 0 for v in s)
+                                          for s in self.minimax_starts):
+            raise StagectlInputError("minimax_starts: one or more (kp, ki, kd, tf) factors > 0")
         if self.hessian not in ("limited-memory", "exact"):
             raise StagectlInputError(f"hessian={self.hessian!r} must be 'limited-memory' or "
                                      "'exact'")
@@ -465,6 +501,7 @@ class PztTuningProblem:
         d["starts"] = [list(s) for s in self.starts]
         d["bounds"] = [list(b) for b in self.bounds]
         d["backoff"] = list(self.backoff)
+        d["minimax_starts"] = [list(s) for s in self.minimax_starts]
         return d
 
 
@@ -483,9 +520,9 @@ class PztTuningResult:
         largest error after the settling time (% of the step), peak voltage (V) of the
         rolled-out loop.
     solver_status : str
-        IPOPT's return status of the kept start.
+        IPOPT's return status of the kept start (the minimax solver: why it stopped).
     iterations : int
-        IPOPT iterations over all starts.
+        IPOPT iterations (the minimax solver: its steps) over all starts.
     starts : list of dict
         Every start's gains, status and cost.
     seconds : float
@@ -785,6 +822,14 @@ def _rollouts_callback():
 
 _Rollouts = None
 
+#: ticks per block of the minimax solver's rollouts (a block per CasADi call)
+_NUMERIC_BLOCK = 500
+#: the minimax solver stops when its trust region is below this relative half-width [1]
+_MIN_BOX = 1e-3
+#: weight of a constraint's excess in the simulator cost and the minimax solver's
+#: penalised cost [1 per % of range, per %]
+_PENALTY = 100.0
+
 
 class PztPidTuner:
     """Tune the PZT PID (with the inverse feed-forward) over plant scenarios.
@@ -1051,6 +1096,8 @@ class PztPidTuner:
         self.progress(f"pzt-xy {pr.label}: building the rolled-out loop ({len(self.scenarios)} "
                       f"scenarios, {pr.sine_duration:g} s sinusoid + {pr.step_duration:g} s "
                       "step)")
+        if pr.solver == "minimax":
+            return self._tune_minimax(start, t0)
         solver, diag, gfun = self.build()
         S = len(self.scenarios)
         g_start = (start or PztGains.from_params(self.p)).as_array()
@@ -1148,6 +1195,12 @@ class PztPidTuner:
                     if rho < 1.01:
                         break
             runs.append(cur)
+        return self._result(runs, iters, t0)
+
+    def _result(self, runs: list, iters: int, t0: float) -> PztTuningResult:
+        """The result of the starts' ``runs`` (:meth:`_judge` dicts with ``start``,
+        ``rounds``, ``status``): the feasible one of least cost."""
+        pr = self.problem
         ok = [r for r in runs if r["feasible"]]
         if not ok:
             bind = sorted({b for r in runs for b in r["binding"]})
@@ -1167,8 +1220,12 @@ class PztPidTuner:
         """Surrogate figures, cost, feasibility and binding constraints at scaled gains,
         on every tick (the figures of :meth:`_surrogate`, not the constraints of one
         round's ticks; ``gfun`` is not used)."""
+        return self._judge(x, self._surrogate(diag, x * self._scale))
+
+    def _judge(self, x, s: dict) -> dict:
+        """Cost, feasibility and binding constraints of the surrogate figures ``s`` at
+        the scaled gains ``x``."""
         pr = self.problem
-        s = self._surrogate(diag, x * self._scale)
         lim = getattr(self, "_pid_limit", math.inf)
         # each constraint's largest value as the NLP poses it, and its bound
         checks = {"step overshoot": (s["step_overshoot_bound_pct"] if pr.overshoot_noise_z > 0
@@ -1212,6 +1269,327 @@ class PztPidTuner:
         band = pr.settle_band * H
         return {"sine": sine, "pid": pid,
                 "late": [late[np.abs(v[late] - H) >= (1.0 - m) * band] for v in ys]}
+
+
+    # ----------------------------------------------------------- exact-tick minimax
+
+    def _numeric_setup(self):
+        """The rolled-out runs as numbers for the minimax path (:meth:`_roll`): the
+        sinusoid on every scenario, the step on its noise draws, the PID alone on the
+        nominal sinusoid, each as ``(initial loop state, scenario numbers, padded inputs,
+        ticks)``, and the tick and its sensitivity tick rolled out in blocks."""
+        import casadi as ca
+
+        pr = self.problem
+        ts, rs, us, ns_, tt, rt, ut, nt_ = self._sequences()
+        g0 = PztGains.from_params(self.p).as_array()
+        self._scale = np.where(g0 > 0, g0, 1.0)
+        ms = [_scenario_matrices(*sc.apply(self.p, self.fp), self.dt) for sc in self.scenarios]
+        ns, npl, nc = ms[0]["As"].shape[0], ms[0]["r"].size, ms[0]["ca"].size
+        e_lim = pid_error_limit(pr.held_integral_error_limit(self.p))
+        f, nx = _tick_function(ns, npl, nc, self.dt, self.u_limits, jit=pr.jit,
+                               integral_error_limit=e_lim, jit_derivatives=False)
+        fs, _ = _tick_function(ns, npl, nc, self.dt, self.u_limits, jit=pr.jit,
+                               integral_error_limit=e_lim, sensitivities=True)
+        B = _NUMERIC_BLOCK
+
+        def block(tick, name):
+            # B ticks, returning the last state and the outputs of every tick
+            acc = tick.mapaccum(name, B)
+            z, u = ca.MX.sym("z", tick.sparsity_in(0)), ca.MX.sym("u", 3, B)
+            zb, out = acc(z, u)
+            return ca.Function(name, [z, u], [zb[:, -1], out])
+
+        self._blocks = (block(f, "pzt_block"), block(fs, "pzt_block_sens"), B, nx)
+        N, Nt = ts.size, tt.size
+        pad = lambda rows, n: _padded(np.vstack(rows), -(-n // B) * B)  # noqa: E731
+        runs = [(_initial_state(m, nx), _theta(m), pad([rs, us, nk], N), N)
+                for m, nk in zip(ms, ns_)]
+        m0 = ms[0]
+        runs += [(_initial_state(m0, nx), _theta(m0), pad([rt, ut, nk], Nt), Nt) for nk in nt_]
+        runs.append((_initial_state(m0, nx), _theta(m0), pad([rs, 0 * us, ns_[0]], N), N))
+        self._runs = runs
+        self._rs, self._span = rs, pr.hi - pr.lo
+        self._N, self._Nt, self._S, self._K = N, Nt, len(ms), len(nt_)
+        self._late = np.flatnonzero(tt >= pr.step_time + pr.settle_time - 1e-12)
+
+    def _roll(self, x, sensitivities: bool = False):
+        """Every run's positions [m] at the scaled gains ``x`` (and, with
+        ``sensitivities``, their Jacobian to ``x``, one row per tick) and the sinusoids'
+        largest commanded voltage [V]."""
+        blk, blk_s, B, nx = self._blocks
+        f = blk_s if sensitivities else blk
+        g = np.asarray(x, dtype=float) * self._scale
+        ys, js, umax = [], [], -np.inf
+        for j, (x0, th, inp, n) in enumerate(self._runs):
+            z = np.concatenate([x0, g, th] + ([np.zeros(4 * nx)] if sensitivities else []))
+            outs = []
+            for i in range(inp.shape[1] // B):
+                z, o = f(z, inp[:, i * B:(i + 1) * B])
+                outs.append(o.full())
+            o = np.hstack(outs)[:, :n]
+            ys.append(o[0])
+            if j < self._S:
+                umax = max(umax, float(np.max(o[1])))
+            if sensitivities:
+                js.append(o[3:15:3].T * self._scale)     # d y / d x (x = gains / scale)
+        return np.concatenate(ys), (np.vstack(js) if sensitivities else None), umax
+
+    def _split(self, y):
+        """Positions of :meth:`_roll` as the sinusoids' errors [% of range], the step
+        draws' positions [m] and the PID alone's error [% of range]."""
+        N, Nt, S, K = self._N, self._Nt, self._S, self._K
+        c = 100.0 / self._span
+        e = [c * (y[j * N:(j + 1) * N] - self._rs) for j in range(S)]
+        steps = [y[S * N + k * Nt:S * N + (k + 1) * Nt] for k in range(K)]
+        return e, steps, c * (y[S * N + K * Nt:] - self._rs)
+
+    def _overshoot_of(self, o):
+        """The overshoot bound of draws' overshoots ``o`` [%] (:func:`overshoot_bound`)."""
+        z = self.problem.overshoot_noise_z
+        if z == 0 or o.size == 1:
+            return float(o.max())
+        return float(o.mean() + z * math.sqrt(float(np.var(o, ddof=1)) + 1e-12))
+
+    def _figures(self, y, umax=0.0) -> dict:
+        """The surrogate figures (:class:`PztTuningResult`) of the positions ``y``, on
+        every tick."""
+        H = self.problem.step_height
+        e, steps, ep = self._split(y)
+        mx = [float(np.max(np.abs(v))) for v in e]
+        rms = [math.sqrt(float(np.mean(v ** 2))) for v in e]
+        o = np.array([100.0 * (float(np.max(v)) / H - 1.0) for v in steps])
+        late = np.concatenate([v[self._late] for v in steps])
+        return {"max_error_pct": mx, "rms_error_pct": rms, "worst_max_error_pct": max(mx),
+                "mean_rms_error_pct": float(np.mean(rms)), "peak_voltage_V": float(umax),
+                "step_overshoot_pct": float(o.max()),
+                "step_overshoot_bound_pct": self._overshoot_of(o),
+                "step_late_error_pct": 100.0 * float(np.max(np.abs(late - H))) / H,
+                "pid_only_max_error_pct": float(np.max(np.abs(ep)))}
+
+    def _merit(self, y, J=None):
+        """The penalised cost of the positions ``y``: worst max error + weighted mean RMS
+        error + ``100 *`` each constraint's excess (overshoot bound [%], late error [% of
+        the step] beyond the settling band, PID alone's max error beyond its limit), all
+        on every tick, :func:`simulator_cost`'s figure where the constraints hold.  With
+        the Jacobian ``J``: also the pieces of its linearisation (:meth:`_lp_step`)."""
+        pr = self.problem
+        H = pr.step_height
+        s = self._figures(y)
+        lim = self._pid_limit
+        ex = (max(s["step_overshoot_bound_pct"] - 100.0 * pr.max_overshoot, 0.0)
+              + max(s["step_late_error_pct"] - 100.0 * pr.settle_band, 0.0)
+              + (max(s["pid_only_max_error_pct"] - lim, 0.0) if math.isfinite(lim) else 0.0))
+        phi = s["worst_max_error_pct"] + pr.rms_weight * s["mean_rms_error_pct"] + _PENALTY * ex
+        if J is None:
+            return phi
+        N, Nt, S, K = self._N, self._Nt, self._S, self._K
+        c = 100.0 / self._span
+        e, steps, ep = self._split(y)
+        A = [c * J[j * N:(j + 1) * N] for j in range(S)]
+        Js = [J[S * N + k * Nt:S * N + (k + 1) * Nt] for k in range(K)]
+        drms = sum(v @ a / (N * r) for v, a, r in zip(e, A, s["rms_error_pct"])) / S
+        late = self._late
+        return phi, {"e": np.concatenate(e), "A": np.vstack(A),
+                     "rms": s["mean_rms_error_pct"], "drms": drms,
+                     "steps": [(100.0 * (v / H - 1.0), 100.0 * Jk / H)
+                               for v, Jk in zip(steps, Js)],
+                     "late": 100.0 * (np.concatenate([v[late] for v in steps]) - H) / H,
+                     "Alate": 100.0 * np.vstack([Jk[late] for Jk in Js]) / H,
+                     "ep": ep, "Ap": c * J[S * N + K * Nt:]}
+
+    def _lp_step(self, m, lo, hi):
+        """The step ``d`` of the linearised penalised cost (:meth:`_merit`) in the box
+        ``lo <= d <= hi``, and its predicted cost.
+
+        A linear program over ``[d, t, s_os, s_late, s_pid, m_1..m_K]``: ``t`` the worst
+        max error, the ``s`` the constraints' excesses, ``m_k`` the overshoot of step draw
+        ``k``.  Every max over ticks is posed by constraint generation: the ticks near
+        the current worst first, then, until the step's linearisation puts none above its
+        bound, those it does; ticks that cannot reach the least the block's worst can
+        fall to in the box are never candidates.  The overshoot bound (mean + ``z`` sample
+        standard deviations of the draws) is convex in the draws' overshoots, the
+        standard deviation being a max of linear functions, ``max_u u.(o - mean(o)) /
+        sqrt(K - 1)`` over unit ``u``: its cuts are generated the same way (Kelley's
+        cutting planes), with ``o_k`` the draw's ``m_k`` where the cut's weight is >= 0
+        and its peak tick's linearisation (an upper bound there) where it is < 0.
+        """
+        import scipy.optimize
+
+        pr = self.problem
+        K = len(m["steps"])
+        nv = 8 + K
+        r = np.maximum(np.abs(lo), np.abs(hi))
+        lim = self._pid_limit
+        # (values, Jacobian rows, bound or None (the column is the max itself), column, signs)
+        blocks = [(m["e"], m["A"], None, 4, (1.0, -1.0)),
+                  (m["late"], m["Alate"], 100.0 * pr.settle_band, 6, (1.0, -1.0))]
+        if math.isfinite(lim):
+            blocks.append((m["ep"], m["Ap"], lim, 7, (1.0, -1.0)))
+        blocks += [(v, A, None, 8 + k, (1.0,)) for k, (v, A) in enumerate(m["steps"])]
+        cand = []
+        for v, A, bound, col, signs in blocks:
+            reach = np.abs(A) @ r
+            size = np.abs(v) if len(signs) == 2 else v
+            worst = float(np.max(size))
+            floor = float(np.max(size - reach))
+            if bound is not None:
+                floor = max(floor, bound)
+            for sgn in signs:
+                k = np.flatnonzero(sgn * v + reach >= floor)
+                first = (sgn * v[k] >= worst - 0.02 * abs(worst) if bound is None
+                         else sgn * v[k] >= 0.5 * bound)
+                cand.append([v, A, bound, col, sgn, k, k[first]])
+        cobj = np.zeros(nv)
+        cobj[:4] = pr.rms_weight * m["drms"]
+        cobj[4] = 1.0
+        cobj[5:8] = _PENALTY
+        z_os, lim_os = pr.overshoot_noise_z, 100.0 * pr.max_overshoot
+        peak = [int(np.argmax(v)) for v, _ in m["steps"]]
+
+        def cut_rows(o):
+            if z_os == 0 or K == 1:                  # the largest draw: each o_k <= limit
+                weights = list(np.eye(K))
+            else:
+                dev = o - o.mean()
+                u = dev / max(float(np.linalg.norm(dev)), 1e-300)
+                weights = [1.0 / K + z_os * u / math.sqrt(K - 1)]
+            rows = []
+            for wk in weights:
+                G, b = np.zeros(nv), lim_os
+                for k, (v, A) in enumerate(m["steps"]):
+                    if wk[k] >= 0:
+                        G[8 + k] = wk[k]
+                    else:
+                        G[:4] += wk[k] * A[peak[k]]
+                        b -= wk[k] * v[peak[k]]
+                G[5] = -1.0
+                rows.append((G, b))
+            return rows
+
+        cuts = cut_rows(np.array([v[i] for (v, _), i in zip(m["steps"], peak)]))
+        bounds = ([(lo[i], hi[i]) for i in range(4)] + [(None, None)] + [(0, None)] * 3
+                  + [(None, None)] * K)
+        for _ in range(100):
+            Gs, bs = [np.vstack([g for g, _ in cuts])], [np.array([b for _, b in cuts])]
+            for v, A, bound, col, sgn, k, act in cand:
+                G = np.zeros((act.size, nv))
+                G[:, :4] = sgn * A[act]
+                G[:, col] = -1.0
+                Gs.append(G)
+                bs.append((0.0 if bound is None else bound) - sgn * v[act])
+            res = scipy.optimize.linprog(cobj, A_ub=np.vstack(Gs), b_ub=np.concatenate(bs),
+                                         bounds=bounds, method="highs")
+            if res.status != 0:
+                raise RuntimeError(f"PZT minimax step: linprog: {res.message}")
+            z = res.x
+            more = False
+            for q in cand:
+                v, A, bound, col, sgn, k, act = q
+                val = sgn * (v[k] + A[k] @ z[:4]) - z[col] - (0.0 if bound is None else bound)
+                out = (val > 1e-9) & ~np.isin(k, act)
+                if out.any():                       # the most violated rows join
+                    q[6] = np.union1d(act, k[out][np.argsort(-val[out])[:2000]])
+                    more = True
+            o_lin = np.array([float(np.max(v + A @ z[:4])) for v, A in m["steps"]])
+            if self._overshoot_of(o_lin) - z[5] > lim_os + 1e-6:
+                cuts += cut_rows(o_lin)
+                more = True
+            if not more:
+                break
+        return z[:4], float(res.fun + pr.rms_weight * m["rms"])
+
+    def _minimax(self, x0, lb, ub, t0, label=""):
+        """Trust-region sequential linear programming on the penalised cost
+        (:meth:`_merit`) from the scaled gains ``x0`` inside ``lb..ub``.
+
+        Each step is :meth:`_lp_step` in a box of relative half-width ``delta`` (first
+        ``trust_region - 1``); a step is taken when the cost falls by more than a tenth
+        of the predicted fall, and ``delta`` is doubled after a good step to its edge,
+        halved after a poor one.  A rejected step is corrected once (second-order
+        correction [3]_): the linearisation shifted by the curvature the trial showed,
+        solved again in the same box.  Ends when the predicted fall is below ``1e-6`` of
+        the cost, ``delta`` below 0.1 % or after ``minimax_iter`` steps.
+
+        Returns
+        -------
+        (x, phi, steps, status)
+        """
+        pr = self.problem
+        x = np.asarray(x0, dtype=float).copy()
+        y, J, _ = self._roll(x, sensitivities=True)
+        phi, m = self._merit(y, J)
+        delta = pr.trust_region - 1.0
+        it, status = 0, f"{pr.minimax_iter} steps"
+        for it in range(1, int(pr.minimax_iter) + 1):
+            lo = np.maximum(lb - x, -delta * x)
+            hi = np.minimum(ub - x, delta * x)
+            d, pred = self._lp_step(m, lo, hi)
+            red = phi - pred
+            if red <= 1e-6 * max(phi, 1.0):
+                status = "converged (predicted decrease below 1e-6)"
+                break
+            yt = self._roll(x + d)[0]
+            phit = self._merit(yt)
+            if phi - phit <= 0.1 * red:
+                # second-order correction: the positions' linearisation shifted by what
+                # the trial showed beyond it, the step solved again in the same box
+                _, mc = self._merit(yt - J @ d, J)
+                d2, _ = self._lp_step(mc, lo, hi)
+                y2 = self._roll(x + d2)[0]
+                phi2 = self._merit(y2)
+                if phi - phi2 > 0.1 * red:
+                    d, phit = d2, phi2
+            rho = (phi - phit) / red
+            step = float(np.max(np.abs(d) / x))
+            if rho > 0.1:
+                x = x + d
+                y, J, _ = self._roll(x, sensitivities=True)
+                phi, m = self._merit(y, J)
+                if rho > 0.75 and step > 0.9 * delta:
+                    delta = min(2.0 * delta, 0.5)
+            if rho < 0.25:
+                delta = 0.5 * min(delta, step)
+            if it % 5 == 0:
+                self.progress(f"  {label}step {it}: cost {phi:.4f}, box +-{100 * delta:.2g} % "
+                              f"({time.perf_counter() - t0:.1f} s)")
+            if delta < _MIN_BOX:
+                status = f"converged (trust region below {100 * _MIN_BOX:g} %)"
+                break
+        return x, phi, it, status
+
+    def _tune_minimax(self, start: PztGains | None, t0: float) -> PztTuningResult:
+        """:meth:`tune` with ``solver="minimax"``: :meth:`_minimax` from each of the
+        problem's ``minimax_starts``; the feasible result of least cost is kept."""
+        pr = self.problem
+        self._numeric_setup()
+        S = self._S
+        g_start = (start or PztGains.from_params(self.p)).as_array()
+        self._pid_limit = math.inf
+        if pr.feedforward and pr.pid_only == "start":
+            self._pid_limit = self._figures(self._roll(g_start / self._scale)[0])[
+                "pid_only_max_error_pct"]
+        elif pr.feedforward and pr.pid_only is not None:
+            self._pid_limit = float(pr.pid_only)
+        lb = np.array([b[0] for b in pr.bounds]) / self._scale
+        ub = np.array([b[1] for b in pr.bounds]) / self._scale
+        self.progress(f"  set up in {time.perf_counter() - t0:.1f} s ({S} scenarios); "
+                      f"exact-tick minimax from {len(pr.minimax_starts)} start(s)")
+        runs, steps = [], 0
+        for j, fac in enumerate(pr.minimax_starts):
+            x0 = np.clip(g_start * np.asarray(fac, dtype=float) / self._scale, lb, ub)
+            x, phi, it, status = self._minimax(x0, lb, ub, t0,
+                                               label=f"start {j + 1}/{len(pr.minimax_starts)}, ")
+            steps += it
+            y, _, umax = self._roll(x)
+            r = self._judge(x, self._figures(y, umax))
+            r.update(start=[float(v) for v in x0 * self._scale], source="minimax",
+                     status=status, steps=it, rounds=[])
+            self.progress(f"  start {j + 1}/{len(pr.minimax_starts)}: cost {r['cost']:.4f} "
+                          f"({'feasible' if r['feasible'] else 'infeasible'}) after {it} steps, "
+                          f"{status} ({time.perf_counter() - t0:.1f} s)")
+            runs.append(r)
+        return self._result(runs, steps, t0)
 
 
 # ----------------------------------------------------------------------------- simulator
@@ -1422,7 +1800,7 @@ def simulator_cost(p, model, gains: PztGains, problem: PztTuningProblem, scenari
                                 kind="pid")["max_error_pct_of_range"]
         pid_excess = max(pid_only - pid_only_limit, 0.0)
     cost = (max(mx) + problem.rms_weight * float(np.mean(rms))
-            + 100.0 * (os_excess + settle_excess + pid_excess))
+            + _PENALTY * (os_excess + settle_excess + pid_excess))
     return float(cost), {"max_error_pct": mx, "rms_error_pct": rms, "step": st,
                          "step_overshoot_pct_draws": [r["overshoot_pct"] for r in steps],
                          "step_overshoot_bound_pct": os_bound,
