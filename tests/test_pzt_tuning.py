@@ -660,3 +660,31 @@ def test_minimax_tuner_lowers_the_cost_and_reports_simulator_figures():
     assert res.surrogate["step_overshoot_bound_pct"] == pytest.approx(
         parts["step_overshoot_bound_pct"], rel=1e-9)
     assert res.surrogate["step_overshoot_bound_pct"] <= 2.0 + 1e-4
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")
+def test_compiled_external_is_the_function_and_is_compiled_once(tmp_path, monkeypatch):
+    """The disk-cached compile of the minimax solver's ticks: the library gives the
+    function's outputs, is written once per C source (a second call loads it), and
+    another function gets a library of its own."""
+    from stagectl.tuning.jit import compiled_external
+
+    monkeypatch.setenv("STAGECTL_KERNEL_CACHE", str(tmp_path / "k"))
+    p, _ = load_pzt()
+    m = T._scenario_matrices(p, load_flexure()[0], 1e-3)
+    dims = (m["As"].shape[0], m["r"].size, m["ca"].size, 1e-3, (0, p.control.voltage_limit))
+    f, _ = T._tick_function(*dims, integral_error_limit=0.3e-6, sensitivities=True)
+    lib = compiled_external(f)
+    rng = np.random.default_rng(4)
+    z, u = rng.random(f.size1_in(0)), rng.random(3)
+    for a, b in zip(f(z, u), lib(z, u)):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-14, atol=1e-20)
+    files = sorted((tmp_path / "k").rglob("*.so"))
+    assert len(files) == 1
+    stamp = files[0].stat().st_mtime_ns
+    compiled_external(f)                                       # loaded, not compiled
+    assert files[0].stat().st_mtime_ns == stamp
+    g, _ = T._tick_function(*dims, integral_error_limit=0.2e-6, sensitivities=True)
+    np.testing.assert_allclose(np.asarray(compiled_external(g)(z, u)[0]),
+                               np.asarray(g(z, u)[0]), rtol=1e-14, atol=1e-20)
+    assert len(list((tmp_path / "k").rglob("*.so"))) == 2

@@ -14,10 +14,13 @@ References
 
 from __future__ import annotations
 
+import hashlib
 import os
+import shutil
+import subprocess
 import tempfile
 
-__all__ = ["casadi_jit_options"]
+__all__ = ["casadi_jit_options", "compiled_external"]
 
 
 def casadi_jit_options(name: str, *, derivatives: bool = False) -> dict:
@@ -47,3 +50,60 @@ def casadi_jit_options(name: str, *, derivatives: bool = False) -> dict:
         der = {"jit": False}
     opts.update(der_options=der, forward_options=der, reverse_options=der)
     return opts
+
+
+#: flags of the disk-cached compiles (:func:`compiled_external`), as the JIT's
+_CACHED_FLAGS = ("-O1", "-shared", "-fPIC")
+
+
+def compiled_external(f, name: str | None = None):
+    """``f`` compiled with the system C compiler into a shared library kept on disk, keyed
+    on its generated C source (and the CasADi version and the flags), and loaded as
+    :func:`casadi.external`; the next process with the same function loads it without
+    compiling (CasADi's JIT compiles in every process).
+
+    The library goes to a ``casadi`` folder beside the numba kernel cache's source
+    versions (:func:`stagectl._numba_cache.kernel_dir`), written atomically; the key is
+    the exact C source, so it cannot go stale.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        An SX or MX function CasADi can generate C code for.
+    name : str, optional
+        Stem of the library's file name; default ``f.name()``.
+
+    Returns
+    -------
+    casadi.Function or None
+        None when there is no C compiler, the disk cache is off or unwritable, or the
+        compile fails (the caller compiles in memory, or runs ``f`` interpreted).
+    """
+    import casadi as ca
+
+    from .._numba_cache import kernel_dir
+
+    folder = kernel_dir()
+    cc = shutil.which("gcc")
+    if folder is None or cc is None:
+        return None
+    cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
+    cg.add(f)
+    source = cg.dump()
+    key = hashlib.sha256("\0".join([ca.__version__, " ".join(_CACHED_FLAGS), source])
+                         .encode()).hexdigest()[:24]
+    lib = folder.parent / "casadi" / f"{name or f.name()}-{key}.so"
+    if not lib.exists():
+        try:
+            lib.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+                c_file = os.path.join(tmp, "f.c")
+                with open(c_file, "w") as fh:
+                    fh.write(source)
+                out = os.path.join(tmp, "f.so")
+                subprocess.run([cc, *_CACHED_FLAGS, "-o", out, c_file], check=True,
+                               capture_output=True)
+                os.replace(out, lib)            # atomic: a reader sees all or nothing
+        except (OSError, subprocess.CalledProcessError):
+            return None
+    return ca.external(f.name(), str(lib))

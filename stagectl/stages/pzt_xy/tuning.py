@@ -1286,11 +1286,22 @@ class PztPidTuner:
         self._scale = np.where(g0 > 0, g0, 1.0)
         ms = [_scenario_matrices(*sc.apply(self.p, self.fp), self.dt) for sc in self.scenarios]
         ns, npl, nc = ms[0]["As"].shape[0], ms[0]["r"].size, ms[0]["ca"].size
+        from ...tuning.jit import compiled_external
+
         e_lim = pid_error_limit(pr.held_integral_error_limit(self.p))
-        f, nx = _tick_function(ns, npl, nc, self.dt, self.u_limits, jit=pr.jit,
-                               integral_error_limit=e_lim, jit_derivatives=False)
-        fs, _ = _tick_function(ns, npl, nc, self.dt, self.u_limits, jit=pr.jit,
-                               integral_error_limit=e_lim, sensitivities=True)
+
+        def tick(sens):
+            # compiled once into the disk cache (else by CasADi's JIT in this process)
+            args = (ns, npl, nc, self.dt, self.u_limits)
+            kw = dict(integral_error_limit=e_lim, jit_derivatives=False, sensitivities=sens)
+            fn, nx = _tick_function(*args, jit=False, **kw)
+            lib = compiled_external(fn) if pr.jit else None
+            if pr.jit and lib is None:
+                fn = _tick_function(*args, jit=True, **kw)[0]
+            return (fn if lib is None else lib), nx
+
+        f, nx = tick(False)
+        fs, _ = tick(True)
         B = _NUMERIC_BLOCK
 
         def block(tick, name):
