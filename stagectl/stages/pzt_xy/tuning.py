@@ -1519,7 +1519,7 @@ class PztPidTuner:
         of the predicted fall, and ``delta`` is doubled after a good step to its edge,
         halved after a poor one.  A rejected step is corrected once (second-order
         correction [3]_): the linearisation shifted by the curvature the trial showed,
-        solved again in the same box.  Ends when the predicted fall is below ``1e-6`` of
+        solved again in the same box.  Ends when the predicted fall is below 0.01 % of
         the cost, ``delta`` below 0.1 % or after ``minimax_iter`` steps.
 
         Returns
@@ -1537,8 +1537,8 @@ class PztPidTuner:
             hi = np.minimum(ub - x, delta * x)
             d, pred = self._lp_step(m, lo, hi)
             red = phi - pred
-            if red <= 1e-6 * max(phi, 1.0):
-                status = "converged (predicted decrease below 1e-6)"
+            if red <= 1e-4 * max(phi, 1.0):
+                status = "converged (predicted decrease below 0.01 %)"
                 break
             yt = self._roll(x + d)[0]
             phit = self._merit(yt)
