@@ -1,5 +1,5 @@
-"""PZT stage PID + feed-forward tuning: CasADi/IPOPT against a derivative-free peer, and the
-verified figures of the hand gains, the model file's gains and the tuned gains.
+"""PZT stage PID + feed-forward tuning: CasADi (exact-tick minimax) against a derivative-free
+peer, and the verified figures of the hand gains, the model file's gains and the tuned gains.
 
 The problem is ``stagectl tune --stage pzt-xy --controller pid --objective track``: the
 PID + inverse-Preisach feed-forward (the compensator identified in the run by the
@@ -18,7 +18,8 @@ cost scores that limit too).  Every
 figure is simulated in this run on the full simulator
 (sensor noise, amplifier rails, rate-dependent PI stack hysteresis, log creep); the
 sinusoid's max error is given for several noise seeds because it is a peak of a noisy
-signal.  The full run also tunes the PID alone (``--no-feedforward``: the thesis's
+signal.  The full run also tunes the PID alone (``--no-feedforward``, IPOPT's rounds from
+its grid of starts: the thesis's
 PID experiment, its own step within 1 % overshoot and settled within 0.35 s) and sets
 it beside the model file's ``[tracking_pid]`` gains and the ``[control]`` gains run
 alone.  The tuner and the peer run the model file's integrator input limit
