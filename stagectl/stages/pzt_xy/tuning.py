@@ -358,7 +358,7 @@ class PztTuningProblem:
         Starts of the minimax solver, factors on the start gains ``(kp, ki, kd, tf)``
         [1], the least result kept.  Default: the start gains with ``kp`` and ``kd``
         lowered by the first box.  The cost has several local minima; on three noise
-        seeds (2014, 20141, 7) this start ended 4-7 % lower than the start gains
+        seeds (2014, 20141, 7) this start ended 4.6-7.7 % lower than the start gains
         themselves, which stop in the minimum next to them.
     minimax_iter : int
         Most steps of the minimax solver per start.
