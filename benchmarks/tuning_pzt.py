@@ -156,9 +156,9 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
             f"hand gains up to {h['step_overshoot_pct_max_over_seeds']:.2f} %"),
         Row("tuned: 9.6 um step settling (2 %, after the step)", 0.125,
             "not settled" if t["step_settling_time_s"] is None
-            else t["step_settling_time_s"] - problem.step_time,
+            else t["step_settling_time_s"],
             "s", "< 0.125", t["step_settling_time_s"] is not None
-            and t["step_settling_time_s"] - problem.step_time < 0.125),
+            and t["step_settling_time_s"] < 0.125),
         Row("tuned gains, PID alone (no FF): sinusoid max error", 5.9,
             t["pid_only_max_error_pct_of_range"], "% of range", "<= hand gains",
             t["pid_only_max_error_pct_of_range"] <= h["pid_only_max_error_pct_of_range"] + 0.05,
@@ -202,7 +202,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
         ]
     if not ctx.quick:
         _pid_alone(ctx, p, model, seed, seeds, rows, values, figs)
-    return ExperimentResult("tuning_pzt", "PZT PID + feed-forward tuning (CasADi/IPOPT vs "
+    return ExperimentResult("tuning_pzt", "PZT PID + feed-forward tuning (CasADi minimax vs "
                             "Nelder-Mead), verified on the full simulator", rows, values,
                             notes="The thesis gives no PID gains; 'hand' are the earlier "
                                   "model-file gains, 'model file' the current ones.")

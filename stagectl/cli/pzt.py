@@ -316,7 +316,7 @@ def tune_pzt(args: argparse.Namespace) -> int:
     st = v["step_settling_time_s"]
     print(f"  verified 9.6 um step: overshoot {v['step_overshoot_pct']:.2f} % (model-file gains "
           f"{ver0['step_overshoot_pct']:.2f} %), settling "
-          + ("not settled" if st is None else f"{(st - problem.step_time) * 1e3:.0f} ms"))
+          + ("not settled" if st is None else f"{st * 1e3:.0f} ms"))
     if n_mc:
         print(f"  over {n_mc} perturbed plants: max error worst {v['mc_max_error_pct_worst']:.3f} %, "
               f"median {v['mc_max_error_pct_median']:.3f} %")
