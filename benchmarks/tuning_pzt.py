@@ -1,5 +1,5 @@
-"""PZT stage PID + feed-forward tuning: CasADi/IPOPT against a derivative-free peer, and the
-verified figures of the hand gains, the model file's gains and the tuned gains.
+"""PZT stage PID + feed-forward tuning: CasADi (exact-tick minimax) against a derivative-free
+peer, and the verified figures of the hand gains, the model file's gains and the tuned gains.
 
 The problem is ``stagectl tune --stage pzt-xy --controller pid --objective track``: the
 PID + inverse-Preisach feed-forward (the compensator identified in the run by the
@@ -18,7 +18,8 @@ cost scores that limit too).  Every
 figure is simulated in this run on the full simulator
 (sensor noise, amplifier rails, rate-dependent PI stack hysteresis, log creep); the
 sinusoid's max error is given for several noise seeds because it is a peak of a noisy
-signal.  The full run also tunes the PID alone (``--no-feedforward``: the thesis's
+signal.  The full run also tunes the PID alone (``--no-feedforward``, IPOPT's rounds from
+its grid of starts: the thesis's
 PID experiment, its own step within 1 % overshoot and settled within 0.35 s) and sets
 it beside the model file's ``[tracking_pid]`` gains and the ``[control]`` gains run
 alone.  The tuner and the peer run the model file's integrator input limit
@@ -69,7 +70,8 @@ def _pid_alone(ctx, p, model, seed, seeds, rows, values, figs):
     from stagectl.stages.pzt_xy import tuning as T
 
     problem = T.PztTuningProblem(feedforward=False, settle_time=0.35, starts=T.PID_ALONE_STARTS,
-                                 noise_seed=seed, integral_error_limit=0.0)   # as [tracking_pid]
+                                 noise_seed=seed, integral_error_limit=0.0,   # as [tracking_pid]
+                                 solver="ipopt")           # as tune --no-feedforward
     scen = T.pzt_scenarios(3, seed=seed)
     t0 = time.perf_counter()
     res = T.PztPidTuner(p, model, problem, scen, progress=ctx.progress).tune()
@@ -154,9 +156,9 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
             f"hand gains up to {h['step_overshoot_pct_max_over_seeds']:.2f} %"),
         Row("tuned: 9.6 um step settling (2 %, after the step)", 0.125,
             "not settled" if t["step_settling_time_s"] is None
-            else t["step_settling_time_s"] - problem.step_time,
+            else t["step_settling_time_s"],
             "s", "< 0.125", t["step_settling_time_s"] is not None
-            and t["step_settling_time_s"] - problem.step_time < 0.125),
+            and t["step_settling_time_s"] < 0.125),
         Row("tuned gains, PID alone (no FF): sinusoid max error", 5.9,
             t["pid_only_max_error_pct_of_range"], "% of range", "<= hand gains",
             t["pid_only_max_error_pct_of_range"] <= h["pid_only_max_error_pct_of_range"] + 0.05,
@@ -200,7 +202,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
         ]
     if not ctx.quick:
         _pid_alone(ctx, p, model, seed, seeds, rows, values, figs)
-    return ExperimentResult("tuning_pzt", "PZT PID + feed-forward tuning (CasADi/IPOPT vs "
+    return ExperimentResult("tuning_pzt", "PZT PID + feed-forward tuning (CasADi minimax vs "
                             "Nelder-Mead), verified on the full simulator", rows, values,
                             notes="The thesis gives no PID gains; 'hand' are the earlier "
                                   "model-file gains, 'model file' the current ones.")
