@@ -127,6 +127,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     t0, c0, k0 = time.perf_counter(), time.process_time(), _cpu_s()
     ctx.progress("pzt tuning: identifying the compensator (Fig 8.7 experiment)")
     model = identify_on_simulated_stage(p, np.random.default_rng(seed))[0].model_
+    ident_wall, ident_cpu = time.perf_counter() - t0, _cpu_s() - k0
     problem = T.PztTuningProblem(noise_seed=seed)       # the simulator cost's noise draws
     scen = T.pzt_scenarios(3, seed=seed)
     res = T.PztPidTuner(p, model, problem, scen, progress=ctx.progress).tune(
@@ -184,21 +185,28 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
         bl_cpu = _cpu_s() - k1
         casadi_cost, _ = T.simulator_cost(p, model, res.gains, problem, scen, seed=seed,
                                           pid_only_limit=bl["pid_only_limit"])
-        cr, tr = bl["cost"] / casadi_cost, bl["seconds"] / wall
-        values.update({"casadi_s": wall, "baseline_s": bl["seconds"], "casadi_cost": casadi_cost,
+        # the optimisers alone: the identified compensator both need is made once before
+        cas_wall, cas_cpu = wall - ident_wall, cpu_all - ident_cpu
+        cr, tr = bl["cost"] / casadi_cost, bl["seconds"] / cas_wall
+        crt = bl_cpu / max(cas_cpu, 1e-9)
+        values.update({"casadi_s": cas_wall, "baseline_s": bl["seconds"], "casadi_cost": casadi_cost,
                        "baseline_cost": bl["cost"], "baseline_evaluations": bl["evaluations"],
                        "baseline_gains": bl["gains"].to_dict(),
-                       "casadi_cpu_s": cpu_all, "baseline_cpu_s": bl_cpu,
-                       "cpu_ratio_baseline_over_casadi": bl_cpu / max(cpu_all, 1e-9),
+                       "casadi_cpu_s": cas_cpu, "baseline_cpu_s": bl_cpu,
+                       "identification_s": ident_wall, "identification_cpu_s": ident_cpu,
+                       "cpu_ratio_baseline_over_casadi": crt,
                        "pid_only_limit": bl["pid_only_limit"]})
         rows += [
             Row("simulator cost: CasADi / Nelder-Mead", None,
                 f"{casadi_cost:.4f} / {bl['cost']:.4f}", "", "", None,
                 f"Nelder-Mead: {bl['evaluations']} evaluations"),
             Row("cost ratio Nelder-Mead / CasADi", None, cr, "x", ">= 1", cr >= 1.0),
-            Row("time ratio Nelder-Mead / CasADi", None, tr, "x", ">= 5", tr >= 5.0,
-                f"CasADi {wall:.1f} s ({cpu_all:.1f} CPU s with the C compiler), Nelder-Mead "
-                f"{bl['seconds']:.1f} s ({bl_cpu:.1f} CPU s)"),
+            Row("time ratio Nelder-Mead / CasADi, wall", None, tr, "x", ">= 5", tr >= 5.0,
+                f"CasADi {cas_wall:.1f} s, Nelder-Mead {bl['seconds']:.1f} s (the "
+                f"identification both use, {ident_wall:.1f} s, in neither)"),
+            Row("time ratio Nelder-Mead / CasADi, CPU", None, crt, "x", ">= 5", crt >= 5.0,
+                f"CasADi {cas_cpu:.1f} CPU s with the C compiler, Nelder-Mead {bl_cpu:.1f} "
+                "CPU s (with its BLAS threads)"),
         ]
     if not ctx.quick:
         _pid_alone(ctx, p, model, seed, seeds, rows, values, figs)

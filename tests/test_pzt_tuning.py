@@ -423,6 +423,12 @@ def test_tune_cli_writes_gains_that_pzt_track_reproduces(monkeypatch, tmp_path, 
     assert {"settling_time_s", "overshoot_pct", "peak_voltage_V", "ms", "tuning_time_s",
             "solver_status", "casadi_s", "baseline_s", "casadi_cost", "baseline_cost"} <= set(out)
     assert out["scenarios"] == 2 and out["verified"]["monte_carlo_plants"] == 1
+    # the comparison times the optimisers alone: the identification both need is its own
+    assert 0 < out["identification_s"] < out["tuning_time_s"]
+    assert out["casadi_s"] == pytest.approx(out["tuning_time_s"] - out["identification_s"],
+                                            rel=1e-12)
+    assert out["time_ratio_baseline_over_casadi"] == pytest.approx(
+        out["baseline_s"] / out["casadi_s"], rel=1e-12)
     # the verified figures are checked against the constraints posed, and said
     over = out["overshoot_pct"] > 90.0
     assert over == any("overshoot" in v for v in out["constraints_violated"])

@@ -202,6 +202,7 @@ def tune_pzt(args: argparse.Namespace) -> int:
     emit("identifying the compensator's Preisach model on the simulated stage "
          "(thesis Fig 8.7 experiment)")
     model = identify_on_simulated_stage(p, np.random.default_rng(args.seed))[0].model_
+    ident_s, ident_cpu = time.perf_counter() - t0, _cpu_s() - c0
     kw = {} if args.max_iter == 12 else {"max_iter": args.max_iter}
     if getattr(args, "no_feedforward", False):
         # the PID alone with the plain integrator, as the model file's [tracking_pid]
@@ -251,6 +252,7 @@ def tune_pzt(args: argparse.Namespace) -> int:
            "settling_time_p95_note": "the Monte Carlo plants run the sinusoid only",
            "overshoot_pct": ver["step_overshoot_pct"], "peak_voltage_V": ver["peak_voltage_V"],
            "ms": ms, "tuning_time_s": tuning_s, "tuning_cpu_s": tuning_cpu,
+           "identification_s": ident_s, "identification_cpu_s": ident_cpu,
            "solver_status": res.solver_status,
            "iterations": res.iterations, "surrogate_cost": res.cost,
            "binding_constraints": res.binding, "constraints_violated": violated,
@@ -267,13 +269,16 @@ def tune_pzt(args: argparse.Namespace) -> int:
         bl_cpu = _cpu_s() - c1
         casadi_cost, _ = T.simulator_cost(p, model, g, problem, scen, seed=args.seed,
                                           pid_only_limit=bl["pid_only_limit"])
-        out.update({"casadi_s": tuning_s, "baseline_s": bl["seconds"],
+        # the two optimisers' own times: the identified compensator both need is made
+        # once before either (identification_s), so neither side counts it
+        cas_s, cas_cpu = tuning_s - ident_s, tuning_cpu - ident_cpu
+        out.update({"casadi_s": cas_s, "baseline_s": bl["seconds"],
                     "casadi_cost": casadi_cost, "baseline_cost": bl["cost"],
                     "baseline_evaluations": bl["evaluations"],
                     "baseline_gains": bl["gains"].to_dict(),
-                    "casadi_cpu_s": tuning_cpu, "baseline_cpu_s": bl_cpu,
-                    "cpu_ratio_baseline_over_casadi": bl_cpu / max(tuning_cpu, 1e-9),
-                    "time_ratio_baseline_over_casadi": bl["seconds"] / tuning_s,
+                    "casadi_cpu_s": cas_cpu, "baseline_cpu_s": bl_cpu,
+                    "cpu_ratio_baseline_over_casadi": bl_cpu / max(cas_cpu, 1e-9),
+                    "time_ratio_baseline_over_casadi": bl["seconds"] / cas_s,
                     "cost_ratio_baseline_over_casadi": bl["cost"] / casadi_cost})
     if args.out:
         meta = {"title": ("PZT flexure stage PID + inverse-Preisach feed-forward, tuned for "
