@@ -154,6 +154,11 @@ def c_reference(plant, loop, nt: int, reps: int, ctx) -> dict | None:
     W = Cv @ Bf
     lo, hi = plant.input_limits["u_cmd"]
     loop.reset()
+    # the C file reads the PID's parameter and state arrays in their layout: a layout it
+    # does not know would misread them (sizes as in speed_sim_ref.c)
+    if (loop.pid.params.size, loop.pid.state.size) != (12, 6):
+        raise RuntimeError(f"speed_sim_ref.c reads 12 PID parameters and 6 states; the PID "
+                           f"has {loop.pid.params.size} and {loop.pid.state.size}: update it")
     n, nf, ny = Ad.shape[0], len(fin), C.shape[0]
     with tempfile.TemporaryDirectory(prefix="stagectl-cref-") as d:
         exe, fin_, fout = (os.path.join(d, f) for f in ("ref", "in.bin", "out.bin"))

@@ -5,7 +5,7 @@
  *
  * Sizes are compile-time constants: -DN=states -DNF=friction elements -DNY=outputs
  * -DIMEAS=measured output.  Usage: ref IN OUT.  IN holds float64: nt, nsub, reps, 0, Ad,
- * Bu, Bf, C, Cv, W, fr, PID params (11), PID state (6), quantum, u_lo, u_hi, reference.
+ * Bu, Bf, C, Cv, W, fr, PID params (12), PID state (6), quantum, u_lo, u_hi, reference.
  * OUT: best wall and best thread-CPU time of reps runs [s], then y (nt x NY), ym, u,
  * x (nt x N). */
 #include <math.h>
@@ -16,7 +16,7 @@
 #define V_STICK 1e-9
 
 static double Ad[N][N], Bu[N], Bf[N][NF], C[NY][N], Cv[NF][N], W[NF][NF], fr[NF][3];
-static double P[11], S0[6], quant, ulo, uhi, r;
+static double P[12], S0[6], quant, ulo, uhi, r;
 
 static double stribeck(double v, double Fc, double Fst, double vs)
 {
@@ -68,7 +68,10 @@ static double pid_step(double *s, double r, double y)
     double u = p + s[0] + d;
     double us = u > P[6] ? u : P[6];
     us = us < P[7] ? us : P[7];
-    double di = h * P[1] * (r - y);
+    double e = r - y, ei = P[11];      /* the integrator's input, clipped to +-ei */
+    e = e > -ei ? e : -ei;
+    e = e < ei ? e : ei;
+    double di = h * P[1] * e;
     if (P[8] == 1.0) {
         if ((u > P[7] && di > 0.0) || (u < P[6] && di < 0.0)) di = 0.0;
     } else if (P[8] == 2.0) {
@@ -133,7 +136,7 @@ int main(int argc, char **argv)
     int nt = (int)hdr[0], nsub = (int)hdr[1], reps = (int)hdr[2];
     rd(fp, &Ad[0][0], N * N); rd(fp, Bu, N); rd(fp, &Bf[0][0], N * NF); rd(fp, &C[0][0], NY * N);
     rd(fp, &Cv[0][0], NF * N); rd(fp, &W[0][0], NF * NF); rd(fp, &fr[0][0], NF * 3);
-    rd(fp, P, 11); rd(fp, S0, 6); rd(fp, &quant, 1); rd(fp, &ulo, 1); rd(fp, &uhi, 1); rd(fp, &r, 1);
+    rd(fp, P, 12); rd(fp, S0, 6); rd(fp, &quant, 1); rd(fp, &ulo, 1); rd(fp, &uhi, 1); rd(fp, &r, 1);
     fclose(fp);
     double *oy = malloc(sizeof(double) * nt * NY), *oym = malloc(sizeof(double) * nt);
     double *ou = malloc(sizeof(double) * nt), *ox = malloc(sizeof(double) * nt * N);

@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+from pathlib import Path
 
 import control as ct
 import numpy as np
@@ -246,3 +247,31 @@ def test_vcm_breakaway_voltage(factor, moves):
     plant = vcm_sampled_plant(P, "x", drive=False, quantize=False)
     res = simulate(plant, ConstantVoltage(factor * u_break), 0.05)
     assert (np.max(np.abs(res["pos_table"])) > 1e-7) == moves
+
+
+def test_the_benchmarks_c_reference_is_the_compiled_loop_bit_for_bit():
+    # benchmarks/speed_sim.py times the simulator against a plain C loop of the same
+    # maths (speed_sim_ref.c); its speed ratio means something only if the C loop
+    # computes the same run: position, drive and states equal to the last bit (a PID
+    # parameter layout the C file misread once gave a 66 mm difference on the 2 mm step)
+    import importlib.util
+    import shutil
+
+    if shutil.which("gcc") is None and shutil.which("cc") is None:
+        pytest.skip("no C compiler")
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "speed_sim.py"
+    spec = importlib.util.spec_from_file_location("speed_sim_bench", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+
+    class Ctx:
+        progress = staticmethod(lambda msg: None)
+
+    plant = vcm_sampled_plant(P, "x")
+    res = simulate(plant, bench.make_loop(), 0.03, substeps=bench.SUBSTEPS)
+    cref = bench.c_reference(plant, bench.make_loop(), res.t.size, 1, Ctx())
+    assert cref is not None
+    assert np.array_equal(cref["pos"], res["pos_table"])
+    assert np.array_equal(cref["u"], res["u_cmd"])
+    assert np.array_equal(cref["x"], np.column_stack([res.states[k] for k in plant.state_names]))
+    assert np.max(np.abs(res["pos_table"])) > 1e-4          # the step has moved the table
