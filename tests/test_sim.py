@@ -275,3 +275,24 @@ def test_the_benchmarks_c_reference_is_the_compiled_loop_bit_for_bit():
     assert np.array_equal(cref["u"], res["u_cmd"])
     assert np.array_equal(cref["x"], np.column_stack([res.states[k] for k in plant.state_names]))
     assert np.max(np.abs(res["pos_table"])) > 1e-4          # the step has moved the table
+
+
+def test_to_pandas_without_pandas_says_what_to_install(monkeypatch):
+    # pandas is optional (not a dependency): without it the error says so, not a bare
+    # ModuleNotFoundError from inside the library
+    import builtins
+
+    real = builtins.__import__
+
+    def no_pandas(name, *a, **k):
+        if name == "pandas" or name.startswith("pandas."):
+            raise ModuleNotFoundError("No module named 'pandas'")
+        return real(name, *a, **k)
+
+    plant = vcm_sampled_plant(P, "x")
+    res = simulate(plant, PIDController(DiscretePID(1e4, 5e4, 30.0, dt=TC, tf=2e-4, u_min=-48,
+                                                    u_max=48), measure="pos_table",
+                                        drive="u_cmd", reference=2e-3), 0.002, substeps=4)
+    monkeypatch.setattr(builtins, "__import__", no_pandas)
+    with pytest.raises(ImportError, match=r"to_pandas\(\) needs pandas.*pip install pandas"):
+        res.to_pandas()

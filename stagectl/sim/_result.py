@@ -117,7 +117,11 @@ class SimulationResult:
         """A ``pandas.DataFrame`` indexed by time (single runs; needs pandas)."""
         if self.batch:
             raise ValueError("to_pandas() takes a single run; index the batch first with run(i)")
-        import pandas as pd  # optional dependency
+        try:
+            import pandas as pd  # optional dependency
+        except ImportError:
+            raise ImportError("SimulationResult.to_pandas() needs pandas, which stagectl does "
+                              "not install: pip install pandas (or use to_csv())") from None
 
         return pd.DataFrame(self._all(), index=pd.Index(self.t, name="t"))
 
