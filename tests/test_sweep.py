@@ -303,6 +303,13 @@ def test_cli_run_and_summary(tmp_path, capsys):
     assert s["metrics"]["frequency_hz"]["max"] == f["max"]
     assert (tmp_path / "plots" / "map_frequency_hz.png").is_file()
     assert (tmp_path / "plots" / "histograms.png").is_file()
+    # the text table says over how many samples each metric's percentiles are (resumed:
+    # the folder's samples, none computed again)
+    assert main(["sweep", "run", str(path), "--out", str(tmp_path / "o")]) == 0
+    text = capsys.readouterr().out
+    assert "(0 this run)" in text and "of samples" in text.splitlines()[1]
+    row = next(r for r in text.splitlines() if r.split()[0] == "frequency_hz")
+    assert row.split()[-1] == str(f["n"]) == "20"
     # another study into the same folder is refused
     path.write_text(GRID_STUDY.replace("num = 5", "num = 6"))
     assert main(["sweep", "run", str(path), "--out", str(tmp_path / "o")]) == 2

@@ -68,9 +68,12 @@ def run(args: argparse.Namespace) -> int:
     print(f"study {study.name} ({study.kind}): {res.samples} samples, {res.completed} completed "
           f"({res.computed} this run), {res.failed} failed, {res.elapsed_s:.1f} s "
           f"on {res.backend} x{res.workers}")
-    print(f"  {'metric':32s} {'p50':>12s} {'p95':>12s} {'max':>12s}")
+    # percentiles over the samples with a value (a step that never settled has no
+    # settling time): the last column says how many
+    print(f"  {'metric':32s} {'p50':>12s} {'p95':>12s} {'max':>12s} {'of samples':>11s}")
     for name, st in res.metrics.items():
-        print(f"  {name:32s} {_fmt(st['p50']):>12s} {_fmt(st['p95']):>12s} {_fmt(st['max']):>12s}")
+        print(f"  {name:32s} {_fmt(st['p50']):>12s} {_fmt(st['p95']):>12s} {_fmt(st['max']):>12s} "
+              f"{st['n']:>11d}")
     print(f"  results: {args.out}")
     return 0
 
