@@ -410,3 +410,15 @@ collect = ["settling_time_s", "overshoot_pct", "steady_state_error_m"]
             m.steady_state_error_m, rel=1e-9, abs=1e-15)
         assert t.column("overshoot_pct")[i].as_py() == pytest.approx(m.overshoot_pct,
                                                                       rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("name, match", [
+    ("my_study.toml", r"study file 'my_study.toml' does not exist \(nor is it a bundled study"),
+    ("nosuch", r"no bundled study 'nosuch' \(have: .*vcm_x_step"),
+    ("sub/my_study.toml", r"study file 'sub/my_study.toml' does not exist$"),
+])
+def test_a_missing_study_file_is_named_as_missing(name, match, monkeypatch, tmp_path):
+    # a file name that is not there is a missing file, a bare name a bundled study
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(StagectlInputError, match=match):
+        load_study(name)

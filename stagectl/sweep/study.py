@@ -235,8 +235,15 @@ def load_study(path: str | Path) -> Study:
     """
     p = Path(path)
     if not p.is_file():
-        if p.suffix in ("", ".toml") and p.parent == Path("."):
+        if p.suffix == "" and p.parent == Path("."):
             p = bundled_study_path(p.name)
+        elif p.suffix == ".toml" and p.parent == Path("."):
+            try:
+                p = bundled_study_path(p.name)
+            except StagectlInputError:
+                raise StagectlInputError(
+                    f"study file '{path}' does not exist (nor is it a bundled study: "
+                    f"{', '.join(bundled_studies())})") from None
         else:
             raise StagectlInputError(f"study file '{path}' does not exist")
     try:
