@@ -151,5 +151,7 @@ def test_toy_fourth_stage_plant_and_step(toy_env, tmp_path, monkeypatch, capsys)
     assert s["stage"] == "toy" and s["target_m"] == pytest.approx(1e-3, rel=1e-12, abs=0)
     assert s["settled"] and s["settling_time_s"] < 0.3
     assert abs(s["steady_state_error_m"]) < 1e-6
+    # its drive is a force: the peak is named by its unit, not as a voltage
+    assert s["peak_drive_N"] > 0 and not any(k.startswith("peak_voltage") for k in s)
     assert main(["step", "--stage", "flexure-xy"]) == 2
     assert "no position loop" in capsys.readouterr().err

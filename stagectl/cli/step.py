@@ -142,6 +142,10 @@ def _stage_of_gains_file(gains: str | None) -> str | None:
     return read_gains_file(gains).stage
 
 
+def _peak_key(unit: str) -> str:
+    return "peak_voltage_V" if unit == "V" else f"peak_drive_{unit.replace('/', '_per_')}"
+
+
 def run(args: argparse.Namespace) -> int:
     from ..metrics.step import step_metrics
     from ..stages import get_stage
@@ -198,7 +202,8 @@ def run(args: argparse.Namespace) -> int:
                "plant_model": args.plant_model, "plant_scale": args.plant_scale} if vcm else {}),
            "height_m": height, **m.to_report(duration)}
     if run_.drive is not None:
-        out[f"peak_voltage_{run_.drive_unit}"] = float(abs(r[run_.drive]).max() * run_.drive_scale)
+        # peak_voltage_V for a voltage drive, peak_drive_<unit> for another (a force...)
+        out[_peak_key(run_.drive_unit)] = float(abs(r[run_.drive]).max() * run_.drive_scale)
     if "i_coil" in r.names:
         out["peak_current_A"] = float(abs(r["i_coil"]).max())
     if args.plot:
@@ -238,5 +243,5 @@ def run(args: argparse.Namespace) -> int:
     print(f"  steady-state error         {m.steady_state_error_m * 1e6:8.3f} µm "
           f"(max {m.steady_state_max_error_m * 1e6:.3f} µm over the last {m.tail_s * 1e3:.0f} ms)")
     if run_.drive is not None:
-        print(f"  peak drive                 {out[f'peak_voltage_{run_.drive_unit}']:8.2f} {run_.drive_unit}")
+        print(f"  peak drive                 {out[_peak_key(run_.drive_unit)]:8.2f} {run_.drive_unit}")
     return 0
