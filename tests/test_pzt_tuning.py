@@ -694,3 +694,37 @@ def test_compiled_external_is_the_function_and_is_compiled_once(tmp_path, monkey
     np.testing.assert_allclose(np.asarray(compiled_external(g)(z, u)[0]),
                                np.asarray(g(z, u)[0]), rtol=1e-14, atol=1e-20)
     assert len(list((tmp_path / "k").rglob("*.so"))) == 2
+
+
+def test_compiled_external_replaces_a_library_that_does_not_load(tmp_path, monkeypatch):
+    """A damaged file under the cached library's name (garbage, or another machine's
+    build) is compiled again in its place, once, instead of failing every later tune;
+    with no compiler or a compile that fails, None (the caller falls back to the JIT)."""
+    import stagectl.tuning.jit as J
+
+    monkeypatch.setenv("STAGECTL_KERNEL_CACHE", str(tmp_path / "k"))
+    p, _ = load_pzt()
+    m = T._scenario_matrices(p, load_flexure()[0], 1e-3)
+    dims = (m["As"].shape[0], m["r"].size, m["ca"].size, 1e-3, (0, p.control.voltage_limit))
+    f, _ = T._tick_function(*dims, integral_error_limit=0.25e-6, sensitivities=False)
+    real, calls = J._compile_library, []
+
+    def damaged_first(cc, source, lib):
+        calls.append(lib)
+        if len(calls) == 1:                   # the cache holds a file that is no library
+            lib.parent.mkdir(parents=True, exist_ok=True)
+            lib.write_bytes(b"not a shared library")
+            return True
+        return real(cc, source, lib)
+
+    monkeypatch.setattr(J, "_compile_library", damaged_first)
+    lib = J.compiled_external(f)
+    assert len(calls) == 2 and calls[0] == calls[1]
+    z, u = np.random.default_rng(5).random(f.size1_in(0)), np.random.default_rng(6).random(3)
+    np.testing.assert_allclose(np.asarray(lib(z, u)[0]), np.asarray(f(z, u)[0]), rtol=1e-14,
+                               atol=1e-20)
+    monkeypatch.setattr(J, "_compile_library", lambda cc, source, lib: False)
+    g, _ = T._tick_function(*dims, integral_error_limit=0.15e-6, sensitivities=False)
+    assert J.compiled_external(g) is None
+    monkeypatch.setattr(J.shutil, "which", lambda name: None)
+    assert J.compiled_external(f) is None

@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import hashlib
 import os
+import platform
 import shutil
 import subprocess
+import sys
 import tempfile
 
 __all__ = ["casadi_jit_options", "compiled_external"]
@@ -58,13 +60,14 @@ _CACHED_FLAGS = ("-O1", "-shared", "-fPIC")
 
 def compiled_external(f, name: str | None = None):
     """``f`` compiled with the system C compiler into a shared library kept on disk, keyed
-    on its generated C source (and the CasADi version and the flags), and loaded as
-    :func:`casadi.external`; the next process with the same function loads it without
-    compiling (CasADi's JIT compiles in every process).
+    on its generated C source (and the CasADi version, the platform and the flags), and
+    loaded as :func:`casadi.external`; the next process with the same function loads it
+    without compiling (CasADi's JIT compiles in every process).
 
     The library goes to a ``casadi`` folder beside the numba kernel cache's source
-    versions (:func:`stagectl._numba_cache.kernel_dir`), written atomically; the key is
-    the exact C source, so it cannot go stale.
+    versions (:func:`stagectl._numba_cache.kernel_dir`), written atomically (synced, then
+    renamed); the key is the exact C source, so it cannot go stale.  A cached library
+    that does not load is replaced by a fresh compile, once.
 
     Parameters
     ----------
@@ -87,23 +90,45 @@ def compiled_external(f, name: str | None = None):
     cc = shutil.which("gcc")
     if folder is None or cc is None:
         return None
-    cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
-    cg.add(f)
-    source = cg.dump()
-    key = hashlib.sha256("\0".join([ca.__version__, " ".join(_CACHED_FLAGS), source])
+    try:
+        cg = ca.CodeGenerator(f"{f.name()}.c", {"with_header": False})
+        cg.add(f)
+        source = cg.dump()
+    except RuntimeError:                        # no C code for this function
+        return None
+    key = hashlib.sha256("\0".join([ca.__version__, sys.platform, platform.machine(),
+                                     " ".join(_CACHED_FLAGS), source])
                          .encode()).hexdigest()[:24]
     lib = folder.parent / "casadi" / f"{name or f.name()}-{key}.so"
-    if not lib.exists():
-        try:
-            lib.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
-                c_file = os.path.join(tmp, "f.c")
-                with open(c_file, "w") as fh:
-                    fh.write(source)
-                out = os.path.join(tmp, "f.so")
-                subprocess.run([cc, *_CACHED_FLAGS, "-o", out, c_file], check=True,
-                               capture_output=True)
-                os.replace(out, lib)            # atomic: a reader sees all or nothing
-        except (OSError, subprocess.CalledProcessError):
+    for attempt in range(2):
+        if not lib.exists() and not _compile_library(cc, source, lib):
             return None
-    return ca.external(f.name(), str(lib))
+        try:
+            return ca.external(f.name(), str(lib))
+        except RuntimeError:
+            # a library that does not load (damaged, or not this machine's): compiled
+            # again once, in place of it
+            try:
+                lib.unlink()
+            except OSError:
+                return None
+    return None
+
+
+def _compile_library(cc: str, source: str, lib) -> bool:
+    """Compile C ``source`` into the shared library ``lib`` (written atomically)."""
+    try:
+        lib.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
+            c_file = os.path.join(tmp, "f.c")
+            with open(c_file, "w") as fh:
+                fh.write(source)
+            out = os.path.join(tmp, "f.so")
+            subprocess.run([cc, *_CACHED_FLAGS, "-o", out, c_file], check=True,
+                           capture_output=True, timeout=300)
+            with open(out, "rb") as fh:         # on disk before it takes the name
+                os.fsync(fh.fileno())
+            os.replace(out, lib)                # atomic: a reader sees all or nothing
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return True
