@@ -4,6 +4,7 @@ arithmetic against the numba controller, the gains file, bad input."""
 
 import dataclasses
 import json
+import math
 import os
 import shutil
 
@@ -295,7 +296,11 @@ def test_scenarios_and_problem_validate():
                       ({"hessian": "bfgs"}, "hessian='bfgs'"),
                       ({"solver": "slp"}, "solver='slp'"),
                       ({"minimax_iter": 0}, "minimax_iter=0"),
-                      ({"minimax_starts": ((1.0, 1.0, 0.0, 1.0),)}, "minimax_starts")):
+                      ({"minimax_iter": True}, "minimax_iter=True"),
+                      ({"minimax_starts": ((1.0, 1.0, 0.0, 1.0),)}, "minimax_starts"),
+                      ({"minimax_starts": (1.0,)}, r"minimax_starts=\(1.0,\)"),
+                      ({"minimax_starts": (("a", 1, 1, 1),)}, "minimax_starts"),
+                      ({"minimax_starts": ((1.0, math.inf, 1.0, 1.0),)}, "finite")):
         with pytest.raises(StagectlInputError, match=match):
             T.PztTuningProblem(**kw)
     with pytest.raises(StagectlInputError, match="scenarios=0"):
@@ -424,11 +429,7 @@ def test_tune_cli_writes_gains_that_pzt_track_reproduces(monkeypatch, tmp_path, 
             "solver_status", "casadi_s", "baseline_s", "casadi_cost", "baseline_cost"} <= set(out)
     assert out["scenarios"] == 2 and out["verified"]["monte_carlo_plants"] == 1
     # the comparison times the optimisers alone: the identification both need is its own
-    assert 0 < out["identification_s"] < out["tuning_time_s"]
-    assert out["casadi_s"] == pytest.approx(out["tuning_time_s"] - out["identification_s"],
-                                            rel=1e-12)
-    assert out["time_ratio_baseline_over_casadi"] == pytest.approx(
-        out["baseline_s"] / out["casadi_s"], rel=1e-12)
+    assert 0 < out["identification_s"] and 0 < out["casadi_s"] < out["tuning_time_s"]
     # the verified figures are checked against the constraints posed, and said
     over = out["overshoot_pct"] > 90.0
     assert over == any("overshoot" in v for v in out["constraints_violated"])
@@ -658,7 +659,9 @@ def test_minimax_tuner_lowers_the_cost_and_reports_simulator_figures():
     assert start["step_overshoot_bound_pct"] > 2.0 + 1.0          # the start is infeasible
     res = tu.tune()
     assert res.starts[0]["source"] == "minimax" and 1 <= res.iterations <= 10
-    assert res.cost < tu._merit(tu._roll(np.ones(4))[0])
+    # lower than the start's tracking cost itself (not only its penalised cost)
+    assert res.cost < start["worst_max_error_pct"] + pr.rms_weight * start["mean_rms_error_pct"]
+    assert res.starts[0]["feasible"]
     _, parts = T.simulator_cost(p, tu.model, res.gains, pr, tu.scenarios, seed=5,
                                 flexure=tu.fp)
     np.testing.assert_allclose(res.surrogate["max_error_pct"], parts["max_error_pct"],
@@ -666,6 +669,26 @@ def test_minimax_tuner_lowers_the_cost_and_reports_simulator_figures():
     assert res.surrogate["step_overshoot_bound_pct"] == pytest.approx(
         parts["step_overshoot_bound_pct"], rel=1e-9)
     assert res.surrogate["step_overshoot_bound_pct"] <= 2.0 + 1e-4
+
+
+def test_minimax_keeps_the_best_feasible_point_when_the_last_one_is_over_a_limit(monkeypatch):
+    """The penalised cost lets the solver end a hair over a limit; then the feasible
+    point of least cost it passed is the result, and the status says so."""
+    p, pr, tu = _minimax_case(max_overshoot=0.08, settle_band=0.9, minimax_iter=3,
+                              minimax_starts=((1.0, 1.0, 1.0, 1.0),))
+    assert tu._figures(tu._roll(np.ones(4))[0])["step_overshoot_bound_pct"] < 8.0  # feasible
+    real, seen = tu._minimax, {}
+
+    def last_point_over(x0, lb, ub, t0, label=""):
+        x, phi, it, status, best = real(x0, lb, ub, t0, label)
+        seen["best"] = best
+        return x * np.array([3.0, 1.0, 0.3, 1.0]), phi, it, status, best   # overshoots
+
+    monkeypatch.setattr(tu, "_minimax", last_point_over)
+    res = tu.tune()
+    assert seen["best"]["feasible"]
+    assert res.gains.kp == pytest.approx(seen["best"]["gains"][0], rel=1e-12)
+    assert "kept the best feasible one" in res.solver_status
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler")

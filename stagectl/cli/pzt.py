@@ -203,7 +203,9 @@ def tune_pzt(args: argparse.Namespace) -> int:
          "(thesis Fig 8.7 experiment)")
     model = identify_on_simulated_stage(p, np.random.default_rng(args.seed))[0].model_
     ident_s, ident_cpu = time.perf_counter() - t0, _cpu_s() - c0
-    kw = {} if args.max_iter == 12 else {"max_iter": args.max_iter}
+    # --max-iter: IPOPT's iterations per round, and the minimax solver's most steps
+    kw = {} if args.max_iter is None else {"max_iter": args.max_iter,
+                                           "minimax_iter": max(args.max_iter, 1)}
     if getattr(args, "no_feedforward", False):
         # the PID alone with the plain integrator, as the model file's [tracking_pid]
         # (held at the stage's 0.3 um limit it integrates at most ki * 0.3 um and tracks

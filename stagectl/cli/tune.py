@@ -87,8 +87,9 @@ def register(sub) -> None:
                    help="perturbed plants of the verification (default 200)")
     p.add_argument("--seed", type=seed_int, default=2014, help="seed of the Monte Carlo plants")
     p.add_argument("--max-iter", type=count_type(10000, "IPOPT iterations per round"),
-                   default=6, help="IPOPT iterations per trust-region round of a start (four "
-                                   "rounds, default 6)")
+                   default=None, help="IPOPT iterations per trust-region round of a start (four "
+                                      "rounds, default 6); pzt-xy with the feed-forward: the "
+                                      "minimax solver's most steps (default 40)")
     p.add_argument("--settle", type=quantity_type("s", minimum=1e-3, maximum=2.0,
                                                   why="the rolled-out horizon"), default=None,
                    help="PID only: require settling into the band by this time (default: half "
@@ -219,7 +220,8 @@ def cascade_problem(args, axis: str, Ks: float, observer: bool = False):
                           max_overshoot=args.overshoot, u_max=args.umax / Ks,
                           ms_max=2.0 if getattr(args, "ms", None) is None else args.ms,
                           horizon=args.horizon or (0.15 if traj is not None else 0.04),
-                          trajectory=traj, max_iter=args.max_iter,
+                          trajectory=traj,
+                          max_iter=6 if args.max_iter is None else args.max_iter,
                           ipopt_starts=getattr(args, "ipopt_starts", None),
                           voltage_headroom=getattr(args, "voltage_headroom", None) or 1.25, **kw)
 

@@ -34,8 +34,9 @@ compensator stays the one identified on the nominal stage: on the other scenario
 faces a true actuator it was not identified on.
 
 The default solver (``solver="minimax"``) minimises this exactly, on every tick: the
-penalised cost (the max and RMS errors plus ``100 *`` each constraint's excess, the
-figure :func:`simulator_cost` measures) by trust-region sequential linear programming
+penalised cost (the max and RMS errors plus ``100 *`` each constraint's excess; the
+figure :func:`simulator_cost` measures wherever the step settles, which counts an
+unsettled step as a fixed excess of 1) by trust-region sequential linear programming
 on the four gains [3]_, each step a linear program whose max-over-ticks rows are
 generated as the step's linearisation needs them, the overshoot bound's standard
 deviation by cutting planes [4]_, a rejected step corrected once for the curvature it
@@ -357,9 +358,10 @@ class PztTuningProblem:
     minimax_starts : tuple of tuple
         Starts of the minimax solver, factors on the start gains ``(kp, ki, kd, tf)``
         [1], the least result kept.  Default: the start gains with ``kp`` and ``kd``
-        lowered by the first box.  The cost has several local minima; on three noise
-        seeds (2014, 20141, 7) this start ended 4.6-7.7 % lower than the start gains
-        themselves, which stop in the minimum next to them.
+        lowered by 15 %.  The cost has several local minima: this start was chosen on
+        the noise seeds 2014 and 20141 and then checked on 7, 3 and 11, where it ended
+        4.4-7.1 % lower than the start gains themselves (which stop in the minimum next
+        to them).
     minimax_iter : int
         Most steps of the minimax solver per start.
     """
@@ -432,12 +434,18 @@ class PztTuningProblem:
                                      "'adaptive'")
         if self.solver not in ("minimax", "ipopt"):
             raise StagectlInputError(f"solver={self.solver!r} must be 'minimax' or 'ipopt'")
-        if not (isinstance(self.minimax_iter, (int, np.integer)) and self.minimax_iter >= 1):
-            raise StagectlInputError(f"minimax_iter={self.minimax_iter} must be a whole "
+        if not (isinstance(self.minimax_iter, (int, np.integer))
+                and not isinstance(self.minimax_iter, bool) and self.minimax_iter >= 1):
+            raise StagectlInputError(f"minimax_iter={self.minimax_iter!r} must be a whole "
                                      "number >= 1")
-        if not self.minimax_starts or any(len(s) != 4 or not all(v > 0 for v in s)
-                                          for s in self.minimax_starts):
-            raise StagectlInputError("minimax_starts: one or more (kp, ki, kd, tf) factors > 0")
+        try:
+            fac = np.asarray(self.minimax_starts, dtype=float)
+        except (TypeError, ValueError):
+            fac = None
+        if (fac is None or fac.ndim != 2 or fac.shape[0] < 1 or fac.shape[1] != 4
+                or not np.all(np.isfinite(fac)) or not np.all(fac > 0)):
+            raise StagectlInputError(f"minimax_starts={self.minimax_starts!r}: one or more "
+                                     "(kp, ki, kd, tf) factors, finite and > 0")
         if self.hessian not in ("limited-memory", "exact"):
             raise StagectlInputError(f"hessian={self.hessian!r} must be 'limited-memory' or "
                                      "'exact'")
@@ -540,6 +548,10 @@ class PztTuningResult:
     seconds: float
     binding: list
 
+
+
+class _LinearProgramFailed(RuntimeError):
+    """A minimax step's linear program has no solution (its message)."""
 
 def overshoot_bound(overshoots, z: float):
     """The overshoot the limit holds for: the mean plus ``z`` sample standard deviations
@@ -1357,10 +1369,7 @@ class PztPidTuner:
 
     def _overshoot_of(self, o):
         """The overshoot bound of draws' overshoots ``o`` [%] (:func:`overshoot_bound`)."""
-        z = self.problem.overshoot_noise_z
-        if z == 0 or o.size == 1:
-            return float(o.max())
-        return float(o.mean() + z * math.sqrt(float(np.var(o, ddof=1)) + 1e-12))
+        return float(overshoot_bound(list(o), self.problem.overshoot_noise_z))
 
     def _figures(self, y, umax=0.0) -> dict:
         """The surrogate figures (:class:`PztTuningResult`) of the positions ``y``, on
@@ -1481,6 +1490,8 @@ class PztPidTuner:
         cuts = cut_rows(np.array([v[i] for (v, _), i in zip(m["steps"], peak)]))
         bounds = ([(lo[i], hi[i]) for i in range(4)] + [(None, None)] + [(0, None)] * 3
                   + [(None, None)] * K)
+        # (a pass cap reached with rows still out: the step of the rows so far, a
+        # relaxation whose predicted cost is low; the ratio test judges it on every tick)
         for _ in range(100):
             Gs, bs = [np.vstack([g for g, _ in cuts])], [np.array([b for _, b in cuts])]
             for v, A, bound, col, sgn, k, act in cand:
@@ -1492,7 +1503,7 @@ class PztPidTuner:
             res = scipy.optimize.linprog(cobj, A_ub=np.vstack(Gs), b_ub=np.concatenate(bs),
                                          bounds=bounds, method="highs")
             if res.status != 0:
-                raise RuntimeError(f"PZT minimax step: linprog: {res.message}")
+                raise _LinearProgramFailed(res.message)
             z = res.x
             more = False
             for q in cand:
@@ -1524,18 +1535,26 @@ class PztPidTuner:
 
         Returns
         -------
-        (x, phi, steps, status)
+        (x, phi, steps, status, best)
+            The last point, its penalised cost, the steps taken, how it ended, and the
+            :meth:`_judge` figures of the feasible point of least cost it passed (the
+            start's figures if none was feasible).
         """
         pr = self.problem
         x = np.asarray(x0, dtype=float).copy()
-        y, J, _ = self._roll(x, sensitivities=True)
+        y, J, umax = self._roll(x, sensitivities=True)
         phi, m = self._merit(y, J)
+        best = self._judge(x, self._figures(y, umax))
         delta = pr.trust_region - 1.0
         it, status = 0, f"{pr.minimax_iter} steps"
         for it in range(1, int(pr.minimax_iter) + 1):
             lo = np.maximum(lb - x, -delta * x)
             hi = np.minimum(ub - x, delta * x)
-            d, pred = self._lp_step(m, lo, hi)
+            try:
+                d, pred = self._lp_step(m, lo, hi)
+            except _LinearProgramFailed as exc:
+                status = f"stopped: a step's linear program failed ({exc})"
+                break
             red = phi - pred
             if red <= 1e-4 * max(phi, 1.0):
                 status = "converged (predicted decrease below 0.01 %)"
@@ -1546,17 +1565,24 @@ class PztPidTuner:
                 # second-order correction: the positions' linearisation shifted by what
                 # the trial showed beyond it, the step solved again in the same box
                 _, mc = self._merit(yt - J @ d, J)
-                d2, _ = self._lp_step(mc, lo, hi)
-                y2 = self._roll(x + d2)[0]
-                phi2 = self._merit(y2)
-                if phi - phi2 > 0.1 * red:
-                    d, phit = d2, phi2
+                try:
+                    d2, _ = self._lp_step(mc, lo, hi)
+                except _LinearProgramFailed:
+                    d2 = None
+                if d2 is not None:
+                    y2 = self._roll(x + d2)[0]
+                    phi2 = self._merit(y2)
+                    if phi - phi2 > 0.1 * red:
+                        d, phit = d2, phi2
             rho = (phi - phit) / red
             step = float(np.max(np.abs(d) / x))
             if rho > 0.1:
                 x = x + d
-                y, J, _ = self._roll(x, sensitivities=True)
+                y, J, umax = self._roll(x, sensitivities=True)
                 phi, m = self._merit(y, J)
+                r = self._judge(x, self._figures(y, umax))
+                if r["feasible"] and (not best["feasible"] or r["cost"] <= best["cost"]):
+                    best = r
                 if rho > 0.75 and step > 0.9 * delta:
                     delta = min(2.0 * delta, 0.5)
             if rho < 0.25:
@@ -1567,7 +1593,7 @@ class PztPidTuner:
             if delta < _MIN_BOX:
                 status = f"converged (trust region below {100 * _MIN_BOX:g} %)"
                 break
-        return x, phi, it, status
+        return x, phi, it, status, best
 
     def _tune_minimax(self, start: PztGains | None, t0: float) -> PztTuningResult:
         """:meth:`tune` with ``solver="minimax"``: :meth:`_minimax` from each of the
@@ -1589,11 +1615,16 @@ class PztPidTuner:
         runs, steps = [], 0
         for j, fac in enumerate(pr.minimax_starts):
             x0 = np.clip(g_start * np.asarray(fac, dtype=float) / self._scale, lb, ub)
-            x, phi, it, status = self._minimax(x0, lb, ub, t0,
-                                               label=f"start {j + 1}/{len(pr.minimax_starts)}, ")
+            x, phi, it, status, best = self._minimax(
+                x0, lb, ub, t0, label=f"start {j + 1}/{len(pr.minimax_starts)}, ")
             steps += it
             y, _, umax = self._roll(x)
             r = self._judge(x, self._figures(y, umax))
+            if not r["feasible"] and best["feasible"]:
+                # the last point is over a limit (the penalty allows it): the feasible
+                # point of least cost the solver passed is kept instead
+                r = dict(best)
+                status += "; the last point infeasible, kept the best feasible one"
             r.update(start=[float(v) for v in x0 * self._scale], source="minimax",
                      status=status, steps=it, rounds=[])
             self.progress(f"  start {j + 1}/{len(pr.minimax_starts)}: cost {r['cost']:.4f} "

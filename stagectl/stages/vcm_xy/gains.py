@@ -776,14 +776,15 @@ def cascade_gains(gf: GainsFile):
     return CascadeGains(**gf.gains, label=f"gains from {gf.path or 'gains file'}")
 
 
-#: the cascade's gains-file format, registered as ``"cascade"``
 def _cascade_unit(key: str, text) -> str:
-    # the link loop's break-away ramp is relative to its learnt break-away level
+    """Unit of a cascade gains-file entry: the link loop's break-away ramp is relative
+    to its learnt break-away level [1/s], the cascade's a force rate [N/s]."""
     if key == "breakaway_rate" and text.get("position_loop") == "link":
         return "1/s"
     return CASCADE_UNITS[key]
 
 
+#: the cascade's gains-file format, registered as ``"cascade"``
 CASCADE_FORMAT = GainsFormat(CASCADE_UNITS, optional=CASCADE_OPTIONAL, text=CASCADE_TEXT,
                              text_defaults={"velocity_feedback": "encoder"}, build=cascade_gains,
                              unit_of=_cascade_unit)
