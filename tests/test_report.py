@@ -33,3 +33,16 @@ def test_full_run_keeps_verdicts_and_never_prints_nan():
     assert "NO" in text and "yes" in text
     assert "Quick mode" not in markdown_report([res])
 
+
+
+def test_reproduce_prints_why_an_experiment_was_skipped():
+    # a core install runs the FEA experiment as "skipped" (no rows): the console says why,
+    # as the report does; an experiment with rows prints its table without its notes
+    from stagectl.cli.reproduce import console_text
+
+    skipped = ExperimentResult("flexure_fea", "FEA check", [], notes="skipped: needs gmsh")
+    ran = ExperimentResult("rrr", "3RRR", [Row("ratio", 1.0, 1.01, "1", "within 5 %", True)],
+                           notes="long prose")
+    text = console_text([skipped, ran])
+    assert "== FEA check" in text and "skipped: needs gmsh" in text
+    assert "ratio" in text and "long prose" not in text

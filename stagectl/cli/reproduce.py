@@ -63,6 +63,17 @@ def _manifest(out: Path, args, names, files, complete: bool) -> None:
                         for f in files)}, indent=2))
 
 
+def console_text(results) -> str:
+    """The experiments' tables as ``reproduce`` prints them; an experiment with no rows
+    (skipped: an optional extra missing) prints its notes, which say why."""
+    lines = []
+    for r in results:
+        lines += [f"\n== {r.title} ({r.seconds:.1f} s)", format_table(r.rows)]
+        if not r.rows and r.notes:
+            lines.append(r.notes)
+    return "\n".join(lines)
+
+
 def run(args: argparse.Namespace) -> int:
     out = check_writable_dir(Path(args.out))
     known = experiments()
@@ -92,8 +103,6 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(to_jsonable(values)))
     else:
-        for r in results:
-            print(f"\n== {r.title} ({r.seconds:.1f} s)")
-            print(format_table(r.rows))
+        print(console_text(results))
         print(f"\nreport: {out / 'report.md'}")
     return 0
