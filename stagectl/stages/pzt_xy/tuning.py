@@ -1316,14 +1316,17 @@ class PztPidTuner:
         fs, _ = tick(True)
         B = _NUMERIC_BLOCK
 
-        def block(tick, name):
-            # B ticks, returning the last state and the outputs of every tick
+        def block(tick, name, rows):
+            # B ticks, returning the last state and the outputs ``rows`` of every tick
+            # (only those _roll reads: each block's outputs are copied out of CasADi)
             acc = tick.mapaccum(name, B)
             z, u = ca.MX.sym("z", tick.sparsity_in(0)), ca.MX.sym("u", 3, B)
             zb, out = acc(z, u)
-            return ca.Function(name, [z, u], [zb[:, -1], out])
+            return ca.Function(name, [z, u], [zb[:, -1], out[list(rows), :]])
 
-        self._blocks = (block(f, "pzt_block"), block(fs, "pzt_block_sens"), B, nx)
+        # position, voltage; with sensitivities also d position / d (kp, ki, kd, tf)
+        self._blocks = (block(f, "pzt_block", (0, 1)),
+                        block(fs, "pzt_block_sens", (0, 1, 3, 6, 9, 12)), B, nx)
         N, Nt = ts.size, tt.size
         pad = lambda rows, n: _padded(np.vstack(rows), -(-n // B) * B)  # noqa: E731
         runs = [(_initial_state(m, nx), _theta(m), pad([rs, us, nk], N), N)
@@ -1331,7 +1334,11 @@ class PztPidTuner:
         m0 = ms[0]
         runs += [(_initial_state(m0, nx), _theta(m0), pad([rt, ut, nk], Nt), Nt) for nk in nt_]
         runs.append((_initial_state(m0, nx), _theta(m0), pad([rs, 0 * us, ns_[0]], N), N))
-        self._runs = runs
+        # each run's inputs as CasADi matrices of one block each, made once (a roll then
+        # passes them as they are instead of converting numpy slices on every call)
+        self._runs = [(x0, th, [ca.DM(inp[:, i * B:(i + 1) * B])
+                                for i in range(inp.shape[1] // B)], n)
+                      for x0, th, inp, n in runs]
         self._rs, self._span = rs, pr.hi - pr.lo
         self._N, self._Nt, self._S, self._K = N, Nt, len(ms), len(nt_)
         self._late = np.flatnonzero(tt >= pr.step_time + pr.settle_time - 1e-12)
@@ -1347,15 +1354,15 @@ class PztPidTuner:
         for j, (x0, th, inp, n) in enumerate(self._runs):
             z = np.concatenate([x0, g, th] + ([np.zeros(4 * nx)] if sensitivities else []))
             outs = []
-            for i in range(inp.shape[1] // B):
-                z, o = f(z, inp[:, i * B:(i + 1) * B])
+            for u in inp:
+                z, o = f(z, u)
                 outs.append(o.full())
             o = np.hstack(outs)[:, :n]
             ys.append(o[0])
             if j < self._S:
                 umax = max(umax, float(np.max(o[1])))
             if sensitivities:
-                js.append(o[3:15:3].T * self._scale)     # d y / d x (x = gains / scale)
+                js.append(o[2:6].T * self._scale)        # d y / d x (x = gains / scale)
         return np.concatenate(ys), (np.vstack(js) if sensitivities else None), umax
 
     def _split(self, y):
