@@ -710,9 +710,9 @@ def test_compiled_external_is_the_function_and_is_compiled_once(tmp_path, monkey
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-14, atol=1e-20)
     files = sorted((tmp_path / "k").rglob("*.so"))
     assert len(files) == 1
-    stamp = files[0].stat().st_mtime_ns
+    stamp = files[0].stat().st_ino              # a compile renames a new file into place
     compiled_external(f)                                       # loaded, not compiled
-    assert files[0].stat().st_mtime_ns == stamp
+    assert files[0].stat().st_ino == stamp
     g, _ = T._tick_function(*dims, integral_error_limit=0.2e-6, sensitivities=True)
     np.testing.assert_allclose(np.asarray(compiled_external(g)(z, u)[0]),
                                np.asarray(g(z, u)[0]), rtol=1e-14, atol=1e-20)
@@ -746,6 +746,21 @@ def test_compiled_external_replaces_a_library_that_does_not_load(tmp_path, monke
     z, u = np.random.default_rng(5).random(f.size1_in(0)), np.random.default_rng(6).random(3)
     np.testing.assert_allclose(np.asarray(lib(z, u)[0]), np.asarray(f(z, u)[0]), rtol=1e-14,
                                atol=1e-20)
+    # a new compile removes libraries no process loaded for the pruning age, and a load
+    # marks its library as in use
+    from stagectl._numba_cache import _PRUNE_AGE
+
+    old, fresh = calls[0].parent / "old-0.so", calls[0].parent / "fresh-0.so"
+    old.write_bytes(b"x")
+    fresh.write_bytes(b"x")
+    t_old = calls[0].stat().st_mtime - _PRUNE_AGE - 60
+    os.utime(old, (t_old, t_old))
+    os.utime(calls[0], (t_old, t_old))
+    h, _ = T._tick_function(*dims, integral_error_limit=0.35e-6, sensitivities=False)
+    assert J.compiled_external(h) is not None
+    assert not old.exists() and fresh.exists() and not calls[0].exists()
+    J.compiled_external(f)                            # compiled again, then loaded
+    assert calls[0].exists() and calls[0].stat().st_mtime > t_old + _PRUNE_AGE
     monkeypatch.setattr(J, "_compile_library", lambda cc, source, lib: False)
     g, _ = T._tick_function(*dims, integral_error_limit=0.15e-6, sensitivities=False)
     assert J.compiled_external(g) is None

@@ -67,7 +67,8 @@ def compiled_external(f, name: str | None = None):
     The library goes to a ``casadi`` folder beside the numba kernel cache's source
     versions (:func:`stagectl._numba_cache.kernel_dir`), written atomically (synced, then
     renamed); the key is the exact C source, so it cannot go stale.  A cached library
-    that does not load is replaced by a fresh compile, once.
+    that does not load is replaced by a fresh compile, once; a new compile removes the
+    libraries no process has loaded for the kernel cache's pruning age.
 
     Parameters
     ----------
@@ -101,10 +102,17 @@ def compiled_external(f, name: str | None = None):
                          .encode()).hexdigest()[:24]
     lib = folder.parent / "casadi" / f"{name or f.name()}-{key}.so"
     for attempt in range(2):
-        if not lib.exists() and not _compile_library(cc, source, lib):
-            return None
+        if not lib.exists():
+            if not _compile_library(cc, source, lib):
+                return None
+            _prune_libraries(lib)
         try:
-            return ca.external(f.name(), str(lib))
+            fn = ca.external(f.name(), str(lib))
+            try:
+                os.utime(lib)                   # in use: what the pruning reads
+            except OSError:
+                pass
+            return fn
         except RuntimeError:
             # a library that does not load (damaged, or not this machine's): compiled
             # again once, in place of it
@@ -113,6 +121,21 @@ def compiled_external(f, name: str | None = None):
             except OSError:
                 return None
     return None
+
+
+def _prune_libraries(keep) -> None:
+    """Remove the cached libraries beside ``keep`` that no process has loaded for the
+    kernel cache's pruning age (each load marks its library)."""
+    import time
+
+    from .._numba_cache import _PRUNE_AGE
+
+    for other in keep.parent.glob("*.so"):
+        try:
+            if other != keep and time.time() - other.stat().st_mtime > _PRUNE_AGE:
+                other.unlink()
+        except OSError:
+            pass
 
 
 def _compile_library(cc: str, source: str, lib) -> bool:
