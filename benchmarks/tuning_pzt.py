@@ -69,9 +69,8 @@ def _pid_alone(ctx, p, model, seed, seeds, rows, values, figs):
     against the model file's [tracking_pid] gains and the [control] gains run alone."""
     from stagectl.stages.pzt_xy import tuning as T
 
-    problem = T.PztTuningProblem(feedforward=False, settle_time=0.35, starts=T.PID_ALONE_STARTS,
-                                 noise_seed=seed, integral_error_limit=0.0,   # as [tracking_pid]
-                                 solver="ipopt")           # as tune --no-feedforward
+    problem = T.PztTuningProblem(settle_time=0.35, noise_seed=seed,   # as tune --no-feedforward
+                                 **T.pid_alone_settings())
     scen = T.pzt_scenarios(3, seed=seed)
     t0 = time.perf_counter()
     res = T.PztPidTuner(p, model, problem, scen, progress=ctx.progress).tune()

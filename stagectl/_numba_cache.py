@@ -206,17 +206,20 @@ def _dependency_key(obj) -> str | None:
 _PRUNE_AGE = 14 * 86400
 
 
-def _prune(folder: Path) -> None:
-    """Remove the kernel folders of other source versions beside ``folder`` that no
-    process has used for :data:`_PRUNE_AGE` (every load or write of a kernel marks its
-    folder, :func:`_touch`)."""
+def _prune(folder: Path, pattern: str = "src-*") -> None:
+    """Remove the entries matching ``pattern`` beside ``folder`` (default: the kernel
+    folders of other source versions) that no process has used for :data:`_PRUNE_AGE`
+    (every load or write marks its entry, :func:`_touch`)."""
     import shutil
     import time
 
-    for other in folder.parent.glob("src-*"):
+    for other in folder.parent.glob(pattern):
         try:
             if other != folder and time.time() - other.stat().st_mtime > _PRUNE_AGE:
-                shutil.rmtree(other, ignore_errors=True)
+                if other.is_dir():
+                    shutil.rmtree(other, ignore_errors=True)
+                else:
+                    other.unlink()
         except OSError:
             pass
 

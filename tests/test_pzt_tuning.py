@@ -166,7 +166,7 @@ def test_tuner_improves_on_its_start_and_reports_the_surrogate():
                        max_iter=4, rounds=1, pid_only=None, solver="ipopt")
     tu = T.PztPidTuner(p, compensator(), pr, T.pzt_scenarios(1))
     solver, diag, gfun = tu.build()
-    start = tu._assess(diag, gfun, np.array([0.3, 0.3, 0.3, 1.0]))
+    start = tu._assess(diag, np.array([0.3, 0.3, 0.3, 1.0]))
     res = tu.tune()
     assert res.cost < start["cost"] - 0.01
     again = tu._surrogate(diag, res.gains.as_array())

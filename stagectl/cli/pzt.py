@@ -204,16 +204,15 @@ def tune_pzt(args: argparse.Namespace) -> int:
     model = identify_on_simulated_stage(p, np.random.default_rng(args.seed))[0].model_
     ident_s, ident_cpu = time.perf_counter() - t0, _cpu_s() - c0
     # --max-iter: IPOPT's iterations per round, and the minimax solver's most steps
-    kw = {} if args.max_iter is None else {"max_iter": args.max_iter,
-                                           "minimax_iter": max(args.max_iter, 1)}
+    kw = ({} if args.max_iter is None
+          else {"max_iter": args.max_iter, "minimax_iter": args.max_iter})
     if getattr(args, "no_feedforward", False):
         # the PID alone with the plain integrator, as the model file's [tracking_pid]
         # (held at the stage's 0.3 um limit it integrates at most ki * 0.3 um and tracks
         # worse); the PID + feed-forward holds the stage's limit.  The PID alone needs an
         # integral up to 16 times the model file's: the grid of starts and IPOPT's rounds
         # (the minimax solver starts next to the model file's gains)
-        kw.update(feedforward=False, starts=T.PID_ALONE_STARTS, integral_error_limit=0.0,
-                  solver="ipopt")
+        kw.update(T.pid_alone_settings())
     if getattr(args, "settle", None) is not None:
         kw["settle_time"] = args.settle
     # the rolled-out loop draws the sensor noise the simulator cost draws with --seed

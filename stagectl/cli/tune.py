@@ -88,8 +88,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=seed_int, default=2014, help="seed of the Monte Carlo plants")
     p.add_argument("--max-iter", type=count_type(10000, "IPOPT iterations per round"),
                    default=None, help="IPOPT iterations per trust-region round of a start (four "
-                                      "rounds, default 6); pzt-xy with the feed-forward: the "
-                                      "minimax solver's most steps (default 40)")
+                                      f"rounds, default {CASCADE_MAX_ITER}); pzt-xy with the "
+                                      "feed-forward: the minimax solver's most steps (default 40)")
     p.add_argument("--settle", type=quantity_type("s", minimum=1e-3, maximum=2.0,
                                                   why="the rolled-out horizon"), default=None,
                    help="PID only: require settling into the band by this time (default: half "
@@ -221,7 +221,7 @@ def cascade_problem(args, axis: str, Ks: float, observer: bool = False):
                           ms_max=2.0 if getattr(args, "ms", None) is None else args.ms,
                           horizon=args.horizon or (0.15 if traj is not None else 0.04),
                           trajectory=traj,
-                          max_iter=6 if args.max_iter is None else args.max_iter,
+                          max_iter=CASCADE_MAX_ITER if args.max_iter is None else args.max_iter,
                           ipopt_starts=getattr(args, "ipopt_starts", None),
                           voltage_headroom=getattr(args, "voltage_headroom", None) or 1.25, **kw)
 
@@ -284,6 +284,8 @@ def start_gains(params, model_path, axis: str, args):
                                                                           design=design)
 
 
+#: IPOPT iterations per round of the cascade and link tuners when --max-iter is not given
+CASCADE_MAX_ITER = 6
 #: the link tuner's simulator grid from its best candidate (``LinkTuner(stiffness_steps=,
 #: coil_damping_steps=)``): factors on the table loop's frequency with its damping ratio
 #: divided by them (the same damping coefficient), by factors on the coil loop's damping

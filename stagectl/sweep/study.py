@@ -235,17 +235,15 @@ def load_study(path: str | Path) -> Study:
     """
     p = Path(path)
     if not p.is_file():
-        if p.suffix == "" and p.parent == Path("."):
-            p = bundled_study_path(p.name)
-        elif p.suffix == ".toml" and p.parent == Path("."):
-            try:
-                p = bundled_study_path(p.name)
-            except StagectlInputError:
-                raise StagectlInputError(
-                    f"study file '{path}' does not exist (nor is it a bundled study: "
-                    f"{', '.join(bundled_studies())})") from None
-        else:
+        if p.suffix not in ("", ".toml") or p.parent != Path("."):
             raise StagectlInputError(f"study file '{path}' does not exist")
+        try:
+            p = bundled_study_path(p.name)
+        except StagectlInputError:
+            if not p.suffix:                    # a bare name: only a bundled study
+                raise
+            raise StagectlInputError(f"study file '{path}' does not exist (nor is it a "
+                                     f"bundled study: {', '.join(bundled_studies())})") from None
     try:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:

@@ -85,7 +85,7 @@ def compiled_external(f, name: str | None = None):
     """
     import casadi as ca
 
-    from .._numba_cache import kernel_dir
+    from .._numba_cache import _prune, _touch, kernel_dir
 
     folder = kernel_dir()
     cc = shutil.which("gcc")
@@ -105,13 +105,10 @@ def compiled_external(f, name: str | None = None):
         if not lib.exists():
             if not _compile_library(cc, source, lib):
                 return None
-            _prune_libraries(lib)
+            _prune(lib, "*.so")
         try:
             fn = ca.external(f.name(), str(lib))
-            try:
-                os.utime(lib)                   # in use: what the pruning reads
-            except OSError:
-                pass
+            _touch(lib)                          # in use: what the pruning reads
             return fn
         except RuntimeError:
             # a library that does not load (damaged, or not this machine's): compiled
@@ -121,21 +118,6 @@ def compiled_external(f, name: str | None = None):
             except OSError:
                 return None
     return None
-
-
-def _prune_libraries(keep) -> None:
-    """Remove the cached libraries beside ``keep`` that no process has loaded for the
-    kernel cache's pruning age (each load marks its library)."""
-    import time
-
-    from .._numba_cache import _PRUNE_AGE
-
-    for other in keep.parent.glob("*.so"):
-        try:
-            if other != keep and time.time() - other.stat().st_mtime > _PRUNE_AGE:
-                other.unlink()
-        except OSError:
-            pass
 
 
 def _compile_library(cc: str, source: str, lib) -> bool:

@@ -87,7 +87,8 @@ import numpy as np
 from ...errors import StagectlInputError
 from .params import pid_error_limit
 
-__all__ = ["SCENARIO_FIELDS", "DEFAULT_SCENARIO_RANGES", "PID_ALONE_STARTS", "PztScenario", "pzt_scenarios",
+__all__ = ["SCENARIO_FIELDS", "DEFAULT_SCENARIO_RANGES", "PID_ALONE_STARTS", "pid_alone_settings",
+           "PztScenario", "pzt_scenarios",
            "PztTuningProblem", "PztTuningResult", "PztPidTuner", "PztGains",
            "feedforward_voltages", "sinusoid_run", "step_run", "verify_pzt_gains",
            "derivative_free_pzt", "simulator_cost", "simulator_pid_only_limit", "overshoot_bound",
@@ -244,6 +245,15 @@ def pzt_scenarios(n: int, ranges: dict | None = None, *, seed: int = 0) -> list[
 #: integral gains up to 16 times the model file's (PID + FF) figure
 PID_ALONE_STARTS = tuple((a, b, c, 1.0) for a in (0.5, 0.75, 1.0, 1.5)
                          for b in (2.0, 4.0, 8.0, 16.0) for c in (0.5, 1.0, 1.5))
+
+
+def pid_alone_settings() -> dict:
+    """:class:`PztTuningProblem` fields of the PID alone (the thesis's PID experiment):
+    no feed-forward, the plain integrator (as the model file's ``[tracking_pid]``), the
+    grid :data:`PID_ALONE_STARTS` and IPOPT's rounds (its integral is up to 16 times the
+    model file's, far from where the minimax solver starts)."""
+    return {"feedforward": False, "starts": PID_ALONE_STARTS, "integral_error_limit": 0.0,
+            "solver": "ipopt"}
 
 
 @dataclass(frozen=True)
@@ -975,7 +985,6 @@ class PztPidTuner:
                                     ca.diag(ca.DM(scale))) for z0, inp, n in runs])
         cb = _rollouts_callback()("pzt_rollouts", ca.Function("Y", [gs], [yv]),
                        ca.Function("dY", [gs], [jv]))
-        self._rollouts = cb             # a Callback lives while referenced
         Y = cb(gs)
         off = np.cumsum([0] + [n for _, _, n in runs])
         errs_n = [100.0 * (Y[off[j]:off[j + 1]].T - ca.DM(rs).T) / span for j in range(S)]
@@ -991,7 +1000,7 @@ class PztPidTuner:
         # the NLP's pieces: the constraints on the ticks given (:meth:`_nlp`)
         self._nlp_parts = {"gs": gs, "eps": eps, "rho": rho, "errs": errs_n, "rms": rms_n,
                            "ysteps": ysteps_n, "e_pid": e_pid_n, "late": late, "N": N}
-        self._yfun = cb
+        self._yfun = cb                 # (a Callback lives while referenced)
         self._rs, self._span = rs, span
         full = {"sine": [dec] * S, "pid": dec, "late": [late] * len(ysteps)}
         solver, gfun, self._lbg, self._ubg, self._names = self._nlp(full)
@@ -1110,7 +1119,7 @@ class PztPidTuner:
                       "step)")
         if pr.solver == "minimax":
             return self._tune_minimax(start, t0)
-        solver, diag, gfun = self.build()
+        solver, diag, _ = self.build()
         S = len(self.scenarios)
         g_start = (start or PztGains.from_params(self.p)).as_array()
         if not pr.feedforward:
@@ -1144,7 +1153,7 @@ class PztPidTuner:
         runs, iters = [], 0
         chosen = grid[:max(1, int(pr.n_starts))]
         for j, (_, x0, _) in enumerate(chosen):
-            cur = self._assess(diag, gfun, x0)
+            cur = self._assess(diag, x0)
             cur.update(start=[float(v) for v in x0 * self._scale], source="grid", rounds=[])
             rho = pr.trust_region
             for k in range(int(pr.rounds)):
@@ -1167,7 +1176,7 @@ class PztPidTuner:
                                 lbg=lbg_k, ubg=ubg_k)
                     st = solve.stats()
                     iters += int(st.get("iter_count", 0))
-                    cand = self._assess(diag, gfun, np.asarray(sol["x"]).ravel()[:4])
+                    cand = self._assess(diag, np.asarray(sol["x"]).ravel()[:4])
                     if ticks is None or cand["feasible"] or again == pr.active_passes:
                         break
                     more = self._active_ticks(cand["x"])
@@ -1179,7 +1188,7 @@ class PztPidTuner:
                     # may cross a constraint it approaches (typically the overshoot by a
                     # few hundredths of a percent): back off towards the feasible point
                     for a in pr.backoff:
-                        trial = self._assess(diag, gfun, cur["x"] + a * (cand["x"] - cur["x"]))
+                        trial = self._assess(diag, cur["x"] + a * (cand["x"] - cur["x"]))
                         if trial["feasible"]:
                             cand = dict(trial, backoff=a)
                             break
@@ -1228,10 +1237,10 @@ class PztPidTuner:
                                best["surrogate"], status, iters, starts,
                                time.perf_counter() - t0, best["binding"])
 
-    def _assess(self, diag, gfun, x) -> dict:
+    def _assess(self, diag, x) -> dict:
         """Surrogate figures, cost, feasibility and binding constraints at scaled gains,
         on every tick (the figures of :meth:`_surrogate`, not the constraints of one
-        round's ticks; ``gfun`` is not used)."""
+        round's ticks)."""
         return self._judge(x, self._surrogate(diag, x * self._scale))
 
     def _judge(self, x, s: dict) -> dict:
@@ -1394,15 +1403,16 @@ class PztPidTuner:
                 "step_late_error_pct": 100.0 * float(np.max(np.abs(late - H))) / H,
                 "pid_only_max_error_pct": float(np.max(np.abs(ep)))}
 
-    def _merit(self, y, J=None):
+    def _merit(self, y, J=None, s=None):
         """The penalised cost of the positions ``y``: worst max error + weighted mean RMS
         error + ``100 *`` each constraint's excess (overshoot bound [%], late error [% of
         the step] beyond the settling band, PID alone's max error beyond its limit), all
         on every tick, :func:`simulator_cost`'s figure where the constraints hold.  With
-        the Jacobian ``J``: also the pieces of its linearisation (:meth:`_lp_step`)."""
+        the Jacobian ``J``: also the pieces of its linearisation (:meth:`_lp_step`).
+        ``s``: the figures of ``y`` (:meth:`_figures`) when the caller has them."""
         pr = self.problem
         H = pr.step_height
-        s = self._figures(y)
+        s = self._figures(y) if s is None else s
         lim = self._pid_limit
         ex = (max(s["step_overshoot_bound_pct"] - 100.0 * pr.max_overshoot, 0.0)
               + max(s["step_late_error_pct"] - 100.0 * pr.settle_band, 0.0)
@@ -1550,8 +1560,9 @@ class PztPidTuner:
         pr = self.problem
         x = np.asarray(x0, dtype=float).copy()
         y, J, umax = self._roll(x, sensitivities=True)
-        phi, m = self._merit(y, J)
-        best = self._judge(x, self._figures(y, umax))
+        fig = self._figures(y, umax)
+        phi, m = self._merit(y, J, fig)
+        best = self._judge(x, fig)
         delta = pr.trust_region - 1.0
         it, status = 0, f"{pr.minimax_iter} steps"
         for it in range(1, int(pr.minimax_iter) + 1):
@@ -1586,8 +1597,9 @@ class PztPidTuner:
             if rho > 0.1:
                 x = x + d
                 y, J, umax = self._roll(x, sensitivities=True)
-                phi, m = self._merit(y, J)
-                r = self._judge(x, self._figures(y, umax))
+                fig = self._figures(y, umax)
+                phi, m = self._merit(y, J, fig)
+                r = self._judge(x, fig)
                 if r["feasible"] and (not best["feasible"] or r["cost"] <= best["cost"]):
                     best = r
                 if rho > 0.75 and step > 0.9 * delta:
