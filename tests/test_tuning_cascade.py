@@ -416,7 +416,7 @@ def test_last_exit_surrogate_is_the_verified_settling_time():
     # last-exit time against step_metrics (the verifier's settling time)
     import casadi as ca
     from stagectl.metrics.step import step_metrics
-    from stagectl.stages.vcm_xy.tuning.cascade import _last_exit_time
+    from stagectl.stages.vcm_xy.tuning.cascade.surrogates import _last_exit_time
 
     b, H, Tp = 1.5e-6, 2e-3, 1e-4
     t = np.arange(400) * Tp
@@ -603,7 +603,7 @@ def test_link_rollout_gradient_is_the_finite_difference():
     import casadi as ca
     from stagectl.cli.tune import LINK_FRICTION_EPS
     from stagectl.stages.vcm_xy.plants import vcm_axis_matrices
-    from stagectl.stages.vcm_xy.tuning.cascade import _last_exit_time
+    from stagectl.stages.vcm_xy.tuning.cascade.surrogates import _last_exit_time
     from stagectl.stages.vcm_xy.tuning.link import (LINK_TUNED_FIELDS, LinkTuner,
                                                     table_observer_model)
 
@@ -646,7 +646,7 @@ def test_cascade_rollout_gradient_is_the_finite_difference():
     # tuning corner) against central differences in the log of four gains
     import casadi as ca
     from stagectl.stages.vcm_xy.plants import vcm_axis_matrices
-    from stagectl.stages.vcm_xy.tuning.cascade import _last_exit_time
+    from stagectl.stages.vcm_xy.tuning.cascade.surrogates import _last_exit_time
 
     g = dataclasses.replace(CascadeGains.observer_design(P, "x"), U_supply=24.0,
                             profile_voltage=0.7 * 24.0)

@@ -12,7 +12,7 @@ with exact derivatives), the table loop's link-force demand with its feed-forwar
 deflection filter, the coil-and-fin velocity pulled to the measured coil velocity below
 the crossover and the coil loop; the current-loop ticks, the drive's smooth clip and
 the tanh friction are the cascade tuner's own
-(:func:`~stagectl.stages.vcm_xy.tuning.cascade._current_ticks`).  The loop's gains are
+(:func:`~stagectl.stages.vcm_xy.tuning.cascade.rollout._current_ticks`).  The loop's gains are
 those of :func:`~stagectl.stages.vcm_xy.cascade_observer.link_loop_gains`, evaluated on
 the symbolic decision variables.
 
@@ -89,8 +89,10 @@ import numpy as np
 from ....errors import StagectlInputError
 from ..plants import vcm_axis_matrices
 from .cascade import (CascadeProblem, CascadeTuner, CascadeTuningResult, InfeasibleTuningError,
-                      ObserverModel, _compiled, _current_ticks, _last_exit_time, _Progress,
-                      _smooth_clip, _smooth_max, observer_gain_function)
+                      ObserverModel, observer_gain_function)
+from .cascade.ipopt import _compiled, _Progress
+from .cascade.rollout import _current_ticks
+from .cascade.surrogates import _last_exit_time, _smooth_clip, _smooth_max
 
 __all__ = ["LINK_TUNED_FIELDS", "LinkTuner", "table_observer_model"]
 
@@ -336,14 +338,13 @@ class LinkTuner(CascadeTuner):
         REF, WB = ca.MX.sym("ref", 9, N), ca.MX.sym("wband")
         z0 = ca.DM.zeros(nz)
         g, lbg, ubg, names, costs = [], [], [], [], []
-        k0 = int(round(pr.voltage_skip / Tp))
         # the profile moves (a parameter)
         werr = self._reading_errors(p0, S, N, ca.fabs(REF[6, :]) > 0)
         for j in range(S):
             wn_j = werr[j]
             _, out = roll(z0, REF, ca.repmat(th, 1, N), ca.repmat(ca.DM(PP[:, j]), 1, N),
                           ca.repmat(Kobs, 1, N), wn_j)
-            pos, iref, U = out[0, :], out[1, :], out[2:, :]
+            pos = out[0, :]
             costs.append(_last_exit_time(pos - pr.height, pr.band * pr.band_margin, WB, Tp,
                                          pr.log_weight))
             if j == 0:
