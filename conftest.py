@@ -81,9 +81,28 @@ if "numba" in sys.modules:                  # imported by a plugin: repoint its 
     sys.modules["numba"].config.CACHE_DIR = _CACHE_DIR
 
 
+# One BLAS thread per test process.  The two xdist workers keep both cores busy, and
+# OpenBLAS's threads, woken for small matrices too (a 9x9 matrix exponential, a 2x2
+# solve), then wait for a core for a scheduler time slice: a 9x9 ``expm`` took 8 ms with
+# two threads on the loaded machine against 0.02 ms with one, and the suite spent about
+# a quarter more CPU.  Set before numpy is imported (the workers inherit it); a user's
+# own setting is kept.
+_BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+for _v in _BLAS_THREADS:
+    os.environ.setdefault(_v, "1")
+if "numpy" in sys.modules:                  # imported by a plugin: limit it at run time
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        pass
+    else:
+        threadpool_limits(int(os.environ["OPENBLAS_NUM_THREADS"]), user_api="blas")
+
+
 def pytest_report_header(config):
     kind = "fresh for this run" if _FRESH else "keyed on the stagectl sources"
-    return f"numba cache ({kind}): {_CACHE_DIR}"
+    blas = ", ".join(f"{v}={os.environ[v]}" for v in _BLAS_THREADS)
+    return [f"numba cache ({kind}): {_CACHE_DIR}", f"BLAS threads: {blas}"]
 
 
 # ``-n 2 --dist loadgroup`` sends each group of tests to one worker.  Each test module is

@@ -7,6 +7,7 @@ design of the loops (critically damped table loop, PD coil loop) are this librar
 """
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -133,12 +134,9 @@ def test_cli_link_flag(capsys):
     assert "--friction link" in err and "Y axis" in err and "Traceback" not in err
     assert main(["step", "--axis", "y", "--friction", "link", "--gains", "paper-sim"]) == 2
     assert "--gains design-rule" in capsys.readouterr().err
-    # the link loop is tuned on Y (tests/test_tuning_cascade.py), not on X, and not by
-    # the derivative-free peer
+    # the link loop is tuned on Y (tests/test_tuning_cascade.py), not on X
     assert main(["tune", "--stage", "vcm-x", "--friction", "link"]) == 2
     assert "Y axis" in capsys.readouterr().err
-    assert main(["tune", "--stage", "vcm-y", "--friction", "link", "--compare"]) == 2
-    assert "without --compare" in capsys.readouterr().err
     assert main(["tune", "--stage", "vcm-y", "--friction", "state"]) == 2
     assert "not tuned" in capsys.readouterr().err
     # flags the link problem does not pose are refused on it, not ignored
@@ -152,11 +150,11 @@ def test_cli_link_flag(capsys):
     assert "Y link" in " ".join(capsys.readouterr().out.split())     # the default, said
 
 
-@pytest.mark.parametrize("opts", [{"velocity": "kf"}, {"objective": "itae"}, {"compare": True}])
+@pytest.mark.parametrize("opts", [{"velocity": "kf"}, {"objective": "itae"}])
 def test_tune_y_default_falls_back_to_the_fixed_compensator(opts):
     # Y's default structure (the link loop) is tuned for the settle objective with the
-    # backward difference and no peer; with other options and no --friction, tune starts
-    # from the fixed compensator, as `stagectl step` runs it with those options
+    # backward difference; with other options and no --friction, tune starts from the
+    # fixed compensator, as `stagectl step` runs it with those options
     import argparse
 
     from stagectl.cli.tune import start_gains
@@ -166,9 +164,30 @@ def test_tune_y_default_falls_back_to_the_fixed_compensator(opts):
                                  **opts})
     g = start_gains(P, None, "y", args)
     assert g.position_loop == "cascade" and g.friction_compensation == "fixed"
-    assert start_gains(P, None, "y", argparse.Namespace(
-        velocity=None, friction=None, objective="settle", compare=False, ms=None,
-        voltage_headroom=None)).position_loop == "link"
+    for compare in (False, True):          # the derivative-free peer tunes the link loop too
+        assert start_gains(P, None, "y", argparse.Namespace(
+            velocity=None, friction=None, objective="settle", compare=compare, ms=None,
+            voltage_headroom=None)).position_loop == "link"
+
+
+def test_derivative_free_peer_moves_the_link_loops_fields():
+    # --compare on Y: Nelder-Mead on the simulator over the link tuner's decision vector,
+    # from the link tuner's start (the deflection filter, off in the design, at one
+    # outer period); the cascade's gains stay
+    from stagectl.stages.vcm_xy.tuning.baseline import derivative_free_cascade
+    from stagectl.stages.vcm_xy.tuning.link import LINK_TUNED_FIELDS, link_start
+    from stagectl.stages.vcm_xy.tuning.cascade import CascadeProblem
+
+    start = link_start(G)
+    assert G.link_force_filter == 0 and start.link_force_filter == 1.0 / G.position_rate
+    pr = CascadeProblem(move_times=(0.036,), ms_max=math.inf)
+    r = derivative_free_cascade([P], "y", start, pr, max_evaluations=3, fields=LINK_TUNED_FIELDS,
+                                duration=0.06)
+    g = r["gains"]
+    assert r["evaluations"] == 3 and math.isfinite(r["cost"])
+    moved = [k for k in LINK_TUNED_FIELDS if getattr(g, k) != getattr(start, k)]
+    assert moved, "no link field moved"
+    assert all(getattr(g, k) == getattr(start, k) for k in ("Ka", "KF", "Kv", "Kp", "KI"))
 
 
 #: the link loop with the model file's slip band (1.5 counts) and ramp (55/s)

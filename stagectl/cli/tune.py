@@ -256,14 +256,14 @@ def start_gains(params, model_path, axis: str, args):
         if axis != "y":
             raise StagectlInputError(f"--friction link: the link-force loop is the Y axis's "
                                      f"(its compliant link), not axis {axis}")
-        other = velocity != "diff" or args.objective != "settle" or getattr(args, "compare", False)
+        other = velocity != "diff" or args.objective != "settle"
         if other and getattr(args, "friction", None) is None:
             # Y's default with options the link tuner does not pose: the fixed compensator,
             # as ``stagectl step`` falls back to it
             friction = "fixed"
         elif other:
             raise StagectlInputError("--friction link: the link-force loop is tuned for the "
-                                     "settle objective with --velocity diff, without --compare")
+                                     "settle objective with --velocity diff")
         else:
             for flag, attr in (("--ms", "ms"), ("--voltage-headroom", "voltage_headroom")):
                 if getattr(args, attr, None) is not None:
@@ -355,7 +355,6 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
     emit : callable
         Progress lines.
     """
-    import dataclasses
     import time
 
     from ..stages.vcm_xy.tuning.baseline import simulator_cost
@@ -443,8 +442,14 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
         emit("derivative-free peer: Nelder-Mead on the full simulator, the same starts and plants")
         profiles = _profiles(problem, params)
         base = dataclasses.replace(start, U_supply=problem.u_max * params.Ks)
+        fields = None
+        if link:                # the link tuner's decision vector, from its start
+            from ..stages.vcm_xy.tuning.link import link_start
+
+            fields = tuple(k for k in LINK_TUNED_FIELDS if k in tuner.tuned)
+            base = link_start(base, fields)
         c2 = _cpu_s()
-        bl = derivative_free_cascade(sel, axis, base, problem, profiles=profiles,
+        bl = derivative_free_cascade(sel, axis, base, problem, profiles=profiles, fields=fields,
                                      max_evaluations=getattr(args, "baseline_evaluations", 200),
                                      progress=emit)
         bl_cpu = _cpu_s() - c2

@@ -1,4 +1,5 @@
-"""The derivative-free peer of :class:`stagectl.stages.vcm_xy.tuning.cascade.CascadeTuner`.
+"""The derivative-free peer of :class:`stagectl.stages.vcm_xy.tuning.cascade.CascadeTuner`
+and :class:`stagectl.stages.vcm_xy.tuning.link.LinkTuner`.
 
 The same decision vector (the log-scaled tuned gains, with the observer's noise
 intensities when the gains run it; the other gains and the step profile of the start
@@ -60,7 +61,7 @@ def simulator_cost(plants, axis: str, gains, problem: CascadeProblem, *, duratio
 
 def derivative_free_cascade(plants, axis: str, start, problem: CascadeProblem, *,
                             max_evaluations: int = 200, duration: float = 0.1,
-                            profiles: list | None = None,
+                            profiles: list | None = None, fields: tuple | None = None,
                             progress: Callable[[str], None] | None = None) -> dict:
     """Nelder-Mead on :func:`simulator_cost` from ``start`` (its step profile kept).
 
@@ -83,6 +84,13 @@ def derivative_free_cascade(plants, axis: str, start, problem: CascadeProblem, *
         Step profiles to start from (``CascadeGains`` fields, e.g. ``profile_voltage``):
         each is scored on the simulator with ``start``'s gains and the search starts
         from the best, as the CasADi tuner ranks its starts.
+    fields : tuple of str, optional
+        The gain fields that move (log-scaled by ``start``'s values; the observer's
+        noise intensities within ``problem.psd_bounds``, the others within
+        ``problem.gain_bounds``).  Default: those of :data:`TUNED_FIELDS` in
+        ``problem.tuned`` (the observer's only when ``start`` runs it), the cascade
+        tuner's decision vector; the Y link loop's is
+        :data:`~stagectl.stages.vcm_xy.tuning.link.LINK_TUNED_FIELDS`.
     progress : callable, optional
         One line every 25 evaluations.
 
@@ -94,8 +102,9 @@ def derivative_free_cascade(plants, axis: str, start, problem: CascadeProblem, *
     """
     emit = progress or (lambda s: None)
     t0 = time.perf_counter()
-    names = [k for k in TUNED_FIELDS if k in problem.tuned
-             and (start.uses_observer or k not in OBSERVER_FIELDS)]
+    names = (list(fields) if fields is not None else
+             [k for k in TUNED_FIELDS if k in problem.tuned
+              and (start.uses_observer or k not in OBSERVER_FIELDS)])
     scale = np.array([getattr(start, k) or 1.0 for k in names])
     bounds = np.array([problem.psd_bounds if k in OBSERVER_FIELDS else problem.gain_bounds
                        for k in names], dtype=float)

@@ -94,7 +94,7 @@ from .cascade.ipopt import _compiled, _Progress
 from .cascade.rollout import _current_ticks
 from .cascade.surrogates import _last_exit_time, _smooth_clip, _smooth_max
 
-__all__ = ["LINK_TUNED_FIELDS", "LinkTuner", "table_observer_model"]
+__all__ = ["LINK_TUNED_FIELDS", "LinkTuner", "link_start", "table_observer_model"]
 
 #: the link loop's fields the tuner moves: table loop frequency and damping, coil loop
 #: frequency and damping, the table observer's noise intensities and the time constant
@@ -150,6 +150,22 @@ def _grid_point(xs, idx, s, c, lbx, ubx, names):
     if not np.array_equal(xc, xl):
         tag += ", clipped to the bounds of " + ", ".join(names[j] for j in np.flatnonzero(xc != xl))
     return xc, tag
+
+
+def link_start(start, tuned=LINK_TUNED_FIELDS):
+    """The link loop's gains as its tuners start from them: a deflection filter that is
+    tuned (log-scaled) and off starts at one outer period.
+
+    Parameters
+    ----------
+    start : CascadeGains
+        Gains of the link loop.
+    tuned : tuple of str
+        The fields that move (among :data:`LINK_TUNED_FIELDS`).
+    """
+    if "link_force_filter" in tuned and start.link_force_filter == 0:
+        return dataclasses.replace(start, link_force_filter=1.0 / start.position_rate)
+    return start
 
 
 class LinkTuner(CascadeTuner):
@@ -309,10 +325,7 @@ class LinkTuner(CascadeTuner):
         plants = list(scenarios)
         S = len(plants)
         p0 = plants[0]
-        base = dataclasses.replace(start, U_supply=pr.u_max * p0.Ks)
-        if "link_force_filter" in self.tuned and base.link_force_filter == 0:
-            # log-scaled: the deflection filter starts at one outer period
-            base = dataclasses.replace(base, link_force_filter=1.0 / base.position_rate)
+        base = link_start(dataclasses.replace(start, U_supply=pr.u_max * p0.Ks), self.tuned)
         Tp = 1.0 / base.position_rate
         N = int(round(pr.horizon / Tp))
         n = vcm_axis_matrices(p0, "y", drive=True)[0].shape[0]
