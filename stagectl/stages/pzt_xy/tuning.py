@@ -908,6 +908,44 @@ class PztPidTuner:
                 [sim_noise(pr.noise_seed + 1 + k, tt.size)
                  for k in range(max(1, pr.step_noise_draws))])
 
+    def _run_setup(self):
+        """The rolled-out runs both solvers pose (:meth:`build`, :meth:`_numeric_setup`):
+        the sinusoid on every scenario, the step on its noise draws and the PID alone on
+        the nominal sinusoid (both on the nominal plant), in the order of the position
+        vector (:meth:`_parts`).  Sets the gains' scale, the sinusoid's reference and
+        range, the run lengths and the settling ticks.
+
+        Returns
+        -------
+        (runs, dims, integral_error_limit)
+            ``runs``: per run the scenario's matrices (:func:`_scenario_matrices`) and
+            its inputs ``[r; u_ff; noise]`` (3 x ticks); ``dims``: the tick's
+            ``(ns, npl, nc)``; the PID's integrator input limit (:func:`_tick_function`).
+        """
+        pr = self.problem
+        ts, rs, us, ns_, tt, rt, ut, nt_ = self._sequences()
+        g0 = PztGains.from_params(self.p).as_array()
+        self._scale = np.where(g0 > 0, g0, 1.0)
+        ms = [_scenario_matrices(*sc.apply(self.p, self.fp), self.dt) for sc in self.scenarios]
+        m0 = ms[0]
+        runs = ([(m, np.vstack([rs, us, nk])) for m, nk in zip(ms, ns_)]
+                + [(m0, np.vstack([rt, ut, nk])) for nk in nt_]
+                + [(m0, np.vstack([rs, 0 * us, ns_[0]]))])
+        self._rs, self._span = rs, pr.hi - pr.lo
+        self._N, self._Nt, self._S, self._K = ts.size, tt.size, len(ms), len(nt_)
+        self._late = np.flatnonzero(tt >= pr.step_time + pr.settle_time - 1e-12)
+        dims = (m0["As"].shape[0], m0["r"].size, m0["ca"].size)
+        return runs, dims, pid_error_limit(pr.held_integral_error_limit(self.p))
+
+    def _parts(self, v):
+        """The rows of ``v`` (the runs' positions one after the other, or rows of their
+        Jacobian; numbers or CasADi) per run (:meth:`_run_setup`): the sinusoids (a list,
+        ``N`` ticks each), the step draws (a list, ``Nt`` each), the PID alone (``N``)."""
+        N, Nt, S, K = self._N, self._Nt, self._S, self._K
+        a = S * N + K * Nt
+        return ([v[j * N:(j + 1) * N] for j in range(S)],
+                [v[S * N + k * Nt:S * N + (k + 1) * Nt] for k in range(K)], v[a:a + N])
+
     def build(self):
         """Build the NLP.
 
@@ -921,87 +959,67 @@ class PztPidTuner:
         import casadi as ca
 
         pr = self.problem
-        ts, rs, us, ns_, tt, rt, ut, nt_ = self._sequences()
-        span = pr.hi - pr.lo
-        g0 = PztGains.from_params(self.p).as_array()
-        self._scale = scale = np.where(g0 > 0, g0, 1.0)
-        S = len(self.scenarios)
+        runs_in, (ns, npl, nc), e_lim = self._run_setup()
+        scale, rs, span = self._scale, self._rs, self._span
+        S, K, N, Nt = self._S, self._K, self._N, self._Nt
         gs = ca.MX.sym("gs", 4)
         eps = ca.MX.sym("eps")
         rho = ca.MX.sym("rho", S)
         g = gs * ca.DM(scale)
-        N = ts.size
-        errs, rms, ucmds = [], [], []
-        ms = [_scenario_matrices(*sc.apply(self.p, self.fp), self.dt) for sc in self.scenarios]
-        ns, npl, nc = ms[0]["As"].shape[0], ms[0]["r"].size, ms[0]["ca"].size
         f, nx = _tick_function(ns, npl, nc, self.dt, self.u_limits, jit=pr.jit,
-                               integral_error_limit=pid_error_limit(
-                                   pr.held_integral_error_limit(self.p)),
-                               jit_derivatives=pr.jit_derivatives)
+                               integral_error_limit=e_lim, jit_derivatives=pr.jit_derivatives)
         inner = {}
-        roll, Np = _rollout(f, N, cache=inner)
-        runs, ysin = [], []         # (initial state, padded inputs, ticks): IPOPT's rollouts
-        for m, ns_j in zip(ms, ns_):
+        rolls = {n: _rollout(f, n, cache=inner) for n in (N, Nt)}
+        runs, outs = [], []         # (initial state, padded inputs, ticks): IPOPT's rollouts
+        for m, inp in runs_in:
+            n = inp.shape[1]
+            roll, n_pad = rolls[n]
             z0 = ca.vertcat(ca.DM(_initial_state(m, nx)), g, ca.DM(_theta(m)))
-            inp = ca.DM(_padded(np.vstack([rs, us, ns_j]), Np))
-            runs.append((z0, inp, N))
-            _, out = roll(z0, inp)
-            out = out[:, :N]
-            ysin.append(out[0, :])
+            inp = ca.DM(_padded(inp, n_pad))
+            runs.append((z0, inp, n))
+            outs.append(roll(z0, inp)[1][:, :n])
+        errs, rms, ucmds = [], [], []
+        for out in outs[:S]:
             e = 100.0 * (out[0, :] - ca.DM(rs).T) / span
             errs.append(e)
             rms.append(ca.sqrt(ca.sum2(e ** 2) / N))
             ucmds.append(out[1, :])
-        Nt = tt.size
-        roll_t, Ntp = _rollout(f, Nt, cache=inner)
-        z0 = ca.vertcat(ca.DM(_initial_state(ms[0], nx)), g, ca.DM(_theta(ms[0])))
         # the step on ``step_noise_draws`` noise draws: its overshoot moves +-0.2 % with it
-        ysteps = []
-        for nk in nt_:
-            inp = ca.DM(_padded(np.vstack([rt, ut, nk]), Ntp))
-            ysteps.append(roll_t(z0, inp)[1][0, :Nt])
-            runs.append((z0, inp, Nt))
+        ysteps = [out[0, :] for out in outs[S:S + K]]
         # the PID alone (no feed-forward) on the nominal sinusoid: the same gains run
         # the thesis's PID experiment, whose figure the tuning must not worsen
-        z0 = ca.vertcat(ca.DM(_initial_state(ms[0], nx)), g, ca.DM(_theta(ms[0])))
-        inp = ca.DM(_padded(np.vstack([rs, 0 * us, ns_[0]]), Np))
-        _, out_p = roll(z0, inp)
-        runs.append((z0, inp, N))
-        e_pid = 100.0 * (out_p[0, :N] - ca.DM(rs).T) / span
+        out_p = outs[-1]
+        e_pid = 100.0 * (out_p[0, :] - ca.DM(rs).T) / span
         # IPOPT's constraints are formed from the positions of these runs, one vector
         # Y(gains) whose Jacobian the sensitivity rollout gives (the same derivative as
         # CasADi's forward mode through the nested mapaccum, whose graph takes seconds
         # to build): the diagnostics below keep the direct expressions
         fs, _ = _tick_function(ns, npl, nc, self.dt, self.u_limits, jit=pr.jit,
-                               integral_error_limit=pid_error_limit(
-                                   pr.held_integral_error_limit(self.p)),
-                               sensitivities=True)
+                               integral_error_limit=e_lim, sensitivities=True)
         inner_s = {}
         sens = {n: _rollout(fs, n, cache=inner_s)[0] for n in {N, Nt}}
         zs = ca.DM.zeros(4 * nx)
-        yv = ca.vertcat(*[y.T for y in ysin],
-                        *[ys.T for ys in ysteps], out_p[0, :N].T)
+        yv = ca.vertcat(*[out[0, :].T for out in outs])
         jv = ca.vertcat(*[ca.mtimes(sens[n](ca.vertcat(z0, zs), inp)[1][3:15:3, :n].T,
                                     ca.diag(ca.DM(scale))) for z0, inp, n in runs])
         cb = _rollouts_callback()("pzt_rollouts", ca.Function("Y", [gs], [yv]),
                        ca.Function("dY", [gs], [jv]))
         Y = cb(gs)
-        off = np.cumsum([0] + [n for _, _, n in runs])
-        errs_n = [100.0 * (Y[off[j]:off[j + 1]].T - ca.DM(rs).T) / span for j in range(S)]
+        sin_y, steps_y, pid_y = self._parts(Y)
+        errs_n = [100.0 * (y.T - ca.DM(rs).T) / span for y in sin_y]
         rms_n = [ca.sqrt(ca.sum2(e ** 2) / N) for e in errs_n]
-        ysteps_n = [Y[off[S + k]:off[S + k + 1]].T for k in range(len(ysteps))]
-        e_pid_n = 100.0 * (Y[off[-2]:off[-1]].T - ca.DM(rs).T) / span
+        ysteps_n = [y.T for y in steps_y]
+        e_pid_n = 100.0 * (pid_y.T - ca.DM(rs).T) / span
         H = pr.step_height
         ystep = ca.vertcat(*ysteps)                   # one row per noise draw
-        late = np.flatnonzero(tt >= pr.step_time + pr.settle_time - 1e-12)
+        late = self._late
         dec = np.arange(0, N, pr.decimate)
         os_bound = overshoot_bound([100.0 * (ca.mmax(ys) / H - 1.0) for ys in ysteps],
                                    pr.overshoot_noise_z)
         # the NLP's pieces: the constraints on the ticks given (:meth:`_nlp`)
         self._nlp_parts = {"gs": gs, "eps": eps, "rho": rho, "errs": errs_n, "rms": rms_n,
-                           "ysteps": ysteps_n, "e_pid": e_pid_n, "late": late, "N": N}
+                           "ysteps": ysteps_n, "e_pid": e_pid_n}
         self._yfun = cb                 # (a Callback lives while referenced)
-        self._rs, self._span = rs, span
         full = {"sine": [dec] * S, "pid": dec, "late": [late] * len(ysteps)}
         solver, gfun, self._lbg, self._ubg, self._names = self._nlp(full)
         diag = ca.Function("diag", [gs], [ca.vertcat(*[ca.mmax(ca.fabs(e)) for e in errs]),
@@ -1273,20 +1291,17 @@ class PztPidTuner:
         those whose figure at the scaled gains ``x`` is within the margin of its bound
         (the max errors: of the worst max error)."""
         pr = self.problem
-        q = self._nlp_parts
-        N, S, m = q["N"], len(q["errs"]), pr.active_margin
-        y = np.asarray(self._yfun(x)).ravel()
-        dec = np.arange(0, N, pr.decimate)
-        errs = [100.0 * (y[j * N:(j + 1) * N] - self._rs) / self._span for j in range(S)]
+        m = pr.active_margin
+        sin_y, ys, pid_y = self._parts(np.asarray(self._yfun(x)).ravel())
+        dec = np.arange(0, self._N, pr.decimate)
+        errs = [100.0 * (v - self._rs) / self._span for v in sin_y]
         top = max(np.max(np.abs(e)) for e in errs)
         sine = [dec[np.abs(e[dec]) >= (1.0 - m) * top] for e in errs]
-        e_pid = 100.0 * (y[-N:] - self._rs) / self._span
+        e_pid = 100.0 * (pid_y - self._rs) / self._span
         lim = getattr(self, "_pid_limit", math.inf)
         pid = (dec[np.abs(e_pid[dec]) >= (1.0 - m) * lim] if math.isfinite(lim)
                else dec[:0])
-        late, H = q["late"], pr.step_height
-        Nt = (y.size - (S + 1) * N) // len(q["ysteps"])
-        ys = [y[S * N + k * Nt:S * N + (k + 1) * Nt] for k in range(len(q["ysteps"]))]
+        late, H = self._late, pr.step_height
         band = pr.settle_band * H
         return {"sine": sine, "pid": pid,
                 "late": [late[np.abs(v[late] - H) >= (1.0 - m) * band] for v in ys]}
@@ -1301,15 +1316,10 @@ class PztPidTuner:
         ticks)``, and the tick and its sensitivity tick rolled out in blocks."""
         import casadi as ca
 
-        pr = self.problem
-        ts, rs, us, ns_, tt, rt, ut, nt_ = self._sequences()
-        g0 = PztGains.from_params(self.p).as_array()
-        self._scale = np.where(g0 > 0, g0, 1.0)
-        ms = [_scenario_matrices(*sc.apply(self.p, self.fp), self.dt) for sc in self.scenarios]
-        ns, npl, nc = ms[0]["As"].shape[0], ms[0]["r"].size, ms[0]["ca"].size
         from ...tuning.jit import compiled_external
 
-        e_lim = pid_error_limit(pr.held_integral_error_limit(self.p))
+        pr = self.problem
+        runs, (ns, npl, nc), e_lim = self._run_setup()
 
         def tick(sens):
             # compiled once into the disk cache (else by CasADi's JIT in this process)
@@ -1336,21 +1346,15 @@ class PztPidTuner:
         # position, voltage; with sensitivities also d position / d (kp, ki, kd, tf)
         self._blocks = (block(f, "pzt_block", (0, 1)),
                         block(fs, "pzt_block_sens", (0, 1, 3, 6, 9, 12)), B, nx)
-        N, Nt = ts.size, tt.size
-        pad = lambda rows, n: _padded(np.vstack(rows), -(-n // B) * B)  # noqa: E731
-        runs = [(_initial_state(m, nx), _theta(m), pad([rs, us, nk], N), N)
-                for m, nk in zip(ms, ns_)]
-        m0 = ms[0]
-        runs += [(_initial_state(m0, nx), _theta(m0), pad([rt, ut, nk], Nt), Nt) for nk in nt_]
-        runs.append((_initial_state(m0, nx), _theta(m0), pad([rs, 0 * us, ns_[0]], N), N))
-        # each run's inputs as CasADi matrices of one block each, made once (a roll then
-        # passes them as they are instead of converting numpy slices on every call)
-        self._runs = [(x0, th, [ca.DM(inp[:, i * B:(i + 1) * B])
-                                for i in range(inp.shape[1] // B)], n)
-                      for x0, th, inp, n in runs]
-        self._rs, self._span = rs, pr.hi - pr.lo
-        self._N, self._Nt, self._S, self._K = N, Nt, len(ms), len(nt_)
-        self._late = np.flatnonzero(tt >= pr.step_time + pr.settle_time - 1e-12)
+        # each run's inputs padded to whole blocks, as CasADi matrices of one block each,
+        # made once (a roll then passes them as they are instead of converting numpy
+        # slices on every call)
+        self._runs = []
+        for m, inp in runs:
+            n, nb = inp.shape[1], -(-inp.shape[1] // B)
+            inp = _padded(inp, nb * B)
+            self._runs.append((_initial_state(m, nx), _theta(m),
+                               [ca.DM(inp[:, i * B:(i + 1) * B]) for i in range(nb)], n))
 
     def _roll(self, x, sensitivities: bool = False):
         """Every run's positions [m] at the scaled gains ``x`` (and, with
@@ -1377,11 +1381,9 @@ class PztPidTuner:
     def _split(self, y):
         """Positions of :meth:`_roll` as the sinusoids' errors [% of range], the step
         draws' positions [m] and the PID alone's error [% of range]."""
-        N, Nt, S, K = self._N, self._Nt, self._S, self._K
         c = 100.0 / self._span
-        e = [c * (y[j * N:(j + 1) * N] - self._rs) for j in range(S)]
-        steps = [y[S * N + k * Nt:S * N + (k + 1) * Nt] for k in range(K)]
-        return e, steps, c * (y[S * N + K * Nt:] - self._rs)
+        e, steps, ep = self._parts(y)
+        return [c * (v - self._rs) for v in e], steps, c * (ep - self._rs)
 
     def _overshoot_of(self, o):
         """The overshoot bound of draws' overshoots ``o`` [%] (:func:`overshoot_bound`)."""
@@ -1420,11 +1422,11 @@ class PztPidTuner:
         phi = s["worst_max_error_pct"] + pr.rms_weight * s["mean_rms_error_pct"] + _PENALTY * ex
         if J is None:
             return phi
-        N, Nt, S, K = self._N, self._Nt, self._S, self._K
+        N, S = self._N, self._S
         c = 100.0 / self._span
         e, steps, ep = self._split(y)
-        A = [c * J[j * N:(j + 1) * N] for j in range(S)]
-        Js = [J[S * N + k * Nt:S * N + (k + 1) * Nt] for k in range(K)]
+        A, Js, Jp = self._parts(J)
+        A = [c * a for a in A]
         drms = sum(v @ a / (N * r) for v, a, r in zip(e, A, s["rms_error_pct"])) / S
         late = self._late
         return phi, {"e": np.concatenate(e), "A": np.vstack(A),
@@ -1433,7 +1435,7 @@ class PztPidTuner:
                                for v, Jk in zip(steps, Js)],
                      "late": 100.0 * (np.concatenate([v[late] for v in steps]) - H) / H,
                      "Alate": 100.0 * np.vstack([Jk[late] for Jk in Js]) / H,
-                     "ep": ep, "Ap": c * J[S * N + K * Nt:]}
+                     "ep": ep, "Ap": c * Jp}
 
     def _lp_step(self, m, lo, hi):
         """The step ``d`` of the linearised penalised cost (:meth:`_merit`) in the box
