@@ -851,6 +851,8 @@ _MIN_BOX = 1e-3
 #: weight of a constraint's excess in the simulator cost and the minimax solver's
 #: penalised cost [1 per % of range, per %]
 _PENALTY = 100.0
+#: weight of a constraint's excess when the IPOPT path ranks its grid of starts [1]
+_START_PENALTY = 10.0
 
 
 class PztPidTuner:
@@ -1103,14 +1105,25 @@ class PztPidTuner:
                 "step_late_error_pct": float(late[0]),
                 "pid_only_max_error_pct": float(pid[0])}
 
-    def _penalised(self, s: dict) -> float:
-        """Surrogate cost plus the relative excess of each constraint (start ranking)."""
+    def _penalised(self, s: dict, weight: float, voltage: bool = False) -> float:
+        """The penalised cost of the surrogate figures ``s``: worst max error + weighted
+        mean RMS error + ``weight *`` each constraint's excess (overshoot bound [%], late
+        error [% of the step] beyond the settling band, with ``voltage`` the peak voltage
+        beyond the limit [% of it], the PID alone's max error beyond its limit).
+
+        The IPOPT path ranks its grid of starts with ``weight`` :data:`_START_PENALTY` and
+        the voltage; the minimax solver's merit (:meth:`_merit`) is ``weight``
+        :data:`_PENALTY` without it, :func:`simulator_cost`'s figure where the
+        constraints hold.
+        """
         pr = self.problem
-        ex = (max(s["step_overshoot_bound_pct"] - 100 * pr.max_overshoot, 0.0)
-              + max(s["step_late_error_pct"] - 100 * pr.settle_band, 0.0)
-              + max(s["peak_voltage_V"] / self.u_limits[1] - 1.0, 0.0) * 100
-              + max(s["pid_only_max_error_pct"] - self._pid_limit, 0.0))
-        return s["worst_max_error_pct"] + pr.rms_weight * s["mean_rms_error_pct"] + 10.0 * ex
+        lim = self._pid_limit
+        ex = (max(s["step_overshoot_bound_pct"] - 100.0 * pr.max_overshoot, 0.0)
+              + max(s["step_late_error_pct"] - 100.0 * pr.settle_band, 0.0))
+        if voltage:
+            ex += max(s["peak_voltage_V"] / self.u_limits[1] - 1.0, 0.0) * 100
+        ex += max(s["pid_only_max_error_pct"] - lim, 0.0) if math.isfinite(lim) else 0.0
+        return s["worst_max_error_pct"] + pr.rms_weight * s["mean_rms_error_pct"] + weight * ex
 
     def tune(self, start: PztGains | None = None) -> PztTuningResult:
         """Solve from the best starts of a coarse grid; keep the feasible one of least cost.
@@ -1154,7 +1167,7 @@ class PztPidTuner:
         for fac in pr.starts:
             x0 = np.clip(g_start * np.asarray(fac, dtype=float) / self._scale, lb, ub)
             s0 = self._surrogate(self._diag0, x0 * self._scale)
-            grid.append((self._penalised(s0), x0, s0))
+            grid.append((self._penalised(s0, _START_PENALTY, voltage=True), x0, s0))
         grid.sort(key=lambda q: q[0])
         self.progress(f"  {len(grid)} grid starts scored on the nominal plant in {time.perf_counter() - t0:.1f} s; "
                       f"best penalised cost {grid[0][0]:.3f}")
@@ -1164,7 +1177,7 @@ class PztPidTuner:
             top = []
             for _, x0, _ in grid[:int(pr.rescore_starts)]:
                 s1 = self._surrogate(diag, x0 * self._scale)
-                top.append((self._penalised(s1), x0, s1))
+                top.append((self._penalised(s1, _START_PENALTY, voltage=True), x0, s1))
             grid = sorted(top, key=lambda q: q[0]) + grid[int(pr.rescore_starts):]
             self.progress(f"  best {len(top)} ranked on all {S} scenarios "
                           f"({time.perf_counter() - t0:.1f} s): best penalised cost {grid[0][0]:.3f}")
@@ -1406,20 +1419,13 @@ class PztPidTuner:
                 "pid_only_max_error_pct": float(np.max(np.abs(ep)))}
 
     def _merit(self, y, J=None, s=None):
-        """The penalised cost of the positions ``y``: worst max error + weighted mean RMS
-        error + ``100 *`` each constraint's excess (overshoot bound [%], late error [% of
-        the step] beyond the settling band, PID alone's max error beyond its limit), all
-        on every tick, :func:`simulator_cost`'s figure where the constraints hold.  With
-        the Jacobian ``J``: also the pieces of its linearisation (:meth:`_lp_step`).
-        ``s``: the figures of ``y`` (:meth:`_figures`) when the caller has them."""
-        pr = self.problem
-        H = pr.step_height
+        """The penalised cost of the positions ``y`` (:meth:`_penalised` with ``weight``
+        :data:`_PENALTY`, on every tick).  With the Jacobian ``J``: also the pieces of its
+        linearisation (:meth:`_lp_step`).  ``s``: the figures of ``y`` (:meth:`_figures`)
+        when the caller has them."""
+        H = self.problem.step_height
         s = self._figures(y) if s is None else s
-        lim = self._pid_limit
-        ex = (max(s["step_overshoot_bound_pct"] - 100.0 * pr.max_overshoot, 0.0)
-              + max(s["step_late_error_pct"] - 100.0 * pr.settle_band, 0.0)
-              + (max(s["pid_only_max_error_pct"] - lim, 0.0) if math.isfinite(lim) else 0.0))
-        phi = s["worst_max_error_pct"] + pr.rms_weight * s["mean_rms_error_pct"] + _PENALTY * ex
+        phi = self._penalised(s, _PENALTY)
         if J is None:
             return phi
         N, S = self._N, self._S
