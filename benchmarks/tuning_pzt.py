@@ -121,6 +121,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     seed = ctx.seed
     n_mc = 2 if ctx.quick else 8
     seeds = [seed + 1 + 100 * k for k in range(2 if ctx.quick else 5)]
+    from stagectl.cli.pzt import compare_pzt
     from stagectl.cli.tune import _cpu_s
 
     t0, c0, k0 = time.perf_counter(), time.process_time(), _cpu_s()
@@ -178,22 +179,15 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
               "verified": figs, "scenarios": [s.factors for s in scen], "problem": problem.to_dict()}
     if not ctx.quick:
         ctx.progress("pzt tuning: derivative-free peer (Nelder-Mead on the full simulator)")
-        k1 = _cpu_s()
-        bl = T.derivative_free_pzt(p, model, problem, scen, start=T.PztGains.from_params(p),
-                                   seed=seed, max_evaluations=40, progress=ctx.progress)
-        bl_cpu = _cpu_s() - k1
-        casadi_cost, _ = T.simulator_cost(p, model, res.gains, problem, scen, seed=seed,
-                                          pid_only_limit=bl["pid_only_limit"])
-        # the optimisers alone: the identified compensator both need is made once before
-        cas_wall, cas_cpu = wall - ident_wall, cpu_all - ident_cpu
+        cmp, bl = compare_pzt(p, model, problem, scen, res.gains,
+                              start=T.PztGains.from_params(p), seed=seed, tuning=(wall, cpu_all),
+                              identification=(ident_wall, ident_cpu), max_evaluations=40,
+                              progress=ctx.progress)
+        casadi_cost, cas_wall, cas_cpu = cmp["casadi_cost"], cmp["casadi_s"], cmp["casadi_cpu_s"]
+        bl_cpu, crt = cmp["baseline_cpu_s"], cmp["cpu_ratio_baseline_over_casadi"]
         cr, tr = bl["cost"] / casadi_cost, bl["seconds"] / cas_wall
-        crt = bl_cpu / max(cas_cpu, 1e-9)
-        values.update({"casadi_s": cas_wall, "baseline_s": bl["seconds"], "casadi_cost": casadi_cost,
-                       "baseline_cost": bl["cost"], "baseline_evaluations": bl["evaluations"],
-                       "baseline_gains": bl["gains"].to_dict(),
-                       "casadi_cpu_s": cas_cpu, "baseline_cpu_s": bl_cpu,
-                       "identification_s": ident_wall, "identification_cpu_s": ident_cpu,
-                       "cpu_ratio_baseline_over_casadi": crt,
+        values.update(cmp)
+        values.update({"identification_s": ident_wall, "identification_cpu_s": ident_cpu,
                        "pid_only_limit": bl["pid_only_limit"]})
         rows += [
             Row("simulator cost: CasADi / Nelder-Mead", None,

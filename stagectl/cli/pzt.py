@@ -27,7 +27,7 @@ from ._common import print_json, quantity_type, seed_int, timed
 
 log = logging.getLogger("stagectl")
 
-__all__ = ["register", "track", "tune_pzt", "PZT_SCENARIOS", "PZT_MC"]
+__all__ = ["register", "track", "tune_pzt", "compare_pzt", "PZT_SCENARIOS", "PZT_MC"]
 
 #: defaults of the PZT tuning (``stagectl tune`` shares its flags with the VCM path,
 #: whose defaults, 16 scenarios and 200 Monte Carlo plants, would take minutes here)
@@ -149,6 +149,58 @@ def track(args: argparse.Namespace) -> int:
     return 0
 
 
+def compare_pzt(p, model, problem, scenarios, gains, *, start, seed: int, tuning,
+                identification, progress=None, **peer):
+    """The derivative-free peer (:func:`~stagectl.stages.pzt_xy.tuning.derivative_free_pzt`)
+    beside the tuned ``gains``, both on the simulator cost, and the two optimisers' own
+    times (``tune --compare`` and ``benchmarks/tuning_pzt.py``).
+
+    The identified compensator both need is made once before either, so neither side
+    counts it: the tuner's time is its ``tuning`` time less the ``identification``.
+
+    Parameters
+    ----------
+    p, model, problem, scenarios
+        The stage, the compensator's model, the tuning problem and its scenarios.
+    gains : PztGains
+        The tuned gains.
+    start : PztGains
+        The peer's start.
+    seed : int
+        Seed of the simulator cost's sensor noise (and the peer's).
+    tuning, identification : (float, float)
+        Wall and CPU seconds [s] of the identification and the tuning together, and of
+        the identification alone (CPU: the process's and its finished children's).
+    progress : callable, optional
+        ``progress(line)``.
+    **peer
+        Further arguments of the peer (``max_evaluations``).
+
+    Returns
+    -------
+    (dict, dict)
+        The figures (``casadi_s``, ``casadi_cpu_s``, ``baseline_s``, ``baseline_cpu_s``,
+        ``casadi_cost``, ``baseline_cost``, ``baseline_evaluations``, ``baseline_gains``,
+        ``cpu_ratio_baseline_over_casadi``) and the peer's result.
+    """
+    from ..stages.pzt_xy import tuning as T
+    from .tune import _cpu_s
+
+    c1 = _cpu_s()
+    bl = T.derivative_free_pzt(p, model, problem, scenarios, start=start, seed=seed,
+                               progress=progress, **peer)
+    bl_cpu = _cpu_s() - c1
+    casadi_cost, _ = T.simulator_cost(p, model, gains, problem, scenarios, seed=seed,
+                                      pid_only_limit=bl["pid_only_limit"])
+    cas_s, cas_cpu = tuning[0] - identification[0], tuning[1] - identification[1]
+    return ({"casadi_s": cas_s, "baseline_s": bl["seconds"],
+             "casadi_cost": casadi_cost, "baseline_cost": bl["cost"],
+             "baseline_evaluations": bl["evaluations"],
+             "baseline_gains": bl["gains"].to_dict(),
+             "casadi_cpu_s": cas_cpu, "baseline_cpu_s": bl_cpu,
+             "cpu_ratio_baseline_over_casadi": bl_cpu / max(cas_cpu, 1e-9)}, bl)
+
+
 def tune_pzt(args: argparse.Namespace) -> int:
     """``stagectl tune --stage pzt-xy --controller pid --objective track``: tune the PZT
     stage's PID + inverse feed-forward on the 0.04 Hz sinusoid
@@ -264,23 +316,12 @@ def tune_pzt(args: argparse.Namespace) -> int:
            "surrogate": res.surrogate, "starts": res.starts, "problem": problem.to_dict()}
     if args.compare:
         emit("derivative-free peer: Nelder-Mead on the full simulator")
-        c1 = _cpu_s()
-        bl = T.derivative_free_pzt(p, model, problem, scen, start=start, seed=args.seed,
-                                   progress=emit)
-        bl_cpu = _cpu_s() - c1
-        casadi_cost, _ = T.simulator_cost(p, model, g, problem, scen, seed=args.seed,
-                                          pid_only_limit=bl["pid_only_limit"])
-        # the two optimisers' own times: the identified compensator both need is made
-        # once before either (identification_s), so neither side counts it
-        cas_s, cas_cpu = tuning_s - ident_s, tuning_cpu - ident_cpu
-        out.update({"casadi_s": cas_s, "baseline_s": bl["seconds"],
-                    "casadi_cost": casadi_cost, "baseline_cost": bl["cost"],
-                    "baseline_evaluations": bl["evaluations"],
-                    "baseline_gains": bl["gains"].to_dict(),
-                    "casadi_cpu_s": cas_cpu, "baseline_cpu_s": bl_cpu,
-                    "cpu_ratio_baseline_over_casadi": bl_cpu / max(cas_cpu, 1e-9),
-                    "time_ratio_baseline_over_casadi": bl["seconds"] / cas_s,
-                    "cost_ratio_baseline_over_casadi": bl["cost"] / casadi_cost})
+        cmp, _ = compare_pzt(p, model, problem, scen, g, start=start, seed=args.seed,
+                             tuning=(tuning_s, tuning_cpu), identification=(ident_s, ident_cpu),
+                             progress=emit)
+        out.update(cmp)
+        out.update({"time_ratio_baseline_over_casadi": cmp["baseline_s"] / cmp["casadi_s"],
+                    "cost_ratio_baseline_over_casadi": cmp["baseline_cost"] / cmp["casadi_cost"]})
     if args.out:
         meta = {"title": ("PZT flexure stage PID + inverse-Preisach feed-forward, tuned for "
                           "the 0.04 Hz sinusoid" if problem.feedforward else
