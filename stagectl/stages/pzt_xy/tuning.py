@@ -488,6 +488,26 @@ class PztTuningProblem:
         e = self.integral_error_limit
         return float(p.control.integral_error_limit if e is None else e)
 
+    def pid_alone_limit(self, start_figure) -> float | None:
+        """The limit on the PID alone's max error on the nominal sinusoid the problem
+        poses (:attr:`pid_only`) [% of range].
+
+        Parameters
+        ----------
+        start_figure : callable
+            ``start_figure()``: the start gains' figure, called for ``pid_only="start"``
+            only.
+
+        Returns
+        -------
+        float or None
+            None when there is no limit (``pid_only`` None, or the PID alone is what is
+            tuned).
+        """
+        if not self.feedforward or self.pid_only is None:
+            return None
+        return start_figure() if self.pid_only == "start" else float(self.pid_only)
+
     @property
     def sine_duration(self) -> float:
         """Rolled-out time of the sinusoid [s]."""
@@ -1095,6 +1115,22 @@ class PztPidTuner:
         return (solver, ca.Function("g", [xv], [g]), np.concatenate(lbg), np.concatenate(ubg),
                 names)
 
+    def _set_pid_limit(self, start_figure):
+        """The PID alone's limit of the rolled-out problem [% of range] (infinite: none):
+        :meth:`PztTuningProblem.pid_alone_limit` with the start gains' rolled-out figure
+        ``start_figure()``."""
+        lim = self.problem.pid_alone_limit(start_figure)
+        self._pid_limit = math.inf if lim is None else lim
+
+    def _scaled_starts(self, g_start, factors):
+        """The scaled gain bounds ``(lb, ub)`` (:attr:`PztTuningProblem.bounds` over the
+        scale) and the scaled starts, ``g_start`` times each of ``factors`` clipped to
+        them."""
+        lb = np.array([b[0] for b in self.problem.bounds]) / self._scale
+        ub = np.array([b[1] for b in self.problem.bounds]) / self._scale
+        return lb, ub, [np.clip(g_start * np.asarray(f, dtype=float) / self._scale, lb, ub)
+                        for f in factors]
+
     def _surrogate(self, diag, gains: np.ndarray) -> dict:
         mx, rms, up, os_, late, pid, osb = (np.asarray(v).ravel()
                                             for v in diag(gains / self._scale))
@@ -1153,19 +1189,13 @@ class PztPidTuner:
         solver, diag, _ = self.build()
         S = len(self.scenarios)
         g_start = (start or PztGains.from_params(self.p)).as_array()
-        if not pr.feedforward:
-            self._pid_limit = math.inf          # the tracking objective is the PID alone
-        elif pr.pid_only == "start":
-            self._pid_limit = self._surrogate(self._diag0, g_start)["pid_only_max_error_pct"]
-        else:
-            self._pid_limit = math.inf if pr.pid_only is None else float(pr.pid_only)
+        self._set_pid_limit(
+            lambda: self._surrogate(self._diag0, g_start)["pid_only_max_error_pct"])
         sel = np.array([n == "PID-only tracking error" for n in self._names])
         self._ubg[sel] = self._pid_limit ** 2 if math.isfinite(self._pid_limit) else np.inf
-        lb = np.array([b[0] for b in pr.bounds]) / self._scale
-        ub = np.array([b[1] for b in pr.bounds]) / self._scale
+        lb, ub, x0s = self._scaled_starts(g_start, pr.starts)
         grid = []
-        for fac in pr.starts:
-            x0 = np.clip(g_start * np.asarray(fac, dtype=float) / self._scale, lb, ub)
+        for x0 in x0s:
             s0 = self._surrogate(self._diag0, x0 * self._scale)
             grid.append((self._penalised(s0, _START_PENALTY, voltage=True), x0, s0))
         grid.sort(key=lambda q: q[0])
@@ -1629,19 +1659,13 @@ class PztPidTuner:
         self._numeric_setup()
         S = self._S
         g_start = (start or PztGains.from_params(self.p)).as_array()
-        self._pid_limit = math.inf
-        if pr.feedforward and pr.pid_only == "start":
-            self._pid_limit = self._figures(self._roll(g_start / self._scale)[0])[
-                "pid_only_max_error_pct"]
-        elif pr.feedforward and pr.pid_only is not None:
-            self._pid_limit = float(pr.pid_only)
-        lb = np.array([b[0] for b in pr.bounds]) / self._scale
-        ub = np.array([b[1] for b in pr.bounds]) / self._scale
+        self._set_pid_limit(
+            lambda: self._figures(self._roll(g_start / self._scale)[0])["pid_only_max_error_pct"])
+        lb, ub, x0s = self._scaled_starts(g_start, pr.minimax_starts)
         self.progress(f"  set up in {time.perf_counter() - t0:.1f} s ({S} scenarios); "
                       f"exact-tick minimax from {len(pr.minimax_starts)} start(s)")
         runs, steps = [], 0
-        for j, fac in enumerate(pr.minimax_starts):
-            x0 = np.clip(g_start * np.asarray(fac, dtype=float) / self._scale, lb, ub)
+        for j, x0 in enumerate(x0s):
             x, phi, it, status, best = self._minimax(
                 x0, lb, ub, t0, label=f"start {j + 1}/{len(pr.minimax_starts)}, ")
             steps += it
@@ -1675,6 +1699,18 @@ def _controller(kind, reference, model, p, gains: PztGains, dt):
     return ctrl
 
 
+def _simulated(p, model, gains: PztGains, kind, reference, duration, *, seed: int, flexure):
+    """The X axis under the ``kind`` controller following ``reference(t)`` for
+    ``duration`` [s] on the full simulator, sensor noise from ``seed``."""
+    from ...sim import simulate
+    from .plants import pzt_xy_plant
+
+    dt = 1.0 / p.control.sample_rate
+    return simulate(pzt_xy_plant(flexure, p, axes=("x",), dt=dt),
+                    _controller(kind, reference, model, p, gains, dt),
+                    duration, rng=np.random.default_rng(seed), record_states=False)
+
+
 def sinusoid_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: int,
                  flexure=None, kind: str = "pid+ff") -> dict:
     """The sinusoid on the full simulator (sensor noise, rails, true hysteresis).
@@ -1701,14 +1737,9 @@ def sinusoid_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: 
     dict
         ``max_error_pct_of_range``, ``rms_error_um``, ``max_error_um``, ``peak_voltage_V``.
     """
-    from ...sim import simulate
-    from .plants import pzt_xy_plant
-
-    dt = 1.0 / p.control.sample_rate
     ref = lambda t: np.array([problem.reference(t)])  # noqa: E731
-    res = simulate(pzt_xy_plant(flexure, p, axes=("x",), dt=dt),
-                   _controller(kind, ref, model, p, gains, dt),
-                   problem.sine_duration, rng=np.random.default_rng(seed), record_states=False)
+    res = _simulated(p, model, gains, kind, ref, problem.sine_duration, seed=seed,
+                     flexure=flexure)
     err = res["x"] - res["ref_x"]
     span = problem.hi - problem.lo
     return {"max_error_pct_of_range": float(100 * np.max(np.abs(err)) / span),
@@ -1749,16 +1780,11 @@ def step_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: int,
         ``settled``, ``steady_state_error_pct``, ``peak_voltage_V``.
     """
     from ...metrics.step import step_metrics
-    from ...sim import simulate
-    from .plants import pzt_xy_plant
 
-    dt = 1.0 / p.control.sample_rate
     H, T = problem.step_height, problem.step_time
     ref = lambda t: np.array([H if t >= T else 0.0])  # noqa: E731
     t_final = problem.step_duration if duration is None else duration
-    res = simulate(pzt_xy_plant(flexure, p, axes=("x",), dt=dt),
-                   _controller(kind, ref, model, p, gains, dt),
-                   t_final, rng=np.random.default_rng(seed), record_states=False)
+    res = _simulated(p, model, gains, kind, ref, t_final, seed=seed, flexure=flexure)
     x = res["x"]
     m = step_metrics(res.t, x, initial=0.0, target=H, band=problem.settle_band * H, t_step=T)
     tail = res.t >= t_final - 0.2
@@ -1794,15 +1820,12 @@ def simulator_pid_only_limit(p, model, problem: PztTuningProblem, start: PztGain
     float or None
         None when there is no limit (``pid_only`` None, or the PID alone is what is tuned).
     """
-    if not problem.feedforward or problem.pid_only is None:
-        return None
-    if problem.pid_only != "start":
-        return float(problem.pid_only)
     from .params import load_pzt_flexure
 
-    fp = flexure if flexure is not None else load_pzt_flexure(p)
-    return sinusoid_run(p, model, start, problem, seed=seed, flexure=fp,
-                        kind="pid")["max_error_pct_of_range"]
+    return problem.pid_alone_limit(lambda: sinusoid_run(
+        p, model, start, problem, seed=seed,
+        flexure=flexure if flexure is not None else load_pzt_flexure(p),
+        kind="pid")["max_error_pct_of_range"])
 
 
 def simulator_cost(p, model, gains: PztGains, problem: PztTuningProblem, scenarios, *,
