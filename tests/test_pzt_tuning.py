@@ -291,9 +291,7 @@ def test_scenarios_and_problem_validate():
         T.PztScenario({"mass": 1.1})
     with pytest.raises(StagectlInputError, match="max_overshoot=1.5"):
         T.PztTuningProblem(max_overshoot=1.5)
-    for kw, match in (({"active_passes": -1}, "active_passes=-1"),
-                      ({"mu_strategy": "adapt"}, "mu_strategy='adapt'"),
-                      ({"hessian": "bfgs"}, "hessian='bfgs'"),
+    for kw, match in (({"hessian": "bfgs"}, "hessian='bfgs'"),
                       ({"solver": "slp"}, "solver='slp'"),
                       ({"minimax_iter": 0}, "minimax_iter=0"),
                       ({"minimax_iter": True}, "minimax_iter=True"),

@@ -347,19 +347,6 @@ class PztTuningProblem:
         IPOPT's ``hessian_approximation``: ``"limited-memory"`` (L-BFGS) or
         ``"exact"``, here the Gauss-Newton Hessian (the rollout's second derivatives
         taken as zero, the functions of its positions differentiated twice).
-    active_margin : float or None
-        None: every round poses the max-error, PID-alone and settling constraints on
-        all their (decimated) ticks.  A fraction ``m``: a round poses them only on the
-        ticks whose figure at the round's start is within ``m`` of its bound (of the
-        worst max error for the tracking errors), a smaller NLP; the round's result is
-        still judged on every tick.
-    mu_strategy : str
-        IPOPT's barrier parameter update, ``"monotone"`` (IPOPT's default) or
-        ``"adaptive"``.
-    active_passes : int
-        With ``active_margin``: when a round's result fails a constraint on every tick,
-        the round is solved again this many times more, from its start, with the ticks
-        near their bounds at that result added.
     solver : str
         ``"minimax"``: trust-region sequential linear programming on the exact-tick
         penalised cost from each of ``minimax_starts`` (``starts``, ``n_starts``,
@@ -407,9 +394,6 @@ class PztTuningProblem:
     hessian: str = "limited-memory"
     feedforward: bool = True
     integral_error_limit: float | None = None
-    active_margin: float | None = None
-    mu_strategy: str = "monotone"
-    active_passes: int = 1
     solver: str = "minimax"
     minimax_starts: tuple = ((0.85, 1.0, 0.85, 1.0),)
     minimax_iter: int = 40
@@ -436,12 +420,6 @@ class PztTuningProblem:
         if e is not None and not (math.isfinite(e) and e >= 0):
             raise StagectlInputError(f"integral_error_limit={e} must be a finite number >= 0 "
                                      "(0: none) or None (the stage's)")
-        if not (isinstance(self.active_passes, (int, np.integer)) and self.active_passes >= 0):
-            raise StagectlInputError(f"active_passes={self.active_passes} must be a whole "
-                                     "number >= 0")
-        if self.mu_strategy not in ("monotone", "adaptive"):
-            raise StagectlInputError(f"mu_strategy={self.mu_strategy!r} must be 'monotone' or "
-                                     "'adaptive'")
         if self.solver not in ("minimax", "ipopt"):
             raise StagectlInputError(f"solver={self.solver!r} must be 'minimax' or 'ipopt'")
         if not (isinstance(self.minimax_iter, (int, np.integer))
@@ -459,9 +437,6 @@ class PztTuningProblem:
         if self.hessian not in ("limited-memory", "exact"):
             raise StagectlInputError(f"hessian={self.hessian!r} must be 'limited-memory' or "
                                      "'exact'")
-        m = self.active_margin
-        if m is not None and not (math.isfinite(m) and 0 < m <= 1):
-            raise StagectlInputError(f"active_margin={m} must be in (0, 1] or None (all ticks)")
         if not (isinstance(self.decimate, (int, np.integer)) and self.decimate >= 1):
             raise StagectlInputError(f"decimate={self.decimate} must be a whole number >= 1")
         if len(self.bounds) != 4 or any(not lo <= hi for lo, hi in self.bounds):
@@ -1058,17 +1033,16 @@ class PztPidTuner:
         self._diag0 = diag0
         return solver, diag, gfun
 
-    def _nlp(self, ticks: dict, pid_limit: float = math.inf):
+    def _nlp(self, ticks: dict):
         """IPOPT over ``[gains / scale, epsilon, rho_1..rho_S]`` with the max-error,
-        PID-alone and settling constraints on the ticks given.
+        PID-alone and settling constraints on the ticks given (the PID alone's bound
+        infinite: :meth:`tune` sets it in ``ubg``).
 
         Parameters
         ----------
         ticks : dict
             ``"sine"``: per scenario the sinusoid's ticks in the max-error constraints;
             ``"pid"``: the PID alone's; ``"late"``: per step draw the settling ticks.
-        pid_limit : float
-            Bound on the PID alone's max error [% of range].
 
         Returns
         -------
@@ -1101,16 +1075,13 @@ class PztPidTuner:
             if pr.overshoot_noise_z == 0:
                 add((100.0 * (ys / H - 1.0)).T, 100.0 * pr.max_overshoot, "step overshoot")
             add(((ys[ticks["late"][k]] - H) / (pr.settle_band * H)).T ** 2, 1.0, "step settling")
-        add((q["e_pid"][ticks["pid"]] ** 2).T,
-            pid_limit ** 2 if math.isfinite(pid_limit) else np.inf, "PID-only tracking error")
+        add((q["e_pid"][ticks["pid"]] ** 2).T, np.inf, "PID-only tracking error")
         xv = ca.vertcat(q["gs"], eps, rho)
         g = ca.vertcat(*cons)
         opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
                 "ipopt.max_iter": int(pr.max_iter), "ipopt.tol": 1e-6,
                 "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 3,
                 "ipopt.hessian_approximation": pr.hessian}
-        if pr.mu_strategy != "monotone":            # IPOPT's default otherwise
-            opts["ipopt.mu_strategy"] = pr.mu_strategy
         solver = ca.nlpsol("pzt_pid_tune", "ipopt", {"x": xv, "f": J, "g": g}, opts)
         return (solver, ca.Function("g", [xv], [g]), np.concatenate(lbg), np.concatenate(ubg),
                 names)
@@ -1224,26 +1195,12 @@ class PztPidTuner:
                 ubx = np.minimum(ub, cur["x"] * rho)
                 xi = np.concatenate([cur["x"], [1.02 * cur["surrogate"]["worst_max_error_pct"]],
                                      1.02 * np.asarray(cur["surrogate"]["rms_error_pct"])])
-                ticks = None if pr.active_margin is None else self._active_ticks(cur["x"])
-                for again in range(1 if ticks is None else 1 + int(pr.active_passes)):
-                    if ticks is None:
-                        solve, lbg_k, ubg_k = solver, self._lbg, self._ubg
-                    else:
-                        # the round's constraints on the ticks near their bounds at its
-                        # start (and, passed again, at the result of the pass before)
-                        solve, _, lbg_k, ubg_k, _ = self._nlp(ticks, self._pid_limit)
-                    sol = solve(x0=xi, lbx=np.concatenate([lbx, np.zeros(1 + S)]),
-                                ubx=np.concatenate([ubx, np.full(1 + S, np.inf)]),
-                                lbg=lbg_k, ubg=ubg_k)
-                    st = solve.stats()
-                    iters += int(st.get("iter_count", 0))
-                    cand = self._assess(diag, np.asarray(sol["x"]).ravel()[:4])
-                    if ticks is None or cand["feasible"] or again == pr.active_passes:
-                        break
-                    more = self._active_ticks(cand["x"])
-                    ticks = {k: ([np.union1d(a, b) for a, b in zip(ticks[k], more[k])]
-                                 if isinstance(ticks[k], list) else np.union1d(ticks[k], more[k]))
-                             for k in ticks}
+                sol = solver(x0=xi, lbx=np.concatenate([lbx, np.zeros(1 + S)]),
+                             ubx=np.concatenate([ubx, np.full(1 + S, np.inf)]),
+                             lbg=self._lbg, ubg=self._ubg)
+                st = solver.stats()
+                iters += int(st.get("iter_count", 0))
+                cand = self._assess(diag, np.asarray(sol["x"]).ravel()[:4])
                 if cur["feasible"] and not cand["feasible"]:
                     # a round cut short by max_iter ends at an interior-point iterate that
                     # may cross a constraint it approaches (typically the overshoot by a
@@ -1328,27 +1285,6 @@ class PztPidTuner:
                 "binding": active if feasible else sorted(n for n, v in excess.items()
                                                           if v > 1e-4),
                 "surrogate": s}
-
-    def _active_ticks(self, x) -> dict:
-        """The ticks of one round's constraints (:attr:`PztTuningProblem.active_margin`):
-        those whose figure at the scaled gains ``x`` is within the margin of its bound
-        (the max errors: of the worst max error)."""
-        pr = self.problem
-        m = pr.active_margin
-        sin_y, ys, pid_y = self._parts(np.asarray(self._yfun(x)).ravel())
-        dec = np.arange(0, self._N, pr.decimate)
-        errs = [100.0 * (v - self._rs) / self._span for v in sin_y]
-        top = max(np.max(np.abs(e)) for e in errs)
-        sine = [dec[np.abs(e[dec]) >= (1.0 - m) * top] for e in errs]
-        e_pid = 100.0 * (pid_y - self._rs) / self._span
-        lim = getattr(self, "_pid_limit", math.inf)
-        pid = (dec[np.abs(e_pid[dec]) >= (1.0 - m) * lim] if math.isfinite(lim)
-               else dec[:0])
-        late, H = self._late, pr.step_height
-        band = pr.settle_band * H
-        return {"sine": sine, "pid": pid,
-                "late": [late[np.abs(v[late] - H) >= (1.0 - m) * band] for v in ys]}
-
 
     # ----------------------------------------------------------- exact-tick minimax
 
