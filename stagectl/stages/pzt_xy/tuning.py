@@ -347,19 +347,6 @@ class PztTuningProblem:
         IPOPT's ``hessian_approximation``: ``"limited-memory"`` (L-BFGS) or
         ``"exact"``, here the Gauss-Newton Hessian (the rollout's second derivatives
         taken as zero, the functions of its positions differentiated twice).
-    active_margin : float or None
-        None: every round poses the max-error, PID-alone and settling constraints on
-        all their (decimated) ticks.  A fraction ``m``: a round poses them only on the
-        ticks whose figure at the round's start is within ``m`` of its bound (of the
-        worst max error for the tracking errors), a smaller NLP; the round's result is
-        still judged on every tick.
-    mu_strategy : str
-        IPOPT's barrier parameter update, ``"monotone"`` (IPOPT's default) or
-        ``"adaptive"``.
-    active_passes : int
-        With ``active_margin``: when a round's result fails a constraint on every tick,
-        the round is solved again this many times more, from its start, with the ticks
-        near their bounds at that result added.
     solver : str
         ``"minimax"``: trust-region sequential linear programming on the exact-tick
         penalised cost from each of ``minimax_starts`` (``starts``, ``n_starts``,
@@ -407,9 +394,6 @@ class PztTuningProblem:
     hessian: str = "limited-memory"
     feedforward: bool = True
     integral_error_limit: float | None = None
-    active_margin: float | None = None
-    mu_strategy: str = "monotone"
-    active_passes: int = 1
     solver: str = "minimax"
     minimax_starts: tuple = ((0.85, 1.0, 0.85, 1.0),)
     minimax_iter: int = 40
@@ -436,12 +420,6 @@ class PztTuningProblem:
         if e is not None and not (math.isfinite(e) and e >= 0):
             raise StagectlInputError(f"integral_error_limit={e} must be a finite number >= 0 "
                                      "(0: none) or None (the stage's)")
-        if not (isinstance(self.active_passes, (int, np.integer)) and self.active_passes >= 0):
-            raise StagectlInputError(f"active_passes={self.active_passes} must be a whole "
-                                     "number >= 0")
-        if self.mu_strategy not in ("monotone", "adaptive"):
-            raise StagectlInputError(f"mu_strategy={self.mu_strategy!r} must be 'monotone' or "
-                                     "'adaptive'")
         if self.solver not in ("minimax", "ipopt"):
             raise StagectlInputError(f"solver={self.solver!r} must be 'minimax' or 'ipopt'")
         if not (isinstance(self.minimax_iter, (int, np.integer))
@@ -459,9 +437,6 @@ class PztTuningProblem:
         if self.hessian not in ("limited-memory", "exact"):
             raise StagectlInputError(f"hessian={self.hessian!r} must be 'limited-memory' or "
                                      "'exact'")
-        m = self.active_margin
-        if m is not None and not (math.isfinite(m) and 0 < m <= 1):
-            raise StagectlInputError(f"active_margin={m} must be in (0, 1] or None (all ticks)")
         if not (isinstance(self.decimate, (int, np.integer)) and self.decimate >= 1):
             raise StagectlInputError(f"decimate={self.decimate} must be a whole number >= 1")
         if len(self.bounds) != 4 or any(not lo <= hi for lo, hi in self.bounds):
@@ -487,6 +462,26 @@ class PztTuningProblem:
         """
         e = self.integral_error_limit
         return float(p.control.integral_error_limit if e is None else e)
+
+    def pid_alone_limit(self, start_figure) -> float | None:
+        """The limit on the PID alone's max error on the nominal sinusoid the problem
+        poses (:attr:`pid_only`) [% of range].
+
+        Parameters
+        ----------
+        start_figure : callable
+            ``start_figure()``: the start gains' figure, called for ``pid_only="start"``
+            only.
+
+        Returns
+        -------
+        float or None
+            None when there is no limit (``pid_only`` None, or the PID alone is what is
+            tuned).
+        """
+        if not self.feedforward or self.pid_only is None:
+            return None
+        return start_figure() if self.pid_only == "start" else float(self.pid_only)
 
     @property
     def sine_duration(self) -> float:
@@ -851,6 +846,8 @@ _MIN_BOX = 1e-3
 #: weight of a constraint's excess in the simulator cost and the minimax solver's
 #: penalised cost [1 per % of range, per %]
 _PENALTY = 100.0
+#: weight of a constraint's excess when the IPOPT path ranks its grid of starts [1]
+_START_PENALTY = 10.0
 
 
 class PztPidTuner:
@@ -908,6 +905,44 @@ class PztPidTuner:
                 [sim_noise(pr.noise_seed + 1 + k, tt.size)
                  for k in range(max(1, pr.step_noise_draws))])
 
+    def _run_setup(self):
+        """The rolled-out runs both solvers pose (:meth:`build`, :meth:`_numeric_setup`):
+        the sinusoid on every scenario, the step on its noise draws and the PID alone on
+        the nominal sinusoid (both on the nominal plant), in the order of the position
+        vector (:meth:`_parts`).  Sets the gains' scale, the sinusoid's reference and
+        range, the run lengths and the settling ticks.
+
+        Returns
+        -------
+        (runs, dims, integral_error_limit)
+            ``runs``: per run the scenario's matrices (:func:`_scenario_matrices`) and
+            its inputs ``[r; u_ff; noise]`` (3 x ticks); ``dims``: the tick's
+            ``(ns, npl, nc)``; the PID's integrator input limit (:func:`_tick_function`).
+        """
+        pr = self.problem
+        ts, rs, us, ns_, tt, rt, ut, nt_ = self._sequences()
+        g0 = PztGains.from_params(self.p).as_array()
+        self._scale = np.where(g0 > 0, g0, 1.0)
+        ms = [_scenario_matrices(*sc.apply(self.p, self.fp), self.dt) for sc in self.scenarios]
+        m0 = ms[0]
+        runs = ([(m, np.vstack([rs, us, nk])) for m, nk in zip(ms, ns_)]
+                + [(m0, np.vstack([rt, ut, nk])) for nk in nt_]
+                + [(m0, np.vstack([rs, 0 * us, ns_[0]]))])
+        self._rs, self._span = rs, pr.hi - pr.lo
+        self._N, self._Nt, self._S, self._K = ts.size, tt.size, len(ms), len(nt_)
+        self._late = np.flatnonzero(tt >= pr.step_time + pr.settle_time - 1e-12)
+        dims = (m0["As"].shape[0], m0["r"].size, m0["ca"].size)
+        return runs, dims, pid_error_limit(pr.held_integral_error_limit(self.p))
+
+    def _parts(self, v):
+        """The rows of ``v`` (the runs' positions one after the other, or rows of their
+        Jacobian; numbers or CasADi) per run (:meth:`_run_setup`): the sinusoids (a list,
+        ``N`` ticks each), the step draws (a list, ``Nt`` each), the PID alone (``N``)."""
+        N, Nt, S, K = self._N, self._Nt, self._S, self._K
+        a = S * N + K * Nt
+        return ([v[j * N:(j + 1) * N] for j in range(S)],
+                [v[S * N + k * Nt:S * N + (k + 1) * Nt] for k in range(K)], v[a:a + N])
+
     def build(self):
         """Build the NLP.
 
@@ -921,87 +956,67 @@ class PztPidTuner:
         import casadi as ca
 
         pr = self.problem
-        ts, rs, us, ns_, tt, rt, ut, nt_ = self._sequences()
-        span = pr.hi - pr.lo
-        g0 = PztGains.from_params(self.p).as_array()
-        self._scale = scale = np.where(g0 > 0, g0, 1.0)
-        S = len(self.scenarios)
+        runs_in, (ns, npl, nc), e_lim = self._run_setup()
+        scale, rs, span = self._scale, self._rs, self._span
+        S, K, N, Nt = self._S, self._K, self._N, self._Nt
         gs = ca.MX.sym("gs", 4)
         eps = ca.MX.sym("eps")
         rho = ca.MX.sym("rho", S)
         g = gs * ca.DM(scale)
-        N = ts.size
-        errs, rms, ucmds = [], [], []
-        ms = [_scenario_matrices(*sc.apply(self.p, self.fp), self.dt) for sc in self.scenarios]
-        ns, npl, nc = ms[0]["As"].shape[0], ms[0]["r"].size, ms[0]["ca"].size
         f, nx = _tick_function(ns, npl, nc, self.dt, self.u_limits, jit=pr.jit,
-                               integral_error_limit=pid_error_limit(
-                                   pr.held_integral_error_limit(self.p)),
-                               jit_derivatives=pr.jit_derivatives)
+                               integral_error_limit=e_lim, jit_derivatives=pr.jit_derivatives)
         inner = {}
-        roll, Np = _rollout(f, N, cache=inner)
-        runs, ysin = [], []         # (initial state, padded inputs, ticks): IPOPT's rollouts
-        for m, ns_j in zip(ms, ns_):
+        rolls = {n: _rollout(f, n, cache=inner) for n in (N, Nt)}
+        runs, outs = [], []         # (initial state, padded inputs, ticks): IPOPT's rollouts
+        for m, inp in runs_in:
+            n = inp.shape[1]
+            roll, n_pad = rolls[n]
             z0 = ca.vertcat(ca.DM(_initial_state(m, nx)), g, ca.DM(_theta(m)))
-            inp = ca.DM(_padded(np.vstack([rs, us, ns_j]), Np))
-            runs.append((z0, inp, N))
-            _, out = roll(z0, inp)
-            out = out[:, :N]
-            ysin.append(out[0, :])
+            inp = ca.DM(_padded(inp, n_pad))
+            runs.append((z0, inp, n))
+            outs.append(roll(z0, inp)[1][:, :n])
+        errs, rms, ucmds = [], [], []
+        for out in outs[:S]:
             e = 100.0 * (out[0, :] - ca.DM(rs).T) / span
             errs.append(e)
             rms.append(ca.sqrt(ca.sum2(e ** 2) / N))
             ucmds.append(out[1, :])
-        Nt = tt.size
-        roll_t, Ntp = _rollout(f, Nt, cache=inner)
-        z0 = ca.vertcat(ca.DM(_initial_state(ms[0], nx)), g, ca.DM(_theta(ms[0])))
         # the step on ``step_noise_draws`` noise draws: its overshoot moves +-0.2 % with it
-        ysteps = []
-        for nk in nt_:
-            inp = ca.DM(_padded(np.vstack([rt, ut, nk]), Ntp))
-            ysteps.append(roll_t(z0, inp)[1][0, :Nt])
-            runs.append((z0, inp, Nt))
+        ysteps = [out[0, :] for out in outs[S:S + K]]
         # the PID alone (no feed-forward) on the nominal sinusoid: the same gains run
         # the thesis's PID experiment, whose figure the tuning must not worsen
-        z0 = ca.vertcat(ca.DM(_initial_state(ms[0], nx)), g, ca.DM(_theta(ms[0])))
-        inp = ca.DM(_padded(np.vstack([rs, 0 * us, ns_[0]]), Np))
-        _, out_p = roll(z0, inp)
-        runs.append((z0, inp, N))
-        e_pid = 100.0 * (out_p[0, :N] - ca.DM(rs).T) / span
+        out_p = outs[-1]
+        e_pid = 100.0 * (out_p[0, :] - ca.DM(rs).T) / span
         # IPOPT's constraints are formed from the positions of these runs, one vector
         # Y(gains) whose Jacobian the sensitivity rollout gives (the same derivative as
         # CasADi's forward mode through the nested mapaccum, whose graph takes seconds
         # to build): the diagnostics below keep the direct expressions
         fs, _ = _tick_function(ns, npl, nc, self.dt, self.u_limits, jit=pr.jit,
-                               integral_error_limit=pid_error_limit(
-                                   pr.held_integral_error_limit(self.p)),
-                               sensitivities=True)
+                               integral_error_limit=e_lim, sensitivities=True)
         inner_s = {}
         sens = {n: _rollout(fs, n, cache=inner_s)[0] for n in {N, Nt}}
         zs = ca.DM.zeros(4 * nx)
-        yv = ca.vertcat(*[y.T for y in ysin],
-                        *[ys.T for ys in ysteps], out_p[0, :N].T)
+        yv = ca.vertcat(*[out[0, :].T for out in outs])
         jv = ca.vertcat(*[ca.mtimes(sens[n](ca.vertcat(z0, zs), inp)[1][3:15:3, :n].T,
                                     ca.diag(ca.DM(scale))) for z0, inp, n in runs])
         cb = _rollouts_callback()("pzt_rollouts", ca.Function("Y", [gs], [yv]),
                        ca.Function("dY", [gs], [jv]))
         Y = cb(gs)
-        off = np.cumsum([0] + [n for _, _, n in runs])
-        errs_n = [100.0 * (Y[off[j]:off[j + 1]].T - ca.DM(rs).T) / span for j in range(S)]
+        sin_y, steps_y, pid_y = self._parts(Y)
+        errs_n = [100.0 * (y.T - ca.DM(rs).T) / span for y in sin_y]
         rms_n = [ca.sqrt(ca.sum2(e ** 2) / N) for e in errs_n]
-        ysteps_n = [Y[off[S + k]:off[S + k + 1]].T for k in range(len(ysteps))]
-        e_pid_n = 100.0 * (Y[off[-2]:off[-1]].T - ca.DM(rs).T) / span
+        ysteps_n = [y.T for y in steps_y]
+        e_pid_n = 100.0 * (pid_y.T - ca.DM(rs).T) / span
         H = pr.step_height
         ystep = ca.vertcat(*ysteps)                   # one row per noise draw
-        late = np.flatnonzero(tt >= pr.step_time + pr.settle_time - 1e-12)
+        late = self._late
         dec = np.arange(0, N, pr.decimate)
         os_bound = overshoot_bound([100.0 * (ca.mmax(ys) / H - 1.0) for ys in ysteps],
                                    pr.overshoot_noise_z)
         # the NLP's pieces: the constraints on the ticks given (:meth:`_nlp`)
         self._nlp_parts = {"gs": gs, "eps": eps, "rho": rho, "errs": errs_n, "rms": rms_n,
-                           "ysteps": ysteps_n, "e_pid": e_pid_n, "late": late, "N": N}
+                           "ysteps": ysteps_n, "e_pid": e_pid_n}
         self._yfun = cb                 # (a Callback lives while referenced)
-        self._rs, self._span = rs, span
         full = {"sine": [dec] * S, "pid": dec, "late": [late] * len(ysteps)}
         solver, gfun, self._lbg, self._ubg, self._names = self._nlp(full)
         diag = ca.Function("diag", [gs], [ca.vertcat(*[ca.mmax(ca.fabs(e)) for e in errs]),
@@ -1018,17 +1033,16 @@ class PztPidTuner:
         self._diag0 = diag0
         return solver, diag, gfun
 
-    def _nlp(self, ticks: dict, pid_limit: float = math.inf):
+    def _nlp(self, ticks: dict):
         """IPOPT over ``[gains / scale, epsilon, rho_1..rho_S]`` with the max-error,
-        PID-alone and settling constraints on the ticks given.
+        PID-alone and settling constraints on the ticks given (the PID alone's bound
+        infinite: :meth:`tune` sets it in ``ubg``).
 
         Parameters
         ----------
         ticks : dict
             ``"sine"``: per scenario the sinusoid's ticks in the max-error constraints;
             ``"pid"``: the PID alone's; ``"late"``: per step draw the settling ticks.
-        pid_limit : float
-            Bound on the PID alone's max error [% of range].
 
         Returns
         -------
@@ -1061,19 +1075,32 @@ class PztPidTuner:
             if pr.overshoot_noise_z == 0:
                 add((100.0 * (ys / H - 1.0)).T, 100.0 * pr.max_overshoot, "step overshoot")
             add(((ys[ticks["late"][k]] - H) / (pr.settle_band * H)).T ** 2, 1.0, "step settling")
-        add((q["e_pid"][ticks["pid"]] ** 2).T,
-            pid_limit ** 2 if math.isfinite(pid_limit) else np.inf, "PID-only tracking error")
+        add((q["e_pid"][ticks["pid"]] ** 2).T, np.inf, "PID-only tracking error")
         xv = ca.vertcat(q["gs"], eps, rho)
         g = ca.vertcat(*cons)
         opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
                 "ipopt.max_iter": int(pr.max_iter), "ipopt.tol": 1e-6,
                 "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 3,
                 "ipopt.hessian_approximation": pr.hessian}
-        if pr.mu_strategy != "monotone":            # IPOPT's default otherwise
-            opts["ipopt.mu_strategy"] = pr.mu_strategy
         solver = ca.nlpsol("pzt_pid_tune", "ipopt", {"x": xv, "f": J, "g": g}, opts)
         return (solver, ca.Function("g", [xv], [g]), np.concatenate(lbg), np.concatenate(ubg),
                 names)
+
+    def _set_pid_limit(self, start_figure):
+        """The PID alone's limit of the rolled-out problem [% of range] (infinite: none):
+        :meth:`PztTuningProblem.pid_alone_limit` with the start gains' rolled-out figure
+        ``start_figure()``."""
+        lim = self.problem.pid_alone_limit(start_figure)
+        self._pid_limit = math.inf if lim is None else lim
+
+    def _scaled_starts(self, g_start, factors):
+        """The scaled gain bounds ``(lb, ub)`` (:attr:`PztTuningProblem.bounds` over the
+        scale) and the scaled starts, ``g_start`` times each of ``factors`` clipped to
+        them."""
+        lb = np.array([b[0] for b in self.problem.bounds]) / self._scale
+        ub = np.array([b[1] for b in self.problem.bounds]) / self._scale
+        return lb, ub, [np.clip(g_start * np.asarray(f, dtype=float) / self._scale, lb, ub)
+                        for f in factors]
 
     def _surrogate(self, diag, gains: np.ndarray) -> dict:
         mx, rms, up, os_, late, pid, osb = (np.asarray(v).ravel()
@@ -1085,14 +1112,25 @@ class PztPidTuner:
                 "step_late_error_pct": float(late[0]),
                 "pid_only_max_error_pct": float(pid[0])}
 
-    def _penalised(self, s: dict) -> float:
-        """Surrogate cost plus the relative excess of each constraint (start ranking)."""
+    def _penalised(self, s: dict, weight: float, voltage: bool = False) -> float:
+        """The penalised cost of the surrogate figures ``s``: worst max error + weighted
+        mean RMS error + ``weight *`` each constraint's excess (overshoot bound [%], late
+        error [% of the step] beyond the settling band, with ``voltage`` the peak voltage
+        beyond the limit [% of it], the PID alone's max error beyond its limit).
+
+        The IPOPT path ranks its grid of starts with ``weight`` :data:`_START_PENALTY` and
+        the voltage; the minimax solver's merit (:meth:`_merit`) is ``weight``
+        :data:`_PENALTY` without it, :func:`simulator_cost`'s figure where the
+        constraints hold.
+        """
         pr = self.problem
-        ex = (max(s["step_overshoot_bound_pct"] - 100 * pr.max_overshoot, 0.0)
-              + max(s["step_late_error_pct"] - 100 * pr.settle_band, 0.0)
-              + max(s["peak_voltage_V"] / self.u_limits[1] - 1.0, 0.0) * 100
-              + max(s["pid_only_max_error_pct"] - self._pid_limit, 0.0))
-        return s["worst_max_error_pct"] + pr.rms_weight * s["mean_rms_error_pct"] + 10.0 * ex
+        lim = self._pid_limit
+        ex = (max(s["step_overshoot_bound_pct"] - 100.0 * pr.max_overshoot, 0.0)
+              + max(s["step_late_error_pct"] - 100.0 * pr.settle_band, 0.0))
+        if voltage:
+            ex += max(s["peak_voltage_V"] / self.u_limits[1] - 1.0, 0.0) * 100
+        ex += max(s["pid_only_max_error_pct"] - lim, 0.0) if math.isfinite(lim) else 0.0
+        return s["worst_max_error_pct"] + pr.rms_weight * s["mean_rms_error_pct"] + weight * ex
 
     def tune(self, start: PztGains | None = None) -> PztTuningResult:
         """Solve from the best starts of a coarse grid; keep the feasible one of least cost.
@@ -1122,21 +1160,15 @@ class PztPidTuner:
         solver, diag, _ = self.build()
         S = len(self.scenarios)
         g_start = (start or PztGains.from_params(self.p)).as_array()
-        if not pr.feedforward:
-            self._pid_limit = math.inf          # the tracking objective is the PID alone
-        elif pr.pid_only == "start":
-            self._pid_limit = self._surrogate(self._diag0, g_start)["pid_only_max_error_pct"]
-        else:
-            self._pid_limit = math.inf if pr.pid_only is None else float(pr.pid_only)
+        self._set_pid_limit(
+            lambda: self._surrogate(self._diag0, g_start)["pid_only_max_error_pct"])
         sel = np.array([n == "PID-only tracking error" for n in self._names])
         self._ubg[sel] = self._pid_limit ** 2 if math.isfinite(self._pid_limit) else np.inf
-        lb = np.array([b[0] for b in pr.bounds]) / self._scale
-        ub = np.array([b[1] for b in pr.bounds]) / self._scale
+        lb, ub, x0s = self._scaled_starts(g_start, pr.starts)
         grid = []
-        for fac in pr.starts:
-            x0 = np.clip(g_start * np.asarray(fac, dtype=float) / self._scale, lb, ub)
+        for x0 in x0s:
             s0 = self._surrogate(self._diag0, x0 * self._scale)
-            grid.append((self._penalised(s0), x0, s0))
+            grid.append((self._penalised(s0, _START_PENALTY, voltage=True), x0, s0))
         grid.sort(key=lambda q: q[0])
         self.progress(f"  {len(grid)} grid starts scored on the nominal plant in {time.perf_counter() - t0:.1f} s; "
                       f"best penalised cost {grid[0][0]:.3f}")
@@ -1146,7 +1178,7 @@ class PztPidTuner:
             top = []
             for _, x0, _ in grid[:int(pr.rescore_starts)]:
                 s1 = self._surrogate(diag, x0 * self._scale)
-                top.append((self._penalised(s1), x0, s1))
+                top.append((self._penalised(s1, _START_PENALTY, voltage=True), x0, s1))
             grid = sorted(top, key=lambda q: q[0]) + grid[int(pr.rescore_starts):]
             self.progress(f"  best {len(top)} ranked on all {S} scenarios "
                           f"({time.perf_counter() - t0:.1f} s): best penalised cost {grid[0][0]:.3f}")
@@ -1163,26 +1195,12 @@ class PztPidTuner:
                 ubx = np.minimum(ub, cur["x"] * rho)
                 xi = np.concatenate([cur["x"], [1.02 * cur["surrogate"]["worst_max_error_pct"]],
                                      1.02 * np.asarray(cur["surrogate"]["rms_error_pct"])])
-                ticks = None if pr.active_margin is None else self._active_ticks(cur["x"])
-                for again in range(1 if ticks is None else 1 + int(pr.active_passes)):
-                    if ticks is None:
-                        solve, lbg_k, ubg_k = solver, self._lbg, self._ubg
-                    else:
-                        # the round's constraints on the ticks near their bounds at its
-                        # start (and, passed again, at the result of the pass before)
-                        solve, _, lbg_k, ubg_k, _ = self._nlp(ticks, self._pid_limit)
-                    sol = solve(x0=xi, lbx=np.concatenate([lbx, np.zeros(1 + S)]),
-                                ubx=np.concatenate([ubx, np.full(1 + S, np.inf)]),
-                                lbg=lbg_k, ubg=ubg_k)
-                    st = solve.stats()
-                    iters += int(st.get("iter_count", 0))
-                    cand = self._assess(diag, np.asarray(sol["x"]).ravel()[:4])
-                    if ticks is None or cand["feasible"] or again == pr.active_passes:
-                        break
-                    more = self._active_ticks(cand["x"])
-                    ticks = {k: ([np.union1d(a, b) for a, b in zip(ticks[k], more[k])]
-                                 if isinstance(ticks[k], list) else np.union1d(ticks[k], more[k]))
-                             for k in ticks}
+                sol = solver(x0=xi, lbx=np.concatenate([lbx, np.zeros(1 + S)]),
+                             ubx=np.concatenate([ubx, np.full(1 + S, np.inf)]),
+                             lbg=self._lbg, ubg=self._ubg)
+                st = solver.stats()
+                iters += int(st.get("iter_count", 0))
+                cand = self._assess(diag, np.asarray(sol["x"]).ravel()[:4])
                 if cur["feasible"] and not cand["feasible"]:
                     # a round cut short by max_iter ends at an interior-point iterate that
                     # may cross a constraint it approaches (typically the overshoot by a
@@ -1268,30 +1286,6 @@ class PztPidTuner:
                                                           if v > 1e-4),
                 "surrogate": s}
 
-    def _active_ticks(self, x) -> dict:
-        """The ticks of one round's constraints (:attr:`PztTuningProblem.active_margin`):
-        those whose figure at the scaled gains ``x`` is within the margin of its bound
-        (the max errors: of the worst max error)."""
-        pr = self.problem
-        q = self._nlp_parts
-        N, S, m = q["N"], len(q["errs"]), pr.active_margin
-        y = np.asarray(self._yfun(x)).ravel()
-        dec = np.arange(0, N, pr.decimate)
-        errs = [100.0 * (y[j * N:(j + 1) * N] - self._rs) / self._span for j in range(S)]
-        top = max(np.max(np.abs(e)) for e in errs)
-        sine = [dec[np.abs(e[dec]) >= (1.0 - m) * top] for e in errs]
-        e_pid = 100.0 * (y[-N:] - self._rs) / self._span
-        lim = getattr(self, "_pid_limit", math.inf)
-        pid = (dec[np.abs(e_pid[dec]) >= (1.0 - m) * lim] if math.isfinite(lim)
-               else dec[:0])
-        late, H = q["late"], pr.step_height
-        Nt = (y.size - (S + 1) * N) // len(q["ysteps"])
-        ys = [y[S * N + k * Nt:S * N + (k + 1) * Nt] for k in range(len(q["ysteps"]))]
-        band = pr.settle_band * H
-        return {"sine": sine, "pid": pid,
-                "late": [late[np.abs(v[late] - H) >= (1.0 - m) * band] for v in ys]}
-
-
     # ----------------------------------------------------------- exact-tick minimax
 
     def _numeric_setup(self):
@@ -1301,15 +1295,10 @@ class PztPidTuner:
         ticks)``, and the tick and its sensitivity tick rolled out in blocks."""
         import casadi as ca
 
-        pr = self.problem
-        ts, rs, us, ns_, tt, rt, ut, nt_ = self._sequences()
-        g0 = PztGains.from_params(self.p).as_array()
-        self._scale = np.where(g0 > 0, g0, 1.0)
-        ms = [_scenario_matrices(*sc.apply(self.p, self.fp), self.dt) for sc in self.scenarios]
-        ns, npl, nc = ms[0]["As"].shape[0], ms[0]["r"].size, ms[0]["ca"].size
         from ...tuning.jit import compiled_external
 
-        e_lim = pid_error_limit(pr.held_integral_error_limit(self.p))
+        pr = self.problem
+        runs, (ns, npl, nc), e_lim = self._run_setup()
 
         def tick(sens):
             # compiled once into the disk cache (else by CasADi's JIT in this process)
@@ -1336,21 +1325,15 @@ class PztPidTuner:
         # position, voltage; with sensitivities also d position / d (kp, ki, kd, tf)
         self._blocks = (block(f, "pzt_block", (0, 1)),
                         block(fs, "pzt_block_sens", (0, 1, 3, 6, 9, 12)), B, nx)
-        N, Nt = ts.size, tt.size
-        pad = lambda rows, n: _padded(np.vstack(rows), -(-n // B) * B)  # noqa: E731
-        runs = [(_initial_state(m, nx), _theta(m), pad([rs, us, nk], N), N)
-                for m, nk in zip(ms, ns_)]
-        m0 = ms[0]
-        runs += [(_initial_state(m0, nx), _theta(m0), pad([rt, ut, nk], Nt), Nt) for nk in nt_]
-        runs.append((_initial_state(m0, nx), _theta(m0), pad([rs, 0 * us, ns_[0]], N), N))
-        # each run's inputs as CasADi matrices of one block each, made once (a roll then
-        # passes them as they are instead of converting numpy slices on every call)
-        self._runs = [(x0, th, [ca.DM(inp[:, i * B:(i + 1) * B])
-                                for i in range(inp.shape[1] // B)], n)
-                      for x0, th, inp, n in runs]
-        self._rs, self._span = rs, pr.hi - pr.lo
-        self._N, self._Nt, self._S, self._K = N, Nt, len(ms), len(nt_)
-        self._late = np.flatnonzero(tt >= pr.step_time + pr.settle_time - 1e-12)
+        # each run's inputs padded to whole blocks, as CasADi matrices of one block each,
+        # made once (a roll then passes them as they are instead of converting numpy
+        # slices on every call)
+        self._runs = []
+        for m, inp in runs:
+            n, nb = inp.shape[1], -(-inp.shape[1] // B)
+            inp = _padded(inp, nb * B)
+            self._runs.append((_initial_state(m, nx), _theta(m),
+                               [ca.DM(inp[:, i * B:(i + 1) * B]) for i in range(nb)], n))
 
     def _roll(self, x, sensitivities: bool = False):
         """Every run's positions [m] at the scaled gains ``x`` (and, with
@@ -1377,11 +1360,9 @@ class PztPidTuner:
     def _split(self, y):
         """Positions of :meth:`_roll` as the sinusoids' errors [% of range], the step
         draws' positions [m] and the PID alone's error [% of range]."""
-        N, Nt, S, K = self._N, self._Nt, self._S, self._K
         c = 100.0 / self._span
-        e = [c * (y[j * N:(j + 1) * N] - self._rs) for j in range(S)]
-        steps = [y[S * N + k * Nt:S * N + (k + 1) * Nt] for k in range(K)]
-        return e, steps, c * (y[S * N + K * Nt:] - self._rs)
+        e, steps, ep = self._parts(y)
+        return [c * (v - self._rs) for v in e], steps, c * (ep - self._rs)
 
     def _overshoot_of(self, o):
         """The overshoot bound of draws' overshoots ``o`` [%] (:func:`overshoot_bound`)."""
@@ -1404,27 +1385,20 @@ class PztPidTuner:
                 "pid_only_max_error_pct": float(np.max(np.abs(ep)))}
 
     def _merit(self, y, J=None, s=None):
-        """The penalised cost of the positions ``y``: worst max error + weighted mean RMS
-        error + ``100 *`` each constraint's excess (overshoot bound [%], late error [% of
-        the step] beyond the settling band, PID alone's max error beyond its limit), all
-        on every tick, :func:`simulator_cost`'s figure where the constraints hold.  With
-        the Jacobian ``J``: also the pieces of its linearisation (:meth:`_lp_step`).
-        ``s``: the figures of ``y`` (:meth:`_figures`) when the caller has them."""
-        pr = self.problem
-        H = pr.step_height
+        """The penalised cost of the positions ``y`` (:meth:`_penalised` with ``weight``
+        :data:`_PENALTY`, on every tick).  With the Jacobian ``J``: also the pieces of its
+        linearisation (:meth:`_lp_step`).  ``s``: the figures of ``y`` (:meth:`_figures`)
+        when the caller has them."""
+        H = self.problem.step_height
         s = self._figures(y) if s is None else s
-        lim = self._pid_limit
-        ex = (max(s["step_overshoot_bound_pct"] - 100.0 * pr.max_overshoot, 0.0)
-              + max(s["step_late_error_pct"] - 100.0 * pr.settle_band, 0.0)
-              + (max(s["pid_only_max_error_pct"] - lim, 0.0) if math.isfinite(lim) else 0.0))
-        phi = s["worst_max_error_pct"] + pr.rms_weight * s["mean_rms_error_pct"] + _PENALTY * ex
+        phi = self._penalised(s, _PENALTY)
         if J is None:
             return phi
-        N, Nt, S, K = self._N, self._Nt, self._S, self._K
+        N, S = self._N, self._S
         c = 100.0 / self._span
         e, steps, ep = self._split(y)
-        A = [c * J[j * N:(j + 1) * N] for j in range(S)]
-        Js = [J[S * N + k * Nt:S * N + (k + 1) * Nt] for k in range(K)]
+        A, Js, Jp = self._parts(J)
+        A = [c * a for a in A]
         drms = sum(v @ a / (N * r) for v, a, r in zip(e, A, s["rms_error_pct"])) / S
         late = self._late
         return phi, {"e": np.concatenate(e), "A": np.vstack(A),
@@ -1433,7 +1407,7 @@ class PztPidTuner:
                                for v, Jk in zip(steps, Js)],
                      "late": 100.0 * (np.concatenate([v[late] for v in steps]) - H) / H,
                      "Alate": 100.0 * np.vstack([Jk[late] for Jk in Js]) / H,
-                     "ep": ep, "Ap": c * J[S * N + K * Nt:]}
+                     "ep": ep, "Ap": c * Jp}
 
     def _lp_step(self, m, lo, hi):
         """The step ``d`` of the linearised penalised cost (:meth:`_merit`) in the box
@@ -1621,19 +1595,13 @@ class PztPidTuner:
         self._numeric_setup()
         S = self._S
         g_start = (start or PztGains.from_params(self.p)).as_array()
-        self._pid_limit = math.inf
-        if pr.feedforward and pr.pid_only == "start":
-            self._pid_limit = self._figures(self._roll(g_start / self._scale)[0])[
-                "pid_only_max_error_pct"]
-        elif pr.feedforward and pr.pid_only is not None:
-            self._pid_limit = float(pr.pid_only)
-        lb = np.array([b[0] for b in pr.bounds]) / self._scale
-        ub = np.array([b[1] for b in pr.bounds]) / self._scale
+        self._set_pid_limit(
+            lambda: self._figures(self._roll(g_start / self._scale)[0])["pid_only_max_error_pct"])
+        lb, ub, x0s = self._scaled_starts(g_start, pr.minimax_starts)
         self.progress(f"  set up in {time.perf_counter() - t0:.1f} s ({S} scenarios); "
                       f"exact-tick minimax from {len(pr.minimax_starts)} start(s)")
         runs, steps = [], 0
-        for j, fac in enumerate(pr.minimax_starts):
-            x0 = np.clip(g_start * np.asarray(fac, dtype=float) / self._scale, lb, ub)
+        for j, x0 in enumerate(x0s):
             x, phi, it, status, best = self._minimax(
                 x0, lb, ub, t0, label=f"start {j + 1}/{len(pr.minimax_starts)}, ")
             steps += it
@@ -1667,6 +1635,18 @@ def _controller(kind, reference, model, p, gains: PztGains, dt):
     return ctrl
 
 
+def _simulated(p, model, gains: PztGains, kind, reference, duration, *, seed: int, flexure):
+    """The X axis under the ``kind`` controller following ``reference(t)`` for
+    ``duration`` [s] on the full simulator, sensor noise from ``seed``."""
+    from ...sim import simulate
+    from .plants import pzt_xy_plant
+
+    dt = 1.0 / p.control.sample_rate
+    return simulate(pzt_xy_plant(flexure, p, axes=("x",), dt=dt),
+                    _controller(kind, reference, model, p, gains, dt),
+                    duration, rng=np.random.default_rng(seed), record_states=False)
+
+
 def sinusoid_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: int,
                  flexure=None, kind: str = "pid+ff") -> dict:
     """The sinusoid on the full simulator (sensor noise, rails, true hysteresis).
@@ -1693,14 +1673,9 @@ def sinusoid_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: 
     dict
         ``max_error_pct_of_range``, ``rms_error_um``, ``max_error_um``, ``peak_voltage_V``.
     """
-    from ...sim import simulate
-    from .plants import pzt_xy_plant
-
-    dt = 1.0 / p.control.sample_rate
     ref = lambda t: np.array([problem.reference(t)])  # noqa: E731
-    res = simulate(pzt_xy_plant(flexure, p, axes=("x",), dt=dt),
-                   _controller(kind, ref, model, p, gains, dt),
-                   problem.sine_duration, rng=np.random.default_rng(seed), record_states=False)
+    res = _simulated(p, model, gains, kind, ref, problem.sine_duration, seed=seed,
+                     flexure=flexure)
     err = res["x"] - res["ref_x"]
     span = problem.hi - problem.lo
     return {"max_error_pct_of_range": float(100 * np.max(np.abs(err)) / span),
@@ -1741,16 +1716,11 @@ def step_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: int,
         ``settled``, ``steady_state_error_pct``, ``peak_voltage_V``.
     """
     from ...metrics.step import step_metrics
-    from ...sim import simulate
-    from .plants import pzt_xy_plant
 
-    dt = 1.0 / p.control.sample_rate
     H, T = problem.step_height, problem.step_time
     ref = lambda t: np.array([H if t >= T else 0.0])  # noqa: E731
     t_final = problem.step_duration if duration is None else duration
-    res = simulate(pzt_xy_plant(flexure, p, axes=("x",), dt=dt),
-                   _controller(kind, ref, model, p, gains, dt),
-                   t_final, rng=np.random.default_rng(seed), record_states=False)
+    res = _simulated(p, model, gains, kind, ref, t_final, seed=seed, flexure=flexure)
     x = res["x"]
     m = step_metrics(res.t, x, initial=0.0, target=H, band=problem.settle_band * H, t_step=T)
     tail = res.t >= t_final - 0.2
@@ -1786,15 +1756,12 @@ def simulator_pid_only_limit(p, model, problem: PztTuningProblem, start: PztGain
     float or None
         None when there is no limit (``pid_only`` None, or the PID alone is what is tuned).
     """
-    if not problem.feedforward or problem.pid_only is None:
-        return None
-    if problem.pid_only != "start":
-        return float(problem.pid_only)
     from .params import load_pzt_flexure
 
-    fp = flexure if flexure is not None else load_pzt_flexure(p)
-    return sinusoid_run(p, model, start, problem, seed=seed, flexure=fp,
-                        kind="pid")["max_error_pct_of_range"]
+    return problem.pid_alone_limit(lambda: sinusoid_run(
+        p, model, start, problem, seed=seed,
+        flexure=flexure if flexure is not None else load_pzt_flexure(p),
+        kind="pid")["max_error_pct_of_range"])
 
 
 def simulator_cost(p, model, gains: PztGains, problem: PztTuningProblem, scenarios, *,
