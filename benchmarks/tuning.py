@@ -12,7 +12,8 @@ every candidate judged on 48 plants (the 16 and 32 independent draws) with the f
 simulator.  The peer is scipy's Nelder-Mead minimising that same simulator cost
 (w ts_nominal + (1 - w) (mean ts + mean of the slowest 20 %) / 2, unsettled = 2 x the
 record, plus the overshoot and Ms penalties) over the same 48 plants, from the best of
-the same starts; both measured in this run after the simulator's compilation.  Every
+the same starts (on Y over the link tuner's decision vector); both measured in this run
+after the simulator's compilation.  Every
 figure below is simulated in this run on the full nonlinear sampled-data simulator;
 the Monte Carlo sets are 200 seeded perturbed plants (independent of the scenarios).
 ``--quick``: X only, 4 scenarios, 8 selection plants, 50 Monte Carlo plants.
@@ -70,7 +71,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
     p, _ = load_vcm()
     rows, values = [], {}
     for axis in (("x",) if ctx.quick else ("x", "y")):
-        args = _args(ctx.quick, compare=axis == "x", seed=2014)
+        args = _args(ctx.quick, compare=True, seed=2014)
         ctx.progress(f"{axis}: tuning (CasADi) and verifying")
         relaxed = None
         try:
@@ -149,7 +150,8 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
                     "cost_ratio_baseline_over_casadi", "time_ratio_baseline_over_casadi",
                     "cpu_ratio_baseline_over_casadi", "baseline_verified", "casadi_cost_heldout",
                     "baseline_cost_heldout", "cost_ratio_heldout_baseline_over_casadi")
-            values.update({k: out[k] for k in keys})
+            # X's at the top level (the keys of the first version), Y's under "y"
+            (values if axis == "x" else values[axis]).update({k: out[k] for k in keys})
             # the BLAS threads both optimisers ran with (the peer's simulator cost calls
             # numpy's linear algebra; its threads spin on a loaded machine)
             values["blas_threads"] = {k: os.environ.get(k, "library default")
@@ -158,16 +160,16 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
             reach = out["baseline_s_to_casadi_cost"]
             bv = out["baseline_verified"]
             rows += [
-                Row("X simulator cost: CasADi / Nelder-Mead", None,
+                Row(f"{A} simulator cost: CasADi / Nelder-Mead", None,
                     f"{out['casadi_cost'] * 1e3:.2f} / {out['baseline_cost'] * 1e3:.2f}", "ms",
                     note=f"Nelder-Mead gains verified: nominal {_fmt_ms(bv['settling_time_s'])}, "
                          f"p95 {_fmt_ms(bv['settling_time_p95_s'])}"),
-                Row("X cost ratio Nelder-Mead / CasADi", None, cr, "x", ">= 1", cr >= 1.0),
-                Row(f"X cost ratio on the {args.mc + 1} verification plants (not selected on)", None,
+                Row(f"{A} cost ratio Nelder-Mead / CasADi", None, cr, "x", ">= 1", cr >= 1.0),
+                Row(f"{A} cost ratio on the {args.mc + 1} verification plants (not selected on)", None,
                     out["cost_ratio_heldout_baseline_over_casadi"], "x",
                     note=f"CasADi {out['casadi_cost_heldout'] * 1e3:.2f} ms, Nelder-Mead "
                          f"{out['baseline_cost_heldout'] * 1e3:.2f} ms"),
-                Row("X time ratio Nelder-Mead / CasADi", None, tr, "x", ">= 5",
+                Row(f"{A} time ratio Nelder-Mead / CasADi", None, tr, "x", ">= 5",
                     tr >= 5.0 and cr >= 1.0,
                     f"CasADi {out['casadi_s']:.1f} s ({out['casadi_cpu_s']:.1f} CPU s), "
                     f"Nelder-Mead {out['baseline_s']:.1f} s ({out['baseline_cpu_s']:.1f} CPU s, "
