@@ -171,7 +171,13 @@ def rrr_runs(tmp_path_factory):
     r.report = (out / "report.md").read_text()
     r.lock_left = (out / ".stagectl-reproduce.lock").exists()
     (out / ".stagectl-reproduce.lock").write_text("999999999")
-    with contextlib.redirect_stderr(io.StringIO()) as err:
+    # the second run is about the lock, the log level and the handlers, not its output:
+    # figures off (the context's own "no figures" answer), which is most of a quick run's
+    # time; the first run writes them (test_cli_workspace checks the same five figures)
+    from stagectl.report import ExperimentContext
+
+    with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stderr(io.StringIO()) as err:
+        mp.setattr(ExperimentContext, "plot_path", lambda self, name: None)
         r.rc_quiet = main(["-q", *args])
     r.err_quiet = err.getvalue()
     r.handlers_after = list(logging.getLogger("stagectl").handlers)
@@ -187,6 +193,7 @@ def test_reproduce_folder_has_a_manifest_and_a_lock(rrr_runs, tmp_path, capsys):
     man = rrr_runs.manifest
     assert man["complete"] is True and man["experiments"] == ["rrr_workspace"]
     assert "report.md" in man["files"] and "values.json" in man["files"]
+    assert sum(f.endswith(".png") for f in man["files"]) == 5     # the run's figures
     assert "an old report" not in rrr_runs.report
     assert not rrr_runs.lock_left
     # a live run holding the folder: a second run is refused before any work
