@@ -84,7 +84,8 @@ def gain(g):
 # Each run of PROBE is a new process as far as stagectl and numba's compiled code go: a
 # child forked from a process that has imported numpy, numba and python-control only (so
 # that their import, most of a run's time besides compiling, is paid once, not three
-# times); stagectl, its kernels and the generated modules are imported by each child.
+# times) and compiled numba's versions of a few numpy calls (below); stagectl, its
+# kernels and the generated modules are imported and compiled by each child.
 DRIVER = r"""
 import os
 import sys
@@ -95,6 +96,19 @@ import numba
 import numpy
 
 assert not any(m.startswith(("stagectl", "_stagectl")) for m in sys.modules)
+
+
+# numba's own implementations of the numpy calls the generated closed loop makes (its
+# Cv = C[fvel, :] copy and W = Cv @ Bf, np.zeros, min/max), compiled once here: each
+# child would compile them again (about 1 s), and none of them is stagectl code or the
+# user's, so what the runs load, compile and see of an edit is the same
+@numba.njit
+def _numpy_calls(a, idx, lo, hi):
+    w = numpy.ascontiguousarray(a[idx, :]) @ a
+    return w, numpy.zeros(a.shape[0]), numpy.zeros((2, 2)), min(max(lo, 0.0), hi)
+
+
+_numpy_calls(numpy.eye(2), numpy.arange(2), 0.0, 1.0)
 probe = compile(sys.argv[1], "<probe>", "exec")
 for out in sys.stdin:
     sys.stdout.flush()
