@@ -155,11 +155,24 @@ class PidTuner:
         wc = float(w[np.argmin(np.abs(mag - 1.0))])
         return np.array([kp, kp * wc / 5.0, kp / wc * 0.5])
 
+    def _plant_forms(self, plant):
+        """The plant's ZOH discretisation at ``dt`` and its :class:`SampledPlant`, made
+        once per plant and ``dt`` (the optimisers evaluate one plant many times)."""
+        key = (self.dt, plant.ninputs, *((m.shape, m.tobytes()) for m in
+                                         (np.asarray(plant.A), np.asarray(plant.B),
+                                          np.asarray(plant.C), np.asarray(plant.D))))
+        memo = getattr(self, "_memo", None)
+        if memo is None or memo[0] != key:
+            d = ct.c2d(plant, self.dt, "zoh")
+            names = ["u", "d"][:plant.ninputs]
+            sp = SampledPlant(ct.ss(plant.A, plant.B, plant.C, 0, inputs=names, outputs=["y"]))
+            memo = self._memo = (key, (np.asarray(d.A), np.asarray(d.B), np.asarray(d.C)), sp)
+        return memo[1], memo[2]
+
     def _loop_matrices(self, plant):
-        d = ct.c2d(plant, self.dt, "zoh")
-        Bd = np.asarray(d.B)
+        (A, Bd, C), _ = self._plant_forms(plant)
         w = Bd[:, 1] * self.disturbance if Bd.shape[1] > 1 else np.zeros(Bd.shape[0])
-        return np.asarray(d.A), Bd[:, 0].copy(), np.asarray(d.C).ravel(), w
+        return A.copy(), Bd[:, 0].copy(), C.ravel().copy(), w
 
     def _casadi_rollout(self, A, B, C, Wd, N):
         n = A.shape[0]
@@ -188,8 +201,7 @@ class PidTuner:
         gains : sequence of float
             ``(kp, ki, kd)`` [u/y, u/(y*s), u*s/y].
         """
-        names = ["u", "d"][:plant.ninputs]
-        sp = SampledPlant(ct.ss(plant.A, plant.B, plant.C, 0, inputs=names, outputs=["y"]))
+        _, sp = self._plant_forms(plant)
         pid = DiscretePID(*(max(float(v), 0.0) for v in gains), dt=self.dt, tf=self.tf)
         res = simulate(sp, PIDController(pid, measure="y", drive="u", reference=self.step),
                        self.horizon - self.dt, substeps=1, record_states=False,
