@@ -53,7 +53,9 @@ def ident_argv(path, out, *extra):
 @pytest.fixture(scope="module")
 def comma_fit(tmp_path_factory):
     """``hysteresis identify --json`` on rows 0:1200 of the comma-separated record: the
-    figure each delimited copy must give (identified once, not once per delimiter)."""
+    figure each delimited copy must give (identified once, not once per delimiter).  The
+    Prandtl-Ishlinskii fit (a tenth of the Preisach fit's time): the test is about the
+    file reading, and any change of a value read changes the fit's exact figure."""
     import contextlib
     import io
 
@@ -61,7 +63,7 @@ def comma_fit(tmp_path_factory):
     path = sine_record(d / "rec.csv")[0]
     with contextlib.redirect_stdout(io.StringIO()) as out, \
             contextlib.redirect_stderr(io.StringIO()):
-        assert main(ident_argv(path, d / "a.json", "--rows", "0:1200")) == 0
+        assert main(ident_argv(path, d / "a.json", "--rows", "0:1200", "--model-type", "pi")) == 0
     return json.loads(out.getvalue())
 
 
@@ -76,7 +78,8 @@ def test_delimited_file_reads_the_same_as_its_comma_copy(tmp_path, capsys, sine,
     for x, z, w in zip(a, b, c):
         np.testing.assert_array_equal(x, z)
         np.testing.assert_array_equal(x, w)
-    _, jb, _ = run(capsys, ident_argv(other, tmp_path / "b.json", "--rows", "0:1200"))
+    _, jb, _ = run(capsys, ident_argv(other, tmp_path / "b.json", "--rows", "0:1200",
+                                      "--model-type", "pi"))
     assert comma_fit["rms_error_pct_of_range"] == jb["rms_error_pct_of_range"]
     # the comma reader of the old behaviour would see one column: now named
     assert main(ident_argv(other, tmp_path / "c.json", "--delimiter", "comma")) == 2
