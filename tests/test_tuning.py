@@ -45,7 +45,9 @@ def test_tuned_gains_feasible_and_not_worse_than_nelder_mead():
 
 
 def test_infeasible_settling_is_reported():
-    tu = small_tuner(band=1.5e-6, settle_time=0.004, starts=(1.0,))
+    # a 2 mm step settled to 1.5 um from 4 ms on is out of reach under the supply whatever
+    # the horizon past 4 ms: 20 ms (100 samples), IPOPT gives up in a third of the time
+    tu = small_tuner(band=1.5e-6, settle_time=0.004, starts=(1.0,), horizon=0.02)
     with pytest.raises(StagectlInputError, match="no gains meet the constraints"):
         tu.tune(PLANT)
 
