@@ -73,7 +73,39 @@ def evaluate(sys, omega) -> np.ndarray:
     _siso(sys, "system")
     w = np.atleast_1d(np.asarray(omega, dtype=float))
     x = np.exp(1j * w * sys.dt) if ct.isdtime(sys, strict=True) else 1j * w
-    return np.asarray(sys(x), dtype=complex).reshape(-1)
+    out = _state_space_response(sys, x)
+    return np.asarray(sys(x), dtype=complex).reshape(-1) if out is None else out
+
+
+def _state_space_response(sys, x):
+    """``C (x I - A)^-1 B + D`` of a state-space system at the points ``x``, as
+    python-control evaluates it without Slycot (a solve and a product per point), in one
+    batched solve instead of its Python loop over the points: the same LAPACK solve and
+    product for each point, so the same numbers.  None where python-control's own path
+    applies (Slycot installed, a transfer function, at most one state, a pole on the
+    points: its values and warning)."""
+    if _HAVE_SLYCOT or not isinstance(sys, ct.StateSpace) or sys.nstates <= 1:
+        return None
+    x = np.atleast_1d(x).astype(complex, copy=False)
+    out = np.empty(x.size, dtype=complex)
+    eye = np.eye(sys.nstates)
+    for i in range(0, x.size, 256):                     # blocks: small temporaries
+        xi = x[i:i + 256]
+        try:
+            xr = np.linalg.solve(xi[:, None, None] * eye - sys.A, sys.B)
+        except np.linalg.LinAlgError:
+            return None
+        out[i:i + xi.size] = (sys.C @ xr + sys.D).reshape(-1)
+    return out
+
+
+def _have_slycot() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("slycot") is not None
+
+
+_HAVE_SLYCOT = _have_slycot()
 
 
 def frequency_grid(sys, n: int = 4000, *, w_min: float | None = None,
