@@ -86,17 +86,18 @@ if "numba" in sys.modules:                  # imported by a plugin: repoint its 
 # solve), then wait for a core for a scheduler time slice: a 9x9 ``expm`` took 8 ms with
 # two threads on the loaded machine against 0.02 ms with one, and the suite spent about
 # a quarter more CPU.  Set before numpy is imported (the workers inherit it); a user's
-# own setting is kept.
+# own setting of any of the three is kept, and then nothing is limited at run time.
 _BLAS_THREADS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+_USER_BLAS = [v for v in _BLAS_THREADS if v in os.environ]
 for _v in _BLAS_THREADS:
     os.environ.setdefault(_v, "1")
-if "numpy" in sys.modules:                  # imported by a plugin: limit it at run time
+if "numpy" in sys.modules and not _USER_BLAS:   # imported by a plugin: limit it at run time
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:
         pass
     else:
-        threadpool_limits(int(os.environ["OPENBLAS_NUM_THREADS"]), user_api="blas")
+        threadpool_limits(1, user_api="blas")
 
 
 def pytest_report_header(config):

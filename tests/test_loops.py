@@ -92,6 +92,31 @@ def _integrator():
     return ct.ss([[0.0]], [[1.0]], [[1.0]], [[0.0]], inputs=["u"], outputs=["y"], name="int")
 
 
+def _random_ss(rng, n, dt=0.0):
+    A = rng.standard_normal((n, n)) - 3.0 * np.eye(n)
+    B, C = rng.standard_normal((n, 1)), rng.standard_normal((1, n))
+    sys = ct.ss(A, B, C, rng.standard_normal((1, 1)))
+    return ct.c2d(sys, dt) if dt else sys
+
+
+def test_batched_state_space_response_is_python_controls_own(vcm):
+    # evaluate() solves the points in blocks instead of python-control's loop over them;
+    # it must give python-control's numbers to the last bit (the margins and the tuners'
+    # Ms read them), across a block boundary (600 > 256 points), continuous and sampled
+    rng = np.random.default_rng(11)
+    w = np.logspace(-1, 4, 600)
+    P = vcm_axis_with_drive(vcm, "x")
+    systems = [P[0, 0], sampled(P[0, 0], 1e-4), _random_ss(rng, 4), _random_ss(rng, 7, 1e-3)]
+    for sys in systems:
+        assert sys.nstates > 1
+        x = np.exp(1j * w * sys.dt) if ct.isdtime(sys, strict=True) else 1j * w
+        ref = np.asarray(sys(x), dtype=complex).reshape(-1)
+        assert np.array_equal(evaluate(sys, w), ref)
+    # python-control's path where it applies: a transfer function, one state
+    for sys in (ct.tf([1.0], [1.0, 2.0, 5.0]), ct.ss([[-2.0]], [[1.0]], [[3.0]], [[0.0]])):
+        assert np.array_equal(evaluate(sys, w), np.asarray(sys(1j * w)).reshape(-1))
+
+
 @pytest.mark.parametrize("delay", [0, 1, 2])
 def test_zoh_and_delay_phase_lag_at_crossover(delay):
     """L = k T/(z - 1) z^-n: the zero-order hold of an integrator lags w T / 2 exactly

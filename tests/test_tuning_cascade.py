@@ -393,6 +393,29 @@ def test_tune_cli_cascade_end_to_end(tmp_path, monkeypatch, capsys):
     assert rc == 2 and "is for stage vcm-x" in err
 
 
+def test_tune_cli_link_loop_compare_end_to_end(tmp_path, monkeypatch, capsys):
+    # --compare on Y (a short problem): the peer tunes the link loop too, its cost and
+    # CasADi's on the verification plants are the simulator cost of each side's gains
+    f = tmp_path / "y.toml"
+    rc, out, err = run(monkeypatch, capsys, "tune", "--stage", "vcm-y", "--scenarios", "2",
+                       "--select", "3", "--mc", "2", "--max-iter", "1", "--out", str(f), "--json",
+                       "--compare", "--baseline-evaluations", "2")
+    assert rc == 0, err
+    d = json.loads(out)
+    assert d["position_loop"] == "link" and "Nelder-Mead" in err
+    for k in ("casadi_s", "baseline_s", "casadi_cost", "baseline_cost"):
+        assert math.isfinite(d[k]) and d[k] > 0, k
+    from stagectl.stages.vcm_xy.tuning.baseline import simulator_cost
+
+    held = [P] + [q for q, _ in monte_carlo_scenarios(P, 2, scenario_spec(), seed=2014)]
+    g = read_gains_file(f).cascade_gains()
+    assert g.position_loop == "link"
+    c = simulator_cost(held, "y", g, CascadeProblem(ms_max=math.inf))
+    assert d["casadi_cost_heldout"] == pytest.approx(c, rel=1e-12)
+    assert d["cost_ratio_heldout_baseline_over_casadi"] == pytest.approx(
+        d["baseline_cost_heldout"] / c, rel=1e-12)
+
+
 # -- the settle surrogate and the encoder ------------------------------------------
 def test_smooth_quantiser_limits_against_numpy_rounding():
     from stagectl.stages.vcm_xy.tuning.cascade import smooth_quantiser

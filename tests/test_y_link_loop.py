@@ -170,23 +170,44 @@ def test_tune_y_default_falls_back_to_the_fixed_compensator(opts):
             voltage_headroom=None)).position_loop == "link"
 
 
-def test_derivative_free_peer_moves_the_link_loops_fields():
+def test_derivative_free_peer_moves_the_link_loops_fields(monkeypatch):
     # --compare on Y: Nelder-Mead on the simulator over the link tuner's decision vector,
     # from the link tuner's start (the deflection filter, off in the design, at one
-    # outer period); the cascade's gains stay
-    from stagectl.stages.vcm_xy.tuning.baseline import derivative_free_cascade
+    # outer period); the cascade's gains stay.  Its first n + 1 evaluations are the
+    # initial simplex: the start, then each link field alone scaled by exp(0.5), each
+    # scored by a real simulation (an exception would cost 1e3 s, an unsettled run 0.12 s;
+    # in 60 ms the start does not settle, scaling the coil bandwidth or the state
+    # bandwidth up settles it)
+    from stagectl.stages.vcm_xy.tuning import baseline
     from stagectl.stages.vcm_xy.tuning.link import LINK_TUNED_FIELDS, link_start
     from stagectl.stages.vcm_xy.tuning.cascade import CascadeProblem
 
+    seen = []
+    real = baseline.simulator_cost
+
+    def spy(plants, axis, g, problem, **kw):
+        c = real(plants, axis, g, problem, **kw)
+        seen.append((g, c))
+        return c
+
+    monkeypatch.setattr(baseline, "simulator_cost", spy)
     start = link_start(G)
     assert G.link_force_filter == 0 and start.link_force_filter == 1.0 / G.position_rate
     pr = CascadeProblem(move_times=(0.036,), ms_max=math.inf)
-    r = derivative_free_cascade([P], "y", start, pr, max_evaluations=3, fields=LINK_TUNED_FIELDS,
-                                duration=0.06)
+    n = len(LINK_TUNED_FIELDS)
+    r = baseline.derivative_free_cascade([P], "y", start, pr, max_evaluations=n + 1,
+                                         fields=LINK_TUNED_FIELDS, duration=0.06)
+    assert len(seen) == n + 1 == r["evaluations"]
+    assert all(getattr(seen[0][0], k) == getattr(start, k) for k in LINK_TUNED_FIELDS)
+    for i, k in enumerate(LINK_TUNED_FIELDS):
+        g = seen[i + 1][0]
+        assert getattr(g, k) == pytest.approx(getattr(start, k) * math.exp(0.5), rel=1e-12), k
+        assert all(getattr(g, o) == getattr(start, o) for o in LINK_TUNED_FIELDS if o != k), k
+    costs = [c for _, c in seen]
+    assert all(0.0 < c <= 2 * 0.06 for c in costs)            # simulated, no exception
+    assert min(costs) < 2 * 0.06                               # some settle in 60 ms
+    assert r["cost"] == min(costs)
     g = r["gains"]
-    assert r["evaluations"] == 3 and math.isfinite(r["cost"])
-    moved = [k for k in LINK_TUNED_FIELDS if getattr(g, k) != getattr(start, k)]
-    assert moved, "no link field moved"
     assert all(getattr(g, k) == getattr(start, k) for k in ("Ka", "KF", "Kv", "Kp", "KI"))
 
 

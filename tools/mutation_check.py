@@ -54,7 +54,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-COPY = ("stagectl", "tests", "tools", "models", "data", "conftest.py", "pyproject.toml")
+COPY = ("stagectl", "tests", "tools", "benchmarks", "examples", "models", "data", "conftest.py",
+        "pyproject.toml", "README.md")
 TIMEOUT_S = 300
 
 

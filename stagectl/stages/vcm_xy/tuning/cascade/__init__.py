@@ -37,7 +37,7 @@ Objectives (``objective``):
 
 ``settle``
     the settling time the verifier measures, the end of the last interval outside the
-    band, smoothed (``settle_form = "last-exit"``, :func:`_last_exit_time`): with the
+    band, smoothed (``settle_form = "last-exit"``, :func:`.surrogates._last_exit_time`): with the
     band edge a smooth step of relative width ``w`` (:math:`s_k` from 0 inside
     ``(1 - w) b`` to 1 beyond ``(1 + w) b``), :math:`T^{(j)} = T_p \sum_k (1 -
     \exp(-3 \sum_{i \ge k} s_i))`, plus ``log_weight`` times the log excess over the
