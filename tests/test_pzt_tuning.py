@@ -18,6 +18,7 @@ from stagectl.errors import StagectlInputError
 from stagectl.nonlinear.preisach import PreisachModel
 from stagectl.stages.flexure_xy.params import load_flexure
 from stagectl.stages.pzt_xy import tuning as T
+from stagectl.stages.pzt_xy.tuning import rollout as R, verify as V
 from stagectl.stages.pzt_xy.feedforward import InverseFeedforward
 from stagectl.stages.pzt_xy.params import load_pzt
 from stagectl.stages.pzt_xy.plants import pzt_xy_plant
@@ -93,17 +94,17 @@ def test_rollout_is_the_simulator_on_a_perturbed_plant(limited):
     e_lim = p.control.integral_error_limit if limited else 0.0
     assert e_lim > 0 or not limited                        # 0.3 um in the model file
     g = T.PztGains(12e6, 30e6, 0.2e6, 0.008, e_lim)
-    m = T._scenario_matrices(ps, fs, dt)
-    f, nx = T._tick_function(m["As"].shape[0], m["r"].size, m["ca"].size, dt,
+    m = R._scenario_matrices(ps, fs, dt)
+    f, nx = R._tick_function(m["As"].shape[0], m["r"].size, m["ca"].size, dt,
                              (0, p.control.voltage_limit),
                              integral_error_limit=g.pid_integral_error_limit)
-    roll, n_pad = T._rollout(f, ts.size)
-    z0 = np.concatenate([T._initial_state(m, nx), g.as_array(), T._theta(m)])
-    _, out = roll(z0, T._padded(np.vstack([rs, us, 0 * rs]), n_pad))
+    roll, n_pad = R._rollout(f, ts.size)
+    z0 = np.concatenate([R._initial_state(m, nx), g.as_array(), R._theta(m)])
+    _, out = roll(z0, R._padded(np.vstack([rs, us, 0 * rs]), n_pad))
     out = np.asarray(out)[:, :ts.size]
     ref = lambda t: np.array([pr.reference(t)])  # noqa: E731
     res = simulate(pzt_xy_plant(fs, ps, axes=("x",), noise=False, dt=dt),
-                   T._controller("pid+ff", ref, model, ps, g, dt), ts[-1], record_states=False)
+                   V._controller("pid+ff", ref, model, ps, g, dt), ts[-1], record_states=False)
     assert np.ptp(res["x"]) > 10e-6
     np.testing.assert_allclose(out[0], res["x"], rtol=0, atol=1e-15)
     np.testing.assert_allclose(out[2], res["u_x"], rtol=0, atol=1e-9)
@@ -111,7 +112,7 @@ def test_rollout_is_the_simulator_on_a_perturbed_plant(limited):
         # the limit binds here (errors above 0.3 um), so it changes the run
         assert np.max(np.abs(res["x"] - res["ref_x"])) > 1.2 * e_lim
         plain = simulate(pzt_xy_plant(fs, ps, axes=("x",), noise=False, dt=dt),
-                         T._controller("pid+ff", ref, model, ps,
+                         V._controller("pid+ff", ref, model, ps,
                                        dataclasses.replace(g, integral_error_limit=0.0), dt),
                          ts[-1], record_states=False)
         assert np.max(np.abs(plain["x"] - res["x"])) > 1e-9
@@ -132,16 +133,16 @@ def test_pid_alone_problem_rolls_out_the_pid_without_feedforward():
     assert not us.any() and not ut.any() and np.ptp(rs) > 10e-6
     dt = 1.0 / p.control.sample_rate
     g = T.PztGains(12e6, 60e6, 0.2e6, 0.008)
-    m = T._scenario_matrices(p, fp, dt)
-    f, nx = T._tick_function(m["As"].shape[0], m["r"].size, m["ca"].size, dt,
+    m = R._scenario_matrices(p, fp, dt)
+    f, nx = R._tick_function(m["As"].shape[0], m["r"].size, m["ca"].size, dt,
                              (0, p.control.voltage_limit))
     n = 1001
-    roll, n_pad = T._rollout(f, n)
-    z0 = np.concatenate([T._initial_state(m, nx), g.as_array(), T._theta(m)])
-    _, out = roll(z0, T._padded(np.vstack([rs[:n], us[:n], 0 * rs[:n]]), n_pad))
+    roll, n_pad = R._rollout(f, n)
+    z0 = np.concatenate([R._initial_state(m, nx), g.as_array(), R._theta(m)])
+    _, out = roll(z0, R._padded(np.vstack([rs[:n], us[:n], 0 * rs[:n]]), n_pad))
     ref = lambda t: np.array([pr.reference(t)])  # noqa: E731
     res = simulate(pzt_xy_plant(fp, p, axes=("x",), noise=False, dt=dt),
-                   T._controller("pid", ref, model, p, g, dt), ts[n - 1], record_states=False)
+                   V._controller("pid", ref, model, p, g, dt), ts[n - 1], record_states=False)
     assert np.all(res["u_ff_u_x"] == 0.0)
     np.testing.assert_allclose(np.asarray(out)[0, :n], res["x"], rtol=0, atol=1e-15)
     alone = T.step_run(p, model, g, pr, seed=1, flexure=fp, kind="pid")
@@ -190,14 +191,14 @@ def test_overshoot_limit_holds_for_the_spread_over_sensor_noise_draws():
     _, _, _, _, tt, rt, ut, noises = tu._sequences()
     assert len(noises) == 5
     dt = 1.0 / p.control.sample_rate
-    m = T._scenario_matrices(p, fp, dt)
+    m = R._scenario_matrices(p, fp, dt)
     # the tuner rolls out the stage's integrator input limit (model file [control])
-    f, nx = T._tick_function(m["As"].shape[0], m["r"].size, m["ca"].size, dt,
+    f, nx = R._tick_function(m["As"].shape[0], m["r"].size, m["ca"].size, dt,
                              (0, p.control.voltage_limit),
                              integral_error_limit=p.control.pid_integral_error_limit)
-    roll, n_pad = T._rollout(f, tt.size)
-    z0 = np.concatenate([T._initial_state(m, nx), g.as_array(), T._theta(m)])
-    os_ = np.array([100 * (np.max(np.asarray(roll(z0, T._padded(np.vstack([rt, ut, nk]),
+    roll, n_pad = R._rollout(f, tt.size)
+    z0 = np.concatenate([R._initial_state(m, nx), g.as_array(), R._theta(m)])
+    os_ = np.array([100 * (np.max(np.asarray(roll(z0, R._padded(np.vstack([rt, ut, nk]),
                                                                  n_pad))[1])[0, :tt.size])
                            / pr.step_height - 1) for nk in noises])
     assert np.std(os_) > 1e-3                          # the noise moves the overshoot
@@ -463,7 +464,7 @@ def test_tune_cli_pid_alone_writes_gains_that_pzt_track_pid_reproduces(monkeypat
     monkeypatch.setattr(T, "PztTuningProblem", functools.partial(
         T.PztTuningProblem, frequency=0.5, hi=12e-6, duration=1.0, step_duration=0.4,
         step_time=0.05, settle_band=0.9, rounds=1, max_iter=2, jit=False))
-    monkeypatch.setattr(T, "PID_ALONE_STARTS", ((1.0, 4.0, 1.0, 1.0), (0.5, 2.0, 1.0, 1.0)))
+    monkeypatch.setattr(T.problem, "PID_ALONE_STARTS", ((1.0, 4.0, 1.0, 1.0), (0.5, 2.0, 1.0, 1.0)))
     out_file = tmp_path / "g.toml"
     code = main(["tune", "--stage", "pzt-xy", "--controller", "pid", "--objective", "track",
                  "--no-feedforward", "--settle", "0.3s", "--max-overshoot", "90%",
@@ -474,7 +475,7 @@ def test_tune_cli_pid_alone_writes_gains_that_pzt_track_pid_reproduces(monkeypat
     out = json.loads(cap.out)
     assert out["feedforward"] is False and out["problem"]["feedforward"] is False
     assert out["problem"]["settle_time"] == pytest.approx(0.3)
-    assert len(out["problem"]["starts"]) == len(T.PID_ALONE_STARTS)
+    assert len(out["problem"]["starts"]) == len(T.problem.PID_ALONE_STARTS)
     assert out["max_error_pct_of_range"] == out["verified"]["pid_only_max_error_pct_of_range"]
     gf = read_gains_file(out_file, stage="pzt-xy", controller="pid")
     assert gf.tuning["structure"] == "pid" and "PID alone" in gf.meta["title"]
@@ -527,24 +528,24 @@ def test_sensitivity_rollout_is_casadis_forward_mode_and_the_nlps_jacobian():
     fp = load_flexure()[0]
     model = compensator()
     dt = 1.0 / p.control.sample_rate
-    m = T._scenario_matrices(p, fp, dt)
+    m = R._scenario_matrices(p, fp, dt)
     dims = (m["As"].shape[0], m["r"].size, m["ca"].size, dt, (0, p.control.voltage_limit))
-    f, nx = T._tick_function(*dims, integral_error_limit=0.05e-6)
-    fs, _ = T._tick_function(*dims, integral_error_limit=0.05e-6, sensitivities=True)
+    f, nx = R._tick_function(*dims, integral_error_limit=0.05e-6)
+    fs, _ = R._tick_function(*dims, integral_error_limit=0.05e-6, sensitivities=True)
     n = 400
     ts = np.arange(n) * dt
     rs = 8e-6 * (1 - np.cos(2 * np.pi * 2.0 * ts))
     us = T.feedforward_voltages(model, rs, u_limits=(0, p.control.voltage_limit))
     inp = np.vstack([rs, us, np.random.default_rng(3).standard_normal(n) * 5e-9])
-    roll, n_pad = T._rollout(f, n)
-    rolls, _ = T._rollout(fs, n)
+    roll, n_pad = R._rollout(f, n)
+    rolls, _ = R._rollout(fs, n)
     g = ca.MX.sym("g", 4)
     g0 = np.array([12e6, 60e6, 0.3e6, 0.008])
-    z0 = ca.vertcat(ca.DM(T._initial_state(m, nx)), g, ca.DM(T._theta(m)))
-    y = roll(z0, T._padded(inp, n_pad))[1][0, :n].T
+    z0 = ca.vertcat(ca.DM(R._initial_state(m, nx)), g, ca.DM(R._theta(m)))
+    y = roll(z0, R._padded(inp, n_pad))[1][0, :n].T
     ad = np.asarray(ca.Function("ad", [g], [ca.jacobian(y, g)])(g0))
     out = np.asarray(ca.Function("s", [g], [rolls(ca.vertcat(z0, ca.DM.zeros(4 * nx)),
-                                                  T._padded(inp, n_pad))[1]])(g0))
+                                                  R._padded(inp, n_pad))[1]])(g0))
     sens = out[3:15:3, :n].T                                # dy/d(kp, ki, kd, tf)
     np.testing.assert_allclose(out[0, :n], np.asarray(ca.Function("y", [g], [y])(g0)).ravel(),
                                rtol=0, atol=0)
@@ -698,9 +699,9 @@ def test_compiled_external_is_the_function_and_is_compiled_once(tmp_path, monkey
 
     monkeypatch.setenv("STAGECTL_KERNEL_CACHE", str(tmp_path / "k"))
     p, _ = load_pzt()
-    m = T._scenario_matrices(p, load_flexure()[0], 1e-3)
+    m = R._scenario_matrices(p, load_flexure()[0], 1e-3)
     dims = (m["As"].shape[0], m["r"].size, m["ca"].size, 1e-3, (0, p.control.voltage_limit))
-    f, _ = T._tick_function(*dims, integral_error_limit=0.3e-6, sensitivities=True)
+    f, _ = R._tick_function(*dims, integral_error_limit=0.3e-6, sensitivities=True)
     lib = compiled_external(f)
     rng = np.random.default_rng(4)
     z, u = rng.random(f.size1_in(0)), rng.random(3)
@@ -711,7 +712,7 @@ def test_compiled_external_is_the_function_and_is_compiled_once(tmp_path, monkey
     stamp = files[0].stat().st_ino              # a compile renames a new file into place
     compiled_external(f)                                       # loaded, not compiled
     assert files[0].stat().st_ino == stamp
-    g, _ = T._tick_function(*dims, integral_error_limit=0.2e-6, sensitivities=True)
+    g, _ = R._tick_function(*dims, integral_error_limit=0.2e-6, sensitivities=True)
     np.testing.assert_allclose(np.asarray(compiled_external(g)(z, u)[0]),
                                np.asarray(g(z, u)[0]), rtol=1e-14, atol=1e-20)
     assert len(list((tmp_path / "k").rglob("*.so"))) == 2
@@ -725,9 +726,9 @@ def test_compiled_external_replaces_a_library_that_does_not_load(tmp_path, monke
 
     monkeypatch.setenv("STAGECTL_KERNEL_CACHE", str(tmp_path / "k"))
     p, _ = load_pzt()
-    m = T._scenario_matrices(p, load_flexure()[0], 1e-3)
+    m = R._scenario_matrices(p, load_flexure()[0], 1e-3)
     dims = (m["As"].shape[0], m["r"].size, m["ca"].size, 1e-3, (0, p.control.voltage_limit))
-    f, _ = T._tick_function(*dims, integral_error_limit=0.25e-6, sensitivities=False)
+    f, _ = R._tick_function(*dims, integral_error_limit=0.25e-6, sensitivities=False)
     real, calls = J._compile_library, []
 
     def damaged_first(cc, source, lib):
@@ -754,13 +755,13 @@ def test_compiled_external_replaces_a_library_that_does_not_load(tmp_path, monke
     t_old = calls[0].stat().st_mtime - _PRUNE_AGE - 60
     os.utime(old, (t_old, t_old))
     os.utime(calls[0], (t_old, t_old))
-    h, _ = T._tick_function(*dims, integral_error_limit=0.35e-6, sensitivities=False)
+    h, _ = R._tick_function(*dims, integral_error_limit=0.35e-6, sensitivities=False)
     assert J.compiled_external(h) is not None
     assert not old.exists() and fresh.exists() and not calls[0].exists()
     J.compiled_external(f)                            # compiled again, then loaded
     assert calls[0].exists() and calls[0].stat().st_mtime > t_old + _PRUNE_AGE
     monkeypatch.setattr(J, "_compile_library", lambda cc, source, lib: False)
-    g, _ = T._tick_function(*dims, integral_error_limit=0.15e-6, sensitivities=False)
+    g, _ = R._tick_function(*dims, integral_error_limit=0.15e-6, sensitivities=False)
     assert J.compiled_external(g) is None
     monkeypatch.setattr(J.shutil, "which", lambda name: None)
     assert J.compiled_external(f) is None
