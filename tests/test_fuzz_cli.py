@@ -315,11 +315,12 @@ def test_a_swallowed_interrupt_ends_with_130_and_writes_nothing(tmp_path, capsys
         return 0
 
     monkeypatch.setattr(plant_cmd, "run", command)
+    before = signal.getsignal(signal.SIGINT)    # (SIG_IGN under nohup, else Python's own)
     code, err = run_cli(["plant", "vcm-x"], capsys)
     assert code == 130
     assert err.strip() == "stagectl: interrupted"
     assert not out.exists() and not list(tmp_path.iterdir())     # no temporary file left
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler   # handler restored
+    assert signal.getsignal(signal.SIGINT) is before              # handler restored
 
 
 def test_plausibility_warning_ranges_warn_and_go_on(tmp_path, caplog):
