@@ -99,13 +99,7 @@ def _state_space_response(sys, x):
     return out
 
 
-def _have_slycot() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("slycot") is not None
-
-
-_HAVE_SLYCOT = _have_slycot()
+_HAVE_SLYCOT = ct.slycot_check()         # python-control's own test of its Slycot path
 
 
 def frequency_grid(sys, n: int = 4000, *, w_min: float | None = None,

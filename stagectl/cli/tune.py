@@ -446,7 +446,7 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
         if link:                # the link tuner's decision vector, from its start
             from ..stages.vcm_xy.tuning.link import link_start
 
-            fields = tuple(k for k in LINK_TUNED_FIELDS if k in tuner.tuned)
+            fields = tuner.decision_fields
             base = link_start(base, fields)
         c2 = _cpu_s()
         bl = derivative_free_cascade(sel, axis, base, problem, profiles=profiles, fields=fields,

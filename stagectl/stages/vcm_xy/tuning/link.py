@@ -218,6 +218,12 @@ class LinkTuner(CascadeTuner):
         self.stiffness_steps = tuple(stiffness_steps)
         self.coil_damping_steps = tuple(coil_damping_steps) or (1.0,)
 
+    @property
+    def decision_fields(self) -> tuple:
+        """The decision vector's fields: those of :data:`LINK_TUNED_FIELDS` tuned, in
+        that order."""
+        return tuple(k for k in LINK_TUNED_FIELDS if k in self.tuned)
+
     def _link_reference(self, p, gains, N):
         """The kernel's nine reference columns at the outer ticks."""
         from ..cascade import CascadeController, CoilProfile, step_reference
@@ -336,7 +342,7 @@ class LinkTuner(CascadeTuner):
         roll = f.mapaccum("roll", N)
         dt = 1.0 / base.current_rate
         PP = np.column_stack([self._scenario_vector(q, "y", dt) for q in plants])
-        free = [k for k in LINK_TUNED_FIELDS if k in self.tuned]
+        free = list(self.decision_fields)
         scale = np.array([getattr(base, k) or 1.0 for k in LINK_TUNED_FIELDS])
         nf = len(free)
         yv, Dp = ca.MX.sym("y", nf), ca.MX.sym("D", nf)
