@@ -77,6 +77,11 @@ else:
     os.environ[_SHARED] = f"{os.getpid()}:{_CACHE_DIR}"
 os.environ["NUMBA_CACHE_DIR"] = _CACHE_DIR
 os.environ.pop("STAGECTL_KERNEL_CACHE", None)  # the kernels go under NUMBA_CACHE_DIR
+# The VCM tuners' NLPs run their rollout step JIT-compiled alone (as without a disk
+# cache): each test poses an NLP of its own shape, and compiling its library (seconds)
+# would cost more than it saves; the test of the compiled NLP library turns it on and
+# checks that it solves the same, bit for bit.
+os.environ["STAGECTL_NLP_LIBRARY"] = "off"
 if "numba" in sys.modules:                  # imported by a plugin: repoint its config too
     sys.modules["numba"].config.CACHE_DIR = _CACHE_DIR
 

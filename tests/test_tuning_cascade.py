@@ -683,7 +683,7 @@ def test_cascade_rollout_gradient_is_the_finite_difference():
                                  **{k: 0.8 * getattr(P, k) for k in MASS_FIELDS})
     pp = tu._scenario_vector(corner, "x", 1 / g.current_rate)
     moving = ca.DM(np.abs(ref[:, 1]) > 0).T
-    w = np.asarray(tu._reading_errors(P, 1, N, moving)[0])
+    w = np.asarray(ca.DM(tu._reading_errors(P, 1, N)[0]).T * moving)
     assert np.max(np.abs(w)) <= 0.5 * P.encoder_resolution and np.all(w[0, moving.full()[0] == 0] == 0)
     names = ("Ka", "Kp", "KI", "disturbance_psd")
     s = ca.MX.sym("s", len(names))
@@ -769,3 +769,47 @@ def test_gains_file_writes_the_breakaway_rate_in_its_loop_unit(tmp_path, design,
     (tmp_path / "m.toml").write_text(text.replace(entry, entry.replace(unit, "m")))
     with pytest.raises(StagectlInputError, match=f"breakaway_rate.*'m' is not a {unit} quantity"):
         read_gains_file(tmp_path / "m.toml")
+
+
+@pytest.mark.parametrize("link", [False, True])
+def test_the_compiled_nlp_library_solves_as_the_interpreted_nlp(link, tmp_path, monkeypatch):
+    # the tuners' default (STAGECTL_NLP_LIBRARY on): the NLP's functions compiled into the
+    # disk cache; the tuned gains, the surrogate cost and every start's figures equal the
+    # interpreted NLP's (the rollout step JIT-compiled alone) to the last bit; a second
+    # tuner on other scenarios of the same shape loads the library, compiling nothing
+    from stagectl.stages.vcm_xy.tuning.link import LinkTuner
+    from stagectl.tuning import jit
+
+    monkeypatch.setenv("STAGECTL_KERNEL_CACHE", str(tmp_path))
+    axis = "y" if link else "x"
+    if link:
+        start = CascadeGains.link_design(P, "y")
+        pr = CascadeProblem(horizon=0.02, max_iter=2, move_times=(0.036,), ms_max=math.inf,
+                            gain_starts=((),), band_widths=(0.3,))
+    else:
+        start = tuned_like()
+        pr = CascadeProblem(horizon=0.02, max_iter=2, profile_fractions=(0.8,),
+                            gain_starts=((),), band_widths=(0.3,))
+    tuner = LinkTuner if link else CascadeTuner
+    corner = dataclasses.replace(P, Fc=2 * P.Fc, Fst=2 * P.Fst)
+    other = dataclasses.replace(P, Fc=0.5 * P.Fc, Fst=0.5 * P.Fst)
+
+    def tune(plants, problem, library):
+        monkeypatch.setenv("STAGECTL_NLP_LIBRARY", "on" if library else "off")
+        lines = []
+        res = tuner(problem, progress=lines.append).tune(plants, axis, start)
+        return res, lines
+
+    compiles = []
+    real = jit._compile_library
+    monkeypatch.setattr(jit, "_compile_library",
+                        lambda *a: compiles.append(a[2].name) or real(*a))
+    tighter = dataclasses.replace(pr, max_overshoot=0.005)      # another NLP: its own library
+    cases = [([P, corner], pr, 1), ([P, other], pr, 1)] + ([] if link else
+                                                           [([P, corner], tighter, 2)])
+    for plants, problem, made in cases:
+        ref, _ = tune(plants, problem, False)
+        res, lines = tune(plants, problem, True)
+        assert res.gains == ref.gains and res.cost == ref.cost and res.starts == ref.starts
+        assert len([c for c in compiles if "_tune-" in c]) == made
+        assert sum("compiling the NLP" in s for s in lines) == (made > 1 or plants[1] is corner)

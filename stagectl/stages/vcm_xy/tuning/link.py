@@ -90,7 +90,7 @@ from ....errors import StagectlInputError
 from ..plants import vcm_axis_matrices
 from .cascade import (CascadeProblem, CascadeTuner, CascadeTuningResult, InfeasibleTuningError,
                       ObserverModel, observer_gain_function)
-from .cascade.ipopt import _compiled, _Progress
+from .cascade.ipopt import _Progress
 from .cascade.rollout import _current_ticks
 from .cascade.surrogates import _last_exit_time, _smooth_clip, _smooth_max
 
@@ -337,9 +337,7 @@ class LinkTuner(CascadeTuner):
         n = vcm_axis_matrices(p0, "y", drive=True)[0].shape[0]
         self._om = table_observer_model(p0, dataclasses.replace(base, stiction="none"))
         f, nz = self._link_step_function(p0, base, n)
-        if pr.jit:
-            f = _compiled(f, self.progress)
-        roll = f.mapaccum("roll", N)
+        roll = self._step(f).mapaccum("roll", N)
         dt = 1.0 / base.current_rate
         PP = np.column_stack([self._scenario_vector(q, "y", dt) for q in plants])
         free = list(self.decision_fields)
@@ -355,14 +353,17 @@ class LinkTuner(CascadeTuner):
         Kobs = observer_gain_function(self._om)(th[LINK_TUNED_FIELDS.index("force_psd")],
                                                 th[LINK_TUNED_FIELDS.index("disturbance_psd")])
         REF, WB = ca.MX.sym("ref", 9, N), ca.MX.sym("wband")
+        # the scenarios' plants and reading errors: parameters (the compiled NLP's source,
+        # its cache key, holds no scenario's numbers)
+        PPs, Ws = ca.MX.sym("plants", PP.shape[0], S), ca.MX.sym("reading", S, N)
+        W = self._reading_errors(p0, S, N)
+        pfix = np.concatenate([PP.ravel(order="F"), W.ravel(order="F")])
         z0 = ca.DM.zeros(nz)
         g, lbg, ubg, names, costs = [], [], [], [], []
-        # the profile moves (a parameter)
-        werr = self._reading_errors(p0, S, N, ca.fabs(REF[6, :]) > 0)
+        moving = ca.fabs(REF[6, :]) > 0            # the profile moves
         for j in range(S):
-            wn_j = werr[j]
-            _, out = roll(z0, REF, ca.repmat(th, 1, N), ca.repmat(ca.DM(PP[:, j]), 1, N),
-                          ca.repmat(Kobs, 1, N), wn_j)
+            _, out = roll(z0, REF, ca.repmat(th, 1, N), ca.repmat(PPs[:, j], 1, N),
+                          ca.repmat(Kobs, 1, N), Ws[j, :] * moving)
             pos = out[0, :]
             costs.append(_last_exit_time(pos - pr.height, pr.band * pr.band_margin, WB, Tp,
                                          pr.log_weight))
@@ -374,18 +375,18 @@ class LinkTuner(CascadeTuner):
         cv = ca.vertcat(*costs).T
         J = (wn * costs[0] + (1 - wn) * 0.5 * (ca.sum2(cv) / S
                                               + _smooth_max(cv, pr.tail_sharpness))) / 0.01
-        nlp = {"x": yv, "p": ca.vertcat(ca.vec(REF), Dp, WB), "f": J, "g": ca.vertcat(*g)}
+        nlp = {"x": yv, "p": ca.vertcat(ca.vec(REF), Dp, WB, ca.vec(PPs), ca.vec(Ws)),
+               "f": J, "g": ca.vertcat(*g)}
         bounds = [pr.psd_bounds if k in _PSD else pr.gain_bounds for k in free]
         lbx = np.log([b[0] for b in bounds])
         ubx = np.log([b[1] for b in bounds])
         cb = _Progress(self.progress, self.progress_every, nf, len(g))
-        solver = ca.nlpsol("link_tune", "ipopt", nlp, {
+        solver, fg = self._solver("link_tune", nlp, {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": pr.max_iter, "ipopt.hessian_approximation": "limited-memory",
             "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             "iteration_callback": cb, "ipopt.mu_strategy": pr.mu_strategy,
             "ipopt.mu_init": pr.mu_init})
-        fg = ca.Function("fg", [yv, nlp["p"]], [J, nlp["g"]])
         self.progress(f"  link NLP: {nf} variables ({', '.join(free)}), {len(g)} constraints, "
                       f"{S} scenarios, {N} outer samples (built in {time.perf_counter() - t0:.1f} s)")
 
@@ -409,7 +410,7 @@ class LinkTuner(CascadeTuner):
                        else f"S-curve {prof['move_time'] * 1e3:.1f} ms") + "".join(
                     f", {k} x{v:g}" for k, v in gmul.items())
                 J0, g0 = (np.asarray(v).ravel() for v in fg(x0, np.concatenate(
-                    [pval, np.ones(nf), widths[:1]])))
+                    [pval, np.ones(nf), widths[:1], pfix])))
                 viol = np.maximum(g0 - ubg, 0)
                 score = self.select(gains_of(x0, prof)) if self.select else None
                 self.progress(f"  start ({tag}): surrogate cost {float(J0[0]):.4g}, violations "
@@ -432,7 +433,7 @@ class LinkTuner(CascadeTuner):
             for wb in widths:
                 stag = c["tag"] + f", band edge {wb:g}"
                 cb.tag = stag
-                pk = np.concatenate([c["pval"], D, [wb]])
+                pk = np.concatenate([c["pval"], D, [wb], pfix])
                 cb.reset(lbg, ubg, D)
                 sol = solver(x0=xk, p=pk, lbx=np.maximum(lbx, xk - radius),
                              ubx=np.minimum(ubx, xk + radius), lbg=lbg, ubg=ubg)

@@ -15,6 +15,7 @@ from ...cascade import CascadeController, CascadeGains, CoilProfile, step_refere
 from .....errors import StagectlInputError
 from .....nonlinear.friction import stribeck_force
 from ...plants import vcm_axis_matrices
+from .....tuning.jit import compiled_external, compiled_nlpsol, library_cache_available
 from .ipopt import _compiled, _Progress
 from .line_search import simulator_line_search
 from .linearised import (ObserverModel, _gain_vector, _loop_function, _plant, _plant_response,
@@ -66,11 +67,11 @@ class CascadeTuner:
             raise StagectlInputError(f"tuner: noise_counts={noise_counts} must be >= 0")
         self.noise_counts, self.noise_seed = float(noise_counts), int(noise_seed)
 
-    def _reading_errors(self, p0, S: int, N: int, moving):
+    def _reading_errors(self, p0, S: int, N: int) -> np.ndarray:
         """The encoder's rounding as the rollout's reading error: per scenario a row of
         ``N`` seeded uniform draws of one count's width times ``noise_counts`` (the
-        rounding error's statistics), times ``moving`` (the reference moves; a resting
-        encoder reads one value) [m].
+        rounding error's statistics); the rollout applies them while the reference moves
+        (a resting encoder reads one value) [m].
 
         Parameters
         ----------
@@ -78,12 +79,35 @@ class CascadeTuner:
             The nominal plant (its encoder resolution).
         S, N : int
             Scenarios and outer samples.
-        moving : casadi expression
-            ``(1, N)`` row, 1 while the reference moves.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(S, N)`` draws [m].
         """
         rng = np.random.default_rng(self.noise_seed)
         q = float(np.min(p0.encoder_resolution)) * self.noise_counts
-        return [ca.DM(rng.uniform(-0.5 * q, 0.5 * q, N)).T * moving for _ in range(S)]
+        return np.array([rng.uniform(-0.5 * q, 0.5 * q, N) for _ in range(S)]).reshape(S, N)
+
+    def _step(self, f: ca.Function) -> ca.Function:
+        """The rollout step as the NLP calls it: itself when the NLP's functions are
+        compiled as a whole (:meth:`_solver`), else compiled alone by CasADi's JIT (its
+        derivatives interpreted; ``problem.jit``)."""
+        if self.problem.jit and not library_cache_available():
+            return _compiled(f, self.progress)
+        return f
+
+    def _solver(self, name: str, nlp: dict, opts: dict):
+        """IPOPT on ``nlp`` and the NLP's ``(f, g)`` function: compiled to C into the disk
+        cache with ``problem.jit`` (:func:`stagectl.tuning.jit.compiled_nlpsol`),
+        interpreted without."""
+        if self.problem.jit and library_cache_available():
+            solver, ok = compiled_nlpsol(name, nlp, opts, emit=self.progress)
+            if not ok:
+                self.progress("  (the NLP's C library could not be made: it runs interpreted)")
+        else:
+            solver = ca.nlpsol(name, "ipopt", nlp, opts)
+        return solver, solver.oracle()
 
     # -- reference -----------------------------------------------------------------------
     def _reference(self, p, axis, gains, N):
@@ -207,9 +231,7 @@ class CascadeTuner:
         om = ObserverModel.from_gains(plants[0], axis, base) if base.uses_observer else None
         quantum = float(np.min(plants[0].encoder_resolution))
         f, ndiv = self._step_function(axis, base, n, om, quantum=quantum)
-        if pr.jit:
-            f = _compiled(f, self.progress)
-        roll = f.mapaccum("roll", N)
+        roll = self._step(f).mapaccum("roll", N)
         PP = np.column_stack([self._scenario_vector(q, axis, dt) for q in plants])
         scale = _gain_vector(base)
         scale = np.where(scale > 0, scale, 1.0)
@@ -237,12 +259,17 @@ class CascadeTuner:
             w = np.logspace(0, math.log10(0.999 * math.pi / Tp), pr.ms_points)
             loop = _loop_function(base.velocity_feedback == "coil", base.Ki, base.Kv0, Tp,
                                   om).map(len(w))
-        # the encoder's rounding as a reading error while the reference moves
-        werr = self._reading_errors(plants[0], S, N, ca.fabs(REF[1, :]) > 0)
+        # the scenarios' plants and the encoder's rounding as a reading error while the
+        # reference moves: parameters (the compiled NLP's source holds no scenario's numbers)
+        PPs, Ws = ca.MX.sym("plants", PP.shape[0], S), ca.MX.sym("reading", S, N)
+        pfix = np.concatenate([PP.ravel(order="F"),
+                               self._reading_errors(plants[0], S, N).ravel(order="F")])
+        moving = ca.fabs(REF[1, :]) > 0
 
         def rollout(j, rq, noisy=True):
-            _, out = roll(z0, REF, ca.repmat(th, 1, N), ca.repmat(ca.DM(PP[:, j]), 1, N),
-                          ca.repmat(Kobs, 1, N), ca.DM(rq), werr[j] if noisy else ca.DM.zeros(1, N))
+            _, out = roll(z0, REF, ca.repmat(th, 1, N), ca.repmat(PPs[:, j], 1, N),
+                          ca.repmat(Kobs, 1, N), ca.DM(rq),
+                          Ws[j, :] * moving if noisy else ca.DM.zeros(1, N))
             return out[0, :], out[1, :], out[2:, :]
 
         def cost_of(pos):
@@ -318,13 +345,14 @@ class CascadeTuner:
         else:
             J = sum(costs) / S
         lbg, ubg = np.concatenate(lbg), np.concatenate(ubg)
-        nlp = {"x": yv, "p": ca.vertcat(ca.vec(REF), Dp, WB), "f": J, "g": ca.vertcat(*g)}
+        nlp = {"x": yv, "p": ca.vertcat(ca.vec(REF), Dp, WB, ca.vec(PPs), ca.vec(Ws)),
+               "f": J, "g": ca.vertcat(*g)}
         bounds = [pr.psd_bounds if TUNED_FIELDS[i] in OBSERVER_FIELDS else pr.gain_bounds
                   for i in free]
         lbx = np.array([math.log(b[0]) for b in bounds])
         ubx = np.array([math.log(b[1]) for b in bounds])
         cb = _Progress(self.progress, self.progress_every, nf, nlp["g"].shape[0])
-        solver = ca.nlpsol("cascade_tune", "ipopt", nlp, {
+        solver, fg = self._solver("cascade_tune", nlp, {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": pr.max_iter, "ipopt.hessian_approximation": pr.hessian,
             "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
@@ -333,9 +361,10 @@ class CascadeTuner:
             **({"ipopt.limited_memory_initialization": "constant",
                 "ipopt.limited_memory_init_val": pr.lbfgs_init}
                if pr.hessian == "limited-memory" and pr.lbfgs_init else {})})
-        fg = ca.Function("fg", [yv, nlp["p"]], [J, nlp["g"]])
         c_curv = cost_of(exact0[0]) if exact0 is not None else costs[0]
         grad0 = ca.Function("grad0", [yv, nlp["p"]], [ca.gradient(c_curv / 0.01, yv)])
+        if pr.jit and library_cache_available():
+            grad0 = compiled_external(grad0, "cascade_grad0") or grad0
 
         def hdiag(x, pv, h=1e-3):
             # the diagonal of the nominal cost's Hessian by central differences of its
@@ -382,8 +411,8 @@ class CascadeTuner:
                 if gmul:
                     tag += ", " + ", ".join(f"{k} x{v:g}" for k, v in gmul.items())
                 x0 = np.array([math.log(gmul.get(TUNED_FIELDS[i], 1.0)) for i in free])
-                J0, g0 = (np.asarray(v).ravel() for v in fg(x0, np.concatenate([pval, np.ones(nf),
-                                                                             widths[:1]])))
+                J0, g0 = (np.asarray(v).ravel() for v in fg(x0, np.concatenate(
+                    [pval, np.ones(nf), widths[:1], pfix])))
                 v0 = np.maximum(lbg - g0, 0) + np.maximum(g0 - ubg, 0)
                 worst0 = {}
                 for nm, v in zip(names, v0):
@@ -428,7 +457,7 @@ class CascadeTuner:
                 # the nominal cost's curvature per log-gain at the start: a variable whose
                 # cost changes by its curvature h over a step has its unit at 1/sqrt(|h|)
                 # (Ka: about 1 %), none larger than 1
-                h = np.abs(np.asarray(hdiag(x0, np.concatenate([pval, D, widths[:1]]))).ravel())
+                h = np.abs(np.asarray(hdiag(x0, np.concatenate([pval, D, widths[:1], pfix]))).ravel())
                 D = 1.0 / np.sqrt(np.maximum(np.nan_to_num(h, nan=1.0), 1.0))
                 self.progress(f"  start ({tag}): variable scales "
                               + ", ".join(f"{TUNED_FIELDS[i]} {d:.3g}" for i, d in zip(free, D)))
@@ -444,7 +473,7 @@ class CascadeTuner:
                 # `select`; else the surrogate cost), else the box is halved
                 stag = tag + (f", band edge {wb:g}" if len(widths) > 1 else "")
                 cb.tag = stag
-                pk = np.concatenate([pval, D, [wb]])
+                pk = np.concatenate([pval, D, [wb], pfix])
                 Jk, gk = (np.asarray(v).ravel() for v in fg(xk, pk))
                 feas_k = float(np.max(np.maximum(lbg - gk, 0) + np.maximum(gk - ubg, 0))) <= 1e-6
                 lo_k, hi_k = np.maximum(lbx, xk - radius), np.minimum(ubx, xk + radius)
