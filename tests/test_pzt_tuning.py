@@ -731,13 +731,13 @@ def test_compiled_external_replaces_a_library_that_does_not_load(tmp_path, monke
     f, _ = R._tick_function(*dims, integral_error_limit=0.25e-6, sensitivities=False)
     real, calls = J._compile_library, []
 
-    def damaged_first(cc, source, lib):
+    def damaged_first(cc, source, lib, *parallel):
         calls.append(lib)
         if len(calls) == 1:                   # the cache holds a file that is no library
             lib.parent.mkdir(parents=True, exist_ok=True)
             lib.write_bytes(b"not a shared library")
             return True
-        return real(cc, source, lib)
+        return real(cc, source, lib, *parallel)
 
     monkeypatch.setattr(J, "_compile_library", damaged_first)
     lib = J.compiled_external(f)
@@ -760,7 +760,7 @@ def test_compiled_external_replaces_a_library_that_does_not_load(tmp_path, monke
     assert not old.exists() and fresh.exists() and not calls[0].exists()
     J.compiled_external(f)                            # compiled again, then loaded
     assert calls[0].exists() and calls[0].stat().st_mtime > t_old + _PRUNE_AGE
-    monkeypatch.setattr(J, "_compile_library", lambda cc, source, lib: False)
+    monkeypatch.setattr(J, "_compile_library", lambda cc, source, lib, *parallel: False)
     g, _ = R._tick_function(*dims, integral_error_limit=0.15e-6, sensitivities=False)
     assert J.compiled_external(g) is None
     monkeypatch.setattr(J.shutil, "which", lambda name: None)

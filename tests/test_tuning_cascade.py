@@ -771,31 +771,35 @@ def test_gains_file_writes_the_breakaway_rate_in_its_loop_unit(tmp_path, design,
         read_gains_file(tmp_path / "m.toml")
 
 
+def _small_tuning_problem(link):
+    """A small tuning problem of either tuner: start gains, problem, tuner class."""
+    from stagectl.stages.vcm_xy.tuning.link import LinkTuner
+
+    if link:
+        return (CascadeGains.link_design(P, "y"),
+                CascadeProblem(horizon=0.02, max_iter=2, move_times=(0.036,), ms_max=math.inf,
+                               gain_starts=((),), band_widths=(0.3,)), LinkTuner)
+    return (tuned_like(), CascadeProblem(horizon=0.02, max_iter=2, profile_fractions=(0.8,),
+                                         gain_starts=((),), band_widths=(0.3,)), CascadeTuner)
+
+
 @pytest.mark.parametrize("link", [False, True])
 def test_the_compiled_nlp_library_solves_as_the_interpreted_nlp(link, tmp_path, monkeypatch):
-    # the tuners' default (STAGECTL_NLP_LIBRARY on): the NLP's functions compiled into the
-    # disk cache; the tuned gains, the surrogate cost and every start's figures equal the
-    # interpreted NLP's (the rollout step JIT-compiled alone) to the last bit; a second
-    # tuner on other scenarios of the same shape loads the library, compiling nothing
-    from stagectl.stages.vcm_xy.tuning.link import LinkTuner
+    # the NLP's functions compiled into the disk cache (STAGECTL_NLP_LIBRARY=now: here and
+    # now): the tuned gains, the surrogate cost and every start's figures equal those of
+    # the NLP with its rollout step JIT-compiled alone (off) to the last bit; a tuner on
+    # other scenarios of the same shape loads the library, compiling nothing; another
+    # NLP (a constraint's bound) has a library of its own
     from stagectl.tuning import jit
 
     monkeypatch.setenv("STAGECTL_KERNEL_CACHE", str(tmp_path))
     axis = "y" if link else "x"
-    if link:
-        start = CascadeGains.link_design(P, "y")
-        pr = CascadeProblem(horizon=0.02, max_iter=2, move_times=(0.036,), ms_max=math.inf,
-                            gain_starts=((),), band_widths=(0.3,))
-    else:
-        start = tuned_like()
-        pr = CascadeProblem(horizon=0.02, max_iter=2, profile_fractions=(0.8,),
-                            gain_starts=((),), band_widths=(0.3,))
-    tuner = LinkTuner if link else CascadeTuner
+    start, pr, tuner = _small_tuning_problem(link)
     corner = dataclasses.replace(P, Fc=2 * P.Fc, Fst=2 * P.Fst)
     other = dataclasses.replace(P, Fc=0.5 * P.Fc, Fst=0.5 * P.Fst)
 
-    def tune(plants, problem, library):
-        monkeypatch.setenv("STAGECTL_NLP_LIBRARY", "on" if library else "off")
+    def tune(plants, problem, mode):
+        monkeypatch.setenv("STAGECTL_NLP_LIBRARY", mode)
         lines = []
         res = tuner(problem, progress=lines.append).tune(plants, axis, start)
         return res, lines
@@ -808,8 +812,44 @@ def test_the_compiled_nlp_library_solves_as_the_interpreted_nlp(link, tmp_path, 
     cases = [([P, corner], pr, 1), ([P, other], pr, 1)] + ([] if link else
                                                            [([P, corner], tighter, 2)])
     for plants, problem, made in cases:
-        ref, _ = tune(plants, problem, False)
-        res, lines = tune(plants, problem, True)
+        ref, _ = tune(plants, problem, "off")
+        res, lines = tune(plants, problem, "now")
         assert res.gains == ref.gains and res.cost == ref.cost and res.starts == ref.starts
         assert len([c for c in compiles if "_tune-" in c]) == made
         assert sum("compiling the NLP" in s for s in lines) == (made > 1 or plants[1] is corner)
+
+
+def test_a_missing_nlp_library_is_compiled_in_the_background(tmp_path, monkeypatch):
+    # the default: a run that finds no library solves with the rollout step compiled alone
+    # while a detached process compiles the library; the next run loads it and solves the
+    # same to the last bit; a bad STAGECTL_NLP_LIBRARY is named
+    import time
+
+    import stagectl.stages.vcm_xy.tuning.cascade.tuner as T
+
+    monkeypatch.setenv("STAGECTL_KERNEL_CACHE", str(tmp_path))
+    monkeypatch.delenv("STAGECTL_NLP_LIBRARY")
+    start, pr, tuner = _small_tuning_problem(False)
+    compiled = []
+    real = T.compiled_nlpsol
+    monkeypatch.setattr(T, "compiled_nlpsol",
+                        lambda *a, **k: (lambda r: compiled.append(r[2]) or r)(real(*a, **k)))
+
+    def tune():
+        lines = []
+        return tuner(pr, progress=lines.append).tune([P], "x", start), lines
+
+    first, lines = tune()
+    assert compiled == [False] and any("in the background" in s for s in lines)
+    assert any("still being compiled" in s for s in tune()[1])      # not started twice
+    deadline = time.monotonic() + 300       # the library, then its build folder removed
+    while ((not list(tmp_path.rglob("cascade_tune-*.so")) or list(tmp_path.rglob(".build-*")))
+           and time.monotonic() < deadline):
+        time.sleep(0.5)
+    assert not list(tmp_path.rglob(".build-*"))
+    second, lines = tune()
+    assert compiled[-1] is True and not any("compil" in s for s in lines)
+    assert second.gains == first.gains and second.starts == first.starts
+    monkeypatch.setenv("STAGECTL_NLP_LIBRARY", "sometimes")
+    with pytest.raises(StagectlInputError, match="STAGECTL_NLP_LIBRARY='sometimes'"):
+        tune()

@@ -22,7 +22,7 @@ import subprocess
 import sys
 import tempfile
 
-__all__ = ["casadi_jit_options", "compiled_external", "compiled_nlpsol", "library_cache_available"]
+__all__ = ["casadi_jit_options", "compiled_external"]
 
 
 def casadi_jit_options(name: str, *, derivatives: bool = False) -> dict:
@@ -94,93 +94,6 @@ def compiled_external(f, name: str | None = None):
     return _load_cached(source, name or f.name(), lambda lib: ca.external(f.name(), str(lib)))
 
 
-def library_cache_available() -> bool:
-    """The tuners compile their NLPs into the disk cache (:func:`compiled_nlpsol`): a C
-    compiler and the cache are there, and ``STAGECTL_NLP_LIBRARY`` is not ``off`` (with
-    it off, a tuner runs its rollout step JIT-compiled alone, the derivatives
-    interpreted: the same numbers, several times slower, no compile of each new NLP)."""
-    from .._numba_cache import _OFF, kernel_dir
-
-    if os.environ.get("STAGECTL_NLP_LIBRARY", "").strip().lower() in _OFF:
-        return False
-    return shutil.which("gcc") is not None and kernel_dir() is not None
-
-
-def compiled_nlpsol(name: str, nlp: dict, opts: dict, *, emit=None):
-    """IPOPT on an NLP whose functions (cost, constraints, their derivatives) run as C
-    compiled once into a disk-cached library (:func:`compiled_external`'s cache); the NLP
-    interpreted when no library can be made.
-
-    The solver's functions (``nlp_f``, ``nlp_g``, ``nlp_grad_f``, ``nlp_jac_g``, ...,
-    what CasADi's ``generate_dependencies`` writes) are generated as C and ``nlpsol``
-    loads them from the library.  The key is the serialised NLP (its cost and
-    constraints as CasADi functions; what CasADi derives from them is fixed by its
-    version and the options that shape the derived functions), so a cached library
-    loads without building the interpreted solver or its source; the numbers that
-    differ between problems of one shape (plant scenarios, references) belong in the
-    NLP's parameters: as constants they are in the key, and every new set compiles anew.
-    A rollout's gradient by reverse-mode AD, interpreted, takes about 10 times the
-    rollout; compiled, about 5 times a rollout that is itself faster.
-
-    Parameters
-    ----------
-    name : str
-        Solver name (and the library's file stem).
-    nlp : dict
-        ``{"x", "p", "f", "g"}`` of MX or SX expressions.
-    opts : dict
-        ``nlpsol`` options (IPOPT's ``ipopt.*`` among them).
-    emit : callable, optional
-        A progress line when the library is compiled (it takes seconds, once).
-
-    Returns
-    -------
-    solver : casadi.Function
-        The solver; its ``oracle()`` evaluates ``(f, g)`` at ``(x, p)`` (compiled too).
-    compiled : bool
-        The functions run compiled.
-
-    References
-    ----------
-    .. [1] CasADi user guide, "Generating C code" (``generate_dependencies``; an NLP
-       solver from a compiled library), https://web.casadi.org/docs/
-    """
-    import casadi as ca
-
-    # the key: the NLP itself (its serialised cost and constraints; what CasADi derives
-    # from them is fixed by its version and the options that shape the derived functions)
-    shape = {k: opts[k] for k in ("expand", "ipopt.hessian_approximation") if k in opts}
-    try:
-        key = ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]]).serialize()
-    except RuntimeError:
-        return ca.nlpsol(name, "ipopt", nlp, dict(opts)), False
-    key += repr(sorted(shape.items()))
-    made = []
-
-    def source():
-        s0 = ca.nlpsol(name, "ipopt", nlp, dict(opts))
-        made.append(s0)
-        # what ``generate_dependencies`` writes (the oracle and the solver's functions)
-        cg = ca.CodeGenerator("nlp.c", {"with_header": False})
-        cg.add(s0.oracle())
-        for k in s0.get_function():
-            cg.add(s0.get_function(k))
-        text = cg.dump()
-        if emit is not None:
-            emit(f"  compiling the NLP's functions to C (once; {len(text) / 1e6:.1f} MB of "
-                 "source, kept in the kernel cache)")
-        return text
-
-    try:
-        s = _load_cached(key, name, lambda lib: ca.nlpsol(name, "ipopt", str(lib), dict(opts)),
-                         source=source)
-    except RuntimeError:                        # no C code for this NLP
-        s = None
-    if s is not None:
-        return s, True
-    return (made[0] if made else ca.nlpsol(name, "ipopt", nlp, dict(opts))), False
-
-
 def _cached_path(key: str, stem: str):
     """Path of the cached library keyed on ``key`` (its C source, or what fixes it;
     None: no cache folder)."""
@@ -197,7 +110,7 @@ def _cached_path(key: str, stem: str):
     return folder.parent / "casadi" / f"{stem}-{key}.so"
 
 
-def _load_cached(key: str, stem: str, load, source=None):
+def _load_cached(key: str, stem: str, load, source=None, parallel: bool = False):
     """``load(library)`` of the library keyed on ``key`` in the disk cache, compiled from
     the C source ``source()`` (default: ``key`` is the source) when not there (and again,
     once, when it does not load); None when there is no cache folder or C compiler or the
@@ -210,7 +123,7 @@ def _load_cached(key: str, stem: str, load, source=None):
         return None
     for attempt in range(2):
         if not lib.exists():
-            if not _compile_library(cc, key if source is None else source(), lib):
+            if not _compile_library(cc, key if source is None else source(), lib, parallel):
                 return None
             _prune(lib, "*.so")
         try:
@@ -227,8 +140,17 @@ def _load_cached(key: str, stem: str, load, source=None):
     return None
 
 
-def _compile_library(cc: str, source: str, lib) -> bool:
-    """Compile C ``source`` into the shared library ``lib`` (written atomically)."""
+def _compile_library(cc: str, source: str, lib, parallel: bool = False) -> bool:
+    """Compile C ``source`` into the shared library ``lib`` (written atomically);
+    ``parallel``: by link-time optimisation in as many jobs as the machine has cores
+    (``-flto=auto``: gcc's back end, most of a large source's compile, runs on parts of
+    it at once; the code and its numbers are the same), without when that fails."""
+    if parallel and _compile(cc, source, lib, ("-flto=auto",)):
+        return True
+    return _compile(cc, source, lib, ())
+
+
+def _compile(cc: str, source: str, lib, extra: tuple) -> bool:
     try:
         lib.parent.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:
@@ -236,7 +158,7 @@ def _compile_library(cc: str, source: str, lib) -> bool:
             with open(c_file, "w") as fh:
                 fh.write(source)
             out = os.path.join(tmp, "f.so")
-            subprocess.run([cc, *_CACHED_FLAGS, "-o", out, c_file], check=True,
+            subprocess.run([cc, *_CACHED_FLAGS, *extra, "-o", out, c_file], check=True,
                            capture_output=True, timeout=300)
             with open(out, "rb") as fh:         # on disk before it takes the name
                 os.fsync(fh.fileno())

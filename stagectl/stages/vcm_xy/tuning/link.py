@@ -337,7 +337,8 @@ class LinkTuner(CascadeTuner):
         n = vcm_axis_matrices(p0, "y", drive=True)[0].shape[0]
         self._om = table_observer_model(p0, dataclasses.replace(base, stiction="none"))
         f, nz = self._link_step_function(p0, base, n)
-        roll = self._step(f).mapaccum("roll", N)
+        roll = f.mapaccum("roll", N)
+        calls = []                              # each rollout's inputs and output
         dt = 1.0 / base.current_rate
         PP = np.column_stack([self._scenario_vector(q, "y", dt) for q in plants])
         free = list(self.decision_fields)
@@ -362,8 +363,10 @@ class LinkTuner(CascadeTuner):
         g, lbg, ubg, names, costs = [], [], [], [], []
         moving = ca.fabs(REF[6, :]) > 0            # the profile moves
         for j in range(S):
-            _, out = roll(z0, REF, ca.repmat(th, 1, N), ca.repmat(PPs[:, j], 1, N),
-                          ca.repmat(Kobs, 1, N), Ws[j, :] * moving)
+            args = (z0, REF, ca.repmat(th, 1, N), ca.repmat(PPs[:, j], 1, N),
+                    ca.repmat(Kobs, 1, N), Ws[j, :] * moving)
+            out = roll(*args)[1]
+            calls.append((args, out))
             pos = out[0, :]
             costs.append(_last_exit_time(pos - pr.height, pr.band * pr.band_margin, WB, Tp,
                                          pr.log_weight))
@@ -381,12 +384,12 @@ class LinkTuner(CascadeTuner):
         lbx = np.log([b[0] for b in bounds])
         ubx = np.log([b[1] for b in bounds])
         cb = _Progress(self.progress, self.progress_every, nf, len(g))
-        solver, fg = self._solver("link_tune", nlp, {
+        solver, fg, _ = self._solver("link_tune", nlp, {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": pr.max_iter, "ipopt.hessian_approximation": "limited-memory",
             "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
             "iteration_callback": cb, "ipopt.mu_strategy": pr.mu_strategy,
-            "ipopt.mu_init": pr.mu_init})
+            "ipopt.mu_init": pr.mu_init}, (), lambda: self._jit_rollouts(f, N, calls, nlp, ()))
         self.progress(f"  link NLP: {nf} variables ({', '.join(free)}), {len(g)} constraints, "
                       f"{S} scenarios, {N} outer samples (built in {time.perf_counter() - t0:.1f} s)")
 

@@ -15,7 +15,7 @@ from ...cascade import CascadeController, CascadeGains, CoilProfile, step_refere
 from .....errors import StagectlInputError
 from .....nonlinear.friction import stribeck_force
 from ...plants import vcm_axis_matrices
-from .....tuning.jit import compiled_external, compiled_nlpsol, library_cache_available
+from .....tuning.nlp_library import compiled_nlpsol
 from .ipopt import _compiled, _Progress
 from .line_search import simulator_line_search
 from .linearised import (ObserverModel, _gain_vector, _loop_function, _plant, _plant_response,
@@ -89,25 +89,28 @@ class CascadeTuner:
         q = float(np.min(p0.encoder_resolution)) * self.noise_counts
         return np.array([rng.uniform(-0.5 * q, 0.5 * q, N) for _ in range(S)]).reshape(S, N)
 
-    def _step(self, f: ca.Function) -> ca.Function:
-        """The rollout step as the NLP calls it: itself when the NLP's functions are
-        compiled as a whole (:meth:`_solver`), else compiled alone by CasADi's JIT (its
-        derivatives interpreted; ``problem.jit``)."""
-        if self.problem.jit and not library_cache_available():
-            return _compiled(f, self.progress)
-        return f
-
-    def _solver(self, name: str, nlp: dict, opts: dict):
-        """IPOPT on ``nlp`` and the NLP's ``(f, g)`` function: compiled to C into the disk
-        cache with ``problem.jit`` (:func:`stagectl.tuning.jit.compiled_nlpsol`),
-        interpreted without."""
-        if self.problem.jit and library_cache_available():
-            solver, ok = compiled_nlpsol(name, nlp, opts, emit=self.progress)
-            if not ok:
-                self.progress("  (the NLP's C library could not be made: it runs interpreted)")
+    def _solver(self, name: str, nlp: dict, opts: dict, extra: tuple, fast):
+        """IPOPT on ``nlp``, the NLP's ``(f, g)`` function and the ``extra`` functions
+        (``(name, expression)`` of ``(x, p)``): with ``problem.jit`` compiled into the disk
+        cache (:func:`stagectl.tuning.nlp_library.compiled_nlpsol`; while a library is
+        not there, ``fast()``: the NLP with its rollout step JIT-compiled alone, see
+        :meth:`_jit_rollouts`), else interpreted."""
+        if self.problem.jit:
+            solver, fns, _ = compiled_nlpsol(name, nlp, opts, extra=extra, fallback=fast,
+                                             emit=self.progress)
         else:
             solver = ca.nlpsol(name, "ipopt", nlp, opts)
-        return solver, solver.oracle()
+            fns = [ca.Function(n, [nlp["x"], nlp["p"]], [e]) for n, e in extra]
+        return solver, solver.oracle(), fns
+
+    def _jit_rollouts(self, f: ca.Function, N: int, calls, nlp: dict, extra: tuple):
+        """``nlp`` and the ``extra`` expressions with each rollout of ``calls`` (its
+        inputs and output, from ``f.mapaccum(N)``) on ``f`` compiled alone by CasADi's JIT
+        (its derivatives interpreted): the same operations."""
+        roll = _compiled(f, self.progress).mapaccum("roll", N)
+        new = ca.graph_substitute([nlp["f"], nlp["g"]] + [e for _, e in extra],
+                                  [o for _, o in calls], [roll(*a)[1] for a, _ in calls])
+        return dict(nlp, f=new[0], g=new[1]), tuple((n, e) for (n, _), e in zip(extra, new[2:]))
 
     # -- reference -----------------------------------------------------------------------
     def _reference(self, p, axis, gains, N):
@@ -231,7 +234,8 @@ class CascadeTuner:
         om = ObserverModel.from_gains(plants[0], axis, base) if base.uses_observer else None
         quantum = float(np.min(plants[0].encoder_resolution))
         f, ndiv = self._step_function(axis, base, n, om, quantum=quantum)
-        roll = self._step(f).mapaccum("roll", N)
+        roll = f.mapaccum("roll", N)
+        calls = []                              # each rollout's inputs and output
         PP = np.column_stack([self._scenario_vector(q, axis, dt) for q in plants])
         scale = _gain_vector(base)
         scale = np.where(scale > 0, scale, 1.0)
@@ -267,9 +271,11 @@ class CascadeTuner:
         moving = ca.fabs(REF[1, :]) > 0
 
         def rollout(j, rq, noisy=True):
-            _, out = roll(z0, REF, ca.repmat(th, 1, N), ca.repmat(PPs[:, j], 1, N),
-                          ca.repmat(Kobs, 1, N), ca.DM(rq),
-                          Ws[j, :] * moving if noisy else ca.DM.zeros(1, N))
+            args = (z0, REF, ca.repmat(th, 1, N), ca.repmat(PPs[:, j], 1, N),
+                    ca.repmat(Kobs, 1, N), ca.DM(rq),
+                    Ws[j, :] * moving if noisy else ca.DM.zeros(1, N))
+            out = roll(*args)[1]
+            calls.append((args, out))
             return out[0, :], out[1, :], out[2:, :]
 
         def cost_of(pos):
@@ -352,7 +358,9 @@ class CascadeTuner:
         lbx = np.array([math.log(b[0]) for b in bounds])
         ubx = np.array([math.log(b[1]) for b in bounds])
         cb = _Progress(self.progress, self.progress_every, nf, nlp["g"].shape[0])
-        solver, fg = self._solver("cascade_tune", nlp, {
+        c_curv = cost_of(exact0[0]) if exact0 is not None else costs[0]
+        extra = (("cascade_grad0", ca.gradient(c_curv / 0.01, yv)),)
+        solver, fg, (grad0,) = self._solver("cascade_tune", nlp, {
             "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
             "ipopt.max_iter": pr.max_iter, "ipopt.hessian_approximation": pr.hessian,
             "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 5,
@@ -360,11 +368,8 @@ class CascadeTuner:
             "ipopt.mu_init": pr.mu_init, "ipopt.watchdog_shortened_iter_trigger": 0,
             **({"ipopt.limited_memory_initialization": "constant",
                 "ipopt.limited_memory_init_val": pr.lbfgs_init}
-               if pr.hessian == "limited-memory" and pr.lbfgs_init else {})})
-        c_curv = cost_of(exact0[0]) if exact0 is not None else costs[0]
-        grad0 = ca.Function("grad0", [yv, nlp["p"]], [ca.gradient(c_curv / 0.01, yv)])
-        if pr.jit and library_cache_available():
-            grad0 = compiled_external(grad0, "cascade_grad0") or grad0
+               if pr.hessian == "limited-memory" and pr.lbfgs_init else {})},
+            extra, lambda: self._jit_rollouts(f, N, calls, nlp, extra))
 
         def hdiag(x, pv, h=1e-3):
             # the diagonal of the nominal cost's Hessian by central differences of its
