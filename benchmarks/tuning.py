@@ -12,8 +12,11 @@ every candidate judged on 48 plants (the 16 and 32 independent draws) with the f
 simulator.  The peer is scipy's Nelder-Mead minimising that same simulator cost
 (w ts_nominal + (1 - w) (mean ts + mean of the slowest 20 %) / 2, unsettled = 2 x the
 record, plus the overshoot and Ms penalties) over the same 48 plants, from the best of
-the same starts (on Y over the link tuner's decision vector); both measured in this run
-after the simulator's compilation.  Every
+the same starts (on Y over the link tuner's decision vector), run to its own stopping
+tolerance (``xatol`` 1e-3, ``fatol`` 1e-5; at most 1000 evaluations): its time is its
+time to solve the problem; both measured in this run after the simulator's compilation
+(and with the tuners' NLP libraries compiled: a first run on a machine compiles them in
+the background and solves as without them).  Every
 figure below is simulated in this run on the full nonlinear sampled-data simulator;
 the Monte Carlo sets are 200 seeded perturbed plants (independent of the scenarios).
 ``--quick``: X only, 4 scenarios, 8 selection plants, 50 Monte Carlo plants.
@@ -36,11 +39,13 @@ PAPER_MS = {"x": 63.0, "y": 65.0}      # Wang et al. 2014, section 3 (simulated 
 
 
 def _args(quick: bool, compare: bool, seed: int) -> argparse.Namespace:
+    from stagectl.cli.tune import BASELINE_EVALUATIONS
+
     # ms / voltage_headroom None: the CLI's defaults (Ms <= 2, 1.25 x umax for the
     # cascade; not posed for the Y link-force loop)
     return argparse.Namespace(step=2e-3, band=1.5e-6, overshoot=0.01, umax=24.0, ms=None,
                               voltage_headroom=None, select=8 if quick else 48,
-                              ipopt_starts=1, baseline_evaluations=50 if quick else 200,
+                              ipopt_starts=1, baseline_evaluations=50 if quick else BASELINE_EVALUATIONS,
                               scenarios=4 if quick else 16, perturb=[], friction_range="0.5:2",
                               mass_spread=0.2, mc=50 if quick else 200, seed=seed, max_iter=6,
                               horizon=None, objective="settle", compare=compare,
@@ -146,7 +151,8 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
             cr = out["cost_ratio_baseline_over_casadi"]
             tr = out["time_ratio_baseline_over_casadi"]
             keys = ("casadi_s", "baseline_s", "casadi_cost", "baseline_cost", "casadi_cpu_s",
-                    "baseline_cpu_s", "baseline_evaluations", "baseline_s_to_casadi_cost",
+                    "baseline_cpu_s", "baseline_evaluations", "baseline_converged",
+                    "baseline_s_to_casadi_cost",
                     "cost_ratio_baseline_over_casadi", "time_ratio_baseline_over_casadi",
                     "cpu_ratio_baseline_over_casadi", "baseline_verified", "casadi_cost_heldout",
                     "baseline_cost_heldout", "cost_ratio_heldout_baseline_over_casadi")
@@ -173,7 +179,9 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
                     tr >= 5.0 and cr >= 1.0,
                     f"CasADi {out['casadi_s']:.1f} s ({out['casadi_cpu_s']:.1f} CPU s), "
                     f"Nelder-Mead {out['baseline_s']:.1f} s ({out['baseline_cpu_s']:.1f} CPU s, "
-                    f"{out['baseline_evaluations']} simulator runs; BLAS threads "
+                    f"{out['baseline_evaluations']} simulator runs, "
+                    + ("to its tolerance" if out["baseline_converged"] else "stopped by the cap")
+                    + "; BLAS threads "
                     f"{os.environ.get('OPENBLAS_NUM_THREADS', 'default')}); Nelder-Mead reached "
                     "CasADi's cost after "
                     + (f"{reach:.1f} s" if reach is not None else "— (never)")),

@@ -221,6 +221,7 @@ def test_other_objectives_run_and_keep_constraints(objective):
     ({"objective": "fastest"}, "objective"), ({"max_overshoot": 1.5}, "overshoot"),
     ({"profile_fractions": (1.2,)}, "profile fractions"), ({"objective": "track"}, "trajectory"),
     ({"line_search": (1.0,)}, "line-search"), ({"line_search": (-0.5,)}, "line-search"),
+    ({"start_ranking": "best"}, "start ranking"),
 ])
 def test_bad_problem(kw, match):
     with pytest.raises(StagectlInputError, match=match):
@@ -853,3 +854,31 @@ def test_a_missing_nlp_library_is_compiled_in_the_background(tmp_path, monkeypat
     monkeypatch.setenv("STAGECTL_NLP_LIBRARY", "sometimes")
     with pytest.raises(StagectlInputError, match="STAGECTL_NLP_LIBRARY='sometimes'"):
         tune()
+
+
+@pytest.mark.parametrize("ranking", ["simulator", "surrogate"])
+def test_ipopt_starts_from_the_profile_the_ranking_names(ranking):
+    # two step profiles and a select score that prefers the one whose surrogate cost (the
+    # NLP's cost at the start, in the progress lines) is the higher: IPOPT runs from that
+    # one with "simulator", from the other with "surrogate"
+    import re
+
+    start = dataclasses.replace(CascadeGains.observer_design(P, "x"), U_supply=24.0)
+
+    def run(rank, select):
+        pr = CascadeProblem(horizon=0.02, max_iter=1, profile_fractions=(0.65, 0.8),
+                            gain_starts=((),), band_widths=(0.3,), ipopt_starts=1,
+                            start_points_compete=True, start_ranking=rank)
+        lines = []
+        res = CascadeTuner(pr, progress=lines.append, select=select).tune([P], "x", start)
+        return res, lines
+
+    _, lines = run("simulator", lambda g: 1.0)
+    j0 = {m.group(1): float(m.group(2)) for m in
+          (re.search(r"start \(profile ([\d.]+) V\): surrogate cost ([\d.e+-]+)", s)
+           for s in lines) if m}
+    assert len(j0) == 2 and len(set(j0.values())) == 2
+    worse = max(j0, key=j0.get)
+    res, _ = run(ranking, lambda g: 0.5 if f"{g.profile_voltage:.1f}" == worse else 1.0)
+    ran = {e["profile"].split(",")[0] for e in res.starts if "status" in e}
+    assert ran == {f"profile {worse if ranking == 'simulator' else min(j0, key=j0.get)} V"}

@@ -80,8 +80,11 @@ def register(sub) -> None:
     p.add_argument("--ipopt-starts", type=count_type(64, "each is a full IPOPT solve"), default=1, metavar="N",
                    help="IPOPT runs from the N best starts by their simulator cost (default 1)")
     p.add_argument("--baseline-evaluations",
-                   type=count_type(100000, "each is a simulation of every selection plant"), default=200, metavar="N",
-                   help="--compare: simulator evaluations of the Nelder-Mead search (default 200)")
+                   type=count_type(100000, "each is a simulation of every selection plant"),
+                   default=BASELINE_EVALUATIONS, metavar="N",
+                   help="--compare: at most N simulator evaluations of the Nelder-Mead search, "
+                        "which stops at its own tolerance first (default %(default)s; "
+                        "baseline_converged says whether it did)")
     p.add_argument("--mc", type=count_type(10000, "each is a simulated step", minimum=0),
                    default=200,
                    help="perturbed plants of the verification (default 200)")
@@ -214,8 +217,10 @@ def cascade_problem(args, axis: str, Ks: float, observer: bool = False):
           else {"profile_fractions": (0.65, 0.7, 0.75, 0.8)})
     if observer:
         # the observer's design rule is the robust start; the start points compete on the
-        # simulator (its cost penalises overshoot and the nominal Ms)
-        kw.update(gain_starts=((),), start_points_compete=True)
+        # simulator (its cost penalises overshoot and the nominal Ms), and IPOPT runs from
+        # the profile with the lowest surrogate cost (CASCADE_START_RANKING)
+        kw.update(gain_starts=((),), start_points_compete=True,
+                  start_ranking=CASCADE_START_RANKING)
     return CascadeProblem(objective=args.objective, height=args.step, band=args.band,
                           max_overshoot=args.overshoot, u_max=args.umax / Ks,
                           ms_max=2.0 if getattr(args, "ms", None) is None else args.ms,
@@ -284,6 +289,10 @@ def start_gains(params, model_path, axis: str, args):
                                                                           design=design)
 
 
+#: --compare's cap on the Nelder-Mead search's simulator evaluations: above what it takes
+#: to its stopping tolerance on the VCM defaults (X 340, Y 285), so that the peer's time
+#: is its time to solve the problem, not a budget's
+BASELINE_EVALUATIONS = 1000
 #: IPOPT iterations per round of the cascade and link tuners when --max-iter is not given
 CASCADE_MAX_ITER = 6
 #: the link tuner's simulator grid from its best candidate (``LinkTuner(stiffness_steps=,
@@ -314,6 +323,15 @@ LINK_HORIZON = 0.06
 #: 28.7 ms at 20; with the link tuner's 2e-4 m/s tanh too, 28.4 and 28.8 ms over two
 #: seeds of the draws), the derivative-free peer's 27.7 ms in none
 CASCADE_NOISE_COUNTS = 0.0
+#: which step profile the X cascade tuner's IPOPT starts from (``CascadeProblem.start_ranking``):
+#: the lowest surrogate cost, where the simulator's score of the untuned start gains ranks
+#: the profiles where IPOPT starts, not where it ends. Measured on X (16 scenarios, 48
+#: selection plants, 201 verification plants; seeds 2014, 7, 20141): selection cost 26.78,
+#: 28.46, 28.87 ms by the surrogate against 29.10, 30.25, 28.87 ms by the simulator score
+#: (verification plants 27.39, 27.20, 30.93 against 29.52, 29.96, 30.93 ms); the same
+#: IPOPT time. The Y link tuner keeps the simulator ranking (its two S-curves score 43.3
+#: and 44.2 ms, its surrogate prefers the slower)
+CASCADE_START_RANKING = "surrogate"
 #: step lengths along each IPOPT round's step that the cascade tuner (not the link
 #: tuner) tries on the simulator (``CascadeProblem.line_search``; empty: off): off; with
 #: (0.25, 0.5, 1.5, 2, 3) X's simulator cost fell from 28.7 to 28.4 ms (5 more simulator
@@ -380,6 +398,7 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
         # posed), a horizon the Y move settles in
         problem = dataclasses.replace(problem, move_times=LINK_MOVE_TIMES,
                                       ms_max=math.inf, gain_starts=((),),
+                                      start_ranking="simulator",
                                       friction_eps=LINK_FRICTION_EPS,
                                       band_widths=(0.3, 0.2),
                                       horizon=args.horizon or LINK_HORIZON)
@@ -450,7 +469,8 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
             base = link_start(base, fields)
         c2 = _cpu_s()
         bl = derivative_free_cascade(sel, axis, base, problem, profiles=profiles, fields=fields,
-                                     max_evaluations=getattr(args, "baseline_evaluations", 200),
+                                     max_evaluations=getattr(args, "baseline_evaluations",
+                                                             BASELINE_EVALUATIONS),
                                      progress=emit)
         bl_cpu = _cpu_s() - c2
         casadi_cost = simulator_cost(sel, axis, g, problem)
@@ -470,6 +490,8 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
         out.update({"casadi_s": casadi_s, "casadi_cpu_s": casadi_cpu, "baseline_s": bl["seconds"],
                     "baseline_cpu_s": bl_cpu, "casadi_cost": casadi_cost,
                     "baseline_cost": bl["cost"], "baseline_evaluations": bl["evaluations"],
+                    "baseline_converged": bl["converged"],
+                    "baseline_gains": {k: getattr(bl["gains"], k) for k in out["gains"]},
                     "baseline_s_to_casadi_cost": reach,
                     "time_ratio_baseline_over_casadi": bl["seconds"] / casadi_s,
                     "cpu_ratio_baseline_over_casadi": bl_cpu / max(casadi_cpu, 1e-9),

@@ -98,7 +98,8 @@ def derivative_free_cascade(plants, axis: str, start, problem: CascadeProblem, *
     -------
     dict
         ``gains``, ``cost`` (simulator cost), ``evaluations``, ``seconds``, ``message``,
-        ``trace`` (``(seconds, best cost)`` after each evaluation).
+        ``converged`` (stopped at its tolerance, not at ``max_evaluations``), ``trace``
+        (``(seconds, best cost)`` after each evaluation).
     """
     emit = progress or (lambda s: None)
     t0 = time.perf_counter()
@@ -152,4 +153,4 @@ def derivative_free_cascade(plants, axis: str, start, problem: CascadeProblem, *
     g = gains_of(best[1])
     return {"gains": dataclasses.replace(g, label="tuned (Nelder-Mead on the simulator)"),
             "cost": float(best[0]), "evaluations": count[0], "seconds": time.perf_counter() - t0,
-            "message": str(r.message), "trace": trace}
+            "message": str(r.message), "converged": bool(r.success), "trace": trace}

@@ -423,7 +423,8 @@ class LinkTuner(CascadeTuner):
                                  else ""))
                 combos.append({"tag": tag, "prof": prof, "pval": pval, "x0": x0,
                                "J0": float(J0[0]), "score": score})
-        order = sorted(combos, key=lambda c: c["score"] if c["score"] is not None else c["J0"])
+        order = sorted(combos, key=lambda c: c["J0"] if pr.start_ranking == "surrogate"
+                       or c["score"] is None else c["score"])
         k_ipopt = len(order) if pr.ipopt_starts is None else pr.ipopt_starts
         cands = [(c["score"], c["x0"], "start point (IPOPT not kept)", c["prof"])
                  for c in order if c["score"] is not None]

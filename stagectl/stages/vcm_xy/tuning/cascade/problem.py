@@ -129,6 +129,12 @@ class CascadeProblem:
     start_points_compete : bool
         With a ``select`` score, every start point (not only those meeting the NLP's
         constraints on every scenario) competes with the IPOPT solutions.
+    start_ranking : {"simulator", "surrogate"}
+        Which starts IPOPT runs from (the best ``ipopt_starts``): ``"simulator"``, the
+        feasible ones by their ``select`` score first; ``"surrogate"``, by the NLP's
+        cost at the start, the cost IPOPT lowers (the start gains were designed for no
+        particular profile; their score ranks where IPOPT starts, the surrogate where
+        it is headed).
     mu_strategy, mu_init : str, float
         IPOPT's barrier strategy and first barrier parameter.
     lbfgs_init : float, optional
@@ -190,6 +196,7 @@ class CascadeProblem:
     lbfgs_init: float | None = None
     curvature_scaling: bool = True
     start_points_compete: bool = False
+    start_ranking: str = "simulator"
     line_search: tuple = ()
 
     def __post_init__(self):
@@ -214,6 +221,9 @@ class CascadeProblem:
             raise StagectlInputError("the track objective needs a trajectory")
         if any(not (0 < f < 1) for f in self.profile_fractions):
             raise StagectlInputError(f"profile fractions {self.profile_fractions} must lie in (0, 1)")
+        if self.start_ranking not in ("simulator", "surrogate"):
+            raise StagectlInputError(f"start ranking must be simulator or surrogate, got "
+                                     f"'{self.start_ranking}'")
         if any(not (0 < a < math.inf) or a == 1 for a in self.line_search):
             raise StagectlInputError(f"line-search step lengths {self.line_search} must be > 0, "
                                      "finite and not 1")
@@ -222,7 +232,7 @@ class CascadeProblem:
         d = {k: getattr(self, k) for k in ("objective", "height", "band", "max_overshoot", "u_max",
                                              "ms_max", "horizon", "band_margin", "nominal_weight",
                                              "friction_eps", "settle_form",
-                                             "quantiser_sharpness")}
+                                             "quantiser_sharpness", "start_ranking")}
         d["band_widths"] = list(self.band_widths)
         d["profile_fractions"] = list(self.profile_fractions)
         d["move_times"] = list(self.move_times)

@@ -434,8 +434,12 @@ class CascadeTuner:
                               + (f", simulator cost {score * 1e3:.2f} ms" if score is not None else ""))
                 combos.append({"tag": tag, "prof": prof, "pval": pval, "x0": x0, "J0": float(J0[0]),
                                "score": score})
-        order = sorted(combos, key=lambda c: (c["score"] is None,
-                                              c["score"] if c["score"] is not None else c["J0"]))
+        if pr.start_ranking == "surrogate":
+            order = sorted(combos, key=lambda c: c["J0"])
+        else:
+            order = sorted(combos, key=lambda c: (c["score"] is None,
+                                                  c["score"] if c["score"] is not None
+                                                  else c["J0"]))
         k_ipopt = len(order) if pr.ipopt_starts is None else pr.ipopt_starts
         cands, starts, iters = [], [], 0
 
