@@ -110,6 +110,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
         values[axis] = {"verified": ver, "tuning_time_s": out["tuning_time_s"],
                         "tuning_cpu_s": out["tuning_cpu_s"], "relaxed": relaxed,
                         "solver_status": out["solver_status"], "ms": out["ms"],
+                        "ms_nominal": out["ms_nominal"],
                         "gains": out["gains"], "velocity": out["velocity_estimator"],
                         "friction": out["friction_compensation"],
                         "settling_time_s": v["settling_time_s"],
@@ -134,6 +135,11 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
                 t["step_settling_p95_s"] is not None and t["step_settling_p95_s"] <= 0.05,
                 f"settled within 250 ms: {100 * t['step_settled_fraction']:.0f} % (— = p95 plant "
                 "never settles)"),
+            *([Row(f"{A} tuned: Ms of the linearised nominal loop", None, out["ms_nominal"], "",
+                   f"<= {out['constraints']['ms_max']:g}",
+                   out["ms_nominal"] <= out["constraints"]["ms_max"] + 1e-9,
+                   f"the largest over the {args.scenarios} scenarios {out['ms']:.3f} (not bounded)")]
+              if out["ms_nominal"] is not None else []),
             Row(f"{A} tuning time ({args.scenarios} scenarios, {args.select} selection plants)",
                 None, out["tuning_time_s"], "s", "<= 60", out["tuning_time_s"] <= 60,
                 f"{out['tuning_cpu_s']:.1f} CPU s (shared 2-core machine); {out['solver_status']}"),

@@ -376,7 +376,7 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
     import time
 
     from ..stages.vcm_xy.tuning.baseline import simulator_cost
-    from ..stages.vcm_xy.tuning.cascade import CascadeTuner
+    from ..stages.vcm_xy.tuning.cascade import CascadeTuner, peak_sensitivity
     from ..stages.vcm_xy.tuning.link import LINK_TUNED_FIELDS, LinkTuner
     from ..stages.vcm_xy.tuning.verify import verify_step
     from ..tuning.scenarios import selection_scenarios, tuning_scenarios
@@ -441,7 +441,11 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
            "settling_time_s": ver["settling_time_s"],
            "settling_time_p95_s": ver.get("settling_time_p95_s"),
            "overshoot_pct": ver["overshoot_pct"], "peak_voltage_V": ver["peak_voltage_V"],
-           "ms": res.ms if math.isfinite(res.ms) else None,      # the link loop: not posed
+           # the largest Ms over the scenarios, and the nominal loop's, which --ms bounds
+           # (the link loop: not posed)
+           "ms": res.ms if math.isfinite(res.ms) else None,
+           "ms_nominal": (peak_sensitivity(params, axis, g) if math.isfinite(problem.ms_max)
+                          else None),
            "tuning_time_s": tuning_s, "tuning_cpu_s": tuning_cpu,
            "simulator_warmup_s": warm_s, "solver_status": res.solver_status,
            "iterations": res.iterations, "surrogate_cost": res.cost, "starts": res.starts,
