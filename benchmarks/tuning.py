@@ -15,8 +15,9 @@ record, plus the overshoot and Ms penalties) over the same 48 plants, from the b
 the same starts (on Y over the link tuner's decision vector), run to its own stopping
 tolerance (``xatol`` 1e-3, ``fatol`` 1e-5; at most 1000 evaluations): its time is its
 time to solve the problem; both measured in this run after the simulator's compilation
-(and with the tuners' NLP libraries compiled: a first run on a machine compiles them in
-the background and solves as without them).  Every
+(``nlp_library_compiled`` says whether CasADi's NLP ran from its compiled library: a first
+run on a machine compiles the libraries in the background and solves without them, the
+same numbers more slowly).  Every
 figure below is simulated in this run on the full nonlinear sampled-data simulator;
 the Monte Carlo sets are 200 seeded perturbed plants (independent of the scenarios).
 ``--quick``: X only, 4 scenarios, 8 selection plants, 50 Monte Carlo plants.
@@ -111,6 +112,7 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
                         "tuning_cpu_s": out["tuning_cpu_s"], "relaxed": relaxed,
                         "solver_status": out["solver_status"], "ms": out["ms"],
                         "ms_nominal": out["ms_nominal"],
+                        "nlp_library_compiled": out["nlp_library_compiled"],
                         "gains": out["gains"], "velocity": out["velocity_estimator"],
                         "friction": out["friction_compensation"],
                         "settling_time_s": v["settling_time_s"],
@@ -183,7 +185,9 @@ def run(ctx: ExperimentContext) -> ExperimentResult:
                          f"{out['baseline_cost_heldout'] * 1e3:.2f} ms"),
                 Row(f"{A} time ratio Nelder-Mead / CasADi", None, tr, "x", ">= 5",
                     tr >= 5.0 and cr >= 1.0,
-                    f"CasADi {out['casadi_s']:.1f} s ({out['casadi_cpu_s']:.1f} CPU s), "
+                    f"CasADi {out['casadi_s']:.1f} s ({out['casadi_cpu_s']:.1f} CPU s, NLP "
+                    + ("compiled" if out["nlp_library_compiled"] else
+                       "not compiled yet: run again") + "), "
                     f"Nelder-Mead {out['baseline_s']:.1f} s ({out['baseline_cpu_s']:.1f} CPU s, "
                     f"{out['baseline_evaluations']} simulator runs, "
                     + ("to its tolerance" if out["baseline_converged"] else "stopped by the cap")

@@ -4,6 +4,7 @@ infeasibility reports, the gains file and its use by the CLIs."""
 import dataclasses
 import json
 import math
+import os
 
 import control as ct
 import numpy as np
@@ -357,6 +358,10 @@ def test_tune_cli_bad_input(monkeypatch, capsys):
     assert rc == 2 and "above the model's supply" in err
     rc, _, err = run(monkeypatch, capsys, "tune", "--perturb", "Keq")
     assert rc == 2 and "NAME=LO:HI" in err
+    monkeypatch.setenv("STAGECTL_NLP_LIBRARY", "sometimes")       # said before any work
+    rc, out, err = run(monkeypatch, capsys, "tune", "--stage", "vcm-x", "--json")
+    assert rc == 2 and "STAGECTL_NLP_LIBRARY='sometimes'" in err and "Traceback" not in err
+    assert not out
 
 
 def test_tune_cli_cascade_end_to_end(tmp_path, monkeypatch, capsys):
@@ -372,6 +377,11 @@ def test_tune_cli_cascade_end_to_end(tmp_path, monkeypatch, capsys):
     assert "IPOPT" in err and "verify nominal" in err             # progress lines
     # X tunes its default controller, the one with the disturbance observer
     assert d["friction_compensation"] == "observer" and d["selection_plants"] == 3
+    # IPOPT from the profile of the lowest surrogate cost; the peer stopped by its cap
+    assert d["constraints"]["start_ranking"] == "surrogate"
+    assert d["baseline_converged"] is False and d["baseline_evaluations"] >= 2
+    assert set(d["baseline_gains"]) == set(d["gains"]) and d["nlp_library_compiled"] is False
+    assert d["ms_nominal"] <= 2.0 + 1e-9 and d["ms"] >= d["ms_nominal"]
     # every simulator score the tuner asked for is counted (at least the start's)
     assert d["casadi_simulator_evals"] >= 1
     assert read_gains_file(f).cascade_gains().friction_compensation == "observer"
@@ -404,6 +414,7 @@ def test_tune_cli_link_loop_compare_end_to_end(tmp_path, monkeypatch, capsys):
     assert rc == 0, err
     d = json.loads(out)
     assert d["position_loop"] == "link" and "Nelder-Mead" in err
+    assert d["constraints"]["start_ranking"] == "simulator" and d["baseline_converged"] is False
     for k in ("casadi_s", "baseline_s", "casadi_cost", "baseline_cost"):
         assert math.isfinite(d[k]) and d[k] > 0, k
     from stagectl.stages.vcm_xy.tuning.baseline import simulator_cost
@@ -842,7 +853,10 @@ def test_a_missing_nlp_library_is_compiled_in_the_background(tmp_path, monkeypat
 
     first, lines = tune()
     assert compiled == [False] and any("in the background" in s for s in lines)
-    assert any("still being compiled" in s for s in tune()[1])      # not started twice
+    if list(tmp_path.rglob(".build-*")):    # still compiling: a second run starts none
+        lines = tune()[1]
+        assert any("being compiled in the background" in s for s in lines)
+        assert not any("compiling the NLP" in s for s in lines)
     deadline = time.monotonic() + 300       # the library, then its build folder removed
     while ((not list(tmp_path.rglob("cascade_tune-*.so")) or list(tmp_path.rglob(".build-*")))
            and time.monotonic() < deadline):
@@ -882,3 +896,36 @@ def test_ipopt_starts_from_the_profile_the_ranking_names(ranking):
     res, _ = run(ranking, lambda g: 0.5 if f"{g.profile_voltage:.1f}" == worse else 1.0)
     ran = {e["profile"].split(",")[0] for e in res.starts if "status" in e}
     assert ran == {f"profile {worse if ranking == 'simulator' else min(j0, key=j0.get)} V"}
+
+
+def test_a_failed_background_compile_is_not_retried(tmp_path, monkeypatch):
+    # a C compiler that fails: the background compile leaves its marker, removes its build
+    # folder, and later runs solve without a library saying why (no compile started again)
+    import time
+
+    bindir = tmp_path / "bin"
+    bindir.mkdir()
+    (bindir / "gcc").write_text("#!/bin/sh\nexit 1\n")
+    (bindir / "gcc").chmod(0o755)
+    monkeypatch.setenv("PATH", f"{bindir}:{os.environ['PATH']}")
+    monkeypatch.setenv("STAGECTL_KERNEL_CACHE", str(tmp_path / "k"))
+    monkeypatch.delenv("STAGECTL_NLP_LIBRARY")
+    start, pr, tuner = _small_tuning_problem(False)
+
+    def tune():
+        lines = []
+        return tuner(pr, progress=lines.append).tune([P], "x", start), lines
+
+    first, lines = tune()
+    assert any("in the background" in s for s in lines)
+    deadline = time.monotonic() + 120
+    while not list(tmp_path.rglob(".failed-*")) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert list(tmp_path.rglob(".failed-cascade_tune-*"))
+    while list(tmp_path.rglob(".build-*")) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not list(tmp_path.rglob(".build-*")) and not list(tmp_path.rglob("*.so"))
+    second, lines = tune()
+    assert any("failed to compile before" in s for s in lines)
+    assert not any("in the background (once" in s for s in lines)
+    assert second.gains == first.gains

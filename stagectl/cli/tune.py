@@ -381,9 +381,12 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
     from ..stages.vcm_xy.tuning.verify import verify_step
     from ..tuning.scenarios import selection_scenarios, tuning_scenarios
 
+    from ..tuning.nlp_library import nlp_library_mode
+
     if args.umax > params.U_max:
         raise StagectlInputError(f"--umax {args.umax:g} V is above the model's supply U_max "
                                  f"{params.U_max:g} V")
+    nlp_library_mode()                  # a bad STAGECTL_NLP_LIBRARY: said before any work
     t0, c0 = time.perf_counter(), _cpu_s()
     spec = _spec(args)
     scen = tuning_scenarios(params, args.scenarios, spec, seed=args.seed)
@@ -449,6 +452,7 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
            "tuning_time_s": tuning_s, "tuning_cpu_s": tuning_cpu,
            "simulator_warmup_s": warm_s, "solver_status": res.solver_status,
            "iterations": res.iterations, "surrogate_cost": res.cost, "starts": res.starts,
+           "nlp_library_compiled": tuner.nlp_compiled,
            "casadi_simulator_evals": tuner.simulator_evals,
            "scenarios": len(plants), "selection_plants": len(sel), "verified": ver,
            "constraints": problem.to_dict()}

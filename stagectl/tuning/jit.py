@@ -44,7 +44,7 @@ def casadi_jit_options(name: str, *, derivatives: bool = False) -> dict:
         temporary directory, removed after loading.
     """
     opts = {"jit": True, "compiler": "shell", "jit_name": name, "jit_cleanup": True,
-            "jit_options": {"flags": ["-O1"], "verbose": False,
+            "jit_options": {"flags": ["-O1", "-ffp-contract=off"], "verbose": False,
                             "directory": tempfile.gettempdir() + os.sep}}
     if derivatives:
         der = dict(opts)
@@ -54,8 +54,10 @@ def casadi_jit_options(name: str, *, derivatives: bool = False) -> dict:
     return opts
 
 
-#: flags of the disk-cached compiles (:func:`compiled_external`), as the JIT's
-_CACHED_FLAGS = ("-O1", "-shared", "-fPIC")
+#: flags of the disk-cached compiles (:func:`compiled_external`), as the JIT's; no fused
+#: multiply-adds (gcc contracts ``a * b + c`` on targets that have them, aarch64 among
+#: them), so compiled code gives the interpreted code's numbers to the last bit
+_CACHED_FLAGS = ("-O1", "-ffp-contract=off", "-shared", "-fPIC")
 
 
 def compiled_external(f, name: str | None = None):
@@ -113,8 +115,8 @@ def _cached_path(key: str, stem: str):
 def _load_cached(key: str, stem: str, load, source=None, parallel: bool = False):
     """``load(library)`` of the library keyed on ``key`` in the disk cache, compiled from
     the C source ``source()`` (default: ``key`` is the source) when not there (and again,
-    once, when it does not load); None when there is no cache folder or C compiler or the
-    compile fails."""
+    once, when it does not load; ``source()`` None: not compiled); None when there is no
+    cache folder or C compiler or the compile fails."""
     from .._numba_cache import _prune, _touch
 
     lib = _cached_path(key, stem)
@@ -123,7 +125,8 @@ def _load_cached(key: str, stem: str, load, source=None, parallel: bool = False)
         return None
     for attempt in range(2):
         if not lib.exists():
-            if not _compile_library(cc, key if source is None else source(), lib, parallel):
+            text = key if source is None else source()
+            if text is None or not _compile_library(cc, text, lib, parallel):
                 return None
             _prune(lib, "*.so")
         try:

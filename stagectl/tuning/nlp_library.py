@@ -42,8 +42,8 @@ import subprocess
 import tempfile
 import time
 
-from .._numba_cache import _OFF, _prune, _touch
-from .jit import _CACHED_FLAGS, _cached_path, _load_cached
+from .._numba_cache import _OFF, _prune
+from .jit import _cached_path, _load_cached
 
 __all__ = ["nlp_library_mode", "compiled_nlpsol"]
 
@@ -69,8 +69,8 @@ def nlp_library_mode() -> str:
     if v in _OFF:
         v = "off"
     if v not in _MODES:
-        raise StagectlInputError(f"STAGECTL_NLP_LIBRARY={v!r}: expected one of "
-                                 f"{', '.join(_MODES)}")
+        raise StagectlInputError(f"STAGECTL_NLP_LIBRARY={v!r}: expected background, now or "
+                                 f"off (or one of {', '.join(sorted(_OFF))} for off)")
     if v != "off" and (shutil.which("gcc") is None or kernel_dir() is None):
         return "off"
     return v
@@ -117,7 +117,11 @@ def compiled_nlpsol(name: str, nlp: dict, opts: dict, *, extra: tuple = (), fall
 
     if mode == "off":
         return interpreted()
-    shape = {k: opts[k] for k in ("expand", "ipopt.hessian_approximation") if k in opts}
+    # every option that shapes the derived functions: all but IPOPT's own (its Hessian
+    # approximation aside), printing and the callback
+    shape = {k: v for k, v in opts.items()
+             if (not k.startswith("ipopt.") or k == "ipopt.hessian_approximation")
+             and k not in ("print_time", "iteration_callback")}
     try:
         key = ca.Function("nlp", [nlp["x"], nlp["p"]],
                           [nlp["f"], nlp["g"]] + [e for _, e in extra]).serialize()
@@ -158,62 +162,78 @@ def compiled_nlpsol(name: str, nlp: dict, opts: dict, *, extra: tuple = (), fall
     # background
     if lib.exists():
         try:
-            got = load(lib)
-            _touch(lib)                          # in use: what the pruning reads
-            return got
-        except RuntimeError:                     # damaged, or not this machine's
-            try:
-                lib.unlink()
-            except OSError:
-                return interpreted()
-    if not _building(lib):
-        try:
-            text = source()
+            got = _load_cached(key, name, load, source=lambda: None)
         except RuntimeError:
-            return interpreted()
-        if _compile_in_background(text, lib) and emit is not None:
-            emit(f"  compiling the NLP's functions to C in the background (once, for NLPs "
-                 f"of this shape; {len(text) / 1e6:.1f} MB of source): this run solves with "
-                 "the rollout step compiled alone, the next loads the library")
-    elif emit is not None:
-        emit("  the NLP's library is still being compiled in the background: this run "
-             "solves with the rollout step compiled alone")
+            got = None
+        if got is not None:
+            return got
+    failed = lib.parent / f".failed-{lib.stem}"
+    if failed.exists():
+        if emit is not None:
+            emit("  the NLP's library failed to compile before: this run solves without it "
+                 f"(STAGECTL_NLP_LIBRARY=now compiles it here and reports; or remove {failed.name} "
+                 "from the kernel cache's casadi folder)")
+        return interpreted()
+    if _building(lib.parent):
+        if emit is not None:
+            emit("  an NLP library is being compiled in the background: this run solves "
+                 "without one")
+        return interpreted()
+    try:
+        text = source()
+    except RuntimeError:
+        return interpreted()
+    if _compile_in_background(text, lib, failed) and emit is not None:
+        emit(f"  compiling the NLP's functions to C in the background (once, for this NLP; "
+             f"{len(text) / 1e6:.1f} MB of source): this run solves without the library, "
+             "the next loads it")
     return interpreted()
 
 
-def _building(lib) -> bool:
-    """A background compile of ``lib`` started less than :data:`_BUILD_STALE` ago."""
+def _building(folder) -> bool:
+    """A background compile into ``folder`` started less than :data:`_BUILD_STALE` ago
+    (one at a time); older build folders, of compiles that were stopped, are removed."""
     now = time.time()
-    for d in lib.parent.glob(f".build-{lib.stem}-*"):
+    busy = False
+    for d in folder.glob(".build-*"):
         try:
             if now - d.stat().st_mtime < _BUILD_STALE:
-                return True
+                busy = True
+            else:
+                shutil.rmtree(d, ignore_errors=True)
         except OSError:
             pass
-    return False
+    return busy
 
 
-def _compile_in_background(source: str, lib) -> bool:
-    """Start a detached low-priority process compiling C ``source`` into ``lib`` (the
-    kernel cache's flags; written to a temporary name, then renamed: a reader sees all
-    or nothing; its build folder removed after).  False when it cannot start."""
-    cc = shutil.which("gcc")
-    if cc is None:
-        return False
+#: the detached compiles started by this process (kept to be reaped when they end)
+_CHILDREN: list = []
+
+
+def _compile_in_background(source: str, lib, failed) -> bool:
+    """Start a detached low-priority process compiling C ``source`` into ``lib`` with
+    :func:`stagectl.tuning.jit._compile_library` (written to a temporary name, then
+    renamed: a reader sees all or nothing); a failed compile leaves the marker file
+    ``failed``.  False when it cannot start."""
+    import sys
+
+    _CHILDREN[:] = [c for c in _CHILDREN if c.poll() is None]      # reap the finished
     try:
         lib.parent.mkdir(parents=True, exist_ok=True)
         tmp = tempfile.mkdtemp(prefix=f".build-{lib.stem}-", dir=lib.parent)
         c_file = os.path.join(tmp, "nlp.c")
         with open(c_file, "w") as fh:
             fh.write(source)
-        out = os.path.join(tmp, "nlp.so")
+        code = ("import os, shutil, sys; from pathlib import Path; "
+                "from stagectl.tuning.jit import _compile_library as c; "
+                "src, lib, failed, tmp = sys.argv[1:]; "
+                "ok = c(shutil.which('gcc'), Path(src).read_text(), Path(lib)); "
+                "ok or Path(failed).touch(); shutil.rmtree(tmp, ignore_errors=True)")
         nice = ["nice", "-n", "10"] if shutil.which("nice") else []
-        script = ('"$@" && { sync "$OUT" 2>/dev/null || true; } && mv -f "$OUT" "$LIB"; '
-                  'rm -rf "$TMP"')
-        subprocess.Popen(["sh", "-c", script, "sh", *nice, cc, *_CACHED_FLAGS, "-o", out,
-                          c_file], env=dict(os.environ, OUT=out, LIB=str(lib), TMP=tmp),
-                         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL, start_new_session=True)
+        _CHILDREN.append(subprocess.Popen(
+            [*nice, sys.executable, "-c", code, c_file, str(lib), str(failed), tmp],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            start_new_session=True))
     except OSError:
         return False
     _prune(lib, "*.so")

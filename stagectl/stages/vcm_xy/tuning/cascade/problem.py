@@ -130,11 +130,12 @@ class CascadeProblem:
         With a ``select`` score, every start point (not only those meeting the NLP's
         constraints on every scenario) competes with the IPOPT solutions.
     start_ranking : {"simulator", "surrogate"}
-        Which starts IPOPT runs from (the best ``ipopt_starts``): ``"simulator"``, the
-        feasible ones by their ``select`` score first; ``"surrogate"``, by the NLP's
-        cost at the start, the cost IPOPT lowers (the start gains were designed for no
-        particular profile; their score ranks where IPOPT starts, the surrogate where
-        it is headed).
+        Which starts IPOPT runs from (the best ``ipopt_starts``): ``"simulator"``, by
+        their ``select`` score (the cascade tuner: the scored ones first, the others by
+        their surrogate cost; without ``select``, by the surrogate cost); ``"surrogate"``,
+        by the NLP's cost at the start, the cost IPOPT lowers (the start gains were
+        designed for no particular profile; their score ranks where IPOPT starts, the
+        surrogate where it is headed).
     mu_strategy, mu_init : str, float
         IPOPT's barrier strategy and first barrier parameter.
     lbfgs_init : float, optional

@@ -66,6 +66,7 @@ class CascadeTuner:
         if not (noise_counts >= 0 and math.isfinite(noise_counts)):
             raise StagectlInputError(f"tuner: noise_counts={noise_counts} must be >= 0")
         self.noise_counts, self.noise_seed = float(noise_counts), int(noise_seed)
+        self.nlp_compiled = False       # the last solve's NLP ran from its compiled library
 
     def _reading_errors(self, p0, S: int, N: int) -> np.ndarray:
         """The encoder's rounding as the rollout's reading error: per scenario a row of
@@ -96,11 +97,12 @@ class CascadeTuner:
         not there, ``fast()``: the NLP with its rollout step JIT-compiled alone, see
         :meth:`_jit_rollouts`), else interpreted."""
         if self.problem.jit:
-            solver, fns, _ = compiled_nlpsol(name, nlp, opts, extra=extra, fallback=fast,
-                                             emit=self.progress)
+            solver, fns, self.nlp_compiled = compiled_nlpsol(name, nlp, opts, extra=extra,
+                                                             fallback=fast, emit=self.progress)
         else:
             solver = ca.nlpsol(name, "ipopt", nlp, opts)
             fns = [ca.Function(n, [nlp["x"], nlp["p"]], [e]) for n, e in extra]
+            self.nlp_compiled = False
         return solver, solver.oracle(), fns
 
     def _jit_rollouts(self, f: ca.Function, N: int, calls, nlp: dict, extra: tuple):
@@ -264,7 +266,9 @@ class CascadeTuner:
             loop = _loop_function(base.velocity_feedback == "coil", base.Ki, base.Kv0, Tp,
                                   om).map(len(w))
         # the scenarios' plants and the encoder's rounding as a reading error while the
-        # reference moves: parameters (the compiled NLP's source holds no scenario's numbers)
+        # reference moves: parameters, so the compiled NLP serves every scenario set of this
+        # size (the nominal plant's design, the start gains, the problem's bounds and, with
+        # ms_nominal_only off, every scenario's frequency response are its constants)
         PPs, Ws = ca.MX.sym("plants", PP.shape[0], S), ca.MX.sym("reading", S, N)
         pfix = np.concatenate([PP.ravel(order="F"),
                                self._reading_errors(plants[0], S, N).ravel(order="F")])
