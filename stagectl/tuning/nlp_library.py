@@ -150,7 +150,7 @@ def compiled_nlpsol(name: str, nlp: dict, opts: dict, *, extra: tuple = (), fall
         def source_now():
             text = source()
             if emit is not None:
-                emit(f"  compiling the NLP's functions to C (once, for NLPs of this shape; "
+                emit(f"  compiling the NLP's functions to C (once, for this NLP; "
                      f"{len(text) / 1e6:.1f} MB of source, kept in the kernel cache)")
             return text
 
