@@ -77,7 +77,7 @@ def nlp_library_mode() -> str:
 
 
 def compiled_nlpsol(name: str, nlp: dict, opts: dict, *, extra: tuple = (), fallback=None,
-                    emit=None):
+                    emit=None, interpret=False):
     """IPOPT on ``nlp`` with its functions compiled into the disk cache (module text).
 
     Parameters
@@ -95,6 +95,9 @@ def compiled_nlpsol(name: str, nlp: dict, opts: dict, *, extra: tuple = (), fall
         fast interpreted; default ``nlp`` and ``extra`` themselves.
     emit : callable, optional
         A progress line when a library is compiled.
+    interpret : bool
+        Interpreted whatever :func:`nlp_library_mode` says (``fallback``'s NLP when
+        given, else ``nlp``).
 
     Returns
     -------
@@ -107,7 +110,7 @@ def compiled_nlpsol(name: str, nlp: dict, opts: dict, *, extra: tuple = (), fall
     """
     import casadi as ca
 
-    mode = nlp_library_mode()
+    mode = "off" if interpret else nlp_library_mode()
     names = [n for n, _ in extra]
 
     def interpreted(pair=None):

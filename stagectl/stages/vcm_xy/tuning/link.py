@@ -93,6 +93,7 @@ from .cascade import (CascadeProblem, CascadeTuner, CascadeTuningResult, Infeasi
 from .cascade.ipopt import _Progress
 from .cascade.rollout import _current_ticks
 from .cascade.surrogates import _last_exit_time, _smooth_clip, _smooth_max
+from .cascade.tuner import ranked_starts
 
 __all__ = ["LINK_TUNED_FIELDS", "LinkTuner", "link_start", "table_observer_model"]
 
@@ -356,9 +357,7 @@ class LinkTuner(CascadeTuner):
         REF, WB = ca.MX.sym("ref", 9, N), ca.MX.sym("wband")
         # the scenarios' plants and reading errors: parameters (the compiled NLP's source,
         # its cache key, holds no scenario's numbers)
-        PPs, Ws = ca.MX.sym("plants", PP.shape[0], S), ca.MX.sym("reading", S, N)
-        W = self._reading_errors(p0, S, N)
-        pfix = np.concatenate([PP.ravel(order="F"), W.ravel(order="F")])
+        PPs, Ws, pfix = self._scenario_parameters(PP, p0, N)
         z0 = ca.DM.zeros(nz)
         g, lbg, ubg, names, costs = [], [], [], [], []
         moving = ca.fabs(REF[6, :]) > 0            # the profile moves
@@ -423,8 +422,7 @@ class LinkTuner(CascadeTuner):
                                  else ""))
                 combos.append({"tag": tag, "prof": prof, "pval": pval, "x0": x0,
                                "J0": float(J0[0]), "score": score})
-        order = sorted(combos, key=lambda c: c["J0"] if pr.start_ranking == "surrogate"
-                       or c["score"] is None else c["score"])
+        order = ranked_starts(combos, pr.start_ranking)
         k_ipopt = len(order) if pr.ipopt_starts is None else pr.ipopt_starts
         cands = [(c["score"], c["x0"], "start point (IPOPT not kept)", c["prof"])
                  for c in order if c["score"] is not None]

@@ -25,6 +25,16 @@ from .problem import (OBSERVER_FIELDS, TUNED_FIELDS, CascadeProblem, CascadeTuni
 from .rollout import _current_ticks
 from .surrogates import _last_exit_time, _smooth_abs, _smooth_max, smooth_quantiser
 
+def ranked_starts(starts: list, ranking: str) -> list:
+    """The start points in the order IPOPT runs from them: by surrogate cost ``"J0"``
+    (``ranking`` ``"surrogate"``), or by simulator ``"score"`` (``"simulator"``; the
+    unscored after the scored, by surrogate cost)."""
+    if ranking == "surrogate":
+        return sorted(starts, key=lambda c: c["J0"])
+    return sorted(starts, key=lambda c: (c["score"] is None,
+                                         c["score"] if c["score"] is not None else c["J0"]))
+
+
 class CascadeTuner:
     """Tune the cascade of one VCM axis over a scenario set.
 
@@ -90,19 +100,42 @@ class CascadeTuner:
         q = float(np.min(p0.encoder_resolution)) * self.noise_counts
         return np.array([rng.uniform(-0.5 * q, 0.5 * q, N) for _ in range(S)]).reshape(S, N)
 
+    def _scenario_parameters(self, PP, p0, N: int):
+        """The NLP parameters of the scenarios' plants (columns of ``PP``) and of their
+        encoder reading errors (:meth:`_reading_errors`), and their values: the symbols
+        ``(plants, reading)`` and the vector appended to every parameter vector.
+
+        Parameters
+        ----------
+        PP : numpy.ndarray
+            ``(n, S)``: each scenario's plant vector.
+        p0 : VcmStageParams
+            The nominal plant (its encoder resolution).
+        N : int
+            Outer samples.
+
+        Returns
+        -------
+        plants, reading : casadi.MX
+            ``(n, S)`` and ``(S, N)`` symbols.
+        values : numpy.ndarray
+            Their values, column-major, plants first.
+        """
+        S = PP.shape[1]
+        PPs, Ws = ca.MX.sym("plants", PP.shape[0], S), ca.MX.sym("reading", S, N)
+        return PPs, Ws, np.concatenate([PP.ravel(order="F"),
+                                        self._reading_errors(p0, S, N).ravel(order="F")])
+
     def _solver(self, name: str, nlp: dict, opts: dict, extra: tuple, fast):
         """IPOPT on ``nlp``, the NLP's ``(f, g)`` function and the ``extra`` functions
         (``(name, expression)`` of ``(x, p)``): with ``problem.jit`` compiled into the disk
         cache (:func:`stagectl.tuning.nlp_library.compiled_nlpsol`; while a library is
         not there, ``fast()``: the NLP with its rollout step JIT-compiled alone, see
         :meth:`_jit_rollouts`), else interpreted."""
-        if self.problem.jit:
-            solver, fns, self.nlp_compiled = compiled_nlpsol(name, nlp, opts, extra=extra,
-                                                             fallback=fast, emit=self.progress)
-        else:
-            solver = ca.nlpsol(name, "ipopt", nlp, opts)
-            fns = [ca.Function(n, [nlp["x"], nlp["p"]], [e]) for n, e in extra]
-            self.nlp_compiled = False
+        jit = self.problem.jit
+        solver, fns, self.nlp_compiled = compiled_nlpsol(
+            name, nlp, opts, extra=extra, fallback=fast if jit else None, emit=self.progress,
+            interpret=not jit)
         return solver, solver.oracle(), fns
 
     def _jit_rollouts(self, f: ca.Function, N: int, calls, nlp: dict, extra: tuple):
@@ -269,9 +302,7 @@ class CascadeTuner:
         # reference moves: parameters, so the compiled NLP serves every scenario set of this
         # size (the nominal plant's design, the start gains, the problem's bounds and, with
         # ms_nominal_only off, every scenario's frequency response are its constants)
-        PPs, Ws = ca.MX.sym("plants", PP.shape[0], S), ca.MX.sym("reading", S, N)
-        pfix = np.concatenate([PP.ravel(order="F"),
-                               self._reading_errors(plants[0], S, N).ravel(order="F")])
+        PPs, Ws, pfix = self._scenario_parameters(PP, plants[0], N)
         moving = ca.fabs(REF[1, :]) > 0
 
         def rollout(j, rq, noisy=True):
@@ -438,12 +469,7 @@ class CascadeTuner:
                               + (f", simulator cost {score * 1e3:.2f} ms" if score is not None else ""))
                 combos.append({"tag": tag, "prof": prof, "pval": pval, "x0": x0, "J0": float(J0[0]),
                                "score": score})
-        if pr.start_ranking == "surrogate":
-            order = sorted(combos, key=lambda c: c["J0"])
-        else:
-            order = sorted(combos, key=lambda c: (c["score"] is None,
-                                                  c["score"] if c["score"] is not None
-                                                  else c["J0"]))
+        order = ranked_starts(combos, pr.start_ranking)
         k_ipopt = len(order) if pr.ipopt_starts is None else pr.ipopt_starts
         cands, starts, iters = [], [], 0
 
