@@ -250,7 +250,8 @@ class CascadeTuningResult:
     gains : CascadeGains
         The tuned gains (``move_time`` and ``U_supply`` set).
     cost : float
-        Objective of the surrogate at the optimum.
+        The surrogate objective at the kept gains (a start point's: at the first band
+        edge; the link loop's: at the sharpest).
     solver_status : str
         IPOPT's return status of the kept start.
     iterations : int
@@ -266,6 +267,9 @@ class CascadeTuningResult:
         Every start: move time, status, cost.
     simulator_evals : int
         Calls of the tuner's ``select`` score (starts, IPOPT solutions, line-search steps).
+    simulator_cost : float or None
+        The kept gains' ``select`` score, the figure they were kept by (None: the tuner
+        had no ``select``, the surrogate cost ranked the candidates).
     """
 
     gains: CascadeGains
@@ -277,3 +281,4 @@ class CascadeTuningResult:
     surrogate: dict
     starts: list = field(default_factory=list)
     simulator_evals: int = 0
+    simulator_cost: float | None = None

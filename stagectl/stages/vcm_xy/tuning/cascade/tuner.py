@@ -484,9 +484,8 @@ class CascadeTuner:
 
         for c in order:
             if c["score"] is not None:
-                cands.append((c["score"], c["x0"], "start point (IPOPT not kept)", c["prof"],
-                              {"profile": c["tag"] + " (start point)", "simulator_cost": c["score"]},
-                              True))
+                cands.append((c["J0"], c["x0"], "start point (IPOPT not kept)", c["prof"],
+                              {"profile": c["tag"] + " (start point)", "simulator_cost": c["score"]}))
                 starts.append(cands[-1][4])
         for c in order[:k_ipopt]:
             tag, prof, pval, x0 = c["tag"], c["prof"], c["pval"], c["x0"]
@@ -553,7 +552,7 @@ class CascadeTuner:
                     improved = sc_ < score_k
                 else:
                     sc_, improved = None, not (feas_k and entry["cost"] >= float(Jk[0]))
-                cands.append((entry["cost"], xs, status, prof, entry, False))
+                cands.append((entry["cost"], xs, status, prof, entry))
                 if self.select is not None and pr.line_search:
                     # IPOPT's step gives the direction; its length is chosen on the
                     # simulator (steps outside the gain bounds or the NLP's constraints
@@ -568,7 +567,7 @@ class CascadeTuner:
                         e2 = dict(entry, profile=stag + f" (IPOPT direction, step {al:g})",
                                   simulator_cost=fl)
                         e2.pop("line_search")
-                        cands.append((float(fg(xl, pk)[0]), xl, status, prof, e2, False))
+                        cands.append((float(fg(xl, pk)[0]), xl, status, prof, e2))
                         xs, sc_, improved = xl, fl, fl < score_k
                 if improved:
                     xk, score_k = xs, sc_
@@ -585,14 +584,14 @@ class CascadeTuner:
                 if al > 1:
                     cands.append((float(fg(xl, pk)[0]), xl, "line search", prof,
                                   {"profile": tag + f" (the rounds' total step x{al:g})",
-                                   "simulator_cost": fl, "evaluations": ne}, False))
+                                   "simulator_cost": fl, "evaluations": ne}))
                     starts.append(cands[-1][4])
 
         best = None
         for c in cands:
-            score = c[0]
-            if self.select is not None and not c[5]:
-                score = c[4]["simulator_cost"]
+            # the simulator's score where the tuner has one (every candidate then), else
+            # the surrogate cost
+            score = c[4]["simulator_cost"] if self.select is not None else c[0]
             if best is None or score < best[0]:
                 best = (score, c[1], c[2], c[3], c[0])
         if best is None:
@@ -602,9 +601,10 @@ class CascadeTuner:
                 f"no gains meet the constraints on the scenario set; binding: {names_b} "
                 f"(relax --max-overshoot/--umax/--ms, widen the move time or the horizon)",
                 {"starts": starts})
-        _, xs, status, prof, sur_cost = best
+        score, xs, status, prof, sur_cost = best
         gains = dataclasses.replace(gains_of(xs, prof),
                                     label=f"tuned (CasADi/IPOPT, {pr.objective}, {S} scenarios)")
         ms = max(peak_sensitivities(plants, axis, gains, model=plants[0]))
         return CascadeTuningResult(gains, sur_cost, status, iters, time.perf_counter() - t0, ms, {},
-                                   starts, self.simulator_evals - evals0)
+                                   starts, self.simulator_evals - evals0,
+                                   score if self.select is not None else None)
