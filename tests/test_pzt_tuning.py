@@ -445,6 +445,20 @@ def test_tune_cli_writes_gains_that_pzt_track_reproduces(monkeypatch, tmp_path, 
     e_lim = load_pzt()[0].control.integral_error_limit
     assert out["gains"]["integral_error_limit_m"] == e_lim > 0
     assert track["integral_error_limit_m"] == pytest.approx(e_lim, rel=1e-12)
+    # ``step --gains`` runs the structure the file records (the feed-forward, its
+    # compensator identified from the tuning's seed) and the step tune verified: with
+    # tune's run length (2 s) and band, its figures
+    ver = out["verified"]
+    code = main(["step", "--stage", "pzt-xy", "--gains", str(out_file), "--duration", "2s",
+                 "--band", f"{0.9 * 9.6}um", "--json"])
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    st = json.loads(cap.out)
+    assert st["controller"] == "pid+ff" and st["seed"] == 11
+    assert st["overshoot_pct"] == pytest.approx(ver["step_overshoot_pct"], rel=1e-12)
+    assert (st["settling_time_s"] is None) == (not ver["step_settled"])
+    if ver["step_settled"]:
+        assert st["settling_time_s"] == pytest.approx(ver["step_settling_time_s"], rel=1e-12)
 
 
 def test_tune_cli_pid_alone_writes_gains_that_pzt_track_pid_reproduces(monkeypatch, tmp_path,
@@ -491,6 +505,13 @@ def test_tune_cli_pid_alone_writes_gains_that_pzt_track_pid_reproduces(monkeypat
     assert track["max_error_pct_of_range"] == pytest.approx(out["max_error_pct_of_range"],
                                                             rel=1e-12)
     assert track["integral_error_limit_m"] is None
+    code = main(["step", "--stage", "pzt-xy", "--gains", str(out_file), "--duration", "2s",
+                 "--band", f"{0.9 * 9.6}um", "--seed", "11", "--json"])
+    cap = capsys.readouterr()
+    assert code == 0, cap.err
+    st = json.loads(cap.out)
+    assert st["controller"] == "pid"
+    assert st["overshoot_pct"] == pytest.approx(out["verified"]["step_overshoot_pct"], rel=1e-12)
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler for CasADi's JIT")

@@ -335,7 +335,8 @@ def tune_pzt(args: argparse.Namespace) -> int:
         tuning = {"objective": "worst max + RMS tracking error of the sinusoid",
                   "structure": problem.kind,
                   "frequency_hz": problem.frequency, "range_m": problem.hi - problem.lo,
-                  "step_height_m": problem.step_height, "max_overshoot": problem.max_overshoot,
+                  "step_height_m": problem.step_height, "step_time_s": problem.step_time,
+                  "max_overshoot": problem.max_overshoot,
                   "settle_time_s": problem.settle_time, "settle_band": problem.settle_band,
                   "scenarios": len(scen), "scenario_seed": args.seed,
                   "scenario_ranges": ", ".join(f"{k}={a:g}:{b:g}" for k, (a, b)

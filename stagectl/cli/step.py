@@ -18,7 +18,7 @@ import argparse
 from ..errors import StagectlInputError
 from ..io import save_figure
 from ..io import MAX_TRAVEL
-from ._common import check_limit, print_json, quantity_type, timed
+from ._common import check_limit, print_json, quantity_type, seed_int, timed
 
 __all__ = ["register", "run", "MIN_SAMPLES"]
 
@@ -40,9 +40,12 @@ def add_gain_args(p, default: str | None = "design-rule") -> None:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("step", help="step response of a VCM axis (settling, overshoot, error)",
-                       description="Simulate a step of one VCM axis under the cascaded "
-                                   "force-compensation controller and print its metrics.")
+    p = sub.add_parser("step", help="step response of a stage's position loop (settling, "
+                                     "overshoot, error)",
+                       description="Simulate a step of a stage's position loop (a VCM axis under "
+                                   "the cascaded force-compensation controller, the PZT stage "
+                                   "under its PID or the controller a gains file records, or "
+                                   "any registered stage) and print its metrics.")
     p.add_argument("--stage", metavar="NAME",
                    help="stage to simulate: vcm-x, vcm-y, pzt-xy or any registered stage "
                         "with a position loop (default: the stage a --gains file is for)")
@@ -74,6 +77,10 @@ def register(sub) -> None:
     p.add_argument("--profile", choices=("design", "ideal"), default="design",
                    help="step command as the design motion profile (default) or an ideal step")
     add_gain_args(p, default=None)
+    p.add_argument("--seed", type=seed_int, default=None,
+                   help="seed of the sensor noise, for stages that have one (pzt-xy; default "
+                        "0, or a tune gains file's seed, with which the step is the one tune "
+                        "verified)")
     p.add_argument("--plot", metavar="FILE.png", help="save the response")
     p.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
     p.set_defaults(func=run)
@@ -186,6 +193,13 @@ def run(args: argparse.Namespace) -> int:
         kw["gains"] = args.gains
     if args.profile != "design":
         kw["profile"] = args.profile
+    if args.seed is not None:
+        import inspect
+
+        if "seed" not in inspect.signature(stage.step).parameters:
+            raise StagectlInputError(f"--seed: the {name} step has no random input "
+                                     "(it applies to stages with sensor noise, e.g. pzt-xy)")
+        kw["seed"] = args.seed
     with timed(f"simulating the {name} step ({duration * 1e3:g} ms)"):
         run_ = stage.step(params, **kw)
     r, x0, x1 = run_.result, run_.initial, run_.target
@@ -200,6 +214,7 @@ def run(args: argparse.Namespace) -> int:
                "friction": kw["gains"].friction_compensation,
                "position_loop": kw["gains"].position_loop,
                "plant_model": args.plant_model, "plant_scale": args.plant_scale} if vcm else {}),
+           **{k: run_.info[k] for k in ("controller", "seed") if k in run_.info},
            "height_m": height, **m.to_report(duration)}
     if run_.drive is not None:
         # peak_voltage_V for a voltage drive, peak_drive_<unit> for another (a force...)

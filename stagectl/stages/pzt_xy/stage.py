@@ -28,8 +28,19 @@ def pzt_plant(params):
 
 
 def pzt_step(params, *, model=None, height: float = 9.6e-6, start: float = 0.0,
-             duration: float = 0.5, gains: str = "model", seed: int = 0) -> StepRun:
-    """A step of the X axis under the model file's discrete PID, behind the simulated PZT.
+             duration: float = 0.5, gains: str = "model", seed: int | None = None) -> StepRun:
+    """A step of the X axis behind the simulated PZT: under the model file's discrete PID,
+    or under the controller a ``pzt-xy`` gains file records.
+
+    A gains file from ``stagectl tune --stage pzt-xy`` (one with its ``[tuning]`` record;
+    another runs its gains in the model file's PID step) runs the structure it was tuned
+    for (``[tuning] structure``: the PID alone, or the PID with the inverse-Preisach
+    feed-forward, whose compensator is identified in the run on the simulated stage as
+    the tuner identifies it, from ``seed``) and the tuner's verification step: the
+    step at the time the file records (``step_time_s``; default 0.1 s, the tuning
+    problem's), the sensor noise from ``seed + 10``. With the tuning's ``--seed`` (the
+    default), ``duration`` 2 s and the tuning's settling band this is the run ``tune``
+    verified, so its settling time and overshoot are the ones ``tune`` reported.
 
     Parameters
     ----------
@@ -44,43 +55,72 @@ def pzt_step(params, *, model=None, height: float = 9.6e-6, start: float = 0.0,
     gains : str
         ``"model"``: the PID gains of the model file's ``[control]`` group; otherwise
         the path of a ``pzt-xy`` PID gains file (``stagectl tune --stage pzt-xy --out``).
-    seed : int
-        Seed of the sensor noise.
+    seed : int, optional
+        Seed of the sensor noise (default 0), or, with a file ``tune`` wrote, of the
+        identification and the noise (default the tuning's ``--seed``).
 
     Returns
     -------
     StepRun
     """
     from ...errors import StagectlInputError
-    from ...sim import simulate
+    from ...sim import check_run_size, simulate
     from .feedforward import make_pzt_controller
     from .plants import pzt_xy_plant
 
-    label = "model"
-    if gains != "model":
-        from .tuning import gains_from_file, with_gains
-
-        # the file's gains and integrator input limit (none in files without one)
-        params = with_gains(params, gains_from_file(gains, params))
-        label = str(gains)
-    e_int = params.control.pid_integral_error_limit
     if start < 0 or start + height <= 0:
         raise StagectlInputError("pzt-xy moves from 0 upwards: give --start >= 0 and a "
                                  "positive end position")
-    from ...sim import check_run_size
-
     c = params.control
     dt = 1.0 / c.sample_rate
     check_run_size(duration, dt)
     x0, x1 = start, start + height
+    label = "model"
+    if gains != "model":
+        from ...tuning.gains_file import read_gains_file
+        from .tuning import gains_from_file, with_gains
+
+        g = gains_from_file(gains, params)
+        tuning = read_gains_file(gains, stage="pzt-xy", controller="pid").tuning
+        if tuning:
+            return _tuned_step(params, gains, g, tuning, x0, x1, duration, seed)
+        # a file without the tuning's record: its gains (and integrator input limit;
+        # none in files without one) in the model file's PID step
+        params, label = with_gains(params, g), str(gains)
+        c = params.control
     ref = lambda t: np.array([x1 if t > 0 else x0])  # noqa: E731
     ctrl = make_pzt_controller("pid", ref, dt=dt, model=None, measure=["x"], drive=["u_x"],
                                kp=c.kp, ki=c.ki, kd=c.kd, tf=c.tf,
                                u_limits=(0.0, c.voltage_limit),
-                               integral_error_limit=e_int)
+                               integral_error_limit=c.pid_integral_error_limit)
     plant = pzt_xy_plant(pzt_params=params, axes=("x",), dt=dt)
-    res = simulate(plant, ctrl, duration, rng=np.random.default_rng(seed), record_states=False)
+    res = simulate(plant, ctrl, duration, rng=np.random.default_rng(0 if seed is None else seed),
+                   record_states=False)
     return StepRun(res, "x", x0, x1, drive="u_x", info={"gains": label, "controller": "pid"})
+
+
+def _tuned_step(params, path, g, tuning: dict, x0: float, x1: float, duration: float,
+                seed: int | None) -> StepRun:
+    """:func:`pzt_step` under the gains ``g`` of a file ``tune`` wrote (its ``[tuning]``
+    record): their structure, the tuner's verification step."""
+    from ...errors import StagectlInputError
+    from .experiments.hysteresis import identify_on_simulated_stage
+    from .tuning import PztTuningProblem
+    from .tuning.verify import _simulated
+
+    kind = tuning.get("structure", "pid")
+    if kind not in ("pid", "pid+ff"):
+        raise StagectlInputError(f"gains file {path}: [tuning] structure = {kind!r}: expected "
+                                 "'pid' or 'pid+ff'")
+    if seed is None:
+        seed = int(tuning.get("scenario_seed", 0))
+    hyst = (identify_on_simulated_stage(params, np.random.default_rng(seed))[0].model_
+            if kind == "pid+ff" else None)
+    t_step = float(tuning.get("step_time_s", PztTuningProblem().step_time))
+    ref = lambda t: np.array([x1 if t >= t_step else x0])  # noqa: E731
+    res = _simulated(params, hyst, g, kind, ref, duration, seed=seed + 10, flexure=None)
+    return StepRun(res, "x", x0, x1, drive="u_x", t_step=t_step,
+                   info={"gains": str(path), "controller": kind, "seed": seed})
 
 
 STAGES = (Stage(name="pzt-xy", model="pzt_stage.toml", load=load_pzt, plant=pzt_plant,
