@@ -405,6 +405,9 @@ def test_tune_cli_cascade_end_to_end(tmp_path, monkeypatch, capsys):
     assert s["settling_time_s"] == d["settling_time_s"] and s["friction"] == "observer"
     rc, _, err = run(monkeypatch, capsys, "step", "--axis", "y", "--gains", str(f))
     assert rc == 2 and "is for stage vcm-x" in err
+    # the VCM steps draw no noise: a --seed there is refused, not ignored
+    rc, _, err = run(monkeypatch, capsys, "step", "--gains", str(f), "--seed", "3")
+    assert rc == 2 and "--seed: the vcm-x step has no random input" in err
 
 
 def test_tune_cli_link_loop_compare_end_to_end(tmp_path, monkeypatch, capsys):
