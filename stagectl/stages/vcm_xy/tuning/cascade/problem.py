@@ -250,8 +250,7 @@ class CascadeTuningResult:
     gains : CascadeGains
         The tuned gains (``move_time`` and ``U_supply`` set).
     cost : float
-        The surrogate objective at the kept gains (a start point's: at the first band
-        edge; the link loop's: at the sharpest).
+        The surrogate objective at the kept gains (at the sharpest band edge).
     solver_status : str
         IPOPT's return status of the kept start.
     iterations : int

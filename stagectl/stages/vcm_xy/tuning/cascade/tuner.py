@@ -474,7 +474,7 @@ class CascadeTuner:
         cands, starts, iters = [], [], 0
 
         def admissible_at(pk):
-            # within the gain bounds and the NLP's constraints (parameters pk)
+            # within the gain bounds and the NLP's constraints (parameters pk, D = 1)
             def admissible(x):
                 if np.any(x < lbx) or np.any(x > ubx):
                     return False
@@ -512,7 +512,9 @@ class CascadeTuner:
                 stag = tag + (f", band edge {wb:g}" if len(widths) > 1 else "")
                 cb.tag = stag
                 pk = np.concatenate([pval, D, [wb], pfix])
-                Jk, gk = (np.asarray(v).ravel() for v in fg(xk, pk))
+                # the NLP's figures at log-gains x: its variable is x / D, so with D = 1
+                pe = np.concatenate([pval, np.ones(nf), [wb], pfix])
+                Jk, gk = (np.asarray(v).ravel() for v in fg(xk, pe))
                 feas_k = float(np.max(np.maximum(lbg - gk, 0) + np.maximum(gk - ubg, 0))) <= 1e-6
                 lo_k, hi_k = np.maximum(lbx, xk - radius), np.minimum(ubx, xk + radius)
                 cb.reset(lbg, ubg, D)
@@ -524,7 +526,7 @@ class CascadeTuner:
                     # the interior-point iterates need not descend monotonically on this
                     # rough surrogate: keep the best feasible one it visited
                     fs, xs = cb.best
-                Jx, gx = fg(xs, pk)
+                Jx, gx = fg(xs, pe)
                 gval = np.asarray(gx).ravel()
                 viol = np.maximum(lbg - gval, 0) + np.maximum(gval - ubg, 0)
                 status = st["return_status"]
@@ -559,7 +561,7 @@ class CascadeTuner:
                     # at this round's band edge are not tried)
                     xl, fl, al, ne = simulator_line_search(
                         lambda x, prof=prof: self.select(gains_of(x, prof)), xk, xs, score_k, sc_,
-                        pr.line_search, admissible_at(pk))
+                        pr.line_search, admissible_at(pe))
                     entry["line_search"] = {"step": al, "simulator_cost": fl, "evaluations": ne}
                     self.progress(f"  line search ({stag}): step {al:g} of IPOPT's, simulator "
                                   f"cost {fl * 1e3:.2f} ms ({ne} evaluations)")
@@ -567,7 +569,7 @@ class CascadeTuner:
                         e2 = dict(entry, profile=stag + f" (IPOPT direction, step {al:g})",
                                   simulator_cost=fl)
                         e2.pop("line_search")
-                        cands.append((float(fg(xl, pk)[0]), xl, status, prof, e2))
+                        cands.append((float(fg(xl, pe)[0]), xl, status, prof, e2))
                         xs, sc_, improved = xl, fl, fl < score_k
                 if improved:
                     xk, score_k = xs, sc_
@@ -578,11 +580,11 @@ class CascadeTuner:
                 # while it falls (the sharpest band edge's constraints)
                 xl, fl, al, ne = simulator_line_search(
                     lambda x, prof=prof: self.select(gains_of(x, prof)), x0, xk, score0, score_k,
-                    [a for a in pr.line_search if a > 1], admissible_at(pk))
+                    [a for a in pr.line_search if a > 1], admissible_at(pe))
                 self.progress(f"  line search ({tag}, all rounds): step {al:g} of the rounds' "
                               f"total, simulator cost {fl * 1e3:.2f} ms ({ne} evaluations)")
                 if al > 1:
-                    cands.append((float(fg(xl, pk)[0]), xl, "line search", prof,
+                    cands.append((float(fg(xl, pe)[0]), xl, "line search", prof,
                                   {"profile": tag + f" (the rounds' total step x{al:g})",
                                    "simulator_cost": fl, "evaluations": ne}))
                     starts.append(cands[-1][4])
@@ -601,7 +603,10 @@ class CascadeTuner:
                 f"no gains meet the constraints on the scenario set; binding: {names_b} "
                 f"(relax --max-overshoot/--umax/--ms, widen the move time or the horizon)",
                 {"starts": starts})
-        score, xs, status, prof, sur_cost = best
+        score, xs, status, prof, _ = best
+        # the surrogate's figure of the kept gains, at the sharpest band edge
+        pval = next(c["pval"] for c in combos if c["prof"] == prof)
+        sur_cost = float(fg(xs, np.concatenate([pval, np.ones(nf), widths[-1:], pfix]))[0])
         gains = dataclasses.replace(gains_of(xs, prof),
                                     label=f"tuned (CasADi/IPOPT, {pr.objective}, {S} scenarios)")
         ms = max(peak_sensitivities(plants, axis, gains, model=plants[0]))
