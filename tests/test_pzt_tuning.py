@@ -311,9 +311,10 @@ def test_scenarios_and_problem_validate():
         T.PztTuningProblem(integral_error_limit=-1.0)
 
 
-def _gains_file(path, stage, controller="pid", dt=1e-3, gains=None):
+def _gains_file(path, stage, controller="pid", dt=1e-3, gains=None, tuning=None):
     gains = gains or {"kp": 8.5e6, "ki": 6.4e6, "kd": 0.32e6, "tf": 0.0107, "dt": dt}
-    write_gains_file(path, GainsFile(controller, stage, gains, {"title": "test"}, {}, {}))
+    write_gains_file(path, GainsFile(controller, stage, gains, {"title": "test"}, tuning or {},
+                                     {}))
     return gains
 
 
@@ -408,8 +409,10 @@ def test_tune_cli_writes_gains_that_pzt_track_reproduces(monkeypatch, tmp_path, 
     from stagectl.stages.pzt_xy.experiments import hysteresis as H
 
     model = compensator()
+    draws = []                  # the first draw of each identification's generator
     monkeypatch.setattr(H, "identify_on_simulated_stage",
-                        lambda p, rng: (SimpleNamespace(model_=model), None, None, None))
+                        lambda p, rng: (draws.append(int(rng.integers(2**62))) or
+                                        SimpleNamespace(model_=model), None, None, None))
     monkeypatch.setattr(T, "PztTuningProblem", functools.partial(
         T.PztTuningProblem, frequency=0.5, hi=12e-6, step_duration=0.4, step_time=0.05,
         settle_time=0.15, settle_band=0.9, starts=((1.0, 1.0, 1.0, 1.0),), rounds=1,
@@ -454,7 +457,9 @@ def test_tune_cli_writes_gains_that_pzt_track_reproduces(monkeypatch, tmp_path, 
     cap = capsys.readouterr()
     assert code == 0, cap.err
     st = json.loads(cap.out)
-    assert st["controller"] == "pid+ff" and st["seed"] == 11
+    assert st["controller"] == "pid+ff" and st["tuning_seed"] == 11 and st["noise_seed"] == 21
+    # its compensator identified from the tuning's seed, as tune's was
+    assert draws[-1] == draws[0] == int(np.random.default_rng(11).integers(2**62))
     assert st["overshoot_pct"] == pytest.approx(ver["step_overshoot_pct"], rel=1e-12)
     assert (st["settling_time_s"] is None) == (not ver["step_settled"])
     if ver["step_settled"]:
@@ -505,13 +510,48 @@ def test_tune_cli_pid_alone_writes_gains_that_pzt_track_pid_reproduces(monkeypat
     assert track["max_error_pct_of_range"] == pytest.approx(out["max_error_pct_of_range"],
                                                             rel=1e-12)
     assert track["integral_error_limit_m"] is None
-    code = main(["step", "--stage", "pzt-xy", "--gains", str(out_file), "--duration", "2s",
-                 "--band", f"{0.9 * 9.6}um", "--seed", "11", "--json"])
-    cap = capsys.readouterr()
-    assert code == 0, cap.err
-    st = json.loads(cap.out)
-    assert st["controller"] == "pid"
+    steps = {}
+    for seed in ((), ("--seed", "11"), ("--seed", "12")):
+        code = main(["step", "--stage", "pzt-xy", "--gains", str(out_file), "--duration", "2s",
+                     "--band", f"{0.9 * 9.6}um", *seed, "--json"])
+        cap = capsys.readouterr()
+        assert code == 0, cap.err
+        steps[seed[1:]] = json.loads(cap.out)
+    st = steps[()]
+    assert st["controller"] == "pid" and st["noise_seed"] == 21
     assert st["overshoot_pct"] == pytest.approx(out["verified"]["step_overshoot_pct"], rel=1e-12)
+    assert st["settling_time_s"] == out["verified"].get("step_settling_time_s")
+    # --seed 11 is the tuning's seed itself; another draws other noise
+    assert steps[("11",)] == st
+    assert steps[("12",)]["noise_seed"] == 22 and steps[("12",)]["overshoot_pct"] != st["overshoot_pct"]
+
+
+def test_step_runs_older_tune_files_as_pid_ff_and_checks_their_record(tmp_path, monkeypatch,
+                                                                      capsys):
+    """A file tune wrote before it recorded the structure (and the step time) was tuned for
+    the PID + feed-forward, and runs it; a record that cannot be the step's says which
+    key is wrong (exit 2)."""
+    from types import SimpleNamespace
+
+    from stagectl.stages.pzt_xy.experiments import hysteresis as H
+
+    model = compensator()
+    monkeypatch.setattr(H, "identify_on_simulated_stage",
+                        lambda p, rng: (SimpleNamespace(model_=model), None, None, None))
+    f = tmp_path / "old.toml"
+    _gains_file(f, "pzt-xy", tuning={"objective": "worst max + RMS", "scenario_seed": 5})
+    assert main(["step", "--stage", "pzt-xy", "--gains", str(f), "--duration", "0.3s",
+                 "--json"]) == 0
+    st = json.loads(capsys.readouterr().out)
+    assert st["controller"] == "pid+ff" and st["noise_seed"] == 15
+    for tuning, key in (({"scenario_seed": -1}, "scenario_seed"),
+                        ({"scenario_seed": "7"}, "scenario_seed"),
+                        ({"step_time_s": 0.3}, "step_time_s"),
+                        ({"structure": "cascade"}, "structure")):
+        _gains_file(f, "pzt-xy", tuning=tuning)
+        assert main(["step", "--stage", "pzt-xy", "--gains", str(f), "--duration", "0.3s"]) == 2
+        err = capsys.readouterr().err
+        assert f"[tuning] {key}" in err and "Traceback" not in err
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler for CasADi's JIT")

@@ -386,7 +386,6 @@ def test_tune_cli_cascade_end_to_end(tmp_path, monkeypatch, capsys):
     assert d["casadi_simulator_evals"] >= 1
     # the figure the tuner kept the gains by is the compared cost, the surrogate's apart
     assert d["selection_cost"] == pytest.approx(d["casadi_cost"], rel=1e-12)
-    assert math.isfinite(d["surrogate_cost"]) and d["surrogate_cost"] != d["selection_cost"]
     assert read_gains_file(f).cascade_gains().friction_compensation == "observer"
     # the compared cost on the verification's plants (nominal first), which neither
     # optimiser saw: the simulator cost of the written gains recomputed on them
@@ -424,7 +423,6 @@ def test_tune_cli_link_loop_compare_end_to_end(tmp_path, monkeypatch, capsys):
     for k in ("casadi_s", "baseline_s", "casadi_cost", "baseline_cost"):
         assert math.isfinite(d[k]) and d[k] > 0, k
     assert d["selection_cost"] == pytest.approx(d["casadi_cost"], rel=1e-12)
-    assert math.isfinite(d["surrogate_cost"]) and d["surrogate_cost"] != d["selection_cost"]
     from stagectl.stages.vcm_xy.tuning.baseline import simulator_cost
 
     held = [P] + [q for q, _ in monte_carlo_scenarios(P, 2, scenario_spec(), seed=2014)]

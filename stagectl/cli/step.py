@@ -78,9 +78,10 @@ def register(sub) -> None:
                    help="step command as the design motion profile (default) or an ideal step")
     add_gain_args(p, default=None)
     p.add_argument("--seed", type=seed_int, default=None,
-                   help="seed of the sensor noise, for stages that have one (pzt-xy; default "
-                        "0, or a tune gains file's seed, with which the step is the one tune "
-                        "verified)")
+                   help="for stages with sensor noise (pzt-xy): the noise's seed (default 0); "
+                        "with a gains file tune wrote, the tuning's seed (default the file's): "
+                        "the compensator is identified from it and the noise drawn from it + "
+                        "10, the step tune verified")
     p.add_argument("--plot", metavar="FILE.png", help="save the response")
     p.add_argument("--json", action="store_true", help="print one JSON object (SI units)")
     p.set_defaults(func=run)
@@ -149,6 +150,14 @@ def _stage_of_gains_file(gains: str | None) -> str | None:
     return read_gains_file(gains).stage
 
 
+def _takes(fn, name: str) -> bool:
+    """``fn`` has a parameter ``name`` (or takes any keyword)."""
+    import inspect
+
+    ps = inspect.signature(fn).parameters
+    return name in ps or any(q.kind is q.VAR_KEYWORD for q in ps.values())
+
+
 def _peak_key(unit: str) -> str:
     return "peak_voltage_V" if unit == "V" else f"peak_drive_{unit.replace('/', '_per_')}"
 
@@ -160,6 +169,8 @@ def run(args: argparse.Namespace) -> int:
     if args.data is not None:
         if args.axis is not None or args.stage is not None:
             raise StagectlInputError("give either --stage/--axis (simulate) or --data (measured record)")
+        if args.seed is not None:
+            raise StagectlInputError("--seed: a measured record (--data) has no random input")
         return run_data(args)
     name = _stage_name(args)
     stage = get_stage(name)
@@ -192,11 +203,12 @@ def run(args: argparse.Namespace) -> int:
     elif args.gains is not None:
         kw["gains"] = args.gains
     if args.profile != "design":
+        if not _takes(stage.step, "profile"):
+            raise StagectlInputError(f"--profile: the {name} step has one reference (a step "
+                                     "at its start); the motion profiles are the VCM axes'")
         kw["profile"] = args.profile
     if args.seed is not None:
-        import inspect
-
-        if "seed" not in inspect.signature(stage.step).parameters:
+        if not _takes(stage.step, "seed"):
             raise StagectlInputError(f"--seed: the {name} step has no random input "
                                      "(it applies to stages with sensor noise, e.g. pzt-xy)")
         kw["seed"] = args.seed
@@ -214,7 +226,8 @@ def run(args: argparse.Namespace) -> int:
                "friction": kw["gains"].friction_compensation,
                "position_loop": kw["gains"].position_loop,
                "plant_model": args.plant_model, "plant_scale": args.plant_scale} if vcm else {}),
-           **{k: run_.info[k] for k in ("controller", "seed") if k in run_.info},
+           **{k: run_.info[k] for k in ("controller", "tuning_seed", "noise_seed")
+              if k in run_.info},
            "height_m": height, **m.to_report(duration)}
     if run_.drive is not None:
         # peak_voltage_V for a voltage drive, peak_drive_<unit> for another (a force...)
@@ -248,7 +261,10 @@ def run(args: argparse.Namespace) -> int:
         return 0
     label = run_.info.get("gains_label")
     print(f"{name} step {height * 1e3:g} mm from {x0 * 1e3:g} mm, gains {out['gains']}"
-          + (f" ({label})" if label else "") + f", profile {args.profile}")
+          + (f" ({label})" if label else "")
+          + (f", controller {out['controller']}" if "controller" in out else "")
+          + (f", noise seed {out['noise_seed']}" if "noise_seed" in out else "")
+          + f", profile {args.profile}")
     if plant is not None:
         print(f"  plant: {args.plant_model or 'the model'}"
               + (f", scaled {' '.join(args.plant_scale)}" if args.plant_scale else ""))

@@ -49,7 +49,7 @@ def pzt_step(params, *, model=None, height: float = 9.6e-6, start: float = 0.0,
     model : str or Path, optional
         Unused (the parameters already come from it); kept for the common signature.
     height, start : float
-        Step height and start position [m] (the PZT moves from 0 upwards only).
+        Step height [m], > 0, and start position [m]: 0 (the stage steps from rest at 0).
     duration : float
         Simulated time [s].
     gains : str
@@ -68,9 +68,11 @@ def pzt_step(params, *, model=None, height: float = 9.6e-6, start: float = 0.0,
     from .feedforward import make_pzt_controller
     from .plants import pzt_xy_plant
 
-    if start < 0 or start + height <= 0:
-        raise StagectlInputError("pzt-xy moves from 0 upwards: give --start >= 0 and a "
-                                 "positive end position")
+    if start != 0 or height <= 0:
+        # the simulated stage, its hysteresis memory and the tuner's verification all
+        # start at rest at 0
+        raise StagectlInputError("pzt-xy steps from rest at 0 upwards: give a positive "
+                                 "--height and no --start")
     c = params.control
     dt = 1.0 / c.sample_rate
     check_run_size(duration, dt)
@@ -96,7 +98,9 @@ def pzt_step(params, *, model=None, height: float = 9.6e-6, start: float = 0.0,
     plant = pzt_xy_plant(pzt_params=params, axes=("x",), dt=dt)
     res = simulate(plant, ctrl, duration, rng=np.random.default_rng(0 if seed is None else seed),
                    record_states=False)
-    return StepRun(res, "x", x0, x1, drive="u_x", info={"gains": label, "controller": "pid"})
+    return StepRun(res, "x", x0, x1, drive="u_x",
+                   info={"gains": label, "controller": "pid",
+                         "noise_seed": 0 if seed is None else seed})
 
 
 def _tuned_step(params, path, g, tuning: dict, x0: float, x1: float, duration: float,
@@ -108,19 +112,30 @@ def _tuned_step(params, path, g, tuning: dict, x0: float, x1: float, duration: f
     from .tuning import PztTuningProblem
     from .tuning.verify import _simulated
 
-    kind = tuning.get("structure", "pid")
+    # files written before the PID alone was tunable record no structure: PID + FF
+    kind = tuning.get("structure", "pid+ff")
     if kind not in ("pid", "pid+ff"):
         raise StagectlInputError(f"gains file {path}: [tuning] structure = {kind!r}: expected "
                                  "'pid' or 'pid+ff'")
     if seed is None:
-        seed = int(tuning.get("scenario_seed", 0))
+        seed = tuning.get("scenario_seed", 0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**63 - 10:
+            raise StagectlInputError(f"gains file {path}: [tuning] scenario_seed = {seed!r}: "
+                                     "expected a whole number >= 0")
+    t_step = tuning.get("step_time_s", PztTuningProblem().step_time)
+    if isinstance(t_step, bool) or not isinstance(t_step, (int, float)) or not (
+            0 <= t_step < duration):
+        raise StagectlInputError(f"gains file {path}: [tuning] step_time_s = {t_step!r}: "
+                                 f"expected a time in [0, {duration:g}) s (the step's "
+                                 "--duration)")
     hyst = (identify_on_simulated_stage(params, np.random.default_rng(seed))[0].model_
             if kind == "pid+ff" else None)
-    t_step = float(tuning.get("step_time_s", PztTuningProblem().step_time))
+    t_step = float(t_step)
     ref = lambda t: np.array([x1 if t >= t_step else x0])  # noqa: E731
     res = _simulated(params, hyst, g, kind, ref, duration, seed=seed + 10, flexure=None)
     return StepRun(res, "x", x0, x1, drive="u_x", t_step=t_step,
-                   info={"gains": str(path), "controller": kind, "seed": seed})
+                   info={"gains": str(path), "controller": kind, "tuning_seed": seed,
+                         "noise_seed": seed + 10})
 
 
 STAGES = (Stage(name="pzt-xy", model="pzt_stage.toml", load=load_pzt, plant=pzt_plant,

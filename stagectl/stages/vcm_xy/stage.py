@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 from .._registry import Experiment, Stage, StepRun
 from .params import load_vcm
 from .plants import vcm_dc_gains, vcm_x_axis, vcm_y_axis
@@ -70,7 +72,7 @@ def _stage(axis: str) -> Stage:
         name=f"vcm-{axis}", model="vcm_xy.toml", load=load_vcm,
         title=f"VCM direct-drive XY stage, {axis.upper()} axis (Wang et al. 2014)",
         plant=vcm_x_axis if axis == "x" else vcm_y_axis,
-        step=lambda params, **kw: vcm_step(params, axis, **kw),
+        step=functools.partial(vcm_step, axis=axis),     # its signature: what step passes
         describe=lambda sys: {"dc_gain": vcm_dc_gains(sys)},
         default_height=2e-3, default_duration=0.25, default_band=1.5e-6)
 
