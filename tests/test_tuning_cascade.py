@@ -935,3 +935,34 @@ def test_a_failed_background_compile_is_not_retried(tmp_path, monkeypatch):
     assert any("failed to compile before" in s for s in lines)
     assert not any("in the background (once" in s for s in lines)
     assert second.gains == first.gains
+
+
+def test_scored_iterates_compete_and_the_best_scored_point_is_kept():
+    # a select score that is rough in the gains (as the encoder's rounding makes the
+    # simulator's): with score_iterates every feasible IPOPT iterate is scored once more
+    # (the start and each round's solution are scored anyway), and the kept gains are the
+    # lowest-scored point of all; without it only the start and the solutions are scored
+    start, pr, _ = _small_tuning_problem(False)
+    pr = dataclasses.replace(pr, max_iter=4, band_widths=(0.3, 0.2))
+
+    def run(score_iterates):
+        scored = []
+
+        def select(g):
+            s = 0.03 + 0.002 * math.sin(1e3 * math.log(g.Ka) + 7e2 * math.log(g.Kp))
+            scored.append((s, g))
+            return s
+
+        tuner = CascadeTuner(dataclasses.replace(pr, score_iterates=score_iterates),
+                             select=select)
+        return tuner.tune([P], "x", start), scored
+
+    (plain, s0), (rich, s1) = run(False), run(True)
+    assert len(s1) > len(s0) and plain.simulator_evals == len(s0)
+    assert rich.simulator_evals == len(s1)
+    best, g_best = min(s1, key=lambda t: t[0])
+    assert rich.simulator_cost == best
+    assert rich.gains.Ka == pytest.approx(g_best.Ka, rel=1e-12)
+    assert rich.gains.Kp == pytest.approx(g_best.Kp, rel=1e-12)
+    # no point scored twice
+    assert len({(g.Ka, g.Kp, g.Kv, g.KI) for _, g in s1}) == len(s1)

@@ -220,7 +220,7 @@ def cascade_problem(args, axis: str, Ks: float, observer: bool = False):
         # simulator (its cost penalises overshoot and the nominal Ms), and IPOPT runs from
         # the profile with the lowest surrogate cost (CASCADE_START_RANKING)
         kw.update(gain_starts=((),), start_points_compete=True,
-                  start_ranking=CASCADE_START_RANKING)
+                  start_ranking=CASCADE_START_RANKING, score_iterates=CASCADE_SCORE_ITERATES)
     return CascadeProblem(objective=args.objective, height=args.step, band=args.band,
                           max_overshoot=args.overshoot, u_max=args.umax / Ks,
                           ms_max=2.0 if getattr(args, "ms", None) is None else args.ms,
@@ -332,6 +332,12 @@ CASCADE_NOISE_COUNTS = 0.0
 #: IPOPT time. The Y link tuner keeps the simulator ranking (its two S-curves score 43.3
 #: and 44.2 ms, its surrogate prefers the slower)
 CASCADE_START_RANKING = "surrogate"
+#: the X cascade tuner scores every feasible IPOPT iterate on the selection plants
+#: (``CascadeProblem.score_iterates``): measured on X (16 scenarios, 48 selection plants,
+#: seeds 2014, 7, 20141) the selection cost fell from 26.78, 28.46, 28.87 ms (only the
+#: rounds' solutions scored) to 26.31, 26.49, 28.87 ms, with 20 more simulator
+#: scores (the derivative-free peer's: 27.61, 28.23, 27.74 ms)
+CASCADE_SCORE_ITERATES = True
 #: step lengths along each IPOPT round's step that the cascade tuner (not the link
 #: tuner) tries on the simulator (``CascadeProblem.line_search``; empty: off): off; with
 #: (0.25, 0.5, 1.5, 2, 3) X's simulator cost fell from 28.7 to 28.4 ms (5 more simulator

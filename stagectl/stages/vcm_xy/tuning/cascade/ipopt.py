@@ -62,10 +62,12 @@ class _Progress(ca.Callback):
         return ca.Sparsity(0, 0)
 
     def reset(self, lbg, ubg, D):
-        """Track the best feasible iterate of the next solve (bounds ``lbg``, ``ubg``;
-        the decision vector is scaled by ``D``)."""
+        """Track the best feasible iterate of the next solve, and every feasible one
+        (``iterates``: (cost, log-gains)) (bounds ``lbg``, ``ubg``; the decision vector
+        is scaled by ``D``)."""
         self.lbg, self.ubg, self.D = lbg, ubg, D
         self.best = None
+        self.iterates = []
 
     def eval(self, arg):
         f, x, gv = float(arg[1]), np.asarray(arg[0]).ravel(), np.asarray(arg[2]).ravel()
@@ -74,6 +76,8 @@ class _Progress(ca.Callback):
                                 initial=0.0))
             if viol <= 1e-6 and (self.best is None or f < self.best[0]):
                 self.best = (f, x * self.D)
+            if viol <= 1e-6:
+                self.iterates.append((f, x * self.D))
         self.k += 1
         if self.k % self.every == 0 or self.k == 1:
             self.emit(f"  IPOPT {self.tag}: iteration {self.k}, cost {float(arg[1]):.5g}")

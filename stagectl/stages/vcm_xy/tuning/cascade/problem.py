@@ -153,6 +153,12 @@ class CascadeProblem:
         round's start to its solution, in the log-gains; :func:`simulator_line_search`):
         those above 1 in turn while the score falls, those below 1 when the solution
         itself does not lower it. Empty: off (the solution or nothing is kept).
+    score_iterates : bool
+        With a ``select`` score, every feasible IPOPT iterate of a round (not only its
+        solution) is scored on the simulator and competes; the best scored point of the
+        round is the next round's start. The iterates are points the surrogate's descent
+        passed; on a simulator cost that the encoder's rounding makes rough in the
+        gains, the solution is not always the best of them.
     """
 
     objective: str = "settle"
@@ -199,6 +205,7 @@ class CascadeProblem:
     start_points_compete: bool = False
     start_ranking: str = "simulator"
     line_search: tuple = ()
+    score_iterates: bool = False
 
     def __post_init__(self):
         if self.objective not in ("settle", "itae", "track"):
@@ -233,7 +240,8 @@ class CascadeProblem:
         d = {k: getattr(self, k) for k in ("objective", "height", "band", "max_overshoot", "u_max",
                                              "ms_max", "horizon", "band_margin", "nominal_weight",
                                              "friction_eps", "settle_form",
-                                             "quantiser_sharpness", "start_ranking")}
+                                             "quantiser_sharpness", "start_ranking",
+                                             "score_iterates")}
         d["band_widths"] = list(self.band_widths)
         d["profile_fractions"] = list(self.profile_fractions)
         d["move_times"] = list(self.move_times)

@@ -555,6 +555,24 @@ class CascadeTuner:
                 else:
                     sc_, improved = None, not (feas_k and entry["cost"] >= float(Jk[0]))
                 cands.append((entry["cost"], xs, status, prof, entry))
+                if self.select is not None and pr.score_iterates:
+                    # the round's other feasible iterates, each scored once (the start
+                    # and the solution are scored already)
+                    seen = [xk, np.asarray(xs)]
+                    n_it = 0
+                    for fi, xi in cb.iterates:
+                        if any(np.max(np.abs(xi - y)) <= 1e-12 for y in seen):
+                            continue
+                        seen.append(xi)
+                        si = self.select(gains_of(xi, prof))
+                        n_it += 1
+                        cands.append((float(fi), xi, status, prof,
+                                      dict(entry, profile=stag + " (IPOPT iterate)",
+                                           simulator_cost=si)))
+                        if si < sc_:
+                            xs, sc_, improved = xi, si, si < score_k
+                    self.progress(f"  IPOPT iterates ({stag}): {n_it} more scored, best "
+                                  f"simulator cost {sc_ * 1e3:.2f} ms")
                 if self.select is not None and pr.line_search:
                     # IPOPT's step gives the direction; its length is chosen on the
                     # simulator (steps outside the gain bounds or the NLP's constraints
