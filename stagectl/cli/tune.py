@@ -48,7 +48,9 @@ def register(sub) -> None:
                    default=2e-3,
                    help="step height (default 2mm)")
     p.add_argument("--max-overshoot", "--overshoot", dest="overshoot",
-                   type=quantity_type("1", positive=False), default=0.01,
+                   type=quantity_type("1", positive=False, minimum=0.0, maximum=0.99,
+                                      why="an overshoot allowed of a positioning step"),
+                   default=0.01,
                    help="allowed overshoot of the nominal step (default 1%%)")
     p.add_argument("--band", type=quantity_type("m", minimum=1e-9, maximum=1e-3,
                                                 why="a settling band of a precision stage"),
