@@ -85,7 +85,7 @@ def pzt_step(params, *, model=None, height: float = 9.6e-6, start: float = 0.0,
         g = gains_from_file(gains, params)
         tuning = read_gains_file(gains, stage="pzt-xy", controller="pid").tuning
         if tuning:
-            return _tuned_step(params, gains, g, tuning, x0, x1, duration, seed)
+            return _tuned_step(params, gains, g, tuning, x1, duration, seed)
         # a file without the tuning's record: its gains (and integrator input limit;
         # none in files without one) in the model file's PID step
         params, label = with_gains(params, g), str(gains)
@@ -103,14 +103,14 @@ def pzt_step(params, *, model=None, height: float = 9.6e-6, start: float = 0.0,
                          "noise_seed": 0 if seed is None else seed})
 
 
-def _tuned_step(params, path, g, tuning: dict, x0: float, x1: float, duration: float,
+def _tuned_step(params, path, g, tuning: dict, x1: float, duration: float,
                 seed: int | None) -> StepRun:
     """:func:`pzt_step` under the gains ``g`` of a file ``tune`` wrote (its ``[tuning]``
     record): their structure, the tuner's verification step."""
     from ...errors import StagectlInputError
     from .experiments.hysteresis import identify_on_simulated_stage
     from .tuning import PztTuningProblem
-    from .tuning.verify import _simulated
+    from .tuning.verify import step_simulation
 
     # files written before the PID alone was tunable record no structure: PID + FF
     kind = tuning.get("structure", "pid+ff")
@@ -130,10 +130,8 @@ def _tuned_step(params, path, g, tuning: dict, x0: float, x1: float, duration: f
                                  "--duration)")
     hyst = (identify_on_simulated_stage(params, np.random.default_rng(seed))[0].model_
             if kind == "pid+ff" else None)
-    t_step = float(t_step)
-    ref = lambda t: np.array([x1 if t >= t_step else x0])  # noqa: E731
-    res = _simulated(params, hyst, g, kind, ref, duration, seed=seed + 10, flexure=None)
-    return StepRun(res, "x", x0, x1, drive="u_x", t_step=t_step,
+    res = step_simulation(params, hyst, g, kind, x1, float(t_step), duration, seed=seed + 10)
+    return StepRun(res, "x", 0.0, x1, drive="u_x", t_step=float(t_step),
                    info={"gains": str(path), "controller": kind, "tuning_seed": seed,
                          "noise_seed": seed + 10})
 

@@ -34,6 +34,16 @@ def _simulated(p, model, gains: PztGains, kind, reference, duration, *, seed: in
                     duration, rng=np.random.default_rng(seed), record_states=False)
 
 
+def step_simulation(p, model, gains: PztGains, kind, height: float, t_step: float,
+                    duration: float, *, seed: int, flexure=None):
+    """The X axis stepping from rest at 0 to ``height`` [m] at ``t_step`` [s] under the
+    ``kind`` controller for ``duration`` [s] on the full simulator, sensor noise from
+    ``seed``: the run :func:`step_run` scores (and ``stagectl step`` runs a tuned file
+    with)."""
+    ref = lambda t: np.array([height if t >= t_step else 0.0])  # noqa: E731
+    return _simulated(p, model, gains, kind, ref, duration, seed=seed, flexure=flexure)
+
+
 def sinusoid_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: int,
                  flexure=None, kind: str = "pid+ff") -> dict:
     """The sinusoid on the full simulator (sensor noise, rails, true hysteresis).
@@ -105,9 +115,8 @@ def step_run(p, model, gains: PztGains, problem: PztTuningProblem, *, seed: int,
     from ....metrics.step import step_metrics
 
     H, T = problem.step_height, problem.step_time
-    ref = lambda t: np.array([H if t >= T else 0.0])  # noqa: E731
     t_final = problem.step_duration if duration is None else duration
-    res = _simulated(p, model, gains, kind, ref, t_final, seed=seed, flexure=flexure)
+    res = step_simulation(p, model, gains, kind, H, T, t_final, seed=seed, flexure=flexure)
     x = res["x"]
     m = step_metrics(res.t, x, initial=0.0, target=H, band=problem.settle_band * H, t_step=T)
     tail = res.t >= t_final - 0.2

@@ -406,7 +406,7 @@ class CascadeTuner:
                if pr.hessian == "limited-memory" and pr.lbfgs_init else {})},
             extra, lambda: self._jit_rollouts(f, N, calls, nlp, extra))
 
-        def hdiag(x, pv, h=1e-3):
+        def curvature(x, pv, h=1e-3):
             # the diagonal of the nominal cost's Hessian by central differences of its
             # exact gradient (second derivatives of the compiled rollout cost a long
             # compile)
@@ -418,8 +418,7 @@ class CascadeTuner:
                                 - np.asarray(grad0(x - dx, pv)).ravel()[i]) / (2 * h))
             return out
 
-        if not pr.curvature_scaling:
-            hdiag = None
+        hdiag = curvature if pr.curvature_scaling else None
         self.progress(f"  NLP: {nf} variables, {nlp['g'].shape[0]} constraints, {S} scenarios, "
                       f"{N} outer samples (built in {time.perf_counter() - t0:.1f} s)")
 
