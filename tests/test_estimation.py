@@ -126,3 +126,13 @@ def test_model_filter_matrices_are_the_zoh_model():
     np.testing.assert_allclose(kf.Q, G @ W @ G.T, rtol=1e-9, atol=1e-30)
     L, _, _ = ct.dlqe(F, G, kf.H, W, kf.R)
     np.testing.assert_allclose(kf.F @ steady_state_gain(kf), L, rtol=1e-5, atol=1e-12)
+
+
+@pytest.mark.parametrize("mean, word", [(0.5, "below"), (1.0, ""), (1.5, "above")])
+def test_estimate_says_what_a_mean_outside_its_interval_means(mean, word):
+    # a normalised squared error's mean below the 95 % interval: the filter's covariance
+    # is pessimistic; above: optimistic; inside: nothing said
+    from stagectl.cli.estimate import _consistency
+
+    text = _consistency(mean, 0.9, 1.1)
+    assert (text.split(":")[0].strip() if text else "") == word

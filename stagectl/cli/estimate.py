@@ -57,6 +57,18 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _consistency(mean: float, lo: float, hi: float) -> str:
+    """What a normalised squared error's mean outside its 95 % interval says (empty
+    inside it)."""
+    if mean < lo:
+        return ("  below: the filter's covariance is larger than its errors (the noise "
+                "it assumes exceeds the record's)")
+    if mean > hi:
+        return ("  above: the errors are larger than the filter's covariance (the record "
+                "has noise or dynamics the filter's model lacks)")
+    return ""
+
+
 def run(args: argparse.Namespace) -> int:
     import dataclasses
 
@@ -88,7 +100,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"  disturbance RMS error                 {out['disturbance_rms_error_N']:9.3f} N")
     nlo, nhi = out["nis_bounds"]
     print(f"  NIS mean on the record                {out['nis_mean']:9.3f}   (95 % interval "
-          f"{nlo:.3f}-{nhi:.3f})")
+          f"{nlo:.3f}-{nhi:.3f}){_consistency(out['nis_mean'], nlo, nhi)}")
     print(f"  NEES mean, linear-Gaussian check      {out['nees_mean']:9.3f}   (95 % interval "
-          f"{lo:.3f}-{hi:.3f}, {out['monte_carlo_runs']} runs)")
+          f"{lo:.3f}-{hi:.3f}, {out['monte_carlo_runs']} runs)"
+          f"{_consistency(out['nees_mean'], lo, hi)}")
     return 0
