@@ -966,3 +966,18 @@ def test_scored_iterates_compete_and_the_best_scored_point_is_kept():
     assert rich.gains.Kp == pytest.approx(g_best.Kp, rel=1e-12)
     # no point scored twice
     assert len({(g.Ka, g.Kp, g.Kv, g.KI) for _, g in s1}) == len(s1)
+
+
+def test_a_failed_tuning_starts_no_background_compile(tmp_path, monkeypatch):
+    # STAGECTL_NLP_LIBRARY=background: the library compile a run needs starts only when
+    # the run succeeds; an infeasible problem (Ms <= 1) leaves no compile behind
+    monkeypatch.setenv("STAGECTL_KERNEL_CACHE", str(tmp_path))
+    monkeypatch.delenv("STAGECTL_NLP_LIBRARY")
+    pr = CascadeProblem(horizon=0.02, ms_max=1.0, max_iter=1, profile_fractions=(0.8,),
+                        gain_starts=((),), band_widths=(0.3,))
+    lines = []
+    with pytest.raises(InfeasibleTuningError, match="binding: .*Ms"):
+        CascadeTuner(pr, progress=lines.append).tune([P], "x", tuned_like())
+    assert any("in the background when this run succeeds" in s for s in lines)
+    assert not any("in the background (once" in s for s in lines)
+    assert not list(tmp_path.rglob(".build-*")) and not list(tmp_path.rglob("*.so"))

@@ -541,7 +541,12 @@ def run(args: argparse.Namespace) -> int:
     emit = _emit(args.json)
     if args.controller == "pid":
         return run_pid(args, params, mf, axis, emit)
-    out, g = tune_cascade(params, args.model, axis, args, emit)
+    from ..tuning.nlp_library import compiles_on_success
+
+    # a library compile this run needs starts when the tuning, its verification and the
+    # peer are done (none of them shares the cores with it) and only if they succeed
+    with compiles_on_success():
+        out, g = tune_cascade(params, args.model, axis, args, emit)
     if args.out:
         meta = {"title": f"VCM {axis.upper()} cascade, tuned for the {args.objective} objective",
                 "model": str(mf.path), "model_sha256": file_sha256(mf.path),

@@ -21,7 +21,8 @@ A large NLP compiles for tens of seconds.  ``STAGECTL_NLP_LIBRARY`` says when:
 - ``background`` (the default): a library not in the cache is compiled by a background
   process (at low priority) while this run solves the caller's equivalent fast
   interpreted NLP (``fallback``: its rollout step JIT-compiled alone); the next run
-  loads the library.  A run is never slower than without the library for more than the
+  loads the library.  Inside :func:`compiles_on_success` the compiles start when the
+  block ends without an exception (a run that fails compiles nothing).  A run is never slower than without the library for more than the
   source's generation (a second or two) and the compile's share of the cores;
 - ``now``: compiled here and now, this run waits;
 - ``off``: no library; the fallback NLP.
@@ -36,6 +37,7 @@ References
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import subprocess
@@ -45,7 +47,7 @@ import time
 from .._numba_cache import _OFF, _prune
 from .jit import _cached_path, _load_cached
 
-__all__ = ["nlp_library_mode", "compiled_nlpsol"]
+__all__ = ["nlp_library_mode", "compiled_nlpsol", "compiles_on_success"]
 
 _MODES = ("background", "now", "off")
 #: a background compile younger than this [s] is left to finish (not started again)
@@ -186,11 +188,46 @@ def compiled_nlpsol(name: str, nlp: dict, opts: dict, *, extra: tuple = (), fall
         text = source()
     except RuntimeError:
         return interpreted()
+    if _DEFERRED is not None:
+        if emit is not None:
+            emit("  the NLP's functions are compiled to C in the background when this run "
+                 "succeeds (once, for this NLP): this run solves without the library")
+        _DEFERRED.append((text, lib, failed, emit))
+    else:
+        _start_background(text, lib, failed, emit)
+    return interpreted()
+
+
+def _start_background(text: str, lib, failed, emit) -> None:
     if _compile_in_background(text, lib, failed) and emit is not None:
         emit(f"  compiling the NLP's functions to C in the background (once, for this NLP; "
-             f"{len(text) / 1e6:.1f} MB of source): this run solves without the library, "
-             "the next loads it")
-    return interpreted()
+             f"{len(text) / 1e6:.1f} MB of source): the next run loads it")
+
+
+#: background compiles asked for inside :func:`compiles_on_success` (None: outside)
+_DEFERRED: list | None = None
+
+
+@contextlib.contextmanager
+def compiles_on_success():
+    """A block whose background library compiles (``STAGECTL_NLP_LIBRARY=background``)
+    start when it ends without an exception: a run that fails (an infeasible problem,
+    an interrupt) leaves no compile behind.  Blocks nest; the outermost starts them."""
+    global _DEFERRED
+    outer = _DEFERRED is None
+    if outer:
+        _DEFERRED = []
+    try:
+        yield
+        if outer:
+            seen = set()
+            for text, lib, failed, emit in _DEFERRED:
+                if lib not in seen and not lib.exists() and not _building(lib.parent):
+                    seen.add(lib)
+                    _start_background(text, lib, failed, emit)
+    finally:
+        if outer:
+            _DEFERRED = None
 
 
 def _building(folder) -> bool:

@@ -321,6 +321,10 @@ class LinkTuner(CascadeTuner):
         start : CascadeGains
             Starting link-loop gains (also the scale of the decision vector).
         """
+        return super().tune(scenarios, axis, start)
+
+    def _tune(self, scenarios, axis: str, start) -> CascadeTuningResult:
+        """:meth:`tune`'s solve."""
         if axis != "y" or start.position_loop != "link":
             raise StagectlInputError("the link tuner tunes the Y axis's link-force loop "
                                      "(position_loop 'link')")

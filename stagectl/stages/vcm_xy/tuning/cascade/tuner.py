@@ -15,7 +15,7 @@ from ...cascade import CascadeController, CascadeGains, CoilProfile, step_refere
 from .....errors import StagectlInputError
 from .....nonlinear.friction import stribeck_force
 from ...plants import vcm_axis_matrices
-from .....tuning.nlp_library import compiled_nlpsol
+from .....tuning.nlp_library import compiled_nlpsol, compiles_on_success
 from .ipopt import _compiled, _Progress
 from .line_search import simulator_line_search
 from .linearised import (ObserverModel, _gain_vector, _loop_function, _plant, _plant_response,
@@ -255,6 +255,10 @@ class CascadeTuner:
             the fixed hardware entries: rates, current PI, feed-forward lead, and the
             estimators: with the in-loop observer its noise intensities are tuned too).
         """
+        with compiles_on_success():     # a failed run leaves no library compile behind
+            return self._tune(scenarios, axis, start)
+
+    def _tune(self, scenarios, axis: str, start: CascadeGains) -> CascadeTuningResult:
         pr = self.problem
         t0 = time.perf_counter()
         evals0 = self.simulator_evals
