@@ -432,6 +432,10 @@ def test_tune_cli_link_loop_compare_end_to_end(tmp_path, monkeypatch, capsys):
     assert d["casadi_cost_heldout"] == pytest.approx(c, rel=1e-12)
     assert d["cost_ratio_heldout_baseline_over_casadi"] == pytest.approx(
         d["baseline_cost_heldout"] / c, rel=1e-12)
+    # step runs the file's link loop and says so in --friction's terms
+    rc, out, _ = run(monkeypatch, capsys, "step", "--gains", str(f), "--json")
+    s = json.loads(out)
+    assert rc == 0 and s["friction"] == "link" and s["position_loop"] == "link"
 
 
 # -- the settle surrogate and the encoder ------------------------------------------

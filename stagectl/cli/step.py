@@ -223,7 +223,11 @@ def run(args: argparse.Namespace) -> int:
     out = {"stage": name, **({"axis": name[-1]} if vcm else {}),
            "gains": args.gains or run_.info.get("gains"), "profile": args.profile,
            **({"velocity": kw["gains"].velocity_estimator,
-               "friction": kw["gains"].friction_compensation,
+               # in --friction's terms: the Y state and link loops are position loops
+               # of their own (their friction_compensation field is the observer's)
+               "friction": (kw["gains"].position_loop
+                            if kw["gains"].position_loop in ("state", "link")
+                            else kw["gains"].friction_compensation),
                "position_loop": kw["gains"].position_loop,
                "plant_model": args.plant_model, "plant_scale": args.plant_scale} if vcm else {}),
            **{k: run_.info[k] for k in ("controller", "tuning_seed", "noise_seed")
