@@ -5,6 +5,7 @@ import dataclasses
 import json
 import math
 import os
+import shutil
 
 import control as ct
 import numpy as np
@@ -386,6 +387,7 @@ def test_tune_cli_cascade_end_to_end(tmp_path, monkeypatch, capsys):
     assert d["casadi_simulator_evals"] >= 1
     # the figure the tuner kept the gains by is the compared cost, the surrogate's apart
     assert d["selection_cost"] == pytest.approx(d["casadi_cost"], rel=1e-12)
+    assert math.isfinite(d["surrogate_cost"]) and d["surrogate_cost"] > 0
     assert read_gains_file(f).cascade_gains().friction_compensation == "observer"
     # the compared cost on the verification's plants (nominal first), which neither
     # optimiser saw: the simulator cost of the written gains recomputed on them
@@ -423,6 +425,7 @@ def test_tune_cli_link_loop_compare_end_to_end(tmp_path, monkeypatch, capsys):
     for k in ("casadi_s", "baseline_s", "casadi_cost", "baseline_cost"):
         assert math.isfinite(d[k]) and d[k] > 0, k
     assert d["selection_cost"] == pytest.approx(d["casadi_cost"], rel=1e-12)
+    assert math.isfinite(d["surrogate_cost"]) and d["surrogate_cost"] > 0
     from stagectl.stages.vcm_xy.tuning.baseline import simulator_cost
 
     held = [P] + [q for q, _ in monte_carlo_scenarios(P, 2, scenario_spec(), seed=2014)]
@@ -972,6 +975,7 @@ def test_scored_iterates_compete_and_the_best_scored_point_is_kept():
     assert len({(g.Ka, g.Kp, g.Kv, g.KI) for _, g in s1}) == len(s1)
 
 
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="no C compiler: no NLP library")
 def test_a_failed_tuning_starts_no_background_compile(tmp_path, monkeypatch):
     # STAGECTL_NLP_LIBRARY=background: the library compile a run needs starts only when
     # the run succeeds; an infeasible problem (Ms <= 1) leaves no compile behind

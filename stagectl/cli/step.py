@@ -151,11 +151,11 @@ def _stage_of_gains_file(gains: str | None) -> str | None:
 
 
 def _takes(fn, name: str) -> bool:
-    """``fn`` has a parameter ``name`` (or takes any keyword)."""
+    """``fn`` declares a parameter ``name`` (a ``**kw`` catch-all does not count: what
+    it forwards to is not known)."""
     import inspect
 
-    ps = inspect.signature(fn).parameters
-    return name in ps or any(q.kind is q.VAR_KEYWORD for q in ps.values())
+    return name in inspect.signature(fn).parameters
 
 
 def _peak_key(unit: str) -> str:

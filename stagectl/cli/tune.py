@@ -381,6 +381,15 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
     emit : callable
         Progress lines.
     """
+    from ..tuning.nlp_library import compiles_on_success
+
+    # a library compile this run needs starts when the tuning, its verification and the
+    # peer are done (none of them shares the cores with it) and only if they succeed
+    with compiles_on_success():
+        return _tune_cascade(params, model_path, axis, args, emit)
+
+
+def _tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, object]:
     import time
 
     from ..stages.vcm_xy.tuning.baseline import simulator_cost
@@ -409,7 +418,7 @@ def tune_cascade(params, model_path, axis: str, args, emit) -> tuple[dict, objec
         # posed), a horizon the Y move settles in
         problem = dataclasses.replace(problem, move_times=LINK_MOVE_TIMES,
                                       ms_max=math.inf, gain_starts=((),),
-                                      start_ranking="simulator",
+                                      start_ranking="simulator", score_iterates=False,
                                       friction_eps=LINK_FRICTION_EPS,
                                       band_widths=(0.3, 0.2),
                                       horizon=args.horizon or LINK_HORIZON)
@@ -541,12 +550,7 @@ def run(args: argparse.Namespace) -> int:
     emit = _emit(args.json)
     if args.controller == "pid":
         return run_pid(args, params, mf, axis, emit)
-    from ..tuning.nlp_library import compiles_on_success
-
-    # a library compile this run needs starts when the tuning, its verification and the
-    # peer are done (none of them shares the cores with it) and only if they succeed
-    with compiles_on_success():
-        out, g = tune_cascade(params, args.model, axis, args, emit)
+    out, g = tune_cascade(params, args.model, axis, args, emit)
     if args.out:
         meta = {"title": f"VCM {axis.upper()} cascade, tuned for the {args.objective} objective",
                 "model": str(mf.path), "model_sha256": file_sha256(mf.path),

@@ -89,7 +89,10 @@ class Stage:
     step : callable, optional
         ``step(params, *, model, height, start, duration, gains) -> StepRun``: a step
         of the stage's position loop in the sampled-data simulator; None if the stage
-        has no position loop (``stagectl step`` then refuses it).
+        has no position loop (``stagectl step`` then refuses it).  It may also declare
+        ``profile`` (the step command's form, ``stagectl step --profile``) and ``seed``
+        (its random input, ``--seed``); ``stagectl step`` passes each only to a step
+        that names it in its signature, and refuses the option for another.
     describe : callable, optional
         ``describe(sys) -> dict`` of extra facts for ``stagectl plant`` (e.g. DC gains
         of an integrating plant); the generic DC gain is used when None.

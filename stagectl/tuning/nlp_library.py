@@ -38,6 +38,7 @@ References
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import os
 import shutil
 import subprocess
@@ -188,11 +189,12 @@ def compiled_nlpsol(name: str, nlp: dict, opts: dict, *, extra: tuple = (), fall
         text = source()
     except RuntimeError:
         return interpreted()
-    if _DEFERRED is not None:
+    deferred = _DEFERRED.get()
+    if deferred is not None:
         if emit is not None:
             emit("  the NLP's functions are compiled to C in the background when this run "
                  "succeeds (once, for this NLP): this run solves without the library")
-        _DEFERRED.append((text, lib, failed, emit))
+        deferred.append((text, lib, failed, emit))
     else:
         _start_background(text, lib, failed, emit)
     return interpreted()
@@ -204,8 +206,10 @@ def _start_background(text: str, lib, failed, emit) -> None:
              f"{len(text) / 1e6:.1f} MB of source): the next run loads it")
 
 
-#: background compiles asked for inside :func:`compiles_on_success` (None: outside)
-_DEFERRED: list | None = None
+#: background compiles asked for inside :func:`compiles_on_success` (None: outside; a
+#: context variable: each thread or task has its own)
+_DEFERRED: contextvars.ContextVar = contextvars.ContextVar("stagectl_deferred_compiles",
+                                                          default=None)
 
 
 @contextlib.contextmanager
@@ -213,21 +217,26 @@ def compiles_on_success():
     """A block whose background library compiles (``STAGECTL_NLP_LIBRARY=background``)
     start when it ends without an exception: a run that fails (an infeasible problem,
     an interrupt) leaves no compile behind.  Blocks nest; the outermost starts them."""
-    global _DEFERRED
-    outer = _DEFERRED is None
-    if outer:
-        _DEFERRED = []
+    outer = _DEFERRED.get() is None
+    token = _DEFERRED.set([]) if outer else None
     try:
         yield
         if outer:
-            seen = set()
-            for text, lib, failed, emit in _DEFERRED:
-                if lib not in seen and not lib.exists() and not _building(lib.parent):
-                    seen.add(lib)
-                    _start_background(text, lib, failed, emit)
+            started = set()
+            for text, lib, failed, emit in _DEFERRED.get():
+                if lib in started or lib.exists():
+                    continue
+                if failed.exists() or _building(lib.parent):
+                    if emit is not None:
+                        emit("  the NLP library's compile is not started: "
+                             + ("it failed before" if failed.exists()
+                                else "another is being compiled in the background"))
+                    continue
+                started.add(lib)
+                _start_background(text, lib, failed, emit)
     finally:
         if outer:
-            _DEFERRED = None
+            _DEFERRED.reset(token)
 
 
 def _building(folder) -> bool:

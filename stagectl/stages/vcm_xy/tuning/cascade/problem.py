@@ -154,8 +154,9 @@ class CascadeProblem:
         those above 1 in turn while the score falls, those below 1 when the solution
         itself does not lower it. Empty: off (the solution or nothing is kept).
     score_iterates : bool
-        With a ``select`` score, every feasible IPOPT iterate of a round (not only its
-        solution) is scored on the simulator and competes; the best scored point of the
+        With a ``select`` score, every feasible IPOPT iterate of a round whose solve
+        succeeds (not only its solution) is scored on the simulator and competes (the
+        cascade tuner; the link tuner scores its solutions only); the best scored point of the
         round is the next round's start. The iterates are points the surrogate's descent
         passed; on a simulator cost that the encoder's rounding makes rough in the
         gains, the solution is not always the best of them.
@@ -222,6 +223,9 @@ class CascadeProblem:
                                      f"'{self.settle_form}'")
         if not self.band_widths or any(not (0 < w < 1) for w in self.band_widths):
             raise StagectlInputError(f"band widths {self.band_widths} must lie in (0, 1)")
+        if any(b >= a for a, b in zip(self.band_widths, self.band_widths[1:])):
+            raise StagectlInputError(f"band widths {self.band_widths} must decrease (the "
+                                     "continuation goes from a wide band edge to a sharp one)")
         if not 0 <= self.quantiser_sharpness < 1:
             raise StagectlInputError(f"quantiser sharpness {self.quantiser_sharpness} must lie "
                                      "in [0, 1)")

@@ -569,9 +569,10 @@ class CascadeTuner:
                         seen.append(xi)
                         si = self.select(gains_of(xi, prof))
                         n_it += 1
-                        cands.append((float(fi), xi, status, prof,
-                                      dict(entry, profile=stag + " (IPOPT iterate)",
-                                           simulator_cost=si)))
+                        e3 = dict(entry, profile=stag + " (IPOPT iterate)", cost=float(fi),
+                                  simulator_cost=si)
+                        e3.pop("max_violation", None)
+                        cands.append((float(fi), xi, status, prof, e3))
                         if si < sc_:
                             xs, sc_, improved = xi, si, si < score_k
                     self.progress(f"  IPOPT iterates ({stag}): {n_it} more scored, best "
