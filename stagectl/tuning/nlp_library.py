@@ -185,25 +185,26 @@ def compiled_nlpsol(name: str, nlp: dict, opts: dict, *, extra: tuple = (), fall
             emit("  an NLP library is being compiled in the background: this run solves "
                  "without one")
         return interpreted()
-    try:
-        text = source()
-    except RuntimeError:
-        return interpreted()
+    def start():
+        # the C source is generated here, when the compile starts (inside
+        # compiles_on_success: after the run, out of its time)
+        try:
+            text = source()
+        except RuntimeError:                    # no C code for this NLP
+            return
+        if _compile_in_background(text, lib, failed) and emit is not None:
+            emit(f"  compiling the NLP's functions to C in the background (once, for this "
+                 f"NLP; {len(text) / 1e6:.1f} MB of source): the next run loads it")
+
     deferred = _DEFERRED.get()
     if deferred is not None:
         if emit is not None:
             emit("  the NLP's functions are compiled to C in the background when this run "
                  "succeeds (once, for this NLP): this run solves without the library")
-        deferred.append((text, lib, failed, emit))
+        deferred.append((lib, failed, emit, start))
     else:
-        _start_background(text, lib, failed, emit)
+        start()
     return interpreted()
-
-
-def _start_background(text: str, lib, failed, emit) -> None:
-    if _compile_in_background(text, lib, failed) and emit is not None:
-        emit(f"  compiling the NLP's functions to C in the background (once, for this NLP; "
-             f"{len(text) / 1e6:.1f} MB of source): the next run loads it")
 
 
 #: background compiles asked for inside :func:`compiles_on_success` (None: outside; a
@@ -223,7 +224,7 @@ def compiles_on_success():
         yield
         if outer:
             started = set()
-            for text, lib, failed, emit in _DEFERRED.get():
+            for lib, failed, emit, start in _DEFERRED.get():
                 if lib in started or lib.exists():
                     continue
                 if failed.exists() or _building(lib.parent):
@@ -233,7 +234,7 @@ def compiles_on_success():
                                 else "another is being compiled in the background"))
                     continue
                 started.add(lib)
-                _start_background(text, lib, failed, emit)
+                start()
     finally:
         if outer:
             _DEFERRED.reset(token)

@@ -82,8 +82,8 @@ def pzt_step(params, *, model=None, height: float = 9.6e-6, start: float = 0.0,
         from ...tuning.gains_file import read_gains_file
         from .tuning import gains_from_file, with_gains
 
-        g = gains_from_file(gains, params)
-        tuning = read_gains_file(gains, stage="pzt-xy", controller="pid").tuning
+        gf = read_gains_file(gains, stage="pzt-xy", controller="pid")
+        g, tuning = gains_from_file(gf, params), gf.tuning
         if tuning:
             return _tuned_step(params, gains, g, tuning, x1, duration, seed)
         # a file without the tuning's record: its gains (and integrator input limit;

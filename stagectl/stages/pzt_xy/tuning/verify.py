@@ -340,8 +340,9 @@ def gains_from_file(path, p) -> PztGains:
 
     Parameters
     ----------
-    path : str or Path
-        The gains file (:mod:`stagectl.tuning.gains_file`).
+    path : str, Path or GainsFile
+        The gains file (:mod:`stagectl.tuning.gains_file`), or its content as read for
+        stage ``pzt-xy``, controller ``pid``.
     p : PztStageParams
         The stage parameters the gains will run with.
 
@@ -351,9 +352,12 @@ def gains_from_file(path, p) -> PztGains:
         Not a gains file, a file for another stage or controller, or gains for another
         sample period.
     """
-    from ....tuning.gains_file import read_gains_file
+    from ....tuning.gains_file import GainsFile, read_gains_file
 
-    gf = read_gains_file(path, stage="pzt-xy", controller="pid")
+    if isinstance(path, GainsFile):
+        gf, path = path, path.path
+    else:
+        gf = read_gains_file(path, stage="pzt-xy", controller="pid")
     g = gf.gains
     dt = 1.0 / p.control.sample_rate
     if abs(g["dt"] - dt) > 1e-9 * dt:

@@ -514,10 +514,8 @@ class LinkTuner(CascadeTuner):
         score, xs, status, prof = min(cands, key=lambda c: c[0])
         gains = dataclasses.replace(gains_of(xs, prof),
                                     label=f"tuned link loop (CasADi/IPOPT, settle, {S} scenarios)")
-        # the candidates are ranked by the simulator (with `select`): the surrogate's
-        # figure of the kept one, at the sharpest band edge
-        pval = next(c["pval"] for c in combos if c["prof"] == prof)
-        sur = float(fg(xs, np.concatenate([pval, np.ones(nf), widths[-1:], pfix]))[0])
+        # the candidates are ranked by the simulator (with `select`)
+        sur = self._kept_surrogate(fg, combos, prof, xs, widths, pfix)
         return CascadeTuningResult(gains, sur, status, iters, time.perf_counter() - t0,
                                    math.nan, {}, starts, self.simulator_evals - evals0,
                                    score if self.select is not None else None)

@@ -126,6 +126,14 @@ class CascadeTuner:
         return PPs, Ws, np.concatenate([PP.ravel(order="F"),
                                         self._reading_errors(p0, S, N).ravel(order="F")])
 
+    @staticmethod
+    def _kept_surrogate(fg, combos, prof, x, widths, pfix) -> float:
+        """The surrogate cost of log-gains ``x`` with the step profile ``prof`` (its
+        parameters from ``combos``, the starts), at the sharpest band edge (the last of
+        ``widths``)."""
+        pval = next(c["pval"] for c in combos if c["prof"] == prof)
+        return float(fg(x, np.concatenate([pval, np.ones(len(x)), widths[-1:], pfix]))[0])
+
     def _solver(self, name: str, nlp: dict, opts: dict, extra: tuple, fast):
         """IPOPT on ``nlp``, the NLP's ``(f, g)`` function and the ``extra`` functions
         (``(name, expression)`` of ``(x, p)``): with ``problem.jit`` compiled into the disk
@@ -617,7 +625,7 @@ class CascadeTuner:
             # the surrogate cost
             score = c[4]["simulator_cost"] if self.select is not None else c[0]
             if best is None or score < best[0]:
-                best = (score, c[1], c[2], c[3], c[0])
+                best = (score, c[1], c[2], c[3])
         if best is None:
             binding = [b for e in starts for b in e.get("binding", [])]
             names_b = ", ".join(dict.fromkeys(binding)) or "unknown"
@@ -625,10 +633,8 @@ class CascadeTuner:
                 f"no gains meet the constraints on the scenario set; binding: {names_b} "
                 f"(relax --max-overshoot/--umax/--ms, widen the move time or the horizon)",
                 {"starts": starts})
-        score, xs, status, prof, _ = best
-        # the surrogate's figure of the kept gains, at the sharpest band edge
-        pval = next(c["pval"] for c in combos if c["prof"] == prof)
-        sur_cost = float(fg(xs, np.concatenate([pval, np.ones(nf), widths[-1:], pfix]))[0])
+        score, xs, status, prof = best
+        sur_cost = self._kept_surrogate(fg, combos, prof, xs, widths, pfix)
         gains = dataclasses.replace(gains_of(xs, prof),
                                     label=f"tuned (CasADi/IPOPT, {pr.objective}, {S} scenarios)")
         ms = max(peak_sensitivities(plants, axis, gains, model=plants[0]))
